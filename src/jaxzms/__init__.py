@@ -1,0 +1,27 @@
+"""jaxzms: batched JAX kernels for point clouds and the Zero Moment Shift (ZMS) feature.
+
+The kernels are pure functions of fixed-shape arrays with `valid` masks: they jit and vmap over
+leading batch axes, and the library never jits for you. `zms` and `voxel` are host helpers
+(NumPy in and out) that pick capacities and jit for you.
+"""
+
+from jaxzms.host import ZmsReport, voxel, zms
+from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
+from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Intrinsics",
+    "VoxelGrid",
+    "ZeroMomentShift",
+    "ZmsReport",
+    "crop_box",
+    "deproject_depth",
+    "transform_points",
+    "voxel",
+    "voxel_down_sample",
+    "zero_moment_shift",
+    "zms",
+]

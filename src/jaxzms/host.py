@@ -1,0 +1,92 @@
+"""Host-level helpers around the kernels: NumPy in, NumPy out, capacities chosen for you."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+
+from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.kernels.voxel import voxel_down_sample
+
+
+@functools.cache
+def _jitted_zms():
+    return jax.jit(zero_moment_shift, static_argnames=("max_nn",))
+
+
+@functools.cache
+def _jitted_voxel():
+    return jax.jit(voxel_down_sample, static_argnames=("max_voxels",))
+
+
+@dataclasses.dataclass(frozen=True)
+class ZmsReport:
+    """Exact ZMS of a cloud, with the capacity that made it exact.
+
+    Attributes:
+      shift: (N, 3) float32, metres, n_rho per point (zeros for invalid points).
+      moment: (N, 3) float32, metres, the zero moment M0 per point.
+      count: (N,) int32, points in each closed ball, the point included.
+      valid: (N,) bool, points that were used (finite and in the caller's mask).
+      radius: rho, metres.
+      max_nn: the capacity the answer was computed with.
+      attempts: kernel runs it took (the first capacity plus each growth).
+    """
+
+    shift: np.ndarray
+    moment: np.ndarray
+    count: np.ndarray
+    valid: np.ndarray
+    radius: float
+    max_nn: int
+    attempts: int
+
+    @property
+    def norm(self) -> np.ndarray:
+        """(N,) |n_rho|, LoCoMo's L1 curvature cue, metres."""
+        return np.linalg.norm(self.shift, axis=1)
+
+
+def _next_pow2(x: int) -> int:
+    return 1 << max(0, int(x) - 1).bit_length()
+
+
+def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: int = 8) -> ZmsReport:
+    """Exact Zero Moment Shift of a cloud, growing the capacity until no ball overflows.
+
+    Args:
+      points: (N, 3) array-like, metres; NaN / inf rows are invalid.
+      radius: rho, metres, > 0.
+      valid: optional (N,) bool mask.
+      max_nn: first capacity tried; grown to the next power of two above the fullest ball
+        when a run overflows (each capacity compiles once per cloud size).
+      max_attempts: give up (RuntimeError) after this many runs.
+
+    Returns:
+      ZmsReport (NumPy arrays).
+    """
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    fn = _jitted_zms()
+    cap = int(max_nn)
+    for attempt in range(1, max_attempts + 1):
+        res = jax.device_get(fn(pts, float(radius), valid=valid, max_nn=cap))
+        if not res.overflow.any():
+            use = np.all(np.isfinite(pts), axis=1)
+            if valid is not None:
+                use &= np.asarray(valid, bool)
+            return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
+        # A ball's count is only a lower bound where cells were truncated: at least double.
+        cap = max(2 * cap, _next_pow2(int(res.count.max()) + 1))
+    raise RuntimeError(f"zms: still overflowing at max_nn={cap} after {max_attempts} attempts")
+
+
+def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:
+    """Voxel-grid downsample on the host: (M, 3) float32 centroids (NumPy)."""
+    pts = np.asarray(points)
+    res = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid))
+    return res.points[: int(res.count)]

@@ -1,0 +1,57 @@
+"""Argument checks shared by the kernels.
+
+They run on shapes, dtypes and Python scalars only, so they work on tracers under jit and vmap
+(a traced radius is accepted unchecked: its value is not known at trace time).
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def points_array(name: str, points, *, batch_ok: bool = True) -> jax.Array:
+    """Check `points` is (..., N, 3) floating and return it as a float32 array."""
+    shape = np.shape(points)
+    if len(shape) < 2 or shape[-1] != 3 or (not batch_ok and len(shape) != 2):
+        want = "(..., N, 3)" if batch_ok else "(N, 3)"
+        raise ValueError(f"{name} must have shape {want}, got {shape}")
+    dtype = jnp.result_type(points)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        raise ValueError(f"{name} must be a floating-point array, got dtype {dtype}")
+    return jnp.asarray(points, jnp.float32)
+
+
+def valid_mask(name: str, valid, shape: tuple[int, ...]) -> jax.Array | None:
+    """Check an optional boolean mask of the given shape."""
+    if valid is None:
+        return None
+    if np.shape(valid) != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {np.shape(valid)}")
+    if jnp.result_type(valid) != jnp.bool_:
+        raise ValueError(f"{name} must be a bool array, got dtype {jnp.result_type(valid)}")
+    return jnp.asarray(valid)
+
+
+def positive(name: str, value) -> None:
+    """Raise ValueError unless a concrete `value` is finite and > 0 (tracers pass)."""
+    if isinstance(value, jax.core.Tracer):
+        return
+    arr = np.asarray(value)
+    if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def capacity(name: str, value) -> int:
+    """A static positive integer capacity."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} must be a positive int, got {value!r}")
+    return int(value)
+
+
+def finite_rows(points: jax.Array) -> jax.Array:
+    """(..., N) True where all three coordinates are finite."""
+    return jnp.all(jnp.isfinite(points), axis=-1)

@@ -1,0 +1,124 @@
+"""Pass-through crop and the hashed voxel grid (PCL VoxelGrid semantics)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxzms.kernels import hashing
+from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+
+# floor(x / leaf) must fit in int32; beyond this the voxel index is not representable.
+_INDEX_LIMIT = 2.0**31 - 256
+
+
+class VoxelGrid(NamedTuple):
+    """Result of `voxel_down_sample`.
+
+    Attributes:
+      points: (M, 3) float32, metres: the centroid of each occupied voxel; zeros past `count`.
+      valid: (M,) bool, True for the first `count` rows.
+      count: () int32, number of occupied voxels (may exceed M, see `overflow`).
+      overflow: () bool, True if occupied voxels did not fit in M rows (the rows past M are
+        dropped) or a valid point was so far out that its voxel index does not fit in int32.
+    """
+
+    points: jax.Array
+    valid: jax.Array
+    count: jax.Array
+    overflow: jax.Array
+
+
+def crop_box(points, valid, lower, upper) -> jax.Array:
+    """The pass-through filter: keep points with lower <= p <= upper on every axis.
+
+    Use +-inf in `lower` / `upper` to leave an axis open (PCL's PassThrough on one field).
+
+    Args:
+      points: (..., N, 3) float, metres.
+      valid: (..., N) bool or None.
+      lower, upper: (3,) bounds, metres.
+
+    Returns:
+      (..., N) bool: valid and inside the box (NaN points are never inside).
+    """
+    points = points_array("points", points)
+    lower = jnp.asarray(lower, jnp.float32)
+    upper = jnp.asarray(upper, jnp.float32)
+    if lower.shape != (3,) or upper.shape != (3,):
+        raise ValueError(f"lower and upper must have shape (3,), got {lower.shape}, {upper.shape}")
+    inside = jnp.all((points >= lower) & (points <= upper), axis=-1)
+    valid = valid_mask("valid", valid, points.shape[:-1])
+    return inside if valid is None else inside & valid
+
+
+def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
+    """PCL's voxel index floor(p * (1.0f / leaf)) in float32, and whether it fits int32.
+
+    Args:
+      points: (N, 3) float32.
+      voxel_size: scalar leaf size, metres.
+
+    Returns:
+      (N, 3) int32 indices, (N,) bool fits.
+    """
+    inverse = jnp.float32(1.0) / jnp.asarray(voxel_size, jnp.float32)
+    scaled = jnp.floor(points * inverse)
+    fits = jnp.all(jnp.abs(scaled) < _INDEX_LIMIT, axis=-1)
+    scaled = jnp.where(fits[:, None], scaled, 0.0)
+    return scaled.astype(jnp.int32), fits
+
+
+def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None) -> VoxelGrid:
+    """Voxel grid filter: one point per occupied voxel, the centroid of its points.
+
+    PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is
+    floor(p * (1.0f / voxel_size)) computed in float32 as PCL does, and each occupied voxel gives
+    the mean of its points. Voxels are grouped through an exact hash table (keys compared in
+    full), so no two voxels are ever merged whatever the leaf size and workspace; there is no
+    linearised index to overflow. Centroids are accumulated relative to the voxel's first point,
+    so they are accurate to float32 rounding of the result. Output rows are in order of each
+    voxel's first point in the input: deterministic, independent of the hash.
+
+    Args:
+      points: (N, 3) float, metres. Rows with NaN or inf are ignored.
+      voxel_size: leaf size in metres, > 0 (a scalar; may be traced, e.g. vmapped over a sweep).
+      valid: optional (N,) bool mask of points to use.
+      max_voxels: static output capacity M; default N (always enough).
+
+    Returns:
+      VoxelGrid.
+    """
+    points = points_array("points", points, batch_ok=False)
+    positive("voxel_size", voxel_size)
+    n = points.shape[0]
+    m = n if max_voxels is None else capacity("max_voxels", max_voxels)
+    valid = valid_mask("valid", valid, (n,))
+    use = finite_rows(points) if valid is None else valid & finite_rows(points)
+    if n == 0:
+        zeros = jnp.zeros((m, 3), jnp.float32)
+        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), jnp.bool_(False))
+
+    keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
+    far = jnp.any(use & ~fits)
+    use = use & fits
+    table = hashing.insert(keys, use, hashing.table_size_for(n))
+
+    index = jnp.arange(n, dtype=jnp.int32)
+    owner = table.owner[jnp.maximum(table.slot, 0)]  # first point of each point's voxel
+    first = use & (owner == index)
+    rank = jnp.cumsum(first, dtype=jnp.int32) - 1  # voxel number of each first point
+    count = jnp.sum(first, dtype=jnp.int32)
+    voxel = jnp.where(use, rank[owner], m)  # m and beyond: dropped by segment_sum
+
+    anchor = points[owner]
+    offset = jnp.where(use[:, None], points - anchor, 0.0)
+    sums = jax.ops.segment_sum(offset, voxel, num_segments=m)
+    counts = jax.ops.segment_sum(use.astype(jnp.float32), voxel, num_segments=m)
+    first_of = jax.ops.segment_max(jnp.where(first, index, -1), voxel, num_segments=m)
+    out_valid = jnp.arange(m) < count
+    centroid = points[jnp.maximum(first_of, 0)] + sums / jnp.maximum(counts, 1.0)[:, None]
+    centroid = jnp.where(out_valid[:, None], centroid, 0.0)
+    return VoxelGrid(centroid, out_valid, count, (count > m) | far)

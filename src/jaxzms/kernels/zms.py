@@ -1,0 +1,69 @@
+"""Zero Moment Shift (thesis 2.4, 3.5, Appendix H): n_rho(X) = mean(chi ∩ B_rho(X)) - X."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxzms.kernels import neighbours
+from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+
+
+class ZeroMomentShift(NamedTuple):
+    """Result of `zero_moment_shift`, one row per input point.
+
+    Attributes:
+      shift: (N, 3) float32, metres: n_rho = M0 - X; zeros for invalid points.
+      moment: (N, 3) float32, metres: the zero moment M0 (mean of the ball); zeros for invalid.
+      count: (N,) int32, points in the closed ball, X itself included; 0 for invalid points.
+      overflow: (N,) bool, the ball held more than `max_nn` points or a grid cell around X did;
+        where True the row may be inexact, elsewhere it is exact.
+    """
+
+    shift: jax.Array
+    moment: jax.Array
+    count: jax.Array
+    overflow: jax.Array
+
+
+def zero_moment_shift(points, radius, *, valid=None, max_nn: int = 64) -> ZeroMomentShift:
+    """ZMS of every point: the shift from the point to the mean of its closed radius ball.
+
+    The ball B_rho(X) = {p : |p - X| <= radius} includes X itself. Neighbours come from a hashed
+    cell grid (`jaxzms.kernels.neighbours`); capacities are static, so this jits and vmaps.
+
+    Args:
+      points: (N, 3) float, metres. Rows with NaN or inf are invalid: they get zeros and are
+        never in another point's ball.
+      radius: rho in metres, > 0 (may be traced, e.g. vmapped over a sweep).
+      valid: optional (N,) bool mask; masked points are neither queried nor neighbours.
+      max_nn: capacity: the most points one ball, and one grid cell (side ~ radius), may hold.
+
+    Returns:
+      ZeroMomentShift.
+    """
+    points = points_array("points", points, batch_ok=False)
+    positive("radius", radius)
+    max_nn = capacity("max_nn", max_nn)
+    n = points.shape[0]
+    valid = valid_mask("valid", valid, (n,))
+    use = finite_rows(points) if valid is None else valid & finite_rows(points)
+    if n == 0:
+        empty = jnp.zeros((0, 3), jnp.float32)
+        return ZeroMomentShift(empty, empty, jnp.zeros((0,), jnp.int32), jnp.zeros((0,), bool))
+    points = jnp.where(use[:, None], points, 0.0)
+    grid = neighbours.build_cell_grid(points, use, radius)
+    # Query in slot order: consecutive queries share cells, so gathers hit cache.
+    order = grid.order
+    total, count, truncated = neighbours.ball_sums(
+        grid, points[order], grid.cell[order], radius, max_nn
+    )
+    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    total, count, truncated = total[inverse], count[inverse], truncated[inverse]
+    shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
+    moment = jnp.where(use[:, None], points + shift, 0.0)
+    count = jnp.where(use, count, 0)
+    overflow = use & (truncated | (count > max_nn))
+    return ZeroMomentShift(shift, moment, count, overflow)
