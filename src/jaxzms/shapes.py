@@ -67,3 +67,13 @@ def demo_scene(points_per_m2: float = 2e6, seed=0) -> np.ndarray:
         box(int(6 * 0.05**2 * points_per_m2), (0.05, 0.05, 0.05), center=(0.55, -0.15, 0.025), seed=rng),
     ]
     return np.concatenate(parts)
+
+
+def fibonacci_sphere(n: int, radius: float = 0.05, center=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(n, 3) float32 near-evenly spaced points on a sphere (golden-angle spiral, no noise)."""
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    r = np.sqrt(1 - z**2)
+    theta = np.pi * (1 + 5**0.5) * i
+    pts = np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
+    return (radius * pts + np.asarray(center)).astype(np.float32)

@@ -1,0 +1,36 @@
+"""The exact hash table: never merges keys, even when every key collides."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxzms.kernels import hashing
+
+
+def test_insert_groups_exactly_under_heavy_collisions():
+    rng = np.random.default_rng(np.random.SeedSequence().entropy)
+    # 8 distinct keys, 200 points, a 16-slot table: chains and collisions everywhere.
+    distinct = rng.integers(-2**30, 2**30, (8, 3)).astype(np.int32)
+    keys = distinct[rng.integers(0, 8, 200)]
+    valid = rng.random(200) > 0.1
+    table = hashing.insert(jnp.asarray(keys), jnp.asarray(valid), 16)
+    slot = np.asarray(table.slot)
+    owner = np.asarray(table.owner)
+    assert (slot[~valid] == -1).all()
+    for i in np.flatnonzero(valid):
+        same = np.flatnonzero(valid & np.all(keys == keys[i], axis=1))
+        assert (slot[same] == slot[i]).all()
+        assert owner[slot[i]] == same.min()  # lowest index owns: deterministic
+    assert len(set(slot[valid])) == len({tuple(k) for k in keys[valid]})
+    found = np.asarray(hashing.lookup(table, jnp.asarray(keys), jnp.asarray(np.concatenate([distinct, distinct + 7]))))
+    present = {tuple(k) for k in keys[valid]}
+    for q, s in zip(np.concatenate([distinct, distinct + 7]), found):
+        if tuple(q) in present:
+            assert s >= 0 and (keys[owner[s]] == q).all()
+        else:
+            assert s == -1
+
+
+def test_table_size_is_power_of_two_with_room():
+    for n in [0, 1, 7, 8, 1000, 5_529_600]:
+        t = hashing.table_size_for(n)
+        assert t & (t - 1) == 0 and t >= 2 * n and t >= 16
