@@ -33,14 +33,11 @@ def read_cloud(path) -> np.ndarray:
         return read_pcd(path)
     if suffix == ".ply":
         return read_ply(path)
+    if suffix not in (".npy", ".xyz", ".txt"):
+        raise ValueError(f"{path}: unknown point-cloud format {suffix!r} (use .pcd, .ply, .npy, .xyz)")
     if not path.is_file():
         raise FileNotFoundError(f"no such point-cloud file: {path}")
-    if suffix == ".npy":
-        pts = np.load(path)
-    elif suffix in (".xyz", ".txt"):
-        pts = np.loadtxt(path, ndmin=2)[:, :3]
-    else:
-        raise ValueError(f"{path}: unknown point-cloud format {suffix!r} (use .pcd, .ply, .npy, .xyz)")
+    pts = np.load(path) if suffix == ".npy" else np.loadtxt(path, ndmin=2)[:, :3]
     pts = np.asarray(pts)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"{path}: expected (N, 3) points, got shape {pts.shape}")

@@ -1,0 +1,55 @@
+"""The jaxzms command line: --help, demo, zms, voxel, and clear errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxzms import cli, io, shapes
+from oracles import ball_zms
+
+
+def test_help_lists_every_subcommand():
+    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "--help"], capture_output=True, text=True, check=True)
+    for name in cli.SUBCOMMANDS:
+        assert name in out.stdout
+    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "zms", "--help"], capture_output=True, text=True, check=True)
+    assert "--radius" in out.stdout and "--voxel-size" in out.stdout
+
+
+def test_demo_writes_consistent_outputs(tmp_path):
+    cli.main(["demo", "--out", str(tmp_path), "--voxel-size", "0.004", "--radius", "0.012"])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    cloud = io.read_pcd(tmp_path / "cloud.pcd")
+    n = summary["points_after_stage"]["voxel"]
+    assert len(cloud) == n == summary["zms"]["points"] > 100
+    assert summary["points_after_stage"]["input"] > n
+    shift = io.read_zms_array(tmp_path / "zms_array.txt")
+    ref_shift, ref_count = ball_zms(cloud, 0.012)
+    np.testing.assert_allclose(shift, ref_shift, atol=1e-6)
+    npz = np.load(tmp_path / "results.npz")
+    np.testing.assert_array_equal(npz["count"], ref_count)
+    zm = io.read_pcd_fields(tmp_path / "zm_cloud.pcd")
+    assert len(zm["x"]) == 2 * n
+    np.testing.assert_allclose(np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:], cloud + ref_shift, atol=1e-6)
+    assert (tmp_path / "zms_demo.pcd").exists()
+
+
+def test_zms_and_voxel_on_a_user_file(tmp_path):
+    pts = shapes.sphere(3000, 0.05, seed=3)
+    io.write_ply(tmp_path / "ball.ply", pts)
+    cli.main(["voxel", str(tmp_path / "ball.ply"), "--out", str(tmp_path / "down.pcd"), "--voxel-size", "0.005"])
+    down = io.read_pcd(tmp_path / "down.pcd")
+    assert 100 < len(down) < 3000
+    cli.main(["zms", str(tmp_path / "down.pcd"), "--out", str(tmp_path / "z"), "--radius", "0.02"])
+    np.testing.assert_allclose(io.read_zms_array(tmp_path / "z" / "zms_array.txt"), ball_zms(down, 0.02)[0], atol=1e-6)
+
+
+def test_errors_are_clear(tmp_path):
+    with pytest.raises(SystemExit, match="no such PCD file"):
+        cli.main(["zms", str(tmp_path / "missing.pcd")])
+    (tmp_path / "bad.pcd").write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n0 0 0\n")
+    with pytest.raises(SystemExit, match="line 3: SIZE has 2 entries"):
+        cli.main(["voxel", str(tmp_path / "bad.pcd"), "--out", str(tmp_path / "o.pcd")])

@@ -1,0 +1,151 @@
+"""PCD / PLY / thesis outputs: round trips, PCL's binary_compressed, Open3D, bad headers."""
+
+import shutil
+import struct
+import subprocess
+
+import numpy as np
+import pytest
+
+from jaxzms import io
+from jaxzms.io.pcd import lzf_decompress
+from oracles import lzf_compress
+
+
+def _cloud(n=500):
+    rng = np.random.default_rng(np.random.SeedSequence().entropy)
+    pts = rng.normal(0, 0.3, (n, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    return pts, rgb
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_pcd_round_trip(tmp_path, binary):
+    pts, rgb = _cloud()
+    pts[3] = np.nan  # NaN rows survive, as in PCL
+    path = io.write_pcd(tmp_path / "c.pcd", pts, rgb=rgb, extra={"zms_norm": pts[:, 0] ** 2}, binary=binary)
+    f = io.read_pcd_fields(path)
+    np.testing.assert_array_equal(np.stack([f["x"], f["y"], f["z"]], 1), pts)
+    np.testing.assert_array_equal(io.unpack_rgb(f["rgb"]), rgb)
+    np.testing.assert_array_equal(f["zms_norm"], pts[:, 0] ** 2)
+    np.testing.assert_array_equal(io.read_pcd(path), pts)
+
+
+def test_pcd_binary_compressed_and_padding(tmp_path):
+    pts, _ = _cloud(300)
+    pts[:50] = pts[0]  # repeats, so the compressor emits back references too
+    intensity = np.arange(300, dtype=np.uint16)
+    soa = pts[:, 0].tobytes() + pts[:, 1].tobytes() + pts[:, 2].tobytes() + np.zeros(300 * 4, np.uint8).tobytes() + intensity.tobytes()
+    comp = lzf_compress(soa)
+    assert lzf_decompress(comp, len(soa)) == soa
+    header = ("VERSION 0.7\nFIELDS x y z _ intensity\nSIZE 4 4 4 1 2\nTYPE F F F U U\nCOUNT 1 1 1 4 1\n"
+              "WIDTH 300\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 300\nDATA binary_compressed\n")
+    (tmp_path / "c.pcd").write_bytes(header.encode() + struct.pack("<II", len(comp), len(soa)) + comp)
+    f = io.read_pcd_fields(tmp_path / "c.pcd")
+    np.testing.assert_array_equal(io.read_pcd(tmp_path / "c.pcd"), pts)
+    np.testing.assert_array_equal(f["intensity"], intensity)
+    assert "_" not in f and not any(k.startswith("_") for k in f)
+
+
+@pytest.mark.parametrize(
+    "header, match",
+    [
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n", "line 3: SIZE has 2 entries"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F Q\nWIDTH 1\nPOINTS 1\nDATA ascii\n", "line 4: unsupported TYPE"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH two\nPOINTS 1\nDATA ascii\n", "line 5: WIDTH must be"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA zip\n", "line 7: DATA must be"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nPOINTS 3\nDATA ascii\n", "line 6: POINTS 3"),
+        ("VERSION 0.7\nFIELDS x y z\nCOLOUR 1\n", "line 3: unknown header key 'COLOUR'"),
+        ("VERSION 0.7\nFIELDS x y z\n", "header ends before a DATA line"),
+        ("VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n", "no x, y, z"),
+    ],
+)
+def test_malformed_pcd_names_file_and_line(tmp_path, header, match):
+    path = tmp_path / "bad.pcd"
+    path.write_text(header)
+    with pytest.raises(io.PcdError, match=match) as err:
+        io.read_pcd(path)
+    assert str(path) in str(err.value)
+
+
+def test_truncated_binary_and_missing_file(tmp_path):
+    pts, _ = _cloud(100)
+    path = io.write_pcd(tmp_path / "c.pcd", pts)
+    path.write_bytes(path.read_bytes()[:-20])
+    with pytest.raises(io.PcdError, match="binary data has"):
+        io.read_pcd(path)
+    with pytest.raises(FileNotFoundError, match="no such PCD file"):
+        io.read_pcd(tmp_path / "nope.pcd")
+    with pytest.raises(ValueError, match="unknown point-cloud format"):
+        io.read_cloud(tmp_path / "x.stl")
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_ply_round_trip(tmp_path, binary):
+    pts, rgb = _cloud()
+    path = io.write_ply(tmp_path / "c.ply", pts, rgb=rgb, binary=binary)
+    v = io.read_ply_vertices(path)
+    np.testing.assert_array_equal(io.read_ply(path), pts)
+    np.testing.assert_array_equal(np.stack([v["red"], v["green"], v["blue"]], 1), rgb)
+
+
+def test_ply_big_endian_and_faces(tmp_path):
+    pts, _ = _cloud(10)
+    head = "ply\nformat binary_big_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n"
+    (tmp_path / "b.ply").write_bytes(head.encode() + pts.astype(">f4").tobytes())
+    np.testing.assert_array_equal(io.read_ply(tmp_path / "b.ply"), pts)
+    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\nend_header\n")
+    with pytest.raises(io.PlyError, match="line 4: unsupported property"):
+        io.read_ply(tmp_path / "bad.ply")
+
+
+def test_thesis_outputs(tmp_path):
+    pts, _ = _cloud(200)
+    shift = np.random.default_rng(1).normal(0, 1e-3, (200, 3)).astype(np.float32)
+    io.write_zms_array(tmp_path / "zms_array.txt", shift)
+    lines = (tmp_path / "zms_array.txt").read_text().splitlines()
+    assert len(lines) == 200 and len(lines[0].split()) == 3
+    np.testing.assert_array_equal(io.read_zms_array(tmp_path / "zms_array.txt").astype(np.float32), shift)
+    f = io.read_pcd_fields(io.write_zm_cloud(tmp_path / "zm.pcd", pts, pts + shift))
+    rgb = io.unpack_rgb(f["rgb"])
+    assert (rgb[:200] == 255).all() and (rgb[200:] == 0).all() and len(rgb) == 400
+    f = io.read_pcd_fields(io.write_zms_demo(tmp_path / "demo.pcd", pts, 7, 0.5, pts + shift))
+    rgb = io.unpack_rgb(f["rgb"])
+    assert tuple(rgb[-2]) == (255, 0, 0) and tuple(rgb[-1]) == (0, 0, 0)
+    np.testing.assert_array_equal(np.array([f["x"][-2], f["y"][-2], f["z"][-2]]), pts[7])
+
+
+def test_atomic_write_leaves_old_file_on_failure(tmp_path):
+    pts, _ = _cloud(10)
+    path = io.write_pcd(tmp_path / "c.pcd", pts)
+    before = path.read_bytes()
+    with pytest.raises(ValueError):
+        io.write_pcd(path, pts, rgb=np.zeros((3, 3), np.uint8))
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pcd"]
+
+
+def test_files_open_in_open3d(tmp_path):
+    o3d = pytest.importorskip("open3d")
+    pts, rgb = _cloud()
+    for binary in (True, False):
+        io.write_pcd(tmp_path / f"c{binary}.pcd", pts, rgb=rgb, binary=binary)
+        pc = o3d.io.read_point_cloud(str(tmp_path / f"c{binary}.pcd"))
+        np.testing.assert_allclose(np.asarray(pc.points), pts, atol=1e-7)
+        np.testing.assert_allclose(np.asarray(pc.colors), rgb / 255.0, atol=1e-6)
+    io.write_ply(tmp_path / "c.ply", pts, rgb=rgb)
+    pc = o3d.io.read_point_cloud(str(tmp_path / "c.ply"))
+    np.testing.assert_allclose(np.asarray(pc.points), pts, atol=1e-7)
+
+
+@pytest.mark.skipif(shutil.which("pcl_convert_pcd_ascii_binary") is None, reason="PCL's pcl-tools not installed")
+@pytest.mark.parametrize("binary", [True, False])
+def test_files_open_in_pcl(tmp_path, binary):
+    pts, rgb = _cloud()
+    src = io.write_pcd(tmp_path / "ours.pcd", pts, rgb=rgb, binary=binary)
+    # PCL reads ours and writes it back as binary_compressed (format 2): we read PCL's file.
+    subprocess.run(["pcl_convert_pcd_ascii_binary", str(src), str(tmp_path / "pcl.pcd"), "2"],
+                   check=True, capture_output=True)
+    f = io.read_pcd_fields(tmp_path / "pcl.pcd")
+    np.testing.assert_array_equal(np.stack([f["x"], f["y"], f["z"]], 1), pts)
+    np.testing.assert_array_equal(io.unpack_rgb(f["rgb"]), rgb)
