@@ -18,6 +18,29 @@ def voxel_grid_dict(points: np.ndarray, leaf: float) -> dict[tuple[int, int, int
     return {k: np.mean(v, axis=0) for k, v in groups.items()}
 
 
+AMBIGUITY = 1e-6
+"""Relative shell |d - rho| <= AMBIGUITY * rho where float32 and float64 may disagree on membership."""
+
+
+def ambiguous_balls(points: np.ndarray, radius: float, valid: np.ndarray | None = None) -> np.ndarray:
+    """(N,) True where some point lies so near the ball's sphere that float32 rounding decides it.
+
+    The kernel tests |p - X|^2 <= rho^2 in float32 (as PCL does); this oracle works in float64.
+    Both are right; they can differ only for such balls, so comparisons skip them.
+    """
+    pts = np.asarray(points, np.float64)
+    use = np.all(np.isfinite(pts), axis=1)
+    if valid is not None:
+        use &= valid
+    out = np.zeros(len(pts), bool)
+    if use.any():
+        tree = cKDTree(pts[use])
+        hi = tree.query_ball_point(pts[use], radius * (1 + AMBIGUITY), return_length=True)
+        lo = tree.query_ball_point(pts[use], radius * (1 - AMBIGUITY), return_length=True)
+        out[use] = hi != lo
+    return out
+
+
 def ball_zms(points: np.ndarray, radius: float, valid: np.ndarray | None = None):
     """ZMS by SciPy cKDTree ball queries in float64: (shift (N,3), count (N,)); zeros where invalid."""
     pts = np.asarray(points, np.float64)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxzms import cli, io, shapes
-from oracles import ball_zms
+from oracles import ambiguous_balls, ball_zms
 
 
 def test_help_lists_every_subcommand():
@@ -28,12 +28,14 @@ def test_demo_writes_consistent_outputs(tmp_path):
     assert summary["points_after_stage"]["input"] > n
     shift = io.read_zms_array(tmp_path / "zms_array.txt")
     ref_shift, ref_count = ball_zms(cloud, 0.012)
-    np.testing.assert_allclose(shift, ref_shift, atol=1e-6)
+    clear = ~ambiguous_balls(cloud, 0.012)
+    np.testing.assert_allclose(shift[clear], ref_shift[clear], atol=1e-6)
     npz = np.load(tmp_path / "results.npz")
-    np.testing.assert_array_equal(npz["count"], ref_count)
+    np.testing.assert_array_equal(npz["count"][clear], ref_count[clear])
+    np.testing.assert_array_equal(npz["shift"], shift.astype(np.float32))
     zm = io.read_pcd_fields(tmp_path / "zm_cloud.pcd")
     assert len(zm["x"]) == 2 * n
-    np.testing.assert_allclose(np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:], cloud + ref_shift, atol=1e-6)
+    np.testing.assert_allclose(np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:][clear], (cloud + ref_shift)[clear], atol=1e-6)
     assert (tmp_path / "zms_demo.pcd").exists()
 
 
@@ -44,7 +46,9 @@ def test_zms_and_voxel_on_a_user_file(tmp_path):
     down = io.read_pcd(tmp_path / "down.pcd")
     assert 100 < len(down) < 3000
     cli.main(["zms", str(tmp_path / "down.pcd"), "--out", str(tmp_path / "z"), "--radius", "0.02"])
-    np.testing.assert_allclose(io.read_zms_array(tmp_path / "z" / "zms_array.txt"), ball_zms(down, 0.02)[0], atol=1e-6)
+    clear = ~ambiguous_balls(down, 0.02)
+    got = io.read_zms_array(tmp_path / "z" / "zms_array.txt")
+    np.testing.assert_allclose(got[clear], ball_zms(down, 0.02)[0][clear], atol=1e-6)
 
 
 def test_errors_are_clear(tmp_path):

@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 
 import jaxzms
 from jaxzms import shapes
-from oracles import ball_zms, brute_zms
+from oracles import ambiguous_balls, ball_zms, brute_zms
 
 TOL_M = 1e-6  # metres: the bound for agreement with the oracle
 zms_jit = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
@@ -21,7 +21,7 @@ def _fresh_seed():
 def _check_against_oracle(points, radius, max_nn=256, valid=None):
     res = jax.device_get(zms_jit(points, radius, valid=valid, max_nn=max_nn))
     shift, count = ball_zms(points, radius, valid)
-    ok = ~res.overflow
+    ok = ~res.overflow & ~ambiguous_balls(points, radius, valid)
     assert ok.mean() > 0.99, "test cloud should mostly fit the capacity"
     np.testing.assert_array_equal(res.count[ok], count[ok])
     assert np.abs(res.shift[ok] - shift[ok]).max(initial=0) <= TOL_M
@@ -118,8 +118,9 @@ def test_overflow_is_flagged_and_host_zms_is_exact():
     assert res.overflow[count > 64].all(), "every ball over capacity must be flagged"
     rep = jaxzms.zms(pts, 0.01, max_nn=64)
     assert rep.max_nn > 64 and rep.attempts >= 2
-    np.testing.assert_array_equal(rep.count, count)
-    np.testing.assert_allclose(rep.shift, shift, atol=TOL_M)
+    clear = ~ambiguous_balls(pts, 0.01)
+    np.testing.assert_array_equal(rep.count[clear], count[clear])
+    np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=TOL_M)
 
 
 def test_nan_and_invalid_never_leak():
@@ -133,8 +134,9 @@ def test_nan_and_invalid_never_leak():
     use = mask & np.all(np.isfinite(bad), axis=1)
     shift, count = ball_zms(bad, 0.01, use)
     assert np.all(np.isfinite(res.shift)) and np.all(np.isfinite(res.moment))
-    np.testing.assert_array_equal(res.count, np.where(use, count, 0))
-    np.testing.assert_allclose(res.shift, shift, atol=TOL_M)
+    clear = ~ambiguous_balls(bad, 0.01, use)
+    np.testing.assert_array_equal(res.count[clear], np.where(use, count, 0)[clear])
+    np.testing.assert_allclose(res.shift[clear], shift[clear], atol=TOL_M)
     assert not res.overflow[~use].any()
 
 
@@ -182,7 +184,8 @@ def test_vmap_over_radii_and_clouds_equals_loop():
     sweep = jax.jit(jax.vmap(lambda r: jaxzms.zero_moment_shift(clouds[0], r, max_nn=256)))(radii)
     for k in range(3):
         shift, count = ball_zms(clouds[0], float(radii[k]))
-        np.testing.assert_array_equal(np.asarray(sweep.count[k]), count)
+        clear = ~ambiguous_balls(clouds[0], float(radii[k]))
+        np.testing.assert_array_equal(np.asarray(sweep.count[k])[clear], count[clear])
 
 
 @settings(max_examples=15, deadline=None)

@@ -31,8 +31,10 @@ class ZeroMomentShift(NamedTuple):
 def zero_moment_shift(points, radius, *, valid=None, max_nn: int = 64) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 
-    The ball B_rho(X) = {p : |p - X| <= radius} includes X itself. Neighbours come from a hashed
-    cell grid (`jaxzms.kernels.neighbours`); capacities are static, so this jits and vmaps.
+    The ball B_rho(X) = {p : |p - X| <= radius} includes X itself. Membership is tested as
+    |p - X|^2 <= radius^2 in float32, as PCL's radius search does: a float64 reference can decide
+    differently only for points within ~1e-7 relative of the sphere. Neighbours come from a
+    hashed cell grid (`jaxzms.kernels.neighbours`); capacities are static, so this jits and vmaps.
 
     Args:
       points: (N, 3) float, metres. Rows with NaN or inf are invalid: they get zeros and are

@@ -1,0 +1,158 @@
+"""Benchmark the voxel grid and ZMS kernels against cKDTree and Open3D in the same run.
+
+Prints a table and writes it as JSON and markdown to experiments/results/. Times are medians over
+--repeats warm runs (jax.block_until_ready); the first call, compile included, is reported
+apart. Peers run on all CPU cores of the same machine.
+
+Usage:
+  python experiments/bench_kernels.py                       # the issue-2 CPU set: 1 M points
+  python experiments/bench_kernels.py --zms-sizes 40000 400000 1000000 --radii 0.004 0.008 \\
+      --voxel-sizes 5529600                                 # a GPU set
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+import jaxzms  # noqa: E402
+from jaxzms import shapes  # noqa: E402
+from jaxzms.outputs import environment  # noqa: E402
+
+
+def surface_cloud(n: int, seed: int = 0) -> np.ndarray:
+    """n points uniformly on a sphere whose area gives ~1.06 mm spacing at 1 M points."""
+    radius = 0.3 * (n / 1_000_000) ** 0.5
+    return shapes.sphere(n, radius, center=(0.5, 0.0, 0.3), seed=seed)
+
+
+def timed(fn, repeats: int) -> tuple[float, float]:
+    """(first call seconds, median of `repeats` further calls)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        runs.append(time.perf_counter() - t0)
+    return first, statistics.median(runs)
+
+
+def ckdtree_zms(points: np.ndarray, radius: float) -> np.ndarray:
+    """The same ZMS by cKDTree ball lists on all cores, then a vectorised mean."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    lists = tree.query_ball_point(points, radius, workers=-1)
+    lengths = np.fromiter((len(x) for x in lists), np.int64, len(lists))
+    flat = np.concatenate(lists)
+    sums = np.add.reduceat(points[flat].astype(np.float64), np.r_[0, np.cumsum(lengths)[:-1]], axis=0)
+    return sums / lengths[:, None] - points
+
+
+def ckdtree_counts(points: np.ndarray, radius: float) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points).query_ball_point(points, radius, workers=-1, return_length=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--zms-sizes", type=int, nargs="+", default=[1_000_000])
+    ap.add_argument("--radii", type=float, nargs="+", default=[0.004])
+    ap.add_argument("--voxel-sizes", type=int, nargs="+", default=[1_000_000])
+    ap.add_argument("--leaves", type=float, nargs="+", default=[0.001, 0.0005])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--peer-repeats", type=int, default=1)
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--peer-max-pairs", type=float, default=3e8,
+                    help="skip cKDTree where its neighbour lists would exceed this many entries (memory)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    args = ap.parse_args()
+
+    env = environment()
+    env["cpu_cores"] = os.cpu_count()
+    rows = []
+    zms_fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
+    vox_fn = jax.jit(jaxzms.voxel_down_sample)
+
+    def add(row):
+        rows.append(row)
+        print(" | ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+
+    for n in args.voxel_sizes:
+        pts = surface_cloud(n)
+        dev = jax.device_put(pts)
+        for leaf in args.leaves:
+            first, med = timed(lambda: vox_fn(dev, leaf), args.repeats)
+            count = int(vox_fn(dev, leaf).count)
+            row = {"kernel": "voxel grid", "points": n, "param": f"leaf {leaf * 1e3:g} mm", "out": count,
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6}
+            if not args.no_peers:
+                try:
+                    import open3d as o3d
+
+                    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+                    _, peer = timed(lambda: pc.voxel_down_sample(leaf), args.peer_repeats)
+                    row.update(peer="Open3D voxel_down_sample", peer_s=peer, speedup=peer / med)
+                except ImportError:
+                    row.update(peer="Open3D not installed")
+            add(row)
+
+    for n in args.zms_sizes:
+        pts = surface_cloud(n)
+        dev = jax.device_put(pts)
+        for radius in args.radii:
+            cap = jaxzms.zms(pts, radius).max_nn  # the capacity that makes every ball exact
+            first, med = timed(lambda: zms_fn(dev, radius, max_nn=cap), args.repeats)
+            res = jax.device_get(zms_fn(dev, radius, max_nn=cap))
+            row = {"kernel": "ZMS", "points": n, "param": f"rho {radius * 1e3:g} mm", "out": f"{res.count.mean():.1f} nn",
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "overflow": int(res.overflow.sum())}
+            pairs = float(res.count.sum())
+            if pairs > args.peer_max_pairs:
+                row.update(peer=f"cKDTree skipped: {pairs:.2g} neighbour pairs > --peer-max-pairs")
+            elif not args.no_peers:
+                t0 = time.perf_counter()
+                ref = ckdtree_zms(pts, radius)
+                peer = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                ckdtree_counts(pts, radius)
+                peer_len = time.perf_counter() - t0
+                # Balls with a point within 1e-6 relative of the sphere: float32 (ours, PCL's) and
+                # float64 (cKDTree) may decide that point differently; compare the others.
+                ambiguous = ckdtree_counts(pts, radius * (1 + 1e-6)) != ckdtree_counts(pts, radius * (1 - 1e-6))
+                clear = ~res.overflow & ~ambiguous
+                err = float(np.abs(ref - res.shift)[clear].max())
+                row.update(peer="cKDTree ball lists + mean, all cores", peer_s=peer, speedup=peer / med,
+                           ckdtree_counts_only_s=peer_len, max_abs_err_m=err, boundary_balls=int(ambiguous.sum()))
+            add(row)
+
+    stamp = datetime.date.today().isoformat()
+    args.out.mkdir(parents=True, exist_ok=True)
+    tag = f"{env['backend']}_{env['device'].replace(' ', '_')}"
+    (args.out / f"bench_kernels_{tag}.json").write_text(json.dumps({"date": stamp, "environment": env, "rows": rows}, indent=2))
+    cols = ["kernel", "points", "param", "out", "first_s", "median_s", "Mpts_per_s", "peer", "peer_s", "speedup",
+            "ckdtree_counts_only_s", "max_abs_err_m", "boundary_balls"]
+    lines = [f"Measured {stamp} on {env['device']} ({env['backend']}, {env['cpu_cores']} CPU cores), jax {env['jax']}.", "",
+             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols) + " |")
+    md = "\n".join(lines) + "\n"
+    (args.out / f"bench_kernels_{tag}.md").write_text(md)
+    print()
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
