@@ -49,6 +49,14 @@ def timed(fn, repeats: int) -> tuple[float, float]:
     return first, statistics.median(runs)
 
 
+def copy_bandwidth() -> float:
+    """Measured device copy rate, bytes read + written per second (256 MiB buffer)."""
+    x = jax.numpy.ones((64 * 2**20,), jax.numpy.float32) * 1.5
+    f = jax.jit(lambda a: a * 1.0001)
+    _, med = timed(lambda: f(x), 10)
+    return 2 * x.nbytes / med
+
+
 def ckdtree_zms(points: np.ndarray, radius: float) -> np.ndarray:
     """The same ZMS by cKDTree ball lists on all cores, then a vectorised mean."""
     from scipy.spatial import cKDTree
@@ -83,6 +91,9 @@ def main() -> None:
 
     env = environment()
     env["cpu_cores"] = os.cpu_count()
+    bandwidth = copy_bandwidth()
+    env["copy_GBps"] = bandwidth / 1e9
+    print(f"device copy bandwidth {bandwidth / 1e9:.1f} GB/s", flush=True)
     rows = []
     zms_fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
     vox_fn = jax.jit(jaxzms.voxel_down_sample)
@@ -97,8 +108,10 @@ def main() -> None:
         for leaf in args.leaves:
             first, med = timed(lambda: vox_fn(dev, leaf), args.repeats)
             count = int(vox_fn(dev, leaf).count)
+            floor = (12 * n + 13 * count) / bandwidth  # points in; centroids + mask out
             row = {"kernel": "voxel grid", "points": n, "param": f"leaf {leaf * 1e3:g} mm", "out": count,
-                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6}
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "floor_s": floor,
+                   "time_over_floor": med / floor}
             if not args.no_peers:
                 try:
                     import open3d as o3d
@@ -117,8 +130,10 @@ def main() -> None:
             cap = jaxzms.zms(pts, radius).max_nn  # the capacity that makes every ball exact
             first, med = timed(lambda: zms_fn(dev, radius, max_nn=cap), args.repeats)
             res = jax.device_get(zms_fn(dev, radius, max_nn=cap))
+            floor = 41 * n / bandwidth  # points in; shift, moment, count, overflow out
             row = {"kernel": "ZMS", "points": n, "param": f"rho {radius * 1e3:g} mm", "out": f"{res.count.mean():.1f} nn",
-                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "overflow": int(res.overflow.sum())}
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "overflow": int(res.overflow.sum()),
+                   "floor_s": floor, "time_over_floor": med / floor}
             pairs = float(res.count.sum())
             if pairs > args.peer_max_pairs:
                 row.update(peer=f"cKDTree skipped: {pairs:.2g} neighbour pairs > --peer-max-pairs")
@@ -142,9 +157,10 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     tag = f"{env['backend']}_{env['device'].replace(' ', '_')}"
     (args.out / f"bench_kernels_{tag}.json").write_text(json.dumps({"date": stamp, "environment": env, "rows": rows}, indent=2))
-    cols = ["kernel", "points", "param", "out", "first_s", "median_s", "Mpts_per_s", "peer", "peer_s", "speedup",
+    cols = ["kernel", "points", "param", "out", "first_s", "median_s", "Mpts_per_s", "floor_s", "time_over_floor", "peer", "peer_s", "speedup",
             "ckdtree_counts_only_s", "max_abs_err_m", "boundary_balls"]
-    lines = [f"Measured {stamp} on {env['device']} ({env['backend']}, {env['cpu_cores']} CPU cores), jax {env['jax']}.", "",
+    lines = [f"Measured {stamp} on {env['device']} ({env['backend']}, {env['cpu_cores']} CPU cores), jax {env['jax']}, "
+             f"device copy {env['copy_GBps']:.0f} GB/s (floor = bytes in + out / that rate).", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         lines.append("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols) + " |")
