@@ -117,7 +117,7 @@ def test_overflow_is_flagged_and_host_zms_is_exact():
     shift, count = ball_zms(pts, 0.01)
     assert res.overflow[count > 64].all(), "every ball over capacity must be flagged"
     rep = jaxzms.zms(pts, 0.01, max_nn=64)
-    assert rep.max_nn > 64 and rep.attempts >= 2
+    assert rep.max_nn >= count.max() > 64 and rep.attempts <= 2
     clear = ~ambiguous_balls(pts, 0.01)
     np.testing.assert_array_equal(rep.count[clear], count[clear])
     np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=TOL_M)
@@ -166,6 +166,8 @@ def test_bad_arguments_raise(args, match):
 
 def test_bad_mask_and_capacity_raise():
     pts = np.zeros((4, 3), np.float32)
+    with pytest.raises(ValueError, match="valid must have shape"):
+        jaxzms.zms(pts, 0.01, valid=np.ones(3, bool))
     with pytest.raises(ValueError, match="valid must have shape"):
         jaxzms.zero_moment_shift(pts, 0.01, valid=np.ones(3, bool))
     with pytest.raises(ValueError, match="max_nn must be a positive int, got 0"):

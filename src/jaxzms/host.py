@@ -6,8 +6,10 @@ import dataclasses
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
+from jaxzms.kernels import neighbours
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.kernels.voxel import voxel_down_sample
 
@@ -15,6 +17,16 @@ from jaxzms.kernels.voxel import voxel_down_sample
 @functools.cache
 def _jitted_zms():
     return jax.jit(zero_moment_shift, static_argnames=("max_nn",))
+
+
+@functools.cache
+def _jitted_fullest_cell():
+    def fullest(points, radius, valid):
+        points = jnp.asarray(points, jnp.float32)
+        use = jnp.all(jnp.isfinite(points), axis=1) & valid
+        return neighbours.fullest_cell(jnp.where(use[:, None], points, 0.0), use, radius)
+
+    return jax.jit(fullest)
 
 
 @functools.cache
@@ -61,8 +73,10 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
       points: (N, 3) array-like, metres; NaN / inf rows are invalid.
       radius: rho, metres, > 0.
       valid: optional (N,) bool mask.
-      max_nn: first capacity tried; grown to the next power of two above the fullest ball
-        when a run overflows (each capacity compiles once per cloud size).
+      max_nn: smallest capacity tried. The first run uses at least the fullest grid cell (counted
+        by a cheap pre-pass, so no cell is truncated); if a ball still overflows, the second run
+        uses the next power of two above the fullest ball, now known exactly. Capacities are
+        powers of two, so each compiles once per cloud size.
       max_attempts: give up (RuntimeError) after this many runs.
 
     Returns:
@@ -71,8 +85,13 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    if valid is not None and np.shape(valid) != (len(pts),):
+        raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
     fn = _jitted_zms()
     cap = int(max_nn)
+    if len(pts):
+        mask = np.ones(len(pts), bool) if valid is None else np.asarray(valid, bool)
+        cap = max(cap, _next_pow2(int(_jitted_fullest_cell()(pts, float(radius), mask))))
     for attempt in range(1, max_attempts + 1):
         res = jax.device_get(fn(pts, float(radius), valid=valid, max_nn=cap))
         if not res.overflow.any():

@@ -66,16 +66,8 @@ def cell_slots(cell: jax.Array, table_size: int) -> jax.Array:
     return low | (high << 6)
 
 
-def build_cell_grid(points: jax.Array, valid: jax.Array, radius) -> CellGrid:
-    """Sort points into cells of side slightly above `radius`.
-
-    Args:
-      points: (N, 3) float32, metres.
-      valid: (N,) bool; invalid points are never anyone's neighbour.
-      radius: search radius, metres (may be traced).
-    """
-    n = points.shape[0]
-    table_size = max(64, table_size_for(n))
+def _cells(points: jax.Array, valid: jax.Array, radius, table_size: int):
+    """(cell (N, 3) int32, slot (N,) int32 with table_size where invalid, origin, cell_size)."""
     big = jnp.float32(jnp.finfo(jnp.float32).max)
     origin = jnp.min(jnp.where(valid[:, None], points, big), axis=0)
     origin = jnp.where(jnp.any(valid), origin, 0.0)
@@ -87,6 +79,30 @@ def build_cell_grid(points: jax.Array, valid: jax.Array, radius) -> CellGrid:
     rel = jnp.where(valid[:, None], points - origin, 0.0)
     cell = jnp.floor(rel / cell_size).astype(jnp.int32)
     slot = jnp.where(valid, cell_slots(cell, table_size), table_size)
+    return cell, slot, origin, cell_size
+
+
+def fullest_cell(points: jax.Array, valid: jax.Array, radius) -> jax.Array:
+    """() int32: most points in one slot of the cell grid (no sort): the `max_nn` under which
+    no cell is truncated."""
+    n = points.shape[0]
+    table_size = max(64, table_size_for(n))
+    _, slot, _, _ = _cells(points, valid, radius, table_size)
+    count = jax.ops.segment_sum(jnp.ones((n,), jnp.int32), slot, num_segments=table_size)
+    return jnp.max(count, initial=0)
+
+
+def build_cell_grid(points: jax.Array, valid: jax.Array, radius) -> CellGrid:
+    """Sort points into cells of side slightly above `radius`.
+
+    Args:
+      points: (N, 3) float32, metres.
+      valid: (N,) bool; invalid points are never anyone's neighbour.
+      radius: search radius, metres (may be traced).
+    """
+    n = points.shape[0]
+    table_size = max(64, table_size_for(n))
+    cell, slot, origin, cell_size = _cells(points, valid, radius, table_size)
     order = jnp.argsort(slot).astype(jnp.int32)
     count = jax.ops.segment_sum(jnp.ones((n,), jnp.int32), slot, num_segments=table_size)
     start = jnp.cumsum(count) - count
