@@ -105,7 +105,8 @@ def test_capacity_overflow_is_flagged_not_silent():
     rng = _fresh_rng()
     pts = rng.uniform(0, 1, (1000, 3)).astype(np.float32)
     res = vox_jit(pts, 0.01, max_voxels=100)
-    assert bool(res.overflow) and int(res.count) == 1000 and res.points.shape == (100, 3)
+    occupied = len(voxel_grid_dict(pts, 0.01))  # ~1000: two points may share a voxel
+    assert bool(res.overflow) and int(res.count) == occupied and res.points.shape == (100, 3)
     full = vox_jit(pts, 0.01)
     # The rows kept are the first 100 voxels of the full answer, in the same order.
     np.testing.assert_array_equal(np.asarray(res.points), np.asarray(full.points)[:100])
