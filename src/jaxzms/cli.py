@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 import tyro
@@ -144,7 +144,112 @@ def voxel(
     _console().print(f"{len(points):,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")
 
 
-SUBCOMMANDS = {"demo": demo, "zms": zms, "voxel": voxel}
+def scan(
+    scene: str = "soda_can",
+    object: Path | None = None,
+    object_scale: float = 1.0,
+    worlds: int = 1,
+    seed: int = 0,
+    trajectory: Literal["thesis", "look-at"] = "thesis",
+    resolution: Literal["1280x720", "848x480", "640x480", "424x240"] = "640x480",
+    voxel_size: float = 0.001,
+    radius: float = 0.008,
+    near: float = 0.2,
+    noise_px: float = 0.0,
+    out: Path = Path("out/scan"),
+) -> None:
+    """Scan a simulated workcell scene: six depth views, assembled cloud, voxel grid, ZMS.
+
+    The UR5 moves through the thesis's poses (or a look-at trajectory), the wrist D435 takes a
+    depth image at each, and the views are deprojected, cropped, voxelised, assembled in
+    base_link, voxelised again and given their ZMS, all in one jitted function batched over
+    worlds. Writes cloud.pcd, zms_array.txt, zm_cloud.pcd, results.npz and summary.json into
+    OUT (OUT/world_NNN/ for several worlds).
+
+    Args:
+      scene: an object name (soda_can, bowl, cube, two_cubes, mug, door_handle, gear, disk,
+        drill) for one object at world (0.4, 0, 1), or "clutter" for 15 random objects.
+      object: a mesh file (.obj, .stl, .ply, metres) to scan instead of a named object.
+      object_scale: scale applied to --object (0.001 for a mesh in millimetres).
+      worlds: number of scenes scanned in one batch (clutter: seeds seed, seed+1, ...).
+      seed: seed of the clutter layout and of the depth noise.
+      trajectory: the thesis's joint poses, or six IK views 60 degrees apart around the objects.
+      resolution: D435 depth mode.
+      voxel_size: voxel leaf after assembly, metres (the thesis: 0.5-7 mm, default 1 mm).
+      radius: ZMS ball radius rho, metres.
+      near: depth near cut-off, metres (D435: 0.2; the thesis's Gazebo plugin: 0.5).
+      noise_px: stereo disparity noise in pixels (0: noise-free; about 0.08 for a D435).
+    """
+    from rich.progress import track
+
+    from jaxzms import pipeline
+    from jaxzms.host import ZmsReport
+    from jaxzms.kernels.camera import Intrinsics
+    from jaxzms.outputs import write_zms_outputs
+    from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim import scene as scn
+
+    t_start = time.perf_counter()
+    try:
+        if object is not None:
+            scenes = [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
+        elif scene == "clutter":
+            scenes = [scn.clutter(15, seed + w) for w in range(worlds)]
+        else:
+            scenes = [scn.single(scene)] * worlds
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"jaxzms scan: {err}") from None
+    width, height = map(int, resolution.split("x"))
+    config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(width, height), depth_min=near, noise_px=noise_px)
+    views = sim_scan.render_views(scenes, config, trajectory)
+    blind = [(w, v) for w in range(len(scenes)) for v in range(views.depth.shape[1])
+             if views.object_pixels[w, v] < sim_scan.MIN_OBJECT_PIXELS]
+    console = _console()
+    for w, v in blind:
+        console.print(f"[yellow]warning: world {w} view {v + 1} sees only {views.object_pixels[w, v]} object pixels")
+    cloud, caps = pipeline.run_scan_clouds(views.depth, views.poses, voxel_size, radius, config, seed=seed)
+    for w in track(range(len(scenes)), description="writing", console=console, disable=len(scenes) == 1):
+        n = int(cloud.count[w])
+        pts = cloud.points[w][:n]
+        report = ZmsReport(cloud.zms.shift[w][:n], cloud.zms.moment[w][:n], cloud.zms.count[w][:n],
+                           np.ones(n, bool), radius, caps["max_nn"], caps["attempts"])
+        vc = cloud.view_counts[w]
+        summary = {
+            "scene": scenes[w].name,
+            "objects": [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects],
+            "parameters": {"trajectory": trajectory, "resolution": resolution, "voxel_size_m": voxel_size,
+                           "view_voxel_m": config.view_voxel, "radius_m": radius, "near_m": near,
+                           "far_m": config.depth_max, "noise_px": noise_px, "seed": seed,
+                           "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},
+            "per_view": [{"view": v + 1, "qpos": views.qpos[w][v].tolist(), "depth_points": int(vc[0, v]),
+                          "after_z_crop": int(vc[1, v]), "after_view_voxel": int(vc[2, v]),
+                          "after_x_crop": int(vc[3, v]), "object_pixels": int(views.object_pixels[w, v])}
+                         for v in range(vc.shape[1])],
+            "points_after_stage": {"depth": int(vc[0].sum()), "z_crop": int(vc[1].sum()),
+                                   "view_voxel": int(vc[2].sum()), "assembled": int(cloud.stage_counts[w][0]),
+                                   "x_crop": int(cloud.stage_counts[w][1]), "voxel": n},
+            "capacities": {"max_points": caps["max_points"], "max_nn": caps["max_nn"]},
+            "timings_s": {"render_all_worlds": views.render_s, "compile": caps["compile_s"],
+                          "pipeline_all_worlds": caps["run_s"], "worlds": len(scenes),
+                          "total_so_far": time.perf_counter() - t_start},
+        }
+        target = out if len(scenes) == 1 else out / f"world_{w:03d}"
+        write_zms_outputs(target, pts, report, summary)
+    from rich.table import Table
+
+    table = Table(title=f"scan: {len(scenes)} world(s) x {views.depth.shape[1]} views at {resolution}")
+    for col in ("world", "scene", "points", "mean |n_rho| (mm)", "render (s)", "compile (s)", "pipeline (s)"):
+        table.add_column(col, justify="right")
+    for w in range(min(len(scenes), 8)):
+        n = int(cloud.count[w])
+        norm = np.linalg.norm(cloud.zms.shift[w][:n], axis=1)
+        table.add_row(str(w), scenes[w].name, f"{n:,}", f"{norm.mean() * 1e3:.4f}" if n else "-",
+                      f"{views.render_s:.2f}", f"{caps['compile_s']:.2f}", f"{caps['run_s']:.2f}")
+    console.print(table)
+    console.print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
+
+
+SUBCOMMANDS = {"scan": scan, "demo": demo, "zms": zms, "voxel": voxel}
 
 
 def main(args: list[str] | None = None) -> None:

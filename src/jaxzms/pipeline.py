@@ -1,0 +1,194 @@
+"""The thesis's cloud construction (3.4, Appendix D-G) and ZMS as one batched JAX function.
+
+    depth (V, H, W) -> deproject -> optical -> base_link (eq 2.1, 2.2)
+      -> pass-through z in [0.002, 1.0] -> voxel grid 0.5 mm, per view
+      -> assemble the V views -> pass-through x in [0.09, 1.5] -> voxel grid (leaf)
+      -> ZMS at rho
+
+`scan_cloud` is pure and jits/vmaps over worlds (a leading axis on depth and poses) and over
+the traced leaf and rho; capacities are static arguments chosen on the host (`run_scan`),
+and every stage reports overflow instead of truncating silently.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.voxel import crop_box, voxel_down_sample
+from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
+
+_INF = float("inf")
+
+
+@dataclasses.dataclass(frozen=True)
+class CloudConfig:
+    """Static settings of the cloud construction (hashable: a static jit argument).
+
+    Attributes:
+      intrinsics: depth camera intrinsics.
+      depth_min: near cut-off, metres (D435: 0.2; the thesis's Gazebo plugin cut at 0.5).
+      depth_max: far cut-off, metres.
+      view_voxel: voxel leaf applied to each view, metres (thesis: 0.5 mm).
+      z_crop: pass-through on z per view, base_link, metres (drops the bench top).
+      x_crop: pass-through on x after assembly, base_link, metres (drops the robot base).
+      noise_px: stereo disparity noise sigma_d in pixels (0: none); sigma_z = z^2 sigma_d / (f b).
+      baseline: stereo baseline, metres (D435: 50 mm).
+    """
+
+    intrinsics: Intrinsics = Intrinsics.d435(640, 480)
+    depth_min: float = 0.2
+    depth_max: float = 10.0
+    view_voxel: float = 0.0005
+    z_crop: tuple[float, float] = (0.002, 1.0)
+    x_crop: tuple[float, float] = (0.09, 1.5)
+    noise_px: float = 0.0
+    baseline: float = 0.05
+
+
+class ScanCloud(NamedTuple):
+    """Result of `scan_cloud` for one world (leading world axes when vmapped).
+
+    Attributes:
+      points: (P, 3) float32, base_link, metres: the assembled, voxelised cloud; zeros past count.
+      valid: (P,) bool.
+      count: () int32 points in the cloud (may exceed P: see overflow).
+      zms: ZeroMomentShift of the cloud (rows past count are zero).
+      view_counts: (4, V) int32 points per view after: deprojection, z crop, view voxel grid, and
+        (row 3) the x crop of the assembled cloud.
+      stage_counts: (3,) int32: assembled points, after the x crop, after the final voxel grid.
+      overflow: () bool: the cloud did not fit in P points, or a view's voxel grid overflowed.
+    """
+
+    points: jax.Array
+    valid: jax.Array
+    count: jax.Array
+    zms: ZeroMomentShift
+    view_counts: jax.Array
+    stage_counts: jax.Array
+    overflow: jax.Array
+
+
+def stereo_noise(key, depth: jax.Array, config: CloudConfig) -> jax.Array:
+    """Add seeded D435-like depth noise: sigma_z = z^2 * sigma_d / (f * b)."""
+    sigma = depth**2 * config.noise_px / (config.intrinsics.fx * config.baseline)
+    return depth + sigma * jax.random.normal(key, depth.shape, depth.dtype)
+
+
+def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int,
+               max_nn: int) -> ScanCloud:
+    """Views of one world -> assembled, voxelised cloud in base_link, and its ZMS.
+
+    Args:
+      depth: (V, H, W) z-depth, metres (0 or NaN: no return).
+      poses: (V, 4, 4) camera_depth_optical_frame -> base_link.
+      voxel_size: final voxel leaf, metres (traced: vmap it for sweeps).
+      radius: ZMS rho, metres (traced).
+      config: static settings.
+      max_points: static capacity of the final cloud.
+      max_nn: static ZMS capacity.
+      key: PRNG key for depth noise (needed when config.noise_px > 0).
+    """
+    depth = jnp.asarray(depth, jnp.float32)
+    if config.noise_px > 0:
+        if key is None:
+            raise ValueError("config.noise_px > 0 needs a PRNG key")
+        depth = stereo_noise(key, depth, config)
+    pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min, depth_max=config.depth_max)
+    pts = transform_points(pts, poses)
+    lower_z = jnp.array([-_INF, -_INF, config.z_crop[0]])
+    upper_z = jnp.array([_INF, _INF, config.z_crop[1]])
+    cropped = crop_box(pts, valid, lower_z, upper_z)
+    views = jax.vmap(lambda p, v: voxel_down_sample(p, config.view_voxel, valid=v))(pts, cropped)
+    n_views, per_view = views.points.shape[:2]
+    assembled = views.points.reshape(n_views * per_view, 3)
+    assembled_valid = views.valid.reshape(-1)
+    lower_x = jnp.array([config.x_crop[0], -_INF, -_INF])
+    upper_x = jnp.array([config.x_crop[1], _INF, _INF])
+    kept = crop_box(assembled, assembled_valid, lower_x, upper_x)
+    cloud = voxel_down_sample(assembled, voxel_size, valid=kept, max_voxels=max_points)
+    zms = zero_moment_shift(cloud.points, radius, valid=cloud.valid, max_nn=max_nn)
+    view_counts = jnp.stack([
+        valid.sum(-1), cropped.sum(-1), views.count, kept.reshape(n_views, per_view).sum(-1),
+    ]).astype(jnp.int32)
+    stage_counts = jnp.stack([assembled_valid.sum(), kept.sum(), cloud.count]).astype(jnp.int32)
+    return ScanCloud(cloud.points, cloud.valid, cloud.count, zms, view_counts, stage_counts,
+                     cloud.overflow | jnp.any(views.overflow))
+
+
+@functools.cache
+def _batched(config: CloudConfig, max_points: int, max_nn: int):
+    fn = functools.partial(scan_cloud, config=config, max_points=max_points, max_nn=max_nn)
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, None, None, 0)))
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(config, max_points, max_nn, args):
+    """AOT-compiled batched pipeline for these capacities and shapes, and its compile time."""
+    key = (config, max_points, max_nn) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
+    if key not in _COMPILED:
+        t0 = time.perf_counter()
+        _COMPILED[key] = _batched(config, max_points, max_nn).lower(*args).compile()
+        return _COMPILED[key], time.perf_counter() - t0
+    return _COMPILED[key], 0.0
+
+
+def _next_pow2(x: int) -> int:
+    return 1 << max(0, int(x) - 1).bit_length()
+
+
+def default_max_nn(voxel_size: float, radius: float) -> int:
+    """A first ZMS capacity for a voxelised surface: about 2.5 pi (rho / leaf)^2 points."""
+    return _next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
+
+
+def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
+                    max_points: int = 1 << 15, max_nn: int | None = None, seed: int = 0,
+                    max_attempts: int = 6):
+    """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
+
+    Args:
+      depth: (B, V, H, W) metres; poses: (B, V, 4, 4).
+      voxel_size, radius: final leaf and rho, metres.
+      config: static settings.
+      max_points, max_nn: first capacities (grown on overflow: each growth recompiles).
+      seed: seed of the depth noise.
+
+    Returns:
+      (ScanCloud as NumPy with a leading world axis,
+       {"max_points", "max_nn", "attempts", "compile_s", "run_s"}).
+    """
+    max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
+    args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
+            np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
+    compile_s = run_s = 0.0
+    for attempt in range(1, max_attempts + 1):
+        fn, spent = _compiled(config, max_points, max_nn, args)
+        compile_s += spent
+        t0 = time.perf_counter()
+        out = jax.device_get(jax.block_until_ready(fn(*args)))
+        run_s += time.perf_counter() - t0
+        grow = False
+        if out.overflow.any():
+            need = int(out.count.max())
+            if need <= max_points:
+                raise RuntimeError("a per-view voxel grid overflowed")  # capacity H*W: impossible
+            max_points = _next_pow2(need)
+            grow = True
+        if out.zms.overflow.any():
+            max_nn = max(2 * max_nn, _next_pow2(int(out.zms.count.max()) + 1))
+            grow = True
+        if not grow:
+            info = {"max_points": max_points, "max_nn": max_nn, "attempts": attempt,
+                    "compile_s": compile_s, "run_s": run_s}
+            return out, info
+    raise RuntimeError(f"capacities still overflowing after {max_attempts} attempts")

@@ -1,0 +1,101 @@
+"""Camera poses and z-depth images of the workcell, by C MuJoCo rays or by MJX rays.
+
+Depth is z-depth along the optical axis in metres; pixels whose ray hits nothing (or only
+geoms beyond `cutoff`) are 0, which `deproject_depth` treats as invalid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxzms.kernels.camera import Intrinsics
+from jaxzms.sim import scene as scn
+
+OPTICAL_SITE = "camera_depth_optical_frame"
+
+
+def unit_rays(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(H*W, 3) unit ray directions in the optical frame and their z components (cos of angle)."""
+    u, v = np.meshgrid(np.arange(intrinsics.width), np.arange(intrinsics.height))
+    rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones(u.shape)], -1)
+    rays = rays.reshape(-1, 3)
+    norm = np.linalg.norm(rays, axis=1)
+    return rays / norm[:, None], 1.0 / norm
+
+
+def camera_poses(model, qpos: np.ndarray) -> np.ndarray:
+    """(V, 4, 4) float64 camera_depth_optical_frame -> base_link transforms, by C MuJoCo."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, OPTICAL_SITE)
+    poses = np.tile(np.eye(4), (len(qpos), 1, 1))
+    for k, q in enumerate(np.asarray(qpos, float)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        poses[k, :3, :3] = data.site_xmat[site].reshape(3, 3)
+        poses[k, :3, 3] = data.site_xpos[site] - scn.BASE_IN_WORLD
+    return poses
+
+
+def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: float = 20.0,
+                 with_geom: bool = False):
+    """(V, H, W) float32 z-depth by C MuJoCo's `mj_multiRay` (BVH-accelerated, CPU).
+
+    Args:
+      model: MjModel of the scene.
+      qpos: (V, 6) joint angles, one row per view.
+      intrinsics: camera intrinsics.
+      cutoff: ignore geoms further than this along the ray, metres.
+      with_geom: also return (V, H, W) int32 ids of the geoms hit (-1: none).
+    """
+    import mujoco
+
+    data = mujoco.MjData(model)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, OPTICAL_SITE)
+    rays, cos = unit_rays(intrinsics)
+    n = len(rays)
+    groups = np.array(scn.SCENE_GROUPS, np.uint8)
+    depth = np.zeros((len(qpos), intrinsics.height, intrinsics.width), np.float32)
+    geoms = np.full(depth.shape, -1, np.int32)
+    geomid = np.zeros(n, np.int32)
+    dist = np.zeros(n, np.float64)
+    for k, q in enumerate(np.asarray(qpos, float)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        rot = data.site_xmat[site].reshape(3, 3)
+        vec = np.ascontiguousarray((rays @ rot.T).reshape(-1))
+        mujoco.mj_multiRay(model, data, data.site_xpos[site].copy(), vec, groups, 1, -1, geomid, dist, None, n, cutoff)
+        hit = geomid >= 0
+        depth[k] = np.where(hit, dist * cos, 0.0).reshape(depth.shape[1:])
+        geoms[k] = geomid.reshape(depth.shape[1:])
+    return (depth, geoms) if with_geom else depth
+
+
+def mjx_depth_fn(model, intrinsics: Intrinsics):
+    """A pure JAX function qpos (6,) -> (H, W) z-depth by `mjx.ray`; jit and vmap it yourself.
+
+    mjx.ray tests every triangle of every mesh for every ray (no BVH): exact, simple and
+    batched, but slow for big images on CPU. Geoms outside SCENE_GROUPS are skipped.
+    """
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    from mujoco import mjx
+
+    mx = mjx.put_model(model)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, OPTICAL_SITE)
+    rays, cos = unit_rays(intrinsics)
+    rays, cos = jnp.asarray(rays, jnp.float32), jnp.asarray(cos, jnp.float32)
+    groups = tuple(int(g) for g in scn.SCENE_GROUPS)
+
+    def depth(qpos):
+        d = mjx.make_data(mx).replace(qpos=qpos)
+        d = mjx.kinematics(mx, d)
+        pnt = d.site_xpos[site]
+        vecs = rays @ d.site_xmat[site].T
+        dist, geom = jax.vmap(lambda v: mjx.ray(mx, d, pnt, v, groups))(vecs)
+        z = jnp.where(geom >= 0, dist * cos, 0.0)
+        return z.reshape(intrinsics.height, intrinsics.width)
+
+    return depth

@@ -1,0 +1,265 @@
+"""The simulated workcell as MJCF: bench, UR5 (its DH kinematics), D435 on tool0, objects.
+
+Frames as in the thesis's ROS setup (SEED-NOTES): `world`; the bench, a 2 x 1 x 1 m box centred
+at (0.5, 0, 0.5), top at z = 1; `base_link` at world (0, 0, 1); the UR5's DH base frame `base`
+turned by pi about z from `base_link` (as ROS ur_description does); `tool0` = DH frame 6; the
+D435 `camera_link` on tool0 at xyz (0, -0.07, 0.01), rpy (0, -1.55, -1.55); and
+`camera_depth_optical_frame` (z forward, x right, y down) at rpy (-pi/2, 0, -pi/2) from it.
+
+Geom groups: 0 bench, 1 robot, 2 objects, 3 camera housing (rays skip group 3). No geom
+collides (contype = conaffinity = 0): the scan needs kinematics and rays, not contacts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from jaxzms.sim import meshes
+
+# UR5 (not UR5e) standard DH parameters, metres / radians (SEED-NOTES).
+UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
+UR5_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
+UR5_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+UR5_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+LINK_RADIUS = (0.06, 0.054, 0.045, 0.04, 0.04, 0.035)
+
+BASE_IN_WORLD = np.array([0.0, 0.0, 1.0])
+CAMERA_MOUNT_XYZ = (0.0, -0.07, 0.01)
+CAMERA_MOUNT_RPY = (0.0, -1.55, -1.55)
+OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
+
+SINGLE_OBJECT_XY = (0.4, 0.0)  # world
+CLUTTER_REGION = ((0.3, 0.8), (-0.4, 0.4))  # world x, y
+
+SCENE_GROUPS = (1, 1, 1, 0, 0, 0)
+"""Geom groups that rays see: bench, robot, objects (not the camera's own housing)."""
+
+
+def rpy_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF rpy (R = Rz(yaw) Ry(pitch) Rx(roll)) -> MuJoCo quaternion (w, x, y, z)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{v:.9g}" for v in values)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlacedObject:
+    """A mesh resting on the bench.
+
+    Attributes:
+      name: object name (a key of `meshes.OBJECTS`) or a label for a user mesh.
+      mesh_file: OBJ or STL file, metres, resting on z = 0.
+      xy: position on the bench top, world frame, metres.
+      yaw: rotation about the vertical, radians.
+      footprint: radius of the object's bounding circle, metres (for non-overlap).
+    """
+
+    name: str
+    mesh_file: Path
+    xy: tuple[float, float]
+    yaw: float = 0.0
+    footprint: float = 0.05
+
+
+def _geom(name, kind, group, material, **attrs) -> str:
+    extra = " ".join(f'{k}="{v}"' for k, v in attrs.items())
+    return (f'<geom name="{name}" type="{kind}" group="{group}" material="{material}" '
+            f'contype="0" conaffinity="0" {extra}/>')
+
+
+def _link_geom(i: int) -> str:
+    """A capsule from link i's origin to the next DH origin (a, 0, d) in its own frame."""
+    end = np.array([UR5_A[i], 0.0, UR5_D[i]])
+    if np.linalg.norm(end) < 1e-6:
+        return _geom(f"{UR5_LINKS[i]}_geom", "sphere", 1, "robot", size=f"{LINK_RADIUS[i]}")
+    return _geom(f"{UR5_LINKS[i]}_geom", "capsule", 1, "robot", size=f"{LINK_RADIUS[i]}", fromto=f"0 0 0 {_fmt(end)}")
+
+
+def _arm_xml() -> str:
+    """Nested bodies, one per DH joint: body i rotates about its z, then steps Tz(d) Tx(a) Rx(alpha)."""
+    close = []
+    parts = []
+    pos, quat = np.zeros(3), np.array([1.0, 0, 0, 0])
+    for i in range(6):
+        parts.append(f'<body name="{UR5_LINKS[i]}" pos="{_fmt(pos)}" quat="{_fmt(quat)}">')
+        parts.append(f'<joint name="{UR5_JOINTS[i]}" type="hinge" axis="0 0 1" range="-6.2832 6.2832"/>')
+        parts.append(_link_geom(i))
+        close.append("</body>")
+        pos = np.array([UR5_A[i], 0.0, UR5_D[i]])
+        quat = np.array([math.cos(UR5_ALPHA[i] / 2), math.sin(UR5_ALPHA[i] / 2), 0, 0])
+    # tool0 = DH frame 6, with the camera.
+    parts.append(f'<body name="tool0" pos="{_fmt(pos)}" quat="{_fmt(quat)}">')
+    parts.append('<site name="tool0" size="0.005"/>')
+    parts.append(f'<body name="camera_link" pos="{_fmt(CAMERA_MOUNT_XYZ)}" quat="{_fmt(rpy_to_quat(*CAMERA_MOUNT_RPY))}">')
+    parts.append(_geom("d435_housing", "box", 3, "camera", size="0.0125 0.045 0.0125", pos="-0.013 0 0"))
+    parts.append(f'<body name="camera_depth_optical_frame" quat="{_fmt(rpy_to_quat(*OPTICAL_RPY))}">')
+    parts.append('<site name="camera_depth_optical_frame" size="0.005"/>')
+    # A MuJoCo camera looks along its -z with y up: the optical frame turned by pi about x.
+    parts.append('<camera name="d435_depth" quat="0 1 0 0" fovy="58"/>')
+    parts.append("</body></body></body>")
+    return "\n".join(parts + close[::-1])
+
+
+def mjcf(objects: list[PlacedObject]) -> str:
+    """The workcell's MJCF text with the given objects on the bench."""
+    assets = "\n".join(f'<mesh name="mesh_{k}" file="{o.mesh_file.resolve()}" inertia="shell"/>' for k, o in enumerate(objects))
+    bodies = []
+    for k, o in enumerate(objects):
+        quat = _fmt([math.cos(o.yaw / 2), 0, 0, math.sin(o.yaw / 2)])
+        bodies.append(f'<body name="object_{k}" pos="{o.xy[0]:.9g} {o.xy[1]:.9g} 1" quat="{quat}">'
+                      + _geom(f"object_{k}_{o.name}", "mesh", 2, "object", mesh=f"mesh_{k}") + "</body>")
+    return f"""<mujoco model="jaxzms_workcell">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002"/>
+  <visual><map znear="0.01"/></visual>
+  <asset>
+    <material name="bench" rgba="0.55 0.45 0.35 1"/>
+    <material name="robot" rgba="0.7 0.75 0.8 1"/>
+    <material name="camera" rgba="0.2 0.2 0.2 1"/>
+    <material name="object" rgba="0.85 0.2 0.2 1"/>
+    {assets}
+  </asset>
+  <worldbody>
+    <light pos="0.5 0 3" dir="0 0 -1"/>
+    {_geom("bench", "box", 0, "bench", size="1 0.5 0.5", pos="0.5 0 0.5")}
+    <body name="base_link" pos="{_fmt(BASE_IN_WORLD)}">
+      <site name="base_link" size="0.01"/>
+      {_geom("base_link_geom", "capsule", 1, "robot", size="0.06", fromto="0 0 0.005 0 0 0.06")}
+      <body name="base" quat="0 0 0 1">
+        {_arm_xml()}
+      </body>
+    </body>
+    {"".join(bodies)}
+  </worldbody>
+</mujoco>
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """A workcell with objects: its MJCF and the objects' ground truth."""
+
+    name: str
+    objects: tuple[PlacedObject, ...]
+
+    @property
+    def xml(self) -> str:
+        return mjcf(list(self.objects))
+
+    def model(self):
+        """Compile to a C MuJoCo MjModel."""
+        import mujoco
+
+        return mujoco.MjModel.from_xml_string(self.xml)
+
+    def object_surface(self, n_per_object: int = 20000, seed: int = 0) -> np.ndarray:
+        """Points sampled on every object's true surface, in base_link (for accuracy checks)."""
+        out = []
+        for o in self.objects:
+            v, f = load_mesh(o.mesh_file)
+            c, s = math.cos(o.yaw), math.sin(o.yaw)
+            rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+            pts = meshes.sample_surface((v, f), n_per_object, seed) @ rot.T
+            out.append(pts + [o.xy[0], o.xy[1], 1.0] - BASE_IN_WORLD)
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def object_dir() -> Path:
+    """The folder of generated object meshes (scenes/objects), written on first use."""
+    here = Path(__file__).resolve().parents[3] / "scenes" / "objects"
+    if here.parent.is_dir():
+        target = here
+    else:  # installed without the repository: a cache folder
+        target = Path(tempfile.gettempdir()) / "jaxzms_objects"
+    for name, make in meshes.OBJECTS.items():
+        path = target / f"{name}.obj"
+        if not path.exists():
+            meshes.write_obj(path, make())
+    return target
+
+
+def load_mesh(path: Path) -> meshes.Mesh:
+    """Vertices and faces of an OBJ / STL / PLY file (trimesh)."""
+    import trimesh
+
+    mesh = trimesh.load(path, force="mesh")
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
+
+
+def footprint_radius(path: Path) -> float:
+    v, _ = load_mesh(path)
+    return float(np.max(np.linalg.norm(v[:, :2], axis=1)))
+
+
+def user_object(path, *, scale: float = 1.0, workdir: Path | None = None) -> Path:
+    """Prepare a user mesh (OBJ, STL, PLY): scale, centre on the z axis, rest on z = 0, write OBJ."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such mesh file: {path}")
+    if path.suffix.lower() not in (".obj", ".stl", ".ply"):
+        raise ValueError(f"{path}: mesh must be .obj, .stl or .ply, got {path.suffix!r}")
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as err:  # trimesh raises many kinds
+        raise ValueError(f"{path}: cannot read mesh: {err}") from None
+    v = np.asarray(mesh.vertices, float) * scale
+    f = np.asarray(mesh.faces, int)
+    if len(f) == 0:
+        raise ValueError(f"{path}: mesh has no faces")
+    extent = v.max(0) - v.min(0)
+    if extent.max() > 1.0:
+        raise ValueError(f"{path}: mesh is {extent.max():.3g} m across after scale {scale}: "
+                         "is it in millimetres? pass --object-scale 0.001")
+    v = v - [(v[:, 0].max() + v[:, 0].min()) / 2, (v[:, 1].max() + v[:, 1].min()) / 2, v[:, 2].min()]
+    out = Path(workdir or tempfile.mkdtemp(prefix="jaxzms_mesh_")) / f"{path.stem}.obj"
+    return meshes.write_obj(out, (v, f))
+
+
+def single(name: str = "soda_can", *, mesh_file: Path | None = None, yaw: float = 0.0) -> Scene:
+    """One object at the thesis's place, world (0.4, 0, 1)."""
+    path = mesh_file if mesh_file is not None else object_dir() / f"{name}.obj"
+    if mesh_file is None and name not in meshes.OBJECTS:
+        raise ValueError(f"unknown object {name!r}; choose from {sorted(meshes.OBJECTS)} or give a mesh file")
+    return Scene(name, (PlacedObject(name, path, SINGLE_OBJECT_XY, yaw, footprint_radius(path)),))
+
+
+def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_tries: int = 10000) -> Scene:
+    """n objects at random, non-overlapping poses in the thesis's region, reproducible from seed."""
+    rng = np.random.default_rng(seed)
+    names = names or [k for k in meshes.OBJECTS if k not in ("two_cubes",)]
+    folder = object_dir()
+    radii = {k: footprint_radius(folder / f"{k}.obj") for k in names}
+    placed: list[PlacedObject] = []
+    (x0, x1), (y0, y1) = CLUTTER_REGION
+    for _ in range(max_tries):
+        if len(placed) == n:
+            break
+        name = names[rng.integers(len(names))]
+        r = radii[name]
+        xy = (float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r)))
+        if all(math.dist(xy, p.xy) > r + p.footprint + 0.005 for p in placed):
+            placed.append(PlacedObject(name, folder / f"{name}.obj", xy, float(rng.uniform(0, 2 * math.pi)), r))
+    if len(placed) < n:
+        raise ValueError(f"could not place {n} objects without overlap in the region (placed {len(placed)})")
+    return Scene(f"clutter{n}_seed{seed}", tuple(placed))
+
+
+def named(name: str, *, seed: int = 0) -> Scene:
+    """A scene by name: an object name (single object) or 'clutter' (15 objects)."""
+    if name == "clutter":
+        return clutter(15, seed)
+    return single(name)
