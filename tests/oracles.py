@@ -109,3 +109,13 @@ def lzf_compress(data: bytes) -> bytes:
             i += 1
     flush()
     return bytes(out)
+
+
+def ur5_dh_fk(q, d, a, alpha) -> np.ndarray:
+    """4x4 transform of DH frame 6 in DH frame 0 by the textbook standard-DH product."""
+    out = np.eye(4)
+    for t, di, ai, al in zip(q, d, a, alpha):
+        ct, st, ca, sa = np.cos(t), np.sin(t), np.cos(al), np.sin(al)
+        out = out @ np.array([[ct, -st * ca, st * sa, ai * ct], [st, ct * ca, -ct * sa, ai * st],
+                              [0, sa, ca, di], [0, 0, 0, 1]])
+    return out

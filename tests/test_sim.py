@@ -1,0 +1,172 @@
+"""The workcell model, its rendering and the scan pipeline, against independent references."""
+
+import math
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from jaxzms import Intrinsics, cli, io, pipeline
+from jaxzms.sim import meshes, render, scan, scene, trajectory
+from oracles import ur5_dh_fk
+
+DEPTH_TOL_M = 2e-5  # mjx.ray (float32) vs C MuJoCo (float64) z-depth
+
+
+def _fresh_rng():
+    return np.random.default_rng(np.random.SeedSequence().entropy)
+
+
+@pytest.fixture(scope="module")
+def can_scene():
+    return scene.single("soda_can")
+
+
+def test_kinematics_match_ur5_dh(can_scene):
+    m = can_scene.model()
+    d = mujoco.MjData(m)
+    tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool0")
+    base_link = np.diag([-1.0, -1.0, 1.0, 1.0])  # base_link -> DH base: pi about z
+    for q in _fresh_rng().uniform(-math.pi, math.pi, (20, 6)):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        ref = base_link @ ur5_dh_fk(q, scene.UR5_D, scene.UR5_A, scene.UR5_ALPHA)
+        np.testing.assert_allclose(d.site_xpos[tool] - scene.BASE_IN_WORLD, ref[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(d.site_xmat[tool].reshape(3, 3), ref[:3, :3], atol=1e-8)
+    for kind, name in [(mujoco.mjtObj.mjOBJ_BODY, "base_link"), (mujoco.mjtObj.mjOBJ_BODY, "tool0"),
+                       (mujoco.mjtObj.mjOBJ_BODY, "camera_depth_optical_frame"), (mujoco.mjtObj.mjOBJ_CAMERA, "d435_depth")]:
+        assert mujoco.mj_name2id(m, kind, name) >= 0, name
+
+
+def test_camera_mount_and_optical_axes(can_scene):
+    poses = render.camera_poses(can_scene.model(), trajectory.HOME[None])
+    m = can_scene.model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = trajectory.HOME
+    mujoco.mj_kinematics(m, d)
+    tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool0")
+    r_tool = d.site_xmat[tool].reshape(3, 3)
+    # URDF rpy (0, -1.55, -1.55), then the optical frame: its z is camera_link's x.
+    cy, sy, cp, sp = math.cos(-1.55), math.sin(-1.55), math.cos(-1.55), math.sin(-1.55)
+    r_mount = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    np.testing.assert_allclose(poses[0, :3, 2], r_tool @ r_mount[:, 0], atol=1e-9)
+    np.testing.assert_allclose(poses[0, :3, 3], d.site_xpos[tool] - scene.BASE_IN_WORLD + r_tool @ [0, -0.07, 0.01], atol=1e-9)
+
+
+def test_mjx_ray_depth_matches_c_mujoco(can_scene):
+    m = can_scene.model()
+    k = Intrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
+    views = trajectory.THESIS_VIEWS[[0, 3]] + _fresh_rng().normal(0, 0.02, (2, 6))
+    ours = np.asarray(jax.jit(jax.vmap(render.mjx_depth_fn(m, k)))(views))
+    ref = render.depth_mujoco(m, views, k)
+    assert ((ours > 0) == (ref > 0)).mean() > 0.998  # silhouette pixels may round either way
+    both = (ours > 0) & (ref > 0)
+    assert np.abs(ours - ref)[both].max() < DEPTH_TOL_M
+
+
+def test_depth_is_z_depth_on_the_bench(can_scene):
+    m = can_scene.model()
+    k = Intrinsics.d435(424, 240)
+    depth, geom = render.depth_mujoco(m, trajectory.THESIS_VIEWS, k, with_geom=True)
+    poses = render.camera_poses(m, trajectory.THESIS_VIEWS)
+    bench = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "bench")
+    import jaxzms
+    pts, valid = jaxzms.deproject_depth(depth, k)
+    base = np.asarray(jaxzms.transform_points(pts, poses))
+    on_bench = (geom.reshape(6, -1) == bench) & np.asarray(valid)
+    hits = base[on_bench]
+    # Past the bench's edges the rays meet its vertical sides (x = -0.5, 1.5; y = +-0.5).
+    side = (np.abs(hits[:, 0] + 0.5) < 1e-4) | (np.abs(hits[:, 0] - 1.5) < 1e-4) | (np.abs(np.abs(hits[:, 1]) - 0.5) < 1e-4)
+    assert (~side).sum() > 10000
+    np.testing.assert_allclose(hits[~side][:, 2], 0.0, atol=1e-5)  # the bench top is z = 0
+
+
+def test_clutter_is_reproducible_and_non_overlapping():
+    a, b, c = scene.clutter(15, 7), scene.clutter(15, 7), scene.clutter(15, 8)
+    assert a == b and a != c and len(a.objects) == 15
+    (x0, x1), (y0, y1) = scene.CLUTTER_REGION
+    for i, o in enumerate(a.objects):
+        assert x0 <= o.xy[0] - o.footprint and o.xy[0] + o.footprint <= x1
+        assert y0 <= o.xy[1] - o.footprint and o.xy[1] + o.footprint <= y1
+        for p in a.objects[i + 1:]:
+            assert math.dist(o.xy, p.xy) > o.footprint + p.footprint
+    a.model()  # compiles
+
+
+def _coverage(cloud, truth, tol):
+    d, _ = cKDTree(cloud).query(truth)
+    return (d <= tol).mean()
+
+
+def test_soda_can_scan_geometry(can_scene):
+    cfg = pipeline.CloudConfig()
+    views = scan.render_views([can_scene], cfg)
+    assert (views.object_pixels >= scan.MIN_OBJECT_PIXELS).all(), "every thesis view sees the can"
+    out, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.008, cfg)
+    pts = out.points[0][: int(out.count[0])]
+    truth = can_scene.object_surface(200_000, seed=1)
+    dist, _ = cKDTree(truth).query(pts)
+    assert dist.max() <= 0.001 / 2 + 0.001  # no bench, robot or stray points
+    assert pts[:, 2].min() >= 0.002
+    r = np.hypot(truth[:, 0] - 0.4, truth[:, 1])
+    side = (r > 0.032) & (truth[:, 2] > 0.005) & (truth[:, 2] < 0.117)
+    top = truth[:, 2] > 0.1219
+    assert _coverage(pts, truth[side], 0.0015) >= 0.9
+    assert _coverage(pts, truth[top], 0.0015) >= 0.9
+    # The ZMS that came with the cloud is the kernel's exact ZMS of that cloud.
+    ref = __import__("jaxzms").zms(pts, 0.008)
+    np.testing.assert_allclose(out.zms.shift[0][: len(pts)], ref.shift, atol=1e-7)
+
+
+def test_unseen_mesh_by_object_flag(tmp_path):
+    import trimesh
+
+    rng = _fresh_rng()
+    # A torus-knot-ish shape the project has never seen: a random rotated box plus a sphere.
+    parts = [trimesh.creation.box(rng.uniform(0.03, 0.07, 3)), trimesh.creation.icosphere(3, rng.uniform(0.02, 0.035))]
+    parts[1].apply_translation([0, 0, 0.04])
+    mesh = trimesh.util.concatenate(parts)
+    mesh.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+    mesh.export(tmp_path / "unseen.stl")
+    cli.main(["scan", "--object", str(tmp_path / "unseen.stl"), "--resolution", "424x240",
+              "--voxel-size", "0.002", "--out", str(tmp_path / "out")])
+    pts = io.read_pcd(tmp_path / "out" / "cloud.pcd")
+    placed = scene.user_object(tmp_path / "unseen.stl", workdir=tmp_path)
+    truth = meshes.sample_surface(scene.load_mesh(placed), 200_000) + [0.4, 0.0, 0.0]
+    dist, _ = cKDTree(truth).query(pts)
+    assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
+    visible = truth[truth[:, 2] > truth[:, 2].max() - 0.01]  # the top is seen by every view
+    assert _coverage(pts, visible, 0.0025) >= 0.9
+
+
+def test_bad_object_files(tmp_path):
+    with pytest.raises(SystemExit, match="no such mesh file"):
+        cli.main(["scan", "--object", str(tmp_path / "nope.stl")])
+    (tmp_path / "x.step").write_text("x")
+    with pytest.raises(SystemExit, match="must be .obj, .stl or .ply"):
+        cli.main(["scan", "--object", str(tmp_path / "x.step")])
+    meshes.write_obj(tmp_path / "big.obj", meshes.cube(50.0))  # millimetres by mistake
+    with pytest.raises(SystemExit, match="millimetres"):
+        cli.main(["scan", "--object", str(tmp_path / "big.obj")])
+
+
+def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
+    cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
+    scenes = [scene.single("cube"), scene.single("bowl")]
+    views = scan.render_views(scenes, cfg)
+    both, caps = pipeline.run_scan_clouds(views.depth, views.poses, 0.003, 0.012, cfg)
+    for w in range(2):
+        one, _ = pipeline.run_scan_clouds(views.depth[w:w + 1], views.poses[w:w + 1], 0.003, 0.012, cfg,
+                                          max_points=caps["max_points"], max_nn=caps["max_nn"])
+        assert int(one.count[0]) == int(both.count[w])
+        np.testing.assert_array_equal(one.points[0], both.points[w])
+    noisy = pipeline.CloudConfig(intrinsics=cfg.intrinsics, noise_px=0.08)
+    a, _ = pipeline.run_scan_clouds(views.depth[:1], views.poses[:1], 0.003, 0.012, noisy, seed=3)
+    b, _ = pipeline.run_scan_clouds(views.depth[:1], views.poses[:1], 0.003, 0.012, noisy, seed=3)
+    np.testing.assert_array_equal(a.points, b.points)
+    assert not np.array_equal(a.points, both.points[:1])
+    far = pipeline.CloudConfig(intrinsics=cfg.intrinsics, depth_min=0.5)
+    c, _ = pipeline.run_scan_clouds(views.depth[:1], views.poses[:1], 0.003, 0.012, far)
+    assert int(c.view_counts[0, 0].sum()) < int(both.view_counts[0, 0].sum())  # the 0.5 m blind zone
