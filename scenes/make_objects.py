@@ -1,0 +1,18 @@
+"""Write the generated object meshes (OBJ, metres, resting on z = 0) into scenes/objects/.
+
+Usage:
+  python scenes/make_objects.py
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from jaxzms.sim import meshes  # noqa: E402
+
+if __name__ == "__main__":
+    out = Path(__file__).parent / "objects"
+    for name, make in meshes.OBJECTS.items():
+        path = meshes.write_obj(out / f"{name}.obj", make())
+        v, f = make()
+        print(f"{path}: {len(v)} vertices, {len(f)} triangles")
