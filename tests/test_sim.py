@@ -170,3 +170,35 @@ def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
     far = pipeline.CloudConfig(intrinsics=cfg.intrinsics, depth_min=0.5)
     c, _ = pipeline.run_scan_clouds(views.depth[:1], views.poses[:1], 0.003, 0.012, far)
     assert int(c.view_counts[0, 0].sum()) < int(both.view_counts[0, 0].sum())  # the 0.5 m blind zone
+
+
+def test_look_at_views_aim_at_the_target(can_scene):
+    m = can_scene.model()
+    target = np.array([0.4, 0.0, 0.05])
+    q = trajectory.look_at_views(m, target)
+    poses = render.camera_poses(m, q)
+    to_target = target - poses[:, :3, 3]
+    dist = np.linalg.norm(to_target, axis=1)
+    np.testing.assert_allclose(dist, 0.4, atol=1e-4)
+    cos = np.sum(poses[:, :3, 2] * to_target, axis=1) / dist
+    assert (cos > 0.9999).all()  # the optical axis points at the target
+    az = np.degrees(np.arctan2(-to_target[:, 1], -to_target[:, 0]))
+    np.testing.assert_allclose(np.diff(np.unwrap(np.radians(az))), np.radians(60), atol=1e-3)
+    _, geom = render.depth_mujoco(m, q, Intrinsics.d435(424, 240), with_geom=True)
+    assert (np.isin(geom, np.flatnonzero(m.geom_group == 2)).sum(axis=(1, 2)) > 1000).all()
+
+
+def test_scan_cli_multi_world_outputs(tmp_path):
+    import json
+
+    cli.main(["scan", "--scene", "clutter", "--worlds", "2", "--resolution", "424x240", "--voxel-size", "0.004",
+              "--radius", "0.012", "--out", str(tmp_path)])
+    for w in range(2):
+        d = tmp_path / f"world_{w:03d}"
+        summary = json.loads((d / "summary.json").read_text())
+        assert summary["scene"] == f"clutter15_seed{w}" and len(summary["objects"]) == 15
+        stages = summary["points_after_stage"]
+        assert stages["depth"] >= stages["z_crop"] >= stages["view_voxel"] == stages["assembled"] >= stages["x_crop"] >= stages["voxel"]
+        assert len(summary["per_view"]) == 6 and summary["timings_s"]["compile"] >= 0
+        cloud = io.read_pcd(d / "cloud.pcd")
+        assert len(cloud) == stages["voxel"] == len(io.read_zms_array(d / "zms_array.txt"))
