@@ -201,7 +201,7 @@ def scan(
         raise SystemExit(f"jaxzms scan: {err}") from None
     width, height = map(int, resolution.split("x"))
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(width, height), depth_min=near, noise_px=noise_px)
-    views = sim_scan.render_views(scenes, config, trajectory)
+    views = sim_scan.render_views(scenes, config, trajectory, progress=len(scenes) > 1)
     blind = [(w, v) for w in range(len(scenes)) for v in range(views.depth.shape[1])
              if views.object_pixels[w, v] < sim_scan.MIN_OBJECT_PIXELS]
     console = _console()
@@ -234,7 +234,9 @@ def scan(
                           "total_so_far": time.perf_counter() - t_start},
         }
         target = out if len(scenes) == 1 else out / f"world_{w:03d}"
-        write_zms_outputs(target, pts, report, summary)
+        extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
+                  "view_counts": vc, "object_pixels": views.object_pixels[w]}
+        write_zms_outputs(target, pts, report, summary, extra_arrays=extras)
     from rich.table import Table
 
     table = Table(title=f"scan: {len(scenes)} world(s) x {views.depth.shape[1]} views at {resolution}")

@@ -36,7 +36,7 @@ def write_json(path, data: dict) -> Path:
 
 
 def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: dict,
-                      *, demo_index: int | None = None) -> dict[str, Path]:
+                      *, demo_index: int | None = None, extra_arrays: dict | None = None) -> dict[str, Path]:
     """Write cloud.pcd, zms_array.txt, zm_cloud.pcd, results.npz and summary.json into out_dir.
 
     Args:
@@ -45,6 +45,7 @@ def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: di
       report: its ZMS.
       summary: extra facts for summary.json (stage counts, timings, parameters).
       demo_index: also write zms_demo.pcd for this point (the thesis's demo cloud).
+      extra_arrays: more arrays for results.npz (a scan's depth images, poses, joint angles).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -55,7 +56,7 @@ def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: di
         "zm_cloud": io.write_zm_cloud(out / "zm_cloud.pcd", cloud, report.moment),
         "npz": io.write_npz(out / "results.npz", points=cloud, shift=report.shift,
                             moment=report.moment, count=report.count, norm=norm,
-                            radius=np.float32(report.radius)),
+                            radius=np.float32(report.radius), **(extra_arrays or {})),
     }
     if demo_index is not None:
         files["demo"] = io.write_zms_demo(out / "zms_demo.pcd", cloud, demo_index, report.radius,

@@ -45,11 +45,14 @@ def view_poses(model, scene: scn.Scene, kind: str) -> np.ndarray:
     raise ValueError(f"trajectory must be 'thesis' or 'look-at', got {kind!r}")
 
 
-def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: str = "thesis") -> ScanViews:
-    """Render every scene's views with C MuJoCo rays (the CPU path)."""
+def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: str = "thesis",
+                 *, progress: bool = False) -> ScanViews:
+    """Render every scene's views with C MuJoCo rays (the CPU path); a progress bar if asked."""
+    from rich.progress import track
+
     t0 = time.perf_counter()
     depth, poses, qposes, obj = [], [], [], []
-    for s in scenes:
+    for s in track(scenes, description="rendering", disable=not progress, transient=True):
         model = s.model()
         q = view_poses(model, s, kind)
         d, g = render.depth_mujoco(model, q, config.intrinsics, with_geom=True)

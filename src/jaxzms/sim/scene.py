@@ -112,9 +112,20 @@ def _arm_xml() -> str:
     return "\n".join(parts + close[::-1])
 
 
-def mjcf(objects: list[PlacedObject]) -> str:
-    """The workcell's MJCF text with the given objects on the bench."""
-    assets = "\n".join(f'<mesh name="mesh_{k}" file="{o.mesh_file.resolve()}" inertia="shell"/>' for k, o in enumerate(objects))
+def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
+    """The workcell's MJCF text with the given objects on the bench.
+
+    Mesh paths are absolute, or relative to the folder `relative_to` (for saved files).
+    """
+    def mesh_path(o):
+        path = o.mesh_file.resolve()
+        if relative_to is not None:
+            import os
+
+            return os.path.relpath(path, Path(relative_to).resolve())
+        return str(path)
+
+    assets = "\n".join(f'<mesh name="mesh_{k}" file="{mesh_path(o)}" inertia="shell"/>' for k, o in enumerate(objects))
     bodies = []
     for k, o in enumerate(objects):
         quat = _fmt([math.cos(o.yaw / 2), 0, 0, math.sin(o.yaw / 2)])
@@ -157,6 +168,15 @@ class Scene:
     @property
     def xml(self) -> str:
         return mjcf(list(self.objects))
+
+    def save(self, path) -> Path:
+        """Write the MJCF (mesh paths relative to its folder): `python -m mujoco.viewer --mjcf PATH`."""
+        from jaxzms.io._atomic import atomic_open
+
+        path = Path(path)
+        with atomic_open(path, "w") as f:
+            f.write(mjcf(list(self.objects), relative_to=path.parent))
+        return path
 
     def model(self):
         """Compile to a C MuJoCo MjModel."""
