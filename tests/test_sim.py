@@ -202,3 +202,16 @@ def test_scan_cli_multi_world_outputs(tmp_path):
         assert len(summary["per_view"]) == 6 and summary["timings_s"]["compile"] >= 0
         cloud = io.read_pcd(d / "cloud.pcd")
         assert len(cloud) == stages["voxel"] == len(io.read_zms_array(d / "zms_array.txt"))
+
+
+@pytest.mark.skipif(not render.warp_available(), reason="warp-lang not installed (pip install 'jaxzms[warp]')")
+def test_warp_renderer_matches_c_mujoco(can_scene):
+    cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
+    q = trajectory.THESIS_VIEWS + _fresh_rng().normal(0, 0.02, (6, 6))
+    ours = render.depth_warp(can_scene.model(), q, cfg.intrinsics)
+    ref = render.depth_mujoco(can_scene.model(), q, cfg.intrinsics)
+    assert ((ours > 0) == (ref > 0)).mean() > 0.998
+    both = (ours > 0) & (ref > 0)
+    assert np.abs(ours - ref)[both].max() < DEPTH_TOL_M
+    with pytest.raises(ValueError, match="centred principal point"):
+        render.depth_warp(can_scene.model(), q, Intrinsics(100.0, 100.0, 10.0, 20.0, 64, 48))

@@ -156,6 +156,7 @@ def scan(
     radius: float = 0.008,
     near: float = 0.2,
     noise_px: float = 0.0,
+    renderer: Literal["auto", "mujoco", "warp"] = "auto",
     out: Path = Path("out/scan"),
 ) -> None:
     """Scan a simulated workcell scene: six depth views, assembled cloud, voxel grid, ZMS.
@@ -179,6 +180,9 @@ def scan(
       radius: ZMS ball radius rho, metres.
       near: depth near cut-off, metres (D435: 0.2; the thesis's Gazebo plugin: 0.5).
       noise_px: stereo disparity noise in pixels (0: noise-free; about 0.08 for a D435).
+      renderer: depth by C MuJoCo rays (CPU) or the MJX Warp batch renderer (needs warp-lang;
+        its first run compiles kernels for ~30 s, cached after); auto: Warp on a GPU.
+      out: output folder.
     """
     from rich.progress import track
 
@@ -201,7 +205,10 @@ def scan(
         raise SystemExit(f"jaxzms scan: {err}") from None
     width, height = map(int, resolution.split("x"))
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(width, height), depth_min=near, noise_px=noise_px)
-    views = sim_scan.render_views(scenes, config, trajectory, progress=len(scenes) > 1)
+    try:
+        views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
+    except ValueError as err:
+        raise SystemExit(f"jaxzms scan: {err}") from None
     blind = [(w, v) for w in range(len(scenes)) for v in range(views.depth.shape[1])
              if views.object_pixels[w, v] < sim_scan.MIN_OBJECT_PIXELS]
     console = _console()
@@ -217,7 +224,7 @@ def scan(
         summary = {
             "scene": scenes[w].name,
             "objects": [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects],
-            "parameters": {"trajectory": trajectory, "resolution": resolution, "voxel_size_m": voxel_size,
+            "parameters": {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer), "resolution": resolution, "voxel_size_m": voxel_size,
                            "view_voxel_m": config.view_voxel, "radius_m": radius, "near_m": near,
                            "far_m": config.depth_max, "noise_px": noise_px, "seed": seed,
                            "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},

@@ -6,6 +6,8 @@ geoms beyond `cutoff`) are 0, which `deproject_depth` treats as invalid.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from jaxzms.kernels.camera import Intrinsics
@@ -99,3 +101,58 @@ def mjx_depth_fn(model, intrinsics: Intrinsics):
         return z.reshape(intrinsics.height, intrinsics.width)
 
     return depth
+
+
+def warp_available() -> bool:
+    """Whether the MJX Warp batch renderer can be used (warp-lang installed)."""
+    try:
+        import mujoco.mjx.warp as mjxw
+
+        return bool(mjxw.WARP_INSTALLED)
+    except ImportError:
+        return False
+
+
+def depth_warp(model, qpos: np.ndarray, intrinsics: Intrinsics, *, kernel_cache: str | None = None) -> np.ndarray:
+    """(N, H, W) float32 z-depth of N joint poses in one call of the MJX Warp batch renderer.
+
+    Each pose is one Warp world (BVH per world, GPU or CPU). The model's camera gets the
+    intrinsics' vertical field of view; the renderer's pinhole is centred with square pixels,
+    so other intrinsics raise ValueError.
+    """
+    import math
+    import tempfile
+
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    from mujoco import mjx
+    from mujoco.mjx.warp import warp as wp
+
+    k = intrinsics
+    centred = abs(k.cx - (k.width - 1) / 2) < 1e-6 and abs(k.cy - (k.height - 1) / 2) < 1e-6
+    if not centred or abs(k.fx - k.fy) > 1e-6 * k.fx:
+        raise ValueError(f"the Warp renderer needs a centred principal point and square pixels, got {k}")
+    wp.config.kernel_cache_dir = kernel_cache or str(Path(tempfile.gettempdir()) / "jaxzms_warp_cache")
+    model = copy_model(model)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "d435_depth")
+    model.cam_fovy[cam] = math.degrees(2 * math.atan(k.height / 2 / k.fy))
+    qpos = np.asarray(qpos, np.float32).reshape(-1, model.nq)
+    n = len(qpos)
+    mx = mjx.put_model(model, impl="warp")
+    data = jax.vmap(lambda q: mjx.make_data(model, impl="warp").replace(qpos=q))(jnp.asarray(qpos))
+    data = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(mx, data)
+    groups = [g for g, on in enumerate(scn.SCENE_GROUPS) if on]
+    ctx = mjx.create_render_context(mjm=model, nworld=n, cam_res=(k.width, k.height), render_rgb=False,
+                                    render_depth=True, enabled_geom_groups=groups)
+    data = jax.jit(mjx.refit_bvh)(mx, data, ctx.pytree())
+    _, depth, _ = jax.jit(mjx.render)(mx, data, ctx.pytree())
+    depth = np.asarray(depth, np.float32).reshape(n, -1)[:, : k.width * k.height]
+    return depth.reshape(n, k.height, k.width)
+
+
+def copy_model(model):
+    """A copy of an MjModel (so a camera can be changed without touching the caller's)."""
+    import copy
+
+    return copy.deepcopy(model)

@@ -45,20 +45,52 @@ def view_poses(model, scene: scn.Scene, kind: str) -> np.ndarray:
     raise ValueError(f"trajectory must be 'thesis' or 'look-at', got {kind!r}")
 
 
+def choose_renderer(renderer: str) -> str:
+    """'auto' -> 'warp' where warp-lang and a GPU are present, else 'mujoco'."""
+    if renderer == "auto":
+        import jax
+
+        return "warp" if render.warp_available() and jax.default_backend() == "gpu" else "mujoco"
+    if renderer not in ("mujoco", "warp"):
+        raise ValueError(f"renderer must be 'auto', 'mujoco' or 'warp', got {renderer!r}")
+    if renderer == "warp" and not render.warp_available():
+        raise ValueError("renderer 'warp' needs warp-lang: pip install 'jaxzms[warp]'")
+    return renderer
+
+
 def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: str = "thesis",
-                 *, progress: bool = False) -> ScanViews:
-    """Render every scene's views with C MuJoCo rays (the CPU path); a progress bar if asked."""
+                 *, renderer: str = "mujoco", progress: bool = False) -> ScanViews:
+    """Render every scene's views: C MuJoCo rays (CPU) or the MJX Warp batch renderer.
+
+    The object-pixel check (does each view see the objects?) always uses C MuJoCo rays on a
+    coarse 80 x 60 grid of the same camera, so it costs little whatever renders the depth.
+    """
     from rich.progress import track
 
+    from jaxzms.kernels.camera import Intrinsics
+
+    renderer = choose_renderer(renderer)
     t0 = time.perf_counter()
     depth, poses, qposes, obj = [], [], [], []
+    k = config.intrinsics
+    coarse = Intrinsics(k.fx * 80 / k.width, k.fy * 60 / k.height, (80 - 1) / 2 + (k.cx - (k.width - 1) / 2) * 80 / k.width,
+                        (60 - 1) / 2 + (k.cy - (k.height - 1) / 2) * 60 / k.height, 80, 60)
+    scale = k.width * k.height / (80 * 60)
+    models = []
     for s in track(scenes, description="rendering", disable=not progress, transient=True):
         model = s.model()
         q = view_poses(model, s, kind)
-        d, g = render.depth_mujoco(model, q, config.intrinsics, with_geom=True)
-        object_geoms = np.flatnonzero(model.geom_group == 2)
-        depth.append(d)
+        models.append(model)
+        if renderer == "mujoco":
+            d, g = render.depth_mujoco(model, q, k, with_geom=True)
+            obj.append(np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2)))
+            depth.append(d)
+        else:
+            _, g = render.depth_mujoco(model, q, coarse, with_geom=True)
+            obj.append((np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2)) * scale).astype(int))
         poses.append(render.camera_poses(model, q))
         qposes.append(q)
-        obj.append(np.isin(g, object_geoms).sum(axis=(1, 2)))
+    if renderer == "warp":
+        # One Warp call per scene model (the renderer batches worlds of one model).
+        depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
     return ScanViews(np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0)
