@@ -1,6 +1,7 @@
 """Time the scan pipeline (depth -> cloud -> voxels -> ZMS) over batches of clutter worlds.
 
-Rendering is C MuJoCo rays on the host CPU (one thread), timed apart; the JAX pipeline runs in
+Rendering (C MuJoCo rays on one host CPU thread, or the MJX Warp renderer) is timed apart; the
+JAX pipeline runs in
 one batched call over worlds and views, compile timed apart, median of --repeats runs.
 
 Usage:
@@ -34,6 +35,7 @@ def main() -> None:
     ap.add_argument("--voxel-size", type=float, default=0.001)
     ap.add_argument("--radius", type=float, default=0.008)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--renderer", default="mujoco", choices=["mujoco", "warp", "auto"])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
     w, h = map(int, args.resolution.split("x"))
@@ -42,7 +44,7 @@ def main() -> None:
     rows = []
     biggest = max(args.worlds)
     t0 = time.perf_counter()
-    views = scan.render_views([scene.clutter(15, seed) for seed in range(biggest)], cfg)
+    views = scan.render_views([scene.clutter(15, seed) for seed in range(biggest)], cfg, renderer=args.renderer)
     render_s = time.perf_counter() - t0
     for b in args.worlds:
         depth, poses = views.depth[:b], views.poses[:b]
@@ -62,7 +64,7 @@ def main() -> None:
                "depth_pixels": int(depth[..., 0, 0].size * w * h),
                "mean_points": float(out.count.mean()), "max_points_cap": caps["max_points"], "max_nn": caps["max_nn"],
                "compile_s": caps["compile_s"], "pipeline_median_s": med, "frames_per_s": b * depth.shape[1] / med,
-               "render_s_host_cpu": render_s * b / biggest}
+               "renderer": scan.choose_renderer(args.renderer), "render_s_share": render_s * b / biggest}
         rows.append(row)
         print(row, flush=True)
     stamp = datetime.date.today().isoformat()
