@@ -258,7 +258,51 @@ def scan(
     console.print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
 
 
-SUBCOMMANDS = {"scan": scan, "demo": demo, "zms": zms, "voxel": voxel}
+def sweep(
+    scenes: tuple[str, ...] = ("soda_can", "bowl", "mug", "two_cubes", "door_handle", "clutter"),
+    voxel_sizes: tuple[float, ...] = (0.0005, 0.001, 0.002, 0.004, 0.005, 0.007),
+    radii: tuple[float, ...] = (0.001, 0.002, 0.004, 0.008, 0.012, 0.016, 0.032),
+    near: tuple[float, ...] = (0.2,),
+    noise_px: tuple[float, ...] = (0.0,),
+    seed: int = 0,
+    resolution: Literal["1280x720", "848x480", "640x480", "424x240"] = "640x480",
+    trajectory: Literal["thesis", "look-at"] = "thesis",
+    out: Path = Path("out/sweep"),
+) -> None:
+    """Sweep scenes x voxel sizes x radii (x near cut-off, noise) into a tidy CSV, resumably.
+
+    Each (scene, voxel size, near, noise) group scans its scene once and computes the ZMS of
+    every radius in one vmapped call (sharded over the radii when several devices are
+    present). Finished groups are written atomically to OUT/groups/; rerunning the same command
+    skips them, so an interrupted sweep (even by SIGKILL) resumes where it stopped.
+    OUT/results.csv has one row per scene x parameter set; OUT/metadata.json the versions,
+    device and parameters.
+
+    Args:
+      scenes: object names or "clutter" (15 objects, layout from --seed).
+      voxel_sizes: voxel leaves after assembly, metres.
+      radii: ZMS radii rho, metres.
+      near: depth near cut-offs, metres (0.2 D435, 0.5 the thesis's Gazebo plugin).
+      noise_px: stereo disparity noise levels, pixels.
+      seed: clutter layout and noise seed.
+      resolution: D435 depth mode.
+      trajectory: capture poses.
+      out: output folder.
+    """
+    from jaxzms import sweep as sw
+
+    todo = sw.groups(scenes, voxel_sizes, near, noise_px, seed)
+    w, h = map(int, resolution.split("x"))
+    t0 = time.perf_counter()
+    try:
+        stats = sw.run_sweep(out, todo, radii, resolution=(w, h), trajectory=trajectory)
+    except ValueError as err:
+        raise SystemExit(f"jaxzms sweep: {err}") from None
+    _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; "
+                     f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
+
+
+SUBCOMMANDS = {"scan": scan, "sweep": sweep, "demo": demo, "zms": zms, "voxel": voxel}
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,0 +1,189 @@
+"""Batch sweeps: scenes x voxel sizes x radii (x near cut-off, noise), resumable, tidy CSV.
+
+A *group* is one (scene, voxel size, near cut-off, noise) combination: its cloud is built once
+(one batched pipeline call) and the ZMS of every radius comes from one call vmapped over the
+radii. Each finished group is written atomically to `groups/<key>.csv`; a rerun skips groups
+whose file exists, so a run killed at any moment (SIGKILL included) loses nothing it finished
+and computes nothing twice. `results.csv` is rebuilt from the group files at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import hashlib
+import io as _io
+import itertools
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxzms import pipeline
+from jaxzms.io._atomic import atomic_open
+from jaxzms.kernels.zms import zero_moment_shift
+
+COLUMNS = (
+    "scene", "voxel_size_m", "radius_m", "near_m", "noise_px", "seed", "points", "ball_mean", "ball_max",
+    "zms_norm_mean_m", "zms_norm_p50_m", "zms_norm_p95_m", "zms_norm_max_m", "render_s", "cloud_s", "zms_s",
+    "zms_compile_s", "max_nn", "group",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    scene: str
+    voxel_size: float
+    near: float
+    noise_px: float
+    seed: int
+
+    @property
+    def key(self) -> str:
+        text = f"{self.scene}|{self.voxel_size:.9g}|{self.near:.9g}|{self.noise_px:.9g}|{self.seed}"
+        return f"{self.scene}_v{self.voxel_size * 1e3:g}mm_n{self.near:g}_s{self.noise_px:g}_" + hashlib.sha1(text.encode()).hexdigest()[:8]
+
+
+def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> list[Group]:
+    """All groups, in a fixed order (scene slowest)."""
+    return [Group(s, float(v), float(n), float(z), seed)
+            for s, n, z, v in itertools.product(scenes, nears, noises, voxel_sizes)]
+
+
+@functools.cache
+def _zms_over_radii(max_nn: int):
+    def run(points, valid, radii):
+        return jax.vmap(lambda r: zero_moment_shift(points, r, valid=valid, max_nn=max_nn))(radii)
+
+    return jax.jit(run)
+
+
+def _radii_sharding(radii: np.ndarray):
+    """Shard the radius axis over all local devices when there are several and it divides."""
+    devices = jax.local_devices()
+    if len(devices) > 1 and len(radii) % len(devices) == 0:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        return NamedSharding(Mesh(np.array(devices), ("r",)), PartitionSpec("r"))
+    return None
+
+
+def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[list[dict], float, float, int]:
+    """ZMS statistics of one cloud at every radius, in one vmapped call; capacity grown on overflow.
+
+    Returns (rows, run seconds, compile seconds, max_nn used).
+    """
+    labels = [float(r) for r in radii]  # as given, not float32-rounded
+    radii = np.asarray(radii, np.float32)
+    n = len(points)
+    cap = max_nn or pipeline._next_pow2(max(16, int(2.5 * np.pi * (radii.max() / max(1e-4, _spacing(points))) ** 2)))
+    size = pipeline._next_pow2(max(n, 16))
+    pts = np.zeros((size, 3), np.float32)
+    pts[:n] = points
+    valid = np.arange(size) < n
+    sharding = _radii_sharding(radii)
+    r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
+    compile_s = 0.0
+    for _ in range(8):
+        fn = _zms_over_radii(cap)
+        t0 = time.perf_counter()
+        lowered = fn.lower(pts, valid, r_dev).compile()
+        compile_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = jax.device_get(jax.block_until_ready(lowered(pts, valid, r_dev)))
+        run_s = time.perf_counter() - t0
+        if not res.overflow.any():
+            break
+        cap = max(2 * cap, pipeline._next_pow2(int(res.count.max()) + 1))
+    else:
+        raise RuntimeError("ZMS capacity still overflowing")
+    rows = []
+    for k, r in enumerate(labels):
+        norm = np.linalg.norm(res.shift[k][:n], axis=1)
+        cnt = res.count[k][:n]
+        rows.append({
+            "radius_m": r, "points": n,
+            "ball_mean": float(cnt.mean()) if n else 0.0, "ball_max": int(cnt.max(initial=0)),
+            "zms_norm_mean_m": float(norm.mean()) if n else 0.0,
+            "zms_norm_p50_m": float(np.median(norm)) if n else 0.0,
+            "zms_norm_p95_m": float(np.percentile(norm, 95)) if n else 0.0,
+            "zms_norm_max_m": float(norm.max(initial=0.0)),
+        })
+    return rows, run_s, compile_s, cap
+
+
+def _spacing(points: np.ndarray) -> float:
+    """Typical point spacing of a voxelised surface cloud (from its bounding box and count)."""
+    if len(points) < 2:
+        return 1.0
+    extent = np.ptp(points, axis=0)
+    area = 2 * (extent[0] * extent[1] + extent[1] * extent[2] + extent[0] * extent[2])
+    return float(np.sqrt(max(area, 1e-12) / len(points)))
+
+
+def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis") -> list[dict]:
+    """Scan one group's scene at its settings, then ZMS at every radius."""
+    from jaxzms.kernels.camera import Intrinsics
+    from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim import scene as scn
+
+    config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution), depth_min=group.near,
+                                  noise_px=group.noise_px)
+    s = scn.clutter(15, group.seed) if group.scene == "clutter" else scn.single(group.scene)
+    views = sim_scan.render_views([s], config, trajectory)
+    # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after.
+    out, caps = pipeline.run_scan_clouds(views.depth, views.poses, group.voxel_size, float(np.min(radii)), config,
+                                         seed=group.seed)
+    cloud_s = caps["run_s"]
+    points = out.points[0][: int(out.count[0])]
+    rows, zms_s, zms_compile_s, cap = zms_rows(points, radii)
+    base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
+            "noise_px": group.noise_px, "seed": group.seed, "render_s": views.render_s, "cloud_s": cloud_s,
+            "zms_s": zms_s, "zms_compile_s": zms_compile_s, "max_nn": cap, "group": group.key}
+    return [{**base, **r} for r in rows]
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    buf = _io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    with atomic_open(path, "w") as f:
+        f.write(buf.getvalue())
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
+              progress: bool = True, metadata: dict | None = None) -> dict:
+    """Run every group not yet done; rebuild results.csv. Returns counts of done/skipped groups."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from jaxzms.outputs import environment, write_json
+
+    out = Path(out)
+    gdir = out / "groups"
+    gdir.mkdir(parents=True, exist_ok=True)
+    meta = {"radii_m": [float(r) for r in radii], "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
+            "resolution": list(resolution), "trajectory": trajectory, "environment": environment(), **(metadata or {})}
+    write_json(out / "metadata.json", meta)
+    pending = [g for g in todo if not (gdir / f"{g.key}.csv").exists()]
+    done = 0
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
+        task = bar.add_task("sweep groups", total=len(todo), completed=len(todo) - len(pending))
+        for g in pending:
+            bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
+            _write_rows(gdir / f"{g.key}.csv", run_group(g, radii, resolution, trajectory))
+            done += 1
+            bar.advance(task)
+    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
+    _write_rows(out / "results.csv", rows)
+    return {"computed": done, "skipped": len(todo) - len(pending), "rows": len(rows)}
