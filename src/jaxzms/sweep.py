@@ -55,9 +55,20 @@ def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> l
 
 
 @functools.cache
-def _zms_over_radii(max_nn: int):
+def _zms_over_radii(max_nn: int, sharded: bool):
+    """One jitted call for all radii.
+
+    On one device the radii run one after another (lax.map): each walks its own cells only, where
+    a vmap would make every radius walk as long as the largest. Sharded over several devices,
+    each device vmaps its share of the radii.
+    """
+    def one(points, valid, r):
+        return zero_moment_shift(points, r, valid=valid, max_nn=max_nn)
+
     def run(points, valid, radii):
-        return jax.vmap(lambda r: zero_moment_shift(points, r, valid=valid, max_nn=max_nn))(radii)
+        if sharded:
+            return jax.vmap(lambda r: one(points, valid, r))(radii)
+        return jax.lax.map(lambda r: one(points, valid, r), radii)
 
     return jax.jit(run)
 
@@ -89,7 +100,7 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
     compile_s = 0.0
     for _ in range(8):
-        fn = _zms_over_radii(cap)
+        fn = _zms_over_radii(cap, sharding is not None)
         t0 = time.perf_counter()
         lowered = fn.lower(pts, valid, r_dev).compile()
         compile_s += time.perf_counter() - t0

@@ -1,0 +1,49 @@
+"""Thesis Table 6.4: ZMS time against rho (1-32 mm) on the clutter and the bowl at voxel 4 mm.
+
+Times are medians of warm runs of the jitted kernel (compile apart), beside the thesis's
+Python loop over a PCL octree and the speed-up.
+
+Usage:
+  python experiments/04_zms_time_vs_rho.py [--repeats 5]
+Writes experiments/results/zms_time_vs_rho.md.
+"""
+
+import argparse
+import statistics
+import time
+
+import jax
+import numpy as np
+
+from _common import RESULTS, scan_cloud
+import jaxzms
+
+THESIS_S = {"clutter": {1: 11.3, 4: 12.8, 8: 18.8, 16: 44.8, 32: 137.0},
+            "bowl": {1: 1.1, 4: 1.4, 8: 1.9, 16: 5.3, 32: 16.8}}
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
+    lines = [f"ZMS time, voxel 4 mm clouds, {jax.devices()[0].device_kind} ({jax.default_backend()}), median of "
+             f"{args.repeats} warm runs; the thesis: Python loop over a PCL octree, dual-core i5.", "",
+             "| scene | points | rho (mm) | compile (s) | jaxzms (s) | thesis (s) | speed-up |", "|---|---|---|---|---|---|---|"]
+    for name in ["clutter", "bowl"]:
+        cloud = scan_cloud(name, 0.004)
+        for rho_mm, thesis in THESIS_S[name].items():
+            cap = jaxzms.zms(cloud, rho_mm / 1000).max_nn
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(cloud, rho_mm / 1000, max_nn=cap))
+            first = time.perf_counter() - t0
+            runs = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(cloud, rho_mm / 1000, max_nn=cap))
+                runs.append(time.perf_counter() - t0)
+            med = statistics.median(runs)
+            lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {first - med:.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")
+            print(lines[-1], flush=True)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "zms_time_vs_rho.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
