@@ -28,7 +28,7 @@ if __name__ == "__main__":
     fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
     lines = [f"ZMS time, voxel 4 mm clouds, {jax.devices()[0].device_kind} ({jax.default_backend()}), median of "
              f"{args.repeats} warm runs; the thesis: Python loop over a PCL octree, dual-core i5.", "",
-             "| scene | points | rho (mm) | compile (s) | jaxzms (s) | thesis (s) | speed-up |", "|---|---|---|---|---|---|---|"]
+             "| scene | points | rho (mm) | first-call extra, compile (s; 0: cached) | jaxzms (s) | thesis (s) | speed-up |", "|---|---|---|---|---|---|---|"]
     for name in ["clutter", "bowl"]:
         cloud = scan_cloud(name, 0.004)
         for rho_mm, thesis in THESIS_S[name].items():
@@ -42,7 +42,7 @@ if __name__ == "__main__":
                 jax.block_until_ready(fn(cloud, rho_mm / 1000, max_nn=cap))
                 runs.append(time.perf_counter() - t0)
             med = statistics.median(runs)
-            lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {first - med:.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")
+            lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {max(0.0, first - med):.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")
             print(lines[-1], flush=True)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "zms_time_vs_rho.md").write_text("\n".join(lines) + "\n")
