@@ -12,7 +12,7 @@ from jaxzms import Intrinsics, cli, io, pipeline
 from jaxzms.sim import meshes, render, scan, scene, trajectory
 from oracles import ur5_dh_fk
 
-DEPTH_TOL_M = 2e-5  # mjx.ray (float32) vs C MuJoCo (float64) z-depth
+NORMAL_TOL_M = 2e-6  # float32 renderers vs C MuJoCo: hit offset normal to the surface
 
 
 def _fresh_rng():
@@ -55,15 +55,28 @@ def test_camera_mount_and_optical_axes(can_scene):
     np.testing.assert_allclose(poses[0, :3, 3], d.site_xpos[tool] - scene.BASE_IN_WORLD + r_tool @ [0, -0.07, 0.01], atol=1e-9)
 
 
+def _assert_same_surface(ours, ref, incidence, both, k):
+    """Depths from a float32 renderer agree with C MuJoCo's float64 rays.
+
+    MJX poses the camera in float32: ~1e-7 rad of ray direction slides a grazing hit far along
+    the surface (depth error ~ 1 / cos incidence) but barely off it, so the bound is on the
+    offset normal to the surface: |delta depth| / cos(axis angle) * cos(incidence).
+    """
+    _, axis_cos = render.unit_rays(k)
+    along_ray = np.abs(ours - ref) / axis_cos.reshape(k.height, k.width)
+    assert (along_ray * incidence)[both].max() < NORMAL_TOL_M
+    assert np.median(np.abs(ours - ref)[both]) < 1e-6
+
+
 def test_mjx_ray_depth_matches_c_mujoco(can_scene):
     m = can_scene.model()
     k = Intrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
     views = trajectory.THESIS_VIEWS[[0, 3]] + _fresh_rng().normal(0, 0.02, (2, 6))
     ours = np.asarray(jax.jit(jax.vmap(render.mjx_depth_fn(m, k)))(views))
-    ref = render.depth_mujoco(m, views, k)
+    ref, incidence = render.depth_mujoco(m, views, k, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998  # silhouette pixels may round either way
     both = (ours > 0) & (ref > 0)
-    assert np.abs(ours - ref)[both].max() < DEPTH_TOL_M
+    _assert_same_surface(ours, ref, incidence, both, k)
 
 
 def test_depth_is_z_depth_on_the_bench(can_scene):
@@ -209,9 +222,12 @@ def test_warp_renderer_matches_c_mujoco(can_scene):
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
     q = trajectory.THESIS_VIEWS + _fresh_rng().normal(0, 0.02, (6, 6))
     ours = render.depth_warp(can_scene.model(), q, cfg.intrinsics)
-    ref = render.depth_mujoco(can_scene.model(), q, cfg.intrinsics)
+    ref, incidence = render.depth_mujoco(can_scene.model(), q, cfg.intrinsics, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998
     both = (ours > 0) & (ref > 0)
-    assert np.abs(ours - ref)[both].max() < DEPTH_TOL_M
+    # MJX poses the camera in float32: ~1e-7 rad of ray direction, which slides a grazing hit far
+    # along the surface (depth error ~ 1 / cos incidence) but barely off it. Bound the offset
+    # normal to the surface, |delta depth| / cos(axis angle) * cos(incidence), on every pixel.
+    _assert_same_surface(ours, ref, incidence, both, cfg.intrinsics)
     with pytest.raises(ValueError, match="centred principal point"):
         render.depth_warp(can_scene.model(), q, Intrinsics(100.0, 100.0, 10.0, 20.0, 64, 48))

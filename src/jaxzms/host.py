@@ -62,7 +62,8 @@ class ZmsReport:
         return np.linalg.norm(self.shift, axis=1)
 
 
-def _next_pow2(x: int) -> int:
+def next_pow2(x: int) -> int:
+    """Smallest power of two >= x (1 for x <= 1): capacities, so each compiles once."""
     return 1 << max(0, int(x) - 1).bit_length()
 
 
@@ -91,7 +92,7 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
     cap = int(max_nn)
     if len(pts):
         mask = np.ones(len(pts), bool) if valid is None else np.asarray(valid, bool)
-        cap = max(cap, _next_pow2(int(_jitted_fullest_cell()(pts, float(radius), mask))))
+        cap = max(cap, next_pow2(int(_jitted_fullest_cell()(pts, float(radius), mask))))
     for attempt in range(1, max_attempts + 1):
         res = jax.device_get(fn(pts, float(radius), valid=valid, max_nn=cap))
         if not res.overflow.any():
@@ -100,7 +101,7 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
                 use &= np.asarray(valid, bool)
             return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
         # A ball's count is only a lower bound where cells were truncated: at least double.
-        cap = max(2 * cap, _next_pow2(int(res.count.max()) + 1))
+        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
     raise RuntimeError(f"zms: still overflowing at max_nn={cap} after {max_attempts} attempts")
 
 

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxzms.host import next_pow2
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
@@ -142,13 +143,9 @@ def _compiled(config, max_points, max_nn, args):
     return _COMPILED[key], 0.0
 
 
-def _next_pow2(x: int) -> int:
-    return 1 << max(0, int(x) - 1).bit_length()
-
-
 def default_max_nn(voxel_size: float, radius: float) -> int:
     """A first ZMS capacity for a voxelised surface: about 2.5 pi (rho / leaf)^2 points."""
-    return _next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
+    return next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
 
 
 def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
@@ -182,10 +179,10 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
             need = int(out.count.max())
             if need <= max_points:
                 raise RuntimeError("a per-view voxel grid overflowed")  # capacity H*W: impossible
-            max_points = _next_pow2(need)
+            max_points = next_pow2(need)
             grow = True
         if out.zms.overflow.any():
-            max_nn = max(2 * max_nn, _next_pow2(int(out.zms.count.max()) + 1))
+            max_nn = max(2 * max_nn, next_pow2(int(out.zms.count.max()) + 1))
             grow = True
         if not grow:
             info = {"max_points": max_points, "max_nn": max_nn, "attempts": attempt,

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
+from jaxzms.host import next_pow2
 from jaxzms.io._atomic import atomic_open
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -91,8 +92,8 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
     n = len(points)
-    cap = max_nn or pipeline._next_pow2(max(16, int(2.5 * np.pi * (radii.max() / max(1e-4, _spacing(points))) ** 2)))
-    size = pipeline._next_pow2(max(n, 16))
+    cap = max_nn or next_pow2(max(16, int(2.5 * np.pi * (radii.max() / max(1e-4, _spacing(points))) ** 2)))
+    size = next_pow2(max(n, 16))
     pts = np.zeros((size, 3), np.float32)
     pts[:n] = points
     valid = np.arange(size) < n
@@ -109,7 +110,7 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
         run_s = time.perf_counter() - t0
         if not res.overflow.any():
             break
-        cap = max(2 * cap, pipeline._next_pow2(int(res.count.max()) + 1))
+        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
     else:
         raise RuntimeError("ZMS capacity still overflowing")
     rows = []

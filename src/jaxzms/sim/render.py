@@ -41,7 +41,7 @@ def camera_poses(model, qpos: np.ndarray) -> np.ndarray:
 
 
 def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: float = 20.0,
-                 with_geom: bool = False):
+                 with_geom: bool = False, with_incidence: bool = False):
     """(V, H, W) float32 z-depth by C MuJoCo's `mj_multiRay` (BVH-accelerated, CPU).
 
     Args:
@@ -50,6 +50,8 @@ def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: flo
       intrinsics: camera intrinsics.
       cutoff: ignore geoms further than this along the ray, metres.
       with_geom: also return (V, H, W) int32 ids of the geoms hit (-1: none).
+      with_incidence: also return (V, H, W) float32 |cos| of the angle between each ray and the
+        surface normal it hits (0 where nothing is hit).
     """
     import mujoco
 
@@ -62,16 +64,23 @@ def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: flo
     geoms = np.full(depth.shape, -1, np.int32)
     geomid = np.zeros(n, np.int32)
     dist = np.zeros(n, np.float64)
+    normal = np.zeros(3 * n, np.float64)
+    incidence = np.zeros(depth.shape, np.float32)
     for k, q in enumerate(np.asarray(qpos, float)):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         rot = data.site_xmat[site].reshape(3, 3)
         vec = np.ascontiguousarray((rays @ rot.T).reshape(-1))
-        mujoco.mj_multiRay(model, data, data.site_xpos[site].copy(), vec, groups, 1, -1, geomid, dist, None, n, cutoff)
+        mujoco.mj_multiRay(model, data, data.site_xpos[site].copy(), vec, groups, 1, -1, geomid, dist,
+                           normal if with_incidence else None, n, cutoff)
         hit = geomid >= 0
         depth[k] = np.where(hit, dist * cos, 0.0).reshape(depth.shape[1:])
         geoms[k] = geomid.reshape(depth.shape[1:])
-    return (depth, geoms) if with_geom else depth
+        if with_incidence:
+            c = np.abs(np.sum(normal.reshape(-1, 3) * vec.reshape(-1, 3), axis=1))
+            incidence[k] = np.where(hit, c, 0.0).reshape(depth.shape[1:])
+    extra = ((geoms,) if with_geom else ()) + ((incidence,) if with_incidence else ())
+    return (depth, *extra) if extra else depth
 
 
 def mjx_depth_fn(model, intrinsics: Intrinsics):
