@@ -21,12 +21,27 @@ def _jitted_zms():
 
 @functools.cache
 def _jitted_fullest_cell():
-    def fullest(points, radius, valid):
+    def fullest(points, radius, use):
         points = jnp.asarray(points, jnp.float32)
-        use = jnp.all(jnp.isfinite(points), axis=1) & valid
         return neighbours.fullest_cell(jnp.where(use[:, None], points, 0.0), use, radius)
 
     return jax.jit(fullest)
+
+
+def _usable(points: np.ndarray, valid) -> np.ndarray:
+    """(N,) rows the kernels use: finite and in the caller's mask."""
+    use = np.all(np.isfinite(points), axis=1)
+    return use if valid is None else use & np.asarray(valid, bool)
+
+
+def first_capacity(points, radius: float, *, valid=None, at_least: int = 16) -> int:
+    """A ZMS `max_nn` under which no grid cell is truncated: the fullest cell, by a sort-free
+    pre-pass, rounded up to a power of two (a ball may still hold more: grow on overflow)."""
+    pts = np.asarray(points)
+    if len(pts) == 0:
+        return next_pow2(at_least)
+    fullest = int(_jitted_fullest_cell()(pts, float(radius), _usable(pts, valid)))
+    return next_pow2(max(at_least, fullest))
 
 
 @functools.cache
@@ -89,16 +104,11 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
     if valid is not None and np.shape(valid) != (len(pts),):
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
     fn = _jitted_zms()
-    cap = int(max_nn)
-    if len(pts):
-        mask = np.ones(len(pts), bool) if valid is None else np.asarray(valid, bool)
-        cap = max(cap, next_pow2(int(_jitted_fullest_cell()(pts, float(radius), mask))))
+    cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
     for attempt in range(1, max_attempts + 1):
         res = jax.device_get(fn(pts, float(radius), valid=valid, max_nn=cap))
         if not res.overflow.any():
-            use = np.all(np.isfinite(pts), axis=1)
-            if valid is not None:
-                use &= np.asarray(valid, bool)
+            use = _usable(pts, valid)
             return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
         # A ball's count is only a lower bound where cells were truncated: at least double.
         cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))

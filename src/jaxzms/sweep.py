@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.host import next_pow2
+from jaxzms.host import first_capacity, next_pow2
 from jaxzms.io._atomic import atomic_open
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -92,7 +92,7 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
     n = len(points)
-    cap = max_nn or next_pow2(max(16, int(2.5 * np.pi * (radii.max() / max(1e-4, _spacing(points))) ** 2)))
+    cap = max_nn or first_capacity(points, float(radii.max()))
     size = next_pow2(max(n, 16))
     pts = np.zeros((size, 3), np.float32)
     pts[:n] = points
@@ -126,15 +126,6 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
             "zms_norm_max_m": float(norm.max(initial=0.0)),
         })
     return rows, run_s, compile_s, cap
-
-
-def _spacing(points: np.ndarray) -> float:
-    """Typical point spacing of a voxelised surface cloud (from its bounding box and count)."""
-    if len(points) < 2:
-        return 1.0
-    extent = np.ptp(points, axis=0)
-    area = 2 * (extent[0] * extent[1] + extent[1] * extent[2] + extent[0] * extent[2])
-    return float(np.sqrt(max(area, 1e-12) / len(points)))
 
 
 def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis") -> list[dict]:
