@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.kernels import neighbours
+from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.kernels.voxel import voxel_down_sample
 
@@ -17,6 +18,11 @@ from jaxzms.kernels.voxel import voxel_down_sample
 @functools.cache
 def _jitted_zms():
     return jax.jit(zero_moment_shift, static_argnames=("max_nn",))
+
+
+@functools.cache
+def _jitted_normals():
+    return jax.jit(estimate_normals, static_argnames=("max_nn",))
 
 
 @functools.cache
@@ -99,20 +105,53 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: in
       ZmsReport (NumPy arrays).
     """
     pts = np.asarray(points)
+    _check_cloud(pts, valid)
+    fn = _jitted_zms()
+    cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
+    res, cap, attempt = _grown(lambda c: fn(pts, float(radius), valid=valid, max_nn=c), cap,
+                               max_attempts, "zms")
+    use = _usable(pts, valid)
+    return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
+
+
+def _grown(run, cap: int, max_attempts: int, what: str):
+    """Run `run(cap)` (a kernel returning `count` and `overflow`) growing `cap` until nothing
+    overflows: (result on the host, capacity, attempts)."""
+    for attempt in range(1, max_attempts + 1):
+        res = jax.device_get(run(cap))
+        if not res.overflow.any():
+            return res, cap, attempt
+        # A ball's count is only a lower bound where cells were truncated: at least double.
+        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
+    raise RuntimeError(f"{what}: still overflowing at max_nn={cap} after {max_attempts} attempts")
+
+
+def _check_cloud(pts: np.ndarray, valid) -> None:
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
     if valid is not None and np.shape(valid) != (len(pts),):
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
-    fn = _jitted_zms()
+
+
+def normals(points, radius: float, *, valid=None, viewpoint=None, max_nn: int = 64,
+            max_attempts: int = 8):
+    """PCA normals over the closed radius ball, capacity grown until exact (NumPy `Normals`).
+
+    Args:
+      points: (N, 3) array-like, metres; NaN / inf rows are invalid.
+      radius: ball radius, metres, > 0.
+      valid: optional (N,) bool mask.
+      viewpoint: optional (3,) point to orient the normals towards.
+      max_nn: smallest capacity tried (see `zms`).
+    """
+    pts = np.asarray(points)
+    _check_cloud(pts, valid)
+    fn = _jitted_normals()
+    vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
     cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
-    for attempt in range(1, max_attempts + 1):
-        res = jax.device_get(fn(pts, float(radius), valid=valid, max_nn=cap))
-        if not res.overflow.any():
-            use = _usable(pts, valid)
-            return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
-        # A ball's count is only a lower bound where cells were truncated: at least double.
-        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
-    raise RuntimeError(f"zms: still overflowing at max_nn={cap} after {max_attempts} attempts")
+    res, _, _ = _grown(lambda c: fn(pts, float(radius), valid=valid, max_nn=c, viewpoint=vp), cap,
+                       max_attempts, "normals")
+    return res
 
 
 def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:

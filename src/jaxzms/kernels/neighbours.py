@@ -33,6 +33,7 @@ _OFFSETS = jnp.array(
     [(di, dj, dk) for dk in (-1, 0, 1) for dj in (-1, 0, 1) for di in (-1, 0, 1)], jnp.int32
 )  # (27, 3)
 SCAN_BLOCK = 4
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # second-moment components
 """Points of a cell scanned per query in one step of the candidate loop."""
 
 
@@ -138,7 +139,8 @@ def ball_sums(
     max_nn: int,
     *,
     chunk: int | None = None,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
+    second: bool = False,
+) -> tuple[jax.Array, ...]:
     """Sum of (p - q) and number of points p with |p - q| <= radius, for each query q.
 
     Each query walks its own non-empty cells, `SCAN_BLOCK` points per step, so its work tracks
@@ -151,11 +153,14 @@ def ball_sums(
       radius: metres.
       max_nn: most points scanned per cell.
       chunk: queries scanned together (static); default `default_chunk(Q)`.
+      second: also sum the second moments (static), for covariances (normals).
 
     Returns:
       sum: (Q, 3) float32, sum of p - q over the ball.
       count: (Q,) int32.
       truncated: (Q,) bool, some cell around q held more than `max_nn` points (not all scanned).
+      outer: only if `second`: (Q, 6) float32, sums of d_x d_x, d_y d_y, d_z d_z, d_x d_y,
+        d_x d_z, d_y d_z with d = p - q.
     """
     q = queries.shape[0]
     chunk = default_chunk(q) if chunk is None else max(1, min(chunk, q))
@@ -177,7 +182,7 @@ def ball_sums(
         rows = jnp.arange(x.shape[0])
 
         def body(state):
-            k, off, acc, cnt = state
+            k, off, acc, cnt, acc2 = state
             first_k, size_k = first[rows, k], size[rows, k]
             offset = off[:, None] + lanes  # (C, B)
             p = grid.sorted_points[jnp.minimum(first_k[:, None] + offset, n - 1)]
@@ -185,20 +190,24 @@ def ball_sums(
             inside = (offset < size_k[:, None]) & (jnp.sum(d * d, axis=-1) <= r2)
             acc = acc + jnp.sum(jnp.where(inside[..., None], d, 0.0), axis=1)
             cnt = cnt + jnp.sum(inside, axis=1, dtype=jnp.int32)
+            if second:
+                dd = jnp.stack([d[..., i] * d[..., j] for i, j in _PAIRS], axis=-1)
+                acc2 = acc2 + jnp.sum(jnp.where(inside[..., None], dd, 0.0), axis=1)
             off = off + SCAN_BLOCK
             done = off >= size_k
             k = jnp.where(done, nxt[rows, jnp.minimum(k + 1, 27)], k)
             off = jnp.where(done, 0, off)
-            return k, off, acc, cnt
+            return k, off, acc, cnt, acc2
 
         init = (
             nxt[:, 0],
             jnp.zeros(x.shape[:1], jnp.int32),
             jnp.zeros(x.shape, jnp.float32),
             jnp.zeros(x.shape[:1], jnp.int32),
+            jnp.zeros((x.shape[0], 6 if second else 0), jnp.float32),
         )
-        _, _, acc, cnt = jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)
-        return acc, cnt
+        _, _, acc, cnt, acc2 = jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)
+        return acc, cnt, acc2
 
     pad = (-q) % chunk
 
@@ -206,9 +215,11 @@ def ball_sums(
         a = jnp.pad(a, [(0, pad)] + [(0, 0)] * (a.ndim - 1), constant_values=fill)
         return a.reshape(-1, chunk, *a.shape[1:])
 
-    acc, cnt = jax.lax.map(
+    acc, cnt, acc2 = jax.lax.map(
         scan_chunk, (split(queries), split(start), split(count), split(next_cell, 27))
     )
     acc = acc.reshape(-1, 3)[:q]
     cnt = cnt.reshape(-1)[:q]
+    if second:
+        return acc, cnt, truncated, acc2.reshape(-1, 6)[:q]
     return acc, cnt, truncated

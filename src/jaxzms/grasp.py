@@ -1,0 +1,310 @@
+"""LoCoMo grasp ranking on the host: a cloud in, ranked parallel-jaw grasps out.
+
+    cloud -> [voxel grid] -> ZMS at rho and PCA normals (kernels) -> antipodal pairs x rotations
+          -> LoCoMo contact scores, collision and bench tests (kernels.locomo) -> top-k grasps
+
+`rank_grasps` handles one cloud; `rank_grasps_batch` pads several clouds to one shape and ranks
+them in one vmapped call (the GPU path). Capacities (ball sizes, contact neighbourhoods) are
+chosen and grown here, outside jit, so no result is silently truncated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxzms import host
+from jaxzms.gripper import ROBOTIQ_2F85, Gripper, pad_zms
+from jaxzms.kernels import locomo
+from jaxzms.kernels.normals import estimate_normals
+from jaxzms.kernels.zms import zero_moment_shift
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspConfig:
+    """What `rank_grasps` does (lengths in metres, angles in degrees).
+
+    Attributes:
+      gripper: the gripper model.
+      radius: rho of the ZMS compared by LoCoMo.
+      voxel_size: voxel grid applied to the cloud first (None: use the cloud as given).
+      normal_radius: PCA ball radius for normals (None: 3 x voxel_size, or rho if no voxel).
+      sigma: standard deviation of the isotropic Gaussian of eq. 2.5 (None: Sigma = (rho/100) I
+        as in the LoCoMo authors' code, i.e. sigma = sqrt(rho / 100) with rho in metres).
+      num_anchors, partners, rotations: candidate counts (pairs = anchors x partners).
+      friction: Coulomb coefficient; the friction cone's half angle is atan(friction).
+      max_tilt_deg: largest approach angle from straight down.
+      contact_depth, clearance, min_contacts, bench_z, weights, centroid_sigma: see
+        `jaxzms.kernels.locomo.LocomoParams`.
+      seed: anchor sampling seed.
+    """
+
+    gripper: Gripper = ROBOTIQ_2F85
+    radius: float = 0.016
+    voxel_size: float | None = 0.004
+    normal_radius: float | None = None
+    sigma: float | None = None
+    num_anchors: int = 256
+    partners: int = 2
+    rotations: int = 10
+    friction: float = 0.3
+    max_tilt_deg: float = 60.0
+    contact_depth: float = 0.004
+    clearance: float = 0.002
+    min_contacts: int = 5
+    bench_z: float = 0.0
+    weights: tuple[float, float] = (0.5, 0.5)
+    centroid_sigma: float | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        for f in ("radius", "friction", "max_tilt_deg", "contact_depth"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{f} must be finite and > 0, got {v!r}")
+        for f in ("voxel_size", "normal_radius", "sigma", "centroid_sigma"):
+            v = getattr(self, f)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{f} must be finite and > 0 (or None), got {v!r}")
+        for f in ("num_anchors", "partners", "rotations"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f} must be >= 1, got {getattr(self, f)!r}")
+        if len(self.weights) != 2 or min(self.weights) < 0 or abs(sum(self.weights) - 1) > 1e-6:
+            raise ValueError(f"weights must be two numbers >= 0 summing to 1, got {self.weights!r}")
+
+    @property
+    def normal_ball(self) -> float:
+        if self.normal_radius is not None:
+            return self.normal_radius
+        return 3 * self.voxel_size if self.voxel_size is not None else self.radius
+
+    @property
+    def sigma_m(self) -> float:
+        return self.sigma if self.sigma is not None else math.sqrt(self.radius / 100)
+
+    def params(self, contact_capacity: int) -> locomo.LocomoParams:
+        return locomo.LocomoParams(
+            gripper=self.gripper, num_anchors=self.num_anchors, partners=self.partners,
+            rotations=self.rotations, cone=math.atan(self.friction),
+            max_tilt=math.radians(self.max_tilt_deg), contact_depth=self.contact_depth,
+            clearance=self.clearance, min_contacts=self.min_contacts,
+            contact_capacity=contact_capacity, bench_z=self.bench_z, weights=tuple(self.weights),
+            centroid_sigma=self.centroid_sigma)
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSet:
+    """Ranked grasps of one cloud, best first, in the cloud's frame (NumPy).
+
+    Attributes:
+      position: (K, 3) grasp centre, between the pad centres.
+      rotation: (K, 3, 3) columns: closing axis, y, approach.
+      width: (K,) pad-to-pad distance at contact.
+      score: (K,) LoCoMo rank R.
+      contact: (K, 2) C_1, C_2; contacts: (K, 2) points under each pad.
+      candidates: candidates scored; feasible: candidates that passed every test.
+      rejected: counts by reason (no pair, tilt, bench, collision, few contacts).
+      cloud: (N, 3) the cloud that was ranked (after the voxel grid).
+      timings: seconds (prepare, rank, compile apart where measured).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    width: np.ndarray
+    score: np.ndarray
+    contact: np.ndarray
+    contacts: np.ndarray
+    candidates: int
+    feasible: int
+    rejected: dict
+    cloud: np.ndarray
+    timings: dict
+
+    @property
+    def quaternion_xyzw(self) -> np.ndarray:
+        """(K, 4) rotations as unit quaternions (x, y, z, w), the ROS order."""
+        return np.array([_quat_xyzw(r) for r in self.rotation]).reshape(-1, 4)
+
+    def to_json(self, config: GraspConfig) -> dict:
+        rows = []
+        for i in range(len(self.score)):
+            rot = self.rotation[i]
+            rows.append({
+                "rank": i + 1, "score": float(self.score[i]),
+                "position": self.position[i].tolist(),
+                "quaternion_xyzw": self.quaternion_xyzw[i].tolist(),
+                "closing_axis": rot[:, 0].tolist(), "approach": rot[:, 2].tolist(),
+                "width": float(self.width[i]), "contact_scores": self.contact[i].tolist(),
+                "contact_points": self.contacts[i].tolist(),
+            })
+        g = dataclasses.asdict(config.gripper)
+        cfg = {k: v for k, v in dataclasses.asdict(config).items() if k != "gripper"}
+        return {"frame": "base_link", "gripper": g, "config": cfg, "sigma_m": config.sigma_m,
+                "normal_radius_m": config.normal_ball, "points": int(len(self.cloud)),
+                "candidates": self.candidates, "feasible": self.feasible,
+                "rejected": self.rejected, "timings_s": self.timings, "grasps": rows}
+
+
+REASONS = ("no_pair", "tilt", "bench", "collision", "few_contacts")
+
+
+def _quat_xyzw(r: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> unit quaternion (x, y, z, w), Shepperd's method."""
+    t = np.trace(r)
+    if t > 0:
+        s = math.sqrt(t + 1.0) * 2
+        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
+        q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
+        q[i] = s / 4
+        q[j] = (r[j, i] + r[i, j]) / s
+        q[k] = (r[k, i] + r[i, k]) / s
+    q = np.asarray(q)
+    q = q / np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
+
+
+@functools.cache
+def _jitted_rank(params: locomo.LocomoParams, batched: bool):
+    def one(points, shift, normals, valid, pad_shift, key, sigma_inv):
+        return locomo.rank_scene(points, shift, normals, valid, pad_shift, key, params, sigma_inv)
+
+    fn = jax.vmap(one, in_axes=(0, 0, 0, 0, None, 0, None)) if batched else one
+    return jax.jit(fn)
+
+
+@functools.cache
+def _jitted_features(max_nn: int, batched: bool):
+    def one(points, valid, radius, normal_radius):
+        z = zero_moment_shift(points, radius, valid=valid, max_nn=max_nn)
+        nr = estimate_normals(points, normal_radius, valid=valid, max_nn=max_nn)
+        return z.shift, nr.normal, z.count, nr.count, z.overflow | nr.overflow
+
+    fn = jax.vmap(one, in_axes=(0, 0, None, None)) if batched else one
+    return jax.jit(fn)
+
+
+def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
+    """The cloud LoCoMo ranks: finite rows, voxelised at `config.voxel_size` if set."""
+    pts = np.asarray(points, np.float32)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        raise ValueError("the cloud has no finite points to grasp")
+    if config.voxel_size is not None:
+        pts = host.voxel(pts, config.voxel_size)
+    return pts
+
+
+def _features(clouds: np.ndarray, valid: np.ndarray, config: GraspConfig, batched: bool):
+    """ZMS shift and normals, capacity grown until no ball overflows."""
+    big = max(config.radius, config.normal_ball)
+    flat = clouds.reshape(-1, 3)
+    cap = host.first_capacity(np.where(valid.reshape(-1, 1), flat, np.nan), big)
+    while True:
+        shift, normal, zc, nc, over = jax.device_get(_jitted_features(cap, batched)(
+            clouds, valid, np.float32(config.radius), np.float32(config.normal_ball)))
+        if not over.any():
+            return shift, normal
+        cap = max(2 * cap, host.next_pow2(int(max(zc.max(), nc.max())) + 1))
+
+
+def _sigma_inv(config: GraspConfig) -> np.ndarray:
+    return np.eye(3, dtype=np.float32) / np.float32(config.sigma_m ** 2)
+
+
+def _run_rank(clouds, shift, normal, valid, config: GraspConfig, keys, batched: bool):
+    """Rank with a contact capacity grown until no neighbourhood overflows."""
+    pads = pad_zms(config.gripper, config.radius)
+    cap = 128
+    while True:
+        params = config.params(cap)
+        fn = _jitted_rank(params, batched)
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, keys, _sigma_inv(config)))
+        elapsed = time.perf_counter() - t0
+        out = jax.device_get(out)
+        if not out.overflow.any() or cap >= clouds.shape[-2]:
+            return out, elapsed
+        cap *= 2
+
+
+def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict) -> GraspSet:
+    score = g.score.reshape(-1)
+    valid = g.valid.reshape(-1)
+    order = np.argsort(-np.where(valid, score, -1.0), kind="stable")
+    order = order[valid[order]]
+    centre = g.centre.reshape(-1, 3)
+    picked = []
+    for i in order:
+        if len(picked) >= top_k:
+            break
+        if min_separation > 0 and picked:
+            if np.min(np.linalg.norm(centre[picked] - centre[i], axis=1)) < min_separation:
+                continue
+        picked.append(i)
+    picked = np.asarray(picked, int)
+    reason = g.reason.reshape(-1)
+    rejected = {name: int(np.sum(reason == k + 1)) for k, name in enumerate(REASONS)}
+    return GraspSet(
+        position=centre[picked], rotation=g.rotation.reshape(-1, 3, 3)[picked],
+        width=g.width.reshape(-1)[picked], score=score[picked],
+        contact=g.contact.reshape(-1, 2)[picked], contacts=g.contacts.reshape(-1, 2)[picked],
+        candidates=int(score.size), feasible=int(valid.sum()), rejected=rejected, cloud=cloud,
+        timings=timings)
+
+
+def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
+                min_separation: float = 0.0) -> GraspSet:
+    """Rank parallel-jaw grasps on one cloud by LoCoMo.
+
+    Args:
+      points: (N, 3) cloud in a frame whose z is up and whose bench top is z = config.bench_z
+        (base_link for `jaxzms scan` outputs).
+      config: gripper, rho, candidate and scoring settings.
+      top_k: grasps returned.
+      min_separation: skip a grasp whose centre lies closer than this to a better one (0: keep
+        the exact ranking).
+
+    Returns:
+      GraspSet, best first.
+    """
+    t0 = time.perf_counter()
+    cloud = prepare_cloud(points, config)
+    valid = np.ones(len(cloud), bool)
+    shift, normal = _features(cloud, valid, config, batched=False)
+    t1 = time.perf_counter()
+    key = jax.random.PRNGKey(config.seed)
+    g, rank_s = _run_rank(cloud, shift, normal, valid, config, key, batched=False)
+    timings = {"features_s": t1 - t0, "rank_s": rank_s, "total_s": time.perf_counter() - t0}
+    return _select(g, cloud, top_k, min_separation, timings)
+
+
+def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
+                      min_separation: float = 0.0) -> list[GraspSet]:
+    """Rank several clouds in one vmapped call (padded to the largest, masked)."""
+    prepared = [prepare_cloud(c, config) for c in clouds]
+    n = host.next_pow2(max(len(c) for c in prepared))
+    pts = np.zeros((len(prepared), n, 3), np.float32)
+    valid = np.zeros((len(prepared), n), bool)
+    for b, c in enumerate(prepared):
+        pts[b, : len(c)] = c
+        valid[b, : len(c)] = True
+    t0 = time.perf_counter()
+    shift, normal = _features(pts, valid, config, batched=True)
+    t1 = time.perf_counter()
+    keys = jax.random.split(jax.random.PRNGKey(config.seed), len(prepared))
+    g, rank_s = _run_rank(pts, shift, normal, valid, config, keys, batched=True)
+    timings = {"features_s": t1 - t0, "rank_s": rank_s, "scenes": len(prepared)}
+    return [_select(jax.tree.map(lambda a: a[b], g), prepared[b], top_k, min_separation, timings)
+            for b in range(len(prepared))]

@@ -1,0 +1,308 @@
+"""LoCoMo (Local Contact Moment) grasp candidates and scores for a parallel-jaw gripper.
+
+Thesis 2.5-2.6 (Adjigble et al. 2018): for a finger placed on the object, every object point X
+under its pad (projected perpendicularly onto the pad plane) is compared with the pad's own ZMS
+at that spot, eps = n_rho(X) - n_rho(finger), by
+
+    C_rho = phi(eps; 0, Sigma) / phi(0; 0, Sigma) = exp(-eps^T Sigma^-1 eps / 2)
+
+(eq. 2.5: a perfect fit scores 1); C_i is the mean of C_rho over the N_S object points under
+finger i (eq. 2.8) and a grasp's rank is R = k * prod_i C_i^w_i with sum w_i = 1 (eq. 2.9; k = 1).
+
+Candidates: anchor points drawn from a seed; for each, the partners whose chord is antipodal
+within the friction cone (|n . chord| >= cos(cone) at both ends, normals from PCA so their sign
+does not matter) and whose length fits the stroke, most antipodal first; `rotations` approach
+directions about each chord, spread over +-max_tilt around the most downward one. A grasp is
+rejected where a finger (the whole volume it sweeps from fully open to the contact), the palm or
+the bench meets it, where it approaches more than max_tilt from straight down, or where a pad
+has fewer than `min_contacts` object points under it.
+
+The gripper is any object with the attributes of `jaxzms.gripper.Gripper` (static: it is part
+of the compiled function); the pads' ZMS is an array input. Everything has fixed shapes with
+masks, so one scene's ranking jits and vmaps over scenes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+@dataclasses.dataclass(frozen=True)
+class LocomoParams:
+    """Static parameters of candidate generation and scoring (lengths in metres, angles in rad).
+
+    Attributes:
+      gripper: a `jaxzms.gripper.Gripper`.
+      num_anchors: anchor points drawn per scene.
+      partners: partner points kept per anchor (the most antipodal).
+      rotations: approach directions per point pair.
+      cone: friction-cone half angle, atan(mu).
+      max_tilt: largest angle of the approach from straight down (-z of the cloud's frame).
+      contact_depth: an object point is under a pad when it lies within this distance in front of
+        the pad plane (towards the other finger) or `clearance` behind it.
+      clearance: free space a finger, the palm and the bench keep from the cloud.
+      min_contacts: fewest object points under each pad.
+      contact_capacity: most cloud points gathered around each contact (overflow flagged).
+      bench_z: height of the bench top in the cloud's frame (base_link: 0).
+      weights: (w_1, w_2) of eq. 2.9.
+      centroid_sigma: optional length scale of the centroid weight exp(-d^2 / 2 s^2), d the
+        grasp centre's distance to the cloud's centroid (the thesis's proposal, for single
+        homogeneous objects); None for none.
+      chunk: point pairs scored together (memory per step ~ chunk x rotations x points).
+    """
+
+    gripper: Any
+    num_anchors: int = 256
+    partners: int = 2
+    rotations: int = 10
+    cone: float = 0.2915  # atan(0.3)
+    max_tilt: float = 1.0472  # 60 degrees
+    contact_depth: float = 0.004
+    clearance: float = 0.002
+    min_contacts: int = 5
+    contact_capacity: int = 256
+    bench_z: float = 0.0
+    weights: tuple[float, float] = (0.5, 0.5)
+    centroid_sigma: float | None = None
+    chunk: int = 16
+
+
+class Pairs(NamedTuple):
+    """Antipodal point pairs: (A, P) indices into the cloud, ok mask and antipodality."""
+
+    first: jax.Array
+    second: jax.Array
+    ok: jax.Array
+    quality: jax.Array
+
+
+class Grasps(NamedTuple):
+    """Every candidate of a scene, (M, R) = (pairs, rotations), in the cloud's frame.
+
+    Attributes:
+      centre: (M, R, 3) grasp centre (between the pad centres).
+      rotation: (M, R, 3, 3) columns: closing axis x, y = z cross x, approach z.
+      width: (M, R) pad-to-pad distance at contact.
+      contact: (M, R, 2) C_1, C_2 (eq. 2.8).
+      contacts: (M, R, 2) int32 object points under each pad (N_S).
+      score: (M, R) R = k prod C_i^w_i (times the centroid weight); 0 where not valid.
+      valid: (M, R) candidate passed every test.
+      reason: (M, R) int32 first failed test: 0 ok, 1 no pair, 2 tilt, 3 bench, 4 collision,
+        5 too few contacts.
+      overflow: (M,) a contact neighbourhood held more than `contact_capacity` points (its
+        scores may be inexact: grow the capacity).
+    """
+
+    centre: jax.Array
+    rotation: jax.Array
+    width: jax.Array
+    contact: jax.Array
+    contacts: jax.Array
+    score: jax.Array
+    valid: jax.Array
+    reason: jax.Array
+    overflow: jax.Array
+
+
+def antipodal_pairs(points, normals, valid, key, params: LocomoParams) -> Pairs:
+    """Anchors drawn from `key` among valid points with a normal; for each, the `partners` most
+    antipodal points whose distance fits [min_width, stroke]."""
+    n = points.shape[0]
+    g = params.gripper
+    has_normal = valid & (jnp.sum(normals * normals, axis=1) > 0.5)
+    prio = jnp.where(has_normal, jax.random.uniform(key, (n,)), -1.0)
+    a = min(params.num_anchors, n)
+    prio_a, anchor = jax.lax.top_k(prio, a)
+    cos_cone = jnp.cos(jnp.float32(params.cone))
+    k = min(params.partners, n)
+
+    def partners(args):
+        p, nrm = args  # (3,), (3,)
+        d = points - p
+        dist = jnp.sqrt(jnp.sum(d * d, axis=1))
+        u = d / jnp.maximum(dist, 1e-12)[:, None]
+        c1 = jnp.abs(u @ nrm)
+        c2 = jnp.abs(jnp.sum(u * normals, axis=1))
+        ok = has_normal & (dist >= max(g.min_width, 1e-6)) & (dist <= g.stroke)
+        ok = ok & (c1 >= cos_cone) & (c2 >= cos_cone)
+        q, j = jax.lax.top_k(jnp.where(ok, jnp.minimum(c1, c2), -1.0), k)
+        return j.astype(jnp.int32), q
+
+    second, quality = jax.lax.map(partners, (points[anchor], normals[anchor]))
+    ok = (prio_a >= 0)[:, None] & (quality >= 0)
+    first = jnp.broadcast_to(anchor[:, None].astype(jnp.int32), second.shape)
+    return Pairs(first, second, ok, quality)
+
+
+def _pair_frames(p1, p2, rotations: int, max_tilt: float):
+    """Per pair: centre, closing axis a, width, and per rotation the approach z and y axes."""
+    d = p2 - p1
+    width = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    a = d / jnp.maximum(width, 1e-12)[..., None]
+    centre = 0.5 * (p1 + p2)
+    down = jnp.array([0.0, 0.0, -1.0], jnp.float32)
+    b0 = down - (a @ down)[..., None] * a
+    nb = jnp.sqrt(jnp.sum(b0 * b0, axis=-1))
+    # A vertical chord has no downward approach: take any perpendicular (its tilt rejects it).
+    alt = jnp.cross(a, jnp.array([1.0, 0.0, 0.0], jnp.float32))
+    alt = jnp.where((jnp.sum(alt * alt, -1) > 1e-6)[..., None], alt,
+                    jnp.cross(a, jnp.array([0.0, 1.0, 0.0], jnp.float32)))
+    alt = alt / jnp.sqrt(jnp.sum(alt * alt, axis=-1, keepdims=True))
+    b0 = jnp.where((nb > 1e-6)[..., None], b0 / jnp.maximum(nb, 1e-12)[..., None], alt)
+    e2 = jnp.cross(a, b0)
+    if rotations == 1:
+        theta = jnp.zeros((1,), jnp.float32)
+    else:
+        theta = jnp.linspace(-max_tilt, max_tilt, rotations, dtype=jnp.float32)
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    return centre, a, width, b0, e2, cos, sin
+
+
+def _box_min_z(cz, kx, ky, kz, lo, hi):
+    """Lowest world z over a local box [lo, hi] (3-tuples) given the local axes' z components."""
+    out = cz
+    for k, l, h in ((kx, lo[0], hi[0]), (ky, lo[1], hi[1]), (kz, lo[2], hi[2])):
+        out = out + jnp.minimum(k * l, k * h)
+    return out
+
+
+def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
+                 params: LocomoParams, sigma_inv) -> Grasps:
+    """Score every (pair, rotation) candidate of one scene.
+
+    Args:
+      points: (N, 3) cloud; shift: (N, 3) its ZMS n_rho; valid: (N,) bool.
+      collision: (Nc, 3) points the gripper must not meet (usually the cloud), with
+        collision_valid (Nc,).
+      pad_shift: (2, ny, nz, 3) each pad's ZMS in the gripper frame (`jaxzms.gripper.pad_zms`).
+      pairs: from `antipodal_pairs`.
+      sigma_inv: (3, 3) inverse covariance Sigma^-1 of eq. 2.5.
+    """
+    g = params.gripper
+    n = points.shape[0]
+    ny, nz = pad_shift.shape[1:3]
+    first = pairs.first.reshape(-1)
+    second = pairs.second.reshape(-1)
+    pair_ok = pairs.ok.reshape(-1)
+    m = first.shape[0]
+    centre, a, width, b0, e2, cos, sin = _pair_frames(
+        points[first], points[second], params.rotations, params.max_tilt)
+    pts_pad = jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)])
+    shift_pad = jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)])
+    col = jnp.where(collision_valid[:, None], collision, jnp.inf)
+    cap = min(params.contact_capacity, n)
+    hw, hh = g.pad_width / 2, g.pad_height / 2
+    reach = g.stroke / 2 + g.finger_thickness
+    clr, depth = params.clearance, params.contact_depth
+    r_pad2 = hw * hw + hh * hh + (depth + clr) ** 2
+    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
+    centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
+
+    def one_chunk(args):
+        c, ax, w, u0, u1, ok0, i1, i2 = args  # (C, 3) ... (C,)
+        # Local axes per rotation: z = cos b0 + sin e2, y = sin b0 - cos e2.
+        zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
+        yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
+        # --- collision: the cloud in each pair's frame, then per rotation
+        d = col[None] - c[:, None]  # (C, Nc, 3)
+        x = jnp.sum(d * ax[:, None], -1)[:, None]  # (C, 1, Nc)
+        pu = jnp.sum(d * u0[:, None], -1)[:, None]
+        pv = jnp.sum(d * u1[:, None], -1)[:, None]
+        ly = sin[None, :, None] * pu - cos[None, :, None] * pv  # (C, R, Nc)
+        lz = cos[None, :, None] * pu + sin[None, :, None] * pv
+        ax_ = jnp.abs(x)
+        finger = ((ax_ >= w[:, None, None] / 2 + clr) & (ax_ <= reach)
+                  & (jnp.abs(ly) <= hw + clr) & (lz >= -g.finger_length) & (lz <= hh + clr))
+        palm = ((ax_ <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
+                & (lz >= -g.finger_length - pz))
+        collide = jnp.any(finger | palm, axis=-1)  # (C, R)
+        # --- bench: lowest point of the fingers and the palm
+        kx, ky, kz = ax[:, None, 2], yax[..., 2], zax[..., 2]
+        cz = c[:, None, 2]
+        fmin = _box_min_z(cz, kx, ky, kz, (-reach, -hw, -g.finger_length), (reach, hw, hh))
+        pmin = _box_min_z(cz, kx, ky, kz, (-px, -py, -g.finger_length - pz), (px, py, -g.finger_length))
+        bench = jnp.minimum(fmin, pmin) < params.bench_z + clr
+        tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
+        # --- contacts: the cloud points near each pad centre, gathered once per pair
+        def contact(p_i, sign, f):
+            d2 = jnp.sum((pts_pad[None, :n] - p_i[:, None]) ** 2, -1)  # (C, N)
+            near = d2 <= r_pad2
+            idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(near)
+            over = jnp.sum(near, axis=1) > cap
+            q = pts_pad[idx] - c[:, None]  # (C, K, 3)
+            s_obj = shift_pad[idx]
+            qx = jnp.sum(q * ax[:, None], -1)[:, None]  # (C, 1, K)
+            qu = jnp.sum(q * u0[:, None], -1)[:, None]
+            qv = jnp.sum(q * u1[:, None], -1)[:, None]
+            qy = sin[None, :, None] * qu - cos[None, :, None] * qv  # (C, R, K)
+            qz = cos[None, :, None] * qu + sin[None, :, None] * qv
+            plane = sign * w[:, None, None] / 2  # pad plane x
+            depth_in = (sign * (plane - qx))  # > 0 in front of the pad (towards the other)
+            under = ((jnp.abs(qy) <= hw) & (jnp.abs(qz) <= hh) & (depth_in >= -clr)
+                     & (depth_in <= depth) & jnp.isfinite(qx))
+            iy = jnp.clip(jnp.floor((qy + hw) / (2 * hw) * ny).astype(jnp.int32), 0, ny - 1)
+            iz = jnp.clip(jnp.floor((qz + hh) / (2 * hh) * nz).astype(jnp.int32), 0, nz - 1)
+            nf = pad_shift[f][iy, iz]  # (C, R, K, 3) gripper frame
+            nf_world = (nf[..., 0:1] * ax[:, None, None] + nf[..., 1:2] * yax[:, :, None]
+                        + nf[..., 2:3] * zax[:, :, None])
+            eps = s_obj[:, None] - nf_world
+            mahal = jnp.einsum("...i,ij,...j->...", eps, sigma_inv, eps)
+            c_rho = jnp.exp(-0.5 * mahal)
+            cnt = jnp.sum(under, axis=-1)
+            c_i = jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1)
+            return c_i, cnt.astype(jnp.int32), over
+
+        c1, n1, o1 = contact(c - ax * (w / 2)[:, None], -1.0, 0)
+        c2, n2, o2 = contact(c + ax * (w / 2)[:, None], 1.0, 1)
+        few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
+        reason = jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
+            collide, 4, jnp.where(few, 5, 0)))))
+        good = reason == 0
+        w1, w2 = params.weights
+        score = jnp.power(c1, w1) * jnp.power(c2, w2)
+        if params.centroid_sigma is not None:
+            dc = jnp.sum((c - centroid) ** 2, -1)
+            score = score * jnp.exp(-0.5 * dc / params.centroid_sigma**2)[:, None]
+        score = jnp.where(good, score, 0.0)
+        rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
+        return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, good,
+                reason.astype(jnp.int32), o1 | o2)
+
+    chunk = max(1, min(params.chunk, m))
+    pad = (-m) % chunk
+
+    def split(arr):
+        arr = jnp.pad(arr, [(0, pad)] + [(0, 0)] * (arr.ndim - 1))
+        return arr.reshape(-1, chunk, *arr.shape[1:])
+
+    outs = jax.lax.map(one_chunk, tuple(split(v) for v in
+                                        (centre, a, width, b0, e2, pair_ok, first, second)))
+    rot, contact, contacts, score, good, reason, over = (
+        o.reshape(-1, *o.shape[2:])[:m] for o in outs)
+    r = params.rotations
+    return Grasps(
+        centre=jnp.broadcast_to(centre[:, None], (m, r, 3)),
+        rotation=rot,
+        width=jnp.broadcast_to(width[:, None], (m, r)),
+        contact=contact,
+        contacts=contacts,
+        score=score,
+        valid=good,
+        reason=reason,
+        overflow=over & pair_ok,
+    )
+
+
+def rank_scene(points, shift, normals, valid, pad_shift, key, params: LocomoParams, sigma_inv,
+               collision=None, collision_valid=None) -> Grasps:
+    """Candidates and scores of one scene (the cloud is its own collision cloud by default).
+    Pure and fixed-shape: jit it, vmap it over scenes."""
+    if collision is None:
+        collision, collision_valid = points, valid
+    pairs = antipodal_pairs(points, normals, valid, key, params)
+    return score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs, params,
+                        sigma_inv)
