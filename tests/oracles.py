@@ -119,3 +119,103 @@ def ur5_dh_fk(q, d, a, alpha) -> np.ndarray:
         out = out @ np.array([[ct, -st * ca, st * sa, ai * ct], [st, ct * ca, -ct * sa, ai * st],
                               [0, sa, ca, di], [0, 0, 0, 1]])
     return out
+
+
+def pca_normals(points: np.ndarray, radius: float):
+    """PCA normals by cKDTree ball lists + np.linalg.eigh in float64: (normal (N,3), count (N,)).
+
+    The normal is the eigenvector of the smallest eigenvalue of the ball's (biased) covariance;
+    zeros where the ball holds < 3 points. Signs are arbitrary (compare |n . n_ref|)."""
+    pts = np.asarray(points, np.float64)
+    tree = cKDTree(pts)
+    lists = tree.query_ball_point(pts, radius)
+    normal = np.zeros_like(pts)
+    count = np.array([len(ix) for ix in lists])
+    gap = np.zeros(len(pts))
+    for i, ix in enumerate(lists):
+        if len(ix) < 3:
+            continue
+        q = pts[ix]
+        w, v = np.linalg.eigh(np.cov(q.T, bias=True))
+        normal[i] = v[:, 0]
+        gap[i] = (w[1] - w[0]) / max(w[2], 1e-300)
+    return normal, count, gap
+
+
+def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, max_tilt,
+                  contact_depth, clearance, min_contacts, bench_z, weights, sigma, pad_shift):
+    """LoCoMo candidates and scores by plain NumPy loops over (pair, rotation), float64.
+
+    Same definitions as jaxzms.kernels.locomo, written independently: per candidate the gripper
+    frame, brute-force point-in-box tests over the whole cloud, C_rho = exp(-|eps|^2 / 2 sigma^2),
+    C_i the mean over the points under pad i, R = C_1^w1 C_2^w2. Returns dict of arrays (M, R).
+    """
+    pts = np.asarray(points, np.float64)
+    sh = np.asarray(shift, np.float64)
+    g = gripper
+    m = len(first)
+    out = {k: np.zeros((m, rotations)) for k in ("score", "c1", "c2")}
+    out["valid"] = np.zeros((m, rotations), bool)
+    out["n1"] = np.zeros((m, rotations), int)
+    out["n2"] = np.zeros((m, rotations), int)
+    theta = np.linspace(-max_tilt, max_tilt, rotations) if rotations > 1 else np.zeros(1)
+    ny, nz = pad_shift.shape[1:3]
+    hw, hh = g.pad_width / 2, g.pad_height / 2
+    reach = g.stroke / 2 + g.finger_thickness
+    use = np.asarray(valid, bool)
+    for pi in range(m):
+        p1, p2 = pts[first[pi]], pts[second[pi]]
+        w = np.linalg.norm(p2 - p1)
+        a = (p2 - p1) / w
+        c = (p1 + p2) / 2
+        down = np.array([0.0, 0.0, -1.0])
+        b0 = down - (a @ down) * a
+        if np.linalg.norm(b0) < 1e-6:
+            continue
+        b0 /= np.linalg.norm(b0)
+        for r, t in enumerate(theta):
+            z = np.cos(t) * b0 + np.sin(t) * np.cross(a, b0)
+            y = np.cross(z, a)
+            rot = np.stack([a, y, z], axis=1)
+            if np.degrees(np.arccos(np.clip(-z[2], -1, 1))) > np.degrees(max_tilt) + 1e-4:
+                continue
+            loc = (pts[use] - c) @ rot
+            # bench: the lowest corner of the finger and palm boxes
+            corners = []
+            for lo, hi in (((-reach, -hw, -g.finger_length), (reach, hw, hh)),
+                           ((-g.palm_size[0] / 2, -g.palm_size[1] / 2, -g.finger_length - g.palm_size[2]),
+                            (g.palm_size[0] / 2, g.palm_size[1] / 2, -g.finger_length))):
+                for cx in (lo[0], hi[0]):
+                    for cy in (lo[1], hi[1]):
+                        for cz in (lo[2], hi[2]):
+                            corners.append(c + rot @ np.array([cx, cy, cz]))
+            if min(k[2] for k in corners) < bench_z + clearance:
+                continue
+            ax = np.abs(loc[:, 0])
+            finger = ((ax >= w / 2 + clearance) & (ax <= reach) & (np.abs(loc[:, 1]) <= hw + clearance)
+                      & (loc[:, 2] >= -g.finger_length) & (loc[:, 2] <= hh + clearance))
+            palm = ((ax <= g.palm_size[0] / 2) & (np.abs(loc[:, 1]) <= g.palm_size[1] / 2)
+                    & (loc[:, 2] <= -g.finger_length + clearance)
+                    & (loc[:, 2] >= -g.finger_length - g.palm_size[2]))
+            if np.any(finger | palm):
+                continue
+            cs, ns = [], []
+            for f, sign in ((0, -1.0), (1, 1.0)):
+                depth_in = sign * (sign * w / 2 - loc[:, 0])
+                under = ((np.abs(loc[:, 1]) <= hw) & (np.abs(loc[:, 2]) <= hh)
+                         & (depth_in >= -clearance) & (depth_in <= contact_depth))
+                iy = np.clip(np.floor((loc[under, 1] + hw) / (2 * hw) * ny).astype(int), 0, ny - 1)
+                iz = np.clip(np.floor((loc[under, 2] + hh) / (2 * hh) * nz).astype(int), 0, nz - 1)
+                nf = pad_shift[f][iy, iz] @ rot.T
+                eps = sh[use][under] - nf
+                c_rho = np.exp(-0.5 * np.sum(eps * eps, axis=1) / sigma**2)
+                ns.append(int(under.sum()))
+                cs.append(c_rho.mean() if under.any() else 0.0)
+            out["c1"][pi, r], out["c2"][pi, r] = cs
+            out["n1"][pi, r], out["n2"][pi, r] = ns
+            if min(ns) < min_contacts:
+                continue
+            out["valid"][pi, r] = True
+            out["score"][pi, r] = cs[0] ** weights[0] * cs[1] ** weights[1]
+    return out
+

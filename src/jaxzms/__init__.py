@@ -5,7 +5,8 @@ leading batch axes, and the library never jits for you. `zms` and `voxel` are ho
 (NumPy in and out) that pick capacities and jit for you.
 """
 
-from jaxzms.host import ZmsReport, voxel, zms
+from jaxzms.host import ZmsReport, normals, voxel, zms
+from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
@@ -14,11 +15,14 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Intrinsics",
+    "Normals",
     "VoxelGrid",
     "ZeroMomentShift",
     "ZmsReport",
     "crop_box",
     "deproject_depth",
+    "estimate_normals",
+    "normals",
     "transform_points",
     "voxel",
     "voxel_down_sample",

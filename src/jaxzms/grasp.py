@@ -175,10 +175,10 @@ def _quat_xyzw(r: np.ndarray) -> np.ndarray:
 
 @functools.cache
 def _jitted_rank(params: locomo.LocomoParams, batched: bool):
-    def one(points, shift, normals, valid, pad_shift, key, sigma_inv):
-        return locomo.rank_scene(points, shift, normals, valid, pad_shift, key, params, sigma_inv)
+    def one(points, shift, normals, valid, pad_shift, seed, sigma_inv):
+        return locomo.rank_scene(points, shift, normals, valid, pad_shift, seed, params, sigma_inv)
 
-    fn = jax.vmap(one, in_axes=(0, 0, 0, 0, None, 0, None)) if batched else one
+    fn = jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, None)) if batched else one
     return jax.jit(fn)
 
 
@@ -223,7 +223,7 @@ def _sigma_inv(config: GraspConfig) -> np.ndarray:
     return np.eye(3, dtype=np.float32) / np.float32(config.sigma_m ** 2)
 
 
-def _run_rank(clouds, shift, normal, valid, config: GraspConfig, keys, batched: bool):
+def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool):
     """Rank with a contact capacity grown until no neighbourhood overflows."""
     pads = pad_zms(config.gripper, config.radius)
     cap = 128
@@ -231,7 +231,8 @@ def _run_rank(clouds, shift, normal, valid, config: GraspConfig, keys, batched: 
         params = config.params(cap)
         fn = _jitted_rank(params, batched)
         t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, keys, _sigma_inv(config)))
+        out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, np.int32(config.seed),
+                                           _sigma_inv(config)))
         elapsed = time.perf_counter() - t0
         out = jax.device_get(out)
         if not out.overflow.any() or cap >= clouds.shape[-2]:
@@ -284,8 +285,7 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     valid = np.ones(len(cloud), bool)
     shift, normal = _features(cloud, valid, config, batched=False)
     t1 = time.perf_counter()
-    key = jax.random.PRNGKey(config.seed)
-    g, rank_s = _run_rank(cloud, shift, normal, valid, config, key, batched=False)
+    g, rank_s = _run_rank(cloud, shift, normal, valid, config, batched=False)
     timings = {"features_s": t1 - t0, "rank_s": rank_s, "total_s": time.perf_counter() - t0}
     return _select(g, cloud, top_k, min_separation, timings)
 
@@ -303,8 +303,7 @@ def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_
     t0 = time.perf_counter()
     shift, normal = _features(pts, valid, config, batched=True)
     t1 = time.perf_counter()
-    keys = jax.random.split(jax.random.PRNGKey(config.seed), len(prepared))
-    g, rank_s = _run_rank(pts, shift, normal, valid, config, keys, batched=True)
+    g, rank_s = _run_rank(pts, shift, normal, valid, config, batched=True)
     timings = {"features_s": t1 - t0, "rank_s": rank_s, "scenes": len(prepared)}
     return [_select(jax.tree.map(lambda a: a[b], g), prepared[b], top_k, min_separation, timings)
             for b in range(len(prepared))]

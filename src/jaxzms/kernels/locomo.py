@@ -30,6 +30,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxzms.kernels.hashing import hash_keys
+
 
 @dataclasses.dataclass(frozen=True)
 class LocomoParams:
@@ -108,13 +110,21 @@ class Grasps(NamedTuple):
     overflow: jax.Array
 
 
-def antipodal_pairs(points, normals, valid, key, params: LocomoParams) -> Pairs:
-    """Anchors drawn from `key` among valid points with a normal; for each, the `partners` most
+def anchor_priority(n: int, seed) -> jax.Array:
+    """(n,) pseudo-random priorities in (0, 1) from a hash of (index, seed): the same point gets
+    the same priority whatever padding follows it, so a batch ranks like one scene alone."""
+    idx = jnp.arange(n, dtype=jnp.int32)
+    keys = jnp.stack([idx, jnp.broadcast_to(jnp.asarray(seed, jnp.int32), (n,)), idx >> 16], -1)
+    return (hash_keys(keys, 1 << 24).astype(jnp.float32) + 0.5) / (1 << 24)
+
+
+def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs:
+    """Anchors drawn by `seed` among valid points with a normal; for each, the `partners` most
     antipodal points whose distance fits [min_width, stroke]."""
     n = points.shape[0]
     g = params.gripper
     has_normal = valid & (jnp.sum(normals * normals, axis=1) > 0.5)
-    prio = jnp.where(has_normal, jax.random.uniform(key, (n,)), -1.0)
+    prio = jnp.where(has_normal, anchor_priority(n, seed), -1.0)
     a = min(params.num_anchors, n)
     prio_a, anchor = jax.lax.top_k(prio, a)
     cos_cone = jnp.cos(jnp.float32(params.cone))
@@ -184,6 +194,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
     """
     g = params.gripper
     n = points.shape[0]
+    pad_shift = jnp.asarray(pad_shift, jnp.float32)
     ny, nz = pad_shift.shape[1:3]
     first = pairs.first.reshape(-1)
     second = pairs.second.reshape(-1)
@@ -297,12 +308,12 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
     )
 
 
-def rank_scene(points, shift, normals, valid, pad_shift, key, params: LocomoParams, sigma_inv,
+def rank_scene(points, shift, normals, valid, pad_shift, seed, params: LocomoParams, sigma_inv,
                collision=None, collision_valid=None) -> Grasps:
     """Candidates and scores of one scene (the cloud is its own collision cloud by default).
     Pure and fixed-shape: jit it, vmap it over scenes."""
     if collision is None:
         collision, collision_valid = points, valid
-    pairs = antipodal_pairs(points, normals, valid, key, params)
+    pairs = antipodal_pairs(points, normals, valid, seed, params)
     return score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs, params,
                         sigma_inv)
