@@ -127,12 +127,12 @@ def main() -> None:
         pts = surface_cloud(n)
         dev = jax.device_put(pts)
         for radius in args.radii:
-            cap = jaxzms.zms(pts, radius).max_nn  # the capacity that makes every ball exact
+            cap = jaxzms.zms(pts, radius).max_nn  # >= the fullest grid cell: every ball exact
             first, med = timed(lambda: zms_fn(dev, radius, max_nn=cap), args.repeats)
             res = jax.device_get(zms_fn(dev, radius, max_nn=cap))
             floor = 41 * n / bandwidth  # points in; shift, moment, count, overflow out
             row = {"kernel": "ZMS", "points": n, "param": f"rho {radius * 1e3:g} mm", "out": f"{res.count.mean():.1f} nn",
-                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "overflow": int(res.overflow.sum()),
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "max_nn": cap,
                    "floor_s": floor, "time_over_floor": med / floor}
             pairs = float(res.count.sum())
             if pairs > args.peer_max_pairs:
@@ -147,7 +147,7 @@ def main() -> None:
                 # Balls with a point within 1e-6 relative of the sphere: float32 (ours, PCL's) and
                 # float64 (cKDTree) may decide that point differently; compare the others.
                 ambiguous = ckdtree_counts(pts, radius * (1 + 1e-6)) != ckdtree_counts(pts, radius * (1 - 1e-6))
-                clear = ~res.overflow & ~ambiguous
+                clear = ~ambiguous  # no grid cell was cut (cap >= fullest cell): all exact
                 err = float(np.abs(ref - res.shift)[clear].max())
                 row.update(peer="cKDTree ball lists + mean, all cores", peer_s=peer, speedup=peer / med,
                            ckdtree_counts_only_s=peer_len, max_abs_err_m=err, boundary_balls=int(ambiguous.sum()))

@@ -143,7 +143,8 @@ def pca_normals(points: np.ndarray, radius: float):
 
 
 def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, max_tilt,
-                  contact_depth, clearance, min_contacts, bench_z, weights, sigma, pad_shift):
+                  contact_depth, clearance, min_contacts, bench_z, weights, sigma, pad_shift,
+                  open_margin):
     """LoCoMo candidates and scores by plain NumPy loops over (pair, rotation), float64.
 
     Same definitions as jaxzms.kernels.locomo, written independently: per candidate the gripper
@@ -161,13 +162,13 @@ def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, ma
     theta = np.linspace(-max_tilt, max_tilt, rotations) if rotations > 1 else np.zeros(1)
     ny, nz = pad_shift.shape[1:3]
     hw, hh = g.pad_width / 2, g.pad_height / 2
-    reach = g.stroke / 2 + g.finger_thickness
     use = np.asarray(valid, bool)
     for pi in range(m):
         p1, p2 = pts[first[pi]], pts[second[pi]]
         w = np.linalg.norm(p2 - p1)
         a = (p2 - p1) / w
         c = (p1 + p2) / 2
+        reach = min(w / 2 + open_margin, g.stroke / 2) + g.finger_thickness  # pre-grasp opening
         down = np.array([0.0, 0.0, -1.0])
         b0 = down - (a @ down) * a
         if np.linalg.norm(b0) < 1e-6:

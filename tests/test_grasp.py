@@ -117,8 +117,9 @@ def test_scorer_matches_plain_numpy_on_random_clouds():
         sigma_inv=np.eye(3, dtype=np.float32) / sigma**2))
     ref = locomo_grasps(pts, shift, valid, first, second, g, rotations=5, max_tilt=params.max_tilt,
                         contact_depth=0.03, clearance=0.001, min_contacts=1,
-                        bench_z=0.0, weights=(0.5, 0.5), sigma=sigma, pad_shift=pads)
-    assert not out.overflow.any()
+                        bench_z=0.0, weights=(0.5, 0.5), sigma=sigma, pad_shift=pads,
+                        open_margin=params.open_margin)
+    assert not out.overflow.any(), "the test must not overflow its capacities"
     # float32 against float64 box tests may part on a point lying on a box face: allow 1 %.
     agree = out.valid == ref["valid"]
     assert agree.mean() >= 0.99, (agree.mean(), out.reason[~agree])

@@ -117,7 +117,9 @@ def test_overflow_is_flagged_and_host_zms_is_exact():
     shift, count = ball_zms(pts, 0.01)
     assert res.overflow[count > 64].all(), "every ball over capacity must be flagged"
     rep = jaxzms.zms(pts, 0.01, max_nn=64)
-    assert rep.max_nn >= count.max() > 64 and rep.attempts <= 2
+    # One run whose capacity covers the fullest grid cell: exact though balls exceed it.
+    assert rep.attempts == 1 and count.max() > 64
+    assert rep.max_nn >= jaxzms.host.fullest_cell(pts, 0.01)
     clear = ~ambiguous_balls(pts, 0.01)
     np.testing.assert_array_equal(rep.count[clear], count[clear])
     np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=TOL_M)

@@ -302,7 +302,89 @@ def sweep(
                      f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
 
 
-SUBCOMMANDS = {"scan": scan, "sweep": sweep, "demo": demo, "zms": zms, "voxel": voxel}
+def grasp(
+    cloud: Annotated[Path, tyro.conf.Positional],
+    out: Path = Path("out/grasp"),
+    gripper: Literal["2f85", "2f140"] = "2f85",
+    voxel_size: float = 0.004,
+    radius: float = 0.016,
+    top_k: int = 10,
+    friction: float = 0.3,
+    anchors: int = 256,
+    rotations: int = 10,
+    max_tilt_deg: float = 60.0,
+    bench_z: float = 0.0,
+    centroid_sigma: float | None = None,
+    min_separation: float = 0.01,
+    seed: int = 0,
+) -> None:
+    """Rank parallel-jaw grasps on a cloud by LoCoMo (Local Contact Moment matching).
+
+    The cloud is voxelised, given its ZMS at rho and PCA normals; antipodal point pairs that fit
+    the gripper's stroke are tried at several rotations about the closing axis, scored by
+    R = C_1^0.5 C_2^0.5 (thesis eqs. 2.5-2.9) and rejected where the fingers, the palm or the
+    bench collide. Writes OUT/grasps.json (poses in the cloud's frame: position, quaternion
+    x y z w, width, score, C_i) and OUT/grasps.ply (the top grasps' gripper boxes, for MeshLab,
+    Open3D or the viewer).
+
+    Args:
+      cloud: a cloud file (.pcd, .ply, .npy, .xyz) in base_link (z up, bench top at z =
+        --bench-z), or a `jaxzms scan` output folder (its cloud.pcd).
+      out: output folder.
+      gripper: Robotiq 2F-85 (85 mm stroke) or 2F-140 preset.
+      voxel_size: voxel leaf applied first, metres (0: use the cloud as it is).
+      radius: ZMS radius rho, metres (the LoCoMo authors used 4 x their voxel).
+      top_k: grasps written.
+      friction: friction coefficient of the antipodal test (cone half angle atan(mu)).
+      anchors: anchor points drawn per scene (each with its 2 most antipodal partners).
+      rotations: approach directions per point pair, spread over +-max_tilt_deg.
+      max_tilt_deg: largest approach angle from straight down.
+      bench_z: bench top height in the cloud's frame.
+      centroid_sigma: prefer grasps near the cloud's centroid with this length scale, metres
+        (the thesis's proposal for single homogeneous objects); off when not given.
+      min_separation: drop a grasp whose centre lies this close to a better one with nearly the
+        same closing axis and approach (20 degrees), metres; 0 keeps the exact ranking.
+      seed: anchor sampling seed.
+    """
+    from jaxzms import grasp as gr
+    from jaxzms import io
+    from jaxzms.gripper import PRESETS
+    from jaxzms.outputs import environment, write_json
+
+    path = cloud / "cloud.pcd" if cloud.is_dir() else cloud
+    try:
+        points = io.read_cloud(path)
+        config = gr.GraspConfig(
+            gripper=PRESETS[gripper], radius=radius, voxel_size=voxel_size or None,
+            num_anchors=anchors, rotations=rotations, friction=friction, max_tilt_deg=max_tilt_deg,
+            bench_z=bench_z, centroid_sigma=centroid_sigma, seed=seed)
+        result = gr.rank_grasps(points, config, top_k=top_k, min_separation=min_separation)
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"jaxzms grasp: {err}") from None
+    out.mkdir(parents=True, exist_ok=True)
+    doc = result.to_json(config)
+    doc.update(source=str(path), environment=environment())
+    write_json(out / "grasps.json", doc)
+    gr.write_grasp_meshes(out / "grasps.ply", result, config.gripper)
+    from rich.table import Table
+
+    table = Table(title=f"LoCoMo: {len(result.cloud):,} points, {result.candidates:,} candidates, "
+                        f"{result.feasible:,} feasible")
+    for col in ("rank", "score", "C1", "C2", "width (mm)", "position (m)"):
+        table.add_column(col, justify="right")
+    for i in range(len(result.score)):
+        table.add_row(str(i + 1), f"{result.score[i]:.4f}", f"{result.contact[i, 0]:.4f}",
+                      f"{result.contact[i, 1]:.4f}", f"{result.width[i] * 1e3:.1f}",
+                      ",".join(f"{v:.3f}" for v in result.position[i]))
+    console = _console()
+    console.print(table)
+    if not len(result.score):
+        console.print("[yellow]no feasible grasp: rejected " + ", ".join(
+            f"{k} {v}" for k, v in result.rejected.items()))
+    console.print(f"wrote {out}/grasps.json and grasps.ply in {result.timings['total_s']:.2f} s")
+
+
+SUBCOMMANDS = {"scan": scan, "sweep": sweep, "grasp": grasp, "demo": demo, "zms": zms, "voxel": voxel}
 
 
 def main(args: list[str] | None = None) -> None:

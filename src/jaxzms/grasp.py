@@ -21,8 +21,8 @@ import numpy as np
 
 from jaxzms import host
 from jaxzms.gripper import ROBOTIQ_2F85, Gripper, pad_zms
-from jaxzms.kernels import locomo
-from jaxzms.kernels.normals import estimate_normals
+from jaxzms.kernels import locomo, neighbours
+from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.zms import zero_moment_shift
 
 
@@ -34,13 +34,14 @@ class GraspConfig:
       gripper: the gripper model.
       radius: rho of the ZMS compared by LoCoMo.
       voxel_size: voxel grid applied to the cloud first (None: use the cloud as given).
-      normal_radius: PCA ball radius for normals (None: 3 x voxel_size, or rho if no voxel).
+      normal_radius: PCA ball radius for normals (None: rho, so one walk of the cell grid
+        gives both the ZMS and the normals).
       sigma: standard deviation of the isotropic Gaussian of eq. 2.5 (None: Sigma = (rho/100) I
         as in the LoCoMo authors' code, i.e. sigma = sqrt(rho / 100) with rho in metres).
       num_anchors, partners, rotations: candidate counts (pairs = anchors x partners).
       friction: Coulomb coefficient; the friction cone's half angle is atan(friction).
       max_tilt_deg: largest approach angle from straight down.
-      contact_depth, clearance, min_contacts, bench_z, weights, centroid_sigma: see
+      contact_depth, clearance, open_margin, min_contacts, bench_z, weights, centroid_sigma: see
         `jaxzms.kernels.locomo.LocomoParams`.
       seed: anchor sampling seed.
     """
@@ -57,6 +58,7 @@ class GraspConfig:
     max_tilt_deg: float = 60.0
     contact_depth: float = 0.004
     clearance: float = 0.002
+    open_margin: float = 0.015
     min_contacts: int = 5
     bench_z: float = 0.0
     weights: tuple[float, float] = (0.5, 0.5)
@@ -80,9 +82,7 @@ class GraspConfig:
 
     @property
     def normal_ball(self) -> float:
-        if self.normal_radius is not None:
-            return self.normal_radius
-        return 3 * self.voxel_size if self.voxel_size is not None else self.radius
+        return self.normal_radius if self.normal_radius is not None else self.radius
 
     @property
     def sigma_m(self) -> float:
@@ -94,7 +94,7 @@ class GraspConfig:
             rotations=self.rotations, cone=math.atan(self.friction),
             max_tilt=math.radians(self.max_tilt_deg), contact_depth=self.contact_depth,
             clearance=self.clearance, min_contacts=self.min_contacts,
-            contact_capacity=contact_capacity, bench_z=self.bench_z, weights=tuple(self.weights),
+            contact_capacity=contact_capacity, open_margin=self.open_margin, bench_z=self.bench_z, weights=tuple(self.weights),
             centroid_sigma=self.centroid_sigma)
 
 
@@ -152,6 +152,9 @@ class GraspSet:
 
 
 REASONS = ("no_pair", "tilt", "bench", "collision", "few_contacts")
+SAME_ANGLE_DEG = 20.0
+"""Two grasps closer than min_separation are one grasp when their closing axes and their
+approaches are also within this angle."""
 
 
 def _quat_xyzw(r: np.ndarray) -> np.ndarray:
@@ -183,13 +186,25 @@ def _jitted_rank(params: locomo.LocomoParams, batched: bool):
 
 
 @functools.cache
-def _jitted_features(max_nn: int, batched: bool):
+def _jitted_features(max_nn: int, batched: bool, same_ball: bool):
     def one(points, valid, radius, normal_radius):
-        z = zero_moment_shift(points, radius, valid=valid, max_nn=max_nn)
-        nr = estimate_normals(points, normal_radius, valid=valid, max_nn=max_nn)
-        return z.shift, nr.normal, z.count, nr.count, z.overflow | nr.overflow
+        if same_ball:  # one walk of the cell grid gives both
+            z, nr = ball_features(points, radius, valid=valid, max_nn=max_nn)
+        else:
+            z = zero_moment_shift(points, radius, valid=valid, max_nn=max_nn)
+            nr = estimate_normals(points, normal_radius, valid=valid, max_nn=max_nn)
+        return z.shift, nr.normal
 
     fn = jax.vmap(one, in_axes=(0, 0, None, None)) if batched else one
+    return jax.jit(fn)
+
+
+@functools.cache
+def _jitted_fullest(batched: bool):
+    def one(points, valid, radius):
+        return neighbours.fullest_cell(jnp.where(valid[:, None], points, 0.0), valid, radius)
+
+    fn = jax.vmap(one, in_axes=(0, 0, None)) if batched else one
     return jax.jit(fn)
 
 
@@ -207,37 +222,42 @@ def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
 
 
 def _features(clouds: np.ndarray, valid: np.ndarray, config: GraspConfig, batched: bool):
-    """ZMS shift and normals, capacity grown until no ball overflows."""
-    big = max(config.radius, config.normal_ball)
-    flat = clouds.reshape(-1, 3)
-    cap = host.first_capacity(np.where(valid.reshape(-1, 1), flat, np.nan), big)
-    while True:
-        shift, normal, zc, nc, over = jax.device_get(_jitted_features(cap, batched)(
-            clouds, valid, np.float32(config.radius), np.float32(config.normal_ball)))
-        if not over.any():
-            return shift, normal
-        cap = max(2 * cap, host.next_pow2(int(max(zc.max(), nc.max())) + 1))
+    """ZMS shift and normals, exact in one run: the capacity covers the fullest grid cell of
+    every scene at both radii, so no cell is cut."""
+    radii = {config.radius, config.normal_ball}
+    fullest = max(int(np.max(_jitted_fullest(batched)(clouds, valid, np.float32(r)))) for r in radii)
+    cap = host.next_pow2(max(16, fullest))
+    return jax.device_get(_jitted_features(cap, batched, len(radii) == 1)(
+        clouds, valid, np.float32(config.radius), np.float32(config.normal_ball)))
 
 
 def _sigma_inv(config: GraspConfig) -> np.ndarray:
     return np.eye(3, dtype=np.float32) / np.float32(config.sigma_m ** 2)
 
 
+_CAPACITY: dict = {}
+"""Last contact capacity that sufficed, by (config, shape): the next call starts there."""
+
+
 def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool):
-    """Rank with a contact capacity grown until no neighbourhood overflows."""
+    """Rank; if a contact neighbourhood overflowed, rerun with a capacity that fits the largest
+    (the kernel reports their sizes)."""
     pads = pad_zms(config.gripper, config.radius)
-    cap = 128
+    n = clouds.shape[-2]
+    memo = (config, clouds.shape)
+    cap = _CAPACITY.get(memo, min(n, 256))
     while True:
-        params = config.params(cap)
-        fn = _jitted_rank(params, batched)
+        fn = _jitted_rank(config.params(cap), batched)
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, np.int32(config.seed),
-                                           _sigma_inv(config)))
+                                       _sigma_inv(config)))
         elapsed = time.perf_counter() - t0
         out = jax.device_get(out)
-        if not out.overflow.any() or cap >= clouds.shape[-2]:
+        need = int(out.neighbourhood.max(initial=0))
+        if need <= cap:
+            _CAPACITY[memo] = cap
             return out, elapsed
-        cap *= 2
+        cap = min(n, host.next_pow2(need))
 
 
 def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict) -> GraspSet:
@@ -246,12 +266,18 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
     order = np.argsort(-np.where(valid, score, -1.0), kind="stable")
     order = order[valid[order]]
     centre = g.centre.reshape(-1, 3)
+    rot = g.rotation.reshape(-1, 3, 3)
+    cos_same = math.cos(math.radians(SAME_ANGLE_DEG))
     picked = []
     for i in order:
         if len(picked) >= top_k:
             break
         if min_separation > 0 and picked:
-            if np.min(np.linalg.norm(centre[picked] - centre[i], axis=1)) < min_separation:
+            near = np.linalg.norm(centre[picked] - centre[i], axis=1) < min_separation
+            # Closing axes are sign-free (the fingers are alike); approaches are not.
+            axis = np.abs(rot[picked][:, :, 0] @ rot[i][:, 0]) > cos_same
+            appr = rot[picked][:, :, 2] @ rot[i][:, 2] > cos_same
+            if np.any(near & axis & appr):
                 continue
         picked.append(i)
     picked = np.asarray(picked, int)
@@ -274,8 +300,8 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
         (base_link for `jaxzms scan` outputs).
       config: gripper, rho, candidate and scoring settings.
       top_k: grasps returned.
-      min_separation: skip a grasp whose centre lies closer than this to a better one (0: keep
-        the exact ranking).
+      min_separation: skip a grasp whose centre lies closer than this to a better one with
+        nearly the same closing axis and approach (`SAME_ANGLE_DEG`); 0 keeps the exact ranking.
 
     Returns:
       GraspSet, best first.
@@ -307,3 +333,41 @@ def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_
     timings = {"features_s": t1 - t0, "rank_s": rank_s, "scenes": len(prepared)}
     return [_select(jax.tree.map(lambda a: a[b], g), prepared[b], top_k, min_separation, timings)
             for b in range(len(prepared))]
+
+
+def gripper_boxes(gripper: Gripper, width: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The gripper's boxes at a given opening, in the gripper frame: [(centre (3,), size (3,))]
+    for finger 1, finger 2 and the palm (what the collision test keeps free of points)."""
+    g = gripper
+    z0, z1 = -g.finger_length, g.pad_height / 2
+    fx = width / 2 + g.finger_thickness / 2
+    finger = np.array([g.finger_thickness, g.pad_width, z1 - z0])
+    palm = np.array(g.palm_size)
+    return [(np.array([-fx, 0.0, (z0 + z1) / 2]), finger), (np.array([fx, 0.0, (z0 + z1) / 2]), finger),
+            (np.array([0.0, 0.0, z0 - palm[2] / 2]), palm)]
+
+
+def write_grasp_meshes(path, grasps: GraspSet, gripper: Gripper):
+    """Write the top grasps' gripper boxes as one PLY triangle mesh (atomically), coloured from
+    red (best) to blue."""
+    import trimesh
+
+    from jaxzms.io._atomic import atomic_open
+
+    meshes = []
+    k = len(grasps.score)
+    for i in range(k):
+        t = np.eye(4)
+        t[:3, :3] = grasps.rotation[i]
+        t[:3, 3] = grasps.position[i]
+        colour = np.array([255 * (1 - i / max(k - 1, 1)), 40, 255 * i / max(k - 1, 1), 255], np.uint8)
+        for centre, size in gripper_boxes(gripper, float(grasps.width[i])):
+            local = np.eye(4)
+            local[:3, 3] = centre
+            box = trimesh.creation.box(extents=size, transform=t @ local)
+            box.visual.face_colors = colour
+            meshes.append(box)
+    mesh = trimesh.util.concatenate(meshes) if meshes else trimesh.Trimesh()
+    with atomic_open(path, "wb") as f:
+        f.write(mesh.export(file_type="ply"))
+    return path

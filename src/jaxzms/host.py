@@ -40,14 +40,19 @@ def _usable(points: np.ndarray, valid) -> np.ndarray:
     return use if valid is None else use & np.asarray(valid, bool)
 
 
-def first_capacity(points, radius: float, *, valid=None, at_least: int = 16) -> int:
-    """A ZMS `max_nn` under which no grid cell is truncated: the fullest cell, by a sort-free
-    pre-pass, rounded up to a power of two (a ball may still hold more: grow on overflow)."""
+def fullest_cell(points, radius: float, *, valid=None) -> int:
+    """Most points in one slot of the ZMS cell grid at `radius` (a sort-free pre-pass)."""
     pts = np.asarray(points)
     if len(pts) == 0:
-        return next_pow2(at_least)
-    fullest = int(_jitted_fullest_cell()(pts, float(radius), _usable(pts, valid)))
-    return next_pow2(max(at_least, fullest))
+        return 0
+    return int(_jitted_fullest_cell()(pts, float(radius), _usable(pts, valid)))
+
+
+def first_capacity(points, radius: float, *, valid=None, at_least: int = 16) -> int:
+    """A ZMS `max_nn` under which no grid cell is truncated: the fullest cell, rounded up to a
+    power of two. With it the ball sums are exact, even where a ball holds more than `max_nn`
+    points (the kernel flags those balls; nothing of them was cut)."""
+    return next_pow2(max(at_least, fullest_cell(points, radius, valid=valid)))
 
 
 @functools.cache
@@ -65,8 +70,9 @@ class ZmsReport:
       count: (N,) int32, points in each closed ball, the point included.
       valid: (N,) bool, points that were used (finite and in the caller's mask).
       radius: rho, metres.
-      max_nn: the capacity the answer was computed with.
-      attempts: kernel runs it took (the first capacity plus each growth).
+      max_nn: the capacity the answer was computed with (>= the fullest grid cell; a ball may
+        hold more).
+      attempts: kernel runs it took.
     """
 
     shift: np.ndarray
@@ -88,42 +94,29 @@ def next_pow2(x: int) -> int:
     return 1 << max(0, int(x) - 1).bit_length()
 
 
-def zms(points, radius: float, *, valid=None, max_nn: int = 64, max_attempts: int = 8) -> ZmsReport:
-    """Exact Zero Moment Shift of a cloud, growing the capacity until no ball overflows.
+def zms(points, radius: float, *, valid=None, max_nn: int = 64) -> ZmsReport:
+    """Exact Zero Moment Shift of a cloud, in one kernel run.
+
+    The kernel is exact wherever no grid cell holds more than `max_nn` points (cells are what
+    it scans; a ball's size alone cuts nothing). A sort-free pre-pass counts the fullest cell,
+    so the one run uses a capacity at least that large: the answer is exact by construction.
+    The kernel's `overflow` flags (balls of more than `max_nn` points) are therefore not used
+    here. Capacities are powers of two, so each compiles once per cloud size.
 
     Args:
       points: (N, 3) array-like, metres; NaN / inf rows are invalid.
       radius: rho, metres, > 0.
       valid: optional (N,) bool mask.
-      max_nn: smallest capacity tried. The first run uses at least the fullest grid cell (counted
-        by a cheap pre-pass, so no cell is truncated); if a ball still overflows, the second run
-        uses the next power of two above the fullest ball, now known exactly. Capacities are
-        powers of two, so each compiles once per cloud size.
-      max_attempts: give up (RuntimeError) after this many runs.
+      max_nn: smallest capacity used.
 
     Returns:
       ZmsReport (NumPy arrays).
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
-    fn = _jitted_zms()
     cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
-    res, cap, attempt = _grown(lambda c: fn(pts, float(radius), valid=valid, max_nn=c), cap,
-                               max_attempts, "zms")
-    use = _usable(pts, valid)
-    return ZmsReport(res.shift, res.moment, res.count, use, float(radius), cap, attempt)
-
-
-def _grown(run, cap: int, max_attempts: int, what: str):
-    """Run `run(cap)` (a kernel returning `count` and `overflow`) growing `cap` until nothing
-    overflows: (result on the host, capacity, attempts)."""
-    for attempt in range(1, max_attempts + 1):
-        res = jax.device_get(run(cap))
-        if not res.overflow.any():
-            return res, cap, attempt
-        # A ball's count is only a lower bound where cells were truncated: at least double.
-        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
-    raise RuntimeError(f"{what}: still overflowing at max_nn={cap} after {max_attempts} attempts")
+    res = jax.device_get(_jitted_zms()(pts, float(radius), valid=valid, max_nn=cap))
+    return ZmsReport(res.shift, res.moment, res.count, _usable(pts, valid), float(radius), cap, 1)
 
 
 def _check_cloud(pts: np.ndarray, valid) -> None:
@@ -133,25 +126,22 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
 
 
-def normals(points, radius: float, *, valid=None, viewpoint=None, max_nn: int = 64,
-            max_attempts: int = 8):
-    """PCA normals over the closed radius ball, capacity grown until exact (NumPy `Normals`).
+def normals(points, radius: float, *, valid=None, viewpoint=None, max_nn: int = 64):
+    """Exact PCA normals over the closed radius ball, in one run (capacity as `zms`): NumPy
+    `Normals`.
 
     Args:
       points: (N, 3) array-like, metres; NaN / inf rows are invalid.
       radius: ball radius, metres, > 0.
       valid: optional (N,) bool mask.
       viewpoint: optional (3,) point to orient the normals towards.
-      max_nn: smallest capacity tried (see `zms`).
+      max_nn: smallest capacity used.
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
-    fn = _jitted_normals()
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
     cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
-    res, _, _ = _grown(lambda c: fn(pts, float(radius), valid=valid, max_nn=c, viewpoint=vp), cap,
-                       max_attempts, "normals")
-    return res
+    return jax.device_get(_jitted_normals()(pts, float(radius), valid=valid, max_nn=cap, viewpoint=vp))
 
 
 def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.host import first_capacity, next_pow2
+from jaxzms.host import fullest_cell, next_pow2
 from jaxzms.io._atomic import atomic_open
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -85,18 +85,23 @@ def _radii_sharding(radii: np.ndarray):
 
 
 def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[list[dict], float, float, int]:
-    """ZMS statistics of one cloud at every radius, in one vmapped call; capacity grown on overflow.
+    """ZMS statistics of one cloud at every radius, in one vmapped call.
+
+    The capacity is the fullest grid cell over all radii (no cell cut: exact in one run), or,
+    if `max_nn` is given, that capacity grown until no ball is flagged.
 
     Returns (rows, run seconds, compile seconds, max_nn used).
     """
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
     n = len(points)
-    cap = max_nn or first_capacity(points, float(radii.max()))
     size = next_pow2(max(n, 16))
     pts = np.zeros((size, 3), np.float32)
     pts[:n] = points
     valid = np.arange(size) < n
+    # At least the fullest grid cell of every radius: no cell is cut, so one run is exact.
+    by_cells = max_nn is None
+    cap = max_nn or next_pow2(max([16] + [fullest_cell(pts, float(r), valid=valid) for r in radii]))
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
     compile_s = 0.0
@@ -108,7 +113,7 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
         t0 = time.perf_counter()
         res = jax.device_get(jax.block_until_ready(lowered(pts, valid, r_dev)))
         run_s = time.perf_counter() - t0
-        if not res.overflow.any():
+        if by_cells or not res.overflow.any():
             break
         cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
     else:

@@ -13,8 +13,8 @@ Candidates: anchor points drawn from a seed; for each, the partners whose chord 
 within the friction cone (|n . chord| >= cos(cone) at both ends, normals from PCA so their sign
 does not matter) and whose length fits the stroke, most antipodal first; `rotations` approach
 directions about each chord, spread over +-max_tilt around the most downward one. A grasp is
-rejected where a finger (the whole volume it sweeps from fully open to the contact), the palm or
-the bench meets it, where it approaches more than max_tilt from straight down, or where a pad
+rejected where a finger (the volume it sweeps from the pre-grasp opening, contact + open_margin,
+to the contact), the palm or the bench meets it, where it approaches more than max_tilt from straight down, or where a pad
 has fewer than `min_contacts` object points under it.
 
 The gripper is any object with the attributes of `jaxzms.gripper.Gripper` (static: it is part
@@ -49,6 +49,8 @@ class LocomoParams:
       clearance: free space a finger, the palm and the bench keep from the cloud.
       min_contacts: fewest object points under each pad.
       contact_capacity: most cloud points gathered around each contact (overflow flagged).
+      open_margin: pre-grasp opening beyond the contact on each side (capped by the stroke);
+        the finger boxes sweep from there to the contact.
       bench_z: height of the bench top in the cloud's frame (base_link: 0).
       weights: (w_1, w_2) of eq. 2.9.
       centroid_sigma: optional length scale of the centroid weight exp(-d^2 / 2 s^2), d the
@@ -67,6 +69,7 @@ class LocomoParams:
     clearance: float = 0.002
     min_contacts: int = 5
     contact_capacity: int = 256
+    open_margin: float = 0.015
     bench_z: float = 0.0
     weights: tuple[float, float] = (0.5, 0.5)
     centroid_sigma: float | None = None
@@ -95,8 +98,10 @@ class Grasps(NamedTuple):
       valid: (M, R) candidate passed every test.
       reason: (M, R) int32 first failed test: 0 ok, 1 no pair, 2 tilt, 3 bench, 4 collision,
         5 too few contacts.
-      overflow: (M,) a contact neighbourhood held more than `contact_capacity` points (its
-        scores may be inexact: grow the capacity).
+      overflow: (M,) a contact neighbourhood held more than `contact_capacity` points (the
+        pair's scores may be inexact: grow the capacity).
+      neighbourhood: (M,) int32 points in the larger of the pair's two contact neighbourhoods
+        (the contact capacity that would have sufficed).
     """
 
     centre: jax.Array
@@ -108,6 +113,7 @@ class Grasps(NamedTuple):
     valid: jax.Array
     reason: jax.Array
     overflow: jax.Array
+    neighbourhood: jax.Array
 
 
 def anchor_priority(n: int, seed) -> jax.Array:
@@ -207,10 +213,9 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
     col = jnp.where(collision_valid[:, None], collision, jnp.inf)
     cap = min(params.contact_capacity, n)
     hw, hh = g.pad_width / 2, g.pad_height / 2
-    reach = g.stroke / 2 + g.finger_thickness
+    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
     clr, depth = params.clearance, params.contact_depth
     r_pad2 = hw * hw + hh * hh + (depth + clr) ** 2
-    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
     centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
 
     def one_chunk(args):
@@ -220,21 +225,22 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
         # --- collision: the cloud in each pair's frame, then per rotation
         d = col[None] - c[:, None]  # (C, Nc, 3)
-        x = jnp.sum(d * ax[:, None], -1)[:, None]  # (C, 1, Nc)
+        x = jnp.abs(jnp.sum(d * ax[:, None], -1))[:, None]  # (C, 1, Nc)
         pu = jnp.sum(d * u0[:, None], -1)[:, None]
         pv = jnp.sum(d * u1[:, None], -1)[:, None]
+        outer = jnp.minimum(w / 2 + params.open_margin, g.stroke / 2) + g.finger_thickness
         ly = sin[None, :, None] * pu - cos[None, :, None] * pv  # (C, R, Nc)
         lz = cos[None, :, None] * pu + sin[None, :, None] * pv
-        ax_ = jnp.abs(x)
-        finger = ((ax_ >= w[:, None, None] / 2 + clr) & (ax_ <= reach)
+        finger = ((x >= w[:, None, None] / 2 + clr) & (x <= outer[:, None, None])
                   & (jnp.abs(ly) <= hw + clr) & (lz >= -g.finger_length) & (lz <= hh + clr))
-        palm = ((ax_ <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
+        palm = ((x <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
                 & (lz >= -g.finger_length - pz))
         collide = jnp.any(finger | palm, axis=-1)  # (C, R)
         # --- bench: lowest point of the fingers and the palm
         kx, ky, kz = ax[:, None, 2], yax[..., 2], zax[..., 2]
         cz = c[:, None, 2]
-        fmin = _box_min_z(cz, kx, ky, kz, (-reach, -hw, -g.finger_length), (reach, hw, hh))
+        o = outer[:, None]
+        fmin = _box_min_z(cz, kx, ky, kz, (-o, -hw, -g.finger_length), (o, hw, hh))
         pmin = _box_min_z(cz, kx, ky, kz, (-px, -py, -g.finger_length - pz), (px, py, -g.finger_length))
         bench = jnp.minimum(fmin, pmin) < params.bench_z + clr
         tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
@@ -243,7 +249,8 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
             d2 = jnp.sum((pts_pad[None, :n] - p_i[:, None]) ** 2, -1)  # (C, N)
             near = d2 <= r_pad2
             idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(near)
-            over = jnp.sum(near, axis=1) > cap
+            size = jnp.sum(near, axis=1, dtype=jnp.int32)
+            over = size > cap
             q = pts_pad[idx] - c[:, None]  # (C, K, 3)
             s_obj = shift_pad[idx]
             qx = jnp.sum(q * ax[:, None], -1)[:, None]  # (C, 1, K)
@@ -265,10 +272,10 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
             c_rho = jnp.exp(-0.5 * mahal)
             cnt = jnp.sum(under, axis=-1)
             c_i = jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1)
-            return c_i, cnt.astype(jnp.int32), over
+            return c_i, cnt.astype(jnp.int32), over, size
 
-        c1, n1, o1 = contact(c - ax * (w / 2)[:, None], -1.0, 0)
-        c2, n2, o2 = contact(c + ax * (w / 2)[:, None], 1.0, 1)
+        c1, n1, o1, s1 = contact(c - ax * (w / 2)[:, None], -1.0, 0)
+        c2, n2, o2, s2 = contact(c + ax * (w / 2)[:, None], 1.0, 1)
         few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
         reason = jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
             collide, 4, jnp.where(few, 5, 0)))))
@@ -281,7 +288,8 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         score = jnp.where(good, score, 0.0)
         rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
         return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, good,
-                reason.astype(jnp.int32), o1 | o2)
+                reason.astype(jnp.int32), o1 | o2,
+                jnp.maximum(s1, s2))
 
     chunk = max(1, min(params.chunk, m))
     pad = (-m) % chunk
@@ -292,7 +300,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
 
     outs = jax.lax.map(one_chunk, tuple(split(v) for v in
                                         (centre, a, width, b0, e2, pair_ok, first, second)))
-    rot, contact, contacts, score, good, reason, over = (
+    rot, contact, contacts, score, good, reason, over, size = (
         o.reshape(-1, *o.shape[2:])[:m] for o in outs)
     r = params.rotations
     return Grasps(
@@ -305,6 +313,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         valid=good,
         reason=reason,
         overflow=over & pair_ok,
+        neighbourhood=jnp.where(pair_ok, size, 0),
     )
 
 

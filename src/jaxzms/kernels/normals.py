@@ -16,6 +16,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
 from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels.zms import ZeroMomentShift
 
 MIN_POINTS = 3
 """A ball needs at least this many points (the point included) to define a plane."""
@@ -51,6 +52,20 @@ def _covariance(s1, s2, n):
     return cov - m[:, :, None] * m[:, None, :]
 
 
+EIGH_CHUNK = 8192
+"""3 x 3 eigensolves per batched call: cuSolver's batched Jacobi rejects very large batches."""
+
+
+def _eigh_chunked(cov):
+    q = cov.shape[0]
+    if q <= EIGH_CHUNK:
+        return jnp.linalg.eigh(cov)
+    pad = (-q) % EIGH_CHUNK
+    c = jnp.concatenate([cov, jnp.broadcast_to(jnp.eye(3, dtype=cov.dtype), (pad, 3, 3))])
+    w, v = jax.lax.map(jnp.linalg.eigh, c.reshape(-1, EIGH_CHUNK, 3, 3))
+    return w.reshape(-1, 3)[:q], v.reshape(-1, 3, 3)[:q]
+
+
 def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=None) -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
 
@@ -64,6 +79,15 @@ def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=
     Returns:
       Normals.
     """
+    return ball_features(points, radius, valid=valid, max_nn=max_nn, viewpoint=viewpoint)[1]
+
+
+def ball_features(points, radius, *, valid=None, max_nn: int = 64, viewpoint=None):
+    """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.
+
+    Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals
+    `zero_moment_shift(points, radius, ...)` (the same sums in the same order).
+    """
     points = points_array("points", points, batch_ok=False)
     positive("radius", radius)
     max_nn = capacity("max_nn", max_nn)
@@ -71,7 +95,9 @@ def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=
     valid = valid_mask("valid", valid, (n,))
     use = finite_rows(points) if valid is None else valid & finite_rows(points)
     if n == 0:
-        return Normals(jnp.zeros((0, 3)), jnp.zeros((0,)), jnp.zeros((0,), jnp.int32), jnp.zeros((0,), bool))
+        empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
+        return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool)),
+                Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool)))
     points = jnp.where(use[:, None], points, 0.0)
     grid = neighbours.build_cell_grid(points, use, radius)
     order = grid.order
@@ -80,10 +106,11 @@ def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=
     )
     inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
     s1, s2, count, truncated = s1[inverse], s2[inverse], count[inverse], truncated[inverse]
+    shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)
     cov = _covariance(s1 * scale, s2 * scale**2, count)
-    evals, evecs = jnp.linalg.eigh(cov)  # ascending
+    evals, evecs = _eigh_chunked(cov)  # ascending
     normal = evecs[:, :, 0]
     if viewpoint is not None:
         vp = jnp.asarray(viewpoint, jnp.float32).reshape(3)
@@ -95,4 +122,6 @@ def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=
     curvature = jnp.where(ok & (total > 0), jnp.maximum(evals[:, 0], 0.0) / jnp.where(total > 0, total, 1.0), 0.0)
     count = jnp.where(use, count, 0)
     overflow = use & (truncated | (count > max_nn))
-    return Normals(normal, curvature, count, overflow)
+    moment = jnp.where(use[:, None], points + shift, 0.0)
+    return (ZeroMomentShift(shift, moment, count, overflow),
+            Normals(normal, curvature, count, overflow))
