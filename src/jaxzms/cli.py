@@ -156,7 +156,9 @@ def scan(
     radius: float = 0.008,
     near: float = 0.2,
     noise_px: float = 0.0,
+    depth_unit: float = 0.0,
     renderer: Literal["auto", "mujoco", "warp"] = "auto",
+    export_views: Path | None = None,
     out: Path = Path("out/scan"),
 ) -> None:
     """Scan a simulated workcell scene: six depth views, assembled cloud, voxel grid, ZMS.
@@ -180,6 +182,11 @@ def scan(
       radius: ZMS ball radius rho, metres.
       near: depth near cut-off, metres (D435: 0.2; the thesis's Gazebo plugin: 0.5).
       noise_px: stereo disparity noise in pixels (0: noise-free; about 0.08 for a D435).
+      depth_unit: report depth in integer steps of this many metres, as a D435's z16 stream
+        does (0.001 is RealSense's default unit; 0: exact float depth).
+      export_views: also write each world's views as real captures are stored, for
+        `jaxzms cloud`: view_NN.png (16-bit, units of --depth-unit; float32 view_NN.npy when
+        it is 0), intrinsics.json, poses.json, joints.csv (world_NNN/ for several worlds).
       renderer: depth by C MuJoCo rays (CPU) or the MJX Warp batch renderer (needs warp-lang;
         its first run compiles kernels for ~30 s, cached after); auto: Warp on a GPU.
       out: output folder.
@@ -214,6 +221,14 @@ def scan(
     console = _console()
     for w, v in blind:
         console.print(f"[yellow]warning: world {w} view {v + 1} sees only {views.object_pixels[w, v]} object pixels")
+    if depth_unit < 0:
+        raise SystemExit("jaxzms scan: --depth-unit must be >= 0")
+    if depth_unit > 0:
+        from jaxzms.io.captures import quantize_depth
+
+        views.depth = quantize_depth(views.depth, depth_unit)
+    if export_views is not None:
+        _export_views(export_views, views, config, depth_unit)
     cloud, caps = pipeline.run_scan_clouds(views.depth, views.poses, voxel_size, radius, config, seed=seed)
     for w in track(range(len(scenes)), description="writing", console=console, disable=len(scenes) == 1):
         n = int(cloud.count[w])
@@ -226,7 +241,7 @@ def scan(
             "objects": [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects],
             "parameters": {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer), "resolution": resolution, "voxel_size_m": voxel_size,
                            "view_voxel_m": config.view_voxel, "radius_m": radius, "near_m": near,
-                           "far_m": config.depth_max, "noise_px": noise_px, "seed": seed,
+                           "far_m": config.depth_max, "noise_px": noise_px, "depth_unit_m": depth_unit, "seed": seed,
                            "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},
             "per_view": [{"view": v + 1, "qpos": views.qpos[w][v].tolist(), "depth_points": int(vc[0, v]),
                           "after_z_crop": int(vc[1, v]), "after_view_voxel": int(vc[2, v]),
@@ -256,6 +271,32 @@ def scan(
                       f"{views.render_s:.2f}", f"{caps['compile_s']:.2f}", f"{caps['run_s']:.2f}")
     console.print(table)
     console.print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
+
+
+def _export_views(folder: Path, views, config, depth_unit: float) -> None:
+    """Write rendered views as a real capture would be stored (what `jaxzms cloud` reads)."""
+    from jaxzms.io import captures
+
+    for w in range(views.depth.shape[0]):
+        target = folder if views.depth.shape[0] == 1 else folder / f"world_{w:03d}"
+        target.mkdir(parents=True, exist_ok=True)
+        for v, d in enumerate(views.depth[w]):
+            if depth_unit > 0:
+                captures.write_depth_png(target / f"view_{v + 1:02d}.png", d, depth_unit)
+            else:
+                from jaxzms.io._atomic import atomic_open
+
+                with atomic_open(target / f"view_{v + 1:02d}.npy", "wb") as f:
+                    np.save(f, np.nan_to_num(d, nan=0.0, posinf=0.0).astype(np.float32))
+        captures.write_intrinsics(target / "intrinsics.json", config.intrinsics, depth_unit or None)
+        captures.write_poses(target / "poses.json", views.poses[w])
+        qpos = views.qpos[w] if views.qpos.ndim == 3 else views.qpos
+        from jaxzms.io._atomic import atomic_open
+
+        with atomic_open(target / "joints.csv", "w") as f:
+            f.write("shoulder_pan,shoulder_lift,elbow,wrist_1,wrist_2,wrist_3\n")
+            for q in qpos:
+                f.write(",".join(f"{x:.17g}" for x in q) + "\n")
 
 
 def sweep(
@@ -384,7 +425,111 @@ def grasp(
     console.print(f"wrote {out}/grasps.json and grasps.ply in {result.timings['total_s']:.2f} s")
 
 
-SUBCOMMANDS = {"scan": scan, "sweep": sweep, "grasp": grasp, "demo": demo, "zms": zms, "voxel": voxel}
+def cloud(
+    depth: tuple[Path, ...] = (),
+    intrinsics: Path | None = None,
+    poses: Path | None = None,
+    joints: Path | None = None,
+    bag: Path | None = None,
+    depth_topic: str | None = None,
+    info_topic: str | None = None,
+    cloud_topic: str | None = None,
+    clouds: tuple[Path, ...] = (),
+    base_frame: str = "base_link",
+    depth_scale: float | None = None,
+    voxel_size: float = 0.001,
+    radius: float = 0.008,
+    near: float = 0.2,
+    far: float = 10.0,
+    out: Path = Path("out/cloud"),
+) -> None:
+    """Assemble real captures into a cloud with its ZMS: the same stages and outputs as `scan`.
+
+    Three sources (give one):
+      depth images: --depth v1.png v2.png ... --intrinsics K.json and --poses poses.json (one
+        camera_depth_optical_frame -> base_link 4x4 per view) or --joints joints.csv (UR5
+        angles per view, posed by the workcell's kinematics);
+      a ROS 1 / ROS 2 bag (RealSense Viewer .bag too): --bag FILE with --depth-topic and
+        --info-topic (sensor_msgs/Image + CameraInfo), or --cloud-topic (PointCloud2); poses
+        from /tf and /tf_static at each message's stamp;
+      clouds already in base_link: --clouds a.pcd b.ply ...
+
+    Then: z crop, 0.5 mm voxel grid per view, assembly, x crop, voxel grid, ZMS; writes
+    cloud.pcd, zms_array.txt, zm_cloud.pcd, results.npz and summary.json into OUT.
+
+    Args:
+      depth: depth images (16-bit PNG/TIFF in units of --depth-scale, or float32 .npy/.tiff metres).
+      intrinsics: JSON with fx, fy, cx, cy, width, height[, depth_scale] (or RealSense's ppx/ppy layout).
+      poses: JSON or CSV of camera -> base poses, one per depth image.
+      joints: CSV or JSON of UR5 joint angles, one row per depth image (instead of --poses).
+      bag: a ROS 1 .bag or ROS 2 bag folder / .db3 / .mcap.
+      depth_topic: sensor_msgs/Image topic in the bag.
+      info_topic: sensor_msgs/CameraInfo topic in the bag.
+      cloud_topic: sensor_msgs/PointCloud2 topic in the bag (instead of depth images).
+      clouds: point cloud files already in the base frame, one per view.
+      base_frame: the tf frame the cloud is assembled in.
+      depth_scale: metres per unit of integer depth (overrides the intrinsics file; bags: default 0.001).
+      voxel_size: voxel leaf after assembly, metres.
+      radius: ZMS radius rho, metres.
+      near: near cut-off, metres (the thesis's complaint: a D435 sees from about 0.2 m).
+      far: far cut-off, metres.
+      out: output folder.
+    """
+    from jaxzms import pipeline
+    from jaxzms.host import ZmsReport
+    from jaxzms.io import captures
+    from jaxzms.outputs import write_zms_outputs
+
+    t0 = time.perf_counter()
+    given = [bool(depth), bag is not None, bool(clouds)]
+    if sum(given) != 1:
+        raise SystemExit("jaxzms cloud: give exactly one of --depth, --bag or --clouds")
+    try:
+        if depth:
+            if intrinsics is None:
+                raise ValueError("--depth needs --intrinsics")
+            views = captures.read_depth_views(depth, intrinsics, poses_file=poses, joints_file=joints,
+                                              depth_scale=depth_scale)
+        elif bag is not None:
+            views = captures.read_bag(bag, depth_topic=depth_topic, info_topic=info_topic,
+                                      cloud_topic=cloud_topic, base_frame=base_frame,
+                                      depth_scale=0.001 if depth_scale is None else depth_scale)
+        else:
+            views = captures.read_point_views(clouds)
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"jaxzms cloud: {err}") from None
+    read_s = time.perf_counter() - t0
+    if isinstance(views, captures.DepthViews):
+        config = pipeline.CloudConfig(intrinsics=views.intrinsics, depth_min=near, depth_max=far)
+        res, caps = pipeline.run_scan_clouds(views.depth[None], views.poses[None], voxel_size, radius, config)
+        sources, kind = views.sources, "depth"
+        extras = {"depth": views.depth, "camera_poses": views.poses}
+    else:
+        config = pipeline.CloudConfig(depth_min=near, depth_max=far)
+        pts, valid = captures.pad_views(views)
+        res, caps = pipeline.run_point_views(pts[None], valid[None], voxel_size, radius, config)
+        sources, kind, extras = [str(c) for c in clouds] or [f"{bag}:{cloud_topic}"] * len(views), "points", {}
+    n = int(res.count[0])
+    report = ZmsReport(res.zms.shift[0][:n], res.zms.moment[0][:n], res.zms.count[0][:n], np.ones(n, bool),
+                       radius, caps["max_nn"], caps["attempts"])
+    vc = res.view_counts[0]
+    summary = {
+        "source": kind, "views": [{"view": i + 1, "from": src, "points": int(vc[0, i]), "after_z_crop": int(vc[1, i]),
+                                   "after_view_voxel": int(vc[2, i]), "after_x_crop": int(vc[3, i])}
+                                  for i, src in enumerate(sources)],
+        "parameters": {"voxel_size_m": voxel_size, "radius_m": radius, "near_m": near, "far_m": far,
+                       "base_frame": base_frame, "view_voxel_m": config.view_voxel,
+                       "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},
+        "points_after_stage": {"views": int(vc[0].sum()), "z_crop": int(vc[1].sum()), "view_voxel": int(vc[2].sum()),
+                               "assembled": int(res.stage_counts[0][0]), "x_crop": int(res.stage_counts[0][1]), "voxel": n},
+        "timings_s": {"read": read_s, "compile": caps["compile_s"], "pipeline": caps["run_s"]},
+    }
+    write_zms_outputs(out, res.points[0][:n], report, summary, extra_arrays=extras)
+    _console().print(f"{len(sources)} views -> {n:,} points at {voxel_size * 1e3:g} mm, ZMS at rho "
+                     f"{radius * 1e3:g} mm: wrote {out}/ in {time.perf_counter() - t0:.1f} s")
+
+
+SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "demo": demo, "zms": zms, "voxel": voxel}
 
 
 def main(args: list[str] | None = None) -> None:

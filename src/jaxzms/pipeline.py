@@ -104,6 +104,21 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
         depth = stereo_noise(key, depth, config)
     pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min, depth_max=config.depth_max)
     pts = transform_points(pts, poses)
+    return assemble_views(pts, valid, voxel_size, radius, config=config, max_points=max_points,
+                          max_nn=max_nn)
+
+
+def assemble_views(points, valid, voxel_size, radius, key=None, *, config: CloudConfig,
+                   max_points: int, max_nn: int) -> ScanCloud:
+    """Views already in base_link -> the same stages as `scan_cloud` after the transform.
+
+    Args:
+      points: (V, P, 3) base_link, metres (a view's points; padded rows masked).
+      valid: (V, P) bool.
+      voxel_size, radius, config, max_points, max_nn: as `scan_cloud` (`key` unused: no
+        depth to add noise to).
+    """
+    pts = jnp.asarray(points, jnp.float32)
     lower_z = jnp.array([-_INF, -_INF, config.z_crop[0]])
     upper_z = jnp.array([_INF, _INF, config.z_crop[1]])
     cropped = crop_box(pts, valid, lower_z, upper_z)
@@ -125,20 +140,20 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
 
 
 @functools.cache
-def _batched(config: CloudConfig, max_points: int, max_nn: int):
-    fn = functools.partial(scan_cloud, config=config, max_points=max_points, max_nn=max_nn)
+def _batched(config: CloudConfig, max_points: int, max_nn: int, stage=scan_cloud):
+    fn = functools.partial(stage, config=config, max_points=max_points, max_nn=max_nn)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, None, None, 0)))
 
 
 _COMPILED: dict = {}
 
 
-def _compiled(config, max_points, max_nn, args):
+def _compiled(config, max_points, max_nn, args, stage=scan_cloud):
     """AOT-compiled batched pipeline for these capacities and shapes, and its compile time."""
-    key = (config, max_points, max_nn) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
+    key = (config, max_points, max_nn, stage) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
     if key not in _COMPILED:
         t0 = time.perf_counter()
-        _COMPILED[key] = _batched(config, max_points, max_nn).lower(*args).compile()
+        _COMPILED[key] = _batched(config, max_points, max_nn, stage).lower(*args).compile()
         return _COMPILED[key], time.perf_counter() - t0
     return _COMPILED[key], 0.0
 
@@ -164,12 +179,25 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
       (ScanCloud as NumPy with a leading world axis,
        {"max_points", "max_nn", "attempts", "compile_s", "run_s"}).
     """
-    max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
     args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
             np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
+    return _run(scan_cloud, args, voxel_size, radius, config, max_points, max_nn, max_attempts)
+
+
+def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
+                    max_points: int = 1 << 15, max_nn: int | None = None, max_attempts: int = 6):
+    """Host driver of `assemble_views` over worlds: (B, V, P, 3) base_link points and (B, V, P)
+    masks in, the same (ScanCloud, info) as `run_scan_clouds` out."""
+    args = (np.asarray(points, np.float32), np.asarray(valid, bool), np.float32(voxel_size),
+            np.float32(radius), jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]))
+    return _run(assemble_views, args, voxel_size, radius, config, max_points, max_nn, max_attempts)
+
+
+def _run(stage, args, voxel_size, radius, config, max_points, max_nn, max_attempts):
+    max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
     compile_s = run_s = 0.0
     for attempt in range(1, max_attempts + 1):
-        fn, spent = _compiled(config, max_points, max_nn, args)
+        fn, spent = _compiled(config, max_points, max_nn, args, stage)
         compile_s += spent
         t0 = time.perf_counter()
         out = jax.device_get(jax.block_until_ready(fn(*args)))

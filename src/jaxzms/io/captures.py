@@ -1,0 +1,483 @@
+"""Real captures in: depth images with intrinsics and poses, ROS 1 / ROS 2 bags, cloud lists.
+
+Everything here turns recordings into what the scan pipeline already takes: depth views
+(V, H, W) in metres with intrinsics and camera_depth_optical_frame -> base_link poses, or point
+views (V, P, 3) already in base_link. No ROS installation is needed: bags are read with the
+pure-Python `rosbags` library (ROS 1 .bag, ROS 2 folders or .db3/.mcap, RealSense Viewer .bag).
+
+Every reader raises ValueError naming the file, topic or frame that is wrong.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jaxzms.kernels.camera import Intrinsics
+
+
+@dataclasses.dataclass
+class DepthViews:
+    """Depth views of one scene.
+
+    Attributes:
+      depth: (V, H, W) float32 z-depth, metres (0 or NaN: no return).
+      poses: (V, 4, 4) float64 camera_depth_optical_frame -> base frame.
+      intrinsics: the depth camera's pinhole model.
+      sources: (V,) where each view came from (file or topic@stamp).
+    """
+
+    depth: np.ndarray
+    poses: np.ndarray
+    intrinsics: Intrinsics
+    sources: list
+
+
+# ----------------------------------------------------------------------------- intrinsics
+
+def read_intrinsics(path) -> tuple[Intrinsics, float | None]:
+    """Intrinsics JSON: {fx, fy, cx, cy, width, height[, depth_scale]} or RealSense's layout
+    ({width, height, ppx, ppy, fx, fy, model, coeffs}, as pyrealsense2's rs2_intrinsics or
+    `rs-enumerate-devices -c` give it; optionally nested under "depth").
+
+    Returns (Intrinsics, depth_scale in metres per unit or None)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: intrinsics file not found") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not JSON ({err})") from None
+    if isinstance(doc, dict) and "depth" in doc and isinstance(doc["depth"], dict):
+        doc = {**doc["depth"], **{k: v for k, v in doc.items() if k == "depth_scale"}}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: expected a JSON object with fx, fy, cx (or ppx), cy (or ppy), width, height")
+    cx = doc.get("cx", doc.get("ppx"))
+    cy = doc.get("cy", doc.get("ppy"))
+    missing = [k for k, v in (("fx", doc.get("fx")), ("fy", doc.get("fy")), ("cx/ppx", cx), ("cy/ppy", cy),
+                              ("width", doc.get("width")), ("height", doc.get("height"))) if v is None]
+    if missing:
+        raise ValueError(f"{path}: intrinsics lack {', '.join(missing)}")
+    k = Intrinsics(width=int(doc["width"]), height=int(doc["height"]), fx=float(doc["fx"]),
+                   fy=float(doc["fy"]), cx=float(cx), cy=float(cy))
+    if not all(math.isfinite(v) and v > 0 for v in (k.fx, k.fy)) or k.width < 1 or k.height < 1:
+        raise ValueError(f"{path}: intrinsics must have fx, fy > 0 and a positive image size")
+    scale = doc.get("depth_scale")
+    return k, (None if scale is None else float(scale))
+
+
+def write_intrinsics(path, intrinsics: Intrinsics, depth_scale: float | None = None) -> Path:
+    """Write the intrinsics JSON `read_intrinsics` reads."""
+    from jaxzms.outputs import write_json
+
+    doc = {"fx": intrinsics.fx, "fy": intrinsics.fy, "cx": intrinsics.cx, "cy": intrinsics.cy,
+           "width": intrinsics.width, "height": intrinsics.height}
+    if depth_scale is not None:
+        doc["depth_scale"] = depth_scale
+    return write_json(path, doc)
+
+
+# ----------------------------------------------------------------------------- depth images
+
+def read_depth_image(path, depth_scale: float | None) -> np.ndarray:
+    """(H, W) float32 metres from a 16-bit PNG / TIFF (units x depth_scale) or a float32 .npy /
+    .tiff already in metres. 8-bit images and integer images without a depth_scale are refused
+    (their units are unknown)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: depth image not found")
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        arr = np.load(path)
+    elif suffix in (".png", ".tif", ".tiff"):
+        from PIL import Image
+
+        with Image.open(path) as im:
+            if im.mode in ("L", "P", "RGB", "RGBA", "1"):
+                raise ValueError(f"{path}: {im.mode} image: depth must be 16-bit (units x depth_scale) "
+                                 "or float32 metres, not 8-bit or colour")
+            arr = np.array(im)
+    else:
+        raise ValueError(f"{path}: unknown depth image type {suffix!r} (use .png, .tif/.tiff or .npy)")
+    if arr.ndim != 2:
+        raise ValueError(f"{path}: depth must be one channel (H, W), got shape {arr.shape}")
+    if np.issubdtype(arr.dtype, np.floating):
+        return arr.astype(np.float32)
+    if np.issubdtype(arr.dtype, np.integer):
+        if depth_scale is None:
+            raise ValueError(f"{path}: integer depth ({arr.dtype}) in unknown units: give depth_scale "
+                             "(metres per unit; RealSense's default is 0.001) in the intrinsics JSON or --depth-scale")
+        return (arr.astype(np.float64) * depth_scale).astype(np.float32)
+    raise ValueError(f"{path}: unsupported depth dtype {arr.dtype}")
+
+
+def write_depth_png(path, depth: np.ndarray, depth_scale: float) -> Path:
+    """Write metres as a 16-bit PNG of round(depth / depth_scale) (0 where no return)."""
+    from PIL import Image
+
+    from jaxzms.io._atomic import atomic_open
+
+    d = np.nan_to_num(np.asarray(depth, np.float64), nan=0.0, posinf=0.0)
+    units = np.rint(d / depth_scale)
+    if units.max(initial=0) > 65535:
+        raise ValueError(f"depth up to {d.max():.3f} m does not fit 16 bits at {depth_scale} m per unit")
+    with atomic_open(path, "wb") as f:
+        Image.fromarray(units.astype(np.uint16)).save(f, format="PNG")
+    return Path(path)
+
+
+def quantize_depth(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """What a sensor with this depth unit reports: round(depth / scale) * scale, float32."""
+    d = np.nan_to_num(np.asarray(depth, np.float64), nan=0.0, posinf=0.0)
+    return (np.rint(d / depth_scale) * depth_scale).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- poses
+
+def quat_xyzw_to_matrix(q) -> np.ndarray:
+    x, y, z, w = (float(v) for v in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not n > 0:
+        raise ValueError("zero quaternion")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _pose_from_row(row, where: str) -> np.ndarray:
+    vals = [float(v) for v in row]
+    if len(vals) == 16:
+        t = np.array(vals).reshape(4, 4)
+    elif len(vals) == 7:
+        t = np.eye(4)
+        t[:3, :3] = quat_xyzw_to_matrix(vals[3:])
+        t[:3, 3] = vals[:3]
+    else:
+        raise ValueError(f"{where}: a pose is 16 numbers (a row-major 4x4) or 7 (x y z qx qy qz qw), got {len(vals)}")
+    if not np.all(np.isfinite(t)) or not np.allclose(t[3], [0, 0, 0, 1]) or \
+            not np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-4):
+        raise ValueError(f"{where}: not a rigid 4x4 transform")
+    return t
+
+
+def read_poses(path) -> np.ndarray:
+    """(V, 4, 4) camera -> base poses from JSON (a list of 4x4 lists or {"poses": [...]}) or CSV
+    (one pose per row: 16 numbers row-major, or x y z qx qy qz qw; a header row is skipped)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: poses file not found")
+    if path.suffix.lower() == ".json":
+        doc = json.loads(path.read_text())
+        rows = doc["poses"] if isinstance(doc, dict) and "poses" in doc else doc
+        return np.stack([_pose_from_row(np.ravel(r), f"{path} pose {i}") for i, r in enumerate(rows)])
+    with open(path, newline="") as f:
+        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+    if rows and not _is_number(rows[0][0]):
+        rows = rows[1:]
+    return np.stack([_pose_from_row(r, f"{path} row {i + 1}") for i, r in enumerate(rows)])
+
+
+def read_joints(path) -> np.ndarray:
+    """(V, 6) UR5 joint angles (radians) per view from CSV (a header row is skipped) or JSON."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: joints file not found")
+    if path.suffix.lower() == ".json":
+        doc = json.loads(path.read_text())
+        q = np.asarray(doc["joints"] if isinstance(doc, dict) else doc, float)
+    else:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
+        if rows and not _is_number(rows[0][0]):
+            rows = rows[1:]
+        q = np.asarray([[float(v) for v in r] for r in rows])
+    if q.ndim != 2 or q.shape[1] != 6:
+        raise ValueError(f"{path}: expected 6 joint angles per view, got shape {q.shape}")
+    return q
+
+
+def write_poses(path, poses: np.ndarray) -> Path:
+    """Write (V, 4, 4) poses as the JSON `read_poses` reads."""
+    from jaxzms.outputs import write_json
+
+    return write_json(path, {"frame": "camera_depth_optical_frame -> base_link",
+                             "poses": np.asarray(poses, float).tolist()})
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_file=None,
+                     depth_scale: float | None = None) -> DepthViews:
+    """Depth images + intrinsics + one pose per view (poses file, or UR5 joints by the model's
+    kinematics) -> DepthViews. Checks that every image matches the intrinsics' size."""
+    k, scale = read_intrinsics(intrinsics_file)
+    scale = depth_scale if depth_scale is not None else scale
+    files = [Path(p) for p in depth_files]
+    if not files:
+        raise ValueError("no depth images given")
+    depth = []
+    for f in files:
+        d = read_depth_image(f, scale)
+        if d.shape != (k.height, k.width):
+            raise ValueError(f"{f}: image is {d.shape[1]} x {d.shape[0]} but {intrinsics_file} says "
+                             f"{k.width} x {k.height}")
+        depth.append(d)
+    if (poses_file is None) == (joints_file is None):
+        raise ValueError("give exactly one of a poses file or a joints file")
+    if poses_file is not None:
+        poses = read_poses(poses_file)
+    else:
+        from jaxzms.sim import render, scene
+
+        poses = render.camera_poses(scene.Scene("ur5", ()).model(), read_joints(joints_file))
+    if len(poses) != len(files):
+        raise ValueError(f"{len(files)} depth images but {len(poses)} poses in {poses_file or joints_file}")
+    return DepthViews(np.stack(depth), poses, k, [str(f) for f in files])
+
+
+# ----------------------------------------------------------------------------- clouds
+
+def read_point_views(files) -> list[np.ndarray]:
+    """Clouds already in one frame (.pcd, .ply, .npy, .xyz): one view each."""
+    from jaxzms import io
+
+    views = []
+    for f in files:
+        try:
+            views.append(io.read_cloud(f))
+        except (OSError, ValueError) as err:
+            raise ValueError(f"{f}: {err}") from None
+    if not views:
+        raise ValueError("no cloud files given")
+    return views
+
+
+def pad_views(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(V, P, 3) points and (V, P) mask, P a power of two >= the largest view."""
+    from jaxzms.host import next_pow2
+
+    p = next_pow2(max(16, max(len(v) for v in views)))
+    pts = np.zeros((len(views), p, 3), np.float32)
+    valid = np.zeros((len(views), p), bool)
+    for i, v in enumerate(views):
+        v = np.asarray(v, np.float32)
+        ok = np.all(np.isfinite(v), axis=1)
+        pts[i, : len(v)] = np.where(ok[:, None], v, 0.0)
+        valid[i, : len(v)] = ok
+    return pts, valid
+
+
+# ----------------------------------------------------------------------------- bags
+
+class TfBuffer:
+    """/tf and /tf_static from a bag: parent <- child transforms, static or stamped.
+
+    `lookup(target, source, stamp)` gives the 4x4 source -> target transform at a stamp
+    (nanoseconds), walking the frame tree; stamped links are taken at an exact stamp or
+    interpolated (linear position, slerp rotation) between the two around it, as tf2 does.
+    """
+
+    def __init__(self):
+        self.static: dict[str, tuple[str, np.ndarray]] = {}  # child -> (parent, T parent<-child)
+        self.dynamic: dict[str, tuple[str, list]] = {}  # child -> (parent, [(stamp, t, q)])
+
+    def add(self, msg, static: bool) -> None:
+        for tr in msg.transforms:
+            parent = tr.header.frame_id.lstrip("/")
+            child = tr.child_frame_id.lstrip("/")
+            t = np.array([tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z])
+            q = np.array([tr.transform.rotation.x, tr.transform.rotation.y, tr.transform.rotation.z,
+                          tr.transform.rotation.w])
+            if static:
+                m = np.eye(4)
+                m[:3, :3] = quat_xyzw_to_matrix(q)
+                m[:3, 3] = t
+                self.static[child] = (parent, m)
+            else:
+                stamp = tr.header.stamp.sec * 1_000_000_000 + tr.header.stamp.nanosec
+                self.dynamic.setdefault(child, (parent, []))[1].append((stamp, t, q))
+
+    def _link(self, child: str, stamp: int):
+        if child in self.static:
+            return self.static[child]
+        parent, samples = self.dynamic[child]
+        samples.sort(key=lambda s: s[0])
+        stamps = [s[0] for s in samples]
+        i = int(np.searchsorted(stamps, stamp))
+        if i < len(stamps) and stamps[i] == stamp:
+            t, q = samples[i][1], samples[i][2]
+        elif 0 < i < len(stamps):
+            (s0, t0, q0), (s1, t1, q1) = samples[i - 1], samples[i]
+            a = (stamp - s0) / (s1 - s0)
+            t, q = (1 - a) * t0 + a * t1, _slerp(q0, q1, a)
+        else:
+            span = f"[{stamps[0]}, {stamps[-1]}]" if stamps else "none"
+            raise ValueError(f"no transform {parent} <- {child} at stamp {stamp} ns (have {span})")
+        m = np.eye(4)
+        m[:3, :3] = quat_xyzw_to_matrix(q)
+        m[:3, 3] = t
+        return parent, m
+
+    def _chain(self, frame: str, stamp: int) -> tuple[list[str], np.ndarray]:
+        """Frames from `frame` up to its root, and the frame -> root transform."""
+        frames, m = [frame], np.eye(4)
+        while frame in self.static or frame in self.dynamic:
+            frame, link = self._link(frame, stamp)
+            m = link @ m
+            frames.append(frame)
+            if len(frames) > 64:
+                raise ValueError(f"tf cycle through {frames[-3:]}")
+        return frames, m
+
+    def lookup(self, target: str, source: str, stamp: int) -> np.ndarray:
+        target, source = target.lstrip("/"), source.lstrip("/")
+        src_frames, src_to_root = self._chain(source, stamp)
+        tgt_frames, tgt_to_root = self._chain(target, stamp)
+        if src_frames[-1] != tgt_frames[-1]:
+            known = sorted(set(self.static) | set(self.dynamic))
+            raise ValueError(f"no tf path from {source!r} to {target!r} (frames with a parent: {known})")
+        return np.linalg.inv(tgt_to_root) @ src_to_root
+
+
+def _slerp(q0, q1, a):
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    d = float(q0 @ q1)
+    if d < 0:
+        q1, d = -q1, -d
+    if d > 0.9995:
+        q = q0 + a * (q1 - q0)
+        return q / np.linalg.norm(q)
+    th = math.acos(d)
+    return (math.sin((1 - a) * th) * q0 + math.sin(a * th) * q1) / math.sin(th)
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _image_depth(msg, depth_scale: float, where: str) -> np.ndarray:
+    enc = msg.encoding.lower()
+    raw = np.frombuffer(bytes(msg.data), np.uint8)
+    big = bool(msg.is_bigendian)
+    if enc in ("32fc1", "32fc"):
+        dt, scale = np.dtype(">f4" if big else "<f4"), None
+    elif enc in ("16uc1", "mono16", "16uc"):
+        dt, scale = np.dtype(">u2" if big else "<u2"), depth_scale
+    else:
+        raise ValueError(f"{where}: depth encoding {msg.encoding!r} in unknown units (expected 16UC1 or 32FC1)")
+    row = msg.step // dt.itemsize
+    arr = raw.view(dt).reshape(msg.height, row)[:, : msg.width]
+    if scale is None:
+        return arr.astype(np.float32)
+    return (arr.astype(np.float64) * scale).astype(np.float32)
+
+
+def _cloud_points(msg, where: str) -> np.ndarray:
+    fields = {f.name: f for f in msg.fields}
+    if not all(k in fields for k in "xyz"):
+        raise ValueError(f"{where}: PointCloud2 without x, y, z fields (has {sorted(fields)})")
+    if any(fields[k].datatype != 7 for k in "xyz"):  # FLOAT32
+        raise ValueError(f"{where}: x, y, z must be FLOAT32")
+    n = msg.width * msg.height
+    raw = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.row_step)[:, : msg.width * msg.point_step]
+    raw = raw.reshape(n, msg.point_step)
+    dt = np.dtype(">f4" if msg.is_bigendian else "<f4")
+    return np.stack([raw[:, fields[k].offset: fields[k].offset + 4].copy().view(dt).ravel() for k in "xyz"],
+                    1).astype(np.float32)
+
+
+def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = None,
+             cloud_topic: str | None = None, base_frame: str = "base_link",
+             depth_scale: float = 0.001):
+    """Views from a ROS 1 or ROS 2 bag.
+
+    Depth: sensor_msgs/Image (16UC1 x depth_scale, or 32FC1 metres) on `depth_topic` with
+    sensor_msgs/CameraInfo on `info_topic`, each image's pose from /tf + /tf_static at its stamp
+    -> DepthViews. Clouds: sensor_msgs/PointCloud2 on `cloud_topic`, each moved into base_frame
+    at its stamp -> list of (N, 3) arrays. Without topics given, the only Image (or PointCloud2)
+    topic is used.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: bag not found")
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+
+        def pick(wanted, kind):
+            if wanted is not None:
+                if wanted not in topics:
+                    raise ValueError(f"{path}: no topic {wanted!r} (topics: {sorted(topics)})")
+                if topics[wanted] != kind:
+                    raise ValueError(f"{path}: topic {wanted!r} is {topics[wanted]}, not {kind}")
+                return wanted
+            found = [t for t, k in topics.items() if k == kind]
+            return found[0] if len(found) == 1 else None
+
+        tf = TfBuffer()
+        for c, _, raw in reader.messages(connections=[c for c in reader.connections
+                                                      if c.topic in ("/tf", "/tf_static")]):
+            tf.add(reader.deserialize(raw, c.msgtype), c.topic == "/tf_static")
+
+        def messages(topic):
+            conns = [c for c in reader.connections if c.topic == topic]
+            return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+
+        cloud_t = pick(cloud_topic, "sensor_msgs/msg/PointCloud2") if cloud_topic else None
+        depth_t = None if cloud_t else pick(depth_topic, "sensor_msgs/msg/Image")
+        if depth_t is None and cloud_t is None:
+            cloud_t = pick(None, "sensor_msgs/msg/PointCloud2")
+            if cloud_t is None:
+                raise ValueError(f"{path}: name --depth-topic or --cloud-topic (topics: {sorted(topics)})")
+        if cloud_t is not None:
+            views = []
+            for m in messages(cloud_t):
+                where = f"{path}:{cloud_t}@{_stamp(m)}"
+                pts = _cloud_points(m, where)
+                try:
+                    pose = tf.lookup(base_frame, m.header.frame_id, _stamp(m))
+                except ValueError as err:
+                    raise ValueError(f"{where}: {err}") from None
+                views.append((pts.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32))
+            if not views:
+                raise ValueError(f"{path}: topic {cloud_t!r} has no messages")
+            return views
+        info_t = pick(info_topic, "sensor_msgs/msg/CameraInfo")
+        if info_t is None:
+            raise ValueError(f"{path}: name --info-topic (CameraInfo topics: "
+                             f"{[t for t, k in topics.items() if k == 'sensor_msgs/msg/CameraInfo']})")
+        infos = messages(info_t)
+        if not infos:
+            raise ValueError(f"{path}: topic {info_t!r} has no messages")
+        info = infos[0]
+        kk = np.asarray(getattr(info, "k", None) if hasattr(info, "k") else info.K, float).reshape(3, 3)
+        k = Intrinsics(width=int(info.width), height=int(info.height), fx=float(kk[0, 0]),
+                       fy=float(kk[1, 1]), cx=float(kk[0, 2]), cy=float(kk[1, 2]))
+        depth, poses, sources = [], [], []
+        for m in messages(depth_t):
+            where = f"{path}:{depth_t}@{_stamp(m)}"
+            if (m.width, m.height) != (k.width, k.height):
+                raise ValueError(f"{where}: image is {m.width} x {m.height} but {info_t} says {k.width} x {k.height}")
+            depth.append(_image_depth(m, depth_scale, where))
+            try:
+                poses.append(tf.lookup(base_frame, m.header.frame_id, _stamp(m)))
+            except ValueError as err:
+                raise ValueError(f"{where}: {err}") from None
+            sources.append(where)
+        if not depth:
+            raise ValueError(f"{path}: topic {depth_t!r} has no messages")
+        return DepthViews(np.stack(depth), np.stack(poses), k, sources)
