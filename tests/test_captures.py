@@ -60,7 +60,7 @@ def _quat(r):
 
 
 def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1", drop_tf_view=None,
-               image_topic="/camera/depth/image_rect_raw"):
+               image_topic="/camera/depth/image_rect_raw", clouds=None):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
@@ -94,6 +94,7 @@ def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1",
     stamps = [10**9 * (v + 1) + 250_000 for v in range(len(depth))]
     with writer as w:
         c_img = w.add_connection(image_topic, "sensor_msgs/msg/Image", typestore=ts)
+        c_pc = w.add_connection("/camera/depth/points", "sensor_msgs/msg/PointCloud2", typestore=ts) if clouds else None
         c_info = w.add_connection("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts)
         c_tf = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
         c_static = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
@@ -116,6 +117,15 @@ def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1",
                 encoding=encoding, is_bigendian=0, step=k.width * data.itemsize,
                 data=np.frombuffer(data.tobytes(), np.uint8))
             w.write(c_img, st, ser(img, "sensor_msgs/msg/Image"))
+            if clouds is not None:
+                pf = T["sensor_msgs/msg/PointField"]
+                xyz = np.asarray(clouds[v], "<f4")
+                pc = T["sensor_msgs/msg/PointCloud2"](
+                    header=header(st, "camera_depth_optical_frame"), height=1, width=len(xyz),
+                    fields=[pf(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate("xyz")],
+                    is_bigendian=False, point_step=12, row_step=12 * len(xyz),
+                    data=np.frombuffer(xyz.tobytes(), np.uint8), is_dense=True)
+                w.write(c_pc, st, ser(pc, "sensor_msgs/msg/PointCloud2"))
             kmat = np.array([k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1], float)
             roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
             fields = dict(header=header(st, "camera_depth_optical_frame"), height=k.height, width=k.width,
@@ -241,3 +251,22 @@ def test_realsense_intrinsics_layout_and_pose_csv(tmp_path):
     (tmp_path / "bad.csv").write_text("1,2,3\n")
     with pytest.raises(ValueError, match="bad.csv row 1: a pose is 16 numbers"):
         captures.read_poses(tmp_path / "bad.csv")
+
+
+def test_pointcloud2_topic_moved_by_tf(views, tmp_path):
+    v, cfg = views
+    from jaxzms.kernels.camera import deproject_depth
+
+    pts, ok = deproject_depth(v.depth[0], cfg.intrinsics, depth_min=cfg.depth_min, depth_max=cfg.depth_max)
+    optical = [np.asarray(p)[np.asarray(k)] for p, k in zip(pts, ok)]  # in the optical frame
+    bag = _write_bag(tmp_path / "pc", v.depth[0], v.poses[0], cfg.intrinsics, 2, clouds=optical)
+    got, summary = _run_cloud(tmp_path, "--bag", bag, "--cloud-topic", "/camera/depth/points")
+    ref = _reference(v.depth[0], v.poses[0], cfg)
+    assert abs(len(got) - len(ref)) <= 0.01 * len(ref)
+    from scipy.spatial import cKDTree
+
+    # The tf move runs in float64 on the host, the depth path in float32: points on a voxel face
+    # may change voxel, moving a few centroids by less than a leaf.
+    dist = cKDTree(ref).query(got)[0]
+    assert np.median(dist) < 1e-6 and np.percentile(dist, 99) < VOXEL
+    assert summary["source"] == "points" and len(summary["views"]) == 6
