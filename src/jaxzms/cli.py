@@ -529,7 +529,74 @@ def cloud(
                      f"{radius * 1e3:g} mm: wrote {out}/ in {time.perf_counter() - t0:.1f} s")
 
 
-SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "demo": demo, "zms": zms, "voxel": voxel}
+def view(
+    cloud: Annotated[Path | None, tyro.conf.Positional] = None,
+    scene: str | None = None,
+    grasps: Path | None = None,
+    radius: float = 0.008,
+    voxel_size: float = 0.0,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    export_dir: Path = Path("out/view"),
+) -> None:
+    """Open the browser viewer: cloud, ZM points, ZMS vectors coloured by |n_rho|, live.
+
+    Shows a cloud file (.pcd, .ply, .npy, .xyz), a `jaxzms scan` / `jaxzms cloud` output folder
+    (with the robot at each scan pose and the camera frustums), or a fresh scan of --scene.
+    Sliders recompute the voxel grid and the ZMS through the jitted kernels; click a point (or
+    type its index) to see its ball, the point in red and its ZM; the export button writes what
+    is shown into --export-dir. Prints the URL; a busy port moves to the next free one. Ctrl-C
+    stops it.
+
+    Args:
+      cloud: a cloud file or a scan output folder.
+      scene: scan this scene first (soda_can, bowl, mug, clutter, ...) instead of a file.
+      grasps: a `jaxzms grasp` grasps.json whose grasps are drawn as gripper boxes.
+      radius: initial ZMS radius rho, metres.
+      voxel_size: initial voxel leaf, metres (0: the cloud as given).
+      host: interface to serve on (0.0.0.0 to reach it from another machine).
+      port: port to try first.
+      export_dir: where the export button writes.
+    """
+    from jaxzms import viewer
+
+    try:
+        if (cloud is None) == (scene is None):
+            raise ValueError("give a cloud file / scan folder, or --scene NAME")
+        if scene is not None:
+            from jaxzms import pipeline
+            from jaxzms.sim import scan as sim_scan
+            from jaxzms.sim import scene as scn
+
+            config = pipeline.CloudConfig()
+            sc = scn.named(scene)
+            views = sim_scan.render_views([sc], config)
+            res, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, radius, config)
+            n = int(res.count[0])
+            src = viewer.Source(res.points[0][:n], name=scene, camera_poses=views.poses[0], qpos=views.qpos,
+                                intrinsics=(config.intrinsics.width, config.intrinsics.height))
+        else:
+            src = viewer.load_source(cloud)
+        if grasps is not None:
+            from jaxzms.grasp import load_grasps
+
+            src.grasps, src.gripper = load_grasps(grasps)
+        app = viewer.ViewerApp(src, radius=radius, voxel_size=voxel_size, host_name=host, port=port,
+                               export_dir=export_dir)
+    except (OSError, ValueError, KeyError) as err:
+        raise SystemExit(f"jaxzms view: {err}") from None
+    console = _console()
+    if app.port != port:
+        console.print(f"[yellow]port {port} is busy: serving on {app.port} instead")
+    console.print(f"jaxzms view: open {app.url()}  ({len(app.cloud):,} points; Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        app.stop()
+
+
+SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "view": view, "demo": demo, "zms": zms, "voxel": voxel}
 
 
 def main(args: list[str] | None = None) -> None:

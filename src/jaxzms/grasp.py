@@ -371,3 +371,25 @@ def write_grasp_meshes(path, grasps: GraspSet, gripper: Gripper):
     with atomic_open(path, "wb") as f:
         f.write(mesh.export(file_type="ply"))
     return path
+
+
+def load_grasps(path) -> tuple[GraspSet, Gripper]:
+    """Read a `jaxzms grasp` grasps.json back: (GraspSet without its cloud, the gripper)."""
+    import json
+    from pathlib import Path
+
+    from jaxzms.io.captures import quat_xyzw_to_matrix
+
+    doc = json.loads(Path(path).read_text())
+    g = doc["gripper"]
+    gripper = Gripper(**{**g, "palm_size": tuple(g["palm_size"])})
+    rows = doc["grasps"]
+    rot = np.array([quat_xyzw_to_matrix(r["quaternion_xyzw"]) for r in rows]).reshape(-1, 3, 3)
+    gs = GraspSet(
+        position=np.array([r["position"] for r in rows], float).reshape(-1, 3), rotation=rot,
+        width=np.array([r["width"] for r in rows], float), score=np.array([r["score"] for r in rows], float),
+        contact=np.array([r["contact_scores"] for r in rows], float).reshape(-1, 2),
+        contacts=np.array([r["contact_points"] for r in rows], int).reshape(-1, 2),
+        candidates=int(doc["candidates"]), feasible=int(doc["feasible"]), rejected=doc["rejected"],
+        cloud=np.zeros((0, 3), np.float32), timings=doc.get("timings_s", {}))
+    return gs, gripper
