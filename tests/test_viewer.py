@@ -50,18 +50,24 @@ def browser():
         b.close()
 
 
-def _canvas_pixels(page) -> np.ndarray:
+def _shot(page) -> np.ndarray:
+    """The middle of the view (away from the GUI panel and notifications), as RGB ints."""
     from io import BytesIO
 
     from PIL import Image
 
-    png = page.locator("canvas").first.screenshot()
-    return np.asarray(Image.open(BytesIO(png)).convert("RGB")).astype(int)
+    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
+    h, w = img.shape[:2]
+    return img[int(0.2 * h): int(0.95 * h), int(0.05 * w): int(0.7 * w)]
 
 
-def _drawn_fraction(img: np.ndarray) -> float:
-    background = np.median(img.reshape(-1, 3), axis=0)
-    return float(np.mean(np.abs(img - background).sum(axis=2) > 40))
+def _changed(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean(np.abs(a - b).sum(axis=2) > 30))
+
+
+def _layers(app, visible: bool):
+    for name in ("/cloud", "/zm", "/zms"):
+        app._handles[name].visible = visible
 
 
 def test_cloud_is_drawn_and_the_radius_slider_recomputes(app, browser, tmp_path):
@@ -69,10 +75,15 @@ def test_cloud_is_drawn_and_the_radius_slider_recomputes(app, browser, tmp_path)
     page.goto(app.url())
     page.wait_for_selector("canvas", timeout=60000)
     _wait(lambda: len(app.server.get_clients()) >= 1, what="the browser to connect")
-    time.sleep(4.0)  # scene messages and first frames
-    img = _canvas_pixels(page)
+    time.sleep(5.0)  # scene messages and first frames (software WebGL)
+    shown = _shot(page)
     page.screenshot(path=str(tmp_path / "viewer.png"))
-    assert _drawn_fraction(img) > 0.005, "nothing but background in the canvas"
+    _layers(app, False)
+    time.sleep(3.0)
+    hidden = _shot(page)
+    _layers(app, True)
+    assert _changed(shown, hidden) > 0.003, "hiding the cloud layers changed nothing: the cloud is not drawn"
+    time.sleep(3.0)
     before_version, before_shift = app.version, app.shift.copy()
     slider = page.get_by_role("slider").first
     slider.focus()
@@ -83,22 +94,27 @@ def test_cloud_is_drawn_and_the_radius_slider_recomputes(app, browser, tmp_path)
     assert not np.allclose(app.shift, before_shift), "the ZMS layer did not change"
     ref = viewer.ViewerApp.compute(app, 0.012, 0.0)[1]
     np.testing.assert_allclose(app.shift, ref, atol=1e-7)
-    time.sleep(2.0)
-    after = _canvas_pixels(page)
-    assert np.mean(np.abs(after - img).sum(axis=2) > 30) > 0.0005, "the drawn ZMS layer did not change"
+    time.sleep(4.0)
+    assert _changed(_shot(page), shown) > 0.0005, "the drawn ZMS layer did not change"
     page.close()
 
 
 def test_several_tabs_and_a_reconnecting_tab(app, browser):
-    pages = [browser.new_page() for _ in range(2)]
+    pages = [browser.new_page(viewport={"width": 1000, "height": 700}) for _ in range(2)]
     for p in pages:
         p.goto(app.url())
         p.wait_for_selector("canvas", timeout=60000)
     _wait(lambda: len(app.server.get_clients()) >= 2, what="two clients")
     pages[0].reload()
     pages[0].wait_for_selector("canvas", timeout=60000)
-    time.sleep(4.0)
-    assert _drawn_fraction(_canvas_pixels(pages[0])) > 0.005, "a reloaded tab must get the scene again"
+    _wait(lambda: len(app.server.get_clients()) >= 2, what="the reloaded tab to reconnect")
+    time.sleep(5.0)
+    shown = _shot(pages[0])
+    _layers(app, False)
+    time.sleep(3.0)
+    hidden = _shot(pages[0])
+    _layers(app, True)
+    assert _changed(shown, hidden) > 0.003, "a reloaded tab must get the scene again"
     for p in pages:
         p.close()
 

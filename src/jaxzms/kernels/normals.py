@@ -52,18 +52,43 @@ def _covariance(s1, s2, n):
     return cov - m[:, :, None] * m[:, None, :]
 
 
-EIGH_CHUNK = 8192
-"""3 x 3 eigensolves per batched call: cuSolver's batched Jacobi rejects very large batches."""
+def sym3_eig_smallest(cov):
+    """Eigenvalues (ascending) and the smallest one's unit eigenvector of symmetric 3 x 3
+    matrices, in closed form (trigonometric eigenvalues, cross products of the rows of
+    A - lambda_0 I): elementwise work only, so it fuses on CPU and GPU (no batched LAPACK or
+    cuSolver call, which rejects very large batches on GPU).
 
+    Args:
+      cov: (..., 3, 3) symmetric.
 
-def _eigh_chunked(cov):
-    q = cov.shape[0]
-    if q <= EIGH_CHUNK:
-        return jnp.linalg.eigh(cov)
-    pad = (-q) % EIGH_CHUNK
-    c = jnp.concatenate([cov, jnp.broadcast_to(jnp.eye(3, dtype=cov.dtype), (pad, 3, 3))])
-    w, v = jax.lax.map(jnp.linalg.eigh, c.reshape(-1, EIGH_CHUNK, 3, 3))
-    return w.reshape(-1, 3)[:q], v.reshape(-1, 3, 3)[:q]
+    Returns:
+      evals (..., 3) ascending, normal (..., 3) unit (any unit vector where A is a multiple of I).
+    """
+    a = cov
+    m = (a[..., 0, 0] + a[..., 1, 1] + a[..., 2, 2]) / 3.0
+    b = a - m[..., None, None] * jnp.eye(3, dtype=a.dtype)
+    p2 = jnp.sum(b * b, axis=(-2, -1)) / 6.0
+    p = jnp.sqrt(p2)
+    safe = jnp.where(p > 0, p, 1.0)
+    c = b / safe[..., None, None]
+    det = (c[..., 0, 0] * (c[..., 1, 1] * c[..., 2, 2] - c[..., 1, 2] * c[..., 2, 1])
+           - c[..., 0, 1] * (c[..., 1, 0] * c[..., 2, 2] - c[..., 1, 2] * c[..., 2, 0])
+           + c[..., 0, 2] * (c[..., 1, 0] * c[..., 2, 1] - c[..., 1, 1] * c[..., 2, 0]))
+    phi = jnp.arccos(jnp.clip(det / 2.0, -1.0, 1.0)) / 3.0
+    hi = m + 2.0 * p * jnp.cos(phi)
+    lo = m + 2.0 * p * jnp.cos(phi + 2.0 * jnp.pi / 3.0)
+    mid = 3.0 * m - hi - lo
+    evals = jnp.stack([lo, mid, hi], axis=-1)
+    r = a - lo[..., None, None] * jnp.eye(3, dtype=a.dtype)
+    crosses = jnp.stack([jnp.cross(r[..., 0, :], r[..., 1, :]), jnp.cross(r[..., 0, :], r[..., 2, :]),
+                         jnp.cross(r[..., 1, :], r[..., 2, :])], axis=-2)  # (..., 3, 3)
+    norms = jnp.sum(crosses * crosses, axis=-1)
+    best = jnp.argmax(norms, axis=-1)
+    v = jnp.take_along_axis(crosses, best[..., None, None], axis=-2)[..., 0, :]
+    n = jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True))
+    fallback = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0], a.dtype), v.shape)
+    normal = jnp.where(n > 0, v / jnp.where(n > 0, n, 1.0), fallback)
+    return evals, normal
 
 
 def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=None) -> Normals:
@@ -110,8 +135,7 @@ def ball_features(points, radius, *, valid=None, max_nn: int = 64, viewpoint=Non
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)
     cov = _covariance(s1 * scale, s2 * scale**2, count)
-    evals, evecs = _eigh_chunked(cov)  # ascending
-    normal = evecs[:, :, 0]
+    evals, normal = sym3_eig_smallest(cov)  # ascending
     if viewpoint is not None:
         vp = jnp.asarray(viewpoint, jnp.float32).reshape(3)
         flip = jnp.sum(normal * (vp - points), axis=1) < 0
