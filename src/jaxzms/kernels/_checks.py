@@ -55,3 +55,15 @@ def capacity(name: str, value) -> int:
 def finite_rows(points: jax.Array) -> jax.Array:
     """(..., N) True where all three coordinates are finite."""
     return jnp.all(jnp.isfinite(points), axis=-1)
+
+
+def cloud_arguments(points, radius, valid, max_nn):
+    """The shared checks of the ball kernels: (points (N, 3) float32 with unusable rows zeroed,
+    use (N,) bool: finite and in `valid`, max_nn int)."""
+    points = points_array("points", points, batch_ok=False)
+    positive("radius", radius)
+    max_nn = capacity("max_nn", max_nn)
+    n = points.shape[0]
+    valid = valid_mask("valid", valid, (n,))
+    use = finite_rows(points) if valid is None else valid & finite_rows(points)
+    return jnp.where(use[:, None], points, 0.0), use, max_nn

@@ -223,3 +223,21 @@ def ball_sums(
     if second:
         return acc, cnt, truncated, acc2.reshape(-1, 6)[:q]
     return acc, cnt, truncated
+
+
+def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
+    """`ball_sums` of every point over its own closed ball, back in input order.
+
+    Args:
+      points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
+
+    Returns:
+      sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_sums`.
+    """
+    n = points.shape[0]
+    grid = build_cell_grid(points, use, radius)
+    # Query in slot order: consecutive queries share cells, so gathers hit cache.
+    order = grid.order
+    out = ball_sums(grid, points[order], grid.cell[order], radius, max_nn, second=second)
+    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    return tuple(o[inverse] for o in out)

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels._checks import cloud_arguments
 from jaxzms.kernels.zms import ZeroMomentShift
 
 MIN_POINTS = 3
@@ -113,24 +113,12 @@ def ball_features(points, radius, *, valid=None, max_nn: int = 64, viewpoint=Non
     Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals
     `zero_moment_shift(points, radius, ...)` (the same sums in the same order).
     """
-    points = points_array("points", points, batch_ok=False)
-    positive("radius", radius)
-    max_nn = capacity("max_nn", max_nn)
-    n = points.shape[0]
-    valid = valid_mask("valid", valid, (n,))
-    use = finite_rows(points) if valid is None else valid & finite_rows(points)
-    if n == 0:
+    points, use, max_nn = cloud_arguments(points, radius, valid, max_nn)
+    if points.shape[0] == 0:
         empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
         return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool)),
                 Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool)))
-    points = jnp.where(use[:, None], points, 0.0)
-    grid = neighbours.build_cell_grid(points, use, radius)
-    order = grid.order
-    s1, count, truncated, s2 = neighbours.ball_sums(
-        grid, points[order], grid.cell[order], radius, max_nn, second=True
-    )
-    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
-    s1, s2, count, truncated = s1[inverse], s2[inverse], count[inverse], truncated[inverse]
+    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, max_nn, second=True)
     shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)

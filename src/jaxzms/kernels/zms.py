@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels._checks import cloud_arguments
 
 
 class ZeroMomentShift(NamedTuple):
@@ -41,29 +41,19 @@ def zero_moment_shift(points, radius, *, valid=None, max_nn: int = 64) -> ZeroMo
         never in another point's ball.
       radius: rho in metres, > 0 (may be traced, e.g. vmapped over a sweep).
       valid: optional (N,) bool mask; masked points are neither queried nor neighbours.
-      max_nn: capacity: the most points one ball, and one grid cell (side ~ radius), may hold.
+      max_nn: capacity: the most points scanned per grid cell (side ~ radius). `overflow`
+        flags a ball of more than max_nn points or a cut cell; the sums are exact wherever no
+        cell around the point holds more than max_nn (`jaxzms.host.first_capacity` gives such
+        a max_nn for a whole cloud).
 
     Returns:
       ZeroMomentShift.
     """
-    points = points_array("points", points, batch_ok=False)
-    positive("radius", radius)
-    max_nn = capacity("max_nn", max_nn)
-    n = points.shape[0]
-    valid = valid_mask("valid", valid, (n,))
-    use = finite_rows(points) if valid is None else valid & finite_rows(points)
-    if n == 0:
+    points, use, max_nn = cloud_arguments(points, radius, valid, max_nn)
+    if points.shape[0] == 0:
         empty = jnp.zeros((0, 3), jnp.float32)
         return ZeroMomentShift(empty, empty, jnp.zeros((0,), jnp.int32), jnp.zeros((0,), bool))
-    points = jnp.where(use[:, None], points, 0.0)
-    grid = neighbours.build_cell_grid(points, use, radius)
-    # Query in slot order: consecutive queries share cells, so gathers hit cache.
-    order = grid.order
-    total, count, truncated = neighbours.ball_sums(
-        grid, points[order], grid.cell[order], radius, max_nn
-    )
-    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
-    total, count, truncated = total[inverse], count[inverse], truncated[inverse]
+    total, count, truncated = neighbours.ball_walk(points, use, radius, max_nn)
     shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
     moment = jnp.where(use[:, None], points + shift, 0.0)
     count = jnp.where(use, count, 0)
