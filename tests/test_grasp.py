@@ -216,7 +216,7 @@ def test_batch_equals_one_by_one_and_config_checks():
               shapes.box(20000, (0.05, 0.05, 0.05), center=(0.45, 0.05, 0.025), seed=3)]
     batch = grasp.rank_grasps_batch(clouds, CFG, top_k=5)
     for cloud, b in zip(clouds, batch):
-        one = grasp.rank_grasps(cloud, CFG, top_k=5)
+        one = grasp.rank_grasps(cloud, CFG, top_k=5, exhaustive=True)
         # Same anchors and candidates; ZMS sums may differ in their last bits (summation order
         # follows the padded table size), so near-equal scores may swap places.
         assert (b.candidates, b.feasible, b.rejected) == (one.candidates, one.feasible, one.rejected)
@@ -239,7 +239,7 @@ def test_collision_with_a_neighbour_rejects_grasps():
     assert on_wall_side(grasp.rank_grasps(can, CFG, top_k=200)) > 0
     # A tall wall 5 mm beside the can on +y: no finger fits between them.
     wall = shapes.box(40000, (0.2, 0.004, 0.2), center=(0.4, 0.037, 0.1), seed=5)
-    crowded = grasp.rank_grasps(np.concatenate([can, wall]), CFG, top_k=200)
+    crowded = grasp.rank_grasps(np.concatenate([can, wall]), CFG, top_k=200, exhaustive=True)
     assert len(crowded.score) > 0 and on_wall_side(crowded) == 0
 
 
@@ -251,3 +251,15 @@ def test_json_output_is_complete():
     row = doc["grasps"][0]
     assert set(row) >= {"position", "quaternion_xyzw", "width", "score", "contact_scores"}
     assert doc["gripper"]["name"] == "robotiq-2f85"
+
+
+def test_lazy_collision_checks_give_the_exhaustive_top_k():
+    can = shapes.cylinder(30000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=7)
+    wall = shapes.box(40000, (0.2, 0.004, 0.2), center=(0.4, 0.037, 0.1), seed=8)
+    pts = np.concatenate([can, wall])
+    lazy = grasp.rank_grasps(pts, CFG, top_k=20, min_separation=0.005)
+    full = grasp.rank_grasps(pts, CFG, top_k=20, min_separation=0.005, exhaustive=True)
+    np.testing.assert_array_equal(lazy.score, full.score)
+    np.testing.assert_array_equal(lazy.position, full.position)
+    assert full.rejected["collision"] > 0 and "collision_untested" not in full.rejected
+    assert lazy.feasible <= full.feasible

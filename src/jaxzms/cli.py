@@ -357,6 +357,7 @@ def grasp(
     bench_z: float = 0.0,
     centroid_sigma: float | None = None,
     min_separation: float = 0.01,
+    exhaustive: bool = False,
     seed: int = 0,
 ) -> None:
     """Rank parallel-jaw grasps on a cloud by LoCoMo (Local Contact Moment matching).
@@ -385,6 +386,8 @@ def grasp(
         (the thesis's proposal for single homogeneous objects); off when not given.
       min_separation: drop a grasp whose centre lies this close to a better one with nearly the
         same closing axis and approach (20 degrees), metres; 0 keeps the exact ranking.
+      exhaustive: test every candidate for collision (exact feasible and rejection counts);
+        by default only the best-scored are tested until top-k pass (the same grasps, faster).
       seed: anchor sampling seed.
     """
     from jaxzms import grasp as gr
@@ -399,7 +402,8 @@ def grasp(
             gripper=PRESETS[gripper], radius=radius, voxel_size=voxel_size or None,
             num_anchors=anchors, rotations=rotations, friction=friction, max_tilt_deg=max_tilt_deg,
             bench_z=bench_z, centroid_sigma=centroid_sigma, seed=seed)
-        result = gr.rank_grasps(points, config, top_k=top_k, min_separation=min_separation)
+        result = gr.rank_grasps(points, config, top_k=top_k, min_separation=min_separation,
+                                exhaustive=exhaustive)
     except (OSError, ValueError) as err:
         raise SystemExit(f"jaxzms grasp: {err}") from None
     out.mkdir(parents=True, exist_ok=True)

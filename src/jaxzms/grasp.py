@@ -239,15 +239,16 @@ _CAPACITY: dict = {}
 """Last contact capacity that sufficed, by (config, shape): the next call starts there."""
 
 
-def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool):
-    """Rank; if a contact neighbourhood overflowed, rerun with a capacity that fits the largest
-    (the kernel reports their sizes)."""
+def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool, collisions: bool):
+    """Candidates and scores; if a contact neighbourhood overflowed, rerun with a capacity that
+    fits the largest (the kernel reports their sizes)."""
     pads = pad_zms(config.gripper, config.radius)
     n = clouds.shape[-2]
     memo = (config, clouds.shape)
     cap = _CAPACITY.get(memo, min(n, 256))
     while True:
-        fn = _jitted_rank(config.params(cap), batched)
+        params = dataclasses.replace(config.params(cap), collisions=collisions)
+        fn = _jitted_rank(params, batched)
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, np.int32(config.seed),
                                        _sigma_inv(config)))
@@ -256,43 +257,75 @@ def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool):
         need = int(out.neighbourhood.max(initial=0))
         if need <= cap:
             _CAPACITY[memo] = cap
-            return out, elapsed
+            return out, elapsed, params
         cap = min(n, host.next_pow2(need))
 
 
-def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict) -> GraspSet:
+@functools.cache
+def _jitted_collisions(params: locomo.LocomoParams):
+    return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
+
+
+COLLISION_BATCH = 256
+"""Candidates tested for collision per step when ranking lazily."""
+
+
+def _is_duplicate(picked, i, centre, rot, min_separation) -> bool:
+    if min_separation <= 0 or not picked:
+        return False
+    cos_same = math.cos(math.radians(SAME_ANGLE_DEG))
+    near = np.linalg.norm(centre[picked] - centre[i], axis=1) < min_separation
+    # Closing axes are sign-free (the fingers are alike); approaches are not.
+    axis = np.abs(rot[picked][:, :, 0] @ rot[i][:, 0]) > cos_same
+    appr = rot[picked][:, :, 2] @ rot[i][:, 2] > cos_same
+    return bool(np.any(near & axis & appr))
+
+
+def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict,
+            collide=None) -> GraspSet:
+    """Top-k by score. `collide(indices) -> bool array` tests candidates that `g` did not test
+    for collision, best first, in batches, until top_k are found (lazy: the same top-k as
+    testing all, for a fraction of the work)."""
     score = g.score.reshape(-1)
-    valid = g.valid.reshape(-1)
+    valid = g.valid.reshape(-1).copy()
+    reason = g.reason.reshape(-1).copy()
     order = np.argsort(-np.where(valid, score, -1.0), kind="stable")
     order = order[valid[order]]
     centre = g.centre.reshape(-1, 3)
     rot = g.rotation.reshape(-1, 3, 3)
-    cos_same = math.cos(math.radians(SAME_ANGLE_DEG))
-    picked = []
-    for i in order:
+    picked, checked = [], 0
+    for start in range(0, len(order), COLLISION_BATCH if collide is not None else max(len(order), 1)):
+        batch = order[start: start + (COLLISION_BATCH if collide is not None else len(order))]
+        if collide is not None:
+            hit = collide(batch)
+            checked += len(batch)
+            valid[batch[hit]] = False
+            reason[batch[hit]] = 4
+        for i in batch:
+            if len(picked) >= top_k:
+                break
+            if valid[i] and not _is_duplicate(picked, i, centre, rot, min_separation):
+                picked.append(i)
         if len(picked) >= top_k:
             break
-        if min_separation > 0 and picked:
-            near = np.linalg.norm(centre[picked] - centre[i], axis=1) < min_separation
-            # Closing axes are sign-free (the fingers are alike); approaches are not.
-            axis = np.abs(rot[picked][:, :, 0] @ rot[i][:, 0]) > cos_same
-            appr = rot[picked][:, :, 2] @ rot[i][:, 2] > cos_same
-            if np.any(near & axis & appr):
-                continue
-        picked.append(i)
     picked = np.asarray(picked, int)
-    reason = g.reason.reshape(-1)
     rejected = {name: int(np.sum(reason == k + 1)) for k, name in enumerate(REASONS)}
+    if collide is not None:  # only the tested candidates are known to be feasible
+        untested = order[checked:]
+        feasible = int(valid.sum() - len(untested))
+        rejected["collision_untested"] = int(len(untested))
+    else:
+        feasible = int(valid.sum())
     return GraspSet(
-        position=centre[picked], rotation=g.rotation.reshape(-1, 3, 3)[picked],
+        position=centre[picked], rotation=rot[picked],
         width=g.width.reshape(-1)[picked], score=score[picked],
         contact=g.contact.reshape(-1, 2)[picked], contacts=g.contacts.reshape(-1, 2)[picked],
-        candidates=int(score.size), feasible=int(valid.sum()), rejected=rejected, cloud=cloud,
+        candidates=int(score.size), feasible=feasible, rejected=rejected, cloud=cloud,
         timings=timings)
 
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
-                min_separation: float = 0.0) -> GraspSet:
+                min_separation: float = 0.0, exhaustive: bool = False) -> GraspSet:
     """Rank parallel-jaw grasps on one cloud by LoCoMo.
 
     Args:
@@ -302,6 +335,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
       top_k: grasps returned.
       min_separation: skip a grasp whose centre lies closer than this to a better one with
         nearly the same closing axis and approach (`SAME_ANGLE_DEG`); 0 keeps the exact ranking.
+      exhaustive: test every candidate for collision (exact `feasible` and rejection counts).
+        By default only the best-scored are tested, in batches of `COLLISION_BATCH`, until
+        top_k pass: the same grasps, with `feasible` counting only tested candidates and
+        `rejected["collision_untested"]` the rest.
 
     Returns:
       GraspSet, best first.
@@ -311,9 +348,23 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     valid = np.ones(len(cloud), bool)
     shift, normal = _features(cloud, valid, config, batched=False)
     t1 = time.perf_counter()
-    g, rank_s = _run_rank(cloud, shift, normal, valid, config, batched=False)
-    timings = {"features_s": t1 - t0, "rank_s": rank_s, "total_s": time.perf_counter() - t0}
-    return _select(g, cloud, top_k, min_separation, timings)
+    g, rank_s, params = _run_rank(cloud, shift, normal, valid, config, batched=False,
+                                  collisions=exhaustive)
+    collide = None
+    if not exhaustive:
+        fn = _jitted_collisions(params)
+        cen, rot, wid = g.centre.reshape(-1, 3), g.rotation.reshape(-1, 3, 3), g.width.reshape(-1)
+
+        def collide(idx):
+            k = COLLISION_BATCH
+            sel = np.resize(idx, k)  # a fixed batch shape: one compile
+            return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+    t2 = time.perf_counter()
+    timings = {"features_s": t1 - t0, "rank_s": rank_s}
+    result = _select(g, cloud, top_k, min_separation, timings, collide)
+    timings["select_s"] = time.perf_counter() - t2
+    timings["total_s"] = time.perf_counter() - t0
+    return result
 
 
 def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
@@ -329,7 +380,7 @@ def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_
     t0 = time.perf_counter()
     shift, normal = _features(pts, valid, config, batched=True)
     t1 = time.perf_counter()
-    g, rank_s = _run_rank(pts, shift, normal, valid, config, batched=True)
+    g, rank_s, _ = _run_rank(pts, shift, normal, valid, config, batched=True, collisions=True)
     timings = {"features_s": t1 - t0, "rank_s": rank_s, "scenes": len(prepared)}
     return [_select(jax.tree.map(lambda a: a[b], g), prepared[b], top_k, min_separation, timings)
             for b in range(len(prepared))]

@@ -48,7 +48,10 @@ class LocomoParams:
         the pad plane (towards the other finger) or `clearance` behind it.
       clearance: free space a finger, the palm and the bench keep from the cloud.
       min_contacts: fewest object points under each pad.
-      contact_capacity: most cloud points gathered around each contact (overflow flagged).
+      contact_capacity: most cloud points gathered within `pad_reach` of each pad centre
+        (overflow flagged; `Grasps.neighbourhood` tells what would have sufficed).
+      collisions: test collisions in `score_grasps` (static); off, test only chosen candidates
+        with `candidate_collisions` (the host ranks lazily that way).
       open_margin: pre-grasp opening beyond the contact on each side (capped by the stroke);
         the finger boxes sweep from there to the contact.
       bench_z: height of the bench top in the cloud's frame (base_link: 0).
@@ -69,6 +72,7 @@ class LocomoParams:
     clearance: float = 0.002
     min_contacts: int = 5
     contact_capacity: int = 256
+    collisions: bool = True
     open_margin: float = 0.015
     bench_z: float = 0.0
     weights: tuple[float, float] = (0.5, 0.5)
@@ -178,12 +182,59 @@ def _pair_frames(p1, p2, rotations: int, max_tilt: float):
     return centre, a, width, b0, e2, cos, sin
 
 
+def pad_reach(params: LocomoParams) -> float:
+    """Farthest a point under a pad can lie from the pad centre."""
+    g = params.gripper
+    return float(((g.pad_width / 2) ** 2 + (g.pad_height / 2) ** 2
+                  + (params.contact_depth + params.clearance) ** 2) ** 0.5)
+
+
 def _box_min_z(cz, kx, ky, kz, lo, hi):
     """Lowest world z over a local box [lo, hi] (3-tuples) given the local axes' z components."""
     out = cz
     for k, l, h in ((kx, lo[0], hi[0]), (ky, lo[1], hi[1]), (kz, lo[2], hi[2])):
         out = out + jnp.minimum(k * l, k * h)
     return out
+
+
+def _hits(x, ly, lz, w, outer, params: LocomoParams):
+    """Collision points in a finger's swept box or the palm, given |local x|, local y, z."""
+    g = params.gripper
+    hw, hh, clr = g.pad_width / 2, g.pad_height / 2, params.clearance
+    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
+    finger = ((x >= w / 2 + clr) & (x <= outer) & (jnp.abs(ly) <= hw + clr)
+              & (lz >= -g.finger_length) & (lz <= hh + clr))
+    palm = ((x <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
+            & (lz >= -g.finger_length - pz))
+    return finger | palm
+
+
+def _outer(w, params: LocomoParams):
+    """Outer face of a finger's swept box: the pre-grasp opening plus the finger."""
+    g = params.gripper
+    return jnp.minimum(w / 2 + params.open_margin, g.stroke / 2) + g.finger_thickness
+
+
+def candidate_collisions(collision, collision_valid, centre, rotation, width, params: LocomoParams):
+    """(K,) bool: the fingers' swept boxes or the palm of each candidate meet a collision point.
+
+    The same test `score_grasps` applies, for any K candidates (e.g. only the best-scored, when
+    the collision test is left out of `score_grasps`)."""
+    col = jnp.where(collision_valid[:, None], collision, jnp.inf)
+
+    def one(c, rot, w):
+        loc = (col - c) @ rot  # (Nc, 3) in the gripper frame
+        return jnp.any(_hits(jnp.abs(loc[:, 0]), loc[:, 1], loc[:, 2], w, _outer(w, params), params))
+
+    k = centre.shape[0]
+    chunk = max(1, min(16, k))
+    pad = (-k) % chunk
+
+    def split(v):
+        return jnp.pad(v, [(0, pad)] + [(0, 0)] * (v.ndim - 1)).reshape(-1, chunk, *v.shape[1:])
+
+    out = jax.lax.map(lambda args: jax.vmap(one)(*args), (split(centre), split(rotation), split(width)))
+    return out.reshape(-1)[:k]
 
 
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
@@ -208,14 +259,14 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
     m = first.shape[0]
     centre, a, width, b0, e2, cos, sin = _pair_frames(
         points[first], points[second], params.rotations, params.max_tilt)
-    pts_pad = jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)])
-    shift_pad = jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)])
     col = jnp.where(collision_valid[:, None], collision, jnp.inf)
     cap = min(params.contact_capacity, n)
     hw, hh = g.pad_width / 2, g.pad_height / 2
     px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
     clr, depth = params.clearance, params.contact_depth
-    r_pad2 = hw * hw + hh * hh + (depth + clr) ** 2
+    r_pad = pad_reach(params)
+    pts_pad = jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)])
+    shift_pad = jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)])
     centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
 
     def one_chunk(args):
@@ -223,19 +274,19 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         # Local axes per rotation: z = cos b0 + sin e2, y = sin b0 - cos e2.
         zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
         yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
-        # --- collision: the cloud in each pair's frame, then per rotation
-        d = col[None] - c[:, None]  # (C, Nc, 3)
-        x = jnp.abs(jnp.sum(d * ax[:, None], -1))[:, None]  # (C, 1, Nc)
-        pu = jnp.sum(d * u0[:, None], -1)[:, None]
-        pv = jnp.sum(d * u1[:, None], -1)[:, None]
-        outer = jnp.minimum(w / 2 + params.open_margin, g.stroke / 2) + g.finger_thickness
-        ly = sin[None, :, None] * pu - cos[None, :, None] * pv  # (C, R, Nc)
-        lz = cos[None, :, None] * pu + sin[None, :, None] * pv
-        finger = ((x >= w[:, None, None] / 2 + clr) & (x <= outer[:, None, None])
-                  & (jnp.abs(ly) <= hw + clr) & (lz >= -g.finger_length) & (lz <= hh + clr))
-        palm = ((x <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
-                & (lz >= -g.finger_length - pz))
-        collide = jnp.any(finger | palm, axis=-1)  # (C, R)
+        outer = _outer(w, params)
+        if params.collisions:
+            # --- collision: the cloud in each pair's frame, then per rotation
+            d = col[None] - c[:, None]  # (C, Nc, 3)
+            x = jnp.abs(jnp.sum(d * ax[:, None], -1))[:, None]  # (C, 1, Nc)
+            pu = jnp.sum(d * u0[:, None], -1)[:, None]
+            pv = jnp.sum(d * u1[:, None], -1)[:, None]
+            ly = sin[None, :, None] * pu - cos[None, :, None] * pv  # (C, R, Nc)
+            lz = cos[None, :, None] * pu + sin[None, :, None] * pv
+            hits = _hits(x, ly, lz, w[:, None, None], outer[:, None, None], params)
+            collide = jnp.any(hits, axis=-1)  # (C, R)
+        else:
+            collide = jnp.zeros((c.shape[0], cos.shape[0]), bool)
         # --- bench: lowest point of the fingers and the palm
         kx, ky, kz = ax[:, None, 2], yax[..., 2], zax[..., 2]
         cz = c[:, None, 2]
@@ -246,8 +297,9 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
         # --- contacts: the cloud points near each pad centre, gathered once per pair
         def contact(p_i, sign, f):
+            # The cloud points within the pad's reach of its centre, compacted to `cap`.
             d2 = jnp.sum((pts_pad[None, :n] - p_i[:, None]) ** 2, -1)  # (C, N)
-            near = d2 <= r_pad2
+            near = d2 <= r_pad * r_pad
             idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(near)
             size = jnp.sum(near, axis=1, dtype=jnp.int32)
             over = size > cap
