@@ -51,7 +51,7 @@ if __name__ == "__main__":
     dev = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     lines = [f"LoCoMo ranking, {base.gripper.name}, {base.partners} partners x {base.rotations} rotations "
              f"per anchor; {dev}; warm = median of {args.repeats} calls of the whole ranking.", "",
-             "| scene | voxel (mm) | rho (mm) | anchors | scan points | ranked points | candidates | feasible | first call (s) | warm (s) | best score | best width (mm) |",
+             "| scene | voxel (mm) | rho (mm) | anchors | scan points | ranked points | candidates | feasible (of those collision-tested) | first call (s) | warm (s) | best score | best width (mm) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     fig = plt.figure(figsize=(5 * len(args.scenes), 5))
     for k, name in enumerate(args.scenes):
