@@ -133,6 +133,13 @@ def test_busy_port_moves_to_the_next_free_one():
 
 
 def test_picking_export_and_bad_input(app, tmp_path):
+    from types import SimpleNamespace
+
+    # A click's ray straight down onto a cloud point picks that point.
+    target = int(np.argmax(app.cloud[:, 2]))  # the highest point: nothing in front of it
+    ray = SimpleNamespace(ray_origin=tuple(app.cloud[target] + [0, 0, 0.5]), ray_direction=(0.0, 0.0, -1.0))
+    app._on_click(ray)
+    assert int(app.gui_index.value) == target
     app.export_dir = tmp_path
     app.gui_index.value = 5
     app._draw_pick()

@@ -210,7 +210,7 @@ class ViewerApp:
         self.gui_point.on_update(lambda _: self._draw_layers())
         self.gui_index.on_update(lambda _: self._draw_pick())
         self.gui_export.on_click(lambda _: self.export())
-        self.server.scene.on_pointer_event("click")(self._on_click)
+        self.server.scene.on_click()(self._on_click)
 
     def _apply_visibility(self):
         for key, names in (("cloud", ["/cloud"]), ("ZM points", ["/zm"]), ("ZMS vectors", ["/zms"]),
