@@ -132,6 +132,7 @@ class ViewerApp:
         self.shift = np.zeros_like(pts)
         self.count = np.zeros(len(pts), np.int32)
         self.version = 0  # bumps on every recompute (tests and the status line read it)
+        self._handles: dict = {}  # layer name -> scene handle, for the toggles
         self._build_gui()
         self._draw_context()
         self.recompute()
@@ -221,14 +222,11 @@ class ViewerApp:
                     handle.visible = bool(self.gui_show[key].value)
 
     # ------------------------------------------------------------------ drawing
-    _handles: dict = {}
-
     def _draw_layers(self):
         scene = self.server.scene
         size = float(self.gui_point.value) / 1000
         norm = np.linalg.norm(self.shift, axis=1)
         hi = float(np.percentile(norm, 99)) if len(norm) else 0.0
-        self._handles = dict(self._handles)
         self._handles["/cloud"] = scene.add_point_cloud("/cloud", self.cloud, colors=(200, 200, 200),
                                                         point_size=size, precision="float32")
         self._handles["/zm"] = scene.add_point_cloud("/zm", self.cloud + self.shift, colors=(20, 20, 20),
@@ -273,7 +271,7 @@ class ViewerApp:
                     scene.add_box(f"/grasps/g{i}_{j}", color=colour, dimensions=tuple(size),
                                   position=g.rotation[i] @ centre + g.position[i], wxyz=_wxyz(g.rotation[i]),
                                   opacity=0.5 if i else 0.8)
-        self._handles = handles
+        self._handles.update(handles)
 
     # ------------------------------------------------------------------ picking
     def _on_click(self, event):
