@@ -36,6 +36,9 @@ def main() -> None:
     ap.add_argument("--radius", type=float, default=0.008)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--renderer", default="mujoco", choices=["mujoco", "warp", "auto"])
+    ap.add_argument("--render-worlds", type=int, default=None,
+                    help="render only this many distinct clutter worlds and tile them to each batch "
+                         "(the pipeline's time does not depend on which layouts it gets)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
     w, h = map(int, args.resolution.split("x"))
@@ -43,9 +46,14 @@ def main() -> None:
     env = environment()
     rows = []
     biggest = max(args.worlds)
+    distinct = min(args.render_worlds or biggest, biggest)
     t0 = time.perf_counter()
-    views = scan.render_views([scene.clutter(15, seed) for seed in range(biggest)], cfg, renderer=args.renderer)
+    views = scan.render_views([scene.clutter(15, seed) for seed in range(distinct)], cfg, renderer=args.renderer)
     render_s = time.perf_counter() - t0
+    if distinct < biggest:  # tile the rendered worlds to the biggest batch
+        reps = -(-biggest // distinct)
+        views.depth = np.concatenate([views.depth] * reps)[:biggest]
+        views.poses = np.concatenate([views.poses] * reps)[:biggest]
     for b in args.worlds:
         depth, poses = views.depth[:b], views.poses[:b]
         out, caps = pipeline.run_scan_clouds(depth, poses, args.voxel_size, args.radius, cfg)
@@ -64,7 +72,8 @@ def main() -> None:
                "depth_pixels": int(depth[..., 0, 0].size * w * h),
                "mean_points": float(out.count.mean()), "max_points_cap": caps["max_points"], "max_nn": caps["max_nn"],
                "compile_s": caps["compile_s"], "pipeline_median_s": med, "frames_per_s": b * depth.shape[1] / med,
-               "renderer": scan.choose_renderer(args.renderer), "render_s_share": render_s * b / biggest}
+               "renderer": scan.choose_renderer(args.renderer), "distinct_worlds": min(b, distinct),
+               "render_s_per_world": render_s / distinct}
         rows.append(row)
         print(row, flush=True)
     stamp = datetime.date.today().isoformat()
