@@ -263,3 +263,23 @@ def test_lazy_collision_checks_give_the_exhaustive_top_k():
     np.testing.assert_array_equal(lazy.position, full.position)
     assert full.rejected["collision"] > 0 and "collision_untested" not in full.rejected
     assert lazy.feasible <= full.feasible
+
+
+def test_grasp_cli_writes_json_and_a_mesh_the_viewer_reads_back(tmp_path):
+    import trimesh
+
+    from jaxzms import cli, io
+
+    pts = shapes.cylinder(30000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=9)
+    io.write_pcd(tmp_path / "can.pcd", pts)
+    cli.main(["grasp", str(tmp_path / "can.pcd"), "--out", str(tmp_path / "g"), "--top-k", "4",
+              "--voxel-size", "0.003", "--radius", "0.012"])
+    doc = json.loads((tmp_path / "g" / "grasps.json").read_text())
+    assert len(doc["grasps"]) == 4 and doc["grasps"][0]["rank"] == 1
+    mesh = trimesh.load(tmp_path / "g" / "grasps.ply")
+    assert len(mesh.faces) == 4 * 3 * 12  # fingers and palm: three boxes per grasp
+    back, gripper = grasp.load_grasps(tmp_path / "g" / "grasps.json")
+    assert gripper == ROBOTIQ_2F85
+    np.testing.assert_allclose(back.position, [g["position"] for g in doc["grasps"]])
+    with pytest.raises(SystemExit, match="jaxzms grasp"):
+        cli.main(["grasp", str(tmp_path / "missing.pcd"), "--out", str(tmp_path / "g2")])
