@@ -13,7 +13,6 @@ import statistics
 import time
 
 import jax
-import numpy as np
 
 from _common import RESULTS, scan_cloud
 import jaxzms

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 from typing import Annotated, Literal
@@ -276,6 +275,7 @@ def scan(
 def _export_views(folder: Path, views, config, depth_unit: float) -> None:
     """Write rendered views as a real capture would be stored (what `jaxzms cloud` reads)."""
     from jaxzms.io import captures
+    from jaxzms.io._atomic import atomic_open
 
     for w in range(views.depth.shape[0]):
         target = folder if views.depth.shape[0] == 1 else folder / f"world_{w:03d}"
@@ -284,15 +284,11 @@ def _export_views(folder: Path, views, config, depth_unit: float) -> None:
             if depth_unit > 0:
                 captures.write_depth_png(target / f"view_{v + 1:02d}.png", d, depth_unit)
             else:
-                from jaxzms.io._atomic import atomic_open
-
                 with atomic_open(target / f"view_{v + 1:02d}.npy", "wb") as f:
                     np.save(f, np.nan_to_num(d, nan=0.0, posinf=0.0).astype(np.float32))
         captures.write_intrinsics(target / "intrinsics.json", config.intrinsics, depth_unit or None)
         captures.write_poses(target / "poses.json", views.poses[w])
         qpos = views.qpos[w] if views.qpos.ndim == 3 else views.qpos
-        from jaxzms.io._atomic import atomic_open
-
         with atomic_open(target / "joints.csv", "w") as f:
             f.write("shoulder_pan,shoulder_lift,elbow,wrist_1,wrist_2,wrist_3\n")
             for q in qpos:

@@ -16,12 +16,11 @@ import math
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import host
 from jaxzms.gripper import ROBOTIQ_2F85, Gripper, pad_zms
-from jaxzms.kernels import locomo, neighbours
+from jaxzms.kernels import locomo
 from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -199,15 +198,6 @@ def _jitted_features(max_nn: int, batched: bool, same_ball: bool):
     return jax.jit(fn)
 
 
-@functools.cache
-def _jitted_fullest(batched: bool):
-    def one(points, valid, radius):
-        return neighbours.fullest_cell(jnp.where(valid[:, None], points, 0.0), valid, radius)
-
-    fn = jax.vmap(one, in_axes=(0, 0, None)) if batched else one
-    return jax.jit(fn)
-
-
 def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
     """The cloud LoCoMo ranks: finite rows, voxelised at `config.voxel_size` if set."""
     pts = np.asarray(points, np.float32)
@@ -225,7 +215,7 @@ def _features(clouds: np.ndarray, valid: np.ndarray, config: GraspConfig, batche
     """ZMS shift and normals, exact in one run: the capacity covers the fullest grid cell of
     every scene at both radii, so no cell is cut."""
     radii = {config.radius, config.normal_ball}
-    fullest = max(int(np.max(_jitted_fullest(batched)(clouds, valid, np.float32(r)))) for r in radii)
+    fullest = max(int(np.max(host._jitted_fullest_cell(batched)(clouds, np.float32(r), valid))) for r in radii)
     cap = host.next_pow2(max(16, fullest))
     return jax.device_get(_jitted_features(cap, batched, len(radii) == 1)(
         clouds, valid, np.float32(config.radius), np.float32(config.normal_ball)))
@@ -266,6 +256,19 @@ def _jitted_collisions(params: locomo.LocomoParams):
     return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
 
 
+def _collider(g: locomo.Grasps, cloud, valid, params: locomo.LocomoParams):
+    """`collide(indices) -> (len,) bool` for candidates of `g` (flat indices), in fixed batches
+    of COLLISION_BATCH (indices repeated to fill one), so it compiles once."""
+    fn = _jitted_collisions(params)
+    cen, rot, wid = g.centre.reshape(-1, 3), g.rotation.reshape(-1, 3, 3), g.width.reshape(-1)
+
+    def collide(idx):
+        sel = np.resize(idx, COLLISION_BATCH)
+        return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+
+    return collide
+
+
 COLLISION_BATCH = 256
 """Candidates tested for collision per step when ranking lazily."""
 
@@ -294,8 +297,9 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
     centre = g.centre.reshape(-1, 3)
     rot = g.rotation.reshape(-1, 3, 3)
     picked, checked = [], 0
-    for start in range(0, len(order), COLLISION_BATCH if collide is not None else max(len(order), 1)):
-        batch = order[start: start + (COLLISION_BATCH if collide is not None else len(order))]
+    step = COLLISION_BATCH if collide is not None else max(len(order), 1)
+    for start in range(0, len(order), step):
+        batch = order[start: start + step]
         if collide is not None:
             hit = collide(batch)
             checked += len(batch)
@@ -350,17 +354,9 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     t1 = time.perf_counter()
     g, rank_s, params = _run_rank(cloud, shift, normal, valid, config, batched=False,
                                   collisions=exhaustive)
-    collide = None
-    if not exhaustive:
-        fn = _jitted_collisions(params)
-        cen, rot, wid = g.centre.reshape(-1, 3), g.rotation.reshape(-1, 3, 3), g.width.reshape(-1)
-
-        def collide(idx):
-            k = COLLISION_BATCH
-            sel = np.resize(idx, k)  # a fixed batch shape: one compile
-            return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
     t2 = time.perf_counter()
     timings = {"features_s": t1 - t0, "rank_s": rank_s}
+    collide = None if exhaustive else _collider(g, cloud, valid, params)
     result = _select(g, cloud, top_k, min_separation, timings, collide)
     timings["select_s"] = time.perf_counter() - t2
     timings["total_s"] = time.perf_counter() - t0

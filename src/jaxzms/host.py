@@ -26,12 +26,13 @@ def _jitted_normals():
 
 
 @functools.cache
-def _jitted_fullest_cell():
+def _jitted_fullest_cell(batched: bool = False):
+    """Jitted fullest-cell count of (points, radius, use); `batched`: over leading scenes."""
     def fullest(points, radius, use):
         points = jnp.asarray(points, jnp.float32)
         return neighbours.fullest_cell(jnp.where(use[:, None], points, 0.0), use, radius)
 
-    return jax.jit(fullest)
+    return jax.jit(jax.vmap(fullest, in_axes=(0, None, 0)) if batched else fullest)
 
 
 def _usable(points: np.ndarray, valid) -> np.ndarray:

@@ -15,7 +15,6 @@ import functools
 import hashlib
 import io as _io
 import itertools
-import json
 import time
 from pathlib import Path
 

@@ -464,7 +464,7 @@ def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = N
         if not infos:
             raise ValueError(f"{path}: topic {info_t!r} has no messages")
         info = infos[0]
-        kk = np.asarray(getattr(info, "k", None) if hasattr(info, "k") else info.K, float).reshape(3, 3)
+        kk = np.asarray(info.k if hasattr(info, "k") else info.K, float).reshape(3, 3)  # ROS 2 / ROS 1
         k = Intrinsics(width=int(info.width), height=int(info.height), fx=float(kk[0, 0]),
                        fy=float(kk[1, 1]), cx=float(kk[0, 2]), cy=float(kk[1, 2]))
         depth, poses, sources = [], [], []

@@ -33,8 +33,8 @@ _OFFSETS = jnp.array(
     [(di, dj, dk) for dk in (-1, 0, 1) for dj in (-1, 0, 1) for di in (-1, 0, 1)], jnp.int32
 )  # (27, 3)
 SCAN_BLOCK = 4
-_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # second-moment components
 """Points of a cell scanned per query in one step of the candidate loop."""
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # second-moment components
 
 
 class CellGrid(NamedTuple):
