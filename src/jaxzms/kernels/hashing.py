@@ -43,10 +43,15 @@ def hash_keys(keys: jax.Array, table_size: int) -> jax.Array:
     Returns:
       (N,) int32 slot in [0, table_size).
     """
-    k = keys.astype(jnp.uint32)
-    h = jnp.zeros(keys.shape[:-1], jnp.uint32)
-    for axis in range(keys.shape[-1]):
-        h = h ^ (k[..., axis] * jnp.uint32(_PRIMES[axis]))
+    return hash_components([keys[..., axis] for axis in range(keys.shape[-1])], table_size)
+
+
+def hash_components(components, table_size: int) -> jax.Array:
+    """`hash_keys` of keys given as a list of K <= 3 int32 arrays (or scalars) of one shape:
+    elementwise only, so it also runs inside Pallas kernels."""
+    h = jnp.zeros(jnp.shape(components[0]), jnp.uint32)
+    for axis, component in enumerate(components):
+        h = h ^ (jnp.asarray(component).astype(jnp.uint32) * jnp.uint32(_PRIMES[axis]))
     # Finaliser of MurmurHash3: spreads the low bits that the mask keeps.
     h = h ^ (h >> 16)
     h = h * jnp.uint32(0x85EBCA6B)

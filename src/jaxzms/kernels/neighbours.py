@@ -18,12 +18,13 @@ points per cell.
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels.hashing import hash_keys, table_size_for
+from jaxzms.kernels.hashing import hash_components, table_size_for
 
 _EPS32 = float(jnp.finfo(jnp.float32).eps)
 # Cells are (1 + margin) * radius: a point at distance <= radius must never land two cells
@@ -62,8 +63,13 @@ class CellGrid(NamedTuple):
 
 def cell_slots(cell: jax.Array, table_size: int) -> jax.Array:
     """Slot of each cell (..., 3) int32 in a table of `table_size` >= 64 slots."""
-    low = (cell[..., 0] & 3) | ((cell[..., 1] & 3) << 2) | ((cell[..., 2] & 3) << 4)
-    high = hash_keys(cell >> 2, table_size // 64)
+    return slot_of(cell[..., 0], cell[..., 1], cell[..., 2], table_size)
+
+
+def slot_of(i, j, k, table_size: int) -> jax.Array:
+    """`cell_slots` of cells given as three int32 arrays (or scalars): elementwise only."""
+    low = (i & 3) | ((j & 3) << 2) | ((k & 3) << 4)
+    high = hash_components([i >> 2, j >> 2, k >> 2], table_size // 64)
     return low | (high << 6)
 
 
@@ -228,15 +234,45 @@ def ball_sums(
     return acc, cnt, truncated
 
 
+WALK_ENV = "JAXZMS_WALK"
+"""Environment variable choosing the ball walk: `xla` (`ball_sums`), `fused` (the Pallas kernel
+of `jaxzms.kernels.fused_walk`) or `auto` (default: fused on GPU, xla elsewhere)."""
+
+
+def walk_backend() -> str:
+    """`xla` or `fused`: the ball walk that `ball_walk` runs here (see `WALK_ENV`)."""
+    choice = os.environ.get(WALK_ENV, "auto").lower()
+    if choice not in ("auto", "xla", "fused"):
+        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla or fused")
+    if choice == "auto":
+        return "fused" if jax.default_backend() == "gpu" else "xla"
+    return choice
+
+
 def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
     """`ball_sums` of every point over its own closed ball, back in input order.
+
+    On GPU this runs as one fused Pallas kernel (`jaxzms.kernels.fused_walk`, same results),
+    elsewhere as XLA ops; `walk_backend` says which.
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
 
     Returns:
-      sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_sums`.
+      sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_sums`;
+      rows where `use` is False hold anything.
     """
+    if walk_backend() == "fused":
+        from jaxzms.kernels.fused_walk import fused_ball_walk
+
+        return fused_ball_walk(
+            points, use, radius, max_nn, second=second, interpret=jax.default_backend() != "gpu"
+        )
+    return xla_ball_walk(points, use, radius, max_nn, second=second)
+
+
+def xla_ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
+    """`ball_walk` through XLA ops (`ball_sums` over the sorted cloud), on any backend."""
     n = points.shape[0]
     grid = build_cell_grid(points, use, radius)
     # Query in slot order: consecutive queries share cells, so gathers hit cache.

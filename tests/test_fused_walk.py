@@ -1,0 +1,91 @@
+"""The fused Pallas ball walk (GPU kernel; Pallas's interpreter on CPU) against NumPy brute force
+and against the XLA walk, on fresh random clouds."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxzms
+from jaxzms.kernels import neighbours
+from jaxzms.kernels.fused_walk import fused_ball_walk
+from oracles import ambiguous_balls
+
+INTERPRET = jax.default_backend() != "gpu"
+
+
+def _fresh_seed():
+    return int(np.random.SeedSequence().entropy % 2**32)
+
+
+def _cloud(seed, n, kind):
+    rng = np.random.default_rng(seed)
+    if kind == "surface":
+        p = rng.normal(size=(n, 3))
+        p = 0.04 * p / np.linalg.norm(p, axis=1, keepdims=True) + rng.normal(0, 1e-3, (n, 3))
+    else:
+        p = rng.random((n, 3)) * 0.05
+    return (p + rng.uniform(-1, 1, 3)).astype(np.float32)
+
+
+def _brute(points, use, radius):
+    """float64 sums of d = p - q and d d^T over each closed ball, and counts (N x N)."""
+    p = points.astype(np.float64)
+    d = p[None, :, :] - p[:, None, :]  # [q, p]
+    inside = (np.sum(d * d, axis=-1) <= radius**2) & use[None, :] & use[:, None]
+    s1 = np.einsum("qp,qpi->qi", inside, d)
+    pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+    s2 = np.stack([np.einsum("qp,qp->q", inside, d[..., a] * d[..., b]) for a, b in pairs], -1)
+    return s1, inside.sum(1), s2
+
+
+@pytest.mark.parametrize("kind", ["surface", "volume"])
+def test_fused_walk_matches_brute_force(kind):
+    seed = _fresh_seed()
+    n = 1500
+    pts = _cloud(seed, n, kind)
+    use = np.random.default_rng(seed + 1).random(n) > 0.1
+    radius = 0.008
+    s1, cnt, trunc, s2 = jax.device_get(
+        fused_ball_walk(jnp.asarray(pts), jnp.asarray(use), radius, 512, second=True,
+                        block_q=32, block_c=16, interpret=INTERPRET)
+    )
+    b1, bc, b2 = _brute(pts, use, radius)
+    ok = use & ~ambiguous_balls(pts, radius, use)
+    assert ok.sum() > 0.8 * n, f"seed {seed}"
+    assert not trunc[use].any()
+    np.testing.assert_array_equal(cnt[ok], bc[ok], err_msg=f"seed {seed}")
+    assert np.abs(s1[ok] - b1[ok]).max() <= 1e-5, f"seed {seed}"
+    assert np.abs(s2[ok] - b2[ok]).max() <= 1e-7, f"seed {seed}"
+    assert bc[ok].mean() > 10, "balls should hold many points"
+
+
+def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap():
+    """Small max_nn cuts cells: both walks scan the same first max_nn points of each slot and
+    flag the same queries; vmapped over radii as a sweep does."""
+    seed = _fresh_seed()
+    pts = jnp.asarray(_cloud(seed, 1200, "volume"))
+    use = jnp.asarray(np.random.default_rng(seed).random(1200) > 0.05)
+    radii = jnp.array([0.004, 0.012])
+    fused = jax.vmap(lambda r: fused_ball_walk(pts, use, r, 8, block_q=64, block_c=32, interpret=INTERPRET))(radii)
+    xla = jax.vmap(lambda r: neighbours.xla_ball_walk(pts, use, r, 8))(radii)
+    fused, xla = jax.device_get((fused, xla))
+    u = np.asarray(use)
+    assert xla[2][:, u].any(), "the test should cut some cells"
+    np.testing.assert_array_equal(fused[2][:, u], xla[2][:, u])
+    np.testing.assert_array_equal(fused[1][:, u], xla[1][:, u])
+    assert np.abs(fused[0][:, u] - xla[0][:, u]).max() <= 1e-6
+
+
+def test_walk_backend_choice(monkeypatch):
+    monkeypatch.setenv(neighbours.WALK_ENV, "fused")
+    assert neighbours.walk_backend() == "fused"
+    pts = _cloud(_fresh_seed(), 600, "surface")
+    res = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)  # through the fused kernel
+    monkeypatch.setenv(neighbours.WALK_ENV, "xla")
+    ref = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)
+    np.testing.assert_array_equal(res.count, ref.count)
+    assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= 1e-7
+    monkeypatch.setenv(neighbours.WALK_ENV, "triton")
+    with pytest.raises(ValueError, match="JAXZMS_WALK"):
+        neighbours.walk_backend()
