@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_kernels import surface_cloud, timed  # noqa: E402
 from jaxzms import host  # noqa: E402
 from jaxzms.kernels import neighbours  # noqa: E402
-from jaxzms.kernels.fused_walk import fused_ball_walk  # noqa: E402
+from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
 
 
@@ -61,23 +61,25 @@ def main() -> None:
         rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk="xla", first_s=first, median_s=med,
                          mean_nn=float(ref[1].mean())))
         print(rows[-1], flush=True)
-        if not (gpu or args.interpret):
-            continue
-        for bq, bc, w in itertools.product(args.block_q, args.block_c, args.warps):
+        fused = gpu or args.interpret
+        for kind, bq, bc, w in itertools.product(["blocked"] + (["fused"] if fused else []),
+                                                 args.block_q, args.block_c, args.warps):
             def run():
+                if kind == "blocked":
+                    return blocked_ball_walk(pts, use, radius, cap, second=args.second, block_q=bq, block_c=bc)
                 return fused_ball_walk(pts, use, radius, cap, second=args.second, block_q=bq, block_c=bc,
                                        num_warps=w, interpret=not gpu)
             try:
                 first, med = timed(run, args.repeats)
             except Exception as exc:  # a tile shape Triton rejects: report, go on
-                rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"fused q{bq} c{bc} w{w}",
+                rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
                                  error=f"{type(exc).__name__}: {str(exc)[:200]}"))
                 print(rows[-1], flush=True)
                 continue
             out = jax.device_get(run())
             sum_err = float(np.abs(out[0] - ref[0]).max())
             count_diff = int(np.abs(out[1] - ref[1]).max())
-            rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"fused q{bq} c{bc} w{w}",
+            rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
                              first_s=first, median_s=med, max_sum_diff_m=sum_err, max_count_diff=count_diff,
                              speedup_vs_xla=xla_med / med))
             print(rows[-1], flush=True)

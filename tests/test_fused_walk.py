@@ -1,5 +1,6 @@
-"""The fused Pallas ball walk (GPU kernel; Pallas's interpreter on CPU) against NumPy brute force
-and against the XLA walk, on fresh random clouds."""
+"""The cell-blocked ball walks (the fused Pallas kernel: on GPU, else Pallas's interpreter; the
+lax.map version) against NumPy brute force and against the per-query XLA walk, on fresh random
+clouds."""
 
 import jax
 import jax.numpy as jnp
@@ -8,7 +9,7 @@ import pytest
 
 import jaxzms
 from jaxzms.kernels import neighbours
-from jaxzms.kernels.fused_walk import fused_ball_walk
+from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk
 from oracles import ambiguous_balls
 
 INTERPRET = jax.default_backend() != "gpu"
@@ -68,24 +69,38 @@ def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap():
     use = jnp.asarray(np.random.default_rng(seed).random(1200) > 0.05)
     radii = jnp.array([0.004, 0.012])
     fused = jax.vmap(lambda r: fused_ball_walk(pts, use, r, 8, block_q=64, block_c=32, interpret=INTERPRET))(radii)
+    blocked = jax.vmap(lambda r: blocked_ball_walk(pts, use, r, 8, block_q=32, block_c=16))(radii)
     xla = jax.vmap(lambda r: neighbours.xla_ball_walk(pts, use, r, 8))(radii)
-    fused, xla = jax.device_get((fused, xla))
+    fused, blocked, xla = jax.device_get((fused, blocked, xla))
     u = np.asarray(use)
     assert xla[2][:, u].any(), "the test should cut some cells"
-    np.testing.assert_array_equal(fused[2][:, u], xla[2][:, u])
-    np.testing.assert_array_equal(fused[1][:, u], xla[1][:, u])
-    assert np.abs(fused[0][:, u] - xla[0][:, u]).max() <= 1e-6
+    for out in (fused, blocked):
+        np.testing.assert_array_equal(out[2][:, u], xla[2][:, u])
+        np.testing.assert_array_equal(out[1][:, u], xla[1][:, u])
+        assert np.abs(out[0][:, u] - xla[0][:, u]).max() <= 1e-6
 
 
-def test_walk_backend_choice(monkeypatch):
-    monkeypatch.setenv(neighbours.WALK_ENV, "fused")
-    assert neighbours.walk_backend() == "fused"
+@pytest.mark.parametrize("backend", ["fused", "blocked"])
+def test_walk_backend_choice(monkeypatch, backend):
+    monkeypatch.setenv(neighbours.WALK_ENV, backend)
+    assert neighbours.walk_backend() == backend
     pts = _cloud(_fresh_seed(), 600, "surface")
-    res = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)  # through the fused kernel
+    res = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)  # through the chosen walk
+    nr = jaxzms.estimate_normals(pts, 0.008, max_nn=256)
     monkeypatch.setenv(neighbours.WALK_ENV, "xla")
     ref = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)
+    nref = jaxzms.estimate_normals(pts, 0.008, max_nn=256)
     np.testing.assert_array_equal(res.count, ref.count)
     assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= 1e-7
+    np.testing.assert_array_equal(nr.count, nref.count)
+    planar = np.asarray(nref.count) >= 3  # fewer points: zero normals in both
+    assert planar.mean() > 0.9
+    dots = np.abs(np.sum(np.asarray(nr.normal) * np.asarray(nref.normal), -1))
+    assert np.abs(dots[planar] - 1).max() <= 1e-4
     monkeypatch.setenv(neighbours.WALK_ENV, "triton")
     with pytest.raises(ValueError, match="JAXZMS_WALK"):
         neighbours.walk_backend()
+    monkeypatch.setenv(neighbours.WALK_ENV, "auto")
+    big = neighbours.CPU_BLOCKED_MAX_POINTS + 1
+    expect = ("fused", "fused") if jax.default_backend() == "gpu" else ("blocked", "xla")
+    assert (neighbours.walk_backend(100), neighbours.walk_backend(big)) == expect

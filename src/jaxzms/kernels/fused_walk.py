@@ -1,18 +1,18 @@
-"""The ball walk of `neighbours.ball_walk` as one fused Pallas kernel (GPU, Triton backend).
+"""The ball walk of `neighbours.ball_walk`, blocked by cell: one fused Pallas kernel on GPU
+(Triton backend) and the same block body under `lax.map` elsewhere.
 
 XLA runs `neighbours.ball_sums` as a while loop whose every step is a few separate kernels (and,
 on GPU, a device-to-host copy of the loop predicate), four candidate points per query per step.
-Here one program takes `block_q` consecutive queries of the sorted cloud (so they share one or
+Here a block takes `block_q` consecutive queries of the slot-sorted cloud (so they share one or
 two grid cells), and for each distinct cell among them and each of its 27 neighbour slots
 streams that slot's contiguous run of points in tiles of `block_c`: a (block_q x block_c) tile
-of distance tests and masked sums stays in registers, the loops run on the device, and the
-cloud is read in coalesced runs that every query of the cell shares.
+of distance tests and masked sums. In the Pallas kernel the tile stays in registers, the loops
+run on the device, and the run is read in coalesced loads that every query of the cell shares;
+under `lax.map` (CPU) the tiles are small enough to stay in cache.
 
 The semantics are `ball_sums`'s exactly: the same grid (`neighbours.build_cell_grid`), the same
 slots, each cell scanned up to `max_nn` points, `truncated` where a cell around the query held
 more; only the float summation order differs (results agree to float32 rounding).
-
-On CPU the kernel runs in Pallas's interpreter (for tests); use `neighbours.ball_walk` there.
 """
 
 from __future__ import annotations
@@ -23,41 +23,46 @@ import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
-from jaxzms.kernels.neighbours import (
-    _PAIRS,
-    build_cell_grid,
-    slot_of,
-)
+from jaxzms.kernels.neighbours import _PAIRS, build_cell_grid, slot_of
 
 BLOCK_Q = 64
-"""Queries per program (consecutive rows of the slot-sorted cloud)."""
+"""Queries per block (consecutive rows of the slot-sorted cloud)."""
 BLOCK_C = 32
 """Candidate points per tile of a slot's run."""
 NUM_WARPS = 4
+"""Triton warps per program of the Pallas kernel."""
 
 
-def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, cx_ref, cy_ref, cz_ref, start_ref, count_ref,
-                 *out_refs, max_nn: int, block_q: int, block_c: int, second: bool):
-    n = px_ref.shape[0]
-    table_size = start_ref.shape[0]
-    base = pl.program_id(0) * block_q
-    rows = base + jnp.arange(block_q, dtype=jnp.int32)
-    qx, qy, qz = px_ref[rows], py_ref[rows], pz_ref[rows]
-    qcx, qcy, qcz = cx_ref[rows], cy_ref[rows], cz_ref[rows]
-    r2 = r2_ref[0]
+def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: int, second: bool):
+    """Ball sums of one block of queries that share few cells.
+
+    Args:
+      q: three (B,) float32 query coordinates, +inf for rows that walk nothing.
+      qc: three (B,) int32 query cells.
+      r2: () float32 squared radius.
+      px, py, pz: (N,) sorted point coordinates; start, count: (T,) slot runs. Anything indexable
+        with int arrays and scalars: jax arrays, or Pallas refs inside a kernel.
+
+    Returns:
+      (sums: tuple of 3 (+6 if second) (B,) float32, count (B,) int32, truncated (B,) int32).
+    """
+    qx, qy, qz = q
+    qcx, qcy, qcz = qc
+    block_q = qx.shape[0]
+    n = px.shape[0]
+    table_size = start.shape[0]
     lanes_q = jnp.arange(block_q, dtype=jnp.int32)
     lanes_c = jnp.arange(block_c, dtype=jnp.int32)
     n_acc = 3 + (6 if second else 0)
-    zeros_q = jnp.zeros((block_q,), jnp.float32)
 
     def tile(j, state, member, first, size):
         accs, cnt = state
         offset = j * block_c + lanes_c
         idx = jnp.minimum(first + offset, n - 1)
         use_c = offset < size
-        dx = px_ref[idx][None, :] - qx[:, None]
-        dy = py_ref[idx][None, :] - qy[:, None]
-        dz = pz_ref[idx][None, :] - qz[:, None]
+        dx = px[idx][None, :] - qx[:, None]
+        dy = py[idx][None, :] - qy[:, None]
+        dz = pz[idx][None, :] - qz[:, None]
         inside = (dx * dx + dy * dy + dz * dz <= r2) & use_c[None, :] & member[:, None]
         d = (dx, dy, dz)
         terms = list(d)
@@ -73,19 +78,18 @@ def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, cx_ref, cy_ref, cz_ref, start_r
         dj = (o // 3) % 3 - 1
         dk = o // 9 - 1
         slot = slot_of(cell[0] + di, cell[1] + dj, cell[2] + dk, table_size)
-        first = start_ref[slot]
-        full = count_ref[slot]
+        first = start[slot]
+        full = count[slot]
         size = jnp.minimum(full, max_nn)
         steps = (size + block_c - 1) // block_c
-        state = jax.lax.fori_loop(
-            0, steps, lambda j, s: tile(j, s, member, first, size), state
-        )
+        state = jax.lax.fori_loop(0, steps, lambda j, s: tile(j, s, member, first, size), state)
         return state, trunc | (full > max_nn)
 
     def group(carry):
         remaining, state, trunc_q = carry
         lead = jnp.min(jnp.where(remaining > 0, lanes_q, block_q))
-        cell = (cx_ref[base + lead], cy_ref[base + lead], cz_ref[base + lead])
+        pick = lanes_q == lead  # the lead's cell, by a masked reduction (no gather)
+        cell = tuple(jnp.sum(jnp.where(pick, c, 0)) for c in (qcx, qcy, qcz))
         member = (remaining > 0) & (qcx == cell[0]) & (qcy == cell[1]) & (qcz == cell[2])
         state, trunc = jax.lax.fori_loop(
             0, 27, lambda o, c: one_slot(o, c, cell, member), (state, jnp.bool_(False))
@@ -94,18 +98,48 @@ def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, cx_ref, cy_ref, cz_ref, start_r
         remaining = jnp.where(member, 0, remaining)
         return remaining, state, trunc_q
 
+    zeros_q = jnp.zeros((block_q,), jnp.float32)
     init = (
-        jnp.ones((block_q,), jnp.int32),
+        jnp.isfinite(qx).astype(jnp.int32),  # invalid and padding rows (+inf) walk nothing
         (tuple(zeros_q for _ in range(n_acc)), jnp.zeros((block_q,), jnp.int32)),
         jnp.zeros((block_q,), jnp.int32),
     )
-    _, (accs, cnt), trunc_q = jax.lax.while_loop(
-        lambda c: jnp.max(c[0]) > 0, group, init
-    )
-    for ref, acc in zip(out_refs[:n_acc], accs):
-        ref[rows] = acc
-    out_refs[n_acc][rows] = cnt
-    out_refs[n_acc + 1][rows] = trunc_q
+    _, (accs, cnt), trunc_q = jax.lax.while_loop(lambda c: jnp.max(c[0]) > 0, group, init)
+    return accs, cnt, trunc_q
+
+
+def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, qx_ref, qy_ref, qz_ref, cx_ref, cy_ref, cz_ref,
+                 start_ref, count_ref, *out_refs, max_nn: int, block_c: int, second: bool):
+    # px/py/pz, start, count: whole arrays; queries, their cells, outputs: this program's block.
+    q = (qx_ref[...], qy_ref[...], qz_ref[...])
+    qc = (cx_ref[...], cy_ref[...], cz_ref[...])
+    accs, cnt, trunc = _block_walk(q, qc, r2_ref[0], px_ref, py_ref, pz_ref, start_ref, count_ref,
+                                   max_nn=max_nn, block_c=block_c, second=second)
+    for ref, value in zip(out_refs, (*accs, cnt, trunc)):
+        ref[...] = value
+
+
+def _sorted_inputs(points, use, radius, block_q):
+    """Grid, sorted coordinates padded to a multiple of block_q (+inf), their cells, r2."""
+    n = points.shape[0]
+    grid = build_cell_grid(points, use, radius)
+    pad = (-n) % block_q
+    sp = jnp.pad(grid.sorted_points, ((0, pad), (0, 0)), constant_values=jnp.inf)
+    # Invalid rows (+inf, sorted last) and padding rows are no query's neighbour and walk nothing.
+    sc = jnp.pad(grid.cell[grid.order], ((0, pad), (0, 0)), mode="edge")
+    r2 = jnp.asarray(radius, jnp.float32) ** 2
+    return grid, sp, sc, r2
+
+
+def _unsort(grid, outs, n, second):
+    n_acc = 3 + (6 if second else 0)
+    inverse = jnp.zeros((n,), jnp.int32).at[grid.order].set(jnp.arange(n, dtype=jnp.int32))
+    acc = jnp.stack(outs[:3], axis=-1)[:n][inverse]
+    cnt = outs[n_acc][:n][inverse]
+    truncated = outs[n_acc + 1][:n][inverse] > 0
+    if second:
+        return acc, cnt, truncated, jnp.stack(outs[3:n_acc], axis=-1)[:n][inverse]
+    return acc, cnt, truncated
 
 
 @functools.partial(
@@ -114,7 +148,7 @@ def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, cx_ref, cy_ref, cz_ref, start_r
 def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
                     block_q: int = BLOCK_Q, block_c: int = BLOCK_C, num_warps: int = NUM_WARPS,
                     interpret: bool = False):
-    """`neighbours.ball_walk` as one Pallas kernel: same arguments, same results.
+    """`neighbours.ball_walk` as one Pallas kernel (GPU): same arguments, same results.
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
@@ -122,7 +156,8 @@ def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
       max_nn: most points scanned per cell (static).
       second: also the six second-moment sums (static).
       block_q, block_c, num_warps: tile shape and Triton warps (static, powers of two).
-      interpret: run in Pallas's interpreter (CPU tests).
+      interpret: run in Pallas's interpreter (tests on CPU; slow for large clouds, since it
+        copies whole arrays per program: use `blocked_ball_walk` there).
 
     Returns:
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], input order.
@@ -130,34 +165,48 @@ def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
     from jax.experimental.pallas import triton as plt
 
     n = points.shape[0]
-    grid = build_cell_grid(points, use, radius)
-    pad = (-n) % block_q
-    order = grid.order
-    sp = jnp.pad(grid.sorted_points, ((0, pad), (0, 0)), constant_values=jnp.inf)
-    # Padding rows get the cell of the last row: a far corner is not needed, the +inf points
-    # are inside no ball, and they are dropped below.
-    sc = jnp.pad(grid.cell[order], ((0, pad), (0, 0)), mode="edge")
-    total = n + pad
-    r2 = (jnp.asarray(radius, jnp.float32) ** 2).reshape(1)
+    grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
+    total = sp.shape[0]
     n_acc = 3 + (6 if second else 0)
     out_shape = (
         [jax.ShapeDtypeStruct((total,), jnp.float32)] * n_acc
         + [jax.ShapeDtypeStruct((total,), jnp.int32)] * 2
     )
-    kernel = functools.partial(
-        _walk_kernel, max_nn=max_nn, block_q=block_q, block_c=block_c, second=second
-    )
+    kernel = functools.partial(_walk_kernel, max_nn=max_nn, block_c=block_c, second=second)
+    whole = pl.BlockSpec()
+    block = pl.BlockSpec((block_q,), lambda i: (i,))
     outs = pl.pallas_call(
         kernel,
         out_shape=out_shape,
         grid=(total // block_q,),
+        in_specs=[whole] * 4 + [block] * 6 + [whole] * 2,
+        out_specs=[block] * len(out_shape),
         interpret=interpret,
         compiler_params=None if interpret else plt.CompilerParams(num_warps=num_warps),
-    )(r2, sp[:, 0], sp[:, 1], sp[:, 2], sc[:, 0], sc[:, 1], sc[:, 2], grid.start, grid.count)
-    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
-    acc = jnp.stack(outs[:3], axis=-1)[:n][inverse]
-    cnt = outs[n_acc][:n][inverse]
-    truncated = outs[n_acc + 1][:n][inverse] > 0
-    if second:
-        return acc, cnt, truncated, jnp.stack(outs[3:n_acc], axis=-1)[:n][inverse]
-    return acc, cnt, truncated
+    )(r2.reshape(1), *(sp[:, i] for i in range(3)), *(sp[:, i] for i in range(3)),
+      *(sc[:, i] for i in range(3)), grid.start, grid.count)
+    return _unsort(grid, outs, n, second)
+
+
+@functools.partial(jax.jit, static_argnames=("max_nn", "second", "block_q", "block_c"))
+def blocked_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
+                      block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
+    """The fused kernel's block body under `lax.map` (XLA, any backend): same results."""
+    n = points.shape[0]
+    grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
+    px, py, pz = (sp[:, i] for i in range(3))
+
+    def one(b):
+        rows = b * block_q
+
+        def cut(a):
+            return jax.lax.dynamic_slice_in_dim(a, rows, block_q)
+
+        accs, cnt, trunc = _block_walk(
+            tuple(cut(a) for a in (px, py, pz)), tuple(cut(sc[:, i]) for i in range(3)), r2,
+            px, py, pz, grid.start, grid.count, max_nn=max_nn, block_c=block_c, second=second,
+        )
+        return (*accs, cnt, trunc)
+
+    outs = jax.lax.map(one, jnp.arange(sp.shape[0] // block_q))
+    return _unsort(grid, [o.reshape(-1) for o in outs], n, second)

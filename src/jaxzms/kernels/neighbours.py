@@ -235,18 +235,29 @@ def ball_sums(
 
 
 WALK_ENV = "JAXZMS_WALK"
-"""Environment variable choosing the ball walk: `xla` (`ball_sums`), `fused` (the Pallas kernel
-of `jaxzms.kernels.fused_walk`) or `auto` (default: fused on GPU, xla elsewhere)."""
+"""Environment variable choosing the ball walk: `xla` (`ball_sums`, per query), `blocked` (the
+cell-blocked walk of `jaxzms.kernels.fused_walk` under `lax.map`), `fused` (the same as one
+Pallas kernel; GPU, else interpreted) or `auto` (default, see `walk_backend`)."""
+
+CPU_BLOCKED_MAX_POINTS = 65536
+"""On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
+and slot table, ~1 MB) then stays in the core's cache, and it beats the per-query walk (2-core
+dev CPU: 40 k points 1.0-1.1x at rho 4 mm and 5.6x at 8 mm, 26 k points with second moments
+at rho 16 mm 1.5x); above it its serial tile loads miss cache (1 M points at 4 mm: 4x slower)."""
 
 
-def walk_backend() -> str:
-    """`xla` or `fused`: the ball walk that `ball_walk` runs here (see `WALK_ENV`)."""
+def walk_backend(num_points: int = 0) -> str:
+    """`xla`, `blocked` or `fused`: the ball walk that `ball_walk` runs here for a cloud of
+    `num_points` rows (see `WALK_ENV`); `auto` means fused on GPU, blocked on CPU up to
+    `CPU_BLOCKED_MAX_POINTS`, xla otherwise."""
     choice = os.environ.get(WALK_ENV, "auto").lower()
-    if choice not in ("auto", "xla", "fused"):
-        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla or fused")
-    if choice == "auto":
-        return "fused" if jax.default_backend() == "gpu" else "xla"
-    return choice
+    if choice not in ("auto", "xla", "blocked", "fused"):
+        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked or fused")
+    if choice != "auto":
+        return choice
+    if jax.default_backend() == "gpu":
+        return "fused"
+    return "blocked" if num_points <= CPU_BLOCKED_MAX_POINTS else "xla"
 
 
 def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
@@ -262,10 +273,13 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second:
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_sums`;
       rows where `use` is False hold anything.
     """
-    if walk_backend() == "fused":
-        from jaxzms.kernels.fused_walk import fused_ball_walk
+    backend = walk_backend(points.shape[0])
+    if backend != "xla":
+        from jaxzms.kernels import fused_walk
 
-        return fused_ball_walk(
+        if backend == "blocked":
+            return fused_walk.blocked_ball_walk(points, use, radius, max_nn, second=second)
+        return fused_walk.fused_ball_walk(
             points, use, radius, max_nn, second=second, interpret=jax.default_backend() != "gpu"
         )
     return xla_ball_walk(points, use, radius, max_nn, second=second)
