@@ -270,7 +270,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
     centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
 
     def one_chunk(args):
-        c, ax, w, u0, u1, ok0, i1, i2 = args  # (C, 3) ... (C,)
+        c, ax, w, u0, u1, ok0, idx1, size1, idx2, size2 = args  # (C, 3) ... (C,)
         # Local axes per rotation: z = cos b0 + sin e2, y = sin b0 - cos e2.
         zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
         yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
@@ -296,12 +296,8 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         bench = jnp.minimum(fmin, pmin) < params.bench_z + clr
         tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
         # --- contacts: the cloud points near each pad centre, gathered once per pair
-        def contact(p_i, sign, f):
-            # The cloud points within the pad's reach of its centre, compacted to `cap`.
-            d2 = jnp.sum((pts_pad[None, :n] - p_i[:, None]) ** 2, -1)  # (C, N)
-            near = d2 <= r_pad * r_pad
-            idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(near)
-            size = jnp.sum(near, axis=1, dtype=jnp.int32)
+        def contact(idx, size, sign, f):
+            # idx: (C, K) the cloud points within the pad's reach of its centre (`near`).
             over = size > cap
             q = pts_pad[idx] - c[:, None]  # (C, K, 3)
             s_obj = shift_pad[idx]
@@ -326,8 +322,8 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
             c_i = jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1)
             return c_i, cnt.astype(jnp.int32), over, size
 
-        c1, n1, o1, s1 = contact(c - ax * (w / 2)[:, None], -1.0, 0)
-        c2, n2, o2, s2 = contact(c + ax * (w / 2)[:, None], 1.0, 1)
+        c1, n1, o1, s1 = contact(idx1, size1, -1.0, 0)
+        c2, n2, o2, s2 = contact(idx2, size2, 1.0, 1)
         few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
         reason = jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
             collide, 4, jnp.where(few, 5, 0)))))
@@ -350,8 +346,26 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         arr = jnp.pad(arr, [(0, pad)] + [(0, 0)] * (arr.ndim - 1))
         return arr.reshape(-1, chunk, *arr.shape[1:])
 
+    # Pad centres are the pair's two points: the first pad's neighbourhood is its anchor's, found
+    # once per anchor (all partners of an anchor share it), the second pad's once per pair.
+    def near(p):  # (C, 3) -> the cloud points within the pad's reach, compacted to `cap`
+        inside = jnp.sum((pts_pad[None, :n] - p[:, None]) ** 2, -1) <= r_pad * r_pad  # (C, N)
+        idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(inside)
+        return idx, jnp.sum(inside, axis=1, dtype=jnp.int32)
+
+    def near_all(p):
+        k = p.shape[0]
+        pad_k = (-k) % chunk
+        pp = jnp.pad(p, ((0, pad_k), (0, 0))).reshape(-1, chunk, 3)
+        idx, size = jax.lax.map(near, pp)
+        return idx.reshape(-1, cap)[:k], size.reshape(-1)[:k]
+
+    partners = pairs.first.shape[1]
+    idx_a, size_a = near_all(points[pairs.first[:, 0]])
+    idx1, size1 = jnp.repeat(idx_a, partners, axis=0), jnp.repeat(size_a, partners, axis=0)
+    idx2, size2 = near_all(points[second])
     outs = jax.lax.map(one_chunk, tuple(split(v) for v in
-                                        (centre, a, width, b0, e2, pair_ok, first, second)))
+                                        (centre, a, width, b0, e2, pair_ok, idx1, size1, idx2, size2)))
     rot, contact, contacts, score, good, reason, over, size = (
         o.reshape(-1, *o.shape[2:])[:m] for o in outs)
     r = params.rotations
