@@ -132,24 +132,53 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
     return rows, run_s, compile_s, cap
 
 
-def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis") -> list[dict]:
-    """Scan one group's scene at its settings, then ZMS at every radius."""
-    from jaxzms.kernels.camera import Intrinsics
-    from jaxzms.sim import scan as sim_scan
+def _scene_of(group: Group):
     from jaxzms.sim import scene as scn
 
-    config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution), depth_min=group.near,
-                                  noise_px=group.noise_px)
-    s = scn.clutter(15, group.seed) if group.scene == "clutter" else scn.single(group.scene)
-    views = sim_scan.render_views([s], config, trajectory)
+    return scn.clutter(15, group.seed) if group.scene == "clutter" else scn.single(group.scene)
+
+
+def _config(group: Group, resolution) -> pipeline.CloudConfig:
+    from jaxzms.kernels.camera import Intrinsics
+
+    return pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution), depth_min=group.near,
+                                noise_px=group.noise_px)
+
+
+def render_scenes(todo: list[Group], resolution=(640, 480), trajectory: str = "thesis"):
+    """{(scene, seed): (depth (V, H, W), poses (V, 4, 4), render seconds)} for the groups' scenes,
+    rendered once each, all together (C MuJoCo on one thread per core). Depth is geometry only:
+    near cut-off and noise are applied by the cloud pipeline, so the groups of a scene share it."""
+    from jaxzms.sim import scan as sim_scan
+
+    keys = list(dict.fromkeys((g.scene, g.seed) for g in todo))
+    if not keys:
+        return {}
+    first = {(g.scene, g.seed): g for g in reversed(todo)}
+    views = sim_scan.render_views([_scene_of(first[k]) for k in keys], _config(todo[0], resolution), trajectory)
+    share = views.render_s / len(keys)
+    return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
+
+
+def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis", views=None) -> list[dict]:
+    """Scan one group's scene at its settings, then ZMS at every radius.
+
+    Args:
+      views: optional (depth, poses, render seconds) of the group's scene (`render_scenes`);
+        rendered here if not given.
+    """
+    config = _config(group, resolution)
+    if views is None:
+        views = render_scenes([group], resolution, trajectory)[(group.scene, group.seed)]
+    depth, poses, render_s = views
     # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after.
-    out, caps = pipeline.run_scan_clouds(views.depth, views.poses, group.voxel_size, float(np.min(radii)), config,
+    out, caps = pipeline.run_scan_clouds(depth[None], poses[None], group.voxel_size, float(np.min(radii)), config,
                                          seed=group.seed)
     cloud_s = caps["run_s"]
     points = out.points[0][: int(out.count[0])]
     rows, zms_s, zms_compile_s, cap = zms_rows(points, radii)
     base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
-            "noise_px": group.noise_px, "seed": group.seed, "render_s": views.render_s, "cloud_s": cloud_s,
+            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": cloud_s,
             "zms_s": zms_s, "zms_compile_s": zms_compile_s, "max_nn": cap, "group": group.key}
     return [{**base, **r} for r in rows]
 
@@ -166,6 +195,10 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
 def read_rows(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+RENDER_AHEAD = 16
+"""Scenes rendered together (and held in memory) when a sweep needs a new one."""
 
 
 def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
@@ -186,9 +219,17 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
         task = bar.add_task("sweep groups", total=len(todo), completed=len(todo) - len(pending))
-        for g in pending:
+        rendered: dict = {}
+        for i, g in enumerate(pending):
+            if (g.scene, g.seed) not in rendered:
+                # The scenes of the next groups, rendered together (one thread per core).
+                bar.update(task, description="rendering")
+                ahead = pending[i:]
+                keys = list(dict.fromkeys((h.scene, h.seed) for h in ahead))[:RENDER_AHEAD]
+                rendered = render_scenes([h for h in ahead if (h.scene, h.seed) in keys], resolution, trajectory)
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
-            _write_rows(gdir / f"{g.key}.csv", run_group(g, radii, resolution, trajectory))
+            _write_rows(gdir / f"{g.key}.csv", run_group(g, radii, resolution, trajectory,
+                                                         rendered[(g.scene, g.seed)]))
             done += 1
             bar.advance(task)
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -71,25 +73,34 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
 
     renderer = choose_renderer(renderer)
     t0 = time.perf_counter()
-    depth, poses, qposes, obj = [], [], [], []
     k = config.intrinsics
     coarse = Intrinsics(k.fx * 80 / k.width, k.fy * 60 / k.height, (80 - 1) / 2 + (k.cx - (k.width - 1) / 2) * 80 / k.width,
                         (60 - 1) / 2 + (k.cy - (k.height - 1) / 2) * 60 / k.height, 80, 60)
     scale = k.width * k.height / (80 * 60)
-    models = []
-    for s in track(scenes, description="rendering", disable=not progress, transient=True):
+
+    def one(s):
         model = s.model()
         q = view_poses(model, s, kind)
-        models.append(model)
         if renderer == "mujoco":
             d, g = render.depth_mujoco(model, q, k, with_geom=True)
-            obj.append(np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2)))
-            depth.append(d)
         else:
+            d = None
             _, g = render.depth_mujoco(model, q, coarse, with_geom=True)
-            obj.append((np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2)) * scale).astype(int))
-        poses.append(render.camera_poses(model, q))
-        qposes.append(q)
+        seen = np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2))
+        if renderer != "mujoco":
+            seen = (seen * scale).astype(int)
+        return model, q, d, seen, render.camera_poses(model, q)
+
+    # C MuJoCo's ray casting releases the GIL: scenes render on threads, one per core.
+    workers = max(1, min(len(scenes), os.cpu_count() or 1))
+    with ThreadPoolExecutor(workers) as pool:
+        done = list(track(pool.map(one, scenes), total=len(scenes), description="rendering",
+                          disable=not progress, transient=True))
+    models = [r[0] for r in done]
+    qposes = [r[1] for r in done]
+    depth = [r[2] for r in done]
+    obj = [r[3] for r in done]
+    poses = [r[4] for r in done]
     if renderer == "warp":
         # One Warp call per scene model (the renderer batches worlds of one model).
         depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
