@@ -599,8 +599,27 @@ def view(
 SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "view": view, "demo": demo, "zms": zms, "voxel": voxel}
 
 
+CACHE_ENV = "JAXZMS_COMPILE_CACHE"
+"""Folder of JAX's persistent compilation cache for the CLI (default ~/.cache/jaxzms/xla;
+`off` disables it): a rerun with the same shapes loads its compiled kernels instead of
+compiling them again."""
+
+
+def _compile_cache() -> None:
+    import os
+
+    import jax
+
+    folder = os.environ.get(CACHE_ENV, str(Path.home() / ".cache" / "jaxzms" / "xla"))
+    if folder.lower() == "off" or jax.config.jax_compilation_cache_dir:
+        return  # off, or the user set JAX's own cache folder
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point of the `jaxzms` command."""
+    _compile_cache()
     tyro.extras.subcommand_cli_from_dict(
         SUBCOMMANDS,
         description="jaxzms: point clouds and Zero Moment Shift (ZMS) in JAX. Pick a subcommand.",
