@@ -237,6 +237,31 @@ def candidate_collisions(collision, collision_valid, centre, rotation, width, pa
     return out.reshape(-1)[:k]
 
 
+def _map_valid_first(fn, skip, args, ok, chunk: int):
+    """`fn` over chunks of rows of `args`, valid rows (`ok`) first, skipping chunks without any.
+
+    Rows are stably sorted valid-first, cut into chunks of `chunk` (padded), and each chunk runs
+    `fn(*chunk_args)` under `lax.cond`, or `skip(*chunk_args)` (cheap, the values `fn` gives
+    invalid rows) when none of its rows is valid; outputs come back in the rows' order. On CPU
+    the skipped chunks cost nothing; under vmap (cond becomes select) both run, as before.
+    """
+    m = ok.shape[0]
+    order = jnp.argsort(~ok, stable=True)
+    pad = (-m) % chunk
+
+    def split(v):
+        v = jnp.pad(v[order], [(0, pad)] + [(0, 0)] * (v.ndim - 1))
+        return v.reshape(-1, chunk, *v.shape[1:])
+
+    def one(xs):
+        chunk_ok, chunk_args = xs[0], xs[1:]
+        return jax.lax.cond(jnp.any(chunk_ok), fn, skip, *chunk_args)
+
+    outs = jax.lax.map(one, (split(ok), *(split(v) for v in args)))
+    inverse = jnp.zeros((m,), jnp.int32).at[order].set(jnp.arange(m, dtype=jnp.int32))
+    return tuple(o.reshape(-1, *o.shape[2:])[:m][inverse] for o in outs)
+
+
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
                  params: LocomoParams, sigma_inv) -> Grasps:
     """Score every (pair, rotation) candidate of one scene.
@@ -340,11 +365,6 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
                 jnp.maximum(s1, s2))
 
     chunk = max(1, min(params.chunk, m))
-    pad = (-m) % chunk
-
-    def split(arr):
-        arr = jnp.pad(arr, [(0, pad)] + [(0, 0)] * (arr.ndim - 1))
-        return arr.reshape(-1, chunk, *arr.shape[1:])
 
     # Pad centres are the pair's two points: the first pad's neighbourhood is its anchor's, found
     # once per anchor (all partners of an anchor share it), the second pad's once per pair.
@@ -353,21 +373,26 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(inside)
         return idx, jnp.sum(inside, axis=1, dtype=jnp.int32)
 
-    def near_all(p):
-        k = p.shape[0]
-        pad_k = (-k) % chunk
-        pp = jnp.pad(p, ((0, pad_k), (0, 0))).reshape(-1, chunk, 3)
-        idx, size = jax.lax.map(near, pp)
-        return idx.reshape(-1, cap)[:k], size.reshape(-1)[:k]
+    def far(p):  # what `near` gives a row that is skipped: nothing near
+        return jnp.full((p.shape[0], cap), n, jnp.int32), jnp.zeros((p.shape[0],), jnp.int32)
 
     partners = pairs.first.shape[1]
-    idx_a, size_a = near_all(points[pairs.first[:, 0]])
+    anchor_ok = jnp.any(pairs.ok, axis=1)
+    idx_a, size_a = _map_valid_first(near, far, (points[pairs.first[:, 0]],), anchor_ok, chunk)
     idx1, size1 = jnp.repeat(idx_a, partners, axis=0), jnp.repeat(size_a, partners, axis=0)
-    idx2, size2 = near_all(points[second])
-    outs = jax.lax.map(one_chunk, tuple(split(v) for v in
-                                        (centre, a, width, b0, e2, pair_ok, idx1, size1, idx2, size2)))
-    rot, contact, contacts, score, good, reason, over, size = (
-        o.reshape(-1, *o.shape[2:])[:m] for o in outs)
+    idx2, size2 = _map_valid_first(near, far, (points[second],), pair_ok, chunk)
+
+    def skipped(*args):  # what `one_chunk` gives a chunk of pairs without a partner
+        c = args[0].shape[0]
+        r = cos.shape[0]
+        zf, zi = jnp.zeros((c, r), jnp.float32), jnp.zeros((c, r), jnp.int32)
+        return (jnp.zeros((c, r, 3, 3), jnp.float32), jnp.zeros((c, r, 2), jnp.float32),
+                jnp.zeros((c, r, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
+                jnp.zeros((c,), jnp.int32))
+
+    outs = _map_valid_first(lambda *xs: one_chunk(xs), skipped,
+                            (centre, a, width, b0, e2, pair_ok, idx1, size1, idx2, size2), pair_ok, chunk)
+    rot, contact, contacts, score, good, reason, over, size = outs
     r = params.rotations
     return Grasps(
         centre=jnp.broadcast_to(centre[:, None], (m, r, 3)),
