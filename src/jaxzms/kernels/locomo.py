@@ -220,11 +220,15 @@ def candidate_collisions(collision, collision_valid, centre, rotation, width, pa
 
     The same test `score_grasps` applies, for any K candidates (e.g. only the best-scored, when
     the collision test is left out of `score_grasps`)."""
-    col = jnp.where(collision_valid[:, None], collision, jnp.inf)
+    col = jnp.where(collision_valid[:, None], collision, 0.0)
 
-    def one(c, rot, w):
-        loc = (col - c) @ rot  # (Nc, 3) in the gripper frame
-        return jnp.any(_hits(jnp.abs(loc[:, 0]), loc[:, 1], loc[:, 2], w, _outer(w, params), params))
+    def chunk_hits(c, rot, w):  # (C, 3), (C, 3, 3), (C,)
+        # The cloud in every candidate's frame by one (Nc, 3) x (3, 3C) product.
+        c_n = rot.shape[0]
+        loc = (col @ jnp.transpose(rot, (1, 0, 2)).reshape(3, 3 * c_n)).reshape(-1, c_n, 3)
+        loc = loc - jnp.einsum("ci,cij->cj", c, rot)[None]  # (Nc, C, 3)
+        hit = _hits(jnp.abs(loc[..., 0]), loc[..., 1], loc[..., 2], w[None], _outer(w, params)[None], params)
+        return jnp.any(hit & collision_valid[:, None], axis=0)
 
     k = centre.shape[0]
     chunk = max(1, min(16, k))
@@ -233,7 +237,7 @@ def candidate_collisions(collision, collision_valid, centre, rotation, width, pa
     def split(v):
         return jnp.pad(v, [(0, pad)] + [(0, 0)] * (v.ndim - 1)).reshape(-1, chunk, *v.shape[1:])
 
-    out = jax.lax.map(lambda args: jax.vmap(one)(*args), (split(centre), split(rotation), split(width)))
+    out = jax.lax.map(lambda args: chunk_hits(*args), (split(centre), split(rotation), split(width)))
     return out.reshape(-1)[:k]
 
 
