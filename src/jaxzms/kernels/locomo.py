@@ -128,9 +128,27 @@ def anchor_priority(n: int, seed) -> jax.Array:
     return (hash_keys(keys, 1 << 24).astype(jnp.float32) + 0.5) / (1 << 24)
 
 
+ANCHOR_CHUNK = 8
+"""Anchors whose partner searches run together (one matrix product over the cloud)."""
+
+
+def _top_rows(values, k: int):
+    """(indices (C, k) int32, values (C, k)): the k largest of each row, lowest index first among
+    ties, as `lax.top_k`, by k row-wise argmax passes (XLA's CPU top_k sorts each row)."""
+    idx, val = [], []
+    rows = jnp.arange(values.shape[0])
+    for _ in range(k):
+        i = jnp.argmax(values, axis=1).astype(jnp.int32)
+        idx.append(i)
+        val.append(values[rows, i])
+        values = values.at[rows, i].set(-jnp.inf)
+    return jnp.stack(idx, 1), jnp.stack(val, 1)
+
+
 def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs:
     """Anchors drawn by `seed` among valid points with a normal; for each, the `partners` most
     antipodal points whose distance fits [min_width, stroke]."""
+    points, normals, valid = jnp.asarray(points), jnp.asarray(normals), jnp.asarray(valid)
     n = points.shape[0]
     g = params.gripper
     has_normal = valid & (jnp.sum(normals * normals, axis=1) > 0.5)
@@ -140,19 +158,33 @@ def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs
     cos_cone = jnp.cos(jnp.float32(params.cone))
     k = min(params.partners, n)
 
-    def partners(args):
-        p, nrm = args  # (3,), (3,)
-        d = points - p
-        dist = jnp.sqrt(jnp.sum(d * d, axis=1))
-        u = d / jnp.maximum(dist, 1e-12)[:, None]
-        c1 = jnp.abs(u @ nrm)
-        c2 = jnp.abs(jnp.sum(u * normals, axis=1))
-        ok = has_normal & (dist >= max(g.min_width, 1e-6)) & (dist <= g.stroke)
-        ok = ok & (c1 >= cos_cone) & (c2 >= cos_cone)
-        q, j = jax.lax.top_k(jnp.where(ok, jnp.minimum(c1, c2), -1.0), k)
-        return j.astype(jnp.int32), q
+    # Coordinates about the cloud's mean (small values: the products below lose little), and
+    # per anchor chunk the dot products with every point by one (N, 3) x (3, 3C) product.
+    use = valid[:, None]
+    mean = jnp.sum(jnp.where(use, points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
+    rel = jnp.where(use, points - mean, 0.0)
+    sq = jnp.sum(rel * rel, axis=1)
+    own = jnp.sum(rel * normals, axis=1)  # p_j . n_j
+    min_w = max(g.min_width, 1e-6)
 
-    second, quality = jax.lax.map(partners, (points[anchor], normals[anchor]))
+    def partners(ids):  # (C,) anchors
+        pa, na = rel[ids], normals[ids]
+        c = ids.shape[0]
+        prod = rel @ jnp.concatenate([pa, na], 0).T  # (N, 2C): p_j . p_a, p_j . n_a
+        n_dot_pa = normals @ pa.T  # (N, C): n_j . p_a
+        d2 = sq[:, None] - 2.0 * prod[:, :c] + jnp.sum(pa * pa, 1)[None]
+        dist = jnp.sqrt(jnp.maximum(d2, 0.0))
+        inv = 1.0 / jnp.maximum(dist, 1e-12)
+        c1 = jnp.abs(prod[:, c:] - jnp.sum(pa * na, 1)[None]) * inv  # |(p_j - p_a) . n_a| / d
+        c2 = jnp.abs(own[:, None] - n_dot_pa) * inv  # |(p_j - p_a) . n_j| / d
+        ok = has_normal[:, None] & (dist >= min_w) & (dist <= g.stroke)
+        ok = ok & (c1 >= cos_cone) & (c2 >= cos_cone)
+        return _top_rows(jnp.where(ok, jnp.minimum(c1, c2), -1.0).T, k)
+
+    chunk = min(ANCHOR_CHUNK, a)
+    pad = (-a) % chunk
+    second, quality = jax.lax.map(partners, jnp.pad(anchor, (0, pad)).reshape(-1, chunk))
+    second, quality = second.reshape(-1, k)[:a], quality.reshape(-1, k)[:a]
     ok = (prio_a >= 0)[:, None] & (quality >= 0)
     first = jnp.broadcast_to(anchor[:, None].astype(jnp.int32), second.shape)
     return Pairs(first, second, ok, quality)
