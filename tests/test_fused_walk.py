@@ -93,10 +93,23 @@ def test_walk_backend_choice(monkeypatch, backend):
     np.testing.assert_array_equal(res.count, ref.count)
     assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= 1e-7
     np.testing.assert_array_equal(nr.count, nref.count)
-    planar = np.asarray(nref.count) >= 3  # fewer points: zero normals in both
+    # Each normal minimises the Rayleigh quotient of its ball's covariance (float64 brute
+    # force): robust where the two smallest eigenvalues nearly tie and the vector itself is
+    # ill-defined.
+    s1, cnt, s2 = _brute(pts, np.ones(len(pts), bool), 0.008)
+    planar = cnt >= 3
     assert planar.mean() > 0.9
-    dots = np.abs(np.sum(np.asarray(nr.normal) * np.asarray(nref.normal), -1))
-    assert np.abs(dots[planar] - 1).max() <= 1e-4
+    m = s1[planar] / cnt[planar, None]
+    e = s2[planar] / cnt[planar, None]
+    xx, yy, zz, xy, xz, yz = e.T
+    cov = np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
+    cov -= m[:, :, None] * m[:, None, :]
+    lam = np.linalg.eigvalsh(cov)
+    scale = lam.sum(1)
+    for normal in (nr.normal, nref.normal):
+        v = np.asarray(normal, np.float64)[planar]
+        quotient = np.einsum("ni,nij,nj->n", v, cov, v)
+        assert np.all(quotient - lam[:, 0] <= 1e-4 * scale + 1e-12)
     monkeypatch.setenv(neighbours.WALK_ENV, "triton")
     with pytest.raises(ValueError, match="JAXZMS_WALK"):
         neighbours.walk_backend()
