@@ -263,8 +263,9 @@ def walk_backend(num_points: int = 0) -> str:
 def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
     """`ball_sums` of every point over its own closed ball, back in input order.
 
-    On GPU this runs as one fused Pallas kernel (`jaxzms.kernels.fused_walk`, same results),
-    elsewhere as XLA ops; `walk_backend` says which.
+    On GPU this runs as one fused Pallas kernel, on CPU as the same cell-blocked walk under
+    `lax.map` for small clouds (`jaxzms.kernels.fused_walk`) or as `ball_sums` (per query) for
+    large ones: same results; `walk_backend` says which.
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
