@@ -62,7 +62,9 @@ def main() -> None:
                          mean_nn=float(ref[1].mean())))
         print(rows[-1], flush=True)
         fused = gpu or args.interpret
-        for kind, bq, bc, w in itertools.product(["blocked"] + (["fused"] if fused else []),
+        # The blocked walk's sequential lax.map suits no GPU: there only the fused kernel runs.
+        kinds = (["fused"] if fused else []) + ([] if gpu else ["blocked"])
+        for kind, bq, bc, w in itertools.product(kinds,
                                                  args.block_q, args.block_c, args.warps):
             def run():
                 if kind == "blocked":

@@ -10,6 +10,12 @@ of distance tests and masked sums. In the Pallas kernel the tile stays in regist
 run on the device, and the run is read in coalesced loads that every query of the cell shares;
 under `lax.map` (CPU) the tiles are small enough to stay in cache.
 
+Status of the Pallas kernel: it lowers through Triton on an H100 (jax 0.11, 2026-12-13), but
+`tests/test_fused_walk.py::test_fused_walk_matches_brute_force` failed there (the device time ran
+out before the failure could be read); on CPU, through Pallas's interpreter, it passes and
+equals the XLA walk. So `neighbours.ball_walk` uses it only when asked (`JAXZMS_WALK=fused`).
+The Pallas Triton backend is deprecated in jax 0.11 (Mosaic GPU is its successor).
+
 The semantics are `ball_sums`'s exactly: the same grid (`neighbours.build_cell_grid`), the same
 slots, each cell scanned up to `max_nn` points, `truncated` where a cell around the query held
 more; only the float summation order differs (results agree to float32 rounding).
