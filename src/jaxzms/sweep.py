@@ -5,6 +5,10 @@ A *group* is one (scene, voxel size, near cut-off, noise) combination: its cloud
 radii. Each finished group is written atomically to `groups/<key>.csv`; a rerun skips groups
 whose file exists, so a run killed at any moment (SIGKILL included) loses nothing it finished
 and computes nothing twice. `results.csv` is rebuilt from the group files at the end.
+
+Scenes are rendered once for all their groups (`RENDER_AHEAD` at a time, on one thread per
+core); a row's `render_s` is its scene's share of that batch's wall time, so it repeats in
+every group of the scene.
 """
 
 from __future__ import annotations
