@@ -89,7 +89,7 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
         size = jnp.minimum(full, max_nn)
         steps = (size + block_c - 1) // block_c
         state = jax.lax.fori_loop(0, steps, lambda j, s: tile(j, s, member, first, size), state)
-        return state, trunc | (full > max_nn)
+        return state, jnp.maximum(trunc, (full > max_nn).astype(jnp.int32))
 
     def group(carry):
         remaining, state, trunc_q = carry
@@ -97,10 +97,12 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
         pick = lanes_q == lead  # the lead's cell, by a masked reduction (no gather)
         cell = tuple(jnp.sum(jnp.where(pick, c, 0)) for c in (qcx, qcy, qcz))
         member = (remaining > 0) & (qcx == cell[0]) & (qcy == cell[1]) & (qcz == cell[2])
+        # Loop carries are int32, not bool (an i1 scalar carry is the least-trodden path of the
+        # Triton lowering).
         state, trunc = jax.lax.fori_loop(
-            0, 27, lambda o, c: one_slot(o, c, cell, member), (state, jnp.bool_(False))
+            0, 27, lambda o, c: one_slot(o, c, cell, member), (state, jnp.int32(0))
         )
-        trunc_q = jnp.where(member & trunc, 1, trunc_q)
+        trunc_q = jnp.where(member & (trunc > 0), 1, trunc_q)
         remaining = jnp.where(member, 0, remaining)
         return remaining, state, trunc_q
 
