@@ -11,7 +11,7 @@ Writes experiments/results/door_handle_edge.md.
 
 import numpy as np
 
-from _common import RESULTS, scan_cloud
+from _common import save_results, scan_cloud
 import jaxzms
 
 THESIS = {0.002: 6.93e-4, 0.004: 1.243e-3, 0.008: 2.329e-3}
@@ -27,6 +27,4 @@ if __name__ == "__main__":
         rep = jaxzms.zms(cloud, rho)
         v = rep.shift[index]
         lines.append(f"| {rho * 1e3:g} | {v[0]:.3e} | {v[1]:.3e} | {v[2]:.3e} | {np.linalg.norm(v):.3e} | {thesis:.3e} |")
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "door_handle_edge.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save_results("door_handle_edge", lines)

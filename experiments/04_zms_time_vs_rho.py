@@ -14,7 +14,7 @@ import time
 
 import jax
 
-from _common import RESULTS, scan_cloud
+from _common import save_results, scan_cloud
 import jaxzms
 
 THESIS_S = {"clutter": {1: 11.3, 4: 12.8, 8: 18.8, 16: 44.8, 32: 137.0},
@@ -43,6 +43,4 @@ if __name__ == "__main__":
             med = statistics.median(runs)
             lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {max(0.0, first - med):.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")
             print(lines[-1], flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "zms_time_vs_rho.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save_results("zms_time_vs_rho", lines)

@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import RESULTS, scan_cloud  # noqa: E402
+from _common import RESULTS, save_results, scan_cloud  # noqa: E402
 from jaxzms import grasp  # noqa: E402
 
 
@@ -84,8 +84,4 @@ if __name__ == "__main__":
         ax.set_zlim(0, 2 * half)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-    fig.tight_layout()
-    RESULTS.mkdir(exist_ok=True)
-    fig.savefig(RESULTS / "locomo_grasps.png", dpi=110)
-    (RESULTS / "locomo_grasps.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save_results("locomo_grasps", lines, fig)

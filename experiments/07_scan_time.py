@@ -16,7 +16,7 @@ import time
 
 import jax
 
-from _common import RESULTS
+from _common import save_results
 from jaxzms import Intrinsics, pipeline
 from jaxzms.sim import scan, scene
 
@@ -57,6 +57,4 @@ if __name__ == "__main__":
             lines.append(f"| {name} | {leaf} | {int(out.count[0]):,} | {ref['points'][leaf]:,} | {render:.2f} | "
                          f"{caps['compile_s']:.2f} | {warm:.3f} | {total:.2f} | {t_txt} | {t_mid / total:,.0f}x |")
             print(lines[-1], flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scan_time.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save_results("scan_time", lines)

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from _common import RESULTS  # noqa: E402
+from _common import save_results  # noqa: E402
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
 
@@ -64,8 +64,4 @@ if __name__ == "__main__":
                 ax.set_ylabel("z (m)")
                 ax.set_aspect("equal")
     fig.suptitle("Soda can, side view (|y| < 50 mm), colour |n_rho| (mm, rho 8 mm)")
-    fig.tight_layout()
-    RESULTS.mkdir(exist_ok=True)
-    fig.savefig(RESULTS / "noise_and_near.png", dpi=110)
-    (RESULTS / "noise_and_near.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    save_results("noise_and_near", lines, fig)

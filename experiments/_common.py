@@ -9,9 +9,22 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
+from jaxzms.io._atomic import atomic_open  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
+
+
+def save_results(stem: str, lines: list[str], fig=None, dpi: int = 110) -> None:
+    """Write `lines` to results/<stem>.md (and `fig`, laid out, to results/<stem>.png), each
+    atomically, then print the table."""
+    if fig is not None:
+        fig.tight_layout()
+        with atomic_open(RESULTS / f"{stem}.png", "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
+    with atomic_open(RESULTS / f"{stem}.md", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def scan_cloud(name: str, voxel_size: float, resolution=(640, 480), seed: int = 0) -> np.ndarray:
