@@ -30,7 +30,6 @@ def save_results(stem: str, lines: list[str], fig=None, dpi: int = 110) -> None:
 def scan_cloud(name: str, voxel_size: float, resolution=(640, 480), seed: int = 0) -> np.ndarray:
     """(N, 3) assembled, voxelised cloud of a named scene in base_link (thesis poses)."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
-    s = scene.clutter(15, seed) if name == "clutter" else scene.single(name)
-    views = scan.render_views([s], cfg)
+    views = scan.render_views([scene.named(name, seed=seed)], cfg)
     out, _ = pipeline.run_scan_clouds(views.depth, views.poses, voxel_size, 2 * voxel_size, cfg)
     return out.points[0][: int(out.count[0])]

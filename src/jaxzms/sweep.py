@@ -136,12 +136,6 @@ def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[l
     return rows, run_s, compile_s, cap
 
 
-def _scene_of(group: Group):
-    from jaxzms.sim import scene as scn
-
-    return scn.clutter(15, group.seed) if group.scene == "clutter" else scn.single(group.scene)
-
-
 def _config(group: Group, resolution) -> pipeline.CloudConfig:
     from jaxzms.kernels.camera import Intrinsics
 
@@ -149,17 +143,18 @@ def _config(group: Group, resolution) -> pipeline.CloudConfig:
                                 noise_px=group.noise_px)
 
 
-def render_scenes(todo: list[Group], resolution=(640, 480), trajectory: str = "thesis"):
-    """{(scene, seed): (depth (V, H, W), poses (V, 4, 4), render seconds)} for the groups' scenes,
-    rendered once each, all together (C MuJoCo on one thread per core). Depth is geometry only:
-    near cut-off and noise are applied by the cloud pipeline, so the groups of a scene share it."""
+def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory: str = "thesis"):
+    """{(scene, seed): (depth (V, H, W), poses (V, 4, 4), render seconds)} for each key, rendered
+    all together (C MuJoCo on one thread per core). Depth is geometry only: near cut-off and
+    noise are applied by the cloud pipeline, so all groups of a scene share it."""
+    from jaxzms.kernels.camera import Intrinsics
     from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim import scene as scn
 
-    keys = list(dict.fromkeys((g.scene, g.seed) for g in todo))
     if not keys:
         return {}
-    first = {(g.scene, g.seed): g for g in reversed(todo)}
-    views = sim_scan.render_views([_scene_of(first[k]) for k in keys], _config(todo[0], resolution), trajectory)
+    config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
+    views = sim_scan.render_views([scn.named(name, seed=seed) for name, seed in keys], config, trajectory)
     share = views.render_s / len(keys)
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
@@ -173,7 +168,8 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
     """
     config = _config(group, resolution)
     if views is None:
-        views = render_scenes([group], resolution, trajectory)[(group.scene, group.seed)]
+        key = (group.scene, group.seed)
+        views = render_scenes([key], resolution, trajectory)[key]
     depth, poses, render_s = views
     # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after.
     out, caps = pipeline.run_scan_clouds(depth[None], poses[None], group.voxel_size, float(np.min(radii)), config,
@@ -228,9 +224,8 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
             if (g.scene, g.seed) not in rendered:
                 # The scenes of the next groups, rendered together (one thread per core).
                 bar.update(task, description="rendering")
-                ahead = pending[i:]
-                keys = list(dict.fromkeys((h.scene, h.seed) for h in ahead))[:RENDER_AHEAD]
-                rendered = render_scenes([h for h in ahead if (h.scene, h.seed) in keys], resolution, trajectory)
+                keys = list(dict.fromkeys((h.scene, h.seed) for h in pending[i:]))[:RENDER_AHEAD]
+                rendered = render_scenes(keys, resolution, trajectory)
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
             _write_rows(gdir / f"{g.key}.csv", run_group(g, radii, resolution, trajectory,
                                                          rendered[(g.scene, g.seed)]))

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
-from jaxzms.kernels.neighbours import _PAIRS, build_cell_grid, slot_of
+from jaxzms.kernels.neighbours import _PAIRS, build_cell_grid, inverse_permutation, slot_of
 
 BLOCK_Q = 64
 """Queries per block (consecutive rows of the slot-sorted cloud)."""
@@ -141,7 +141,7 @@ def _sorted_inputs(points, use, radius, block_q):
 
 def _unsort(grid, outs, n, second):
     n_acc = 3 + (6 if second else 0)
-    inverse = jnp.zeros((n,), jnp.int32).at[grid.order].set(jnp.arange(n, dtype=jnp.int32))
+    inverse = inverse_permutation(grid.order)
     acc = jnp.stack(outs[:3], axis=-1)[:n][inverse]
     cnt = outs[n_acc][:n][inverse]
     truncated = outs[n_acc + 1][:n][inverse] > 0
@@ -203,6 +203,7 @@ def blocked_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
     n = points.shape[0]
     grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
     px, py, pz = (sp[:, i] for i in range(3))
+    cells = tuple(sc[:, i] for i in range(3))
 
     def one(b):
         rows = b * block_q
@@ -211,7 +212,7 @@ def blocked_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
             return jax.lax.dynamic_slice_in_dim(a, rows, block_q)
 
         accs, cnt, trunc = _block_walk(
-            tuple(cut(a) for a in (px, py, pz)), tuple(cut(sc[:, i]) for i in range(3)), r2,
+            tuple(cut(a) for a in (px, py, pz)), tuple(cut(c) for c in cells), r2,
             px, py, pz, grid.start, grid.count, max_nn=max_nn, block_c=block_c, second=second,
         )
         return (*accs, cnt, trunc)

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.hashing import hash_keys
+from jaxzms.kernels.neighbours import inverse_permutation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -294,7 +295,7 @@ def _map_valid_first(fn, skip, args, ok, chunk: int):
         return jax.lax.cond(jnp.any(chunk_ok), fn, skip, *chunk_args)
 
     outs = jax.lax.map(one, (split(ok), *(split(v) for v in args)))
-    inverse = jnp.zeros((m,), jnp.int32).at[order].set(jnp.arange(m, dtype=jnp.int32))
+    inverse = inverse_permutation(order)
     return tuple(o.reshape(-1, *o.shape[2:])[:m][inverse] for o in outs)
 
 

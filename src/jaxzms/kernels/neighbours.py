@@ -243,8 +243,8 @@ on 2026-12-13, not yet debugged) or `auto` (default, see `walk_backend`)."""
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
 and slot table, ~1 MB) then stays in the core's cache, and it beats the per-query walk (2-core
-dev CPU: 40 k points 1.0-1.1x at rho 4 mm and 5.6x at 8 mm, 26 k points with second moments
-at rho 16 mm 1.5x); above it its serial tile loads miss cache (1 M points at 4 mm: 4x slower)."""
+dev CPU, 40 k points: 1.6x at rho 4 mm, 5.5x at 8 mm, 9x at 16 mm with second moments; see
+BENCHMARKS.md); above it its serial tile loads miss cache (1 M points at 4 mm: 4x slower)."""
 
 
 def walk_backend(num_points: int = 0) -> str:
@@ -289,12 +289,17 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second:
     return xla_ball_walk(points, use, radius, max_nn, second=second)
 
 
+def inverse_permutation(order: jax.Array) -> jax.Array:
+    """(N,) int32 `inverse` with inverse[order[r]] = r: takes rows in `order` back to input order."""
+    n = order.shape[0]
+    return jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+
+
 def xla_ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
     """`ball_walk` through XLA ops (`ball_sums` over the sorted cloud), on any backend."""
-    n = points.shape[0]
     grid = build_cell_grid(points, use, radius)
     # Query in slot order: consecutive queries share cells, so gathers hit cache.
     order = grid.order
     out = ball_sums(grid, points[order], grid.cell[order], radius, max_nn, second=second)
-    inverse = jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    inverse = inverse_permutation(order)
     return tuple(o[inverse] for o in out)

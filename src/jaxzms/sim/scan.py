@@ -96,11 +96,7 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
     with ThreadPoolExecutor(workers) as pool:
         done = list(track(pool.map(one, scenes), total=len(scenes), description="rendering",
                           disable=not progress, transient=True))
-    models = [r[0] for r in done]
-    qposes = [r[1] for r in done]
-    depth = [r[2] for r in done]
-    obj = [r[3] for r in done]
-    poses = [r[4] for r in done]
+    models, qposes, depth, obj, poses = (list(column) for column in zip(*done))
     if renderer == "warp":
         # One Warp call per scene model (the renderer batches worlds of one model).
         depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
