@@ -115,5 +115,5 @@ def test_walk_backend_choice(monkeypatch, backend):
         neighbours.walk_backend()
     monkeypatch.setenv(neighbours.WALK_ENV, "auto")
     big = neighbours.CPU_BLOCKED_MAX_POINTS + 1
-    expect = ("xla", "xla") if jax.default_backend() != "cpu" else ("blocked", "xla")
+    expect = {"cpu": ("blocked", "xla"), "gpu": ("fused", "fused")}.get(jax.default_backend(), ("xla", "xla"))
     assert (neighbours.walk_backend(100), neighbours.walk_backend(big)) == expect

@@ -10,11 +10,10 @@ of distance tests and masked sums. In the Pallas kernel the tile stays in regist
 run on the device, and the run is read in coalesced loads that every query of the cell shares;
 under `lax.map` (CPU) the tiles are small enough to stay in cache.
 
-Status of the Pallas kernel: it lowers through Triton on an H100 (jax 0.11, 2026-12-13), but
-`tests/test_fused_walk.py::test_fused_walk_matches_brute_force` failed there (the device time ran
-out before the failure could be read); on CPU, through Pallas's interpreter, it passes and
-equals the XLA walk. So `neighbours.ball_walk` uses it only when asked (`JAXZMS_WALK=fused`).
-The Pallas Triton backend is deprecated in jax 0.11 (Mosaic GPU is its successor).
+On an H100 (jax 0.11.2, 2026-12-13) the Pallas kernel passes tests/test_fused_walk.py and walks
+1 M surface points at rho 8 mm in 4.4 ms, 14x faster than the per-query XLA walk (61 ms), so
+`neighbours.ball_walk` takes it on GPU. The Pallas Triton backend is deprecated in jax 0.11
+(Mosaic GPU is its successor); where it no longer imports, `ball_walk` falls back to XLA.
 
 The semantics are `ball_sums`'s exactly: the same grid (`neighbours.build_cell_grid`), the same
 slots, each cell scanned up to `max_nn` points, `truncated` where a cell around the query held
@@ -32,11 +31,16 @@ from jax.experimental import pallas as pl
 from jaxzms.kernels.neighbours import _PAIRS, build_cell_grid, inverse_permutation, slot_of
 
 BLOCK_Q = 64
-"""Queries per block (consecutive rows of the slot-sorted cloud)."""
+"""Queries per block of the `lax.map` walk (consecutive rows of the slot-sorted cloud)."""
 BLOCK_C = 32
-"""Candidate points per tile of a slot's run."""
+"""Candidate points per tile of a slot's run in the `lax.map` walk."""
+GPU_BLOCK_Q = 16
+"""Queries per program of the Pallas kernel (H100, 1 M points at rho 8 mm: 16 -> 4.4 ms,
+32 -> 5.0-5.4 ms, 64 -> 7.6 ms; experiments/results/bench_walk_NVIDIA_H100_80GB_HBM3.md)."""
+GPU_BLOCK_C = 16
+"""Candidate points per tile of the Pallas kernel (16 and 32 within 5 %, 64 1.7x slower)."""
 NUM_WARPS = 4
-"""Triton warps per program of the Pallas kernel."""
+"""Triton warps per program of the Pallas kernel (2 and 4 within 10 %)."""
 
 
 def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: int, second: bool):
@@ -80,14 +84,16 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
 
     def one_slot(o, carry, cell, member):
         state, trunc = carry
-        di = o % 3 - 1
-        dj = (o // 3) % 3 - 1
-        dk = o // 9 - 1
+        # lax.rem / lax.div, not % and //: operands are >= 0, and jnp's floor semantics add
+        # bool selects that the Triton lowering rejects (i32 vs i1 operands).
+        di = jax.lax.rem(o, 3) - 1
+        dj = jax.lax.rem(jax.lax.div(o, 3), 3) - 1
+        dk = jax.lax.div(o, 9) - 1
         slot = slot_of(cell[0] + di, cell[1] + dj, cell[2] + dk, table_size)
         first = start[slot]
         full = count[slot]
         size = jnp.minimum(full, max_nn)
-        steps = (size + block_c - 1) // block_c
+        steps = jax.lax.div(size + block_c - 1, block_c)
         state = jax.lax.fori_loop(0, steps, lambda j, s: tile(j, s, member, first, size), state)
         return state, jnp.maximum(trunc, (full > max_nn).astype(jnp.int32))
 
@@ -154,8 +160,8 @@ def _unsort(grid, outs, n, second):
     jax.jit, static_argnames=("max_nn", "second", "block_q", "block_c", "num_warps", "interpret")
 )
 def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
-                    block_q: int = BLOCK_Q, block_c: int = BLOCK_C, num_warps: int = NUM_WARPS,
-                    interpret: bool = False):
+                    block_q: int = GPU_BLOCK_Q, block_c: int = GPU_BLOCK_C,
+                    num_warps: int = NUM_WARPS, interpret: bool = False):
     """`neighbours.ball_walk` as one Pallas kernel (GPU): same arguments, same results.
 
     Args:

@@ -18,6 +18,7 @@ points per cell.
 
 from __future__ import annotations
 
+import functools
 import os
 from typing import NamedTuple
 
@@ -237,8 +238,7 @@ def ball_sums(
 WALK_ENV = "JAXZMS_WALK"
 """Environment variable choosing the ball walk: `xla` (`ball_sums`, per query), `blocked` (the
 cell-blocked walk of `jaxzms.kernels.fused_walk` under `lax.map`), `fused` (the same as one
-Pallas kernel; GPU, else interpreted; experimental: on an H100 it failed its brute-force test
-on 2026-12-13, not yet debugged) or `auto` (default, see `walk_backend`)."""
+Pallas kernel; GPU, else interpreted) or `auto` (default, see `walk_backend`)."""
 
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
@@ -249,26 +249,37 @@ BENCHMARKS.md); above it its serial tile loads miss cache (1 M points at 4 mm: 4
 
 def walk_backend(num_points: int = 0) -> str:
     """`xla`, `blocked` or `fused`: the ball walk that `ball_walk` runs here for a cloud of
-    `num_points` rows (see `WALK_ENV`); `auto` means blocked on CPU up to
-    `CPU_BLOCKED_MAX_POINTS` points, xla otherwise (on GPU too, until the fused kernel passes
-    its tests there; the blocked walk's sequential blocks suit no GPU)."""
+    `num_points` rows (see `WALK_ENV`); `auto` means fused on GPU (H100, 1 M points at rho
+    8 mm: 4.4 ms against the per-query walk's 61 ms) where Pallas's Triton backend imports, else
+    xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
     choice = os.environ.get(WALK_ENV, "auto").lower()
     if choice not in ("auto", "xla", "blocked", "fused"):
         raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked or fused")
     if choice != "auto":
         return choice
+    if jax.default_backend() == "gpu":
+        return "fused" if _pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
     return "blocked" if num_points <= CPU_BLOCKED_MAX_POINTS else "xla"
 
 
+@functools.cache
+def _pallas_triton_available() -> bool:
+    try:  # deprecated in jax 0.11 (Mosaic GPU is its successor): fall back once it is gone
+        from jax.experimental.pallas import triton  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
     """`ball_sums` of every point over its own closed ball, back in input order.
 
-    On CPU this runs as the cell-blocked walk under `lax.map` for small clouds
-    (`jaxzms.kernels.fused_walk`) and as `ball_sums` (per query) elsewhere; the same blocked
-    walk as one fused Pallas kernel (`JAXZMS_WALK=fused`) is experimental. Same results;
-    `walk_backend` says which.
+    On GPU this runs as one fused Pallas kernel of the cell-blocked walk
+    (`jaxzms.kernels.fused_walk`); on CPU as the same blocked walk under `lax.map` for small
+    clouds and as `ball_sums` (per query) for large ones. Same results; `walk_backend` says
+    which.
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
