@@ -75,6 +75,19 @@ def ckdtree_counts(points: np.ndarray, radius: float) -> np.ndarray:
     return cKDTree(points).query_ball_point(points, radius, workers=-1, return_length=True)
 
 
+@jax.jit
+def _untailed_voxel(points, leaf):
+    """The voxel grid as it was before the probe tail: every probe round over all points (the
+    insert is swapped while this is traced, once)."""
+    import functools
+    from unittest import mock
+
+    from jaxzms.kernels import hashing
+
+    with mock.patch.object(hashing, "insert", functools.partial(hashing.insert, tail_fraction=None)):
+        return jaxzms.voxel_down_sample(points, leaf)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--zms-sizes", type=int, nargs="+", default=[1_000_000])
@@ -86,6 +99,8 @@ def main() -> None:
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--peer-max-pairs", type=float, default=3e8,
                     help="skip cKDTree where its neighbour lists would exceed this many entries (memory)")
+    ap.add_argument("--voxel-baseline", action="store_true",
+                    help="also time the voxel grid with every hash probe round over all points (no tail)")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
 
@@ -122,6 +137,11 @@ def main() -> None:
                 except ImportError:
                     row.update(peer="Open3D not installed")
             add(row)
+            if args.voxel_baseline:
+                first, med = timed(lambda: _untailed_voxel(dev, leaf), args.repeats)
+                add({"kernel": "voxel grid, no probe tail", "points": n, "param": f"leaf {leaf * 1e3:g} mm",
+                     "out": int(_untailed_voxel(dev, leaf).count), "first_s": first, "median_s": med,
+                     "Mpts_per_s": n / med / 1e6, "floor_s": floor, "time_over_floor": med / floor})
 
     for n in args.zms_sizes:
         pts = surface_cloud(n)

@@ -2,17 +2,22 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxzms.kernels import hashing
 
 
-def test_insert_groups_exactly_under_heavy_collisions():
+# (dense_rounds, tail_fraction) over 5000 points: the default; no dense round and a tail of 1250
+# rows while ~4500 points still probe (the loop goes on over all points); a tail of every
+# point; no tail at all.
+@pytest.mark.parametrize("rounds,tail", [(hashing.DENSE_ROUNDS, hashing.TAIL_FRACTION), (0, 4), (1, 1), (0, None)])
+def test_insert_groups_exactly_under_heavy_collisions(rounds, tail):
     rng = np.random.default_rng(np.random.SeedSequence().entropy)
-    # 8 distinct keys, 200 points, a 16-slot table: chains and collisions everywhere.
+    # 8 distinct keys, 5000 points, a 16-slot table: chains and collisions everywhere.
     distinct = rng.integers(-2**30, 2**30, (8, 3)).astype(np.int32)
-    keys = distinct[rng.integers(0, 8, 200)]
-    valid = rng.random(200) > 0.1
-    table = hashing.insert(jnp.asarray(keys), jnp.asarray(valid), 16)
+    keys = distinct[rng.integers(0, 8, 5000)]
+    valid = rng.random(5000) > 0.1
+    table = hashing.insert(jnp.asarray(keys), jnp.asarray(valid), 16, dense_rounds=rounds, tail_fraction=tail)
     slot = np.asarray(table.slot)
     owner = np.asarray(table.owner)
     assert (slot[~valid] == -1).all()

@@ -8,7 +8,9 @@ and computes nothing twice. `results.csv` is rebuilt from the group files at the
 
 Scenes are rendered once for all their groups (`RENDER_AHEAD` at a time, on one thread per
 core); a row's `render_s` is its scene's share of that batch's wall time, so it repeats in
-every group of the scene.
+every group of the scene. The groups of a scene run finest leaf first and share its cloud
+capacity, and ZMS capacities are floored at `MIN_MAX_NN`, so that a sweep compiles a few
+kernels rather than one per group.
 """
 
 from __future__ import annotations
@@ -33,9 +35,14 @@ from jaxzms.kernels.zms import zero_moment_shift
 
 COLUMNS = (
     "scene", "voxel_size_m", "radius_m", "near_m", "noise_px", "seed", "points", "ball_mean", "ball_max",
-    "zms_norm_mean_m", "zms_norm_p50_m", "zms_norm_p95_m", "zms_norm_max_m", "render_s", "cloud_s", "zms_s",
-    "zms_compile_s", "max_nn", "group",
+    "zms_norm_mean_m", "zms_norm_p50_m", "zms_norm_p95_m", "zms_norm_max_m", "render_s", "cloud_s",
+    "cloud_compile_s", "zms_s", "zms_compile_s", "max_points", "max_nn", "group",
 )
+
+MIN_MAX_NN = 256
+"""Smallest ZMS capacity a sweep compiles for. The walks' work tracks the points actually in
+each cell, not the capacity, so one floor lets groups of different leaves share one compiled
+kernel (a compile costs ~1 s; a default sweep had 22 distinct ZMS capacities x sizes)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,24 +94,32 @@ def _radii_sharding(radii: np.ndarray):
     return None
 
 
-def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None) -> tuple[list[dict], float, float, int]:
-    """ZMS statistics of one cloud at every radius, in one vmapped call.
+def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None, size: int | None = None,
+             min_max_nn: int = 16) -> tuple[list[dict], float, float, int]:
+    """ZMS statistics of one cloud at every radius, in one call over the radii.
 
-    The capacity is the fullest grid cell over all radii (no cell cut: exact in one run), or,
-    if `max_nn` is given, that capacity grown until no ball is flagged.
+    The capacity is the fullest grid cell over all radii, at least `min_max_nn` (no cell cut:
+    exact in one run), or, if `max_nn` is given, that capacity grown until no ball is flagged.
+
+    Args:
+      points: (n, 3) the cloud.
+      size: rows the cloud is padded to (>= n; default the next power of two): clouds padded
+        to one size share one compiled kernel.
 
     Returns (rows, run seconds, compile seconds, max_nn used).
     """
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
     n = len(points)
-    size = next_pow2(max(n, 16))
+    size = next_pow2(max(n, 16)) if size is None else size
+    if size < n:
+        raise ValueError(f"size {size} < {n} points")
     pts = np.zeros((size, 3), np.float32)
     pts[:n] = points
     valid = np.arange(size) < n
     # At least the fullest grid cell of every radius: no cell is cut, so one run is exact.
     by_cells = max_nn is None
-    cap = max_nn or next_pow2(max([16] + [fullest_cell(pts, float(r), valid=valid) for r in radii]))
+    cap = max_nn or next_pow2(max([min_max_nn] + [fullest_cell(pts, float(r), valid=valid) for r in radii]))
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
     compile_s = 0.0
@@ -159,27 +174,34 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
 
-def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis", views=None) -> list[dict]:
+def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis", views=None,
+              max_points: int = 1 << 15) -> list[dict]:
     """Scan one group's scene at its settings, then ZMS at every radius.
 
     Args:
       views: optional (depth, poses, render seconds) of the group's scene (`render_scenes`);
         rendered here if not given.
+      max_points: first cloud capacity (grown on overflow; the rows' `max_points` says what it
+        took). The cloud is ZMS'd padded to it, so groups of one capacity share both kernels.
     """
     config = _config(group, resolution)
     if views is None:
         key = (group.scene, group.seed)
         views = render_scenes([key], resolution, trajectory)[key]
     depth, poses, render_s = views
-    # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after.
-    out, caps = pipeline.run_scan_clouds(depth[None], poses[None], group.voxel_size, float(np.min(radii)), config,
-                                         seed=group.seed)
-    cloud_s = caps["run_s"]
+    # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after. Its
+    # capacity is floored like the sweep's, so that leaves do not split compiled kernels.
+    r_min = float(np.min(radii))
+    out, caps = pipeline.run_scan_clouds(
+        depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
+        max_nn=max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, r_min)),
+    )
     points = out.points[0][: int(out.count[0])]
-    rows, zms_s, zms_compile_s, cap = zms_rows(points, radii)
+    rows, zms_s, zms_compile_s, cap = zms_rows(points, radii, size=caps["max_points"], min_max_nn=MIN_MAX_NN)
     base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
-            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": cloud_s,
-            "zms_s": zms_s, "zms_compile_s": zms_compile_s, "max_nn": cap, "group": group.key}
+            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": caps["run_s"],
+            "cloud_compile_s": caps["compile_s"], "zms_s": zms_s, "zms_compile_s": zms_compile_s,
+            "max_points": caps["max_points"], "max_nn": cap, "group": group.key}
     return [{**base, **r} for r in rows]
 
 
@@ -195,6 +217,16 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
 def read_rows(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _in_scan_order(pending: list[Group]) -> list[Group]:
+    """Groups of one scene together (scenes in first-seen order), finest leaf first: the finest
+    leaf needs the largest capacity, which the scene's coarser leaves then reuse instead of
+    compiling kernels of their own. (Results are written in the order asked for.)"""
+    first = {}
+    for g in pending:
+        first.setdefault((g.scene, g.seed), len(first))
+    return sorted(pending, key=lambda g: (first[(g.scene, g.seed)], g.near, g.noise_px, g.voxel_size))
 
 
 RENDER_AHEAD = 16
@@ -214,7 +246,8 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     meta = {"radii_m": [float(r) for r in radii], "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
             "resolution": list(resolution), "trajectory": trajectory, "environment": environment(), **(metadata or {})}
     write_json(out / "metadata.json", meta)
-    pending = [g for g in todo if not (gdir / f"{g.key}.csv").exists()]
+    pending = _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
+    capacity: dict = {}  # (scene, seed) -> the largest cloud capacity its groups needed so far
     done = 0
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
@@ -227,8 +260,10 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
                 keys = list(dict.fromkeys((h.scene, h.seed) for h in pending[i:]))[:RENDER_AHEAD]
                 rendered = render_scenes(keys, resolution, trajectory)
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
-            _write_rows(gdir / f"{g.key}.csv", run_group(g, radii, resolution, trajectory,
-                                                         rendered[(g.scene, g.seed)]))
+            key = (g.scene, g.seed)
+            rows = run_group(g, radii, resolution, trajectory, rendered[key], capacity.get(key, 1 << 15))
+            capacity[key] = max(capacity.get(key, 0), int(rows[0]["max_points"]))
+            _write_rows(gdir / f"{g.key}.csv", rows)
             done += 1
             bar.advance(task)
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]

@@ -71,38 +71,78 @@ class HashTable(NamedTuple):
     slot: jax.Array
 
 
-def insert(keys: jax.Array, valid: jax.Array, table_size: int) -> HashTable:
+DENSE_ROUNDS = 2
+"""Probe rounds `insert` runs over all points (unrolled: no loop predicate) before it moves
+the points still probing into a compact tail."""
+TAIL_FRACTION = 8
+"""The tail holds n // TAIL_FRACTION points (at least 1024); if more are still probing after
+the dense rounds, the loop goes on over all points instead (same results, slower)."""
+
+
+def insert(keys: jax.Array, valid: jax.Array, table_size: int, *, dense_rounds: int = DENSE_ROUNDS,
+           tail_fraction: int | None = TAIL_FRACTION) -> HashTable:
     """Insert the keys of all valid points.
 
     Points with equal keys end in the same slot, owned by the lowest such index; points with
     different keys never share a slot.
 
+    Linear probing, one slot per round: a round is a scatter-min of the claiming points'
+    indices into their slots, then a compare of each point's key with its slot owner's. The
+    first `dense_rounds` rounds run over every point; the few points still probing after them
+    (those whose keys collided) are gathered into a tail of n // `tail_fraction` rows, and the
+    remaining rounds, a while loop, touch only the tail. On a GPU a round over all points is
+    several kernels plus a copy of the loop predicate, and most of 5.5 M points are done after
+    the first round.
+
     Args:
       keys: (N, K) int32.
       valid: (N,) bool; invalid points are left out.
       table_size: power of two > number of distinct valid keys.
+      dense_rounds: static, rounds over all points before the tail.
+      tail_fraction: static; None: no tail (every round over all points).
     """
     n = keys.shape[0]
     index = jnp.arange(n, dtype=jnp.int32)
-    slot0 = hash_keys(keys, table_size)
     owner0 = jnp.full((table_size,), EMPTY, jnp.int32)
 
-    def cond(state):
-        _, _, done = state
-        return ~jnp.all(done)
-
-    def body(state):
-        owner, slot, done = state
+    def probe(owner, idx, k, slot, done):
         # Only free slots may be claimed: a slot, once owned, keeps its owner.
         claim = ~done & (owner[slot] == EMPTY)
-        owner = owner.at[jnp.where(claim, slot, table_size)].min(index, mode="drop")
+        owner = owner.at[jnp.where(claim, slot, table_size)].min(idx, mode="drop")
         held_by = owner[slot]
-        same = jnp.all(keys[jnp.minimum(held_by, n - 1)] == keys, axis=-1)
+        same = jnp.all(keys[jnp.minimum(held_by, n - 1)] == k, axis=-1)
         done = done | ((held_by != EMPTY) & same)
         slot = jnp.where(done, slot, (slot + 1) & (table_size - 1))
         return owner, slot, done
 
-    owner, slot, _ = jax.lax.while_loop(cond, body, (owner0, slot0, ~valid))
+    def until_done(owner, idx, k, slot, done):
+        def body(state):
+            return probe(state[0], idx, k, *state[1:])
+
+        return jax.lax.while_loop(lambda st: ~jnp.all(st[2]), body, (owner, slot, done))
+
+    slot, done = hash_keys(keys, table_size), ~valid
+    if tail_fraction is None or n == 0:
+        owner, slot, _ = until_done(owner0, index, keys, slot, done)
+        return HashTable(owner=owner, slot=jnp.where(valid, slot, -1))
+    owner = owner0
+    for _ in range(dense_rounds):
+        owner, slot, done = probe(owner, index, keys, slot, done)
+    size = min(n, max(1024, n // tail_fraction))
+
+    def with_tail(args):
+        owner, slot, done = args
+        rows = jnp.nonzero(~done, size=size, fill_value=n)[0].astype(jnp.int32)
+        inside = rows < n
+        at = jnp.minimum(rows, n - 1)
+        owner, tail_slot, _ = until_done(owner, at, keys[at], slot[at], ~inside)
+        return owner, slot.at[rows].set(tail_slot, mode="drop")
+
+    def without_tail(args):
+        owner, slot, _ = until_done(args[0], index, keys, *args[1:])
+        return owner, slot
+
+    owner, slot = jax.lax.cond(jnp.sum(~done) <= size, with_tail, without_tail, (owner, slot, done))
     return HashTable(owner=owner, slot=jnp.where(valid, slot, -1))
 
 
