@@ -36,7 +36,28 @@ def test_zms_rows_match_the_oracle():
         clear = ~ambiguous_balls(pts, r)
         assert row["radius_m"] == r and row["points"] == 4000
         assert abs(row["ball_mean"] - count[clear].mean()) < 0.05 * count.mean() + 1
-        assert abs(row["zms_norm_mean_m"] - np.linalg.norm(shift, axis=1).mean()) < 1e-6
+        norm = np.linalg.norm(shift, axis=1)
+        assert abs(row["zms_norm_mean_m"] - norm.mean()) < 1e-6
+        for key, q in (("zms_norm_p50_m", 50), ("zms_norm_p95_m", 95), ("zms_norm_max_m", 100)):
+            assert abs(row[key] - np.percentile(norm, q)) < 1e-5, key  # a few balls are ambiguous
+        assert row["ball_max"] >= count[clear].max()
+
+
+def test_shared_capacity_equals_per_scene_capacities(tmp_path):
+    """One capacity for the whole sweep (from the views' returns) gives the same rows as
+    capacities grown per scene."""
+    todo = sweep.groups(("cube", "soda_can"), (0.003, 0.006))
+    out = {}
+    for shared in (False, True):
+        sweep.run_sweep(tmp_path / str(shared), todo, (0.006, 0.012), resolution=(424, 240),
+                        progress=False, shared_capacity=shared)
+        out[shared] = _rows(tmp_path / str(shared) / "results.csv")
+    assert len(out[True]) == len(out[False]) == 8
+    assert len({r["max_points"] for r in out[True]}) == 1
+    for a, b in zip(out[False], out[True]):
+        assert (a["scene"], a["voxel_size_m"], a["radius_m"], a["points"]) == (b["scene"], b["voxel_size_m"], b["radius_m"], b["points"])
+        for key in ("ball_mean", "zms_norm_mean_m", "zms_norm_p95_m", "zms_norm_max_m"):
+            assert abs(float(a[key]) - float(b[key])) <= 1e-6 * max(1.0, abs(float(a[key]))), key
 
 
 def test_sweep_is_tidy_and_resumes_after_sigkill(tmp_path):

@@ -122,7 +122,10 @@ def test_deterministic_first_appearance_order():
     rng = _fresh_rng()
     pts = rng.uniform(0, 0.05, (2000, 3)).astype(np.float32)
     a, b = vox_jit(pts, 0.01), vox_jit(pts, 0.01)
-    np.testing.assert_array_equal(np.asarray(a.points), np.asarray(b.points))
+    # Same rows in the same order; on a GPU the centroid sums (atomic adds) may differ in
+    # their last bit between runs.
+    np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
+    np.testing.assert_allclose(np.asarray(a.points), np.asarray(b.points), rtol=0, atol=1e-7)
     inv = np.float32(1) / np.float32(0.01)
     keys = [tuple(k) for k in np.floor(pts * inv).astype(np.int64)]
     first = list(dict.fromkeys(keys))  # voxels in order of their first point
@@ -152,7 +155,9 @@ def test_vmap_over_leaf_sizes_and_views_equals_loop():
     for b in range(4):
         one = jax.device_get(vox_jit(views[b], float(leaves[b])))
         assert int(batched.count[b]) == int(one.count)
-        np.testing.assert_array_equal(batched.points[b], one.points)
+        np.testing.assert_array_equal(batched.valid[b], one.valid)
+        # Bitwise on CPU; a few ulps on a GPU, whose centroid sums are atomic adds.
+        np.testing.assert_allclose(batched.points[b], one.points, rtol=0, atol=1e-7)
 
 
 @settings(max_examples=20, deadline=None)

@@ -165,7 +165,7 @@ def default_max_nn(voxel_size: float, radius: float) -> int:
 
 def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
                     max_points: int = 1 << 15, max_nn: int | None = None, seed: int = 0,
-                    max_attempts: int = 6):
+                    max_attempts: int = 6, to_host: bool = True):
     """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
 
     Args:
@@ -174,14 +174,15 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
       config: static settings.
       max_points, max_nn: first capacities (grown on overflow: each growth recompiles).
       seed: seed of the depth noise.
+      to_host: return the ScanCloud as NumPy (else it stays on the device).
 
     Returns:
-      (ScanCloud as NumPy with a leading world axis,
+      (ScanCloud as NumPy (or device arrays) with a leading world axis,
        {"max_points", "max_nn", "attempts", "compile_s", "run_s"}).
     """
     args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
             np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
-    return _run(scan_cloud, args, voxel_size, radius, config, max_points, max_nn, max_attempts)
+    return _run(scan_cloud, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host)
 
 
 def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
@@ -193,27 +194,34 @@ def run_point_views(points, valid, voxel_size: float, radius: float, config: Clo
     return _run(assemble_views, args, voxel_size, radius, config, max_points, max_nn, max_attempts)
 
 
-def _run(stage, args, voxel_size, radius, config, max_points, max_nn, max_attempts):
+def _run(stage, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host=True):
     max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
     compile_s = run_s = 0.0
     for attempt in range(1, max_attempts + 1):
         fn, spent = _compiled(config, max_points, max_nn, args, stage)
         compile_s += spent
         t0 = time.perf_counter()
-        out = jax.device_get(jax.block_until_ready(fn(*args)))
+        out = jax.block_until_ready(fn(*args))
+        # Only what decides a retry comes to the host here.
+        overflow, count, zms_overflow, zms_count = jax.device_get(
+            (out.overflow, out.count, jnp.any(out.zms.overflow), jnp.max(out.zms.count)))
         run_s += time.perf_counter() - t0
         grow = False
-        if out.overflow.any():
-            need = int(out.count.max())
+        if overflow.any():
+            need = int(count.max())
             if need <= max_points:
                 raise RuntimeError("a per-view voxel grid overflowed")  # capacity H*W: impossible
             max_points = next_pow2(need)
             grow = True
-        if out.zms.overflow.any():
-            max_nn = max(2 * max_nn, next_pow2(int(out.zms.count.max()) + 1))
+        if zms_overflow:
+            max_nn = max(2 * max_nn, next_pow2(int(zms_count) + 1))
             grow = True
         if not grow:
             info = {"max_points": max_points, "max_nn": max_nn, "attempts": attempt,
                     "compile_s": compile_s, "run_s": run_s}
+            if to_host:
+                t0 = time.perf_counter()
+                out = jax.device_get(out)
+                info["run_s"] = run_s + time.perf_counter() - t0
             return out, info
     raise RuntimeError(f"capacities still overflowing after {max_attempts} attempts")

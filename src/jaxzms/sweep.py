@@ -9,8 +9,10 @@ and computes nothing twice. `results.csv` is rebuilt from the group files at the
 Scenes are rendered once for all their groups (`RENDER_AHEAD` at a time, on one thread per
 core); a row's `render_s` is its scene's share of that batch's wall time, so it repeats in
 every group of the scene. The groups of a scene run finest leaf first and share its cloud
-capacity, and ZMS capacities are floored at `MIN_MAX_NN`, so that a sweep compiles a few
-kernels rather than one per group.
+capacity (on accelerators one capacity serves the whole sweep: `run_sweep`'s
+`shared_capacity`), and the ZMS runs on the device-resident cloud padded to it, with the
+padded size as its capacity, so that a sweep compiles a few kernels rather than one per group
+(a default sweep on CPU: 29 -> 6).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.host import fullest_cell, next_pow2
+from jaxzms.host import next_pow2
 from jaxzms.io._atomic import atomic_open
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -40,9 +42,9 @@ COLUMNS = (
 )
 
 MIN_MAX_NN = 256
-"""Smallest ZMS capacity a sweep compiles for. The walks' work tracks the points actually in
-each cell, not the capacity, so one floor lets groups of different leaves share one compiled
-kernel (a compile costs ~1 s; a default sweep had 22 distinct ZMS capacities x sizes)."""
+"""Smallest ZMS capacity of the cloud pipeline's own ZMS in a sweep (at the smallest radius).
+The walks' work tracks the points actually in each cell, not the capacity, so one floor lets
+groups of different leaves share one compiled pipeline (a compile costs ~1 s)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,16 +67,44 @@ def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> l
             for s, n, z, v in itertools.product(scenes, nears, noises, voxel_sizes)]
 
 
+def _percentile(ordered, n, q):
+    """NumPy's default (linear) percentile q of the first n values of an ascending array."""
+    pos = q * jnp.maximum(n - 1, 0).astype(jnp.float32)
+    lo = jnp.floor(pos).astype(jnp.int32)
+    hi = jnp.minimum(lo + 1, jnp.maximum(n - 1, 0))
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
+
+
+def _statistics(shift, count, overflow, valid):
+    """The sweep's per-radius numbers, on the device: only scalars come back to the host."""
+    n = jnp.sum(valid, dtype=jnp.int32)
+    safe_n = jnp.maximum(n, 1).astype(jnp.float32)
+    norm = jnp.linalg.norm(shift, axis=1)
+    ordered = jnp.sort(jnp.where(valid, norm, jnp.inf))
+    cnt = jnp.where(valid, count, 0)
+    none = n == 0
+    return {
+        "ball_mean": jnp.sum(cnt).astype(jnp.float32) / safe_n,
+        "ball_max": jnp.max(cnt),
+        "zms_norm_mean_m": jnp.sum(jnp.where(valid, norm, 0.0)) / safe_n,
+        "zms_norm_p50_m": jnp.where(none, 0.0, _percentile(ordered, n, 0.5)),
+        "zms_norm_p95_m": jnp.where(none, 0.0, _percentile(ordered, n, 0.95)),
+        "zms_norm_max_m": jnp.max(jnp.where(valid, norm, 0.0)),
+        "overflow": jnp.any(overflow & valid),
+    }
+
+
 @functools.cache
 def _zms_over_radii(max_nn: int, sharded: bool):
-    """One jitted call for all radii.
+    """One jitted call for all radii, returning `_statistics` per radius.
 
     On one device the radii run one after another (lax.map): each walks its own cells only, where
     a vmap would make every radius walk as long as the largest. Sharded over several devices,
     each device vmaps its share of the radii.
     """
     def one(points, valid, r):
-        return zero_moment_shift(points, r, valid=valid, max_nn=max_nn)
+        z = zero_moment_shift(points, r, valid=valid, max_nn=max_nn)
+        return _statistics(z.shift, z.count, z.overflow, valid)
 
     def run(points, valid, radii):
         if sharded:
@@ -94,60 +124,66 @@ def _radii_sharding(radii: np.ndarray):
     return None
 
 
-def zms_rows(points: np.ndarray, radii, *, max_nn: int | None = None, size: int | None = None,
-             min_max_nn: int = 16) -> tuple[list[dict], float, float, int]:
+_COMPILED: dict = {}
+
+
+def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = None,
+             count: int | None = None) -> tuple[list[dict], float, float, int]:
     """ZMS statistics of one cloud at every radius, in one call over the radii.
 
-    The capacity is the fullest grid cell over all radii, at least `min_max_nn` (no cell cut:
-    exact in one run), or, if `max_nn` is given, that capacity grown until no ball is flagged.
+    The capacity is, by default, the padded size itself: no cell can hold more, so every cell
+    is scanned whole and one run is exact. The walks' work tracks the points actually in each
+    cell, not the capacity, so this costs nothing and spares a pre-pass per radius; and clouds
+    padded to one size share one compiled kernel whatever their cells. If `max_nn` is given,
+    that capacity is grown until no ball is flagged. The statistics are computed on the
+    device; only they come back.
 
     Args:
-      points: (n, 3) the cloud.
-      size: rows the cloud is padded to (>= n; default the next power of two): clouds padded
-        to one size share one compiled kernel.
+      points: (n, 3) the cloud; or, with `count`, a padded (P, 3) cloud (NumPy or on the
+        device) whose first `count` rows are the points.
+      size: rows the cloud is padded to (>= n; default the next power of two; ignored with
+        `count`).
 
     Returns (rows, run seconds, compile seconds, max_nn used).
     """
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
-    n = len(points)
-    size = next_pow2(max(n, 16)) if size is None else size
-    if size < n:
-        raise ValueError(f"size {size} < {n} points")
-    pts = np.zeros((size, 3), np.float32)
-    pts[:n] = points
-    valid = np.arange(size) < n
-    # At least the fullest grid cell of every radius: no cell is cut, so one run is exact.
-    by_cells = max_nn is None
-    cap = max_nn or next_pow2(max([min_max_nn] + [fullest_cell(pts, float(r), valid=valid) for r in radii]))
+    if count is None:
+        n = len(points)
+        size = next_pow2(max(n, 16)) if size is None else size
+        if size < n:
+            raise ValueError(f"size {size} < {n} points")
+        pts = np.zeros((size, 3), np.float32)
+        pts[:n] = points
+    else:
+        n, pts = int(count), points
+        size = pts.shape[0]
+    valid = jnp.arange(size) < n
+    by_cells = max_nn is None  # then no cell is cut: one run is exact
+    cap = max_nn or size
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
     compile_s = 0.0
     for _ in range(8):
-        fn = _zms_over_radii(cap, sharding is not None)
+        key = (cap, sharding is not None, pts.shape, len(radii))
+        if key not in _COMPILED:  # compiled once per shape (lower().compile() is not cached)
+            t0 = time.perf_counter()
+            _COMPILED[key] = _zms_over_radii(cap, sharding is not None).lower(pts, valid, r_dev).compile()
+            compile_s += time.perf_counter() - t0
         t0 = time.perf_counter()
-        lowered = fn.lower(pts, valid, r_dev).compile()
-        compile_s += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = jax.device_get(jax.block_until_ready(lowered(pts, valid, r_dev)))
+        res = jax.device_get(jax.block_until_ready(_COMPILED[key](pts, valid, r_dev)))
         run_s = time.perf_counter() - t0
-        if by_cells or not res.overflow.any():
+        if by_cells or not res["overflow"].any():
             break
-        cap = max(2 * cap, next_pow2(int(res.count.max()) + 1))
+        cap = max(2 * cap, next_pow2(int(res["ball_max"].max()) + 1))
     else:
         raise RuntimeError("ZMS capacity still overflowing")
     rows = []
     for k, r in enumerate(labels):
-        norm = np.linalg.norm(res.shift[k][:n], axis=1)
-        cnt = res.count[k][:n]
-        rows.append({
-            "radius_m": r, "points": n,
-            "ball_mean": float(cnt.mean()) if n else 0.0, "ball_max": int(cnt.max(initial=0)),
-            "zms_norm_mean_m": float(norm.mean()) if n else 0.0,
-            "zms_norm_p50_m": float(np.median(norm)) if n else 0.0,
-            "zms_norm_p95_m": float(np.percentile(norm, 95)) if n else 0.0,
-            "zms_norm_max_m": float(norm.max(initial=0.0)),
-        })
+        row = {"radius_m": r, "points": n}
+        row.update({key: float(v[k]) for key, v in res.items() if key != "overflow"})
+        row["ball_max"] = int(res["ball_max"][k])
+        rows.append(row)
     return rows, run_s, compile_s, cap
 
 
@@ -194,10 +230,10 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
     r_min = float(np.min(radii))
     out, caps = pipeline.run_scan_clouds(
         depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
-        max_nn=max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, r_min)),
+        max_nn=max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, r_min)), to_host=False,
     )
-    points = out.points[0][: int(out.count[0])]
-    rows, zms_s, zms_compile_s, cap = zms_rows(points, radii, size=caps["max_points"], min_max_nn=MIN_MAX_NN)
+    # The cloud stays on the device, padded to its capacity (valid rows first).
+    rows, zms_s, zms_compile_s, cap = zms_rows(out.points[0], radii, count=int(out.count[0]))
     base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
             "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": caps["run_s"],
             "cloud_compile_s": caps["compile_s"], "zms_s": zms_s, "zms_compile_s": zms_compile_s,
@@ -234,8 +270,16 @@ RENDER_AHEAD = 16
 
 
 def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
-              progress: bool = True, metadata: dict | None = None) -> dict:
-    """Run every group not yet done; rebuild results.csv. Returns counts of done/skipped groups."""
+              progress: bool = True, metadata: dict | None = None, shared_capacity: bool | None = None) -> dict:
+    """Run every group not yet done; rebuild results.csv. Returns counts of done/skipped groups.
+
+    Args:
+      shared_capacity: one cloud capacity for all groups, from the views' returns (an upper
+        bound on any cloud of them: padding, but one compiled pipeline and ZMS for the whole
+        sweep), instead of one per scene grown to fit (tight: cheaper where padding costs).
+        Default: shared on accelerators, where padding is nearly free and a compile costs
+        seconds; per scene on CPU.
+    """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from jaxzms.outputs import environment, write_json
@@ -247,7 +291,8 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
             "resolution": list(resolution), "trajectory": trajectory, "environment": environment(), **(metadata or {})}
     write_json(out / "metadata.json", meta)
     pending = _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
-    capacity: dict = {}  # (scene, seed) -> the largest cloud capacity its groups needed so far
+    shared = jax.default_backend() != "cpu" if shared_capacity is None else shared_capacity
+    capacity: dict = {}  # (scene, seed), or None if shared -> the largest cloud capacity so far
     done = 0
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
@@ -259,10 +304,14 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
                 bar.update(task, description="rendering")
                 keys = list(dict.fromkeys((h.scene, h.seed) for h in pending[i:]))[:RENDER_AHEAD]
                 rendered = render_scenes(keys, resolution, trajectory)
+                if shared:  # no cloud has more points than its views have returns
+                    bound = max(int(np.count_nonzero(np.isfinite(d) & (d > 0))) for d, _, _ in rendered.values())
+                    capacity[None] = max(capacity.get(None, 0), next_pow2(max(bound, 16)))
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
             key = (g.scene, g.seed)
-            rows = run_group(g, radii, resolution, trajectory, rendered[key], capacity.get(key, 1 << 15))
-            capacity[key] = max(capacity.get(key, 0), int(rows[0]["max_points"]))
+            slot = None if shared else key
+            rows = run_group(g, radii, resolution, trajectory, rendered[key], capacity.get(slot, 1 << 15))
+            capacity[slot] = max(capacity.get(slot, 0), int(rows[0]["max_points"]))
             _write_rows(gdir / f"{g.key}.csv", rows)
             done += 1
             bar.advance(task)

@@ -80,7 +80,8 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     full), so no two voxels are ever merged whatever the leaf size and workspace; there is no
     linearised index to overflow. Centroids are accumulated relative to the voxel's first point,
     so they are accurate to float32 rounding of the result. Output rows are in order of each
-    voxel's first point in the input: deterministic, independent of the hash.
+    voxel's first point in the input: deterministic, independent of the hash (on a GPU the
+    centroid sums are atomic adds, so a centroid may differ in its last bit between runs).
 
     Args:
       points: (N, 3) float, metres. Rows with NaN or inf are ignored.
