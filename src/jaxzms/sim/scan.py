@@ -78,24 +78,35 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
                         (60 - 1) / 2 + (k.cy - (k.height - 1) / 2) * 60 / k.height, 80, 60)
     scale = k.width * k.height / (80 * 60)
 
-    def one(s):
+    def prepare(s):
         model = s.model()
-        q = view_poses(model, s, kind)
+        return model, view_poses(model, s, kind)
+
+    def one_view(job):  # one view of one scene: its own MjData, so views render in parallel
+        model, q = job
         if renderer == "mujoco":
-            d, g = render.depth_mujoco(model, q, k, with_geom=True)
+            d, g = render.depth_mujoco(model, q[None], k, with_geom=True)
         else:
             d = None
-            _, g = render.depth_mujoco(model, q, coarse, with_geom=True)
+            _, g = render.depth_mujoco(model, q[None], coarse, with_geom=True)
         seen = np.isin(g, np.flatnonzero(model.geom_group == 2)).sum(axis=(1, 2))
         if renderer != "mujoco":
             seen = (seen * scale).astype(int)
-        return model, q, d, seen, render.camera_poses(model, q)
+        return (None if d is None else d[0]), seen[0]
 
-    # C MuJoCo's ray casting releases the GIL: scenes render on threads, one per core.
-    workers = max(1, min(len(scenes), os.cpu_count() or 1))
+    # C MuJoCo's ray casting releases the GIL: views render on threads, one per core.
+    workers = max(1, os.cpu_count() or 1)
     with ThreadPoolExecutor(workers) as pool:
-        done = list(track(pool.map(one, scenes), total=len(scenes), description="rendering",
-                          disable=not progress, transient=True))
+        prepared = list(pool.map(prepare, scenes))
+        jobs = [(model, q) for model, qs in prepared for q in qs]
+        rendered = list(track(pool.map(one_view, jobs), total=len(jobs), description="rendering",
+                              disable=not progress, transient=True))
+    done, at = [], 0
+    for model, qs in prepared:
+        views = rendered[at:at + len(qs)]
+        at += len(qs)
+        d = None if renderer != "mujoco" else np.stack([v[0] for v in views])
+        done.append((model, qs, d, np.array([v[1] for v in views]), render.camera_poses(model, qs)))
     models, qposes, depth, obj, poses = (list(column) for column in zip(*done))
     if renderer == "warp":
         # One Warp call per scene model (the renderer batches worlds of one model).
