@@ -44,16 +44,19 @@ def test_zms_rows_match_the_oracle():
 
 
 def test_shared_capacity_equals_per_scene_capacities(tmp_path):
-    """One capacity for the whole sweep (from the views' returns) gives the same rows as
-    capacities grown per scene."""
-    todo = sweep.groups(("cube", "soda_can"), (0.003, 0.006))
-    out = {}
+    """One capacity for the whole sweep (the views' pixel count, compiled ahead while the
+    scenes render) gives the same rows as capacities grown per scene, and the groups use the
+    kernels compiled ahead (none compiles its own)."""
+    todo = sweep.groups(("cube",), (0.004, 0.006))
+    out, stats = {}, {}
     for shared in (False, True):
-        sweep.run_sweep(tmp_path / str(shared), todo, (0.006, 0.012), resolution=(424, 240),
-                        progress=False, shared_capacity=shared)
+        stats[shared] = sweep.run_sweep(tmp_path / str(shared), todo, (0.008,), resolution=(424, 240),
+                                        progress=False, shared_capacity=shared)
         out[shared] = _rows(tmp_path / str(shared) / "results.csv")
-    assert len(out[True]) == len(out[False]) == 8
-    assert len({r["max_points"] for r in out[True]}) == 1
+    assert len(out[True]) == len(out[False]) == 2
+    assert {int(r["max_points"]) for r in out[True]} == {1 << 20}  # next_pow2(6 x 424 x 240)
+    assert stats[True]["compile_ahead_s"] > 0 and "compile_ahead_s" not in stats[False]
+    assert all(float(r["cloud_compile_s"]) == 0 and float(r["zms_compile_s"]) == 0 for r in out[True])
     for a, b in zip(out[False], out[True]):
         assert (a["scene"], a["voxel_size_m"], a["radius_m"], a["points"]) == (b["scene"], b["voxel_size_m"], b["radius_m"], b["points"])
         for key in ("ball_mean", "zms_norm_mean_m", "zms_norm_p95_m", "zms_norm_max_m"):

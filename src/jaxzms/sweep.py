@@ -127,6 +127,18 @@ def _radii_sharding(radii: np.ndarray):
 _COMPILED: dict = {}
 
 
+def _zms_compiled(max_nn: int, size: int, radii, sharded: bool):
+    """(compiled `_zms_over_radii` for a (size, 3) cloud, compile seconds: 0 if it was cached).
+    `lower().compile()` is not cached by JAX, hence this cache."""
+    key = (max_nn, sharded, size, radii.shape)
+    if key not in _COMPILED:
+        t0 = time.perf_counter()
+        cloud = (jax.ShapeDtypeStruct((size, 3), jnp.float32), jax.ShapeDtypeStruct((size,), jnp.bool_))
+        _COMPILED[key] = _zms_over_radii(max_nn, sharded).lower(*cloud, radii).compile()
+        return _COMPILED[key], time.perf_counter() - t0
+    return _COMPILED[key], 0.0
+
+
 def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = None,
              count: int | None = None) -> tuple[list[dict], float, float, int]:
     """ZMS statistics of one cloud at every radius, in one call over the radii.
@@ -165,13 +177,10 @@ def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = Non
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
     compile_s = 0.0
     for _ in range(8):
-        key = (cap, sharding is not None, pts.shape, len(radii))
-        if key not in _COMPILED:  # compiled once per shape (lower().compile() is not cached)
-            t0 = time.perf_counter()
-            _COMPILED[key] = _zms_over_radii(cap, sharding is not None).lower(pts, valid, r_dev).compile()
-            compile_s += time.perf_counter() - t0
+        fn, spent = _zms_compiled(cap, size, r_dev, sharding is not None)
+        compile_s += spent
         t0 = time.perf_counter()
-        res = jax.device_get(jax.block_until_ready(_COMPILED[key](pts, valid, r_dev)))
+        res = jax.device_get(jax.block_until_ready(fn(pts, valid, r_dev)))
         run_s = time.perf_counter() - t0
         if by_cells or not res["overflow"].any():
             break
@@ -210,6 +219,46 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
 
+def _pipeline_max_nn(group: Group, radii) -> int:
+    return max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, float(np.min(radii))))
+
+
+def _views_per_scan(trajectory: str) -> int:
+    from jaxzms.sim import trajectory as traj
+
+    return len(traj.THESIS_VIEWS) if trajectory == "thesis" else traj.LOOK_AT_VIEWS
+
+
+def _compile_ahead(pending: list[Group], radii, resolution, trajectory: str, capacity: int):
+    """Compile, on a background thread, the pipeline and ZMS that `run_group` will call with a
+    shared `capacity`, so that compiling overlaps rendering. Returns the thread's future."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from jaxzms.pipeline import _compiled, scan_cloud
+
+    w, h = resolution
+    v = _views_per_scan(trajectory)
+    f32 = np.float32
+    args = (jax.ShapeDtypeStruct((1, v, h, w), f32), jax.ShapeDtypeStruct((1, v, 4, 4), f32),
+            jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
+            jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), 1)))
+    todo = dict.fromkeys((_config(g, resolution), _pipeline_max_nn(g, radii)) for g in pending)
+    radii = np.asarray(radii, np.float32)
+
+    def work():
+        t0 = time.perf_counter()
+        for config, max_nn in todo:
+            _compiled(config, capacity, max_nn, args, scan_cloud)
+        if _radii_sharding(radii) is None:
+            _zms_compiled(capacity, capacity, jnp.asarray(radii), False)
+        return time.perf_counter() - t0
+
+    pool = ThreadPoolExecutor(1)
+    future = pool.submit(work)
+    pool.shutdown(wait=False)
+    return future
+
+
 def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis", views=None,
               max_points: int = 1 << 15) -> list[dict]:
     """Scan one group's scene at its settings, then ZMS at every radius.
@@ -230,7 +279,7 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
     r_min = float(np.min(radii))
     out, caps = pipeline.run_scan_clouds(
         depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
-        max_nn=max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, r_min)), to_host=False,
+        max_nn=_pipeline_max_nn(group, radii), to_host=False,
     )
     # The cloud stays on the device, padded to its capacity (valid rows first).
     rows, zms_s, zms_compile_s, cap = zms_rows(out.points[0], radii, count=int(out.count[0]))
@@ -271,14 +320,19 @@ RENDER_AHEAD = 16
 
 def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
               progress: bool = True, metadata: dict | None = None, shared_capacity: bool | None = None) -> dict:
-    """Run every group not yet done; rebuild results.csv. Returns counts of done/skipped groups.
+    """Run every group not yet done; rebuild results.csv.
+
+    Returns {"computed", "skipped", "rows"} and, with a shared capacity, "compile_ahead_s" (the
+    background compile: the rows' compile times exclude it) and "compile_wait_s" (how long the
+    sweep waited for it once the first scenes had rendered).
 
     Args:
-      shared_capacity: one cloud capacity for all groups, from the views' returns (an upper
+      shared_capacity: one cloud capacity for all groups, the views' pixel count (an upper
         bound on any cloud of them: padding, but one compiled pipeline and ZMS for the whole
-        sweep), instead of one per scene grown to fit (tight: cheaper where padding costs).
-        Default: shared on accelerators, where padding is nearly free and a compile costs
-        seconds; per scene on CPU.
+        sweep, compiled on a background thread while the first scenes render), instead of one
+        per scene grown to fit (tight: cheaper where padding costs). Default: shared on
+        accelerators, where padding is nearly free and a compile costs seconds; per scene on
+        CPU.
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -293,6 +347,12 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     pending = _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
     shared = jax.default_backend() != "cpu" if shared_capacity is None else shared_capacity
     capacity: dict = {}  # (scene, seed), or None if shared -> the largest cloud capacity so far
+    ahead, timing = None, {}
+    if shared and pending:
+        # No cloud has more points than its views have pixels: one capacity for every group,
+        # known before anything renders, so its kernels compile while the scenes render.
+        capacity[None] = next_pow2(_views_per_scan(trajectory) * resolution[0] * resolution[1])
+        ahead = _compile_ahead(pending, radii, resolution, trajectory, capacity[None])
     done = 0
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
@@ -304,9 +364,11 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
                 bar.update(task, description="rendering")
                 keys = list(dict.fromkeys((h.scene, h.seed) for h in pending[i:]))[:RENDER_AHEAD]
                 rendered = render_scenes(keys, resolution, trajectory)
-                if shared:  # no cloud has more points than its views have returns
-                    bound = max(int(np.count_nonzero(np.isfinite(d) & (d > 0))) for d, _, _ in rendered.values())
-                    capacity[None] = max(capacity.get(None, 0), next_pow2(max(bound, 16)))
+                if ahead is not None:
+                    t0 = time.perf_counter()
+                    timing["compile_ahead_s"] = ahead.result()  # or its error, raised here
+                    timing["compile_wait_s"] = time.perf_counter() - t0
+                    ahead = None
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
             key = (g.scene, g.seed)
             slot = None if shared else key
@@ -317,4 +379,4 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
             bar.advance(task)
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
     _write_rows(out / "results.csv", rows)
-    return {"computed": done, "skipped": len(todo) - len(pending), "rows": len(rows)}
+    return {"computed": done, "skipped": len(todo) - len(pending), "rows": len(rows), **timing}

@@ -56,7 +56,11 @@ def _visible_objects(model, q) -> int:
     return int(np.isin(geom, np.flatnonzero(model.geom_group == 2)).sum())
 
 
-def look_at_views(model, target, *, n: int = 6, distance: float = 0.4, elevation_deg: float = 50.0,
+LOOK_AT_VIEWS = 6
+"""Views of the look-at trajectory by default."""
+
+
+def look_at_views(model, target, *, n: int = LOOK_AT_VIEWS, distance: float = 0.4, elevation_deg: float = 50.0,
                   start_deg: float = 90.0, iters: int = 300) -> np.ndarray:
     """(n, 6) joint poses whose camera looks at `target` (base_link) from n azimuths 360/n apart.
 
