@@ -308,9 +308,10 @@ def sweep(
 ) -> None:
     """Sweep scenes x voxel sizes x radii (x near cut-off, noise) into a tidy CSV, resumably.
 
-    Each (scene, voxel size, near, noise) group scans its scene once and computes the ZMS of
-    every radius in one vmapped call (sharded over the radii when several devices are
-    present). Finished groups are written atomically to OUT/groups/; rerunning the same command
+    Each scene is rendered once for all its (voxel size, near, noise) groups; each group builds
+    its cloud and computes the ZMS of every radius in one call (sharded over the radii when
+    several devices are present). On a GPU all groups share one compiled pipeline and ZMS,
+    compiled while the scenes render. Finished groups are written atomically to OUT/groups/; rerunning the same command
     skips them, so an interrupted sweep (even by SIGKILL) resumes where it stopped.
     OUT/results.csv has one row per scene x parameter set; OUT/metadata.json the versions,
     device and parameters.
