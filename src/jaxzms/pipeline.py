@@ -185,6 +185,19 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
     return _run(scan_cloud, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host)
 
 
+def compile_scan_clouds(config: CloudConfig, max_points: int, max_nn: int, worlds: int, views: int):
+    """Compile, ahead of any data, the batched pipeline that `run_scan_clouds` will run on
+    `worlds` x `views` depth images of `config`'s resolution with these capacities; returns
+    the compile seconds (0 if it was compiled already). Thread-safe to call beside rendering."""
+    k = config.intrinsics
+    f32 = np.float32
+    args = (jax.ShapeDtypeStruct((worlds, views, k.height, k.width), f32),
+            jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
+            jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
+            jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)))
+    return _compiled(config, max_points, max_nn, args, scan_cloud)[1]
+
+
 def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
                     max_points: int = 1 << 15, max_nn: int | None = None, max_attempts: int = 6):
     """Host driver of `assemble_views` over worlds: (B, V, P, 3) base_link points and (B, V, P)

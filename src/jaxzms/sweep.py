@@ -234,21 +234,14 @@ def _compile_ahead(pending: list[Group], radii, resolution, trajectory: str, cap
     shared `capacity`, so that compiling overlaps rendering. Returns the thread's future."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from jaxzms.pipeline import _compiled, scan_cloud
-
-    w, h = resolution
-    v = _views_per_scan(trajectory)
-    f32 = np.float32
-    args = (jax.ShapeDtypeStruct((1, v, h, w), f32), jax.ShapeDtypeStruct((1, v, 4, 4), f32),
-            jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
-            jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), 1)))
+    views = _views_per_scan(trajectory)
     todo = dict.fromkeys((_config(g, resolution), _pipeline_max_nn(g, radii)) for g in pending)
     radii = np.asarray(radii, np.float32)
 
     def work():
         t0 = time.perf_counter()
         for config, max_nn in todo:
-            _compiled(config, capacity, max_nn, args, scan_cloud)
+            pipeline.compile_scan_clouds(config, capacity, max_nn, 1, views)
         if _radii_sharding(radii) is None:
             _zms_compiled(capacity, capacity, jnp.asarray(radii), False)
         return time.perf_counter() - t0
@@ -275,7 +268,7 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
         views = render_scenes([key], resolution, trajectory)[key]
     depth, poses, render_s = views
     # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after. Its
-    # capacity is floored like the sweep's, so that leaves do not split compiled kernels.
+    # capacity is floored at MIN_MAX_NN, so that leaves do not split compiled pipelines.
     r_min = float(np.min(radii))
     out, caps = pipeline.run_scan_clouds(
         depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
