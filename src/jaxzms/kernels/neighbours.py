@@ -267,10 +267,10 @@ def walk_backend(num_points: int = 0) -> str:
 @functools.cache
 def _pallas_triton_available() -> bool:
     try:  # deprecated in jax 0.11 (Mosaic GPU is its successor): fall back once it is gone
-        from jax.experimental.pallas import triton  # noqa: F401
+        from jax.experimental.pallas import triton
     except ImportError:
         return False
-    return True
+    return hasattr(triton, "CompilerParams")  # what fused_walk uses of it
 
 
 def ball_walk(points: jax.Array, use: jax.Array, radius, max_nn: int, *, second: bool = False):
