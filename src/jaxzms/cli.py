@@ -336,8 +336,12 @@ def sweep(
         stats = sw.run_sweep(out, todo, radii, resolution=(w, h), trajectory=trajectory)
     except ValueError as err:
         raise SystemExit(f"jaxzms sweep: {err}") from None
+    parts = [f"{name} {stats[key]:.1f} s" for key, name in
+             (("render_s", "rendering"), ("compile_wait_s", "waiting for compiles"), ("groups_s", "groups"),
+              ("write_s", "writing")) if key in stats]
     _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; "
-                     f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
+                     f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s"
+                     + (f": {', '.join(parts)})" if parts else ")"))
 
 
 def grasp(

@@ -206,16 +206,18 @@ def _config(group: Group, resolution) -> pipeline.CloudConfig:
 def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory: str = "thesis"):
     """{(scene, seed): (depth (V, H, W), poses (V, 4, 4), render seconds)} for each key, rendered
     all together (C MuJoCo on one thread per core). Depth is geometry only: near cut-off and
-    noise are applied by the cloud pipeline, so all groups of a scene share it."""
+    noise are applied by the cloud pipeline, so all groups of a scene share it. The seconds are
+    each scene's share of the whole call, building the scenes (meshes, MjModels) included."""
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.sim import scan as sim_scan
     from jaxzms.sim import scene as scn
 
     if not keys:
         return {}
+    t0 = time.perf_counter()
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
     views = sim_scan.render_views([scn.named(name, seed=seed) for name, seed in keys], config, trajectory)
-    share = views.render_s / len(keys)
+    share = (time.perf_counter() - t0) / len(keys)
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
 
@@ -315,9 +317,11 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
               progress: bool = True, metadata: dict | None = None, shared_capacity: bool | None = None) -> dict:
     """Run every group not yet done; rebuild results.csv.
 
-    Returns {"computed", "skipped", "rows"} and, with a shared capacity, "compile_ahead_s" (the
-    background compile: the rows' compile times exclude it) and "compile_wait_s" (how long the
-    sweep waited for it once the first scenes had rendered).
+    Returns {"computed", "skipped", "rows"}, where the seconds went if anything was computed:
+    "render_s" (scenes built and rendered), "groups_s" (the groups' pipelines and ZMS, host
+    work between them included), "write_s" (group files, atomically, fsynced), and with a
+    shared capacity "compile_ahead_s" (the background compile: the rows' compile times exclude
+    it) and "compile_wait_s" (how long the sweep waited for it after the first render).
 
     Args:
       shared_capacity: one cloud capacity for all groups, the views' pixel count (an upper
@@ -356,7 +360,9 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
                 # The scenes of the next groups, rendered together (one thread per core).
                 bar.update(task, description="rendering")
                 keys = list(dict.fromkeys((h.scene, h.seed) for h in pending[i:]))[:RENDER_AHEAD]
+                t0 = time.perf_counter()
                 rendered = render_scenes(keys, resolution, trajectory)
+                timing["render_s"] = timing.get("render_s", 0.0) + time.perf_counter() - t0
                 if ahead is not None:
                     t0 = time.perf_counter()
                     timing["compile_ahead_s"] = ahead.result()  # or its error, raised here
@@ -365,9 +371,13 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
             key = (g.scene, g.seed)
             slot = None if shared else key
+            t0 = time.perf_counter()
             rows = run_group(g, radii, resolution, trajectory, rendered[key], capacity.get(slot, 1 << 15))
+            t1 = time.perf_counter()
             capacity[slot] = max(capacity.get(slot, 0), int(rows[0]["max_points"]))
             _write_rows(gdir / f"{g.key}.csv", rows)
+            timing["groups_s"] = timing.get("groups_s", 0.0) + t1 - t0
+            timing["write_s"] = timing.get("write_s", 0.0) + time.perf_counter() - t1
             done += 1
             bar.advance(task)
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
