@@ -8,6 +8,7 @@ import sys
 import textwrap
 import time
 import numpy as np
+import pytest
 
 from jaxzms import shapes, sweep
 from oracles import ambiguous_balls, ball_zms
@@ -41,6 +42,13 @@ def test_zms_rows_match_the_oracle():
         for key, q in (("zms_norm_p50_m", 50), ("zms_norm_p95_m", 95), ("zms_norm_max_m", 100)):
             assert abs(row[key] - np.percentile(norm, q)) < 1e-5, key  # a few balls are ambiguous
         assert row["ball_max"] >= count[clear].max()
+
+
+def test_unknown_scene_is_refused_before_anything_is_written(tmp_path):
+    with pytest.raises(ValueError, match="unknown scene"):
+        sweep.run_sweep(tmp_path / "s", sweep.groups(("cube", "nope"), (0.004,)), (0.008,), progress=False,
+                        shared_capacity=True)
+    assert not (tmp_path / "s").exists()
 
 
 def test_shared_capacity_equals_per_scene_capacities(tmp_path):

@@ -335,6 +335,11 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
 
     from jaxzms.outputs import environment, write_json
 
+    from jaxzms.sim import meshes
+
+    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
+    if unknown:  # before anything is written or compiled
+        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
     out = Path(out)
     gdir = out / "groups"
     gdir.mkdir(parents=True, exist_ok=True)
