@@ -44,10 +44,15 @@ def test_zms_rows_match_the_oracle():
         assert row["ball_max"] >= count[clear].max()
 
 
-def test_unknown_scene_is_refused_before_anything_is_written(tmp_path):
+def test_bad_scenes_and_values_are_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ValueError, match="unknown scene"):
         sweep.run_sweep(tmp_path / "s", sweep.groups(("cube", "nope"), (0.004,)), (0.008,), progress=False,
                         shared_capacity=True)
+    assert not (tmp_path / "s").exists()
+    for radii, leaves, match in (((0.0,), (0.004,), "radii"), ((float("nan"),), (0.004,), "radii"),
+                                 ((0.008,), (-0.001,), "voxel sizes"), ((), (0.004,), "radii")):
+        with pytest.raises(ValueError, match=match):
+            sweep.run_sweep(tmp_path / "s", sweep.groups(("cube",), leaves), radii, progress=False)
     assert not (tmp_path / "s").exists()
 
 
