@@ -57,3 +57,31 @@ def test_errors_are_clear(tmp_path):
     (tmp_path / "bad.pcd").write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n0 0 0\n")
     with pytest.raises(SystemExit, match="line 3: SIZE has 2 entries"):
         cli.main(["voxel", str(tmp_path / "bad.pcd"), "--out", str(tmp_path / "o.pcd")])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["zms", "{ball}", "--radius", "0"], "radius must be finite and > 0"),
+    (["zms", "{ball}", "--radius", "nan"], "radius must be finite and > 0"),
+    (["zms", "{ball}", "--voxel-size", "-0.001"], "--voxel-size must be finite and >= 0"),
+    (["voxel", "{ball}", "--out", "{tmp}/o.pcd", "--voxel-size", "-1"], "voxel_size must be finite and > 0"),
+    (["scan", "--voxel-size", "0"], "--voxel-size must be finite and > 0"),
+    (["scan", "--radius", "-0.008"], "--radius must be finite and > 0"),
+    (["scan", "--worlds", "0"], "--worlds must be >= 1"),
+    (["scan", "--near", "-1"], "near cut-off"),
+    (["scan", "--noise-px", "nan"], "noise_px must be finite"),
+    (["scan", "--depth-unit", "-0.001"], "--depth-unit must be finite and >= 0"),
+    (["grasp", "{ball}", "--top-k", "0"], "top_k must be an int >= 1"),
+    (["grasp", "{ball}", "--min-separation", "-1"], "min_separation must be finite and >= 0"),
+    (["sweep", "--radii", "0"], "radii must be finite and > 0"),
+    (["sweep", "--scenes", "nope"], "unknown scene"),
+])
+def test_bad_numbers_are_refused_before_any_work(tmp_path, argv, match):
+    """Parameters the kernels see traced (so cannot check) are checked up front, with the flag."""
+    ball = tmp_path / "ball.ply"
+    io.write_ply(ball, shapes.sphere(500, 0.05, seed=1))
+    argv = [a.format(ball=ball, tmp=tmp_path) for a in argv]
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit, match=match):
+        cli.main(argv)
+    assert not (tmp_path / "out").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Annotated, Literal
@@ -22,13 +23,18 @@ def _process(cloud: np.ndarray, voxel_size: float, radius: float, out: Path, par
     from jaxzms import host
     from jaxzms.outputs import write_zms_outputs
 
+    if not (math.isfinite(voxel_size) and voxel_size >= 0):
+        raise SystemExit(f"jaxzms: --voxel-size must be finite and >= 0 (0: no voxel grid), got {voxel_size}")
     stages = {"input": int(len(cloud))}
     t0 = time.perf_counter()
-    if voxel_size > 0:
-        cloud = host.voxel(cloud, voxel_size)
-    stages["voxel"] = int(len(cloud))
-    t1 = time.perf_counter()
-    report = host.zms(cloud, radius)
+    try:
+        if voxel_size > 0:
+            cloud = host.voxel(cloud, voxel_size)
+        stages["voxel"] = int(len(cloud))
+        t1 = time.perf_counter()
+        report = host.zms(cloud, radius)
+    except ValueError as err:
+        raise SystemExit(f"jaxzms: {err}") from None
     t2 = time.perf_counter()
     timings.update(voxel_s=t1 - t0, zms_s=t2 - t1)
     if demo_index is not None and not 0 <= demo_index < len(cloud):
@@ -200,6 +206,12 @@ def scan(
     from jaxzms.sim import scene as scn
 
     t_start = time.perf_counter()
+    if worlds < 1:
+        raise SystemExit(f"jaxzms scan: --worlds must be >= 1, got {worlds}")
+    for name, value, strict in (("--voxel-size", voxel_size, True), ("--radius", radius, True),
+                                ("--object-scale", object_scale, True), ("--depth-unit", depth_unit, False)):
+        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
+            raise SystemExit(f"jaxzms scan: {name} must be finite and {'>' if strict else '>='} 0, got {value}")
     try:
         if object is not None:
             scenes = [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
@@ -210,8 +222,8 @@ def scan(
     except (OSError, ValueError) as err:
         raise SystemExit(f"jaxzms scan: {err}") from None
     width, height = map(int, resolution.split("x"))
-    config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(width, height), depth_min=near, noise_px=noise_px)
     try:
+        config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(width, height), depth_min=near, noise_px=noise_px)
         views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
     except ValueError as err:
         raise SystemExit(f"jaxzms scan: {err}") from None

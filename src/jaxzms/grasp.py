@@ -328,6 +328,13 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
         timings=timings)
 
 
+def _check_selection(top_k, min_separation) -> None:
+    if isinstance(top_k, bool) or not isinstance(top_k, (int, np.integer)) or top_k < 1:
+        raise ValueError(f"top_k must be an int >= 1, got {top_k!r}")
+    if not (np.isfinite(min_separation) and min_separation >= 0):
+        raise ValueError(f"min_separation must be finite and >= 0, got {min_separation!r}")
+
+
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
                 min_separation: float = 0.0, exhaustive: bool = False) -> GraspSet:
     """Rank parallel-jaw grasps on one cloud by LoCoMo.
@@ -347,6 +354,7 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     Returns:
       GraspSet, best first.
     """
+    _check_selection(top_k, min_separation)
     t0 = time.perf_counter()
     cloud = prepare_cloud(points, config)
     valid = np.ones(len(cloud), bool)
@@ -366,6 +374,9 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
 def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
                       min_separation: float = 0.0) -> list[GraspSet]:
     """Rank several clouds in one vmapped call (padded to the largest, masked)."""
+    _check_selection(top_k, min_separation)
+    if not len(clouds):
+        raise ValueError("no clouds to rank")
     prepared = [prepare_cloud(c, config) for c in clouds]
     n = host.next_pow2(max(len(c) for c in prepared))
     pts = np.zeros((len(prepared), n, 3), np.float32)

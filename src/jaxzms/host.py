@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.kernels import neighbours
+from jaxzms.kernels._checks import positive
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.kernels.voxel import voxel_down_sample
@@ -115,6 +116,7 @@ def zms(points, radius: float, *, valid=None, max_nn: int = 64) -> ZmsReport:
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
+    positive("radius", radius)
     cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
     res = jax.device_get(_jitted_zms()(pts, float(radius), valid=valid, max_nn=cap))
     return ZmsReport(res.shift, res.moment, res.count, _usable(pts, valid), float(radius), cap, 1)
@@ -140,6 +142,7 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, max_nn: int = 
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
+    positive("radius", radius)
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
     cap = max(int(max_nn), first_capacity(pts, radius, valid=valid))
     return jax.device_get(_jitted_normals()(pts, float(radius), valid=valid, max_nn=cap, viewpoint=vp))
@@ -148,5 +151,7 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, max_nn: int = 
 def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:
     """Voxel-grid downsample on the host: (M, 3) float32 centroids (NumPy)."""
     pts = np.asarray(points)
+    _check_cloud(pts, valid)
+    positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
     res = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid))
     return res.points[: int(res.count)]

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.host import next_pow2
+from jaxzms.kernels._checks import positive
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
@@ -52,6 +53,19 @@ class CloudConfig:
     x_crop: tuple[float, float] = (0.09, 1.5)
     noise_px: float = 0.0
     baseline: float = 0.05
+
+    def __post_init__(self):
+        import math
+
+        def finite(name, value, low, strict):
+            if not (math.isfinite(value) and (value > low if strict else value >= low)):
+                raise ValueError(f"{name} must be finite and {'>' if strict else '>='} {low:g}, got {value!r}")
+
+        finite("depth_min (near cut-off)", self.depth_min, 0.0, False)
+        finite("depth_max", self.depth_max, self.depth_min, True)
+        finite("view_voxel", self.view_voxel, 0.0, True)
+        finite("noise_px", self.noise_px, 0.0, False)
+        finite("baseline", self.baseline, 0.0, True)
 
 
 class ScanCloud(NamedTuple):
@@ -208,6 +222,10 @@ def run_point_views(points, valid, voxel_size: float, radius: float, config: Clo
 
 
 def _run(stage, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host=True):
+    positive("voxel_size", voxel_size)  # inside the jitted stages they are traced: unchecked
+    positive("radius", radius)
+    if np.shape(args[0])[0] < 1:
+        raise ValueError("no worlds to scan (the batch axis is empty)")
     max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
     compile_s = run_s = 0.0
     for attempt in range(1, max_attempts + 1):
