@@ -62,7 +62,7 @@ def test_errors_are_clear(tmp_path):
 @pytest.mark.parametrize("argv, match", [
     (["zms", "{ball}", "--radius", "0"], "radius must be finite and > 0"),
     (["zms", "{ball}", "--radius", "nan"], "radius must be finite and > 0"),
-    (["zms", "{ball}", "--voxel-size", "-0.001"], "--voxel-size must be finite and >= 0"),
+    (["zms", "{ball}", "--voxel-size", "-0.001"], "--voxel-size \\(0: no voxel grid\\) must be finite and >= 0"),
     (["voxel", "{ball}", "--out", "{tmp}/o.pcd", "--voxel-size", "-1"], "voxel_size must be finite and > 0"),
     (["scan", "--voxel-size", "0"], "--voxel-size must be finite and > 0"),
     (["scan", "--radius", "-0.008"], "--radius must be finite and > 0"),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Annotated, Literal
@@ -21,13 +20,13 @@ def _process(cloud: np.ndarray, voxel_size: float, radius: float, out: Path, par
              demo_index: int | None, timings: dict) -> dict:
     """Voxelise (if voxel_size > 0), compute exact ZMS, write outputs, return the summary."""
     from jaxzms import host
+    from jaxzms.kernels._checks import at_least
     from jaxzms.outputs import write_zms_outputs
 
-    if not (math.isfinite(voxel_size) and voxel_size >= 0):
-        raise SystemExit(f"jaxzms: --voxel-size must be finite and >= 0 (0: no voxel grid), got {voxel_size}")
     stages = {"input": int(len(cloud))}
     t0 = time.perf_counter()
     try:
+        at_least("--voxel-size (0: no voxel grid)", voxel_size)
         if voxel_size > 0:
             cloud = host.voxel(cloud, voxel_size)
         stages["voxel"] = int(len(cloud))
@@ -200,6 +199,7 @@ def scan(
 
     from jaxzms import pipeline
     from jaxzms.host import ZmsReport
+    from jaxzms.kernels._checks import at_least
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.outputs import write_zms_outputs
     from jaxzms.sim import scan as sim_scan
@@ -208,10 +208,12 @@ def scan(
     t_start = time.perf_counter()
     if worlds < 1:
         raise SystemExit(f"jaxzms scan: --worlds must be >= 1, got {worlds}")
-    for name, value, strict in (("--voxel-size", voxel_size, True), ("--radius", radius, True),
-                                ("--object-scale", object_scale, True), ("--depth-unit", depth_unit, False)):
-        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
-            raise SystemExit(f"jaxzms scan: {name} must be finite and {'>' if strict else '>='} 0, got {value}")
+    try:
+        for name, value, strict in (("--voxel-size", voxel_size, True), ("--radius", radius, True),
+                                    ("--object-scale", object_scale, True), ("--depth-unit", depth_unit, False)):
+            at_least(name, value, strict=strict)
+    except ValueError as err:
+        raise SystemExit(f"jaxzms scan: {err}") from None
     try:
         if object is not None:
             scenes = [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.host import next_pow2
-from jaxzms.kernels._checks import positive
+from jaxzms.kernels._checks import at_least, positive
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
@@ -55,17 +55,11 @@ class CloudConfig:
     baseline: float = 0.05
 
     def __post_init__(self):
-        import math
-
-        def finite(name, value, low, strict):
-            if not (math.isfinite(value) and (value > low if strict else value >= low)):
-                raise ValueError(f"{name} must be finite and {'>' if strict else '>='} {low:g}, got {value!r}")
-
-        finite("depth_min (near cut-off)", self.depth_min, 0.0, False)
-        finite("depth_max", self.depth_max, self.depth_min, True)
-        finite("view_voxel", self.view_voxel, 0.0, True)
-        finite("noise_px", self.noise_px, 0.0, False)
-        finite("baseline", self.baseline, 0.0, True)
+        at_least("depth_min (near cut-off)", self.depth_min)
+        at_least("depth_max", self.depth_max, self.depth_min, strict=True)
+        positive("view_voxel", self.view_voxel)
+        at_least("noise_px", self.noise_px)
+        positive("baseline", self.baseline)
 
 
 class ScanCloud(NamedTuple):

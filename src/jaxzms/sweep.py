@@ -23,7 +23,6 @@ import functools
 import hashlib
 import io as _io
 import itertools
-import math
 import time
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import numpy as np
 from jaxzms import pipeline
 from jaxzms.host import next_pow2
 from jaxzms.io._atomic import atomic_open
+from jaxzms.kernels._checks import at_least, positive
 from jaxzms.kernels.zms import zero_moment_shift
 
 COLUMNS = (
@@ -310,13 +310,6 @@ def _in_scan_order(pending: list[Group]) -> list[Group]:
     return sorted(pending, key=lambda g: (first[(g.scene, g.seed)], g.near, g.noise_px, g.voxel_size))
 
 
-def _check_values(what: str, values, *, positive: bool) -> None:
-    bad = [v for v in values if not (math.isfinite(v) and (v > 0 if positive else v >= 0))]
-    if bad or not len(values):
-        need = "> 0" if positive else ">= 0"
-        raise ValueError(f"{what} must be finite and {need}, got {bad or 'none'}")
-
-
 RENDER_AHEAD = 16
 """Scenes rendered together (and held in memory) when a sweep needs a new one."""
 
@@ -349,10 +342,10 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
     if unknown:
         raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
-    _check_values("radii", radii, positive=True)
-    _check_values("voxel sizes", [g.voxel_size for g in todo], positive=True)
-    _check_values("near cut-offs", [g.near for g in todo], positive=False)
-    _check_values("noise levels", [g.noise_px for g in todo], positive=False)
+    positive("radii", radii)
+    positive("voxel sizes", [g.voxel_size for g in todo])
+    at_least("near cut-offs", [g.near for g in todo])
+    at_least("noise levels", [g.noise_px for g in todo])
     out = Path(out)
     gdir = out / "groups"
     gdir.mkdir(parents=True, exist_ok=True)

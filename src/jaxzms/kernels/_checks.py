@@ -38,11 +38,18 @@ def valid_mask(name: str, valid, shape: tuple[int, ...]) -> jax.Array | None:
 
 def positive(name: str, value) -> None:
     """Raise ValueError unless a concrete `value` is finite and > 0 (tracers pass)."""
+    at_least(name, value, 0.0, strict=True)
+
+
+def at_least(name: str, value, low: float = 0.0, *, strict: bool = False) -> None:
+    """Raise ValueError unless a concrete `value` (scalar or array, all of it) is finite and
+    >= low (> low if `strict`); tracers pass."""
     if isinstance(value, jax.core.Tracer):
         return
-    arr = np.asarray(value)
-    if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    arr = np.asarray(value, dtype=float)
+    ok = arr > low if strict else arr >= low
+    if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(ok):
+        raise ValueError(f"{name} must be finite and {'>' if strict else '>='} {low:g}, got {value!r}")
 
 
 def capacity(name: str, value) -> int:
