@@ -182,10 +182,7 @@ def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs
         ok = ok & (c1 >= cos_cone) & (c2 >= cos_cone)
         return _top_rows(jnp.where(ok, jnp.minimum(c1, c2), -1.0).T, k)
 
-    chunk = min(ANCHOR_CHUNK, a)
-    pad = (-a) % chunk
-    second, quality = jax.lax.map(partners, jnp.pad(anchor, (0, pad)).reshape(-1, chunk))
-    second, quality = second.reshape(-1, k)[:a], quality.reshape(-1, k)[:a]
+    second, quality = _map_chunks(partners, (anchor,), min(ANCHOR_CHUNK, a))
     ok = (prio_a >= 0)[:, None] & (quality >= 0)
     first = jnp.broadcast_to(anchor[:, None].astype(jnp.int32), second.shape)
     return Pairs(first, second, ok, quality)
@@ -263,15 +260,21 @@ def candidate_collisions(collision, collision_valid, centre, rotation, width, pa
         hit = _hits(jnp.abs(loc[..., 0]), loc[..., 1], loc[..., 2], w[None], _outer(w, params)[None], params)
         return jnp.any(hit & collision_valid[:, None], axis=0)
 
-    k = centre.shape[0]
-    chunk = max(1, min(16, k))
-    pad = (-k) % chunk
+    return _map_chunks(chunk_hits, (centre, rotation, width), max(1, min(16, centre.shape[0])))
+
+
+def _map_chunks(fn, args, chunk: int):
+    """`fn(*chunk_args)` over consecutive chunks of `chunk` rows of every array in `args` (the
+    last chunk padded with zeros) under `lax.map`; its outputs (an array or a tuple of them)
+    come back with one row per input row."""
+    m = args[0].shape[0]
+    pad = (-m) % chunk
 
     def split(v):
         return jnp.pad(v, [(0, pad)] + [(0, 0)] * (v.ndim - 1)).reshape(-1, chunk, *v.shape[1:])
 
-    out = jax.lax.map(lambda args: chunk_hits(*args), (split(centre), split(rotation), split(width)))
-    return out.reshape(-1)[:k]
+    outs = jax.lax.map(lambda xs: fn(*xs), tuple(split(v) for v in args))
+    return jax.tree.map(lambda o: o.reshape(-1, *o.shape[2:])[:m], outs)
 
 
 def _map_valid_first(fn, skip, args, ok, chunk: int):
@@ -282,21 +285,14 @@ def _map_valid_first(fn, skip, args, ok, chunk: int):
     invalid rows) when none of its rows is valid; outputs come back in the rows' order. On CPU
     the skipped chunks cost nothing; under vmap (cond becomes select) both run, as before.
     """
-    m = ok.shape[0]
     order = jnp.argsort(~ok, stable=True)
-    pad = (-m) % chunk
 
-    def split(v):
-        v = jnp.pad(v[order], [(0, pad)] + [(0, 0)] * (v.ndim - 1))
-        return v.reshape(-1, chunk, *v.shape[1:])
-
-    def one(xs):
-        chunk_ok, chunk_args = xs[0], xs[1:]
+    def one(chunk_ok, *chunk_args):  # padding rows are not ok
         return jax.lax.cond(jnp.any(chunk_ok), fn, skip, *chunk_args)
 
-    outs = jax.lax.map(one, (split(ok), *(split(v) for v in args)))
+    outs = _map_chunks(one, (ok[order], *(v[order] for v in args)), chunk)
     inverse = inverse_permutation(order)
-    return tuple(o.reshape(-1, *o.shape[2:])[:m][inverse] for o in outs)
+    return tuple(o[inverse] for o in outs)
 
 
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
