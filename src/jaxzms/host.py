@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import time
 
 import jax
 import jax.numpy as jnp
@@ -89,6 +90,17 @@ class ZmsReport:
     def norm(self) -> np.ndarray:
         """(N,) |n_rho|, LoCoMo's L1 curvature cue, metres."""
         return np.linalg.norm(self.shift, axis=1)
+
+
+def compiled_once(cache: dict, key, jitted, *args):
+    """(`jitted` lowered and compiled for `args` (arrays or ShapeDtypeStructs), compile seconds,
+    0 when `key` was compiled before). JAX does not cache `lower().compile()`, so without this
+    equal shapes would compile again."""
+    if key in cache:
+        return cache[key], 0.0
+    t0 = time.perf_counter()
+    cache[key] = jitted.lower(*args).compile()
+    return cache[key], time.perf_counter() - t0
 
 
 def next_pow2(x: int) -> int:

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.host import next_pow2
+from jaxzms.host import compiled_once, next_pow2
 from jaxzms.kernels._checks import at_least, positive
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
@@ -159,11 +159,7 @@ _COMPILED: dict = {}
 def _compiled(config, max_points, max_nn, args, stage=scan_cloud):
     """AOT-compiled batched pipeline for these capacities and shapes, and its compile time."""
     key = (config, max_points, max_nn, stage) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
-    if key not in _COMPILED:
-        t0 = time.perf_counter()
-        _COMPILED[key] = _batched(config, max_points, max_nn, stage).lower(*args).compile()
-        return _COMPILED[key], time.perf_counter() - t0
-    return _COMPILED[key], 0.0
+    return compiled_once(_COMPILED, key, _batched(config, max_points, max_nn, stage), *args)
 
 
 def default_max_nn(voxel_size: float, radius: float) -> int:

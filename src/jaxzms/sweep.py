@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.host import next_pow2
+from jaxzms.host import compiled_once, next_pow2
 from jaxzms.io._atomic import atomic_open
 from jaxzms.kernels._checks import at_least, positive
 from jaxzms.kernels.zms import zero_moment_shift
@@ -129,15 +129,10 @@ _COMPILED: dict = {}
 
 
 def _zms_compiled(max_nn: int, size: int, radii, sharded: bool):
-    """(compiled `_zms_over_radii` for a (size, 3) cloud, compile seconds: 0 if it was cached).
-    `lower().compile()` is not cached by JAX, hence this cache."""
-    key = (max_nn, sharded, size, radii.shape)
-    if key not in _COMPILED:
-        t0 = time.perf_counter()
-        cloud = (jax.ShapeDtypeStruct((size, 3), jnp.float32), jax.ShapeDtypeStruct((size,), jnp.bool_))
-        _COMPILED[key] = _zms_over_radii(max_nn, sharded).lower(*cloud, radii).compile()
-        return _COMPILED[key], time.perf_counter() - t0
-    return _COMPILED[key], 0.0
+    """(compiled `_zms_over_radii` for a (size, 3) cloud, compile seconds: 0 if it was cached)."""
+    cloud = (jax.ShapeDtypeStruct((size, 3), jnp.float32), jax.ShapeDtypeStruct((size,), jnp.bool_))
+    return compiled_once(_COMPILED, (max_nn, sharded, size, radii.shape), _zms_over_radii(max_nn, sharded),
+                         *cloud, radii)
 
 
 def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = None,
