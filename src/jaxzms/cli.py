@@ -199,16 +199,15 @@ def scan(
 
     from jaxzms import pipeline
     from jaxzms.host import ZmsReport
-    from jaxzms.kernels._checks import at_least
+    from jaxzms.kernels._checks import at_least, capacity
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.outputs import write_zms_outputs
     from jaxzms.sim import scan as sim_scan
     from jaxzms.sim import scene as scn
 
     t_start = time.perf_counter()
-    if worlds < 1:
-        raise SystemExit(f"jaxzms scan: --worlds must be >= 1, got {worlds}")
     try:
+        capacity("--worlds", worlds)
         for name, value, strict in (("--voxel-size", voxel_size, True), ("--radius", radius, True),
                                     ("--object-scale", object_scale, True), ("--depth-unit", depth_unit, False)):
             at_least(name, value, strict=strict)

@@ -21,6 +21,7 @@ import numpy as np
 from jaxzms import host
 from jaxzms.gripper import ROBOTIQ_2F85, Gripper, pad_zms
 from jaxzms.kernels import locomo
+from jaxzms.kernels._checks import at_least, capacity
 from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -329,10 +330,8 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
 
 
 def _check_selection(top_k, min_separation) -> None:
-    if isinstance(top_k, bool) or not isinstance(top_k, (int, np.integer)) or top_k < 1:
-        raise ValueError(f"top_k must be an int >= 1, got {top_k!r}")
-    if not (np.isfinite(min_separation) and min_separation >= 0):
-        raise ValueError(f"min_separation must be finite and >= 0, got {min_separation!r}")
+    capacity("top_k", top_k)
+    at_least("min_separation", min_separation)
 
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,

@@ -33,7 +33,7 @@ import numpy as np
 from jaxzms import pipeline
 from jaxzms.host import compiled_once, next_pow2
 from jaxzms.io._atomic import atomic_open
-from jaxzms.kernels._checks import at_least, positive
+from jaxzms.kernels._checks import positive
 from jaxzms.kernels.zms import zero_moment_shift
 
 COLUMNS = (
@@ -339,8 +339,8 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
         raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
     positive("radii", radii)
     positive("voxel sizes", [g.voxel_size for g in todo])
-    at_least("near cut-offs", [g.near for g in todo])
-    at_least("noise levels", [g.noise_px for g in todo])
+    for g in todo:
+        _config(g, resolution)  # CloudConfig checks the near cut-off and noise
     out = Path(out)
     gdir = out / "groups"
     gdir.mkdir(parents=True, exist_ok=True)
