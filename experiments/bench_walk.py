@@ -3,8 +3,9 @@
 Prints a table (and writes it to experiments/results/bench_walk_<device>.md): for each cloud
 size and radius, the cell-grid build alone, the XLA walk, and the fused walk at each
 (block_q, block_c, num_warps), medians of warm runs, with the largest difference from the XLA
-walk (sums in metres, counts exactly). The fused kernel needs a GPU (Triton); on CPU only the
-XLA rows run unless --interpret.
+walk (sums in metres, counts exactly). The fused kernel needs a GPU (Triton); on CPU the
+blocked walk (its block body under lax.map) runs instead, and the fused kernel only with
+--interpret.
 
 Usage:
   python experiments/bench_walk.py --sizes 1000000 --radii 0.004 0.008
