@@ -24,21 +24,21 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
+    fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
     lines = [f"ZMS time, voxel 4 mm clouds, {jax.devices()[0].device_kind} ({jax.default_backend()}), median of "
              f"{args.repeats} warm runs; the thesis: Python loop over a PCL octree, dual-core i5.", "",
              "| scene | points | rho (mm) | first-call extra, compile (s; 0: cached) | jaxzms (s) | thesis (s) | speed-up |", "|---|---|---|---|---|---|---|"]
     for name in ["clutter", "bowl"]:
         cloud = scan_cloud(name, 0.004)
         for rho_mm, thesis in THESIS_S[name].items():
-            cap = jaxzms.zms(cloud, rho_mm / 1000).max_nn
+            cap = jaxzms.zms(cloud, rho_mm / 1000).cell_capacity
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(cloud, rho_mm / 1000, max_nn=cap))
+            jax.block_until_ready(fn(cloud, rho_mm / 1000, cell_capacity=cap))
             first = time.perf_counter() - t0
             runs = []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                jax.block_until_ready(fn(cloud, rho_mm / 1000, max_nn=cap))
+                jax.block_until_ready(fn(cloud, rho_mm / 1000, cell_capacity=cap))
                 runs.append(time.perf_counter() - t0)
             med = statistics.median(runs)
             lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {max(0.0, first - med):.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")

@@ -47,7 +47,7 @@ if __name__ == "__main__":
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
                 pipeline.run_scan_clouds(views.depth, views.poses, leaf / 1000, 4 * leaf / 1000, cfg,
-                                         max_points=caps["max_points"], max_nn=caps["max_nn"])
+                                         max_points=caps.capacities.max_points, cell_capacity=caps.capacities.cell_capacity)
                 runs.append(time.perf_counter() - t0)
             warm = statistics.median(runs)
             total = render + warm
@@ -55,6 +55,6 @@ if __name__ == "__main__":
             t_mid = sum(thesis_t) / 2 if isinstance(thesis_t, tuple) else thesis_t
             t_txt = f"{thesis_t[0]}-{thesis_t[1]}" if isinstance(thesis_t, tuple) else str(thesis_t)
             lines.append(f"| {name} | {leaf} | {int(out.count[0]):,} | {ref['points'][leaf]:,} | {render:.2f} | "
-                         f"{caps['compile_s']:.2f} | {warm:.3f} | {total:.2f} | {t_txt} | {t_mid / total:,.0f}x |")
+                         f"{caps.compile_s:.2f} | {warm:.3f} | {total:.2f} | {t_txt} | {t_mid / total:,.0f}x |")
             print(lines[-1], flush=True)
     save_results("scan_time", lines)

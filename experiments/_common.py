@@ -9,7 +9,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
-from jaxzms.io._atomic import atomic_open  # noqa: E402
+from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"

@@ -110,7 +110,7 @@ def main() -> None:
     env["copy_GBps"] = bandwidth / 1e9
     print(f"device copy bandwidth {bandwidth / 1e9:.1f} GB/s", flush=True)
     rows = []
-    zms_fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
+    zms_fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
     vox_fn = jax.jit(jaxzms.voxel_down_sample)
 
     def add(row):
@@ -147,12 +147,12 @@ def main() -> None:
         pts = surface_cloud(n)
         dev = jax.device_put(pts)
         for radius in args.radii:
-            cap = jaxzms.zms(pts, radius).max_nn  # >= the fullest grid cell: every ball exact
-            first, med = timed(lambda: zms_fn(dev, radius, max_nn=cap), args.repeats)
-            res = jax.device_get(zms_fn(dev, radius, max_nn=cap))
+            cap = jaxzms.zms(pts, radius).cell_capacity  # >= the fullest grid cell: every ball exact
+            first, med = timed(lambda: zms_fn(dev, radius, cell_capacity=cap), args.repeats)
+            res = jax.device_get(zms_fn(dev, radius, cell_capacity=cap))
             floor = 41 * n / bandwidth  # points in; shift, moment, count, overflow out
             row = {"kernel": "ZMS", "points": n, "param": f"rho {radius * 1e3:g} mm", "out": f"{res.count.mean():.1f} nn",
-                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "max_nn": cap,
+                   "first_s": first, "median_s": med, "Mpts_per_s": n / med / 1e6, "cell_capacity": cap,
                    "floor_s": floor, "time_over_floor": med / floor}
             pairs = float(res.count.sum())
             if pairs > args.peer_max_pairs:

@@ -57,7 +57,7 @@ def main() -> None:
     for b in args.worlds:
         depth, poses = views.depth[:b], views.poses[:b]
         out, caps = pipeline.run_scan_clouds(depth, poses, args.voxel_size, args.radius, cfg)
-        fn, _ = pipeline._compiled(cfg, caps["max_points"], caps["max_nn"],
+        fn, _ = pipeline.compiled_pipeline(cfg, caps.capacities.max_points, caps.capacities.cell_capacity,
                                    (depth, poses, np.float32(args.voxel_size), np.float32(args.radius),
                                     jax.random.split(jax.random.PRNGKey(0), b)))
         dev = jax.device_put((depth, poses, np.float32(args.voxel_size), np.float32(args.radius),
@@ -70,8 +70,8 @@ def main() -> None:
         med = statistics.median(times)
         row = {"worlds": b, "views": int(depth.shape[1]), "resolution": args.resolution,
                "depth_pixels": int(depth[..., 0, 0].size * w * h),
-               "mean_points": float(out.count.mean()), "max_points_cap": caps["max_points"], "max_nn": caps["max_nn"],
-               "compile_s": caps["compile_s"], "pipeline_median_s": med, "frames_per_s": b * depth.shape[1] / med,
+               "mean_points": float(out.count.mean()), "max_points_cap": caps.capacities.max_points, "cell_capacity": caps.capacities.cell_capacity,
+               "compile_s": caps.compile_s, "pipeline_median_s": med, "frames_per_s": b * depth.shape[1] / med,
                "renderer": scan.choose_renderer(args.renderer), "distinct_worlds": min(b, distinct),
                "render_s_per_world": render_s / distinct}
         rows.append(row)

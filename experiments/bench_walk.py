@@ -26,8 +26,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_kernels import surface_cloud, timed  # noqa: E402
-from jaxzms import host  # noqa: E402
-from jaxzms.kernels import neighbours  # noqa: E402
+from jaxzms import capacity  # noqa: E402
+from jaxzms.kernels import cellgrid, neighbours  # noqa: E402
 from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
 
@@ -50,16 +50,16 @@ def main() -> None:
     for n, radius in itertools.product(args.sizes, args.radii):
         pts = jax.device_put(surface_cloud(n))
         use = jnp.ones((n,), bool)
-        cap = host.first_capacity(np.asarray(pts), radius)
-        grid_fn = jax.jit(lambda p, u, r: neighbours.build_cell_grid(p, u, r))
+        cap = capacity.cell_capacity_for(np.asarray(pts), radius)
+        grid_fn = jax.jit(lambda p, u, r: cellgrid.build_cell_grid(p, u, r))
         first, med = timed(lambda: grid_fn(pts, use, radius), args.repeats)
-        rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk="cell grid only", first_s=first, median_s=med))
+        rows.append(dict(points=n, rho_mm=radius * 1e3, cell_capacity=cap, walk="cell grid only", first_s=first, median_s=med))
         print(rows[-1], flush=True)
-        xla_fn = jax.jit(neighbours.xla_ball_walk, static_argnames=("max_nn", "second"))
-        first, med = timed(lambda: xla_fn(pts, use, radius, max_nn=cap, second=args.second), args.repeats)
-        ref = jax.device_get(xla_fn(pts, use, radius, max_nn=cap, second=args.second))
+        xla_fn = jax.jit(neighbours.xla_ball_walk, static_argnames=("cell_capacity", "second"))
+        first, med = timed(lambda: xla_fn(pts, use, radius, cell_capacity=cap, second=args.second), args.repeats)
+        ref = jax.device_get(xla_fn(pts, use, radius, cell_capacity=cap, second=args.second))
         xla_med = med
-        rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk="xla", first_s=first, median_s=med,
+        rows.append(dict(points=n, rho_mm=radius * 1e3, cell_capacity=cap, walk="xla", first_s=first, median_s=med,
                          mean_nn=float(ref[1].mean())))
         print(rows[-1], flush=True)
         fused = gpu or args.interpret
@@ -75,18 +75,18 @@ def main() -> None:
             try:
                 first, med = timed(run, args.repeats)
             except Exception as exc:  # a tile shape Triton rejects: report, go on
-                rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
+                rows.append(dict(points=n, rho_mm=radius * 1e3, cell_capacity=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
                                  error=f"{type(exc).__name__}: {str(exc)[:200]}"))
                 print(rows[-1], flush=True)
                 continue
             out = jax.device_get(run())
             sum_err = float(np.abs(out[0] - ref[0]).max())
             count_diff = int(np.abs(out[1] - ref[1]).max())
-            rows.append(dict(points=n, rho_mm=radius * 1e3, max_nn=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
+            rows.append(dict(points=n, rho_mm=radius * 1e3, cell_capacity=cap, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
                              first_s=first, median_s=med, max_sum_diff_m=sum_err, max_count_diff=count_diff,
                              speedup_vs_xla=xla_med / med))
             print(rows[-1], flush=True)
-    cols = ["points", "rho_mm", "max_nn", "walk", "first_s", "median_s", "speedup_vs_xla", "mean_nn",
+    cols = ["points", "rho_mm", "cell_capacity", "walk", "first_s", "median_s", "speedup_vs_xla", "mean_nn",
             "max_sum_diff_m", "max_count_diff", "error"]
     lines = [f"Measured {datetime.date.today().isoformat()} on {env['device']} ({env['backend']}), jax {env['jax']}; "
              f"second moments: {args.second}.", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

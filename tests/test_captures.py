@@ -156,7 +156,7 @@ def test_bag_gives_the_scan_cloud(views, tmp_path, ros):
     assert len(ref) > 3000
     assert got.shape == ref.shape
     assert np.abs(got - ref).max() <= 1e-6
-    assert len(summary["views"]) == 6
+    assert len(summary["per_view"]) == 6
 
 
 def test_bag_16bit_depth_and_topic_autodetect(views, tmp_path):
@@ -212,7 +212,7 @@ def test_cloud_files_in_a_common_frame(views, tmp_path):
     from scipy.spatial import cKDTree
 
     assert np.percentile(cKDTree(ref).query(got)[0], 99) < 1e-4
-    assert [x["points"] for x in summary["views"]] == [int(k.sum()) for k in ok]
+    assert [x["depth_points"] for x in summary["per_view"]] == [int(k.sum()) for k in ok]
 
 
 def test_bad_inputs_name_what_is_wrong(views, tmp_path):
@@ -269,4 +269,4 @@ def test_pointcloud2_topic_moved_by_tf(views, tmp_path):
     # may change voxel, moving a few centroids by less than a leaf.
     dist = cKDTree(ref).query(got)[0]
     assert np.median(dist) < 1e-6 and np.percentile(dist, 99) < VOXEL
-    assert summary["source"] == "points" and len(summary["views"]) == 6
+    assert summary["source"] == "points" and len(summary["per_view"]) == 6

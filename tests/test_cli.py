@@ -1,6 +1,7 @@
 """The jaxzms command line: --help, demo, zms, voxel, and clear errors."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -64,8 +65,8 @@ def test_errors_are_clear(tmp_path):
     (["zms", "{ball}", "--radius", "nan"], "radius must be finite and > 0"),
     (["zms", "{ball}", "--voxel-size", "-0.001"], "--voxel-size \\(0: no voxel grid\\) must be finite and >= 0"),
     (["voxel", "{ball}", "--out", "{tmp}/o.pcd", "--voxel-size", "-1"], "voxel_size must be finite and > 0"),
-    (["scan", "--voxel-size", "0"], "--voxel-size must be finite and > 0"),
-    (["scan", "--radius", "-0.008"], "--radius must be finite and > 0"),
+    (["scan", "--voxel-size", "0"], "voxel_size must be finite and > 0"),
+    (["scan", "--radius", "-0.008"], "radius must be finite and > 0"),
     (["scan", "--worlds", "0"], "--worlds must be a positive int"),
     (["scan", "--near", "-1"], "near cut-off"),
     (["scan", "--noise-px", "nan"], "noise_px must be finite"),
@@ -75,13 +76,18 @@ def test_errors_are_clear(tmp_path):
     (["sweep", "--radii", "0"], "radii must be finite and > 0"),
     (["sweep", "--scenes", "nope"], "unknown scene"),
 ])
-def test_bad_numbers_are_refused_before_any_work(tmp_path, argv, match):
-    """Parameters the kernels see traced (so cannot check) are checked up front, with the flag."""
+def test_bad_numbers_are_refused_before_any_work(tmp_path, capsys, argv, match):
+    """Parameters the kernels see traced (so cannot check) are checked up front, with the flag
+    (by the config classes as tyro builds them, or by the command)."""
     ball = tmp_path / "ball.ply"
     io.write_ply(ball, shapes.sphere(500, 0.05, seed=1))
     argv = [a.format(ball=ball, tmp=tmp_path) for a in argv]
     if "--out" not in argv:
         argv += ["--out", str(tmp_path / "out")]
-    with pytest.raises(SystemExit, match=match):
+    with pytest.raises(SystemExit) as exit_:
         cli.main(argv)
+    assert exit_.value.code not in (0, None)
+    # tyro draws its message in a box: strip the frame and the line breaks before matching.
+    said = re.sub(r"[\u2500-\u257f\s]+", " ", f"{exit_.value.code} {capsys.readouterr().err}")
+    assert re.search(match, said), said
     assert not (tmp_path / "out").exists()

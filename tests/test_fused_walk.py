@@ -62,7 +62,7 @@ def test_fused_walk_matches_brute_force(kind):
 
 
 def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap():
-    """Small max_nn cuts cells: both walks scan the same first max_nn points of each slot and
+    """Small cell_capacity cuts cells: both walks scan the same first cell_capacity points of each slot and
     flag the same queries; vmapped over radii as a sweep does."""
     seed = _fresh_seed()
     pts = jnp.asarray(_cloud(seed, 1200, "volume"))
@@ -85,11 +85,11 @@ def test_walk_backend_choice(monkeypatch, backend):
     monkeypatch.setenv(neighbours.WALK_ENV, backend)
     assert neighbours.walk_backend() == backend
     pts = _cloud(_fresh_seed(), 600, "surface")
-    res = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)  # through the chosen walk
-    nr = jaxzms.estimate_normals(pts, 0.008, max_nn=256)
+    res = jaxzms.zero_moment_shift(pts, 0.008, cell_capacity=256)  # through the chosen walk
+    nr = jaxzms.estimate_normals(pts, 0.008, cell_capacity=256)
     monkeypatch.setenv(neighbours.WALK_ENV, "xla")
-    ref = jaxzms.zero_moment_shift(pts, 0.008, max_nn=256)
-    nref = jaxzms.estimate_normals(pts, 0.008, max_nn=256)
+    ref = jaxzms.zero_moment_shift(pts, 0.008, cell_capacity=256)
+    nref = jaxzms.estimate_normals(pts, 0.008, cell_capacity=256)
     np.testing.assert_array_equal(res.count, ref.count)
     assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= 1e-7
     np.testing.assert_array_equal(nr.count, nref.count)

@@ -136,7 +136,7 @@ def test_antipodal_pairs_are_the_most_antipodal_within_the_cone():
     nrm = rng.normal(size=(600, 3))
     nrm = (nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32)
     valid = np.ones(600, bool)
-    params = locomo.LocomoParams(gripper=ROBOTIQ_2F85, num_anchors=40, partners=3, cone=0.5)
+    params = locomo.LocomoParams(gripper=ROBOTIQ_2F85, num_anchors=40, partners=3, friction=math.tan(0.5))
     pairs = jax.device_get(locomo.antipodal_pairs(pts, nrm, valid, 3, params))
     anchors = pairs.first[:, 0]
     assert len(set(anchors.tolist())) == 40

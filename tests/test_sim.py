@@ -172,7 +172,7 @@ def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
     both, caps = pipeline.run_scan_clouds(views.depth, views.poses, 0.003, 0.012, cfg)
     for w in range(2):
         one, _ = pipeline.run_scan_clouds(views.depth[w:w + 1], views.poses[w:w + 1], 0.003, 0.012, cfg,
-                                          max_points=caps["max_points"], max_nn=caps["max_nn"])
+                                          max_points=caps.capacities.max_points, cell_capacity=caps.capacities.cell_capacity)
         assert int(one.count[0]) == int(both.count[w])
         np.testing.assert_array_equal(one.points[0], both.points[w])
     noisy = pipeline.CloudConfig(intrinsics=cfg.intrinsics, noise_px=0.08)

@@ -7,19 +7,19 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxzms
-from jaxzms import shapes
+from jaxzms import capacity, shapes
 from oracles import ambiguous_balls, ball_zms, brute_zms
 
 TOL_M = 1e-6  # metres: the bound for agreement with the oracle
-zms_jit = jax.jit(jaxzms.zero_moment_shift, static_argnames="max_nn")
+zms_jit = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
 
 
 def _fresh_seed():
     return int(np.random.SeedSequence().entropy % 2**32)
 
 
-def _check_against_oracle(points, radius, max_nn=256, valid=None):
-    res = jax.device_get(zms_jit(points, radius, valid=valid, max_nn=max_nn))
+def _check_against_oracle(points, radius, cell_capacity=256, valid=None):
+    res = jax.device_get(zms_jit(points, radius, valid=valid, cell_capacity=cell_capacity))
     shift, count = ball_zms(points, radius, valid)
     ok = ~res.overflow & ~ambiguous_balls(points, radius, valid)
     assert ok.mean() > 0.99, "test cloud should mostly fit the capacity"
@@ -43,13 +43,13 @@ def test_matches_ckdtree_on_fresh_random_clouds(kind):
         pts = centres[rng.integers(0, 20, n)] + rng.normal(0, 0.01, (n, 3))
     pts = (pts + rng.uniform(-1, 1, 3)).astype(np.float32)
     radius = float(rng.uniform(0.005, 0.02))
-    _check_against_oracle(pts, radius, max_nn=512)
+    _check_against_oracle(pts, radius, cell_capacity=512)
 
 
 def test_matches_brute_force_exactly_small():
     rng = np.random.default_rng(_fresh_seed())
     pts = rng.uniform(0, 0.03, (300, 3)).astype(np.float32)
-    res = jax.device_get(zms_jit(pts, 0.01, max_nn=300))
+    res = jax.device_get(zms_jit(pts, 0.01, cell_capacity=300))
     shift, count = brute_zms(pts, 0.01)
     assert not res.overflow.any()
     np.testing.assert_array_equal(res.count, count)
@@ -59,7 +59,7 @@ def test_matches_brute_force_exactly_small():
 def test_ball_is_closed_and_includes_the_point():
     # Points exactly rho apart on a line (exact in float32): the closed ball holds both neighbours.
     pts = np.array([[0.0, 0, 0], [0.25, 0, 0], [0.5, 0, 0], [2.0, 0, 0]], np.float32)
-    res = jax.device_get(zms_jit(pts, 0.25, max_nn=8))
+    res = jax.device_get(zms_jit(pts, 0.25, cell_capacity=8))
     np.testing.assert_array_equal(res.count, [2, 3, 2, 1])
     np.testing.assert_allclose(res.shift[3], 0.0)  # a lone point is its own ZM
     np.testing.assert_allclose(res.shift[1], 0.0, atol=1e-7)
@@ -72,7 +72,7 @@ def test_sphere_analytic_norm(big_r):
     centre = np.array([0.3, -0.2, 0.5])
     rho = 0.01
     pts = shapes.fibonacci_sphere(int(40_000 * (big_r / 0.05) ** 2), big_r, center=centre)
-    rep = jaxzms.zms(pts, rho, max_nn=1024)
+    rep = jaxzms.zms(pts, rho, cell_capacity=1024)
     expected = rho**2 / (4 * big_r)
     assert abs(np.median(rep.norm) - expected) / expected < 0.03
     # The shift points inward, towards the centre, and its mean radial part is the analytic value.
@@ -83,7 +83,7 @@ def test_sphere_analytic_norm(big_r):
     assert np.median(radial / np.maximum(rep.norm, 1e-12)) > 0.98
     # On a random (noisy) sample the radial mean still holds: noise averages out over points.
     noisy = shapes.sphere(len(pts), big_r, center=centre, seed=_fresh_seed())
-    rep = jaxzms.zms(noisy, rho, max_nn=1024)
+    rep = jaxzms.zms(noisy, rho, cell_capacity=1024)
     radial = np.sum(rep.shift * (centre - noisy) / big_r, axis=1)
     assert abs(radial.mean() - expected) / expected < 0.05
 
@@ -97,12 +97,12 @@ def test_plane_has_zero_shift():
     pts = (lattice @ q.T + [0.2, 0.1, 0.7]).astype(np.float32)
     # rho = 8.3 mm: no lattice distance sqrt(a^2 + b^2) mm lies near it, so no point sits on a
     # ball's boundary where float32 rounding of the rotation would decide its membership.
-    rep = jaxzms.zms(pts, 0.0083, max_nn=512)
+    rep = jaxzms.zms(pts, 0.0083, cell_capacity=512)
     interior = np.all(np.abs(lattice[:, :2]) < 0.1 - 0.009, axis=1)
     assert np.abs(rep.norm[interior]).max() < 1e-6
     # A random sample of a plane: no out-of-plane component, in-plane noise averages to zero.
     flat = shapes.plane(60_000, 0.2, center=(0, 0, 0.7), seed=rng)
-    rep = jaxzms.zms(flat, 0.008, max_nn=512)
+    rep = jaxzms.zms(flat, 0.008, cell_capacity=512)
     inner = np.all(np.abs(flat[:, :2]) < 0.1 - 0.008, axis=1)
     assert np.abs(rep.shift[inner, 2]).max() < 1e-6
     assert np.linalg.norm(rep.shift[inner].mean(axis=0)) < 1e-5
@@ -113,13 +113,13 @@ def test_overflow_is_flagged_and_host_zms_is_exact():
     dense = rng.normal(0, 0.002, (500, 3))  # 500 points in one small ball
     sparse = rng.uniform(-0.2, 0.2, (500, 3))
     pts = np.concatenate([dense, sparse]).astype(np.float32)
-    res = jax.device_get(zms_jit(pts, 0.01, max_nn=64))
+    res = jax.device_get(zms_jit(pts, 0.01, cell_capacity=64))
     shift, count = ball_zms(pts, 0.01)
     assert res.overflow[count > 64].all(), "every ball over capacity must be flagged"
-    rep = jaxzms.zms(pts, 0.01, max_nn=64)
+    rep = jaxzms.zms(pts, 0.01, cell_capacity=64)
     # One run whose capacity covers the fullest grid cell: exact though balls exceed it.
     assert rep.attempts == 1 and count.max() > 64
-    assert rep.max_nn >= jaxzms.host.fullest_cell(pts, 0.01)
+    assert rep.cell_capacity >= capacity.fullest_cell(pts, 0.01)
     clear = ~ambiguous_balls(pts, 0.01)
     np.testing.assert_array_equal(rep.count[clear], count[clear])
     np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=TOL_M)
@@ -132,7 +132,7 @@ def test_nan_and_invalid_never_leak():
     bad[::7] = np.nan
     bad[3::11, 1] = np.inf
     mask = rng.random(2000) > 0.2
-    res = jax.device_get(zms_jit(bad, 0.01, valid=mask, max_nn=512))
+    res = jax.device_get(zms_jit(bad, 0.01, valid=mask, cell_capacity=512))
     use = mask & np.all(np.isfinite(bad), axis=1)
     shift, count = ball_zms(bad, 0.01, use)
     assert np.all(np.isfinite(res.shift)) and np.all(np.isfinite(res.moment))
@@ -172,20 +172,20 @@ def test_bad_mask_and_capacity_raise():
         jaxzms.zms(pts, 0.01, valid=np.ones(3, bool))
     with pytest.raises(ValueError, match="valid must have shape"):
         jaxzms.zero_moment_shift(pts, 0.01, valid=np.ones(3, bool))
-    with pytest.raises(ValueError, match="max_nn must be a positive int, got 0"):
-        jaxzms.zero_moment_shift(pts, 0.01, max_nn=0)
+    with pytest.raises(ValueError, match="cell_capacity must be a positive int, got 0"):
+        jaxzms.zero_moment_shift(pts, 0.01, cell_capacity=0)
 
 
 def test_vmap_over_radii_and_clouds_equals_loop():
     rng = np.random.default_rng(_fresh_seed())
     clouds = rng.uniform(0, 0.1, (3, 1500, 3)).astype(np.float32)
     radii = jnp.array([0.008, 0.012, 0.02], jnp.float32)
-    batched = jax.jit(jax.vmap(lambda p, r: jaxzms.zero_moment_shift(p, r, max_nn=256)))(clouds, radii)
+    batched = jax.jit(jax.vmap(lambda p, r: jaxzms.zero_moment_shift(p, r, cell_capacity=256)))(clouds, radii)
     for b in range(3):
-        one = zms_jit(clouds[b], float(radii[b]), max_nn=256)
+        one = zms_jit(clouds[b], float(radii[b]), cell_capacity=256)
         np.testing.assert_array_equal(np.asarray(batched.count[b]), np.asarray(one.count))
         np.testing.assert_allclose(np.asarray(batched.shift[b]), np.asarray(one.shift), atol=1e-7)
-    sweep = jax.jit(jax.vmap(lambda r: jaxzms.zero_moment_shift(clouds[0], r, max_nn=256)))(radii)
+    sweep = jax.jit(jax.vmap(lambda r: jaxzms.zero_moment_shift(clouds[0], r, cell_capacity=256)))(radii)
     for k in range(3):
         shift, count = ball_zms(clouds[0], float(radii[k]))
         clear = ~ambiguous_balls(clouds[0], float(radii[k]))
@@ -201,8 +201,8 @@ def test_translation_equivariance(seed, offset):
     rng = np.random.default_rng(seed)
     pts = rng.uniform(0, 0.05, (800, 3)).astype(np.float32)
     moved = (pts.astype(np.float64) + np.asarray(offset)).astype(np.float32)
-    a = jax.device_get(zms_jit(pts, 0.01, max_nn=256))
-    b = jax.device_get(zms_jit(moved, 0.01, max_nn=256))
+    a = jax.device_get(zms_jit(pts, 0.01, cell_capacity=256))
+    b = jax.device_get(zms_jit(moved, 0.01, cell_capacity=256))
     # Translating a float32 cloud by up to 5 m rounds its points by up to 2.4e-7 m, which can
     # move a point across a ball boundary; equivariance holds wherever membership is unambiguous.
     d = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))

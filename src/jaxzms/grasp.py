@@ -18,67 +18,90 @@ import time
 import jax
 import numpy as np
 
+from typing import Annotated
+
+import tyro
+
 from jaxzms import host
-from jaxzms.gripper import ROBOTIQ_2F85, Gripper, pad_zms
+from jaxzms.capacity import Attempt, Capacities, cell_capacity_for, run_growing
+from jaxzms.gripper import GRIPPER_BY_NAME, ROBOTIQ_2F85, Gripper, pad_zms
 from jaxzms.kernels import locomo
-from jaxzms.kernels._checks import at_least, capacity
+from jaxzms.kernels.checks import at_least, capacity, positive
 from jaxzms.kernels.normals import ball_features, estimate_normals
+from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.transforms import matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from jaxzms.util import next_pow2
 
 
 @dataclasses.dataclass(frozen=True)
-class GraspConfig:
-    """What `rank_grasps` does (lengths in metres, angles in degrees).
+class GraspConfig(locomo.LocomoParams):
+    """What `rank_grasps` does: LoCoMo's kernel parameters (`LocomoParams`, whose fields it
+    inherits: lengths in metres, angles in degrees) plus the cloud's preparation and the
+    selection. The CLI's `jaxzms grasp` flags are these fields.
 
     Attributes:
-      gripper: the gripper model.
-      radius: rho of the ZMS compared by LoCoMo.
-      voxel_size: voxel grid applied to the cloud first (None: use the cloud as given).
-      normal_radius: PCA ball radius for normals (None: rho, so one walk of the cell grid
-        gives both the ZMS and the normals).
-      sigma: standard deviation of the isotropic Gaussian of eq. 2.5 (None: Sigma = (rho/100) I
-        as in the LoCoMo authors' code, i.e. sigma = sqrt(rho / 100) with rho in metres).
-      num_anchors, partners, rotations: candidate counts (pairs = anchors x partners).
-      friction: Coulomb coefficient; the friction cone's half angle is atan(friction).
-      max_tilt_deg: largest approach angle from straight down.
-      contact_depth, clearance, open_margin, min_contacts, bench_z, weights, centroid_sigma: see
-        `jaxzms.kernels.locomo.LocomoParams`.
+      gripper: the gripper model (CLI: a preset name).
+      num_anchors: anchor points drawn per scene (each with its `partners` most antipodal
+        partners).
+      partners: partner points kept per anchor.
+      rotations: approach directions per point pair, spread over +-max_tilt_deg.
+      friction: friction coefficient of the antipodal test (cone half angle atan(mu)).
+      max_tilt_deg: largest approach angle from straight down, degrees.
+      contact_depth: an object point is under a pad within this distance in front of it, metres.
+      clearance: free space the fingers, palm and bench keep from the cloud, metres.
+      min_contacts: fewest object points under each pad.
+      open_margin: pre-grasp opening beyond the contact on each side, metres.
+      bench_z: bench top height in the cloud's frame, metres.
+      weights: (w_1, w_2) of eq. 2.9, >= 0, summing to 1.
+      centroid_sigma: prefer grasps near the cloud's centroid with this length scale, metres
+        (the thesis's proposal for single homogeneous objects); None: off.
+      radius: rho of the ZMS compared by LoCoMo, metres (the LoCoMo authors used 4 x voxel).
+      voxel_size: voxel grid applied to the cloud first, metres (None or 0: the cloud as given).
+      normal_radius: PCA ball radius for normals, metres (None: rho, so one walk of the cell
+        grid gives both the ZMS and the normals).
+      sigma: standard deviation of the isotropic Gaussian of eq. 2.5, metres (None: Sigma =
+        (rho/100) I as in the LoCoMo authors' code, i.e. sigma = sqrt(rho / 100)).
       seed: anchor sampling seed.
+      top_k: grasps returned.
+      min_separation: drop a grasp whose centre lies closer than this to a better one with
+        nearly the same closing axis and approach (`SAME_ANGLE_DEG`), metres; 0 keeps the exact
+        ranking.
     """
 
-    gripper: Gripper = ROBOTIQ_2F85
+    gripper: Annotated[Gripper, GRIPPER_BY_NAME] = ROBOTIQ_2F85
+    # Chosen by the host per run, not by users:
+    contact_capacity: Annotated[int, tyro.conf.Suppress] = 256
+    collisions: Annotated[bool, tyro.conf.Suppress] = True
+    chunk: Annotated[int, tyro.conf.Suppress] = 16
     radius: float = 0.016
     voxel_size: float | None = 0.004
     normal_radius: float | None = None
     sigma: float | None = None
-    num_anchors: int = 256
-    partners: int = 2
-    rotations: int = 10
-    friction: float = 0.3
-    max_tilt_deg: float = 60.0
-    contact_depth: float = 0.004
-    clearance: float = 0.002
-    open_margin: float = 0.015
-    min_contacts: int = 5
-    bench_z: float = 0.0
-    weights: tuple[float, float] = (0.5, 0.5)
-    centroid_sigma: float | None = None
     seed: int = 0
+    top_k: int = 10
+    min_separation: float = 0.01
 
     def __post_init__(self):
-        for f in ("radius", "friction", "max_tilt_deg", "contact_depth"):
-            v = getattr(self, f)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{f} must be finite and > 0, got {v!r}")
-        for f in ("voxel_size", "normal_radius", "sigma", "centroid_sigma"):
-            v = getattr(self, f)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{f} must be finite and > 0 (or None), got {v!r}")
-        for f in ("num_anchors", "partners", "rotations"):
-            if getattr(self, f) < 1:
-                raise ValueError(f"{f} must be >= 1, got {getattr(self, f)!r}")
+        for f in ("radius", "contact_depth"):
+            positive(f, getattr(self, f))
+        at_least("friction", self.friction, strict=True)
+        at_least("max_tilt_deg", self.max_tilt_deg, strict=True)
+        for f in ("normal_radius", "sigma", "centroid_sigma"):
+            if getattr(self, f) is not None:
+                positive(f"{f} (or None)", getattr(self, f))
+        if self.voxel_size is not None:
+            at_least("voxel_size (0 or None: none)", self.voxel_size)
+        for f in ("num_anchors", "partners", "rotations", "top_k"):
+            capacity(f, getattr(self, f))
+        at_least("min_separation", self.min_separation)
         if len(self.weights) != 2 or min(self.weights) < 0 or abs(sum(self.weights) - 1) > 1e-6:
             raise ValueError(f"weights must be two numbers >= 0 summing to 1, got {self.weights!r}")
+
+    @property
+    def leaf(self) -> float | None:
+        """The voxel leaf applied first, or None."""
+        return self.voxel_size or None
 
     @property
     def normal_ball(self) -> float:
@@ -88,14 +111,10 @@ class GraspConfig:
     def sigma_m(self) -> float:
         return self.sigma if self.sigma is not None else math.sqrt(self.radius / 100)
 
-    def params(self, contact_capacity: int) -> locomo.LocomoParams:
-        return locomo.LocomoParams(
-            gripper=self.gripper, num_anchors=self.num_anchors, partners=self.partners,
-            rotations=self.rotations, cone=math.atan(self.friction),
-            max_tilt=math.radians(self.max_tilt_deg), contact_depth=self.contact_depth,
-            clearance=self.clearance, min_contacts=self.min_contacts,
-            contact_capacity=contact_capacity, open_margin=self.open_margin, bench_z=self.bench_z, weights=tuple(self.weights),
-            centroid_sigma=self.centroid_sigma)
+    def params(self, contact_capacity: int, collisions: bool = True) -> locomo.LocomoParams:
+        """The kernels' static parameters at a contact capacity."""
+        return dataclasses.replace(self.kernel_params(), contact_capacity=contact_capacity,
+                                   collisions=collisions)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,7 +148,7 @@ class GraspSet:
     @property
     def quaternion_xyzw(self) -> np.ndarray:
         """(K, 4) rotations as unit quaternions (x, y, z, w), the ROS order."""
-        return np.array([_quat_xyzw(r) for r in self.rotation]).reshape(-1, 4)
+        return np.array([matrix_to_quat_xyzw(r) for r in self.rotation]).reshape(-1, 4)
 
     def to_json(self, config: GraspConfig) -> dict:
         rows = []
@@ -144,36 +163,21 @@ class GraspSet:
                 "contact_points": self.contacts[i].tolist(),
             })
         g = dataclasses.asdict(config.gripper)
-        cfg = {k: v for k, v in dataclasses.asdict(config).items() if k != "gripper"}
+        cfg = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_CHOSEN}
         return {"frame": "base_link", "gripper": g, "config": cfg, "sigma_m": config.sigma_m,
                 "normal_radius_m": config.normal_ball, "points": int(len(self.cloud)),
                 "candidates": self.candidates, "feasible": self.feasible,
                 "rejected": self.rejected, "timings_s": self.timings, "grasps": rows}
 
 
+HOST_CHOSEN = ("gripper", "contact_capacity", "collisions", "chunk")
+"""GraspConfig fields not written as its `config` (the gripper has its own entry; the rest are
+chosen per run)."""
+
 REASONS = ("no_pair", "tilt", "bench", "collision", "few_contacts")
 SAME_ANGLE_DEG = 20.0
 """Two grasps closer than min_separation are one grasp when their closing axes and their
 approaches are also within this angle."""
-
-
-def _quat_xyzw(r: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> unit quaternion (x, y, z, w), Shepperd's method."""
-    t = np.trace(r)
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
-        q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
-        q[i] = s / 4
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-    q = np.asarray(q)
-    q = q / np.linalg.norm(q)
-    return q if q[3] >= 0 else -q
 
 
 @functools.cache
@@ -186,17 +190,19 @@ def _jitted_rank(params: locomo.LocomoParams, batched: bool):
 
 
 @functools.cache
-def _jitted_features(max_nn: int, batched: bool, same_ball: bool):
-    def one(points, valid, radius, normal_radius):
+def _jitted_features(batched: bool, same_ball: bool):
+    def one(points, valid, radius, normal_radius, cell_capacity):
         if same_ball:  # one walk of the cell grid gives both
-            z, nr = ball_features(points, radius, valid=valid, max_nn=max_nn)
-        else:
-            z = zero_moment_shift(points, radius, valid=valid, max_nn=max_nn)
-            nr = estimate_normals(points, normal_radius, valid=valid, max_nn=max_nn)
-        return z.shift, nr.normal
+            return ball_features(points, radius, valid=valid, cell_capacity=cell_capacity)
+        z = zero_moment_shift(points, radius, valid=valid, cell_capacity=cell_capacity)
+        return z, estimate_normals(points, normal_radius, valid=valid, cell_capacity=cell_capacity)
 
-    fn = jax.vmap(one, in_axes=(0, 0, None, None)) if batched else one
-    return jax.jit(fn)
+    def run(points, valid, radius, normal_radius, *, cell_capacity: int):
+        if batched:
+            return jax.vmap(lambda p, v: one(p, v, radius, normal_radius, cell_capacity))(points, valid)
+        return one(points, valid, radius, normal_radius, cell_capacity)
+
+    return jax.jit(run, static_argnames="cell_capacity")
 
 
 def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
@@ -207,19 +213,26 @@ def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts) == 0:
         raise ValueError("the cloud has no finite points to grasp")
-    if config.voxel_size is not None:
-        pts = host.voxel(pts, config.voxel_size)
+    if config.leaf is not None:
+        pts = host.voxel(pts, config.leaf)
     return pts
 
 
 def _features(clouds: np.ndarray, valid: np.ndarray, config: GraspConfig, batched: bool):
-    """ZMS shift and normals, exact in one run: the capacity covers the fullest grid cell of
-    every scene at both radii, so no cell is cut."""
-    radii = {config.radius, config.normal_ball}
-    fullest = max(int(np.max(host._jitted_fullest_cell(batched)(clouds, np.float32(r), valid))) for r in radii)
-    cap = host.next_pow2(max(16, fullest))
-    return jax.device_get(_jitted_features(cap, batched, len(radii) == 1)(
-        clouds, valid, np.float32(config.radius), np.float32(config.normal_ball)))
+    """ZMS shift and normals, exact: the cell capacity is allocated from the fullest grid cell of
+    every scene at both radii (`cell_capacity_for`), and grown if a run still cuts one."""
+    radii = sorted({config.radius, config.normal_ball})
+    fn = _jitted_features(batched, len(radii) == 1)
+
+    def attempt(caps: Capacities) -> Attempt:
+        z, nr = fn(clouds, valid, np.float32(config.radius), np.float32(config.normal_ball),
+                   cell_capacity=caps.cell_capacity)
+        flags = int(reduce_flags(z.flags) | reduce_flags(nr.flags))
+        return Attempt((z.shift, nr.normal), flags, {})
+
+    first = Capacities(cell_capacity=cell_capacity_for(clouds, radii, valid=valid))
+    out, _ = run_growing(attempt, first, what="LoCoMo features")
+    return jax.device_get(out)
 
 
 def _sigma_inv(config: GraspConfig) -> np.ndarray:
@@ -236,20 +249,21 @@ def _run_rank(clouds, shift, normal, valid, config: GraspConfig, batched: bool, 
     pads = pad_zms(config.gripper, config.radius)
     n = clouds.shape[-2]
     memo = (config, clouds.shape)
-    cap = _CAPACITY.get(memo, min(n, 256))
-    while True:
-        params = dataclasses.replace(config.params(cap), collisions=collisions)
-        fn = _jitted_rank(params, batched)
+
+    def attempt(caps: Capacities) -> Attempt:
+        params = config.params(caps.contact_capacity, collisions)
         t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(clouds, shift, normal, valid, pads, np.int32(config.seed),
-                                       _sigma_inv(config)))
+        out = jax.block_until_ready(_jitted_rank(params, batched)(
+            clouds, shift, normal, valid, pads, np.int32(config.seed), _sigma_inv(config)))
         elapsed = time.perf_counter() - t0
         out = jax.device_get(out)
         need = int(out.neighbourhood.max(initial=0))
-        if need <= cap:
-            _CAPACITY[memo] = cap
-            return out, elapsed, params
-        cap = min(n, host.next_pow2(need))
+        return Attempt((out, elapsed, params), int(reduce_flags(out.flags)), {"contact_capacity": need})
+
+    first = Capacities(contact_capacity=_CAPACITY.get(memo, min(n, config.contact_capacity)))
+    out, info = run_growing(attempt, first, limits={"contact_capacity": n}, what="LoCoMo ranking")
+    _CAPACITY[memo] = info.capacities.contact_capacity
+    return out
 
 
 @functools.cache
@@ -329,22 +343,24 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
         timings=timings)
 
 
-def _check_selection(top_k, min_separation) -> None:
-    capacity("top_k", top_k)
+def _selection(config: GraspConfig, top_k, min_separation) -> tuple[int, float]:
+    """(top_k, min_separation): the arguments where given, else the config's; checked."""
+    top_k = config.top_k if top_k is None else capacity("top_k", top_k)
+    min_separation = config.min_separation if min_separation is None else min_separation
     at_least("min_separation", min_separation)
+    return top_k, float(min_separation)
 
 
-def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
-                min_separation: float = 0.0, exhaustive: bool = False) -> GraspSet:
+def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
+                min_separation: float | None = None, exhaustive: bool = False) -> GraspSet:
     """Rank parallel-jaw grasps on one cloud by LoCoMo.
 
     Args:
       points: (N, 3) cloud in a frame whose z is up and whose bench top is z = config.bench_z
         (base_link for `jaxzms scan` outputs).
-      config: gripper, rho, candidate and scoring settings.
-      top_k: grasps returned.
-      min_separation: skip a grasp whose centre lies closer than this to a better one with
-        nearly the same closing axis and approach (`SAME_ANGLE_DEG`); 0 keeps the exact ranking.
+      config: gripper, rho, candidate, scoring and selection settings.
+      top_k, min_separation: override `config.top_k` / `config.min_separation` (0 keeps the
+        exact ranking).
       exhaustive: test every candidate for collision (exact `feasible` and rejection counts).
         By default only the best-scored are tested, in batches of `COLLISION_BATCH`, until
         top_k pass: the same grasps, with `feasible` counting only tested candidates and
@@ -353,7 +369,7 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     Returns:
       GraspSet, best first.
     """
-    _check_selection(top_k, min_separation)
+    top_k, min_separation = _selection(config, top_k, min_separation)
     t0 = time.perf_counter()
     cloud = prepare_cloud(points, config)
     valid = np.ones(len(cloud), bool)
@@ -370,14 +386,15 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
     return result
 
 
-def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int = 10,
-                      min_separation: float = 0.0) -> list[GraspSet]:
-    """Rank several clouds in one vmapped call (padded to the largest, masked)."""
-    _check_selection(top_k, min_separation)
+def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
+                      min_separation: float | None = None) -> list[GraspSet]:
+    """Rank several clouds in one vmapped call (padded to the largest, masked); arguments as
+    `rank_grasps`."""
+    top_k, min_separation = _selection(config, top_k, min_separation)
     if not len(clouds):
         raise ValueError("no clouds to rank")
     prepared = [prepare_cloud(c, config) for c in clouds]
-    n = host.next_pow2(max(len(c) for c in prepared))
+    n = next_pow2(max(len(c) for c in prepared))
     pts = np.zeros((len(prepared), n, 3), np.float32)
     valid = np.zeros((len(prepared), n), bool)
     for b, c in enumerate(prepared):
@@ -409,7 +426,7 @@ def write_grasp_meshes(path, grasps: GraspSet, gripper: Gripper):
     red (best) to blue."""
     import trimesh
 
-    from jaxzms.io._atomic import atomic_open
+    from jaxzms.io.atomic import atomic_open
 
     meshes = []
     k = len(grasps.score)
@@ -435,7 +452,6 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
     import json
     from pathlib import Path
 
-    from jaxzms.io.captures import quat_xyzw_to_matrix
 
     doc = json.loads(Path(path).read_text())
     g = doc["gripper"]

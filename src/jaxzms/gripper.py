@@ -17,6 +17,7 @@ import functools
 import math
 
 import numpy as np
+import tyro
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +98,20 @@ PRESETS = {"2f85": ROBOTIQ_2F85, "2f140": ROBOTIQ_2F140}
 """Gripper presets by CLI name."""
 
 
+def preset_name(gripper: Gripper) -> str:
+    """The `PRESETS` key of a preset gripper (its `name` for any other)."""
+    return next((k for k, v in PRESETS.items() if v == gripper), gripper.name)
+
+
+GRIPPER_BY_NAME = tyro.constructors.PrimitiveConstructorSpec(
+    nargs=1, metavar="{" + ",".join(PRESETS) + "}",
+    instance_from_str=lambda args: PRESETS[args[0]],
+    is_instance=lambda x: isinstance(x, Gripper),
+    str_from_instance=lambda g: [preset_name(g)],
+    choices=tuple(PRESETS))
+"""How tyro reads a `Gripper` field from the command line: by preset name."""
+
+
 @functools.lru_cache(maxsize=32)
 def pad_zms(gripper: Gripper, radius: float) -> np.ndarray:
     """(2, ny, nz, 3) ZMS of each finger's pad surface, in the gripper frame, at rho = `radius`.
@@ -105,7 +120,7 @@ def pad_zms(gripper: Gripper, radius: float) -> np.ndarray:
     every side. A flat pad gives zeros (to float32 rounding). Finger 2's pad faces -x, so its
     x component is mirrored.
     """
-    from jaxzms.host import zms  # the host helper picks capacities
+    from jaxzms.host import zms  # the host helper picks capacities (host imports no gripper)
 
     pts, inner = gripper.pad_points(margin=radius)
     shift = zms(pts, radius).shift[inner].reshape(*gripper.pad_grid(), 3)

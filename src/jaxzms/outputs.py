@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import platform
 from pathlib import Path
 
@@ -11,7 +10,7 @@ import numpy as np
 
 from jaxzms import io
 from jaxzms.host import ZmsReport
-from jaxzms.io._atomic import atomic_open
+from jaxzms.io.atomic import write_json
 
 
 def environment() -> dict:
@@ -25,14 +24,6 @@ def environment() -> dict:
         "device": getattr(dev, "device_kind", str(dev)),
         "device_count": jax.device_count(),
     }
-
-
-def write_json(path, data: dict) -> Path:
-    """Write JSON atomically (indent 2, sorted keys)."""
-    with atomic_open(path, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True, default=float)
-        f.write("\n")
-    return Path(path)
 
 
 def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: dict,
@@ -64,7 +55,7 @@ def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: di
     stats = {
         "points": int(len(cloud)),
         "radius_m": report.radius,
-        "max_nn": report.max_nn,
+        "cell_capacity": report.cell_capacity,
         "attempts": report.attempts,
         "ball_count": {"min": int(report.count.min(initial=0)), "mean": float(report.count.mean()) if len(cloud) else 0.0,
                        "max": int(report.count.max(initial=0))},
@@ -76,3 +67,47 @@ def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: di
                                                          "files": {k: p.name for k, p in files.items()},
                                                          "environment": environment()})
     return files
+
+
+def scan_summary(cloud, w: int, info, params, config, *, top: dict, parameters: dict, per_view: list[dict],
+                 timings: dict) -> dict:
+    """summary.json of one world of a `ScanCloud` (what `jaxzms scan` and `jaxzms cloud` write).
+
+    Args:
+      cloud: ScanCloud (NumPy) with a leading world axis; w: the world.
+      info: the pipeline's RunInfo; params: ZmsParams; config: CloudConfig.
+      top: entries first in the file (the scene and its objects, or the capture's kind).
+      parameters: the command's own parameters, beside the cloud construction's.
+      per_view: one dict per view of what only the command knows (joint angles, file names).
+      timings: seconds of the command's own stages, beside compile and pipeline.
+    """
+    vc = cloud.view_counts[w]
+    stage = cloud.stage_counts[w]
+    views = [{"view": v + 1, "depth_points": int(vc[0, v]), "after_z_crop": int(vc[1, v]),
+              "after_view_voxel": int(vc[2, v]), "after_x_crop": int(vc[3, v]), **per_view[v]}
+             for v in range(vc.shape[1])]
+    return {
+        **top,
+        "parameters": {**parameters, "voxel_size_m": params.voxel_size, "radius_m": params.radius,
+                       "near_m": config.depth_min, "far_m": config.depth_max, "noise_px": config.noise_px,
+                       "view_voxel_m": config.view_voxel, "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},
+        "per_view": views,
+        "points_after_stage": {"depth": int(vc[0].sum()), "z_crop": int(vc[1].sum()),
+                               "view_voxel": int(vc[2].sum()), "assembled": int(stage[0]),
+                               "x_crop": int(stage[1]), "voxel": int(cloud.count[w])},
+        "capacities": info.capacities.to_json(),
+        "timings_s": {**timings, "compile": info.compile_s, "pipeline_all_worlds": info.run_s},
+    }
+
+
+def write_scan_world(target, cloud, w: int, info, params, config, *, top: dict, parameters: dict,
+                     per_view: list[dict], timings: dict, extras: dict) -> dict[str, Path]:
+    """Write world `w` of a `ScanCloud` (cloud.pcd, zms_array.txt, zm_cloud.pcd, results.npz with
+    `extras` and the per-view counts, summary.json from `scan_summary`) into `target`."""
+    n = int(cloud.count[w])
+    report = ZmsReport(cloud.zms.shift[w][:n], cloud.zms.moment[w][:n], cloud.zms.count[w][:n],
+                       np.ones(n, bool), params.radius, info.capacities.cell_capacity, info.attempts)
+    summary = scan_summary(cloud, w, info, params, config, top=top, parameters=parameters,
+                           per_view=per_view, timings=timings)
+    return write_zms_outputs(target, cloud.points[w][:n], report, summary,
+                             extra_arrays={**extras, "view_counts": cloud.view_counts[w]})

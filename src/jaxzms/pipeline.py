@@ -15,17 +15,20 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import tyro
 
-from jaxzms.host import compiled_once, next_pow2
-from jaxzms.kernels._checks import at_least, positive
+from jaxzms.capacity import Attempt, Capacities, run_growing
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.checks import at_least, positive
+from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
+from jaxzms.util import compiled_once, next_pow2
 
 _INF = float("inf")
 
@@ -33,6 +36,9 @@ _INF = float("inf")
 @dataclasses.dataclass(frozen=True)
 class CloudConfig:
     """Static settings of the cloud construction (hashable: a static jit argument).
+
+    On the command line the fields are flags of their own name (`--view-voxel`), except
+    `depth_min` (`--near`) and `depth_max` (`--far`); the intrinsics come from the command.
 
     Attributes:
       intrinsics: depth camera intrinsics.
@@ -45,9 +51,9 @@ class CloudConfig:
       baseline: stereo baseline, metres (D435: 50 mm).
     """
 
-    intrinsics: Intrinsics = Intrinsics.d435(640, 480)
-    depth_min: float = 0.2
-    depth_max: float = 10.0
+    intrinsics: Annotated[Intrinsics, tyro.conf.Suppress] = Intrinsics.d435(640, 480)
+    depth_min: Annotated[float, tyro.conf.arg(name="near")] = 0.2
+    depth_max: Annotated[float, tyro.conf.arg(name="far")] = 10.0
     view_voxel: float = 0.0005
     z_crop: tuple[float, float] = (0.002, 1.0)
     x_crop: tuple[float, float] = (0.09, 1.5)
@@ -62,6 +68,23 @@ class CloudConfig:
         positive("baseline", self.baseline)
 
 
+@dataclasses.dataclass(frozen=True)
+class ZmsParams:
+    """The final voxel leaf and the ZMS radius of a scan (traced: a sweep vmaps over them).
+
+    Attributes:
+      voxel_size: voxel leaf after assembly, metres (the thesis: 0.5-7 mm).
+      radius: ZMS ball radius rho, metres.
+    """
+
+    voxel_size: float = 0.001
+    radius: float = 0.008
+
+    def __post_init__(self):
+        positive("voxel_size", self.voxel_size)
+        positive("radius", self.radius)
+
+
 class ScanCloud(NamedTuple):
     """Result of `scan_cloud` for one world (leading world axes when vmapped).
 
@@ -73,7 +96,9 @@ class ScanCloud(NamedTuple):
       view_counts: (4, V) int32 points per view after: deprojection, z crop, view voxel grid, and
         (row 3) the x crop of the assembled cloud.
       stage_counts: (3,) int32: assembled points, after the x crop, after the final voxel grid.
-      overflow: () bool: the cloud did not fit in P points, or a view's voxel grid overflowed.
+      flags: () int32 `Overflow` code of every stage: VOXELS_FULL (the cloud did not fit in P
+        points), INDEX_RANGE (a voxel index beyond int32), VIEW_VOXELS_FULL, and the ZMS's
+        CELL_CUT / BALL_OVER.
     """
 
     points: jax.Array
@@ -82,7 +107,7 @@ class ScanCloud(NamedTuple):
     zms: ZeroMomentShift
     view_counts: jax.Array
     stage_counts: jax.Array
-    overflow: jax.Array
+    flags: jax.Array
 
 
 def stereo_noise(key, depth: jax.Array, config: CloudConfig) -> jax.Array:
@@ -92,7 +117,7 @@ def stereo_noise(key, depth: jax.Array, config: CloudConfig) -> jax.Array:
 
 
 def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int,
-               max_nn: int) -> ScanCloud:
+               cell_capacity: int) -> ScanCloud:
     """Views of one world -> assembled, voxelised cloud in base_link, and its ZMS.
 
     Args:
@@ -102,7 +127,7 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
       radius: ZMS rho, metres (traced).
       config: static settings.
       max_points: static capacity of the final cloud.
-      max_nn: static ZMS capacity.
+      cell_capacity: static ZMS capacity.
       key: PRNG key for depth noise (needed when config.noise_px > 0).
     """
     depth = jnp.asarray(depth, jnp.float32)
@@ -113,17 +138,17 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
     pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min, depth_max=config.depth_max)
     pts = transform_points(pts, poses)
     return assemble_views(pts, valid, voxel_size, radius, config=config, max_points=max_points,
-                          max_nn=max_nn)
+                          cell_capacity=cell_capacity)
 
 
 def assemble_views(points, valid, voxel_size, radius, key=None, *, config: CloudConfig,
-                   max_points: int, max_nn: int) -> ScanCloud:
+                   max_points: int, cell_capacity: int) -> ScanCloud:
     """Views already in base_link -> the same stages as `scan_cloud` after the transform.
 
     Args:
       points: (V, P, 3) base_link, metres (a view's points; padded rows masked).
       valid: (V, P) bool.
-      voxel_size, radius, config, max_points, max_nn: as `scan_cloud` (`key` unused: no
+      voxel_size, radius, config, max_points, cell_capacity: as `scan_cloud` (`key` unused: no
         depth to add noise to).
     """
     pts = jnp.asarray(points, jnp.float32)
@@ -138,37 +163,40 @@ def assemble_views(points, valid, voxel_size, radius, key=None, *, config: Cloud
     upper_x = jnp.array([config.x_crop[1], _INF, _INF])
     kept = crop_box(assembled, assembled_valid, lower_x, upper_x)
     cloud = voxel_down_sample(assembled, voxel_size, valid=kept, max_voxels=max_points)
-    zms = zero_moment_shift(cloud.points, radius, valid=cloud.valid, max_nn=max_nn)
+    zms = zero_moment_shift(cloud.points, radius, valid=cloud.valid, cell_capacity=cell_capacity)
     view_counts = jnp.stack([
         valid.sum(-1), cropped.sum(-1), views.count, kept.reshape(n_views, per_view).sum(-1),
     ]).astype(jnp.int32)
     stage_counts = jnp.stack([assembled_valid.sum(), kept.sum(), cloud.count]).astype(jnp.int32)
-    return ScanCloud(cloud.points, cloud.valid, cloud.count, zms, view_counts, stage_counts,
-                     cloud.overflow | jnp.any(views.overflow))
+    view_flags = reduce_flags(views.flags)
+    flags = (cloud.flags | reduce_flags(zms.flags) | (view_flags & int(Overflow.INDEX_RANGE))
+             | flag(view_flags & int(Overflow.VOXELS_FULL), Overflow.VIEW_VOXELS_FULL))
+    return ScanCloud(cloud.points, cloud.valid, cloud.count, zms, view_counts, stage_counts, flags)
 
 
 @functools.cache
-def _batched(config: CloudConfig, max_points: int, max_nn: int, stage=scan_cloud):
-    fn = functools.partial(stage, config=config, max_points=max_points, max_nn=max_nn)
+def _batched(config: CloudConfig, max_points: int, cell_capacity: int, stage=scan_cloud):
+    fn = functools.partial(stage, config=config, max_points=max_points, cell_capacity=cell_capacity)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, None, None, 0)))
 
 
 _COMPILED: dict = {}
 
 
-def _compiled(config, max_points, max_nn, args, stage=scan_cloud):
-    """AOT-compiled batched pipeline for these capacities and shapes, and its compile time."""
-    key = (config, max_points, max_nn, stage) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
-    return compiled_once(_COMPILED, key, _batched(config, max_points, max_nn, stage), *args)
+def compiled_pipeline(config, max_points, cell_capacity, args, stage=scan_cloud):
+    """(AOT-compiled batched `stage` for these capacities and the shapes of `args`, compile
+    seconds: 0 when it was compiled before)."""
+    key = (config, max_points, cell_capacity, stage) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
+    return compiled_once(_COMPILED, key, _batched(config, max_points, cell_capacity, stage), *args)
 
 
-def default_max_nn(voxel_size: float, radius: float) -> int:
+def default_cell_capacity(voxel_size: float, radius: float) -> int:
     """A first ZMS capacity for a voxelised surface: about 2.5 pi (rho / leaf)^2 points."""
     return next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
 
 
 def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
-                    max_points: int = 1 << 15, max_nn: int | None = None, seed: int = 0,
+                    max_points: int = 1 << 15, cell_capacity: int | None = None, seed: int = 0,
                     max_attempts: int = 6, to_host: bool = True):
     """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
 
@@ -176,20 +204,20 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
       depth: (B, V, H, W) metres; poses: (B, V, 4, 4).
       voxel_size, radius: final leaf and rho, metres.
       config: static settings.
-      max_points, max_nn: first capacities (grown on overflow: each growth recompiles).
+      max_points, cell_capacity: first capacities (grown on overflow: each growth recompiles).
       seed: seed of the depth noise.
       to_host: return the ScanCloud as NumPy (else it stays on the device).
 
     Returns:
-      (ScanCloud as NumPy (or device arrays) with a leading world axis,
-       {"max_points", "max_nn", "attempts", "compile_s", "run_s"}).
+      (ScanCloud as NumPy (or device arrays) with a leading world axis, RunInfo: capacities,
+       attempts, compile and run seconds).
     """
     args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
             np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
-    return _run(scan_cloud, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host)
+    return _run(scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts, to_host)
 
 
-def compile_scan_clouds(config: CloudConfig, max_points: int, max_nn: int, worlds: int, views: int):
+def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int, worlds: int, views: int):
     """Compile, ahead of any data, the batched pipeline that `run_scan_clouds` will run on
     `worlds` x `views` depth images of `config`'s resolution with these capacities; returns
     the compile seconds (0 if it was compiled already). Thread-safe to call beside rendering."""
@@ -199,50 +227,37 @@ def compile_scan_clouds(config: CloudConfig, max_points: int, max_nn: int, world
             jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
             jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
             jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)))
-    return _compiled(config, max_points, max_nn, args, scan_cloud)[1]
+    return compiled_pipeline(config, max_points, cell_capacity, args, scan_cloud)[1]
 
 
 def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
-                    max_points: int = 1 << 15, max_nn: int | None = None, max_attempts: int = 6):
+                    max_points: int = 1 << 15, cell_capacity: int | None = None, max_attempts: int = 6):
     """Host driver of `assemble_views` over worlds: (B, V, P, 3) base_link points and (B, V, P)
-    masks in, the same (ScanCloud, info) as `run_scan_clouds` out."""
+    masks in, the same (ScanCloud, RunInfo) as `run_scan_clouds` out."""
     args = (np.asarray(points, np.float32), np.asarray(valid, bool), np.float32(voxel_size),
             np.float32(radius), jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]))
-    return _run(assemble_views, args, voxel_size, radius, config, max_points, max_nn, max_attempts)
+    return _run(assemble_views, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts)
 
 
-def _run(stage, args, voxel_size, radius, config, max_points, max_nn, max_attempts, to_host=True):
+def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts, to_host=True):
     positive("voxel_size", voxel_size)  # inside the jitted stages they are traced: unchecked
     positive("radius", radius)
     if np.shape(args[0])[0] < 1:
         raise ValueError("no worlds to scan (the batch axis is empty)")
-    max_nn = default_max_nn(voxel_size, radius) if max_nn is None else max_nn
-    compile_s = run_s = 0.0
-    for attempt in range(1, max_attempts + 1):
-        fn, spent = _compiled(config, max_points, max_nn, args, stage)
-        compile_s += spent
+    first = Capacities(max_points=max_points,
+                       cell_capacity=default_cell_capacity(voxel_size, radius) if cell_capacity is None else cell_capacity)
+
+    def attempt(caps: Capacities) -> Attempt:
+        fn, compile_s = compiled_pipeline(config, caps.max_points, caps.cell_capacity, args, stage)
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(*args))
         # Only what decides a retry comes to the host here.
-        overflow, count, zms_overflow, zms_count = jax.device_get(
-            (out.overflow, out.count, jnp.any(out.zms.overflow), jnp.max(out.zms.count)))
-        run_s += time.perf_counter() - t0
-        grow = False
-        if overflow.any():
-            need = int(count.max())
-            if need <= max_points:
-                raise RuntimeError("a per-view voxel grid overflowed")  # capacity H*W: impossible
-            max_points = next_pow2(need)
-            grow = True
-        if zms_overflow:
-            max_nn = max(2 * max_nn, next_pow2(int(zms_count) + 1))
-            grow = True
-        if not grow:
-            info = {"max_points": max_points, "max_nn": max_nn, "attempts": attempt,
-                    "compile_s": compile_s, "run_s": run_s}
-            if to_host:
-                t0 = time.perf_counter()
-                out = jax.device_get(out)
-                info["run_s"] = run_s + time.perf_counter() - t0
-            return out, info
-    raise RuntimeError(f"capacities still overflowing after {max_attempts} attempts")
+        flags, count = jax.device_get((reduce_flags(out.flags), jnp.max(out.count)))
+        return Attempt(out, int(flags), {"max_points": int(count)}, compile_s, time.perf_counter() - t0)
+
+    out, info = run_growing(attempt, first, max_attempts=max_attempts, what="scan pipeline")
+    if to_host:
+        t0 = time.perf_counter()
+        out = jax.device_get(out)
+        info = dataclasses.replace(info, run_s=info.run_s + time.perf_counter() - t0)
+    return out, info

@@ -31,18 +31,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.host import compiled_once, next_pow2
-from jaxzms.io._atomic import atomic_open
-from jaxzms.kernels._checks import positive
+from jaxzms.capacity import Attempt, Capacities, run_growing
+from jaxzms.io.atomic import atomic_open
+from jaxzms.kernels.checks import positive
+from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.util import compiled_once, next_pow2
 
 COLUMNS = (
     "scene", "voxel_size_m", "radius_m", "near_m", "noise_px", "seed", "points", "ball_mean", "ball_max",
     "zms_norm_mean_m", "zms_norm_p50_m", "zms_norm_p95_m", "zms_norm_max_m", "render_s", "cloud_s",
-    "cloud_compile_s", "zms_s", "zms_compile_s", "max_points", "max_nn", "group",
+    "cloud_compile_s", "zms_s", "zms_compile_s", "max_points", "cell_capacity", "group",
 )
 
-MIN_MAX_NN = 256
+MIN_CELL_CAPACITY = 256
 """Smallest ZMS capacity of the cloud pipeline's own ZMS in a sweep (at the smallest radius).
 The walks' work tracks the points actually in each cell, not the capacity, so one floor lets
 groups of different leaves share one compiled pipeline (a compile costs ~1 s)."""
@@ -76,7 +78,7 @@ def _percentile(ordered, n, q):
     return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
-def _statistics(shift, count, overflow, valid):
+def _statistics(shift, count, flags, valid):
     """The sweep's per-radius numbers, on the device: only scalars come back to the host."""
     n = jnp.sum(valid, dtype=jnp.int32)
     safe_n = jnp.maximum(n, 1).astype(jnp.float32)
@@ -91,12 +93,12 @@ def _statistics(shift, count, overflow, valid):
         "zms_norm_p50_m": jnp.where(none, 0.0, _percentile(ordered, n, 0.5)),
         "zms_norm_p95_m": jnp.where(none, 0.0, _percentile(ordered, n, 0.95)),
         "zms_norm_max_m": jnp.max(jnp.where(valid, norm, 0.0)),
-        "overflow": jnp.any(overflow & valid),
+        "flags": reduce_flags(jnp.where(valid, flags, 0)),
     }
 
 
 @functools.cache
-def _zms_over_radii(max_nn: int, sharded: bool):
+def _zms_over_radii(cell_capacity: int, sharded: bool):
     """One jitted call for all radii, returning `_statistics` per radius.
 
     On one device the radii run one after another (lax.map): each walks its own cells only, where
@@ -104,8 +106,8 @@ def _zms_over_radii(max_nn: int, sharded: bool):
     each device vmaps its share of the radii.
     """
     def one(points, valid, r):
-        z = zero_moment_shift(points, r, valid=valid, max_nn=max_nn)
-        return _statistics(z.shift, z.count, z.overflow, valid)
+        z = zero_moment_shift(points, r, valid=valid, cell_capacity=cell_capacity)
+        return _statistics(z.shift, z.count, z.flags, valid)
 
     def run(points, valid, radii):
         if sharded:
@@ -128,23 +130,23 @@ def _radii_sharding(radii: np.ndarray):
 _COMPILED: dict = {}
 
 
-def _zms_compiled(max_nn: int, size: int, radii, sharded: bool):
+def _zms_compiled(cell_capacity: int, size: int, radii, sharded: bool):
     """(compiled `_zms_over_radii` for a (size, 3) cloud, compile seconds: 0 if it was cached)."""
     cloud = (jax.ShapeDtypeStruct((size, 3), jnp.float32), jax.ShapeDtypeStruct((size,), jnp.bool_))
-    return compiled_once(_COMPILED, (max_nn, sharded, size, radii.shape), _zms_over_radii(max_nn, sharded),
+    return compiled_once(_COMPILED, (cell_capacity, sharded, size, radii.shape), _zms_over_radii(cell_capacity, sharded),
                          *cloud, radii)
 
 
-def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = None,
+def zms_rows(points, radii, *, cell_capacity: int | None = None, size: int | None = None,
              count: int | None = None) -> tuple[list[dict], float, float, int]:
     """ZMS statistics of one cloud at every radius, in one call over the radii.
 
     The capacity is, by default, the padded size itself: no cell can hold more, so every cell
     is scanned whole and one run is exact. The walks' work tracks the points actually in each
     cell, not the capacity, so this costs nothing and spares a pre-pass per radius; and clouds
-    padded to one size share one compiled kernel whatever their cells. If `max_nn` is given,
-    that capacity is grown until no ball is flagged. The statistics are computed on the
-    device; only they come back.
+    padded to one size share one compiled kernel whatever their cells. If `cell_capacity` is
+    given, that capacity is grown until no cell is cut (`jaxzms.capacity.run_growing`). The
+    statistics are computed on the device; only they come back.
 
     Args:
       points: (n, 3) the cloud; or, with `count`, a padded (P, 3) cloud (NumPy or on the
@@ -152,7 +154,7 @@ def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = Non
       size: rows the cloud is padded to (>= n; default the next power of two; ignored with
         `count`).
 
-    Returns (rows, run seconds, compile seconds, max_nn used).
+    Returns (rows, run seconds, compile seconds, cell_capacity used).
     """
     labels = [float(r) for r in radii]  # as given, not float32-rounded
     radii = np.asarray(radii, np.float32)
@@ -167,29 +169,25 @@ def zms_rows(points, radii, *, max_nn: int | None = None, size: int | None = Non
         n, pts = int(count), points
         size = pts.shape[0]
     valid = jnp.arange(size) < n
-    by_cells = max_nn is None  # then no cell is cut: one run is exact
-    cap = max_nn or size
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
-    compile_s = 0.0
-    for _ in range(8):
-        fn, spent = _zms_compiled(cap, size, r_dev, sharding is not None)
-        compile_s += spent
+
+    def attempt(caps: Capacities) -> Attempt:
+        fn, compile_s = _zms_compiled(caps.cell_capacity, size, r_dev, sharding is not None)
         t0 = time.perf_counter()
         res = jax.device_get(jax.block_until_ready(fn(pts, valid, r_dev)))
-        run_s = time.perf_counter() - t0
-        if by_cells or not res["overflow"].any():
-            break
-        cap = max(2 * cap, next_pow2(int(res["ball_max"].max()) + 1))
-    else:
-        raise RuntimeError("ZMS capacity still overflowing")
+        return Attempt(res, int(np.bitwise_or.reduce(res["flags"])), {}, compile_s, time.perf_counter() - t0)
+
+    # By default the capacity is the padded size: no cell can hold more, so one run is exact.
+    res, info = run_growing(attempt, Capacities(cell_capacity=cell_capacity or size),
+                            limits={"cell_capacity": size}, what="sweep ZMS")
     rows = []
     for k, r in enumerate(labels):
         row = {"radius_m": r, "points": n}
-        row.update({key: float(v[k]) for key, v in res.items() if key != "overflow"})
+        row.update({key: float(v[k]) for key, v in res.items() if key != "flags"})
         row["ball_max"] = int(res["ball_max"][k])
         rows.append(row)
-    return rows, run_s, compile_s, cap
+    return rows, info.run_s, info.compile_s, info.capacities.cell_capacity
 
 
 def _config(group: Group, resolution) -> pipeline.CloudConfig:
@@ -217,8 +215,8 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
 
-def _pipeline_max_nn(group: Group, radii) -> int:
-    return max(MIN_MAX_NN, pipeline.default_max_nn(group.voxel_size, float(np.min(radii))))
+def _pipeline_cell_capacity(group: Group, radii) -> int:
+    return max(MIN_CELL_CAPACITY, pipeline.default_cell_capacity(group.voxel_size, float(np.min(radii))))
 
 
 def _views_per_scan(trajectory: str) -> int:
@@ -233,13 +231,13 @@ def _compile_ahead(pending: list[Group], radii, resolution, trajectory: str, cap
     from concurrent.futures import ThreadPoolExecutor
 
     views = _views_per_scan(trajectory)
-    todo = dict.fromkeys((_config(g, resolution), _pipeline_max_nn(g, radii)) for g in pending)
+    todo = dict.fromkeys((_config(g, resolution), _pipeline_cell_capacity(g, radii)) for g in pending)
     radii = np.asarray(radii, np.float32)
 
     def work():
         t0 = time.perf_counter()
-        for config, max_nn in todo:
-            pipeline.compile_scan_clouds(config, capacity, max_nn, 1, views)
+        for config, cell_capacity in todo:
+            pipeline.compile_scan_clouds(config, capacity, cell_capacity, 1, views)
         if _radii_sharding(radii) is None:
             _zms_compiled(capacity, capacity, jnp.asarray(radii), False)
         return time.perf_counter() - t0
@@ -266,18 +264,18 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
         views = render_scenes([key], resolution, trajectory)[key]
     depth, poses, render_s = views
     # The pipeline's own ZMS runs at the smallest radius (cheap); the sweep's come after. Its
-    # capacity is floored at MIN_MAX_NN, so that leaves do not split compiled pipelines.
+    # capacity is floored at MIN_CELL_CAPACITY, so that leaves do not split compiled pipelines.
     r_min = float(np.min(radii))
-    out, caps = pipeline.run_scan_clouds(
+    out, info = pipeline.run_scan_clouds(
         depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
-        max_nn=_pipeline_max_nn(group, radii), to_host=False,
+        cell_capacity=_pipeline_cell_capacity(group, radii), to_host=False,
     )
     # The cloud stays on the device, padded to its capacity (valid rows first).
     rows, zms_s, zms_compile_s, cap = zms_rows(out.points[0], radii, count=int(out.count[0]))
     base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
-            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": caps["run_s"],
-            "cloud_compile_s": caps["compile_s"], "zms_s": zms_s, "zms_compile_s": zms_compile_s,
-            "max_points": caps["max_points"], "max_nn": cap, "group": group.key}
+            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": info.run_s,
+            "cloud_compile_s": info.compile_s, "zms_s": zms_s, "zms_compile_s": zms_compile_s,
+            "max_points": info.capacities.max_points, "cell_capacity": cap, "group": group.key}
     return [{**base, **r} for r in rows]
 
 
@@ -291,8 +289,14 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
 
 
 def read_rows(path: Path) -> list[dict]:
+    """Rows of a group or results CSV (a group file of before the `max_nn` -> `cell_capacity`
+    rename reads as the new column)."""
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        if "max_nn" in row:
+            row["cell_capacity"] = row.pop("max_nn")
+    return rows
 
 
 def _in_scan_order(pending: list[Group]) -> list[Group]:

@@ -22,7 +22,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxzms import host
+from jaxzms.capacity import cell_capacity_for
+from jaxzms.transforms import matrix_to_quat_xyzw
+from jaxzms.util import next_pow2
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -51,7 +53,7 @@ def legend_html(lo: float, hi: float, title: str) -> str:
 @functools.cache
 def _jitted():
     vox = jax.jit(voxel_down_sample, static_argnames=("max_voxels",))
-    zms = jax.jit(zero_moment_shift, static_argnames=("max_nn",))
+    zms = jax.jit(zero_moment_shift, static_argnames=("cell_capacity",))
     return vox, zms
 
 
@@ -103,9 +105,7 @@ def load_source(path: Path) -> Source:
 
 
 def _wxyz(rot: np.ndarray) -> np.ndarray:
-    from jaxzms.grasp import _quat_xyzw
-
-    x, y, z, w = _quat_xyzw(rot)
+    x, y, z, w = matrix_to_quat_xyzw(rot)
     return np.array([w, x, y, z])
 
 
@@ -154,7 +154,7 @@ class ViewerApp:
         vox_fn, zms_fn = _jitted()
         t0 = time.perf_counter()
         raw = self.source.points
-        n = host.next_pow2(max(16, len(raw)))
+        n = next_pow2(max(16, len(raw)))
         pad = np.zeros((n, 3), np.float32)
         pad[: len(raw)] = raw
         valid = np.arange(n) < len(raw)
@@ -163,12 +163,12 @@ class ViewerApp:
             cloud = v.points[: int(v.count)]
         else:
             cloud = raw
-        m = host.next_pow2(max(16, len(cloud)))
+        m = next_pow2(max(16, len(cloud)))
         cpad = np.zeros((m, 3), np.float32)
         cpad[: len(cloud)] = cloud
         cvalid = np.arange(m) < len(cloud)
-        cap = host.first_capacity(cpad, radius, valid=cvalid)  # >= fullest cell: exact
-        z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, max_nn=cap))
+        cap = cell_capacity_for(cpad, radius, valid=cvalid)  # >= fullest cell: exact
+        z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, cell_capacity=cap))
         return cloud, z.shift[: len(cloud)], z.count[: len(cloud)], time.perf_counter() - t0
 
     def recompute(self, *_):

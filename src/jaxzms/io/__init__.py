@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io._atomic import atomic_open
+from jaxzms.io.atomic import atomic_open
 from jaxzms.io.pcd import PcdError, pack_rgb, read_pcd, read_pcd_fields, unpack_rgb, write_pcd
 from jaxzms.io.ply import PlyError, read_ply, read_ply_vertices, write_ply
 

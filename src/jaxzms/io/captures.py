@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxzms.kernels.camera import Intrinsics
+from jaxzms.transforms import quat_xyzw_to_matrix
 
 
 @dataclasses.dataclass
@@ -73,7 +74,7 @@ def read_intrinsics(path) -> tuple[Intrinsics, float | None]:
 
 def write_intrinsics(path, intrinsics: Intrinsics, depth_scale: float | None = None) -> Path:
     """Write the intrinsics JSON `read_intrinsics` reads."""
-    from jaxzms.outputs import write_json
+    from jaxzms.io.atomic import write_json
 
     doc = {"fx": intrinsics.fx, "fy": intrinsics.fy, "cx": intrinsics.cx, "cy": intrinsics.cy,
            "width": intrinsics.width, "height": intrinsics.height}
@@ -120,7 +121,7 @@ def write_depth_png(path, depth: np.ndarray, depth_scale: float) -> Path:
     """Write metres as a 16-bit PNG of round(depth / depth_scale) (0 where no return)."""
     from PIL import Image
 
-    from jaxzms.io._atomic import atomic_open
+    from jaxzms.io.atomic import atomic_open
 
     d = np.nan_to_num(np.asarray(depth, np.float64), nan=0.0, posinf=0.0)
     units = np.rint(d / depth_scale)
@@ -138,17 +139,6 @@ def quantize_depth(depth: np.ndarray, depth_scale: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- poses
-
-def quat_xyzw_to_matrix(q) -> np.ndarray:
-    x, y, z, w = (float(v) for v in q)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not n > 0:
-        raise ValueError("zero quaternion")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
 
 def _pose_from_row(row, where: str) -> np.ndarray:
     vals = [float(v) for v in row]
@@ -204,7 +194,7 @@ def read_joints(path) -> np.ndarray:
 
 def write_poses(path, poses: np.ndarray) -> Path:
     """Write (V, 4, 4) poses as the JSON `read_poses` reads."""
-    from jaxzms.outputs import write_json
+    from jaxzms.io.atomic import write_json
 
     return write_json(path, {"frame": "camera_depth_optical_frame -> base_link",
                              "poses": np.asarray(poses, float).tolist()})
@@ -219,9 +209,16 @@ def _is_number(s: str) -> bool:
 
 
 def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_file=None,
-                     depth_scale: float | None = None) -> DepthViews:
-    """Depth images + intrinsics + one pose per view (poses file, or UR5 joints by the model's
-    kinematics) -> DepthViews. Checks that every image matches the intrinsics' size."""
+                     depth_scale: float | None = None, pose_from_joints=None) -> DepthViews:
+    """Depth images + intrinsics + one pose per view -> DepthViews. Checks that every image
+    matches the intrinsics' size.
+
+    Args:
+      poses_file: camera -> base poses, one per image (`read_poses`); or
+      joints_file: joint angles, one row per image (`read_joints`), posed by
+        `pose_from_joints` ((V, J) angles -> (V, 4, 4) poses: the robot's kinematics, e.g.
+        `jaxzms.sim.scan.camera_poses_from_joints` for the workcell's UR5 and D435).
+    """
     k, scale = read_intrinsics(intrinsics_file)
     scale = depth_scale if depth_scale is not None else scale
     files = [Path(p) for p in depth_files]
@@ -238,10 +235,10 @@ def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_fi
         raise ValueError("give exactly one of a poses file or a joints file")
     if poses_file is not None:
         poses = read_poses(poses_file)
+    elif pose_from_joints is None:
+        raise ValueError("a joints file needs the robot's kinematics (pose_from_joints)")
     else:
-        from jaxzms.sim import render, scene
-
-        poses = render.camera_poses(scene.Scene("ur5", ()).model(), read_joints(joints_file))
+        poses = np.asarray(pose_from_joints(read_joints(joints_file)), np.float64)
     if len(poses) != len(files):
         raise ValueError(f"{len(files)} depth images but {len(poses)} poses in {poses_file or joints_file}")
     return DepthViews(np.stack(depth), poses, k, [str(f) for f in files])
@@ -266,7 +263,7 @@ def read_point_views(files) -> list[np.ndarray]:
 
 def pad_views(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(V, P, 3) points and (V, P) mask, P a power of two >= the largest view."""
-    from jaxzms.host import next_pow2
+    from jaxzms.util import next_pow2
 
     p = next_pow2(max(16, max(len(v) for v in views)))
     pts = np.zeros((len(views), p, 3), np.float32)
@@ -398,6 +395,85 @@ def _cloud_points(msg, where: str) -> np.ndarray:
                     1).astype(np.float32)
 
 
+IMAGE, INFO, CLOUD = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2"
+
+
+class _Bag:
+    """An open bag: its topics, its tf tree and its messages."""
+
+    def __init__(self, path: Path, reader):
+        self.path, self.reader = path, reader
+        self.topics = {c.topic: c.msgtype for c in reader.connections}
+        self.tf = TfBuffer()
+        for m, topic in self.messages("/tf", "/tf_static"):
+            self.tf.add(m, topic == "/tf_static")
+
+    def pick(self, wanted, kind):
+        """`wanted` checked to be a topic of `kind`, or the only topic of that kind (or None)."""
+        if wanted is not None:
+            if wanted not in self.topics:
+                raise ValueError(f"{self.path}: no topic {wanted!r} (topics: {sorted(self.topics)})")
+            if self.topics[wanted] != kind:
+                raise ValueError(f"{self.path}: topic {wanted!r} is {self.topics[wanted]}, not {kind}")
+            return wanted
+        found = [t for t, k in self.topics.items() if k == kind]
+        return found[0] if len(found) == 1 else None
+
+    def messages(self, *topics):
+        """[(message, topic)] of the topics, in bag order."""
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        return [(self.reader.deserialize(raw, c.msgtype), c.topic)
+                for c, _, raw in self.reader.messages(connections=conns)]
+
+    def pose(self, base_frame: str, m, where: str) -> np.ndarray:
+        try:
+            return self.tf.lookup(base_frame, m.header.frame_id, _stamp(m))
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+
+
+def _bag_clouds(bag: _Bag, topic: str, base_frame: str) -> list[np.ndarray]:
+    """Every PointCloud2 of `topic`, moved into base_frame at its stamp."""
+    views = []
+    for m, _ in bag.messages(topic):
+        where = f"{bag.path}:{topic}@{_stamp(m)}"
+        pts, pose = _cloud_points(m, where), bag.pose(base_frame, m, where)
+        views.append((pts.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32))
+    if not views:
+        raise ValueError(f"{bag.path}: topic {topic!r} has no messages")
+    return views
+
+
+def _bag_intrinsics(bag: _Bag, info_topic: str | None) -> tuple[Intrinsics, str]:
+    info_t = bag.pick(info_topic, INFO)
+    if info_t is None:
+        raise ValueError(f"{bag.path}: name --info-topic (CameraInfo topics: "
+                         f"{[t for t, k in bag.topics.items() if k == INFO]})")
+    infos = bag.messages(info_t)
+    if not infos:
+        raise ValueError(f"{bag.path}: topic {info_t!r} has no messages")
+    info = infos[0][0]
+    kk = np.asarray(info.k if hasattr(info, "k") else info.K, float).reshape(3, 3)  # ROS 2 / ROS 1
+    return Intrinsics(width=int(info.width), height=int(info.height), fx=float(kk[0, 0]),
+                      fy=float(kk[1, 1]), cx=float(kk[0, 2]), cy=float(kk[1, 2])), info_t
+
+
+def _bag_depth(bag: _Bag, topic: str, info_topic: str | None, base_frame: str, depth_scale: float):
+    """Every Image of `topic` with its pose at its stamp -> DepthViews."""
+    k, info_t = _bag_intrinsics(bag, info_topic)
+    depth, poses, sources = [], [], []
+    for m, _ in bag.messages(topic):
+        where = f"{bag.path}:{topic}@{_stamp(m)}"
+        if (m.width, m.height) != (k.width, k.height):
+            raise ValueError(f"{where}: image is {m.width} x {m.height} but {info_t} says {k.width} x {k.height}")
+        depth.append(_image_depth(m, depth_scale, where))
+        poses.append(bag.pose(base_frame, m, where))
+        sources.append(where)
+    if not depth:
+        raise ValueError(f"{bag.path}: topic {topic!r} has no messages")
+    return DepthViews(np.stack(depth), np.stack(poses), k, sources)
+
+
 def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = None,
              cloud_topic: str | None = None, base_frame: str = "base_link",
              depth_scale: float = 0.001):
@@ -416,68 +492,13 @@ def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = N
     if not path.exists():
         raise ValueError(f"{path}: bag not found")
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        topics = {c.topic: c.msgtype for c in reader.connections}
-
-        def pick(wanted, kind):
-            if wanted is not None:
-                if wanted not in topics:
-                    raise ValueError(f"{path}: no topic {wanted!r} (topics: {sorted(topics)})")
-                if topics[wanted] != kind:
-                    raise ValueError(f"{path}: topic {wanted!r} is {topics[wanted]}, not {kind}")
-                return wanted
-            found = [t for t, k in topics.items() if k == kind]
-            return found[0] if len(found) == 1 else None
-
-        tf = TfBuffer()
-        for c, _, raw in reader.messages(connections=[c for c in reader.connections
-                                                      if c.topic in ("/tf", "/tf_static")]):
-            tf.add(reader.deserialize(raw, c.msgtype), c.topic == "/tf_static")
-
-        def messages(topic):
-            conns = [c for c in reader.connections if c.topic == topic]
-            return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
-
-        cloud_t = pick(cloud_topic, "sensor_msgs/msg/PointCloud2") if cloud_topic else None
-        depth_t = None if cloud_t else pick(depth_topic, "sensor_msgs/msg/Image")
+        bag = _Bag(path, reader)
+        cloud_t = bag.pick(cloud_topic, CLOUD) if cloud_topic else None
+        depth_t = None if cloud_t else bag.pick(depth_topic, IMAGE)
         if depth_t is None and cloud_t is None:
-            cloud_t = pick(None, "sensor_msgs/msg/PointCloud2")
+            cloud_t = bag.pick(None, CLOUD)
             if cloud_t is None:
-                raise ValueError(f"{path}: name --depth-topic or --cloud-topic (topics: {sorted(topics)})")
+                raise ValueError(f"{path}: name --depth-topic or --cloud-topic (topics: {sorted(bag.topics)})")
         if cloud_t is not None:
-            views = []
-            for m in messages(cloud_t):
-                where = f"{path}:{cloud_t}@{_stamp(m)}"
-                pts = _cloud_points(m, where)
-                try:
-                    pose = tf.lookup(base_frame, m.header.frame_id, _stamp(m))
-                except ValueError as err:
-                    raise ValueError(f"{where}: {err}") from None
-                views.append((pts.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32))
-            if not views:
-                raise ValueError(f"{path}: topic {cloud_t!r} has no messages")
-            return views
-        info_t = pick(info_topic, "sensor_msgs/msg/CameraInfo")
-        if info_t is None:
-            raise ValueError(f"{path}: name --info-topic (CameraInfo topics: "
-                             f"{[t for t, k in topics.items() if k == 'sensor_msgs/msg/CameraInfo']})")
-        infos = messages(info_t)
-        if not infos:
-            raise ValueError(f"{path}: topic {info_t!r} has no messages")
-        info = infos[0]
-        kk = np.asarray(info.k if hasattr(info, "k") else info.K, float).reshape(3, 3)  # ROS 2 / ROS 1
-        k = Intrinsics(width=int(info.width), height=int(info.height), fx=float(kk[0, 0]),
-                       fy=float(kk[1, 1]), cx=float(kk[0, 2]), cy=float(kk[1, 2]))
-        depth, poses, sources = [], [], []
-        for m in messages(depth_t):
-            where = f"{path}:{depth_t}@{_stamp(m)}"
-            if (m.width, m.height) != (k.width, k.height):
-                raise ValueError(f"{where}: image is {m.width} x {m.height} but {info_t} says {k.width} x {k.height}")
-            depth.append(_image_depth(m, depth_scale, where))
-            try:
-                poses.append(tf.lookup(base_frame, m.header.frame_id, _stamp(m)))
-            except ValueError as err:
-                raise ValueError(f"{where}: {err}") from None
-            sources.append(where)
-        if not depth:
-            raise ValueError(f"{path}: topic {depth_t!r} has no messages")
-        return DepthViews(np.stack(depth), np.stack(poses), k, sources)
+            return _bag_clouds(bag, cloud_t, base_frame)
+        return _bag_depth(bag, depth_t, info_topic, base_frame, depth_scale)

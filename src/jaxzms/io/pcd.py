@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io._atomic import atomic_open
+from jaxzms.io.atomic import atomic_open
 
 _TYPES = {
     ("F", 4): np.float32,

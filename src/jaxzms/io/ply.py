@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io._atomic import atomic_open
+from jaxzms.io.atomic import atomic_open
 
 _PLY_TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.kernels._checks import points_array, positive
+from jaxzms.kernels.checks import points_array, positive
 
 # RealSense D435 depth: about 87 x 58 degrees field of view at every listed resolution.
 D435_HFOV_DEG = 87.0

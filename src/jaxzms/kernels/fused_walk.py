@@ -15,8 +15,8 @@ On an H100 (jax 0.11.2, 2026-12-13) the Pallas kernel passes tests/test_fused_wa
 `neighbours.ball_walk` takes it on GPU. The Pallas Triton backend is deprecated in jax 0.11
 (Mosaic GPU is its successor); where it no longer imports, `ball_walk` falls back to XLA.
 
-The semantics are `ball_sums`'s exactly: the same grid (`neighbours.build_cell_grid`), the same
-slots, each cell scanned up to `max_nn` points, `truncated` where a cell around the query held
+The semantics are `ball_sums`'s exactly: the same grid (`cellgrid.build_cell_grid`), the same
+slots, each cell scanned up to `cell_capacity` points, `truncated` where a cell around the query held
 more; only the float summation order differs (results agree to float32 rounding).
 """
 
@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
-from jaxzms.kernels.neighbours import _PAIRS, build_cell_grid, inverse_permutation, slot_of
+from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation, slot_of
 
 BLOCK_Q = 64
 """Queries per block of the `lax.map` walk (consecutive rows of the slot-sorted cloud)."""
@@ -43,7 +43,7 @@ NUM_WARPS = 4
 """Triton warps per program of the Pallas kernel (2 and 4 within 10 %)."""
 
 
-def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: int, second: bool):
+def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, block_c: int, second: bool):
     """Ball sums of one block of queries that share few cells.
 
     Args:
@@ -77,7 +77,7 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
         d = (dx, dy, dz)
         terms = list(d)
         if second:
-            terms += [d[a] * d[b] for a, b in _PAIRS]
+            terms += [d[a] * d[b] for a, b in SECOND_MOMENT_PAIRS]
         accs = tuple(acc + jnp.sum(jnp.where(inside, t, 0.0), axis=1) for acc, t in zip(accs, terms))
         cnt = cnt + jnp.sum(inside.astype(jnp.int32), axis=1)
         return accs, cnt
@@ -92,10 +92,10 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
         slot = slot_of(cell[0] + di, cell[1] + dj, cell[2] + dk, table_size)
         first = start[slot]
         full = count[slot]
-        size = jnp.minimum(full, max_nn)
+        size = jnp.minimum(full, cell_capacity)
         steps = jax.lax.div(size + block_c - 1, block_c)
         state = jax.lax.fori_loop(0, steps, lambda j, s: tile(j, s, member, first, size), state)
-        return state, jnp.maximum(trunc, (full > max_nn).astype(jnp.int32))
+        return state, jnp.maximum(trunc, (full > cell_capacity).astype(jnp.int32))
 
     def group(carry):
         remaining, state, trunc_q = carry
@@ -123,12 +123,12 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, max_nn: int, block_c: in
 
 
 def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, qx_ref, qy_ref, qz_ref, cx_ref, cy_ref, cz_ref,
-                 start_ref, count_ref, *out_refs, max_nn: int, block_c: int, second: bool):
+                 start_ref, count_ref, *out_refs, cell_capacity: int, block_c: int, second: bool):
     # px/py/pz, start, count: whole arrays; queries, their cells, outputs: this program's block.
     q = (qx_ref[...], qy_ref[...], qz_ref[...])
     qc = (cx_ref[...], cy_ref[...], cz_ref[...])
     accs, cnt, trunc = _block_walk(q, qc, r2_ref[0], px_ref, py_ref, pz_ref, start_ref, count_ref,
-                                   max_nn=max_nn, block_c=block_c, second=second)
+                                   cell_capacity=cell_capacity, block_c=block_c, second=second)
     for ref, value in zip(out_refs, (*accs, cnt, trunc)):
         ref[...] = value
 
@@ -157,9 +157,9 @@ def _unsort(grid, outs, n, second):
 
 
 @functools.partial(
-    jax.jit, static_argnames=("max_nn", "second", "block_q", "block_c", "num_warps", "interpret")
+    jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c", "num_warps", "interpret")
 )
-def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
+def fused_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False,
                     block_q: int = GPU_BLOCK_Q, block_c: int = GPU_BLOCK_C,
                     num_warps: int = NUM_WARPS, interpret: bool = False):
     """`neighbours.ball_walk` as one Pallas kernel (GPU): same arguments, same results.
@@ -167,7 +167,7 @@ def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
       radius: metres (may be traced).
-      max_nn: most points scanned per cell (static).
+      cell_capacity: most points scanned per cell (static).
       second: also the six second-moment sums (static).
       block_q, block_c, num_warps: tile shape and Triton warps (static, powers of two).
       interpret: run in Pallas's interpreter (tests on CPU; slow for large clouds, since it
@@ -186,7 +186,7 @@ def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
         [jax.ShapeDtypeStruct((total,), jnp.float32)] * n_acc
         + [jax.ShapeDtypeStruct((total,), jnp.int32)] * 2
     )
-    kernel = functools.partial(_walk_kernel, max_nn=max_nn, block_c=block_c, second=second)
+    kernel = functools.partial(_walk_kernel, cell_capacity=cell_capacity, block_c=block_c, second=second)
     whole = pl.BlockSpec()
     block = pl.BlockSpec((block_q,), lambda i: (i,))
     outs = pl.pallas_call(
@@ -202,8 +202,8 @@ def fused_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
     return _unsort(grid, outs, n, second)
 
 
-@functools.partial(jax.jit, static_argnames=("max_nn", "second", "block_q", "block_c"))
-def blocked_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
+@functools.partial(jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c"))
+def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False,
                       block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
     """The fused kernel's block body under `lax.map` (XLA, any backend): same results."""
     n = points.shape[0]
@@ -219,7 +219,7 @@ def blocked_ball_walk(points, use, radius, max_nn: int, *, second: bool = False,
 
         accs, cnt, trunc = _block_walk(
             tuple(cut(a) for a in (px, py, pz)), tuple(cut(c) for c in cells), r2,
-            px, py, pz, grid.start, grid.count, max_nn=max_nn, block_c=block_c, second=second,
+            px, py, pz, grid.start, grid.count, cell_capacity=cell_capacity, block_c=block_c, second=second,
         )
         return (*accs, cnt, trunc)
 

@@ -25,13 +25,15 @@ masks, so one scene's ranking jits and vmaps over scenes.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from jaxzms.kernels.cellgrid import inverse_permutation
 from jaxzms.kernels.hashing import hash_keys
-from jaxzms.kernels.neighbours import inverse_permutation
+from jaxzms.kernels.overflow import Overflow, flag
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,8 +45,10 @@ class LocomoParams:
       num_anchors: anchor points drawn per scene.
       partners: partner points kept per anchor (the most antipodal).
       rotations: approach directions per point pair.
-      cone: friction-cone half angle, atan(mu).
-      max_tilt: largest angle of the approach from straight down (-z of the cloud's frame).
+      friction: Coulomb coefficient mu of the antipodal test; the friction cone's half angle is
+        atan(mu) (`cone`).
+      max_tilt_deg: largest angle of the approach from straight down (-z of the cloud's frame),
+        degrees (`max_tilt` in radians).
       contact_depth: an object point is under a pad when it lies within this distance in front of
         the pad plane (towards the other finger) or `clearance` behind it.
       clearance: free space a finger, the palm and the bench keep from the cloud.
@@ -67,8 +71,8 @@ class LocomoParams:
     num_anchors: int = 256
     partners: int = 2
     rotations: int = 10
-    cone: float = 0.2915  # atan(0.3)
-    max_tilt: float = 1.0472  # 60 degrees
+    friction: float = 0.3
+    max_tilt_deg: float = 60.0
     contact_depth: float = 0.004
     clearance: float = 0.002
     min_contacts: int = 5
@@ -79,6 +83,21 @@ class LocomoParams:
     weights: tuple[float, float] = (0.5, 0.5)
     centroid_sigma: float | None = None
     chunk: int = 16
+
+    @property
+    def cone(self) -> float:
+        """Friction-cone half angle atan(mu), radians."""
+        return math.atan(self.friction)
+
+    @property
+    def max_tilt(self) -> float:
+        """`max_tilt_deg` in radians."""
+        return math.radians(self.max_tilt_deg)
+
+    def kernel_params(self) -> "LocomoParams":
+        """These parameters as a plain `LocomoParams` (a subclass's extra fields dropped), the
+        static argument the kernels compile for."""
+        return LocomoParams(**{f.name: getattr(self, f.name) for f in dataclasses.fields(LocomoParams)})
 
 
 class Pairs(NamedTuple):
@@ -107,6 +126,7 @@ class Grasps(NamedTuple):
         pair's scores may be inexact: grow the capacity).
       neighbourhood: (M,) int32 points in the larger of the pair's two contact neighbourhoods
         (the contact capacity that would have sufficed).
+      flags: (M,) int32 `Overflow` code: CONTACTS_FULL where `overflow`.
     """
 
     centre: jax.Array
@@ -119,6 +139,7 @@ class Grasps(NamedTuple):
     reason: jax.Array
     overflow: jax.Array
     neighbourhood: jax.Array
+    flags: jax.Array
 
 
 def anchor_priority(n: int, seed) -> jax.Array:
@@ -295,9 +316,122 @@ def _map_valid_first(fn, skip, args, ok, chunk: int):
     return tuple(o[inverse] for o in outs)
 
 
+class PairFrames(NamedTuple):
+    """A chunk of C point pairs' frames (`_pair_frames`), the rotations' cos / sin apart.
+
+    Attributes:
+      centre: (C, 3); axis: (C, 3) closing axis; width: (C,); u0, u1: (C, 3) the most downward
+      approach and axis x u0 (rotation theta gives z = cos u0 + sin u1, y = sin u0 - cos u1).
+    """
+
+    centre: jax.Array
+    axis: jax.Array
+    width: jax.Array
+    u0: jax.Array
+    u1: jax.Array
+
+
+def _local(f: PairFrames, cos, sin, d):
+    """Offsets d (C, K, 3) from each pair's centre in its frames: x (C, 1, K), y, z (C, R, K)."""
+    x = jnp.sum(d * f.axis[:, None], -1)[:, None]
+    pu = jnp.sum(d * f.u0[:, None], -1)[:, None]
+    pv = jnp.sum(d * f.u1[:, None], -1)[:, None]
+    return x, sin[None, :, None] * pu - cos[None, :, None] * pv, cos[None, :, None] * pu + sin[None, :, None] * pv
+
+
+def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams):
+    """(C, R) bool: a finger's swept box or the palm meets a point of `col` (Nc, 3; +inf rows are
+    no points)."""
+    x, ly, lz = _local(f, cos, sin, col[None] - f.centre[:, None])
+    w = f.width[:, None, None]
+    hits = _hits(jnp.abs(x), ly, lz, w, _outer(f.width, params)[:, None, None], params)
+    return jnp.any(hits, axis=-1)
+
+
+def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
+    """((C, R) the fingers or the palm reach below the bench top plus clearance, (C, R) the
+    approach is more than max_tilt from straight down)."""
+    g = params.gripper
+    hw, hh = g.pad_width / 2, g.pad_height / 2
+    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
+    kx, ky, kz = f.axis[:, None, 2], yax[..., 2], zax[..., 2]
+    cz = f.centre[:, None, 2]
+    o = _outer(f.width, params)[:, None]
+    fmin = _box_min_z(cz, kx, ky, kz, (-o, -hw, -g.finger_length), (o, hw, hh))
+    pmin = _box_min_z(cz, kx, ky, kz, (-px, -py, -g.finger_length - pz), (px, py, -g.finger_length))
+    bench = jnp.minimum(fmin, pmin) < params.bench_z + params.clearance
+    tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
+    return bench, tilt
+
+
+def pad_contact_scores(q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int,
+                       sigma_inv, params: LocomoParams):
+    """C_i of eq. 2.8 for one finger over its gathered neighbourhood.
+
+    Args:
+      q: (C, K, 3) gathered cloud points minus the pair's centre (+inf rows: none);
+        s_obj: (C, K, 3) their ZMS.
+      finger: 0 (pad plane at x = -w/2, facing +x) or 1 (x = +w/2, facing -x).
+      pad_shift: (2, ny, nz, 3) the pads' ZMS in the gripper frame.
+
+    Returns:
+      (C_i (C, R) float32, points under the pad (C, R) int32).
+    """
+    g = params.gripper
+    hw, hh = g.pad_width / 2, g.pad_height / 2
+    ny, nz = pad_shift.shape[1:3]
+    sign = 1.0 if finger else -1.0
+    qx, qy, qz = _local(f, cos, sin, q)
+    depth_in = sign * (sign * f.width[:, None, None] / 2 - qx)  # > 0 in front of the pad
+    under = ((jnp.abs(qy) <= hw) & (jnp.abs(qz) <= hh) & (depth_in >= -params.clearance)
+             & (depth_in <= params.contact_depth) & jnp.isfinite(qx))
+    iy = jnp.clip(jnp.floor((qy + hw) / (2 * hw) * ny).astype(jnp.int32), 0, ny - 1)
+    iz = jnp.clip(jnp.floor((qz + hh) / (2 * hh) * nz).astype(jnp.int32), 0, nz - 1)
+    nf = pad_shift[finger][iy, iz]  # (C, R, K, 3) gripper frame
+    nf_world = (nf[..., 0:1] * f.axis[:, None, None] + nf[..., 1:2] * yax[:, :, None]
+                + nf[..., 2:3] * zax[:, :, None])
+    eps = s_obj[:, None] - nf_world
+    c_rho = jnp.exp(-0.5 * jnp.einsum("...i,ij,...j->...", eps, sigma_inv, eps))
+    cnt = jnp.sum(under, axis=-1)
+    return jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1), cnt.astype(jnp.int32)
+
+
+def first_failure(ok0, tilt, bench, collide, few):
+    """(C, R) int32 `Grasps.reason`: the first failed test, 0 where all pass."""
+    return jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
+        collide, 4, jnp.where(few, 5, 0))))).astype(jnp.int32)
+
+
+def contact_neighbourhoods(points, valid, pairs: Pairs, params: LocomoParams, cap: int, chunk: int):
+    """For each pair, the cloud points within `pad_reach` of each pad centre (the pair's two
+    points), compacted to `cap` indices (n: none): (idx1 (M, cap), size1 (M,), idx2, size2).
+    The first pad's neighbourhood is its anchor's, found once per anchor (all partners of an
+    anchor share it), the second pad's once per pair."""
+    n = points.shape[0]
+    r_pad = pad_reach(params)
+    pts = jnp.where(valid[:, None], points, jnp.inf)
+
+    def near(p):  # (C, 3)
+        inside = jnp.sum((pts[None] - p[:, None]) ** 2, -1) <= r_pad * r_pad  # (C, N)
+        idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(inside)
+        return idx, jnp.sum(inside, axis=1, dtype=jnp.int32)
+
+    def far(p):  # what `near` gives a row that is skipped: nothing near
+        return jnp.full((p.shape[0], cap), n, jnp.int32), jnp.zeros((p.shape[0],), jnp.int32)
+
+    partners = pairs.first.shape[1]
+    idx_a, size_a = _map_valid_first(near, far, (points[pairs.first[:, 0]],), jnp.any(pairs.ok, axis=1), chunk)
+    idx2, size2 = _map_valid_first(near, far, (points[pairs.second.reshape(-1)],), pairs.ok.reshape(-1), chunk)
+    return jnp.repeat(idx_a, partners, axis=0), jnp.repeat(size_a, partners, axis=0), idx2, size2
+
+
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
                  params: LocomoParams, sigma_inv) -> Grasps:
     """Score every (pair, rotation) candidate of one scene.
+
+    Stages per chunk of pairs: frames, swept-box collisions (`swept_collisions`, if
+    `params.collisions`), bench and tilt (`bench_and_tilt`), contact scores per pad
+    (`pad_contact_scores` over `contact_neighbourhoods`), first failed test, R (eq. 2.9).
 
     Args:
       points: (N, 3) cloud; shift: (N, 3) its ZMS n_rho; valid: (N,) bool.
@@ -307,126 +441,52 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
       pairs: from `antipodal_pairs`.
       sigma_inv: (3, 3) inverse covariance Sigma^-1 of eq. 2.5.
     """
-    g = params.gripper
     n = points.shape[0]
     pad_shift = jnp.asarray(pad_shift, jnp.float32)
-    ny, nz = pad_shift.shape[1:3]
-    first = pairs.first.reshape(-1)
-    second = pairs.second.reshape(-1)
-    pair_ok = pairs.ok.reshape(-1)
+    first, second, pair_ok = pairs.first.reshape(-1), pairs.second.reshape(-1), pairs.ok.reshape(-1)
     m = first.shape[0]
     centre, a, width, b0, e2, cos, sin = _pair_frames(
         points[first], points[second], params.rotations, params.max_tilt)
     col = jnp.where(collision_valid[:, None], collision, jnp.inf)
     cap = min(params.contact_capacity, n)
-    hw, hh = g.pad_width / 2, g.pad_height / 2
-    px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
-    clr, depth = params.clearance, params.contact_depth
-    r_pad = pad_reach(params)
     pts_pad = jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)])
     shift_pad = jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)])
     centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
+    chunk = max(1, min(params.chunk, m))
+    r = params.rotations
 
-    def one_chunk(args):
-        c, ax, w, u0, u1, ok0, idx1, size1, idx2, size2 = args  # (C, 3) ... (C,)
-        # Local axes per rotation: z = cos b0 + sin e2, y = sin b0 - cos e2.
+    def one_chunk(c, ax, w, u0, u1, ok0, idx1, size1, idx2, size2):  # (C, 3) ... (C,)
+        f = PairFrames(c, ax, w, u0, u1)
         zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
         yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
-        outer = _outer(w, params)
-        if params.collisions:
-            # --- collision: the cloud in each pair's frame, then per rotation
-            d = col[None] - c[:, None]  # (C, Nc, 3)
-            x = jnp.abs(jnp.sum(d * ax[:, None], -1))[:, None]  # (C, 1, Nc)
-            pu = jnp.sum(d * u0[:, None], -1)[:, None]
-            pv = jnp.sum(d * u1[:, None], -1)[:, None]
-            ly = sin[None, :, None] * pu - cos[None, :, None] * pv  # (C, R, Nc)
-            lz = cos[None, :, None] * pu + sin[None, :, None] * pv
-            hits = _hits(x, ly, lz, w[:, None, None], outer[:, None, None], params)
-            collide = jnp.any(hits, axis=-1)  # (C, R)
-        else:
-            collide = jnp.zeros((c.shape[0], cos.shape[0]), bool)
-        # --- bench: lowest point of the fingers and the palm
-        kx, ky, kz = ax[:, None, 2], yax[..., 2], zax[..., 2]
-        cz = c[:, None, 2]
-        o = outer[:, None]
-        fmin = _box_min_z(cz, kx, ky, kz, (-o, -hw, -g.finger_length), (o, hw, hh))
-        pmin = _box_min_z(cz, kx, ky, kz, (-px, -py, -g.finger_length - pz), (px, py, -g.finger_length))
-        bench = jnp.minimum(fmin, pmin) < params.bench_z + clr
-        tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
-        # --- contacts: the cloud points near each pad centre, gathered once per pair
-        def contact(idx, size, sign, f):
-            # idx: (C, K) the cloud points within the pad's reach of its centre (`near`).
-            over = size > cap
-            q = pts_pad[idx] - c[:, None]  # (C, K, 3)
-            s_obj = shift_pad[idx]
-            qx = jnp.sum(q * ax[:, None], -1)[:, None]  # (C, 1, K)
-            qu = jnp.sum(q * u0[:, None], -1)[:, None]
-            qv = jnp.sum(q * u1[:, None], -1)[:, None]
-            qy = sin[None, :, None] * qu - cos[None, :, None] * qv  # (C, R, K)
-            qz = cos[None, :, None] * qu + sin[None, :, None] * qv
-            plane = sign * w[:, None, None] / 2  # pad plane x
-            depth_in = (sign * (plane - qx))  # > 0 in front of the pad (towards the other)
-            under = ((jnp.abs(qy) <= hw) & (jnp.abs(qz) <= hh) & (depth_in >= -clr)
-                     & (depth_in <= depth) & jnp.isfinite(qx))
-            iy = jnp.clip(jnp.floor((qy + hw) / (2 * hw) * ny).astype(jnp.int32), 0, ny - 1)
-            iz = jnp.clip(jnp.floor((qz + hh) / (2 * hh) * nz).astype(jnp.int32), 0, nz - 1)
-            nf = pad_shift[f][iy, iz]  # (C, R, K, 3) gripper frame
-            nf_world = (nf[..., 0:1] * ax[:, None, None] + nf[..., 1:2] * yax[:, :, None]
-                        + nf[..., 2:3] * zax[:, :, None])
-            eps = s_obj[:, None] - nf_world
-            mahal = jnp.einsum("...i,ij,...j->...", eps, sigma_inv, eps)
-            c_rho = jnp.exp(-0.5 * mahal)
-            cnt = jnp.sum(under, axis=-1)
-            c_i = jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1)
-            return c_i, cnt.astype(jnp.int32), over, size
-
-        c1, n1, o1, s1 = contact(idx1, size1, -1.0, 0)
-        c2, n2, o2, s2 = contact(idx2, size2, 1.0, 1)
+        collide = (swept_collisions(col, f, cos, sin, params) if params.collisions
+                   else jnp.zeros((c.shape[0], r), bool))
+        bench, tilt = bench_and_tilt(f, yax, zax, params)
+        c1, n1 = pad_contact_scores(pts_pad[idx1] - c[:, None], shift_pad[idx1], f, yax, zax, cos, sin,
+                                    pad_shift, 0, sigma_inv, params)
+        c2, n2 = pad_contact_scores(pts_pad[idx2] - c[:, None], shift_pad[idx2], f, yax, zax, cos, sin,
+                                    pad_shift, 1, sigma_inv, params)
         few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
-        reason = jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
-            collide, 4, jnp.where(few, 5, 0)))))
-        good = reason == 0
-        w1, w2 = params.weights
-        score = jnp.power(c1, w1) * jnp.power(c2, w2)
+        reason = first_failure(ok0, tilt, bench, collide, few)
+        score = jnp.power(c1, params.weights[0]) * jnp.power(c2, params.weights[1])
         if params.centroid_sigma is not None:
-            dc = jnp.sum((c - centroid) ** 2, -1)
-            score = score * jnp.exp(-0.5 * dc / params.centroid_sigma**2)[:, None]
-        score = jnp.where(good, score, 0.0)
+            score = score * jnp.exp(-0.5 * jnp.sum((c - centroid) ** 2, -1) / params.centroid_sigma**2)[:, None]
+        score = jnp.where(reason == 0, score, 0.0)
         rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
-        return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, good,
-                reason.astype(jnp.int32), o1 | o2,
-                jnp.maximum(s1, s2))
-
-    chunk = max(1, min(params.chunk, m))
-
-    # Pad centres are the pair's two points: the first pad's neighbourhood is its anchor's, found
-    # once per anchor (all partners of an anchor share it), the second pad's once per pair.
-    def near(p):  # (C, 3) -> the cloud points within the pad's reach, compacted to `cap`
-        inside = jnp.sum((pts_pad[None, :n] - p[:, None]) ** 2, -1) <= r_pad * r_pad  # (C, N)
-        idx = jax.vmap(lambda mm: jnp.nonzero(mm, size=cap, fill_value=n)[0])(inside)
-        return idx, jnp.sum(inside, axis=1, dtype=jnp.int32)
-
-    def far(p):  # what `near` gives a row that is skipped: nothing near
-        return jnp.full((p.shape[0], cap), n, jnp.int32), jnp.zeros((p.shape[0],), jnp.int32)
-
-    partners = pairs.first.shape[1]
-    anchor_ok = jnp.any(pairs.ok, axis=1)
-    idx_a, size_a = _map_valid_first(near, far, (points[pairs.first[:, 0]],), anchor_ok, chunk)
-    idx1, size1 = jnp.repeat(idx_a, partners, axis=0), jnp.repeat(size_a, partners, axis=0)
-    idx2, size2 = _map_valid_first(near, far, (points[second],), pair_ok, chunk)
+        return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, reason == 0, reason,
+                (size1 > cap) | (size2 > cap), jnp.maximum(size1, size2))
 
     def skipped(*args):  # what `one_chunk` gives a chunk of pairs without a partner
         c = args[0].shape[0]
-        r = cos.shape[0]
         zf, zi = jnp.zeros((c, r), jnp.float32), jnp.zeros((c, r), jnp.int32)
         return (jnp.zeros((c, r, 3, 3), jnp.float32), jnp.zeros((c, r, 2), jnp.float32),
                 jnp.zeros((c, r, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
                 jnp.zeros((c,), jnp.int32))
 
-    outs = _map_valid_first(lambda *xs: one_chunk(xs), skipped,
-                            (centre, a, width, b0, e2, pair_ok, idx1, size1, idx2, size2), pair_ok, chunk)
+    hoods = contact_neighbourhoods(points, valid, pairs, params, cap, chunk)
+    outs = _map_valid_first(one_chunk, skipped, (centre, a, width, b0, e2, pair_ok, *hoods), pair_ok, chunk)
     rot, contact, contacts, score, good, reason, over, size = outs
-    r = params.rotations
+    over = over & pair_ok
     return Grasps(
         centre=jnp.broadcast_to(centre[:, None], (m, r, 3)),
         rotation=rot,
@@ -436,8 +496,9 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         score=score,
         valid=good,
         reason=reason,
-        overflow=over & pair_ok,
+        overflow=over,
         neighbourhood=jnp.where(pair_ok, size, 0),
+        flags=flag(over, Overflow.CONTACTS_FULL),
     )
 
 

@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels._checks import cloud_arguments
-from jaxzms.kernels.zms import ZeroMomentShift
+from jaxzms.kernels.checks import cloud_arguments, renamed_capacity
+from jaxzms.kernels.zms import ZeroMomentShift, ball_flags
 
 MIN_POINTS = 3
 """A ball needs at least this many points (the point included) to define a plane."""
@@ -30,14 +30,16 @@ class Normals(NamedTuple):
       curvature: (N,) float32 surface variation lambda_0 / (lambda_0 + lambda_1 + lambda_2)
         (PCL's `curvature`); 0 where the normal is zero.
       count: (N,) int32 points in the ball, the point included.
-      overflow: (N,) bool, the ball or a grid cell around the point held more than `max_nn`
+      overflow: (N,) bool, the ball or a grid cell around the point held more than `cell_capacity`
         points; where True the row may be inexact.
+      flags: (N,) int32 `Overflow` code per row, as `ZeroMomentShift.flags`.
     """
 
     normal: jax.Array
     curvature: jax.Array
     count: jax.Array
     overflow: jax.Array
+    flags: jax.Array
 
 
 def _covariance(s1, s2, n):
@@ -91,34 +93,38 @@ def sym3_eig_smallest(cov):
     return evals, normal
 
 
-def estimate_normals(points, radius, *, valid=None, max_nn: int = 64, viewpoint=None) -> Normals:
+def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
+                     max_nn: int | None = None) -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
 
     Args:
       points: (N, 3) float, metres; rows with NaN or inf are invalid.
       radius: ball radius, metres, > 0 (may be traced).
       valid: optional (N,) bool mask.
-      max_nn: capacity: most points one ball, and one grid cell, may hold.
+      cell_capacity: the most points scanned per grid cell, as `zero_moment_shift`'s (not a
+        neighbour cap: the ball itself may hold more).
       viewpoint: optional (3,) point; normals are flipped so that n . (viewpoint - X) >= 0.
+      max_nn: the old name of `cell_capacity` (deprecated).
 
     Returns:
       Normals.
     """
-    return ball_features(points, radius, valid=valid, max_nn=max_nn, viewpoint=viewpoint)[1]
+    cell_capacity = renamed_capacity(cell_capacity, max_nn)
+    return ball_features(points, radius, valid=valid, cell_capacity=cell_capacity, viewpoint=viewpoint)[1]
 
 
-def ball_features(points, radius, *, valid=None, max_nn: int = 64, viewpoint=None):
+def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None):
     """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.
 
     Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals
     `zero_moment_shift(points, radius, ...)` (the same sums in the same order).
     """
-    points, use, max_nn = cloud_arguments(points, radius, valid, max_nn)
+    points, use, cell_capacity = cloud_arguments(points, radius, valid, cell_capacity)
     if points.shape[0] == 0:
         empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
-        return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool)),
-                Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool)))
-    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, max_nn, second=True)
+        return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none),
+                Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool), none))
+    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, cell_capacity, second=True)
     shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)
@@ -133,7 +139,7 @@ def ball_features(points, radius, *, valid=None, max_nn: int = 64, viewpoint=Non
     total = jnp.sum(jnp.maximum(evals, 0.0), axis=1)
     curvature = jnp.where(ok & (total > 0), jnp.maximum(evals[:, 0], 0.0) / jnp.where(total > 0, total, 1.0), 0.0)
     count = jnp.where(use, count, 0)
-    overflow = use & (truncated | (count > max_nn))
+    flags = ball_flags(use, truncated, count, cell_capacity)
     moment = jnp.where(use[:, None], points + shift, 0.0)
-    return (ZeroMomentShift(shift, moment, count, overflow),
-            Normals(normal, curvature, count, overflow))
+    return (ZeroMomentShift(shift, moment, count, flags != 0, flags),
+            Normals(normal, curvature, count, flags != 0, flags))

@@ -8,7 +8,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import hashing
-from jaxzms.kernels._checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels.overflow import Overflow, flag
 
 # floor(x / leaf) must fit in int32; beyond this the voxel index is not representable.
 _INDEX_LIMIT = 2.0**31 - 256
@@ -23,12 +24,14 @@ class VoxelGrid(NamedTuple):
       count: () int32, number of occupied voxels (may exceed M, see `overflow`).
       overflow: () bool, True if occupied voxels did not fit in M rows (the rows past M are
         dropped) or a valid point was so far out that its voxel index does not fit in int32.
+      flags: () int32 `Overflow` code saying which: VOXELS_FULL, INDEX_RANGE.
     """
 
     points: jax.Array
     valid: jax.Array
     count: jax.Array
     overflow: jax.Array
+    flags: jax.Array
 
 
 def crop_box(points, valid, lower, upper) -> jax.Array:
@@ -100,7 +103,7 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     use = finite_rows(points) if valid is None else valid & finite_rows(points)
     if n == 0:
         zeros = jnp.zeros((m, 3), jnp.float32)
-        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), jnp.bool_(False))
+        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), jnp.bool_(False), jnp.int32(0))
 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
@@ -122,4 +125,5 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     out_valid = jnp.arange(m) < count
     centroid = points[jnp.maximum(first_of, 0)] + sums / jnp.maximum(counts, 1.0)[:, None]
     centroid = jnp.where(out_valid[:, None], centroid, 0.0)
-    return VoxelGrid(centroid, out_valid, count, (count > m) | far)
+    flags = flag(count > m, Overflow.VOXELS_FULL) | flag(far, Overflow.INDEX_RANGE)
+    return VoxelGrid(centroid, out_valid, count, flags != 0, flags)

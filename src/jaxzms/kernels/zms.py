@@ -8,7 +8,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels._checks import cloud_arguments
+from jaxzms.kernels.checks import cloud_arguments, renamed_capacity
+from jaxzms.kernels.overflow import Overflow, flag
 
 
 class ZeroMomentShift(NamedTuple):
@@ -18,17 +19,28 @@ class ZeroMomentShift(NamedTuple):
       shift: (N, 3) float32, metres: n_rho = M0 - X; zeros for invalid points.
       moment: (N, 3) float32, metres: the zero moment M0 (mean of the ball); zeros for invalid.
       count: (N,) int32, points in the closed ball, X itself included; 0 for invalid points.
-      overflow: (N,) bool, the ball held more than `max_nn` points or a grid cell around X did;
-        where True the row may be inexact, elsewhere it is exact.
+      overflow: (N,) bool, `flags` != 0: where True the row may be inexact, elsewhere it is
+        exact.
+      flags: (N,) int32 `Overflow` code per row: CELL_CUT (a cell around X held more than
+        `cell_capacity` points: the sums were cut), BALL_OVER (the ball did: informational, the
+        row is exact without CELL_CUT).
     """
 
     shift: jax.Array
     moment: jax.Array
     count: jax.Array
     overflow: jax.Array
+    flags: jax.Array
 
 
-def zero_moment_shift(points, radius, *, valid=None, max_nn: int = 64) -> ZeroMomentShift:
+def ball_flags(use, truncated, count, cell_capacity: int) -> jax.Array:
+    """(N,) int32 `Overflow` codes of ball-walk rows: CELL_CUT where a cell was cut, BALL_OVER
+    where the ball holds more than `cell_capacity` points; 0 for unused rows."""
+    return jnp.where(use, flag(truncated, Overflow.CELL_CUT) | flag(count > cell_capacity, Overflow.BALL_OVER), 0)
+
+
+def zero_moment_shift(points, radius, *, valid=None, cell_capacity: int = 64,
+                      max_nn: int | None = None) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 
     The ball B_rho(X) = {p : |p - X| <= radius} includes X itself. Membership is tested as
@@ -41,21 +53,24 @@ def zero_moment_shift(points, radius, *, valid=None, max_nn: int = 64) -> ZeroMo
         never in another point's ball.
       radius: rho in metres, > 0 (may be traced, e.g. vmapped over a sweep).
       valid: optional (N,) bool mask; masked points are neither queried nor neighbours.
-      max_nn: capacity: the most points scanned per grid cell (side ~ radius). `overflow`
-        flags a ball of more than max_nn points or a cut cell; the sums are exact wherever no
-        cell around the point holds more than max_nn (`jaxzms.host.first_capacity` gives such
-        a max_nn for a whole cloud).
+      cell_capacity: the most points scanned per grid cell (cells have a side of ~ radius; not
+        a neighbour cap as Open3D's `max_nn`: a ball may hold up to 27 cells' worth). The sums
+        are exact wherever no cell around the point holds more (`flags` has CELL_CUT where one
+        did); `jaxzms.capacity.cell_capacity_for` gives one that suffices for a whole cloud.
+      max_nn: the old name of `cell_capacity` (deprecated).
 
     Returns:
       ZeroMomentShift.
     """
-    points, use, max_nn = cloud_arguments(points, radius, valid, max_nn)
+    cell_capacity = renamed_capacity(cell_capacity, max_nn)
+    points, use, cell_capacity = cloud_arguments(points, radius, valid, cell_capacity)
     if points.shape[0] == 0:
         empty = jnp.zeros((0, 3), jnp.float32)
-        return ZeroMomentShift(empty, empty, jnp.zeros((0,), jnp.int32), jnp.zeros((0,), bool))
-    total, count, truncated = neighbours.ball_walk(points, use, radius, max_nn)
+        none = jnp.zeros((0,), jnp.int32)
+        return ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none)
+    total, count, truncated = neighbours.ball_walk(points, use, radius, cell_capacity)
     shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
     moment = jnp.where(use[:, None], points + shift, 0.0)
     count = jnp.where(use, count, 0)
-    overflow = use & (truncated | (count > max_nn))
-    return ZeroMomentShift(shift, moment, count, overflow)
+    flags = ball_flags(use, truncated, count, cell_capacity)
+    return ZeroMomentShift(shift, moment, count, flags != 0, flags)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io._atomic import atomic_open
+from jaxzms.io.atomic import atomic_open
 
 Mesh = tuple[np.ndarray, np.ndarray]  # vertices (V, 3) float, faces (F, 3) int, outward CCW
 

@@ -112,3 +112,10 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
         # One Warp call per scene model (the renderer batches worlds of one model).
         depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
     return ScanViews(np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0)
+
+
+def camera_poses_from_joints(joints) -> np.ndarray:
+    """(V, 4, 4) camera_depth_optical_frame -> base_link poses of the workcell's UR5 + D435 at
+    (V, 6) joint angles (radians): the kinematics `jaxzms.io.captures.read_depth_views` takes
+    for a joints file."""
+    return render.camera_poses(scn.Scene("ur5", ()).model(), np.asarray(joints, float))

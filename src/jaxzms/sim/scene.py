@@ -171,7 +171,7 @@ class Scene:
 
     def save(self, path) -> Path:
         """Write the MJCF (mesh paths relative to its folder): `python -m mujoco.viewer --mjcf PATH`."""
-        from jaxzms.io._atomic import atomic_open
+        from jaxzms.io.atomic import atomic_open
 
         path = Path(path)
         with atomic_open(path, "w") as f:

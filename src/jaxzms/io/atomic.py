@@ -24,3 +24,13 @@ def atomic_open(path, mode: str = "wb"):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def write_json(path, data: dict) -> Path:
+    """Write JSON atomically (indent 2, sorted keys; NumPy scalars as floats)."""
+    import json
+
+    with atomic_open(path, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True, default=float)
+        f.write("\n")
+    return Path(path)

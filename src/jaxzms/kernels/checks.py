@@ -64,13 +64,25 @@ def finite_rows(points: jax.Array) -> jax.Array:
     return jnp.all(jnp.isfinite(points), axis=-1)
 
 
-def cloud_arguments(points, radius, valid, max_nn):
+def cloud_arguments(points, radius, valid, cell_capacity):
     """The shared checks of the ball kernels: (points (N, 3) float32 with unusable rows zeroed,
-    use (N,) bool: finite and in `valid`, max_nn int)."""
+    use (N,) bool: finite and in `valid`, cell_capacity int)."""
     points = points_array("points", points, batch_ok=False)
     positive("radius", radius)
-    max_nn = capacity("max_nn", max_nn)
+    cell_capacity = capacity("cell_capacity", cell_capacity)
     n = points.shape[0]
     valid = valid_mask("valid", valid, (n,))
     use = finite_rows(points) if valid is None else valid & finite_rows(points)
-    return jnp.where(use[:, None], points, 0.0), use, max_nn
+    return jnp.where(use[:, None], points, 0.0), use, cell_capacity
+
+
+def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
+    """`cell_capacity`, or the deprecated `max_nn` where a caller still passes it (with a
+    DeprecationWarning: Open3D's `max_nn` caps neighbours, ours bounds points per cell)."""
+    if max_nn is None:
+        return cell_capacity
+    import warnings
+
+    warnings.warn("max_nn is now cell_capacity (the most points scanned per grid cell)",
+                  DeprecationWarning, stacklevel=3)
+    return max_nn
