@@ -17,7 +17,6 @@ import argparse
 import sys
 from pathlib import Path
 
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
@@ -51,15 +50,23 @@ def main() -> None:
         print(name, counts, flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     lines = ["scene,source," + ",".join(f"{v}mm" for v in LEAVES_MM)]
-    md = [f"Points after the assembly voxel grid ({args.resolution}, thesis poses); thesis values beside.", "",
-          "| scene | source | " + " | ".join(f"{v} mm" for v in LEAVES_MM) + " |", "|---|---|" + "---|" * len(LEAVES_MM)]
+    md = [
+        f"Points after the assembly voxel grid ({args.resolution}, thesis poses); thesis values beside.",
+        "",
+        "| scene | source | " + " | ".join(f"{v} mm" for v in LEAVES_MM) + " |",
+        "|---|---|" + "---|" * len(LEAVES_MM),
+    ]
     for name, counts in rows.items():
         lines.append(f"{name},jaxzms," + ",".join(map(str, counts)))
         md.append(f"| {name} | jaxzms | " + " | ".join(f"{c:,}" for c in counts) + " |")
         for tname, tvals in THESIS.items():
             if tname.split(" ")[0] == name:
                 lines.append(f"{tname},thesis," + ",".join(str(tvals.get(v, "")) for v in LEAVES_MM))
-                md.append(f"| {tname} | thesis | " + " | ".join(f"{tvals[v]:,}" if v in tvals else "" for v in LEAVES_MM) + " |")
+                md.append(
+                    f"| {tname} | thesis | "
+                    + " | ".join(f"{tvals[v]:,}" if v in tvals else "" for v in LEAVES_MM)
+                    + " |"
+                )
     (args.out / "points_vs_voxel.csv").write_text("\n".join(lines) + "\n")
     (args.out / "points_vs_voxel.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

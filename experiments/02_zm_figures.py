@@ -2,8 +2,9 @@
 
 For the disk, the bowl and the gear (1 mm voxels), one column per rho: the cloud coloured by
 |n_rho| (top), and a 4 mm slab through the object with the cloud in grey and its ZM points in
-black (bottom; the thesis's white cloud / black ZM points). With larger rho the bowl's ZM points sink into its concave surface and the
-gear's teeth and the disk's rim stand out, as in the thesis.
+black (bottom; the thesis's white cloud / black ZM points). With larger rho the bowl's ZM points
+sink into its concave surface and the gear's teeth and the disk's rim stand out, as in the
+thesis.
 
 Usage:
   python experiments/02_zm_figures.py
@@ -15,8 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
 from _common import RESULTS, scan_cloud  # noqa: E402
+
 import jaxzms  # noqa: E402
 
 if __name__ == "__main__":
@@ -29,8 +30,15 @@ if __name__ == "__main__":
         for k, rho in enumerate([0.002, 0.004, 0.008]):
             rep = jaxzms.zms(cloud, rho)
             ax = fig.add_subplot(2, 3, k + 1, projection="3d")
-            sc = ax.scatter(*cloud.T, s=0.3, c=rep.norm * 1e3, cmap="viridis", vmin=0,
-                            vmax=np.percentile(rep.norm, 99) * 1e3, depthshade=False)
+            sc = ax.scatter(
+                *cloud.T,
+                s=0.3,
+                c=rep.norm * 1e3,
+                cmap="viridis",
+                vmin=0,
+                vmax=np.percentile(rep.norm, 99) * 1e3,
+                depthshade=False,
+            )
             ax.set_title(f"{name}: rho {rho * 1e3:g} mm (colour: |n_rho| mm)")
             ax.view_init(elev=35, azim=-60)
             ax.set_box_aspect(np.ptp(cloud, axis=0))

@@ -10,8 +10,8 @@ Writes experiments/results/door_handle_edge.md.
 """
 
 import numpy as np
-
 from _common import save_results, scan_cloud
+
 import jaxzms
 
 THESIS = {0.002: 6.93e-4, 0.004: 1.243e-3, 0.008: 2.329e-3}
@@ -19,12 +19,17 @@ THESIS = {0.002: 6.93e-4, 0.004: 1.243e-3, 0.008: 2.329e-3}
 if __name__ == "__main__":
     cloud = scan_cloud("door_handle", 0.001)
     index = int(np.argmax(cloud[:, 0]))
-    lines = [f"Door handle, 1 mm voxels, {len(cloud):,} points; edge point {index} at "
-             f"{np.round(cloud[index], 4).tolist()} m (base_link).", "",
-             "| rho (mm) | n_rho x (m) | n_rho y (m) | n_rho z (m) | length, jaxzms (m) | length, thesis (m) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        f"Door handle, 1 mm voxels, {len(cloud):,} points; edge point {index} at "
+        f"{np.round(cloud[index], 4).tolist()} m (base_link).",
+        "",
+        "| rho (mm) | n_rho x (m) | n_rho y (m) | n_rho z (m) | length, jaxzms (m) | length, thesis (m) |",
+        "|---|---|---|---|---|---|",
+    ]
     for rho, thesis in THESIS.items():
         rep = jaxzms.zms(cloud, rho)
         v = rep.shift[index]
-        lines.append(f"| {rho * 1e3:g} | {v[0]:.3e} | {v[1]:.3e} | {v[2]:.3e} | {np.linalg.norm(v):.3e} | {thesis:.3e} |")
+        lines.append(
+            f"| {rho * 1e3:g} | {v[0]:.3e} | {v[1]:.3e} | {v[2]:.3e} | {np.linalg.norm(v):.3e} | {thesis:.3e} |"  # noqa: E501 (a table row)
+        )
     save_results("door_handle_edge", lines)

@@ -13,8 +13,8 @@ import statistics
 import time
 
 import jax
-
 from _common import save_results, scan_cloud
+
 import jaxzms
 
 THESIS_S = {"clutter": {1: 11.3, 4: 12.8, 8: 18.8, 16: 44.8, 32: 137.0},
@@ -25,9 +25,13 @@ if __name__ == "__main__":
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
-    lines = [f"ZMS time, voxel 4 mm clouds, {jax.devices()[0].device_kind} ({jax.default_backend()}), median of "
-             f"{args.repeats} warm runs; the thesis: Python loop over a PCL octree, dual-core i5.", "",
-             "| scene | points | rho (mm) | first-call extra, compile (s; 0: cached) | jaxzms (s) | thesis (s) | speed-up |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"ZMS time, voxel 4 mm clouds, {jax.devices()[0].device_kind} ({jax.default_backend()}), median of "
+        f"{args.repeats} warm runs; the thesis: Python loop over a PCL octree, dual-core i5.",
+        "",
+        "| scene | points | rho (mm) | first-call extra, compile (s; 0: cached) | jaxzms (s) | thesis (s) | speed-up |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|---|---|",
+    ]
     for name in ["clutter", "bowl"]:
         cloud = scan_cloud(name, 0.004)
         for rho_mm, thesis in THESIS_S[name].items():
@@ -41,6 +45,8 @@ if __name__ == "__main__":
                 jax.block_until_ready(fn(cloud, rho_mm / 1000, cell_capacity=cap))
                 runs.append(time.perf_counter() - t0)
             med = statistics.median(runs)
-            lines.append(f"| {name} | {len(cloud):,} | {rho_mm} | {max(0.0, first - med):.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |")
+            lines.append(
+                f"| {name} | {len(cloud):,} | {rho_mm} | {max(0.0, first - med):.2f} | {med:.4f} | {thesis} | {thesis / med:,.0f}x |"  # noqa: E501 (a table row)
+            )
             print(lines[-1], flush=True)
     save_results("zms_time_vs_rho", lines)

@@ -12,8 +12,8 @@ Writes experiments/results/analytic_bias.{csv,md,png}.
 """
 
 import numpy as np
-
 from _common import RESULTS
+
 import jaxzms
 from jaxzms import shapes
 
@@ -27,13 +27,22 @@ def even_cylinder(radius, height, spacing):
     theta = np.arange(n_theta) * 2 * np.pi / n_theta
     z = np.arange(0, height, spacing)
     t, zz = np.meshgrid(theta, z)
-    return np.column_stack([radius * np.cos(t).ravel(), radius * np.sin(t).ravel(), zz.ravel()]).astype(np.float32)
+    return np.column_stack([radius * np.cos(t).ravel(), radius * np.sin(t).ravel(), zz.ravel()]).astype(
+        np.float32
+    )
 
 
 def main():
     rows = []
-    surfaces = [(f"sphere R={r * 1e3:g} mm", shapes.fibonacci_sphere(int(4 * np.pi * r**2 / 0.00025**2), r),
-                 lambda rho, r=r: rho**2 / (4 * r), None) for r in (0.025, 0.05, 0.1)]
+    surfaces = [
+        (
+            f"sphere R={r * 1e3:g} mm",
+            shapes.fibonacci_sphere(int(4 * np.pi * r**2 / 0.00025**2), r),
+            lambda rho, r=r: rho**2 / (4 * r),
+            None,
+        )
+        for r in (0.025, 0.05, 0.1)
+    ]
     cyl = even_cylinder(0.033, 0.2, 0.00025)
     surfaces.append(("cylinder R=33 mm", cyl, lambda rho: rho**2 / (8 * 0.033), cyl))
     for name, pts, analytic, raw in surfaces:
@@ -57,11 +66,19 @@ def main():
         f.writelines(f"{a},{b},{c},{d},{e:.1f},{g:.4f}\n" for a, b, c, d, e, g in rows)
     md = ["Median |n_rho| / analytic value (1 = unbiased), by leaf (rows) and rho (columns).", ""]
     for name in dict.fromkeys(r[0] for r in rows):
-        md += [f"**{name}**", "", "| leaf \\ rho | " + " | ".join(f"{r * 1e3:g} mm" for r in RADII) + " |",
-               "|---|" + "---|" * len(RADII)]
+        md += [
+            f"**{name}**",
+            "",
+            "| leaf \\ rho | " + " | ".join(f"{r * 1e3:g} mm" for r in RADII) + " |",
+            "|---|" + "---|" * len(RADII),
+        ]
         for leaf in LEAVES:
             vals = {r[2]: r[5] for r in rows if r[0] == name and r[1] == leaf}
-            md.append(f"| {leaf * 1e3:g} mm | " + " | ".join(f"{vals[r]:.2f}" if r in vals else "" for r in RADII) + " |")
+            md.append(
+                f"| {leaf * 1e3:g} mm | "
+                + " | ".join(f"{vals[r]:.2f}" if r in vals else "" for r in RADII)
+                + " |"
+            )
         md.append("")
     (RESULTS / "analytic_bias.md").write_text("\n".join(md))
     print("\n".join(md))

@@ -22,8 +22,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
 from _common import RESULTS, save_results, scan_cloud  # noqa: E402
+
 from jaxzms import grasp  # noqa: E402
 
 
@@ -35,7 +35,9 @@ def draw_boxes(ax, gs, gripper, k, colour):
         for centre, size in grasp.gripper_boxes(gripper, float(gs.width[i])):
             corners = (centre + signs * size) @ gs.rotation[i].T + gs.position[i]
             for a, b in edges:
-                ax.plot(*zip(corners[a], corners[b]), color=colour if i == 0 else "0.4", lw=1.2 if i == 0 else 0.6)
+                ax.plot(
+                    *zip(corners[a], corners[b]), color=colour if i == 0 else "0.4", lw=1.2 if i == 0 else 0.6
+                )
 
 
 if __name__ == "__main__":
@@ -49,10 +51,13 @@ if __name__ == "__main__":
     per_scene = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
     cfg = base
     dev = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
-    lines = [f"LoCoMo ranking, {base.gripper.name}, {base.partners} partners x {base.rotations} rotations "
-             f"per anchor; {dev}; warm = median of {args.repeats} calls of the whole ranking.", "",
-             "| scene | voxel (mm) | rho (mm) | anchors | scan points | ranked points | candidates | feasible (of those collision-tested) | first call (s) | warm (s) | best score | best width (mm) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"LoCoMo ranking, {base.gripper.name}, {base.partners} partners x {base.rotations} rotations "
+        f"per anchor; {dev}; warm = median of {args.repeats} calls of the whole ranking.",
+        "",
+        "| scene | voxel (mm) | rho (mm) | anchors | scan points | ranked points | candidates | feasible (of those collision-tested) | first call (s) | warm (s) | best score | best width (mm) |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     fig = plt.figure(figsize=(5 * len(args.scenes), 5))
     for k, name in enumerate(args.scenes):
         cloud = scan_cloud(name, 0.001)
@@ -68,8 +73,10 @@ if __name__ == "__main__":
         warm = statistics.median(runs)
         best = f"{gs.score[0]:.4f}" if len(gs.score) else "-"
         width = f"{gs.width[0] * 1e3:.1f}" if len(gs.score) else "-"
-        lines.append(f"| {name} | {cfg.voxel_size * 1e3:g} | {cfg.radius * 1e3:g} | {cfg.num_anchors} | {len(cloud):,} | {len(gs.cloud):,} | {gs.candidates:,} | {gs.feasible:,} | "
-                     f"{first:.2f} | {warm:.3f} | {best} | {width} |")
+        lines.append(
+            f"| {name} | {cfg.voxel_size * 1e3:g} | {cfg.radius * 1e3:g} | {cfg.num_anchors} | {len(cloud):,} | {len(gs.cloud):,} | {gs.candidates:,} | {gs.feasible:,} | "  # noqa: E501 (a table row)
+            f"{first:.2f} | {warm:.3f} | {best} | {width} |"
+        )
         print(lines[-1], flush=True)
         (RESULTS / f"locomo_{name}.json").write_text(json.dumps(gs.to_json(cfg), indent=1) + "\n")
         ax = fig.add_subplot(1, len(args.scenes), k + 1, projection="3d")

@@ -15,8 +15,8 @@ import statistics
 import time
 
 import jax
-
 from _common import save_results
+
 from jaxzms import Intrinsics, pipeline
 from jaxzms.sim import scan, scene
 
@@ -32,10 +32,13 @@ if __name__ == "__main__":
     args = ap.parse_args()
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480))
     dev = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
-    lines = [f"Scan time (six 640 x 480 views -> voxelised cloud + ZMS at rho = 4 x leaf), {dev}; the thesis: "
-             "Gazebo + PCL on a dual-core i5 (Table 6.2).", "",
-             "| scene | leaf (mm) | points | thesis points | render (s) | pipeline compile (s) | pipeline warm (s) | scan total warm (s) | thesis scan (s) | speed-up |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Scan time (six 640 x 480 views -> voxelised cloud + ZMS at rho = 4 x leaf), {dev}; the thesis: "
+        "Gazebo + PCL on a dual-core i5 (Table 6.2).",
+        "",
+        "| scene | leaf (mm) | points | thesis points | render (s) | pipeline compile (s) | pipeline warm (s) | scan total warm (s) | thesis scan (s) | speed-up |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, ref in THESIS.items():
         s = scene.named(name)
         t0 = time.perf_counter()
@@ -46,15 +49,24 @@ if __name__ == "__main__":
             runs = []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
-                pipeline.run_scan_clouds(views.depth, views.poses, leaf / 1000, 4 * leaf / 1000, cfg,
-                                         max_points=caps.capacities.max_points, cell_capacity=caps.capacities.cell_capacity)
+                pipeline.run_scan_clouds(
+                    views.depth,
+                    views.poses,
+                    leaf / 1000,
+                    4 * leaf / 1000,
+                    cfg,
+                    max_points=caps.capacities.max_points,
+                    cell_capacity=caps.capacities.cell_capacity,
+                )
                 runs.append(time.perf_counter() - t0)
             warm = statistics.median(runs)
             total = render + warm
             thesis_t = ref["time"]
             t_mid = sum(thesis_t) / 2 if isinstance(thesis_t, tuple) else thesis_t
             t_txt = f"{thesis_t[0]}-{thesis_t[1]}" if isinstance(thesis_t, tuple) else str(thesis_t)
-            lines.append(f"| {name} | {leaf} | {int(out.count[0]):,} | {ref['points'][leaf]:,} | {render:.2f} | "
-                         f"{caps.compile_s:.2f} | {warm:.3f} | {total:.2f} | {t_txt} | {t_mid / total:,.0f}x |")
+            lines.append(
+                f"| {name} | {leaf} | {int(out.count[0]):,} | {ref['points'][leaf]:,} | {render:.2f} | "
+                f"{caps.compile_s:.2f} | {warm:.3f} | {total:.2f} | {t_txt} | {t_mid / total:,.0f}x |"
+            )
             print(lines[-1], flush=True)
     save_results("scan_time", lines)

@@ -17,9 +17,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import save_results  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from _common import save_results  # noqa: E402
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
 
@@ -33,11 +33,14 @@ if __name__ == "__main__":
     rel = truth - [CAN_XY[0], CAN_XY[1], 0.0]
     side = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - CAN_R) < 1e-3
     top = np.abs(rel[:, 2] - CAN_H) < 1e-3
-    lines = ["Soda can, 640 x 480, voxel 1 mm, rho 8 mm; coverage: share of true-surface samples within "
-             "2 mm of a cloud point; top |n_rho|: points on the flat top at least 10 mm inside the rim "
-             "(analytic value 0).", "",
-             "| near (m) | noise sigma_d (px) | points | side covered | top covered | top median abs(n_rho) (mm) | top p95 (mm) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "Soda can, 640 x 480, voxel 1 mm, rho 8 mm; coverage: share of true-surface samples within "
+        "2 mm of a cloud point; top |n_rho|: points on the flat top at least 10 mm inside the rim "
+        "(analytic value 0).",
+        "",
+        "| near (m) | noise sigma_d (px) | points | side covered | top covered | top median abs(n_rho) (mm) | top p95 (mm) |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|---|---|",
+    ]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for near in NEAR:
         for noise in NOISE:
@@ -53,12 +56,16 @@ if __name__ == "__main__":
             t = norm[on_top] * 1e3
             med = f"{np.median(t):.4f}" if len(t) else "-"
             p95 = f"{np.percentile(t, 95):.4f}" if len(t) else "-"
-            lines.append(f"| {near} | {noise} | {n:,} | {np.mean(d[side] < 0.002):.1%} | {np.mean(d[top] < 0.002):.1%} | {med} | {p95} |")
+            lines.append(
+                f"| {near} | {noise} | {n:,} | {np.mean(d[side] < 0.002):.1%} | {np.mean(d[top] < 0.002):.1%} | {med} | {p95} |"  # noqa: E501 (a table row)
+            )
             print(lines[-1], flush=True)
             if noise == 0.0:
                 ax = axes[NEAR.index(near)]
                 keep = np.abs(pts[:, 1]) < 0.05
-                ax.scatter(pts[keep, 0], pts[keep, 2], s=0.3, c=norm[keep] * 1e3, cmap="viridis", vmin=0, vmax=2)
+                ax.scatter(
+                    pts[keep, 0], pts[keep, 2], s=0.3, c=norm[keep] * 1e3, cmap="viridis", vmin=0, vmax=2
+                )
                 ax.set_title(f"near cut-off {near} m: {n:,} points")
                 ax.set_xlabel("x (m)")
                 ax.set_ylabel("z (m)")

@@ -48,7 +48,9 @@ def main() -> None:
     biggest = max(args.worlds)
     distinct = min(args.render_worlds or biggest, biggest)
     t0 = time.perf_counter()
-    views = scan.render_views([scene.clutter(15, seed) for seed in range(distinct)], cfg, renderer=args.renderer)
+    views = scan.render_views(
+        [scene.clutter(15, seed) for seed in range(distinct)], cfg, renderer=args.renderer
+    )
     render_s = time.perf_counter() - t0
     if distinct < biggest:  # tile the rendered worlds to the biggest batch
         reps = -(-biggest // distinct)
@@ -57,34 +59,68 @@ def main() -> None:
     for b in args.worlds:
         depth, poses = views.depth[:b], views.poses[:b]
         out, caps = pipeline.run_scan_clouds(depth, poses, args.voxel_size, args.radius, cfg)
-        fn, _ = pipeline.compiled_pipeline(cfg, caps.capacities.max_points, caps.capacities.cell_capacity,
-                                   (depth, poses, np.float32(args.voxel_size), np.float32(args.radius),
-                                    jax.random.split(jax.random.PRNGKey(0), b)))
-        dev = jax.device_put((depth, poses, np.float32(args.voxel_size), np.float32(args.radius),
-                              jax.random.split(jax.random.PRNGKey(0), b)))
+        fn, _ = pipeline.compiled_pipeline(
+            cfg,
+            caps.capacities.max_points,
+            caps.capacities.cell_capacity,
+            (
+                depth,
+                poses,
+                np.float32(args.voxel_size),
+                np.float32(args.radius),
+                jax.random.split(jax.random.PRNGKey(0), b),
+            ),
+        )
+        dev = jax.device_put(
+            (
+                depth,
+                poses,
+                np.float32(args.voxel_size),
+                np.float32(args.radius),
+                jax.random.split(jax.random.PRNGKey(0), b),
+            )
+        )
         times = []
         for _ in range(args.repeats):
             t1 = time.perf_counter()
             jax.block_until_ready(fn(*dev))
             times.append(time.perf_counter() - t1)
         med = statistics.median(times)
-        row = {"worlds": b, "views": int(depth.shape[1]), "resolution": args.resolution,
-               "depth_pixels": int(depth[..., 0, 0].size * w * h),
-               "mean_points": float(out.count.mean()), "max_points_cap": caps.capacities.max_points, "cell_capacity": caps.capacities.cell_capacity,
-               "compile_s": caps.compile_s, "pipeline_median_s": med, "frames_per_s": b * depth.shape[1] / med,
-               "renderer": scan.choose_renderer(args.renderer), "distinct_worlds": min(b, distinct),
-               "render_s_per_world": render_s / distinct}
+        row = {
+            "worlds": b,
+            "views": int(depth.shape[1]),
+            "resolution": args.resolution,
+            "depth_pixels": int(depth[..., 0, 0].size * w * h),
+            "mean_points": float(out.count.mean()),
+            "max_points_cap": caps.capacities.max_points,
+            "cell_capacity": caps.capacities.cell_capacity,
+            "compile_s": caps.compile_s,
+            "pipeline_median_s": med,
+            "frames_per_s": b * depth.shape[1] / med,
+            "renderer": scan.choose_renderer(args.renderer),
+            "distinct_worlds": min(b, distinct),
+            "render_s_per_world": render_s / distinct,
+        }
         rows.append(row)
         print(row, flush=True)
     stamp = datetime.date.today().isoformat()
     tag = f"{env['backend']}_{env['device'].replace(' ', '_')}"
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"bench_scan_{tag}.json").write_text(json.dumps({"date": stamp, "environment": env, "rows": rows}, indent=2))
+    (args.out / f"bench_scan_{tag}.json").write_text(
+        json.dumps({"date": stamp, "environment": env, "rows": rows}, indent=2)
+    )
     cols = list(rows[0])
-    md = [f"Measured {stamp} on {env['device']} ({env['backend']}), jax {env['jax']}; voxel {args.voxel_size * 1e3:g} mm, "
-          f"rho {args.radius * 1e3:g} mm; pipeline = deproject, crop, 0.5 mm view voxels, assembly, crop, voxel, ZMS.", "",
-          "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    md += ["| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |" for r in rows]
+    md = [
+        f"Measured {stamp} on {env['device']} ({env['backend']}), jax {env['jax']}; voxel {args.voxel_size * 1e3:g} mm, "  # noqa: E501 (a table row)
+        f"rho {args.radius * 1e3:g} mm; pipeline = deproject, crop, 0.5 mm view voxels, assembly, crop, voxel, ZMS.",  # noqa: E501 (a table row)
+        "",
+        "| " + " | ".join(cols) + " |",
+        "|" + "---|" * len(cols),
+    ]
+    md += [
+        "| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |"
+        for r in rows
+    ]
     (args.out / f"bench_scan_{tag}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 

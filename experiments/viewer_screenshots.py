@@ -12,6 +12,7 @@ import shutil
 import time
 
 from _common import RESULTS
+
 from jaxzms import pipeline, viewer
 from jaxzms.sim import scan, scene
 
@@ -20,15 +21,23 @@ if __name__ == "__main__":
 
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium, headless=True,
-                                    args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
+        browser = p.chromium.launch(
+            executable_path=chromium,
+            headless=True,
+            args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+        )
         for name in ("soda_can", "clutter"):
             cfg = pipeline.CloudConfig()
             views = scan.render_views([scene.named(name)], cfg)
             res, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.002, 0.008, cfg)
             n = int(res.count[0])
-            src = viewer.Source(res.points[0][:n], name=name, camera_poses=views.poses[0], qpos=views.qpos,
-                                intrinsics=(640, 480))
+            src = viewer.Source(
+                res.points[0][:n],
+                name=name,
+                camera_poses=views.poses[0],
+                qpos=views.qpos,
+                intrinsics=(640, 480),
+            )
             app = viewer.ViewerApp(src, radius=0.008, port=8123)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(app.url())

@@ -1,13 +1,15 @@
 """jaxzms: batched JAX kernels for point clouds and the Zero Moment Shift (ZMS) feature.
 
 The kernels are pure functions of fixed-shape arrays with `valid` masks: they jit and vmap over
-leading batch axes, and the library never jits for you. `zms` and `voxel` are host helpers
-(NumPy in and out) that pick capacities and jit for you.
+leading batch axes, and their entry points do not jit themselves (jit them yourself, as MJX's
+callers do; only the ball walks inside them are jitted sub-functions with static tile sizes).
+`zms`, `normals` and `voxel` are host helpers (NumPy in and out) that pick capacities
+(`jaxzms.capacity`) and jit for you.
 """
 
 from jaxzms.host import ZmsReport, normals, voxel, zms
-from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 

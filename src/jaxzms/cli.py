@@ -173,7 +173,8 @@ def _warn_blind(views) -> None:
 
     console = _console()
     for w, v in zip(*np.nonzero(views.object_pixels < sim_scan.MIN_OBJECT_PIXELS)):
-        console.print(f"[yellow]warning: world {w} view {v + 1} sees only {views.object_pixels[w, v]} object pixels")
+        seen = views.object_pixels[w, v]
+        console.print(f"[yellow]warning: world {w} view {v + 1} sees only {seen} object pixels")
 
 
 def _scan_table(scenes, views, cloud, info, resolution: str) -> None:
@@ -185,8 +186,15 @@ def _scan_table(scenes, views, cloud, info, resolution: str) -> None:
     for w in range(min(len(scenes), 8)):
         n = int(cloud.count[w])
         norm = np.linalg.norm(cloud.zms.shift[w][:n], axis=1)
-        table.add_row(str(w), scenes[w].name, f"{n:,}", f"{norm.mean() * 1e3:.4f}" if n else "-",
-                      f"{views.render_s:.2f}", f"{info.compile_s:.2f}", f"{info.run_s:.2f}")
+        table.add_row(
+            str(w),
+            scenes[w].name,
+            f"{n:,}",
+            f"{norm.mean() * 1e3:.4f}" if n else "-",
+            f"{views.render_s:.2f}",
+            f"{info.compile_s:.2f}",
+            f"{info.run_s:.2f}",
+        )
     _console().print(table)
 
 
@@ -236,7 +244,6 @@ def scan(
     from jaxzms import pipeline
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.kernels.checks import at_least
-    from jaxzms.outputs import write_scan_world
     from jaxzms.sim import scan as sim_scan
 
     t_start = time.perf_counter()
@@ -253,23 +260,30 @@ def scan(
         _export_views(export_views, views, config, depth_unit)
     cloud, info = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius,
                                            config, seed=seed)
+    parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
+                  "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed}
+    _write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start)
+    _scan_table(scenes, views, cloud, info, resolution)
+    _console().print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
+
+
+def _write_scan(out: Path, scenes, views, cloud, info, params, config, parameters: dict, t_start: float):
+    """Each world's outputs (OUT, or OUT/world_NNN/ for several worlds)."""
     from rich.progress import track
+
+    from jaxzms.outputs import write_scan_world
 
     for w in track(range(len(scenes)), description="writing", console=_console(), disable=len(scenes) == 1):
         top = {"scene": scenes[w].name,
                "objects": [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects]}
         per_view = [{"qpos": views.qpos[w][v].tolist(), "object_pixels": int(views.object_pixels[w, v])}
                     for v in range(views.depth.shape[1])]
-        parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
-                      "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed}
         timings = {"render_all_worlds": views.render_s, "worlds": len(scenes),
                    "total_so_far": time.perf_counter() - t_start}
         extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
                   "object_pixels": views.object_pixels[w]}
         write_scan_world(out if len(scenes) == 1 else out / f"world_{w:03d}", cloud, w, info, params, config,
                          top=top, parameters=parameters, per_view=per_view, timings=timings, extras=extras)
-    _scan_table(scenes, views, cloud, info, resolution)
-    _console().print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
 
 
 def _export_views(folder: Path, views, config, depth_unit: float) -> None:
@@ -333,30 +347,47 @@ def sweep(
     w, h = map(int, resolution.split("x"))
     t0 = time.perf_counter()
     stats = sw.run_sweep(out, todo, radii, resolution=(w, h), trajectory=trajectory)
-    parts = [f"{name} {stats[key]:.1f} s" for key, name in
-             (("render_s", "rendering"), ("compile_wait_s", "waiting for compiles"), ("groups_s", "groups"),
-              ("write_s", "writing")) if key in stats]
-    _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; "
-                     f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s"
-                     + (f": {', '.join(parts)})" if parts else ")"))
+    parts = [
+        f"{name} {stats[key]:.1f} s"
+        for key, name in (
+            ("render_s", "rendering"),
+            ("compile_wait_s", "waiting for compiles"),
+            ("groups_s", "groups"),
+            ("write_s", "writing"),
+        )
+        if key in stats
+    ]
+    _console().print(
+        f"{stats['computed']} groups computed, {stats['skipped']} already done; "
+        f"{stats['rows']} rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s"
+        + (f": {', '.join(parts)})" if parts else ")")
+    )
 
 
 def _grasp_table(result) -> None:
     from rich.table import Table
 
-    table = Table(title=f"LoCoMo: {len(result.cloud):,} points, {result.candidates:,} candidates, "
-                        f"{result.feasible:,} feasible")
+    table = Table(
+        title=f"LoCoMo: {len(result.cloud):,} points, {result.candidates:,} candidates, "
+        f"{result.feasible:,} feasible"
+    )
     for col in ("rank", "score", "C1", "C2", "width (mm)", "position (m)"):
         table.add_column(col, justify="right")
     for i in range(len(result.score)):
-        table.add_row(str(i + 1), f"{result.score[i]:.4f}", f"{result.contact[i, 0]:.4f}",
-                      f"{result.contact[i, 1]:.4f}", f"{result.width[i] * 1e3:.1f}",
-                      ",".join(f"{v:.3f}" for v in result.position[i]))
+        table.add_row(
+            str(i + 1),
+            f"{result.score[i]:.4f}",
+            f"{result.contact[i, 0]:.4f}",
+            f"{result.contact[i, 1]:.4f}",
+            f"{result.width[i] * 1e3:.1f}",
+            ",".join(f"{v:.3f}" for v in result.position[i]),
+        )
     console = _console()
     console.print(table)
     if not len(result.score):
-        console.print("[yellow]no feasible grasp: rejected " + ", ".join(
-            f"{k} {v}" for k, v in result.rejected.items()))
+        console.print(
+            "[yellow]no feasible grasp: rejected " + ", ".join(f"{k} {v}" for k, v in result.rejected.items())
+        )
 
 
 def grasp(
@@ -397,8 +428,19 @@ def grasp(
     _console().print(f"wrote {out}/grasps.json and grasps.ply in {result.timings['total_s']:.2f} s")
 
 
-def _read_views(depth, intrinsics, poses, joints, bag, depth_topic, info_topic, cloud_topic, clouds,
-                base_frame, depth_scale):
+def _read_views(
+    depth,
+    intrinsics,
+    poses,
+    joints,
+    bag,
+    depth_topic,
+    info_topic,
+    cloud_topic,
+    clouds,
+    base_frame,
+    depth_scale,
+):
     """Views of `jaxzms cloud`'s one source: captures.DepthViews, or a list of point arrays."""
     from jaxzms.io import captures
 
@@ -409,11 +451,23 @@ def _read_views(depth, intrinsics, poses, joints, bag, depth_topic, info_topic, 
             raise ValueError("--depth needs --intrinsics")
         from jaxzms.sim.scan import camera_poses_from_joints
 
-        return captures.read_depth_views(depth, intrinsics, poses_file=poses, joints_file=joints,
-                                         depth_scale=depth_scale, pose_from_joints=camera_poses_from_joints)
+        return captures.read_depth_views(
+            depth,
+            intrinsics,
+            poses_file=poses,
+            joints_file=joints,
+            depth_scale=depth_scale,
+            pose_from_joints=camera_poses_from_joints,
+        )
     if bag is not None:
-        return captures.read_bag(bag, depth_topic=depth_topic, info_topic=info_topic, cloud_topic=cloud_topic,
-                                 base_frame=base_frame, depth_scale=0.001 if depth_scale is None else depth_scale)
+        return captures.read_bag(
+            bag,
+            depth_topic=depth_topic,
+            info_topic=info_topic,
+            cloud_topic=cloud_topic,
+            base_frame=base_frame,
+            depth_scale=0.001 if depth_scale is None else depth_scale,
+        )
     return captures.read_point_views(clouds)
 
 
@@ -463,29 +517,36 @@ def cloud(
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from the capture).
     """
-    from jaxzms import pipeline
-    from jaxzms.io import captures
     from jaxzms.outputs import write_scan_world
 
     t0 = time.perf_counter()
     views = _read_views(depth, intrinsics, poses, joints, bag, depth_topic, info_topic, cloud_topic, clouds,
                         base_frame, depth_scale)
     read_s = time.perf_counter() - t0
+    res, info, config, kind, extras = _cloud_of_views(views, params, config)
+    sources = (getattr(views, "sources", None) or [str(c) for c in clouds]
+               or [f"{bag}:{cloud_topic}"] * len(views))
+    write_scan_world(out, res, 0, info, params, config, top={"source": kind},
+                     parameters={"base_frame": base_frame}, per_view=[{"from": s} for s in sources],
+                     timings={"read": read_s}, extras=extras)
+    _console().print(f"{len(sources)} views -> {int(res.count[0]):,} points at {params.voxel_size * 1e3:g} "
+                     f"mm, ZMS at rho {params.radius * 1e3:g} mm: wrote {out}/ in "
+                     f"{time.perf_counter() - t0:.1f} s")
+
+
+def _cloud_of_views(views, params: ZmsParams, config: CloudConfig):
+    """(ScanCloud, RunInfo, the config used, source kind, extra npz arrays) of captured views."""
+    from jaxzms import pipeline
+    from jaxzms.io import captures
+
     if isinstance(views, captures.DepthViews):
         config = dataclasses.replace(config, intrinsics=views.intrinsics)
         res, info = pipeline.run_scan_clouds(views.depth[None], views.poses[None], params.voxel_size,
                                              params.radius, config)
-        sources, kind = views.sources, "depth"
-        extras = {"depth": views.depth, "camera_poses": views.poses}
-    else:
-        pts, valid = captures.pad_views(views)
-        res, info = pipeline.run_point_views(pts[None], valid[None], params.voxel_size, params.radius, config)
-        sources, kind, extras = [str(c) for c in clouds] or [f"{bag}:{cloud_topic}"] * len(views), "points", {}
-    write_scan_world(out, res, 0, info, params, config, top={"source": kind},
-                     parameters={"base_frame": base_frame}, per_view=[{"from": s} for s in sources],
-                     timings={"read": read_s}, extras=extras)
-    _console().print(f"{len(sources)} views -> {int(res.count[0]):,} points at {params.voxel_size * 1e3:g} mm, "
-                     f"ZMS at rho {params.radius * 1e3:g} mm: wrote {out}/ in {time.perf_counter() - t0:.1f} s")
+        return res, info, config, "depth", {"depth": views.depth, "camera_poses": views.poses}
+    pts, valid = captures.pad_views(views)
+    res, info = pipeline.run_point_views(pts[None], valid[None], params.voxel_size, params.radius, config)
+    return res, info, config, "points", {}
 
 
 def _scan_source(scene: str, radius: float):
@@ -498,8 +559,13 @@ def _scan_source(scene: str, radius: float):
     views = sim_scan.render_views([scn.named(scene)], config)
     res, _ = pipeline.run_scan_clouds(views.depth, views.poses, ZmsParams.voxel_size, radius, config)
     n = int(res.count[0])
-    return viewer.Source(res.points[0][:n], name=scene, camera_poses=views.poses[0], qpos=views.qpos,
-                         intrinsics=(config.intrinsics.width, config.intrinsics.height))
+    return viewer.Source(
+        res.points[0][:n],
+        name=scene,
+        camera_poses=views.poses[0],
+        qpos=views.qpos,
+        intrinsics=(config.intrinsics.width, config.intrinsics.height),
+    )
 
 
 def view(
@@ -540,8 +606,9 @@ def view(
         from jaxzms.grasp import load_grasps
 
         src.grasps, src.gripper = load_grasps(grasps)
-    app = viewer.ViewerApp(src, radius=radius, voxel_size=voxel_size, host_name=host, port=port,
-                           export_dir=export_dir)
+    app = viewer.ViewerApp(
+        src, radius=radius, voxel_size=voxel_size, host_name=host, port=port, export_dir=export_dir
+    )
     console = _console()
     if app.port != port:
         console.print(f"[yellow]port {port} is busy: serving on {app.port} instead")
@@ -553,8 +620,16 @@ def view(
         app.stop()
 
 
-SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "view": view, "demo": demo,
-               "zms": zms, "voxel": voxel}
+SUBCOMMANDS = {
+    "scan": scan,
+    "cloud": cloud,
+    "sweep": sweep,
+    "grasp": grasp,
+    "view": view,
+    "demo": demo,
+    "zms": zms,
+    "voxel": voxel,
+}
 
 
 CACHE_ENV = "JAXZMS_COMPILE_CACHE"

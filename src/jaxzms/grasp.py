@@ -14,12 +14,10 @@ import dataclasses
 import functools
 import math
 import time
+from typing import Annotated
 
 import jax
 import numpy as np
-
-from typing import Annotated
-
 import tyro
 
 from jaxzms import host
@@ -405,7 +403,7 @@ def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_
     t1 = time.perf_counter()
     g, rank_s, _ = _run_rank(pts, shift, normal, valid, config, batched=True, collisions=True)
     timings = {"features_s": t1 - t0, "rank_s": rank_s, "scenes": len(prepared)}
-    return [_select(jax.tree.map(lambda a: a[b], g), prepared[b], top_k, min_separation, timings)
+    return [_select(jax.tree.map(lambda a, b=b: a[b], g), prepared[b], top_k, min_separation, timings)
             for b in range(len(prepared))]
 
 

@@ -10,10 +10,10 @@ import numpy as np
 
 from jaxzms.capacity import Attempt, Capacities, cell_capacity_for, run_growing, timed_call, usable_rows
 from jaxzms.kernels.checks import positive
-from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.normals import estimate_normals
-from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.voxel import voxel_down_sample
+from jaxzms.kernels.zms import zero_moment_shift
 
 
 @functools.cache

@@ -57,20 +57,32 @@ def write_zms_outputs(out_dir, cloud: np.ndarray, report: ZmsReport, summary: di
         "radius_m": report.radius,
         "cell_capacity": report.cell_capacity,
         "attempts": report.attempts,
-        "ball_count": {"min": int(report.count.min(initial=0)), "mean": float(report.count.mean()) if len(cloud) else 0.0,
-                       "max": int(report.count.max(initial=0))},
-        "zms_norm_m": {"mean": float(norm.mean()) if len(norm) else 0.0,
-                       "p95": float(np.percentile(norm, 95)) if len(norm) else 0.0,
-                       "max": float(norm.max(initial=0.0))},
+        "ball_count": {
+            "min": int(report.count.min(initial=0)),
+            "mean": float(report.count.mean()) if len(cloud) else 0.0,
+            "max": int(report.count.max(initial=0)),
+        },
+        "zms_norm_m": {
+            "mean": float(norm.mean()) if len(norm) else 0.0,
+            "p95": float(np.percentile(norm, 95)) if len(norm) else 0.0,
+            "max": float(norm.max(initial=0.0)),
+        },
     }
-    files["summary"] = write_json(out / "summary.json", {**summary, "zms": stats,
-                                                         "files": {k: p.name for k, p in files.items()},
-                                                         "environment": environment()})
+    files["summary"] = write_json(
+        out / "summary.json",
+        {
+            **summary,
+            "zms": stats,
+            "files": {k: p.name for k, p in files.items()},
+            "environment": environment(),
+        },
+    )
     return files
 
 
-def scan_summary(cloud, w: int, info, params, config, *, top: dict, parameters: dict, per_view: list[dict],
-                 timings: dict) -> dict:
+def scan_summary(
+    cloud, w: int, info, params, config, *, top: dict, parameters: dict, per_view: list[dict], timings: dict
+) -> dict:
     """summary.json of one world of a `ScanCloud` (what `jaxzms scan` and `jaxzms cloud` write).
 
     Args:
@@ -83,31 +95,77 @@ def scan_summary(cloud, w: int, info, params, config, *, top: dict, parameters: 
     """
     vc = cloud.view_counts[w]
     stage = cloud.stage_counts[w]
-    views = [{"view": v + 1, "depth_points": int(vc[0, v]), "after_z_crop": int(vc[1, v]),
-              "after_view_voxel": int(vc[2, v]), "after_x_crop": int(vc[3, v]), **per_view[v]}
-             for v in range(vc.shape[1])]
+    views = [
+        {
+            "view": v + 1,
+            "depth_points": int(vc[0, v]),
+            "after_z_crop": int(vc[1, v]),
+            "after_view_voxel": int(vc[2, v]),
+            "after_x_crop": int(vc[3, v]),
+            **per_view[v],
+        }
+        for v in range(vc.shape[1])
+    ]
     return {
         **top,
-        "parameters": {**parameters, "voxel_size_m": params.voxel_size, "radius_m": params.radius,
-                       "near_m": config.depth_min, "far_m": config.depth_max, "noise_px": config.noise_px,
-                       "view_voxel_m": config.view_voxel, "z_crop_m": config.z_crop, "x_crop_m": config.x_crop},
+        "parameters": {
+            **parameters,
+            "voxel_size_m": params.voxel_size,
+            "radius_m": params.radius,
+            "near_m": config.depth_min,
+            "far_m": config.depth_max,
+            "noise_px": config.noise_px,
+            "view_voxel_m": config.view_voxel,
+            "z_crop_m": config.z_crop,
+            "x_crop_m": config.x_crop,
+        },
         "per_view": views,
-        "points_after_stage": {"depth": int(vc[0].sum()), "z_crop": int(vc[1].sum()),
-                               "view_voxel": int(vc[2].sum()), "assembled": int(stage[0]),
-                               "x_crop": int(stage[1]), "voxel": int(cloud.count[w])},
+        "points_after_stage": {
+            "depth": int(vc[0].sum()),
+            "z_crop": int(vc[1].sum()),
+            "view_voxel": int(vc[2].sum()),
+            "assembled": int(stage[0]),
+            "x_crop": int(stage[1]),
+            "voxel": int(cloud.count[w]),
+        },
         "capacities": info.capacities.to_json(),
         "timings_s": {**timings, "compile": info.compile_s, "pipeline_all_worlds": info.run_s},
     }
 
 
-def write_scan_world(target, cloud, w: int, info, params, config, *, top: dict, parameters: dict,
-                     per_view: list[dict], timings: dict, extras: dict) -> dict[str, Path]:
+def write_scan_world(
+    target,
+    cloud,
+    w: int,
+    info,
+    params,
+    config,
+    *,
+    top: dict,
+    parameters: dict,
+    per_view: list[dict],
+    timings: dict,
+    extras: dict,
+) -> dict[str, Path]:
     """Write world `w` of a `ScanCloud` (cloud.pcd, zms_array.txt, zm_cloud.pcd, results.npz with
     `extras` and the per-view counts, summary.json from `scan_summary`) into `target`."""
     n = int(cloud.count[w])
-    report = ZmsReport(cloud.zms.shift[w][:n], cloud.zms.moment[w][:n], cloud.zms.count[w][:n],
-                       np.ones(n, bool), params.radius, info.capacities.cell_capacity, info.attempts)
-    summary = scan_summary(cloud, w, info, params, config, top=top, parameters=parameters,
-                           per_view=per_view, timings=timings)
-    return write_zms_outputs(target, cloud.points[w][:n], report, summary,
-                             extra_arrays={**extras, "view_counts": cloud.view_counts[w]})
+    report = ZmsReport(
+        cloud.zms.shift[w][:n],
+        cloud.zms.moment[w][:n],
+        cloud.zms.count[w][:n],
+        np.ones(n, bool),
+        params.radius,
+        info.capacities.cell_capacity,
+        info.attempts,
+    )
+    summary = scan_summary(
+        cloud, w, info, params, config, top=top, parameters=parameters, per_view=per_view, timings=timings
+    )
+    return write_zms_outputs(
+        target,
+        cloud.points[w][:n],
+        report,
+        summary,
+        extra_arrays={**extras, "view_counts": cloud.view_counts[w]},
+    )

@@ -135,14 +135,17 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
         if key is None:
             raise ValueError("config.noise_px > 0 needs a PRNG key")
         depth = stereo_noise(key, depth, config)
-    pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min, depth_max=config.depth_max)
+    pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,
+                                 depth_max=config.depth_max)
     pts = transform_points(pts, poses)
-    return assemble_views(pts, valid, voxel_size, radius, config=config, max_points=max_points,
-                          cell_capacity=cell_capacity)
+    return assemble_views(
+        pts, valid, voxel_size, radius, config=config, max_points=max_points, cell_capacity=cell_capacity
+    )
 
 
-def assemble_views(points, valid, voxel_size, radius, key=None, *, config: CloudConfig,
-                   max_points: int, cell_capacity: int) -> ScanCloud:
+def assemble_views(
+    points, valid, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int, cell_capacity: int
+) -> ScanCloud:
     """Views already in base_link -> the same stages as `scan_cloud` after the transform.
 
     Args:
@@ -164,13 +167,22 @@ def assemble_views(points, valid, voxel_size, radius, key=None, *, config: Cloud
     kept = crop_box(assembled, assembled_valid, lower_x, upper_x)
     cloud = voxel_down_sample(assembled, voxel_size, valid=kept, max_voxels=max_points)
     zms = zero_moment_shift(cloud.points, radius, valid=cloud.valid, cell_capacity=cell_capacity)
-    view_counts = jnp.stack([
-        valid.sum(-1), cropped.sum(-1), views.count, kept.reshape(n_views, per_view).sum(-1),
-    ]).astype(jnp.int32)
+    view_counts = jnp.stack(
+        [
+            valid.sum(-1),
+            cropped.sum(-1),
+            views.count,
+            kept.reshape(n_views, per_view).sum(-1),
+        ]
+    ).astype(jnp.int32)
     stage_counts = jnp.stack([assembled_valid.sum(), kept.sum(), cloud.count]).astype(jnp.int32)
     view_flags = reduce_flags(views.flags)
-    flags = (cloud.flags | reduce_flags(zms.flags) | (view_flags & int(Overflow.INDEX_RANGE))
-             | flag(view_flags & int(Overflow.VOXELS_FULL), Overflow.VIEW_VOXELS_FULL))
+    flags = (
+        cloud.flags
+        | reduce_flags(zms.flags)
+        | (view_flags & int(Overflow.INDEX_RANGE))
+        | flag(view_flags & int(Overflow.VOXELS_FULL), Overflow.VIEW_VOXELS_FULL)
+    )
     return ScanCloud(cloud.points, cloud.valid, cloud.count, zms, view_counts, stage_counts, flags)
 
 
@@ -186,7 +198,9 @@ _COMPILED: dict = {}
 def compiled_pipeline(config, max_points, cell_capacity, args, stage=scan_cloud):
     """(AOT-compiled batched `stage` for these capacities and the shapes of `args`, compile
     seconds: 0 when it was compiled before)."""
-    key = (config, max_points, cell_capacity, stage) + tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(args))
+    key = (config, max_points, cell_capacity, stage) + tuple(
+        (a.shape, str(a.dtype)) for a in jax.tree.leaves(args)
+    )
     return compiled_once(_COMPILED, key, _batched(config, max_points, cell_capacity, stage), *args)
 
 
@@ -195,9 +209,19 @@ def default_cell_capacity(voxel_size: float, radius: float) -> int:
     return next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
 
 
-def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
-                    max_points: int = 1 << 15, cell_capacity: int | None = None, seed: int = 0,
-                    max_attempts: int = 6, to_host: bool = True):
+def run_scan_clouds(
+    depth,
+    poses,
+    voxel_size: float,
+    radius: float,
+    config: CloudConfig,
+    *,
+    max_points: int = 1 << 15,
+    cell_capacity: int | None = None,
+    seed: int = 0,
+    max_attempts: int = 6,
+    to_host: bool = True,
+):
     """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
 
     Args:
@@ -212,9 +236,16 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
       (ScanCloud as NumPy (or device arrays) with a leading world axis, RunInfo: capacities,
        attempts, compile and run seconds).
     """
-    args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
-            np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
-    return _run(scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts, to_host)
+    args = (
+        np.asarray(depth, np.float32),
+        np.asarray(poses, np.float32),
+        np.float32(voxel_size),
+        np.float32(radius),
+        jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]),
+    )
+    return _run(
+        scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts, to_host
+    )
 
 
 def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int, worlds: int, views: int):
@@ -223,19 +254,36 @@ def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int
     the compile seconds (0 if it was compiled already). Thread-safe to call beside rendering."""
     k = config.intrinsics
     f32 = np.float32
-    args = (jax.ShapeDtypeStruct((worlds, views, k.height, k.width), f32),
-            jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
-            jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
-            jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)))
+    args = (
+        jax.ShapeDtypeStruct((worlds, views, k.height, k.width), f32),
+        jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
+        jax.ShapeDtypeStruct((), f32),
+        jax.ShapeDtypeStruct((), f32),
+        jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)),
+    )
     return compiled_pipeline(config, max_points, cell_capacity, args, scan_cloud)[1]
 
 
-def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
-                    max_points: int = 1 << 15, cell_capacity: int | None = None, max_attempts: int = 6):
+def run_point_views(
+    points,
+    valid,
+    voxel_size: float,
+    radius: float,
+    config: CloudConfig,
+    *,
+    max_points: int = 1 << 15,
+    cell_capacity: int | None = None,
+    max_attempts: int = 6,
+):
     """Host driver of `assemble_views` over worlds: (B, V, P, 3) base_link points and (B, V, P)
     masks in, the same (ScanCloud, RunInfo) as `run_scan_clouds` out."""
-    args = (np.asarray(points, np.float32), np.asarray(valid, bool), np.float32(voxel_size),
-            np.float32(radius), jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]))
+    args = (
+        np.asarray(points, np.float32),
+        np.asarray(valid, bool),
+        np.float32(voxel_size),
+        np.float32(radius),
+        jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]),
+    )
     return _run(assemble_views, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts)
 
 
@@ -244,8 +292,10 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
     positive("radius", radius)
     if np.shape(args[0])[0] < 1:
         raise ValueError("no worlds to scan (the batch axis is empty)")
-    first = Capacities(max_points=max_points,
-                       cell_capacity=default_cell_capacity(voxel_size, radius) if cell_capacity is None else cell_capacity)
+    first = Capacities(
+        max_points=max_points,
+        cell_capacity=default_cell_capacity(voxel_size, radius) if cell_capacity is None else cell_capacity,
+    )
 
     def attempt(caps: Capacities) -> Attempt:
         fn, compile_s = compiled_pipeline(config, caps.max_points, caps.cell_capacity, args, stage)

@@ -61,13 +61,18 @@ class Group:
     @property
     def key(self) -> str:
         text = f"{self.scene}|{self.voxel_size:.9g}|{self.near:.9g}|{self.noise_px:.9g}|{self.seed}"
-        return f"{self.scene}_v{self.voxel_size * 1e3:g}mm_n{self.near:g}_s{self.noise_px:g}_" + hashlib.sha1(text.encode()).hexdigest()[:8]
+        return (
+            f"{self.scene}_v{self.voxel_size * 1e3:g}mm_n{self.near:g}_s{self.noise_px:g}_"
+            + hashlib.sha1(text.encode()).hexdigest()[:8]
+        )
 
 
 def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> list[Group]:
     """All groups, in a fixed order (scene slowest)."""
-    return [Group(s, float(v), float(n), float(z), seed)
-            for s, n, z, v in itertools.product(scenes, nears, noises, voxel_sizes)]
+    return [
+        Group(s, float(v), float(n), float(z), seed)
+        for s, n, z, v in itertools.product(scenes, nears, noises, voxel_sizes)
+    ]
 
 
 def _percentile(ordered, n, q):
@@ -105,6 +110,7 @@ def _zms_over_radii(cell_capacity: int, sharded: bool):
     a vmap would make every radius walk as long as the largest. Sharded over several devices,
     each device vmaps its share of the radii.
     """
+
     def one(points, valid, r):
         z = zero_moment_shift(points, r, valid=valid, cell_capacity=cell_capacity)
         return _statistics(z.shift, z.count, z.flags, valid)
@@ -133,12 +139,18 @@ _COMPILED: dict = {}
 def _zms_compiled(cell_capacity: int, size: int, radii, sharded: bool):
     """(compiled `_zms_over_radii` for a (size, 3) cloud, compile seconds: 0 if it was cached)."""
     cloud = (jax.ShapeDtypeStruct((size, 3), jnp.float32), jax.ShapeDtypeStruct((size,), jnp.bool_))
-    return compiled_once(_COMPILED, (cell_capacity, sharded, size, radii.shape), _zms_over_radii(cell_capacity, sharded),
-                         *cloud, radii)
+    return compiled_once(
+        _COMPILED,
+        (cell_capacity, sharded, size, radii.shape),
+        _zms_over_radii(cell_capacity, sharded),
+        *cloud,
+        radii,
+    )
 
 
-def zms_rows(points, radii, *, cell_capacity: int | None = None, size: int | None = None,
-             count: int | None = None) -> tuple[list[dict], float, float, int]:
+def zms_rows(
+    points, radii, *, cell_capacity: int | None = None, size: int | None = None, count: int | None = None
+) -> tuple[list[dict], float, float, int]:
     """ZMS statistics of one cloud at every radius, in one call over the radii.
 
     The capacity is, by default, the padded size itself: no cell can hold more, so every cell
@@ -179,8 +191,12 @@ def zms_rows(points, radii, *, cell_capacity: int | None = None, size: int | Non
         return Attempt(res, int(np.bitwise_or.reduce(res["flags"])), {}, compile_s, time.perf_counter() - t0)
 
     # By default the capacity is the padded size: no cell can hold more, so one run is exact.
-    res, info = run_growing(attempt, Capacities(cell_capacity=cell_capacity or size),
-                            limits={"cell_capacity": size}, what="sweep ZMS")
+    res, info = run_growing(
+        attempt,
+        Capacities(cell_capacity=cell_capacity or size),
+        limits={"cell_capacity": size},
+        what="sweep ZMS",
+    )
     rows = []
     for k, r in enumerate(labels):
         row = {"radius_m": r, "points": n}
@@ -193,8 +209,9 @@ def zms_rows(points, radii, *, cell_capacity: int | None = None, size: int | Non
 def _config(group: Group, resolution) -> pipeline.CloudConfig:
     from jaxzms.kernels.camera import Intrinsics
 
-    return pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution), depth_min=group.near,
-                                noise_px=group.noise_px)
+    return pipeline.CloudConfig(
+        intrinsics=Intrinsics.d435(*resolution), depth_min=group.near, noise_px=group.noise_px
+    )
 
 
 def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory: str = "thesis"):
@@ -248,8 +265,14 @@ def _compile_ahead(pending: list[Group], radii, resolution, trajectory: str, cap
     return future
 
 
-def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "thesis", views=None,
-              max_points: int = 1 << 15) -> list[dict]:
+def run_group(
+    group: Group,
+    radii,
+    resolution=(640, 480),
+    trajectory: str = "thesis",
+    views=None,
+    max_points: int = 1 << 15,
+) -> list[dict]:
     """Scan one group's scene at its settings, then ZMS at every radius.
 
     Args:
@@ -267,15 +290,33 @@ def run_group(group: Group, radii, resolution=(640, 480), trajectory: str = "the
     # capacity is floored at MIN_CELL_CAPACITY, so that leaves do not split compiled pipelines.
     r_min = float(np.min(radii))
     out, info = pipeline.run_scan_clouds(
-        depth[None], poses[None], group.voxel_size, r_min, config, seed=group.seed, max_points=max_points,
-        cell_capacity=_pipeline_cell_capacity(group, radii), to_host=False,
+        depth[None],
+        poses[None],
+        group.voxel_size,
+        r_min,
+        config,
+        seed=group.seed,
+        max_points=max_points,
+        cell_capacity=_pipeline_cell_capacity(group, radii),
+        to_host=False,
     )
     # The cloud stays on the device, padded to its capacity (valid rows first).
     rows, zms_s, zms_compile_s, cap = zms_rows(out.points[0], radii, count=int(out.count[0]))
-    base = {"scene": group.scene, "voxel_size_m": group.voxel_size, "near_m": group.near,
-            "noise_px": group.noise_px, "seed": group.seed, "render_s": render_s, "cloud_s": info.run_s,
-            "cloud_compile_s": info.compile_s, "zms_s": zms_s, "zms_compile_s": zms_compile_s,
-            "max_points": info.capacities.max_points, "cell_capacity": cap, "group": group.key}
+    base = {
+        "scene": group.scene,
+        "voxel_size_m": group.voxel_size,
+        "near_m": group.near,
+        "noise_px": group.noise_px,
+        "seed": group.seed,
+        "render_s": render_s,
+        "cloud_s": info.run_s,
+        "cloud_compile_s": info.compile_s,
+        "zms_s": zms_s,
+        "zms_compile_s": zms_compile_s,
+        "max_points": info.capacities.max_points,
+        "cell_capacity": cap,
+        "group": group.key,
+    }
     return [{**base, **r} for r in rows]
 
 
@@ -313,8 +354,31 @@ RENDER_AHEAD = 16
 """Scenes rendered together (and held in memory) when a sweep needs a new one."""
 
 
+def _prepare(out: Path, todo: list[Group], radii, resolution, trajectory: str, metadata: dict | None) -> Path:
+    """Check everything a sweep will use before anything is written or compiled, then write
+    metadata.json; returns the groups folder."""
+    from jaxzms.outputs import environment, write_json
+    from jaxzms.sim import meshes
+
+    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
+    if unknown:
+        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
+    positive("radii", radii)
+    positive("voxel sizes", [g.voxel_size for g in todo])
+    for g in todo:
+        _config(g, resolution)  # CloudConfig checks the near cut-off and noise
+    gdir = out / "groups"
+    gdir.mkdir(parents=True, exist_ok=True)
+    meta = {"radii_m": [float(r) for r in radii],
+            "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo], "resolution": list(resolution),
+            "trajectory": trajectory, "environment": environment(), **(metadata or {})}
+    write_json(out / "metadata.json", meta)
+    return gdir
+
+
 def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
-              progress: bool = True, metadata: dict | None = None, shared_capacity: bool | None = None) -> dict:
+              progress: bool = True, metadata: dict | None = None,
+              shared_capacity: bool | None = None) -> dict:
     """Run every group not yet done; rebuild results.csv.
 
     Returns {"computed", "skipped", "rows"}, where the seconds went if anything was computed:
@@ -333,24 +397,8 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     """
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from jaxzms.outputs import environment, write_json
-
-    from jaxzms.sim import meshes
-
-    # Before anything is written or compiled:
-    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
-    if unknown:
-        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
-    positive("radii", radii)
-    positive("voxel sizes", [g.voxel_size for g in todo])
-    for g in todo:
-        _config(g, resolution)  # CloudConfig checks the near cut-off and noise
     out = Path(out)
-    gdir = out / "groups"
-    gdir.mkdir(parents=True, exist_ok=True)
-    meta = {"radii_m": [float(r) for r in radii], "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
-            "resolution": list(resolution), "trajectory": trajectory, "environment": environment(), **(metadata or {})}
-    write_json(out / "metadata.json", meta)
+    gdir = _prepare(out, todo, radii, resolution, trajectory, metadata)
     pending = _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
     shared = jax.default_backend() != "cpu" if shared_capacity is None else shared_capacity
     capacity: dict = {}  # (scene, seed), or None if shared -> the largest cloud capacity so far
@@ -361,8 +409,15 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
         capacity[None] = next_pow2(_views_per_scan(trajectory) * resolution[0] * resolution[1])
         ahead = _compile_ahead(pending, radii, resolution, trajectory, capacity[None])
     done = 0
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress, transient=False) as bar:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+        transient=False,
+    ) as bar:
         task = bar.add_task("sweep groups", total=len(todo), completed=len(todo) - len(pending))
         rendered: dict = {}
         for i, g in enumerate(pending):

@@ -23,10 +23,10 @@ import jax
 import numpy as np
 
 from jaxzms.capacity import cell_capacity_for
-from jaxzms.transforms import matrix_to_quat_xyzw
-from jaxzms.util import next_pow2
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.transforms import matrix_to_quat_xyzw
+from jaxzms.util import next_pow2
 
 # viridis at 9 stops (matplotlib's), so the viewer needs no matplotlib
 _VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
@@ -66,7 +66,7 @@ class Source:
       name: label.
       camera_poses: optional (V, 4, 4) optical -> base_link of the scan views.
       qpos: optional (V, 6) UR5 joint angles of the views.
-      intrinsics: optional (width, height, fy) of the depth camera, for the frustums.
+      intrinsics: optional (width, height) of the depth images, for the frustums' aspect.
       grasps: optional `jaxzms.grasp.GraspSet` and its gripper, drawn as boxes.
     """
 
@@ -125,7 +125,6 @@ class ViewerApp:
         self.lock = threading.Lock()
         self.server = viser.ViserServer(host=host_name, port=port, verbose=False)
         self.port = self.server.get_port()
-        self.requested_port = port
         self.radius = float(radius)
         self.voxel_size = float(voxel_size)
         self.cloud = pts
@@ -252,14 +251,23 @@ class ViewerApp:
             k = Intrinsics.d435(w, h) if (w, h) in ((1280, 720), (848, 480), (640, 480), (424, 240)) else None
             fov = 2 * np.arctan(h / 2 / k.fy) if k is not None else np.radians(58)
             for i, pose in enumerate(src.camera_poses):
-                scene.add_camera_frustum(f"/workcell/view_{i + 1}", fov=float(fov), aspect=w / h, scale=0.06, thickness=0.003,
-                                         wxyz=_wxyz(pose[:3, :3]), position=pose[:3, 3], color=(40, 90, 200))
+                scene.add_camera_frustum(
+                    f"/workcell/view_{i + 1}",
+                    fov=float(fov),
+                    aspect=w / h,
+                    scale=0.06,
+                    thickness=0.003,
+                    wxyz=_wxyz(pose[:3, :3]),
+                    position=pose[:3, 3],
+                    color=(40, 90, 200),
+                )
         if src.qpos is not None:
             for i, q in enumerate(np.asarray(src.qpos).reshape(-1, 6)):
                 joints = _arm_points(q)
                 seg = np.stack([joints[:-1], joints[1:]], axis=1)
-                scene.add_line_segments(f"/workcell/robot_{i + 1}", seg, (230, 120, 30), thickness=4.0,
-                                        thickness_units="screen")
+                scene.add_line_segments(
+                    f"/workcell/robot_{i + 1}", seg, (230, 120, 30), thickness=4.0, thickness_units="screen"
+                )
         if src.grasps is not None:
             from jaxzms.grasp import gripper_boxes
 
@@ -268,9 +276,14 @@ class ViewerApp:
             for i in range(len(g.score)):
                 colour = (230, 40, 40) if i == 0 else (120, 120, 220)
                 for j, (centre, size) in enumerate(gripper_boxes(src.gripper, float(g.width[i]))):
-                    scene.add_box(f"/grasps/g{i}_{j}", color=colour, dimensions=tuple(size),
-                                  position=g.rotation[i] @ centre + g.position[i], wxyz=_wxyz(g.rotation[i]),
-                                  opacity=0.5 if i else 0.8)
+                    scene.add_box(
+                        f"/grasps/g{i}_{j}",
+                        color=colour,
+                        dimensions=tuple(size),
+                        position=g.rotation[i] @ centre + g.position[i],
+                        wxyz=_wxyz(g.rotation[i]),
+                        opacity=0.5 if i else 0.8,
+                    )
         self._handles.update(handles)
 
     # ------------------------------------------------------------------ picking
@@ -296,14 +309,20 @@ class ViewerApp:
         x = self.cloud[i]
         inside = np.sum((self.cloud - x) ** 2, axis=1) <= np.float32(self.radius) ** 2
         size = float(self.gui_point.value) / 1000
-        scene.add_point_cloud("/pick/ball", self.cloud[inside], colors=(60, 200, 60), point_size=size * 1.2,
-                              precision="float32")
-        scene.add_point_cloud("/pick/point", x[None], colors=(255, 0, 0), point_size=size * 3, precision="float32")
-        scene.add_point_cloud("/pick/zm", (x + self.shift[i])[None], colors=(0, 0, 0), point_size=size * 3,
-                              precision="float32")
+        scene.add_point_cloud(
+            "/pick/ball", self.cloud[inside], colors=(60, 200, 60), point_size=size * 1.2, precision="float32"
+        )
+        scene.add_point_cloud(
+            "/pick/point", x[None], colors=(255, 0, 0), point_size=size * 3, precision="float32"
+        )
+        scene.add_point_cloud(
+            "/pick/zm", (x + self.shift[i])[None], colors=(0, 0, 0), point_size=size * 3, precision="float32"
+        )
         n = np.linalg.norm(self.shift[i])
-        self.gui_pick_info.content = (f"point {i}: {int(inside.sum())} in its ball, |n_rho| = "
-                                      f"{n * 1e3:.4f} mm (red: point, black: its ZM)")
+        self.gui_pick_info.content = (
+            f"point {i}: {int(inside.sum())} in its ball, |n_rho| = "
+            f"{n * 1e3:.4f} mm (red: point, black: its ZM)"
+        )
 
     # ------------------------------------------------------------------ export
     def export(self) -> dict:
@@ -315,13 +334,16 @@ class ViewerApp:
             out.mkdir(parents=True, exist_ok=True)
             tag = f"rho{self.radius * 1e3:g}mm_voxel{self.voxel_size * 1e3:g}mm"
             norm = np.linalg.norm(self.shift, axis=1).astype(np.float32)
-            files = {"cloud": io.write_pcd(out / f"cloud_{tag}.pcd", self.cloud, extra={"zms_norm": norm}),
-                     "zms_array": io.write_zms_array(out / f"zms_array_{tag}.txt", self.shift)}
+            files = {
+                "cloud": io.write_pcd(out / f"cloud_{tag}.pcd", self.cloud, extra={"zms_norm": norm}),
+                "zms_array": io.write_zms_array(out / f"zms_array_{tag}.txt", self.shift),
+            }
             self.gui_export_info.content = f"wrote {files['cloud'].name}, {files['zms_array'].name} in {out}"
             return files
 
     def url(self) -> str:
-        return f"http://{'localhost' if self.server.get_host() in ('0.0.0.0', '127.0.0.1') else self.server.get_host()}:{self.port}"
+        host = self.server.get_host()
+        return f"http://{'localhost' if host in ('0.0.0.0', '127.0.0.1') else host}:{self.port}"
 
     def stop(self):
         self.server.stop()

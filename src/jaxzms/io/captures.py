@@ -57,15 +57,33 @@ def read_intrinsics(path) -> tuple[Intrinsics, float | None]:
     if isinstance(doc, dict) and "depth" in doc and isinstance(doc["depth"], dict):
         doc = {**doc["depth"], **{k: v for k, v in doc.items() if k == "depth_scale"}}
     if not isinstance(doc, dict):
-        raise ValueError(f"{path}: expected a JSON object with fx, fy, cx (or ppx), cy (or ppy), width, height")
+        raise ValueError(
+            f"{path}: expected a JSON object with fx, fy, cx (or ppx), cy (or ppy), width, height"
+        )
     cx = doc.get("cx", doc.get("ppx"))
     cy = doc.get("cy", doc.get("ppy"))
-    missing = [k for k, v in (("fx", doc.get("fx")), ("fy", doc.get("fy")), ("cx/ppx", cx), ("cy/ppy", cy),
-                              ("width", doc.get("width")), ("height", doc.get("height"))) if v is None]
+    missing = [
+        k
+        for k, v in (
+            ("fx", doc.get("fx")),
+            ("fy", doc.get("fy")),
+            ("cx/ppx", cx),
+            ("cy/ppy", cy),
+            ("width", doc.get("width")),
+            ("height", doc.get("height")),
+        )
+        if v is None
+    ]
     if missing:
         raise ValueError(f"{path}: intrinsics lack {', '.join(missing)}")
-    k = Intrinsics(width=int(doc["width"]), height=int(doc["height"]), fx=float(doc["fx"]),
-                   fy=float(doc["fy"]), cx=float(cx), cy=float(cy))
+    k = Intrinsics(
+        width=int(doc["width"]),
+        height=int(doc["height"]),
+        fx=float(doc["fx"]),
+        fy=float(doc["fy"]),
+        cx=float(cx),
+        cy=float(cy),
+    )
     if not all(math.isfinite(v) and v > 0 for v in (k.fx, k.fy)) or k.width < 1 or k.height < 1:
         raise ValueError(f"{path}: intrinsics must have fx, fy > 0 and a positive image size")
     scale = doc.get("depth_scale")
@@ -76,14 +94,21 @@ def write_intrinsics(path, intrinsics: Intrinsics, depth_scale: float | None = N
     """Write the intrinsics JSON `read_intrinsics` reads."""
     from jaxzms.io.atomic import write_json
 
-    doc = {"fx": intrinsics.fx, "fy": intrinsics.fy, "cx": intrinsics.cx, "cy": intrinsics.cy,
-           "width": intrinsics.width, "height": intrinsics.height}
+    doc = {
+        "fx": intrinsics.fx,
+        "fy": intrinsics.fy,
+        "cx": intrinsics.cx,
+        "cy": intrinsics.cy,
+        "width": intrinsics.width,
+        "height": intrinsics.height,
+    }
     if depth_scale is not None:
         doc["depth_scale"] = depth_scale
     return write_json(path, doc)
 
 
 # ----------------------------------------------------------------------------- depth images
+
 
 def read_depth_image(path, depth_scale: float | None) -> np.ndarray:
     """(H, W) float32 metres from a 16-bit PNG / TIFF (units x depth_scale) or a float32 .npy /
@@ -100,8 +125,10 @@ def read_depth_image(path, depth_scale: float | None) -> np.ndarray:
 
         with Image.open(path) as im:
             if im.mode in ("L", "P", "RGB", "RGBA", "1"):
-                raise ValueError(f"{path}: {im.mode} image: depth must be 16-bit (units x depth_scale) "
-                                 "or float32 metres, not 8-bit or colour")
+                raise ValueError(
+                    f"{path}: {im.mode} image: depth must be 16-bit (units x depth_scale) "
+                    "or float32 metres, not 8-bit or colour"
+                )
             arr = np.array(im)
     else:
         raise ValueError(f"{path}: unknown depth image type {suffix!r} (use .png, .tif/.tiff or .npy)")
@@ -111,8 +138,10 @@ def read_depth_image(path, depth_scale: float | None) -> np.ndarray:
         return arr.astype(np.float32)
     if np.issubdtype(arr.dtype, np.integer):
         if depth_scale is None:
-            raise ValueError(f"{path}: integer depth ({arr.dtype}) in unknown units: give depth_scale "
-                             "(metres per unit; RealSense's default is 0.001) in the intrinsics JSON or --depth-scale")
+            raise ValueError(
+                f"{path}: integer depth ({arr.dtype}) in unknown units: give depth_scale "
+                "(metres per unit; RealSense's default is 0.001) in the intrinsics JSON or --depth-scale"
+            )
         return (arr.astype(np.float64) * depth_scale).astype(np.float32)
     raise ValueError(f"{path}: unsupported depth dtype {arr.dtype}")
 
@@ -140,6 +169,7 @@ def quantize_depth(depth: np.ndarray, depth_scale: float) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- poses
 
+
 def _pose_from_row(row, where: str) -> np.ndarray:
     vals = [float(v) for v in row]
     if len(vals) == 16:
@@ -149,9 +179,14 @@ def _pose_from_row(row, where: str) -> np.ndarray:
         t[:3, :3] = quat_xyzw_to_matrix(vals[3:])
         t[:3, 3] = vals[:3]
     else:
-        raise ValueError(f"{where}: a pose is 16 numbers (a row-major 4x4) or 7 (x y z qx qy qz qw), got {len(vals)}")
-    if not np.all(np.isfinite(t)) or not np.allclose(t[3], [0, 0, 0, 1]) or \
-            not np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-4):
+        raise ValueError(
+            f"{where}: a pose is 16 numbers (a row-major 4x4) or 7 (x y z qx qy qz qw), got {len(vals)}"
+        )
+    if (
+        not np.all(np.isfinite(t))
+        or not np.allclose(t[3], [0, 0, 0, 1])
+        or not np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-4)
+    ):
         raise ValueError(f"{where}: not a rigid 4x4 transform")
     return t
 
@@ -196,8 +231,9 @@ def write_poses(path, poses: np.ndarray) -> Path:
     """Write (V, 4, 4) poses as the JSON `read_poses` reads."""
     from jaxzms.io.atomic import write_json
 
-    return write_json(path, {"frame": "camera_depth_optical_frame -> base_link",
-                             "poses": np.asarray(poses, float).tolist()})
+    return write_json(
+        path, {"frame": "camera_depth_optical_frame -> base_link", "poses": np.asarray(poses, float).tolist()}
+    )
 
 
 def _is_number(s: str) -> bool:
@@ -208,8 +244,15 @@ def _is_number(s: str) -> bool:
         return False
 
 
-def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_file=None,
-                     depth_scale: float | None = None, pose_from_joints=None) -> DepthViews:
+def read_depth_views(
+    depth_files,
+    intrinsics_file,
+    *,
+    poses_file=None,
+    joints_file=None,
+    depth_scale: float | None = None,
+    pose_from_joints=None,
+) -> DepthViews:
     """Depth images + intrinsics + one pose per view -> DepthViews. Checks that every image
     matches the intrinsics' size.
 
@@ -228,8 +271,9 @@ def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_fi
     for f in files:
         d = read_depth_image(f, scale)
         if d.shape != (k.height, k.width):
-            raise ValueError(f"{f}: image is {d.shape[1]} x {d.shape[0]} but {intrinsics_file} says "
-                             f"{k.width} x {k.height}")
+            raise ValueError(
+                f"{f}: image is {d.shape[1]} x {d.shape[0]} but {intrinsics_file} says {k.width} x {k.height}"
+            )
         depth.append(d)
     if (poses_file is None) == (joints_file is None):
         raise ValueError("give exactly one of a poses file or a joints file")
@@ -245,6 +289,7 @@ def read_depth_views(depth_files, intrinsics_file, *, poses_file=None, joints_fi
 
 
 # ----------------------------------------------------------------------------- clouds
+
 
 def read_point_views(files) -> list[np.ndarray]:
     """Clouds already in one frame (.pcd, .ply, .npy, .xyz): one view each."""
@@ -278,6 +323,7 @@ def pad_views(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- bags
 
+
 class TfBuffer:
     """/tf and /tf_static from a bag: parent <- child transforms, static or stamped.
 
@@ -295,8 +341,14 @@ class TfBuffer:
             parent = tr.header.frame_id.lstrip("/")
             child = tr.child_frame_id.lstrip("/")
             t = np.array([tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z])
-            q = np.array([tr.transform.rotation.x, tr.transform.rotation.y, tr.transform.rotation.z,
-                          tr.transform.rotation.w])
+            q = np.array(
+                [
+                    tr.transform.rotation.x,
+                    tr.transform.rotation.y,
+                    tr.transform.rotation.z,
+                    tr.transform.rotation.w,
+                ]
+            )
             if static:
                 m = np.eye(4)
                 m[:3, :3] = quat_xyzw_to_matrix(q)
@@ -373,7 +425,9 @@ def _image_depth(msg, depth_scale: float, where: str) -> np.ndarray:
     elif enc in ("16uc1", "mono16", "16uc"):
         dt, scale = np.dtype(">u2" if big else "<u2"), depth_scale
     else:
-        raise ValueError(f"{where}: depth encoding {msg.encoding!r} in unknown units (expected 16UC1 or 32FC1)")
+        raise ValueError(
+            f"{where}: depth encoding {msg.encoding!r} in unknown units (expected 16UC1 or 32FC1)"
+        )
     row = msg.step // dt.itemsize
     arr = raw.view(dt).reshape(msg.height, row)[:, : msg.width]
     if scale is None:
@@ -388,11 +442,14 @@ def _cloud_points(msg, where: str) -> np.ndarray:
     if any(fields[k].datatype != 7 for k in "xyz"):  # FLOAT32
         raise ValueError(f"{where}: x, y, z must be FLOAT32")
     n = msg.width * msg.height
-    raw = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.row_step)[:, : msg.width * msg.point_step]
+    raw = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.row_step)[
+        :, : msg.width * msg.point_step
+    ]
     raw = raw.reshape(n, msg.point_step)
     dt = np.dtype(">f4" if msg.is_bigendian else "<f4")
-    return np.stack([raw[:, fields[k].offset: fields[k].offset + 4].copy().view(dt).ravel() for k in "xyz"],
-                    1).astype(np.float32)
+    return np.stack(
+        [raw[:, fields[k].offset : fields[k].offset + 4].copy().view(dt).ravel() for k in "xyz"], 1
+    ).astype(np.float32)
 
 
 IMAGE, INFO, CLOUD = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2"
@@ -422,8 +479,10 @@ class _Bag:
     def messages(self, *topics):
         """[(message, topic)] of the topics, in bag order."""
         conns = [c for c in self.reader.connections if c.topic in topics]
-        return [(self.reader.deserialize(raw, c.msgtype), c.topic)
-                for c, _, raw in self.reader.messages(connections=conns)]
+        return [
+            (self.reader.deserialize(raw, c.msgtype), c.topic)
+            for c, _, raw in self.reader.messages(connections=conns)
+        ]
 
     def pose(self, base_frame: str, m, where: str) -> np.ndarray:
         try:
@@ -447,15 +506,23 @@ def _bag_clouds(bag: _Bag, topic: str, base_frame: str) -> list[np.ndarray]:
 def _bag_intrinsics(bag: _Bag, info_topic: str | None) -> tuple[Intrinsics, str]:
     info_t = bag.pick(info_topic, INFO)
     if info_t is None:
-        raise ValueError(f"{bag.path}: name --info-topic (CameraInfo topics: "
-                         f"{[t for t, k in bag.topics.items() if k == INFO]})")
+        raise ValueError(
+            f"{bag.path}: name --info-topic (CameraInfo topics: "
+            f"{[t for t, k in bag.topics.items() if k == INFO]})"
+        )
     infos = bag.messages(info_t)
     if not infos:
         raise ValueError(f"{bag.path}: topic {info_t!r} has no messages")
     info = infos[0][0]
     kk = np.asarray(info.k if hasattr(info, "k") else info.K, float).reshape(3, 3)  # ROS 2 / ROS 1
-    return Intrinsics(width=int(info.width), height=int(info.height), fx=float(kk[0, 0]),
-                      fy=float(kk[1, 1]), cx=float(kk[0, 2]), cy=float(kk[1, 2])), info_t
+    return Intrinsics(
+        width=int(info.width),
+        height=int(info.height),
+        fx=float(kk[0, 0]),
+        fy=float(kk[1, 1]),
+        cx=float(kk[0, 2]),
+        cy=float(kk[1, 2]),
+    ), info_t
 
 
 def _bag_depth(bag: _Bag, topic: str, info_topic: str | None, base_frame: str, depth_scale: float):
@@ -465,7 +532,9 @@ def _bag_depth(bag: _Bag, topic: str, info_topic: str | None, base_frame: str, d
     for m, _ in bag.messages(topic):
         where = f"{bag.path}:{topic}@{_stamp(m)}"
         if (m.width, m.height) != (k.width, k.height):
-            raise ValueError(f"{where}: image is {m.width} x {m.height} but {info_t} says {k.width} x {k.height}")
+            raise ValueError(
+                f"{where}: image is {m.width} x {m.height} but {info_t} says {k.width} x {k.height}"
+            )
         depth.append(_image_depth(m, depth_scale, where))
         poses.append(bag.pose(base_frame, m, where))
         sources.append(where)
@@ -474,9 +543,15 @@ def _bag_depth(bag: _Bag, topic: str, info_topic: str | None, base_frame: str, d
     return DepthViews(np.stack(depth), np.stack(poses), k, sources)
 
 
-def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = None,
-             cloud_topic: str | None = None, base_frame: str = "base_link",
-             depth_scale: float = 0.001):
+def read_bag(
+    path,
+    *,
+    depth_topic: str | None = None,
+    info_topic: str | None = None,
+    cloud_topic: str | None = None,
+    base_frame: str = "base_link",
+    depth_scale: float = 0.001,
+):
     """Views from a ROS 1 or ROS 2 bag.
 
     Depth: sensor_msgs/Image (16UC1 x depth_scale, or 32FC1 metres) on `depth_topic` with
@@ -498,7 +573,9 @@ def read_bag(path, *, depth_topic: str | None = None, info_topic: str | None = N
         if depth_t is None and cloud_t is None:
             cloud_t = bag.pick(None, CLOUD)
             if cloud_t is None:
-                raise ValueError(f"{path}: name --depth-topic or --cloud-topic (topics: {sorted(bag.topics)})")
+                raise ValueError(
+                    f"{path}: name --depth-topic or --cloud-topic (topics: {sorted(bag.topics)})"
+                )
         if cloud_t is not None:
             return _bag_clouds(bag, cloud_t, base_frame)
         return _bag_depth(bag, depth_t, info_topic, base_frame, depth_scale)

@@ -25,7 +25,18 @@ _TYPES = {
     ("I", 4): np.int32,
     ("I", 8): np.int64,
 }
-_HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
+_HEADER_KEYS = (
+    "VERSION",
+    "FIELDS",
+    "SIZE",
+    "TYPE",
+    "COUNT",
+    "WIDTH",
+    "HEIGHT",
+    "VIEWPOINT",
+    "POINTS",
+    "DATA",
+)
 
 
 class PcdError(ValueError):
@@ -98,7 +109,11 @@ def _fields(path: Path, header: dict):
     sizes, sl, sline = need("SIZE")
     types, tl, tline = need("TYPE")
     counts, cl, cline = header.get("COUNT", (["1"] * len(names), 0, ""))
-    for vals, ln, line, what in ((sizes, sl, sline, "SIZE"), (types, tl, tline, "TYPE"), (counts, cl, cline, "COUNT")):
+    for vals, ln, line, what in (
+        (sizes, sl, sline, "SIZE"),
+        (types, tl, tline, "TYPE"),
+        (counts, cl, cline, "COUNT"),
+    ):
         if len(vals) != len(names):
             raise PcdError(
                 f"{path}: line {ln}: {what} has {len(vals)} entries, FIELDS has {len(names)}: {line!r}"
@@ -109,7 +124,9 @@ def _fields(path: Path, header: dict):
             np_type = _TYPES[(typ, int(size))]
             count = int(count)
         except (KeyError, ValueError):
-            raise PcdError(f"{path}: line {tl}: unsupported TYPE/SIZE {typ}/{size} for field {name!r}: {tline!r}") from None
+            raise PcdError(
+                f"{path}: line {tl}: unsupported TYPE/SIZE {typ}/{size} for field {name!r}: {tline!r}"
+            ) from None
         dtype.append((name, np_type, count))
     return dtype
 
@@ -174,7 +191,9 @@ def read_pcd_fields(path) -> dict[str, np.ndarray]:
             raise PcdError(f"{path}: binary_compressed data is missing its size words")
         csize, usize = struct.unpack("<II", body[:8])
         if usize != points * dtype.itemsize:
-            raise PcdError(f"{path}: binary_compressed size {usize} != {points} points x {dtype.itemsize} bytes")
+            raise PcdError(
+                f"{path}: binary_compressed size {usize} != {points} points x {dtype.itemsize} bytes"
+            )
         try:
             data = lzf_decompress(body[8 : 8 + csize], usize) if usize else b""
         except ValueError as err:
@@ -208,7 +227,11 @@ def pack_rgb(rgb) -> np.ndarray:
 
 def unpack_rgb(packed) -> np.ndarray:
     """(N,) PCL packed rgb (float32 or uint32) -> (N, 3) uint8."""
-    bits = np.asarray(packed).view(np.uint32) if np.asarray(packed).dtype == np.float32 else np.asarray(packed, np.uint32)
+    bits = (
+        np.asarray(packed).view(np.uint32)
+        if np.asarray(packed).dtype == np.float32
+        else np.asarray(packed, np.uint32)
+    )
     return np.stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255], axis=1).astype(np.uint8)
 
 

@@ -12,7 +12,6 @@ import numpy as np
 from jaxzms.kernels.checks import points_array, positive
 
 # RealSense D435 depth: about 87 x 58 degrees field of view at every listed resolution.
-D435_HFOV_DEG = 87.0
 D435_VFOV_DEG = 58.0
 D435_RESOLUTIONS = ((1280, 720), (848, 480), (640, 480), (424, 240))
 
@@ -31,14 +30,14 @@ class Intrinsics(NamedTuple):
     height: int
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float, vfov_deg: float) -> "Intrinsics":
+    def from_fov(cls, width: int, height: int, hfov_deg: float, vfov_deg: float) -> Intrinsics:
         """Intrinsics with the given field of view and a centred principal point."""
         fx = 0.5 * width / math.tan(math.radians(hfov_deg) / 2)
         fy = 0.5 * height / math.tan(math.radians(vfov_deg) / 2)
         return cls(fx, fy, (width - 1) / 2, (height - 1) / 2, int(width), int(height))
 
     @classmethod
-    def d435(cls, width: int = 640, height: int = 480) -> "Intrinsics":
+    def d435(cls, width: int = 640, height: int = 480) -> Intrinsics:
         """RealSense D435 depth stream preset (1280x720, 848x480, 640x480 or 424x240).
 
         Square pixels and a vertical field of view of 58 degrees at every mode, centred
@@ -134,10 +133,3 @@ def transform_points(points, pose) -> jax.Array:
     translation = pose[..., None, :3, 3]
     return jnp.einsum("...ij,...nj->...ni", rotation, points) + translation
 
-
-def pose_matrix(rotation, translation) -> np.ndarray:
-    """Build a 4x4 float64 transform from a 3x3 rotation and a translation (host helper)."""
-    pose = np.eye(4)
-    pose[:3, :3] = np.asarray(rotation, np.float64)
-    pose[:3, 3] = np.asarray(translation, np.float64)
-    return pose

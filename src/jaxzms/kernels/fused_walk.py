@@ -10,9 +10,8 @@ of distance tests and masked sums. In the Pallas kernel the tile stays in regist
 run on the device, and the run is read in coalesced loads that every query of the cell shares;
 under `lax.map` (CPU) the tiles are small enough to stay in cache.
 
-On an H100 (jax 0.11.2, 2026-12-13) the Pallas kernel passes tests/test_fused_walk.py and walks
-1 M surface points at rho 8 mm in 4.4 ms, 14x faster than the per-query XLA walk (61 ms), so
-`neighbours.ball_walk` takes it on GPU. The Pallas Triton backend is deprecated in jax 0.11
+On GPUs the Pallas kernel is many times faster than the per-query XLA walk (BENCHMARKS.md), so
+`neighbours.ball_walk` takes it there. The Pallas Triton backend is deprecated in jax 0.11
 (Mosaic GPU is its successor); where it no longer imports, `ball_walk` falls back to XLA.
 
 The semantics are `ball_sums`'s exactly: the same grid (`cellgrid.build_cell_grid`), the same
@@ -35,12 +34,12 @@ BLOCK_Q = 64
 BLOCK_C = 32
 """Candidate points per tile of a slot's run in the `lax.map` walk."""
 GPU_BLOCK_Q = 16
-"""Queries per program of the Pallas kernel (H100, 1 M points at rho 8 mm: 16 -> 4.4 ms,
-32 -> 5.0-5.4 ms, 64 -> 7.6 ms; experiments/results/bench_walk_NVIDIA_H100_80GB_HBM3.md)."""
+"""Queries per program of the Pallas kernel (the fastest of 16, 32, 64 on an H100: the tile
+table in BENCHMARKS.md and experiments/results/bench_walk_*.md)."""
 GPU_BLOCK_C = 16
-"""Candidate points per tile of the Pallas kernel (16 and 32 within 5 %, 64 1.7x slower)."""
+"""Candidate points per tile of the Pallas kernel (see GPU_BLOCK_Q)."""
 NUM_WARPS = 4
-"""Triton warps per program of the Pallas kernel (2 and 4 within 10 %)."""
+"""Triton warps per program of the Pallas kernel (see GPU_BLOCK_Q)."""
 
 
 def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, block_c: int, second: bool):

@@ -14,8 +14,8 @@ within the friction cone (|n . chord| >= cos(cone) at both ends, normals from PC
 does not matter) and whose length fits the stroke, most antipodal first; `rotations` approach
 directions about each chord, spread over +-max_tilt around the most downward one. A grasp is
 rejected where a finger (the volume it sweeps from the pre-grasp opening, contact + open_margin,
-to the contact), the palm or the bench meets it, where it approaches more than max_tilt from straight down, or where a pad
-has fewer than `min_contacts` object points under it.
+to the contact), the palm or the bench meets it, where it approaches more than max_tilt from
+straight down, or where a pad has fewer than `min_contacts` object points under it.
 
 The gripper is any object with the attributes of `jaxzms.gripper.Gripper` (static: it is part
 of the compiled function); the pads' ZMS is an array input. Everything has fixed shapes with
@@ -94,7 +94,7 @@ class LocomoParams:
         """`max_tilt_deg` in radians."""
         return math.radians(self.max_tilt_deg)
 
-    def kernel_params(self) -> "LocomoParams":
+    def kernel_params(self) -> LocomoParams:
         """These parameters as a plain `LocomoParams` (a subclass's extra fields dropped), the
         static argument the kernels compile for."""
         return LocomoParams(**{f.name: getattr(self, f.name) for f in dataclasses.fields(LocomoParams)})
@@ -220,8 +220,9 @@ def _pair_frames(p1, p2, rotations: int, max_tilt: float):
     nb = jnp.sqrt(jnp.sum(b0 * b0, axis=-1))
     # A vertical chord has no downward approach: take any perpendicular (its tilt rejects it).
     alt = jnp.cross(a, jnp.array([1.0, 0.0, 0.0], jnp.float32))
-    alt = jnp.where((jnp.sum(alt * alt, -1) > 1e-6)[..., None], alt,
-                    jnp.cross(a, jnp.array([0.0, 1.0, 0.0], jnp.float32)))
+    alt = jnp.where(
+        (jnp.sum(alt * alt, -1) > 1e-6)[..., None], alt, jnp.cross(a, jnp.array([0.0, 1.0, 0.0], jnp.float32))
+    )
     alt = alt / jnp.sqrt(jnp.sum(alt * alt, axis=-1, keepdims=True))
     b0 = jnp.where((nb > 1e-6)[..., None], b0 / jnp.maximum(nb, 1e-12)[..., None], alt)
     e2 = jnp.cross(a, b0)
@@ -236,15 +237,17 @@ def _pair_frames(p1, p2, rotations: int, max_tilt: float):
 def pad_reach(params: LocomoParams) -> float:
     """Farthest a point under a pad can lie from the pad centre."""
     g = params.gripper
-    return float(((g.pad_width / 2) ** 2 + (g.pad_height / 2) ** 2
-                  + (params.contact_depth + params.clearance) ** 2) ** 0.5)
+    return float(
+        ((g.pad_width / 2) ** 2 + (g.pad_height / 2) ** 2 + (params.contact_depth + params.clearance) ** 2)
+        ** 0.5
+    )
 
 
 def _box_min_z(cz, kx, ky, kz, lo, hi):
     """Lowest world z over a local box [lo, hi] (3-tuples) given the local axes' z components."""
     out = cz
-    for k, l, h in ((kx, lo[0], hi[0]), (ky, lo[1], hi[1]), (kz, lo[2], hi[2])):
-        out = out + jnp.minimum(k * l, k * h)
+    for k, low, high in ((kx, lo[0], hi[0]), (ky, lo[1], hi[1]), (kz, lo[2], hi[2])):
+        out = out + jnp.minimum(k * low, k * high)
     return out
 
 
@@ -253,10 +256,14 @@ def _hits(x, ly, lz, w, outer, params: LocomoParams):
     g = params.gripper
     hw, hh, clr = g.pad_width / 2, g.pad_height / 2, params.clearance
     px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
-    finger = ((x >= w / 2 + clr) & (x <= outer) & (jnp.abs(ly) <= hw + clr)
-              & (lz >= -g.finger_length) & (lz <= hh + clr))
-    palm = ((x <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr)
-            & (lz >= -g.finger_length - pz))
+    finger = (
+        (x >= w / 2 + clr)
+        & (x <= outer)
+        & (jnp.abs(ly) <= hw + clr)
+        & (lz >= -g.finger_length)
+        & (lz <= hh + clr)
+    )
+    palm = (x <= px) & (jnp.abs(ly) <= py) & (lz <= -g.finger_length + clr) & (lz >= -g.finger_length - pz)
     return finger | palm
 
 
@@ -336,7 +343,11 @@ def _local(f: PairFrames, cos, sin, d):
     x = jnp.sum(d * f.axis[:, None], -1)[:, None]
     pu = jnp.sum(d * f.u0[:, None], -1)[:, None]
     pv = jnp.sum(d * f.u1[:, None], -1)[:, None]
-    return x, sin[None, :, None] * pu - cos[None, :, None] * pv, cos[None, :, None] * pu + sin[None, :, None] * pv
+    return (
+        x,
+        sin[None, :, None] * pu - cos[None, :, None] * pv,
+        cos[None, :, None] * pu + sin[None, :, None] * pv,
+    )
 
 
 def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams):
@@ -364,8 +375,9 @@ def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
     return bench, tilt
 
 
-def pad_contact_scores(q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int,
-                       sigma_inv, params: LocomoParams):
+def pad_contact_scores(
+    q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int, sigma_inv, params: LocomoParams
+):
     """C_i of eq. 2.8 for one finger over its gathered neighbourhood.
 
     Args:
@@ -383,13 +395,19 @@ def pad_contact_scores(q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, f
     sign = 1.0 if finger else -1.0
     qx, qy, qz = _local(f, cos, sin, q)
     depth_in = sign * (sign * f.width[:, None, None] / 2 - qx)  # > 0 in front of the pad
-    under = ((jnp.abs(qy) <= hw) & (jnp.abs(qz) <= hh) & (depth_in >= -params.clearance)
-             & (depth_in <= params.contact_depth) & jnp.isfinite(qx))
+    under = (
+        (jnp.abs(qy) <= hw)
+        & (jnp.abs(qz) <= hh)
+        & (depth_in >= -params.clearance)
+        & (depth_in <= params.contact_depth)
+        & jnp.isfinite(qx)
+    )
     iy = jnp.clip(jnp.floor((qy + hw) / (2 * hw) * ny).astype(jnp.int32), 0, ny - 1)
     iz = jnp.clip(jnp.floor((qz + hh) / (2 * hh) * nz).astype(jnp.int32), 0, nz - 1)
     nf = pad_shift[finger][iy, iz]  # (C, R, K, 3) gripper frame
-    nf_world = (nf[..., 0:1] * f.axis[:, None, None] + nf[..., 1:2] * yax[:, :, None]
-                + nf[..., 2:3] * zax[:, :, None])
+    nf_world = (
+        nf[..., 0:1] * f.axis[:, None, None] + nf[..., 1:2] * yax[:, :, None] + nf[..., 2:3] * zax[:, :, None]
+    )
     eps = s_obj[:, None] - nf_world
     c_rho = jnp.exp(-0.5 * jnp.einsum("...i,ij,...j->...", eps, sigma_inv, eps))
     cnt = jnp.sum(under, axis=-1)
@@ -398,8 +416,9 @@ def pad_contact_scores(q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, f
 
 def first_failure(ok0, tilt, bench, collide, few):
     """(C, R) int32 `Grasps.reason`: the first failed test, 0 where all pass."""
-    return jnp.where(~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(
-        collide, 4, jnp.where(few, 5, 0))))).astype(jnp.int32)
+    return jnp.where(
+        ~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(collide, 4, jnp.where(few, 5, 0))))
+    ).astype(jnp.int32)
 
 
 def contact_neighbourhoods(points, valid, pairs: Pairs, params: LocomoParams, cap: int, chunk: int):
@@ -420,18 +439,73 @@ def contact_neighbourhoods(points, valid, pairs: Pairs, params: LocomoParams, ca
         return jnp.full((p.shape[0], cap), n, jnp.int32), jnp.zeros((p.shape[0],), jnp.int32)
 
     partners = pairs.first.shape[1]
-    idx_a, size_a = _map_valid_first(near, far, (points[pairs.first[:, 0]],), jnp.any(pairs.ok, axis=1), chunk)
-    idx2, size2 = _map_valid_first(near, far, (points[pairs.second.reshape(-1)],), pairs.ok.reshape(-1), chunk)
+    idx_a, size_a = _map_valid_first(
+        near, far, (points[pairs.first[:, 0]],), jnp.any(pairs.ok, axis=1), chunk
+    )
+    idx2, size2 = _map_valid_first(
+        near, far, (points[pairs.second.reshape(-1)],), pairs.ok.reshape(-1), chunk
+    )
     return jnp.repeat(idx_a, partners, axis=0), jnp.repeat(size_a, partners, axis=0), idx2, size2
+
+
+class SceneInputs(NamedTuple):
+    """What every chunk of `score_grasps` reads: the padded cloud (a last +inf row: no point),
+    its ZMS, the collision cloud, the centroid, the pads' ZMS, the rotations and Sigma^-1."""
+
+    points: jax.Array
+    shift: jax.Array
+    collision: jax.Array
+    centroid: jax.Array
+    pad_shift: jax.Array
+    cos: jax.Array
+    sin: jax.Array
+    sigma_inv: jax.Array
+
+
+def score_chunk(scene: SceneInputs, params: LocomoParams, cap: int, c, ax, w, u0, u1, ok0, idx1, size1,
+                idx2, size2):
+    """Every test and the score of a chunk of C pairs x R rotations (`score_grasps`'s stages);
+    idx / size: the pads' gathered neighbourhoods (`contact_neighbourhoods`)."""
+    f = PairFrames(c, ax, w, u0, u1)
+    cos, sin = scene.cos, scene.sin
+    zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
+    yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
+    if params.collisions:
+        collide = swept_collisions(scene.collision, f, cos, sin, params)
+    else:
+        collide = jnp.zeros((c.shape[0], cos.shape[0]), bool)
+    bench, tilt = bench_and_tilt(f, yax, zax, params)
+    c1, n1, c2, n2 = (v for finger, idx in enumerate((idx1, idx2)) for v in pad_contact_scores(
+        scene.points[idx] - c[:, None], scene.shift[idx], f, yax, zax, cos, sin, scene.pad_shift, finger,
+        scene.sigma_inv, params))
+    few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
+    reason = first_failure(ok0, tilt, bench, collide, few)
+    score = jnp.power(c1, params.weights[0]) * jnp.power(c2, params.weights[1])
+    if params.centroid_sigma is not None:
+        near = jnp.exp(-0.5 * jnp.sum((c - scene.centroid) ** 2, -1) / params.centroid_sigma**2)
+        score = score * near[:, None]
+    score = jnp.where(reason == 0, score, 0.0)
+    rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
+    return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, reason == 0, reason,
+            (size1 > cap) | (size2 > cap), jnp.maximum(size1, size2))
+
+
+def skipped_chunk(rotations: int, c: int):
+    """What `score_chunk` gives a chunk of C pairs without a partner (reason 1, nothing else)."""
+    zf, zi = jnp.zeros((c, rotations), jnp.float32), jnp.zeros((c, rotations), jnp.int32)
+    return (jnp.zeros((c, rotations, 3, 3), jnp.float32), jnp.zeros((c, rotations, 2), jnp.float32),
+            jnp.zeros((c, rotations, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
+            jnp.zeros((c,), jnp.int32))
 
 
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
                  params: LocomoParams, sigma_inv) -> Grasps:
     """Score every (pair, rotation) candidate of one scene.
 
-    Stages per chunk of pairs: frames, swept-box collisions (`swept_collisions`, if
-    `params.collisions`), bench and tilt (`bench_and_tilt`), contact scores per pad
-    (`pad_contact_scores` over `contact_neighbourhoods`), first failed test, R (eq. 2.9).
+    Stages per chunk of pairs (`score_chunk`): frames, swept-box collisions
+    (`swept_collisions`, if `params.collisions`), bench and tilt (`bench_and_tilt`), contact
+    scores per pad (`pad_contact_scores` over `contact_neighbourhoods`), first failed test,
+    R (eq. 2.9). Chunks without a valid pair are skipped.
 
     Args:
       points: (N, 3) cloud; shift: (N, 3) its ZMS n_rho; valid: (N,) bool.
@@ -442,72 +516,44 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
       sigma_inv: (3, 3) inverse covariance Sigma^-1 of eq. 2.5.
     """
     n = points.shape[0]
-    pad_shift = jnp.asarray(pad_shift, jnp.float32)
     first, second, pair_ok = pairs.first.reshape(-1), pairs.second.reshape(-1), pairs.ok.reshape(-1)
-    m = first.shape[0]
-    centre, a, width, b0, e2, cos, sin = _pair_frames(
-        points[first], points[second], params.rotations, params.max_tilt)
-    col = jnp.where(collision_valid[:, None], collision, jnp.inf)
+    m, r = first.shape[0], params.rotations
+    centre, a, width, b0, e2, cos, sin = _pair_frames(points[first], points[second], r, params.max_tilt)
     cap = min(params.contact_capacity, n)
-    pts_pad = jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)])
-    shift_pad = jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)])
-    centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
     chunk = max(1, min(params.chunk, m))
-    r = params.rotations
-
-    def one_chunk(c, ax, w, u0, u1, ok0, idx1, size1, idx2, size2):  # (C, 3) ... (C,)
-        f = PairFrames(c, ax, w, u0, u1)
-        zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
-        yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
-        collide = (swept_collisions(col, f, cos, sin, params) if params.collisions
-                   else jnp.zeros((c.shape[0], r), bool))
-        bench, tilt = bench_and_tilt(f, yax, zax, params)
-        c1, n1 = pad_contact_scores(pts_pad[idx1] - c[:, None], shift_pad[idx1], f, yax, zax, cos, sin,
-                                    pad_shift, 0, sigma_inv, params)
-        c2, n2 = pad_contact_scores(pts_pad[idx2] - c[:, None], shift_pad[idx2], f, yax, zax, cos, sin,
-                                    pad_shift, 1, sigma_inv, params)
-        few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
-        reason = first_failure(ok0, tilt, bench, collide, few)
-        score = jnp.power(c1, params.weights[0]) * jnp.power(c2, params.weights[1])
-        if params.centroid_sigma is not None:
-            score = score * jnp.exp(-0.5 * jnp.sum((c - centroid) ** 2, -1) / params.centroid_sigma**2)[:, None]
-        score = jnp.where(reason == 0, score, 0.0)
-        rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
-        return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, reason == 0, reason,
-                (size1 > cap) | (size2 > cap), jnp.maximum(size1, size2))
-
-    def skipped(*args):  # what `one_chunk` gives a chunk of pairs without a partner
-        c = args[0].shape[0]
-        zf, zi = jnp.zeros((c, r), jnp.float32), jnp.zeros((c, r), jnp.int32)
-        return (jnp.zeros((c, r, 3, 3), jnp.float32), jnp.zeros((c, r, 2), jnp.float32),
-                jnp.zeros((c, r, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
-                jnp.zeros((c,), jnp.int32))
-
+    scene = SceneInputs(
+        points=jnp.concatenate([jnp.where(valid[:, None], points, jnp.inf), jnp.full((1, 3), jnp.inf)]),
+        shift=jnp.concatenate([shift, jnp.zeros((1, 3), shift.dtype)]),
+        collision=jnp.where(collision_valid[:, None], collision, jnp.inf),
+        centroid=jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1),
+        pad_shift=jnp.asarray(pad_shift, jnp.float32), cos=cos, sin=sin, sigma_inv=sigma_inv)
     hoods = contact_neighbourhoods(points, valid, pairs, params, cap, chunk)
-    outs = _map_valid_first(one_chunk, skipped, (centre, a, width, b0, e2, pair_ok, *hoods), pair_ok, chunk)
-    rot, contact, contacts, score, good, reason, over, size = outs
+    rot, contact, contacts, score, good, reason, over, size = _map_valid_first(
+        lambda *xs: score_chunk(scene, params, cap, *xs), lambda *xs: skipped_chunk(r, xs[0].shape[0]),
+        (centre, a, width, b0, e2, pair_ok, *hoods), pair_ok, chunk)
     over = over & pair_ok
     return Grasps(
-        centre=jnp.broadcast_to(centre[:, None], (m, r, 3)),
-        rotation=rot,
-        width=jnp.broadcast_to(width[:, None], (m, r)),
-        contact=contact,
-        contacts=contacts,
-        score=score,
-        valid=good,
-        reason=reason,
-        overflow=over,
-        neighbourhood=jnp.where(pair_ok, size, 0),
-        flags=flag(over, Overflow.CONTACTS_FULL),
-    )
+        centre=jnp.broadcast_to(centre[:, None], (m, r, 3)), rotation=rot,
+        width=jnp.broadcast_to(width[:, None], (m, r)), contact=contact, contacts=contacts, score=score,
+        valid=good, reason=reason, overflow=over, neighbourhood=jnp.where(pair_ok, size, 0),
+        flags=flag(over, Overflow.CONTACTS_FULL))
 
 
-def rank_scene(points, shift, normals, valid, pad_shift, seed, params: LocomoParams, sigma_inv,
-               collision=None, collision_valid=None) -> Grasps:
+def rank_scene(
+    points,
+    shift,
+    normals,
+    valid,
+    pad_shift,
+    seed,
+    params: LocomoParams,
+    sigma_inv,
+    collision=None,
+    collision_valid=None,
+) -> Grasps:
     """Candidates and scores of one scene (the cloud is its own collision cloud by default).
     Pure and fixed-shape: jit it, vmap it over scenes."""
     if collision is None:
         collision, collision_valid = points, valid
     pairs = antipodal_pairs(points, normals, valid, seed, params)
-    return score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs, params,
-                        sigma_inv)
+    return score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs, params, sigma_inv)

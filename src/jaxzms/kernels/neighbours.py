@@ -32,11 +32,57 @@ SCAN_BLOCK = 4
 def default_chunk(num_queries: int, cell_capacity: int = 64) -> int:
     """Queries per chunk: on CPU small, so temporaries stay in cache, and smaller still for
     big cells, where walk lengths vary more and a chunk runs as long as its longest walk
-    (measured on 2 cores: 1 M points at cell_capacity 64, 8192 beats 2048 by 5 %; 26 k points at
-    cell_capacity 128, 2048 beats 8192 by 30 %); all at once elsewhere."""
+    (the measurements behind the two sizes are in BENCHMARKS.md); all at once elsewhere."""
     if jax.default_backend() == "cpu":
         return min(num_queries, 8192 if cell_capacity <= 64 else 2048)
     return num_queries
+
+
+def walk_plan(grid: CellGrid, query_cell: jax.Array, cell_capacity: int):
+    """Where each query's walk goes: the runs of its 27 neighbour slots, cut to `cell_capacity`.
+
+    Returns:
+      start, count: (Q, 28) int32 first sorted row and points to scan per slot (a sentinel slot
+        27 appended); next_cell: (Q, 28) the first non-empty slot at or after k (27: none);
+      truncated: (Q,) bool, some slot held more than `cell_capacity` points.
+    """
+    start, count = neighbour_cells(grid, query_cell)
+    truncated = jnp.any(count > cell_capacity, axis=1)
+    count = jnp.minimum(count, cell_capacity)
+    ranks = jnp.where(count > 0, jnp.arange(27, dtype=jnp.int32), 27)
+    next_cell = jax.lax.cummin(ranks, axis=1, reverse=True)
+    pad = ((0, 0), (0, 1))
+    return jnp.pad(start, pad), jnp.pad(count, pad), jnp.pad(next_cell, pad, constant_values=27), truncated
+
+
+def walk_chunk(sorted_points, r2, x, first, size, nxt, *, second: bool):
+    """Ball sums of a chunk of C queries x (C, 3) over their planned slots (`walk_plan` rows
+    first, size, nxt: (C, 28)), `SCAN_BLOCK` candidates per query per step, until the chunk's
+    longest walk ends. Returns (sum (C, 3), count (C,), outer (C, 6 or 0))."""
+    n = sorted_points.shape[0]
+    rows = jnp.arange(x.shape[0])
+    lanes = jnp.arange(SCAN_BLOCK, dtype=jnp.int32)
+
+    def body(state):
+        k, off, acc, cnt, acc2 = state
+        first_k, size_k = first[rows, k], size[rows, k]
+        offset = off[:, None] + lanes  # (C, B)
+        d = sorted_points[jnp.minimum(first_k[:, None] + offset, n - 1)] - x[:, None, :]
+        inside = (offset < size_k[:, None]) & (jnp.sum(d * d, axis=-1) <= r2)
+        acc = acc + jnp.sum(jnp.where(inside[..., None], d, 0.0), axis=1)
+        cnt = cnt + jnp.sum(inside, axis=1, dtype=jnp.int32)
+        if second:
+            dd = jnp.stack([d[..., i] * d[..., j] for i, j in SECOND_MOMENT_PAIRS], axis=-1)
+            acc2 = acc2 + jnp.sum(jnp.where(inside[..., None], dd, 0.0), axis=1)
+        off = off + SCAN_BLOCK
+        done = off >= size_k
+        k = jnp.where(done, nxt[rows, jnp.minimum(k + 1, 27)], k)
+        return k, jnp.where(done, 0, off), acc, cnt, acc2
+
+    init = (nxt[:, 0], jnp.zeros(x.shape[:1], jnp.int32), jnp.zeros(x.shape, jnp.float32),
+            jnp.zeros(x.shape[:1], jnp.int32), jnp.zeros((x.shape[0], 6 if second else 0), jnp.float32))
+    _, _, acc, cnt, acc2 = jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)
+    return acc, cnt, acc2
 
 
 def ball_sums(
@@ -51,8 +97,9 @@ def ball_sums(
 ) -> tuple[jax.Array, ...]:
     """Sum of (p - q) and number of points p with |p - q| <= radius, for each query q.
 
-    Each query walks its own non-empty cells, `SCAN_BLOCK` points per step, so its work tracks
-    its own candidate count; a chunk of queries stops when its longest walk ends.
+    Each query walks its own non-empty cells (`walk_plan`), `SCAN_BLOCK` points per step
+    (`walk_chunk`), so its work tracks its own candidate count; a chunk of queries stops when
+    its longest walk ends.
 
     Args:
       grid: from `build_cell_grid`.
@@ -66,57 +113,15 @@ def ball_sums(
     Returns:
       sum: (Q, 3) float32, sum of p - q over the ball.
       count: (Q,) int32.
-      truncated: (Q,) bool, some cell around q held more than `cell_capacity` points (not all scanned).
+      truncated: (Q,) bool, some cell around q held more than `cell_capacity` points (not all
+        scanned).
       outer: only if `second`: (Q, 6) float32, sums of d_x d_x, d_y d_y, d_z d_z, d_x d_y,
         d_x d_z, d_y d_z with d = p - q.
     """
     q = queries.shape[0]
     chunk = default_chunk(q, cell_capacity) if chunk is None else max(1, min(chunk, q))
-    start, count = neighbour_cells(grid, query_cell)
-    truncated = jnp.any(count > cell_capacity, axis=1)
-    count = jnp.minimum(count, cell_capacity)
-    # next_cell[:, k]: the first non-empty cell at or after k (27: none), appended sentinel.
-    ranks = jnp.where(count > 0, jnp.arange(27, dtype=jnp.int32), 27)
-    next_cell = jax.lax.cummin(ranks, axis=1, reverse=True)
-    next_cell = jnp.pad(next_cell, ((0, 0), (0, 1)), constant_values=27)
-    start = jnp.pad(start, ((0, 0), (0, 1)))
-    count = jnp.pad(count, ((0, 0), (0, 1)))
+    start, count, next_cell, truncated = walk_plan(grid, query_cell, cell_capacity)
     r2 = jnp.asarray(radius, jnp.float32) ** 2
-    n = grid.sorted_points.shape[0]
-    lanes = jnp.arange(SCAN_BLOCK, dtype=jnp.int32)
-
-    def scan_chunk(args):
-        x, first, size, nxt = args  # (C, 3), (C, 28), (C, 28), (C, 28)
-        rows = jnp.arange(x.shape[0])
-
-        def body(state):
-            k, off, acc, cnt, acc2 = state
-            first_k, size_k = first[rows, k], size[rows, k]
-            offset = off[:, None] + lanes  # (C, B)
-            p = grid.sorted_points[jnp.minimum(first_k[:, None] + offset, n - 1)]
-            d = p - x[:, None, :]
-            inside = (offset < size_k[:, None]) & (jnp.sum(d * d, axis=-1) <= r2)
-            acc = acc + jnp.sum(jnp.where(inside[..., None], d, 0.0), axis=1)
-            cnt = cnt + jnp.sum(inside, axis=1, dtype=jnp.int32)
-            if second:
-                dd = jnp.stack([d[..., i] * d[..., j] for i, j in SECOND_MOMENT_PAIRS], axis=-1)
-                acc2 = acc2 + jnp.sum(jnp.where(inside[..., None], dd, 0.0), axis=1)
-            off = off + SCAN_BLOCK
-            done = off >= size_k
-            k = jnp.where(done, nxt[rows, jnp.minimum(k + 1, 27)], k)
-            off = jnp.where(done, 0, off)
-            return k, off, acc, cnt, acc2
-
-        init = (
-            nxt[:, 0],
-            jnp.zeros(x.shape[:1], jnp.int32),
-            jnp.zeros(x.shape, jnp.float32),
-            jnp.zeros(x.shape[:1], jnp.int32),
-            jnp.zeros((x.shape[0], 6 if second else 0), jnp.float32),
-        )
-        _, _, acc, cnt, acc2 = jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)
-        return acc, cnt, acc2
-
     pad = (-q) % chunk
 
     def split(a, fill=0):
@@ -124,7 +129,8 @@ def ball_sums(
         return a.reshape(-1, chunk, *a.shape[1:])
 
     acc, cnt, acc2 = jax.lax.map(
-        scan_chunk, (split(queries), split(start), split(count), split(next_cell, 27))
+        lambda args: walk_chunk(grid.sorted_points, r2, *args, second=second),
+        (split(queries), split(start), split(count), split(next_cell, 27)),
     )
     acc = acc.reshape(-1, 3)[:q]
     cnt = cnt.reshape(-1)[:q]
@@ -140,16 +146,15 @@ Pallas kernel; GPU, else interpreted) or `auto` (default, see `walk_backend`).""
 
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
-and slot table, ~1 MB) then stays in the core's cache, and it beats the per-query walk (2-core
-dev CPU, 40 k points: 1.6x at rho 4 mm, 5.5x at 8 mm, 9x at 16 mm with second moments; see
-BENCHMARKS.md); above it its serial tile loads miss cache (1 M points at 4 mm: 4x slower)."""
+and slot table, ~1 MB) then stays in the core's cache, and it beats the per-query walk; above
+it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implementations")."""
 
 
 def walk_backend(num_points: int = 0) -> str:
     """`xla`, `blocked` or `fused`: the ball walk that `ball_walk` runs here for a cloud of
-    `num_points` rows (see `WALK_ENV`); `auto` means fused on GPU (H100, 1 M points at rho
-    8 mm: 4.4 ms against the per-query walk's 61 ms) where Pallas's Triton backend imports, else
-    xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
+    `num_points` rows (see `WALK_ENV`); `auto` means fused on GPU (much faster than the
+    per-query walk there: BENCHMARKS.md) where Pallas's Triton backend imports, else xla; on CPU
+    blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
     choice = os.environ.get(WALK_ENV, "auto").lower()
     if choice not in ("auto", "xla", "blocked", "fused"):
         raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked or fused")

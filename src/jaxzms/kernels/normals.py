@@ -137,9 +137,12 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     ok = use & (count >= MIN_POINTS)
     normal = jnp.where(ok[:, None], normal, 0.0)
     total = jnp.sum(jnp.maximum(evals, 0.0), axis=1)
-    curvature = jnp.where(ok & (total > 0), jnp.maximum(evals[:, 0], 0.0) / jnp.where(total > 0, total, 1.0), 0.0)
+    lowest = jnp.maximum(evals[:, 0], 0.0)
+    curvature = jnp.where(ok & (total > 0), lowest / jnp.where(total > 0, total, 1.0), 0.0)
     count = jnp.where(use, count, 0)
     flags = ball_flags(use, truncated, count, cell_capacity)
     moment = jnp.where(use[:, None], points + shift, 0.0)
-    return (ZeroMomentShift(shift, moment, count, flags != 0, flags),
-            Normals(normal, curvature, count, flags != 0, flags))
+    return (
+        ZeroMomentShift(shift, moment, count, flags != 0, flags),
+        Normals(normal, curvature, count, flags != 0, flags),
+    )

@@ -36,11 +36,14 @@ class ZeroMomentShift(NamedTuple):
 def ball_flags(use, truncated, count, cell_capacity: int) -> jax.Array:
     """(N,) int32 `Overflow` codes of ball-walk rows: CELL_CUT where a cell was cut, BALL_OVER
     where the ball holds more than `cell_capacity` points; 0 for unused rows."""
-    return jnp.where(use, flag(truncated, Overflow.CELL_CUT) | flag(count > cell_capacity, Overflow.BALL_OVER), 0)
+    return jnp.where(
+        use, flag(truncated, Overflow.CELL_CUT) | flag(count > cell_capacity, Overflow.BALL_OVER), 0
+    )
 
 
-def zero_moment_shift(points, radius, *, valid=None, cell_capacity: int = 64,
-                      max_nn: int | None = None) -> ZeroMomentShift:
+def zero_moment_shift(
+    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None
+) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 
     The ball B_rho(X) = {p : |p - X| <= radius} includes X itself. Membership is tested as

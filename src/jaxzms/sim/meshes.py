@@ -43,7 +43,9 @@ def revolve(profile: np.ndarray, segments: int = 48) -> Mesh:
 def extrude(polygon: np.ndarray, height: float) -> Mesh:
     """Prism of a simple polygon (K, 2), given counter-clockwise, from z = 0 to z = height."""
     k = len(polygon)
-    verts = np.concatenate([np.column_stack([polygon, np.zeros(k)]), np.column_stack([polygon, np.full(k, height)])])
+    verts = np.concatenate(
+        [np.column_stack([polygon, np.zeros(k)]), np.column_stack([polygon, np.full(k, height)])]
+    )
     centre = polygon.mean(axis=0)
     verts = np.concatenate([verts, [[*centre, 0.0], [*centre, height]]])
     bottom, top = 2 * k, 2 * k + 1
@@ -58,8 +60,20 @@ def box(size) -> Mesh:
     """Axis-aligned box of the given (x, y, z) size standing on z = 0."""
     sx, sy, sz = np.asarray(size, float) / 2
     v = np.array([[x, y, z] for z in (0, 2 * sz) for y in (-sy, sy) for x in (-sx, sx)], float)
-    f = [(0, 2, 3), (0, 3, 1), (4, 5, 7), (4, 7, 6), (0, 1, 5), (0, 5, 4),
-         (2, 6, 7), (2, 7, 3), (0, 4, 6), (0, 6, 2), (1, 3, 7), (1, 7, 5)]
+    f = [
+        (0, 2, 3),
+        (0, 3, 1),
+        (4, 5, 7),
+        (4, 7, 6),
+        (0, 1, 5),
+        (0, 5, 4),
+        (2, 6, 7),
+        (2, 7, 3),
+        (0, 4, 6),
+        (0, 6, 2),
+        (1, 3, 7),
+        (1, 7, 5),
+    ]
     return v, np.asarray(f, int)
 
 
@@ -93,7 +107,10 @@ def bowl(radius: float = 0.08, height: float = 0.06, wall: float = 0.005) -> Mes
     """A bowl: a spherical-ish shell with a foot ring, open at the top."""
     t = np.linspace(0, np.pi / 2, 12)
     outer = [(0.035 + (radius - 0.035) * np.sin(a), height * (1 - np.cos(a))) for a in t]
-    inner = [((0.035 + (radius - wall - 0.035) * np.sin(a)), wall + (height - wall) * (1 - np.cos(a))) for a in t[::-1]]
+    inner = [
+        ((0.035 + (radius - wall - 0.035) * np.sin(a)), wall + (height - wall) * (1 - np.cos(a)))
+        for a in t[::-1]
+    ]
     profile = [(0, 0), *outer, (radius, height), *inner, (0, wall)]
     return revolve(np.array(profile), 64)
 
@@ -110,7 +127,14 @@ def two_cubes(edge: float = 0.05) -> Mesh:
 
 def mug(radius: float = 0.04, height: float = 0.095, wall: float = 0.004) -> Mesh:
     """A mug: a cup shell and a handle of 8 boxes along a half ring."""
-    profile = [(0, 0), (radius, 0), (radius, height), (radius - wall, height), (radius - wall, wall), (0, wall)]
+    profile = [
+        (0, 0),
+        (radius, 0),
+        (radius, height),
+        (radius - wall, height),
+        (radius - wall, wall),
+        (0, wall),
+    ]
     cup = revolve(np.array(profile), 64)
     parts = [cup]
     for a in np.linspace(-np.pi / 2, np.pi / 2, 8):
@@ -146,8 +170,16 @@ def drill() -> Mesh:
     """A cordless drill lying on its side: body, motor housing, chuck and grip with battery."""
     battery = box((0.08, 0.07, 0.03))
     grip = moved(box((0.035, 0.04, 0.1)), (0, 0, 0.03))
-    housing = moved(revolve(np.array([(0, 0), (0.03, 0), (0.03, 0.14), (0, 0.14)]), 40), (-0.05, 0, 0.155), pitch=np.pi / 2)
-    chuck = moved(revolve(np.array([(0, 0), (0.015, 0), (0.012, 0.04), (0, 0.04)]), 32), (0.09, 0, 0.155), pitch=np.pi / 2)
+    housing = moved(
+        revolve(np.array([(0, 0), (0.03, 0), (0.03, 0.14), (0, 0.14)]), 40),
+        (-0.05, 0, 0.155),
+        pitch=np.pi / 2,
+    )
+    chuck = moved(
+        revolve(np.array([(0, 0), (0.015, 0), (0.012, 0.04), (0, 0.04)]), 32),
+        (0.09, 0, 0.155),
+        pitch=np.pi / 2,
+    )
     return merge(battery, grip, housing, chuck)
 
 

@@ -19,7 +19,9 @@ OPTICAL_SITE = "camera_depth_optical_frame"
 def unit_rays(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     """(H*W, 3) unit ray directions in the optical frame and their z components (cos of angle)."""
     u, v = np.meshgrid(np.arange(intrinsics.width), np.arange(intrinsics.height))
-    rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones(u.shape)], -1)
+    rays = np.stack(
+        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones(u.shape)], -1
+    )
     rays = rays.reshape(-1, 3)
     norm = np.linalg.norm(rays, axis=1)
     return rays / norm[:, None], 1.0 / norm
@@ -40,8 +42,15 @@ def camera_poses(model, qpos: np.ndarray) -> np.ndarray:
     return poses
 
 
-def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: float = 20.0,
-                 with_geom: bool = False, with_incidence: bool = False):
+def depth_mujoco(
+    model,
+    qpos: np.ndarray,
+    intrinsics: Intrinsics,
+    *,
+    cutoff: float = 20.0,
+    with_geom: bool = False,
+    with_incidence: bool = False,
+):
     """(V, H, W) float32 z-depth by C MuJoCo's `mj_multiRay` (BVH-accelerated, CPU).
 
     Args:
@@ -71,8 +80,20 @@ def depth_mujoco(model, qpos: np.ndarray, intrinsics: Intrinsics, *, cutoff: flo
         mujoco.mj_kinematics(model, data)
         rot = data.site_xmat[site].reshape(3, 3)
         vec = np.ascontiguousarray((rays @ rot.T).reshape(-1))
-        mujoco.mj_multiRay(model, data, data.site_xpos[site].copy(), vec, groups, 1, -1, geomid, dist,
-                           normal if with_incidence else None, n, cutoff)
+        mujoco.mj_multiRay(
+            model,
+            data,
+            data.site_xpos[site].copy(),
+            vec,
+            groups,
+            1,
+            -1,
+            geomid,
+            dist,
+            normal if with_incidence else None,
+            n,
+            cutoff,
+        )
         hit = geomid >= 0
         depth[k] = np.where(hit, dist * cos, 0.0).reshape(depth.shape[1:])
         geoms[k] = geomid.reshape(depth.shape[1:])
@@ -122,7 +143,9 @@ def warp_available() -> bool:
         return False
 
 
-def depth_warp(model, qpos: np.ndarray, intrinsics: Intrinsics, *, kernel_cache: str | None = None) -> np.ndarray:
+def depth_warp(
+    model, qpos: np.ndarray, intrinsics: Intrinsics, *, kernel_cache: str | None = None
+) -> np.ndarray:
     """(N, H, W) float32 z-depth of N joint poses in one call of the MJX Warp batch renderer.
 
     Each pose is one Warp world (BVH per world, GPU or CPU). The model's camera gets the
@@ -152,8 +175,14 @@ def depth_warp(model, qpos: np.ndarray, intrinsics: Intrinsics, *, kernel_cache:
     data = jax.vmap(lambda q: mjx.make_data(model, impl="warp").replace(qpos=q))(jnp.asarray(qpos))
     data = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(mx, data)
     groups = [g for g, on in enumerate(scn.SCENE_GROUPS) if on]
-    ctx = mjx.create_render_context(mjm=model, nworld=n, cam_res=(k.width, k.height), render_rgb=False,
-                                    render_depth=True, enabled_geom_groups=groups)
+    ctx = mjx.create_render_context(
+        mjm=model,
+        nworld=n,
+        cam_res=(k.width, k.height),
+        render_rgb=False,
+        render_depth=True,
+        enabled_geom_groups=groups,
+    )
     data = jax.jit(mjx.refit_bvh)(mx, data, ctx.pytree())
     _, depth, _ = jax.jit(mjx.render)(mx, data, ctx.pytree())
     depth = np.asarray(depth, np.float32).reshape(n, -1)[:, : k.width * k.height]

@@ -10,9 +10,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.sim import render
+from jaxzms.sim import render, trajectory
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trajectory
 
 MIN_OBJECT_PIXELS = 200
 """A view that sees fewer object pixels than this does not see the object region."""
@@ -42,7 +41,11 @@ def view_poses(model, scene: scn.Scene, kind: str) -> np.ndarray:
     if kind == "thesis":
         return trajectory.THESIS_VIEWS.copy()
     if kind == "look-at":
-        centre = np.mean([[o.xy[0], o.xy[1], 0.05] for o in scene.objects], axis=0) if scene.objects else [0.4, 0, 0.05]
+        centre = (
+            np.mean([[o.xy[0], o.xy[1], 0.05] for o in scene.objects], axis=0)
+            if scene.objects
+            else [0.4, 0, 0.05]
+        )
         return trajectory.look_at_views(model, centre)
     raise ValueError(f"trajectory must be 'thesis' or 'look-at', got {kind!r}")
 
@@ -60,8 +63,14 @@ def choose_renderer(renderer: str) -> str:
     return renderer
 
 
-def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: str = "thesis",
-                 *, renderer: str = "mujoco", progress: bool = False) -> ScanViews:
+def render_views(
+    scenes: list[scn.Scene],
+    config: pipeline.CloudConfig,
+    kind: str = "thesis",
+    *,
+    renderer: str = "mujoco",
+    progress: bool = False,
+) -> ScanViews:
     """Render every scene's views: C MuJoCo rays (CPU) or the MJX Warp batch renderer.
 
     The object-pixel check (does each view see the objects?) always uses C MuJoCo rays on a
@@ -74,8 +83,14 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
     renderer = choose_renderer(renderer)
     t0 = time.perf_counter()
     k = config.intrinsics
-    coarse = Intrinsics(k.fx * 80 / k.width, k.fy * 60 / k.height, (80 - 1) / 2 + (k.cx - (k.width - 1) / 2) * 80 / k.width,
-                        (60 - 1) / 2 + (k.cy - (k.height - 1) / 2) * 60 / k.height, 80, 60)
+    coarse = Intrinsics(
+        k.fx * 80 / k.width,
+        k.fy * 60 / k.height,
+        (80 - 1) / 2 + (k.cx - (k.width - 1) / 2) * 80 / k.width,
+        (60 - 1) / 2 + (k.cy - (k.height - 1) / 2) * 60 / k.height,
+        80,
+        60,
+    )
     scale = k.width * k.height / (80 * 60)
 
     def prepare(s):
@@ -99,11 +114,18 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
     with ThreadPoolExecutor(workers) as pool:
         prepared = list(pool.map(prepare, scenes))
         jobs = [(model, q) for model, qs in prepared for q in qs]
-        rendered = list(track(pool.map(one_view, jobs), total=len(jobs), description="rendering",
-                              disable=not progress, transient=True))
+        rendered = list(
+            track(
+                pool.map(one_view, jobs),
+                total=len(jobs),
+                description="rendering",
+                disable=not progress,
+                transient=True,
+            )
+        )
     done, at = [], 0
     for model, qs in prepared:
-        views = rendered[at:at + len(qs)]
+        views = rendered[at : at + len(qs)]
         at += len(qs)
         d = None if renderer != "mujoco" else np.stack([v[0] for v in views])
         done.append((model, qs, d, np.array([v[1] for v in views]), render.camera_poses(model, qs)))
@@ -111,7 +133,9 @@ def render_views(scenes: list[scn.Scene], config: pipeline.CloudConfig, kind: st
     if renderer == "warp":
         # One Warp call per scene model (the renderer batches worlds of one model).
         depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
-    return ScanViews(np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0)
+    return ScanViews(
+        np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0
+    )
 
 
 def camera_poses_from_joints(joints) -> np.ndarray:

@@ -1,8 +1,9 @@
 """The simulated workcell as MJCF: bench, UR5 (its DH kinematics), D435 on tool0, objects.
 
-Frames as in the thesis's ROS setup (SEED-NOTES): `world`; the bench, a 2 x 1 x 1 m box centred
-at (0.5, 0, 0.5), top at z = 1; `base_link` at world (0, 0, 1); the UR5's DH base frame `base`
-turned by pi about z from `base_link` (as ROS ur_description does); `tool0` = DH frame 6; the
+Frames as in the thesis's ROS setup (its Appendix C and ROS ur_description): `world`; the
+bench, a 2 x 1 x 1 m box centred at (0.5, 0, 0.5), top at z = 1; `base_link` at world
+(0, 0, 1); the UR5's DH base frame `base` turned by pi about z from `base_link` (as ROS
+ur_description does); `tool0` = DH frame 6; the
 D435 `camera_link` on tool0 at xyz (0, -0.07, 0.01), rpy (0, -1.55, -1.55); and
 `camera_depth_optical_frame` (z forward, x right, y down) at rpy (-pi/2, 0, -pi/2) from it.
 
@@ -21,12 +22,26 @@ import numpy as np
 
 from jaxzms.sim import meshes
 
-# UR5 (not UR5e) standard DH parameters, metres / radians (SEED-NOTES).
+# UR5 (not UR5e) standard DH parameters, metres / radians (Universal Robots' published DH table).
 UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 UR5_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
 UR5_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
-UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
-UR5_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+UR5_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+UR5_LINKS = (
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+)
 LINK_RADIUS = (0.06, 0.054, 0.045, 0.04, 0.04, 0.035)
 
 BASE_IN_WORLD = np.array([0.0, 0.0, 1.0])
@@ -46,8 +61,14 @@ def rpy_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
 
 
 def _fmt(values) -> str:
@@ -75,8 +96,10 @@ class PlacedObject:
 
 def _geom(name, kind, group, material, **attrs) -> str:
     extra = " ".join(f'{k}="{v}"' for k, v in attrs.items())
-    return (f'<geom name="{name}" type="{kind}" group="{group}" material="{material}" '
-            f'contype="0" conaffinity="0" {extra}/>')
+    return (
+        f'<geom name="{name}" type="{kind}" group="{group}" material="{material}" '
+        f'contype="0" conaffinity="0" {extra}/>'
+    )
 
 
 def _link_geom(i: int) -> str:
@@ -84,7 +107,9 @@ def _link_geom(i: int) -> str:
     end = np.array([UR5_A[i], 0.0, UR5_D[i]])
     if np.linalg.norm(end) < 1e-6:
         return _geom(f"{UR5_LINKS[i]}_geom", "sphere", 1, "robot", size=f"{LINK_RADIUS[i]}")
-    return _geom(f"{UR5_LINKS[i]}_geom", "capsule", 1, "robot", size=f"{LINK_RADIUS[i]}", fromto=f"0 0 0 {_fmt(end)}")
+    return _geom(
+        f"{UR5_LINKS[i]}_geom", "capsule", 1, "robot", size=f"{LINK_RADIUS[i]}", fromto=f"0 0 0 {_fmt(end)}"
+    )
 
 
 def _arm_xml() -> str:
@@ -102,7 +127,10 @@ def _arm_xml() -> str:
     # tool0 = DH frame 6, with the camera.
     parts.append(f'<body name="tool0" pos="{_fmt(pos)}" quat="{_fmt(quat)}">')
     parts.append('<site name="tool0" size="0.005"/>')
-    parts.append(f'<body name="camera_link" pos="{_fmt(CAMERA_MOUNT_XYZ)}" quat="{_fmt(rpy_to_quat(*CAMERA_MOUNT_RPY))}">')
+    parts.append(
+        f'<body name="camera_link" pos="{_fmt(CAMERA_MOUNT_XYZ)}" '
+        f'quat="{_fmt(rpy_to_quat(*CAMERA_MOUNT_RPY))}">'
+    )
     parts.append(_geom("d435_housing", "box", 3, "camera", size="0.0125 0.045 0.0125", pos="-0.013 0 0"))
     parts.append(f'<body name="camera_depth_optical_frame" quat="{_fmt(rpy_to_quat(*OPTICAL_RPY))}">')
     parts.append('<site name="camera_depth_optical_frame" size="0.005"/>')
@@ -117,6 +145,7 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
 
     Mesh paths are absolute, or relative to the folder `relative_to` (for saved files).
     """
+
     def mesh_path(o):
         path = o.mesh_file.resolve()
         if relative_to is not None:
@@ -125,12 +154,17 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
             return os.path.relpath(path, Path(relative_to).resolve())
         return str(path)
 
-    assets = "\n".join(f'<mesh name="mesh_{k}" file="{mesh_path(o)}" inertia="shell"/>' for k, o in enumerate(objects))
+    assets = "\n".join(
+        f'<mesh name="mesh_{k}" file="{mesh_path(o)}" inertia="shell"/>' for k, o in enumerate(objects)
+    )
     bodies = []
     for k, o in enumerate(objects):
         quat = _fmt([math.cos(o.yaw / 2), 0, 0, math.sin(o.yaw / 2)])
-        bodies.append(f'<body name="object_{k}" pos="{o.xy[0]:.9g} {o.xy[1]:.9g} 1" quat="{quat}">'
-                      + _geom(f"object_{k}_{o.name}", "mesh", 2, "object", mesh=f"mesh_{k}") + "</body>")
+        bodies.append(
+            f'<body name="object_{k}" pos="{o.xy[0]:.9g} {o.xy[1]:.9g} 1" quat="{quat}">'
+            + _geom(f"object_{k}_{o.name}", "mesh", 2, "object", mesh=f"mesh_{k}")
+            + "</body>"
+        )
     return f"""<mujoco model="jaxzms_workcell">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002"/>
@@ -242,8 +276,10 @@ def user_object(path, *, scale: float = 1.0, workdir: Path | None = None) -> Pat
         raise ValueError(f"{path}: mesh has no faces")
     extent = v.max(0) - v.min(0)
     if extent.max() > 1.0:
-        raise ValueError(f"{path}: mesh is {extent.max():.3g} m across after scale {scale}: "
-                         "is it in millimetres? pass --object-scale 0.001")
+        raise ValueError(
+            f"{path}: mesh is {extent.max():.3g} m across after scale {scale}: "
+            "is it in millimetres? pass --object-scale 0.001"
+        )
     v = v - [(v[:, 0].max() + v[:, 0].min()) / 2, (v[:, 1].max() + v[:, 1].min()) / 2, v[:, 2].min()]
     out = Path(workdir or tempfile.mkdtemp(prefix="jaxzms_mesh_")) / f"{path.stem}.obj"
     return meshes.write_obj(out, (v, f))
@@ -272,7 +308,9 @@ def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_t
         r = radii[name]
         xy = (float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r)))
         if all(math.dist(xy, p.xy) > r + p.footprint + 0.005 for p in placed):
-            placed.append(PlacedObject(name, folder / f"{name}.obj", xy, float(rng.uniform(0, 2 * math.pi)), r))
+            placed.append(
+                PlacedObject(name, folder / f"{name}.obj", xy, float(rng.uniform(0, 2 * math.pi)), r)
+            )
     if len(placed) < n:
         raise ValueError(f"could not place {n} objects without overlap in the region (placed {len(placed)})")
     return Scene(f"clutter{n}_seed{seed}", tuple(placed))

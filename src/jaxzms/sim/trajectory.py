@@ -9,7 +9,6 @@ import numpy as np
 from jaxzms.sim import scene as scn
 
 HOME = np.array([0.0, -1.5, 1.5, -1.5, -1.5, 0.0])
-SPAWN = np.array([0.0, -1.5, 1.6, -1.5, -1.5, 0.0])
 THESIS_VIEWS = np.array([
     [1.2, -1.5, 1.5, -1.0, -2.3, 0.0],
     [0.0, -2.6, 1.8, -1.4, -1.5, 0.0],
@@ -19,11 +18,6 @@ THESIS_VIEWS = np.array([
     [0.5, -1.0, 0.3, -0.7, -1.9, 0.0],
 ])
 """The six capture poses; the thesis lists a 7th trailing 0 (a typo: a UR5 has 6 joints)."""
-
-
-def thesis_sequence() -> np.ndarray:
-    """(8, 6) home, poses 1-6, home: the robot's path; depth is captured at rows 1-6."""
-    return np.concatenate([HOME[None], THESIS_VIEWS, HOME[None]])
 
 
 def _solve_view(model, data, site, q, want_pos, want_z, iters):
@@ -60,8 +54,16 @@ LOOK_AT_VIEWS = 6
 """Views of the look-at trajectory by default."""
 
 
-def look_at_views(model, target, *, n: int = LOOK_AT_VIEWS, distance: float = 0.4, elevation_deg: float = 50.0,
-                  start_deg: float = 90.0, iters: int = 300) -> np.ndarray:
+def look_at_views(
+    model,
+    target,
+    *,
+    n: int = LOOK_AT_VIEWS,
+    distance: float = 0.4,
+    elevation_deg: float = 50.0,
+    start_deg: float = 90.0,
+    iters: int = 300,
+) -> np.ndarray:
     """(n, 6) joint poses whose camera looks at `target` (base_link) from n azimuths 360/n apart.
 
     Each view sits `distance` from the target at the given elevation. Damped least squares on
@@ -83,7 +85,9 @@ def look_at_views(model, target, *, n: int = LOOK_AT_VIEWS, distance: float = 0.
         seeds = [HOME] + ([out[-1]] if out else []) + list(THESIS_VIEWS)
         best, best_seen = None, -1
         for seed in seeds:
-            q, residual = _solve_view(model, data, site, np.array(seed, float), target_w + distance * offset, -offset, iters)
+            q, residual = _solve_view(
+                model, data, site, np.array(seed, float), target_w + distance * offset, -offset, iters
+            )
             if residual > 1e-5:
                 continue
             seen = _visible_objects(model, q)

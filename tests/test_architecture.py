@@ -1,0 +1,190 @@
+"""The layout's rules, read from the source (ast): layers, private names, function length, and
+the CLI's defaults being the config classes' own."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+from pathlib import Path
+
+import pytest
+
+import jaxzms
+
+SRC = Path(jaxzms.__file__).parent
+ROOT = SRC.parent.parent
+MAX_FUNCTION_LINES = 80
+
+LAYERS = {
+    "kernels": 0, "util": 0, "transforms": 0,
+    "io": 1, "capacity": 1, "shapes": 1,
+    "host": 2, "gripper": 3, "pipeline": 3,
+    "sim": 4, "grasp": 4, "outputs": 4,
+    "sweep": 5, "viewer": 5,
+    "cli": 6,
+}
+"""Each top-level module or package of jaxzms and its layer: a module imports only its own
+layer or lower ones (the package's __init__ re-exports, so it is exempt)."""
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _sources(*folders: Path):
+    for folder in folders:
+        yield from sorted(p for p in folder.rglob("*.py") if ".venv" not in p.parts)
+
+
+def _imports(tree: ast.AST, module: str):
+    """(imported module, imported names, line) of every import in a module, lazy ones too."""
+    package = module if module.count(".") == 0 else module.rsplit(".", 1)[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, [], node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + [base]).strip(".")
+            yield base, [a.name for a in node.names], node.lineno
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = {_module_name(p): p for p in _sources(SRC)}
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for target, names, _ in _imports(ast.parse(path.read_text()), name):
+            for candidate in [target] + [f"{target}.{n}" for n in names]:
+                if candidate in modules and candidate != name:
+                    deps.add(candidate)
+        graph[name] = deps
+    return graph
+
+
+def test_no_import_cycle_between_modules():
+    graph = _graph()
+    state: dict[str, int] = {}
+
+    def visit(node, trail):
+        state[node] = 1
+        for dep in graph[node]:
+            if state.get(dep) == 1:
+                cycle = trail[trail.index(dep):] + [dep] if dep in trail else [node, dep]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if dep not in state:
+                visit(dep, trail + [dep])
+        state[node] = 2
+
+    for node in graph:
+        if node not in state:
+            visit(node, [node])
+
+
+def test_imports_point_down_the_layers():
+    def layer(module: str) -> int | None:
+        parts = module.split(".")
+        return LAYERS.get(parts[1]) if len(parts) > 1 else None
+
+    wrong = []
+    for module, deps in _graph().items():
+        if module == "jaxzms" or layer(module) is None:
+            continue
+        assert layer(module) is not None, f"{module} has no layer in LAYERS"
+        for dep in deps:
+            if dep != "jaxzms" and layer(dep) is not None and layer(dep) > layer(module):
+                wrong.append(f"{module} (layer {layer(module)}) imports {dep} (layer {layer(dep)})")
+            if module.startswith("jaxzms.kernels") and not dep.startswith("jaxzms.kernels"):
+                wrong.append(f"{module} imports {dep}: kernels import only kernels")
+    assert not wrong, "\n".join(wrong)
+    top = {p.stem if p.is_file() else p.name for p in SRC.iterdir()
+           if (p.suffix == ".py" and p.stem != "__init__") or (p.is_dir() and (p / "__init__.py").exists())}
+    assert top == set(LAYERS), f"modules without a layer: {top - set(LAYERS)}; stale: {set(LAYERS) - top}"
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+@pytest.mark.parametrize("folder", ["src", "experiments", "scenes"])
+def test_no_private_name_is_used_from_another_module(folder):
+    """A leading underscore means private: no module imports one, from jaxzms or its modules,
+    nor reads one as an attribute of a jaxzms module."""
+    wrong = []
+    for path in _sources(ROOT / folder):
+        tree = ast.parse(path.read_text())
+        where = path.relative_to(ROOT)
+        aliases = set()
+        for target, names, line in _imports(tree, _module_name(path) if folder == "src" else path.stem):
+            if not target.startswith("jaxzms"):
+                continue
+            if any(_private(part) for part in target.split(".")):
+                wrong.append(f"{where}:{line} imports private module {target}")
+            wrong += [f"{where}:{line} imports private {target}.{n}" for n in names if _private(n)]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("jaxzms"):
+                aliases |= {a.asname or a.name for a in node.names}
+            elif isinstance(node, ast.Import):
+                aliases |= {a.asname or a.name.split(".")[0] for a in node.names if a.name.startswith("jaxzms")}
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and _private(node.attr) and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases):
+                wrong.append(f"{where}:{node.lineno} reads {node.value.id}.{node.attr}")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_no_function_is_longer_than_the_limit():
+    long = []
+    for path in _sources(SRC):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {lines} lines")
+    assert not long, "\n".join(long)
+
+
+def _fields(cls) -> dict:
+    return {f.name: f.default for f in dataclasses.fields(cls)}
+
+
+def test_cli_defaults_are_the_config_classes_defaults():
+    """Every subcommand option that is a config class takes that class's own default, and
+    what tyro parses from an empty command line equals the class's defaults field by field."""
+    import tyro
+
+    from jaxzms import cli
+    from jaxzms.grasp import GraspConfig
+    from jaxzms.pipeline import CloudConfig, ZmsParams
+
+    seen = set()
+    for name, fn in cli.SUBCOMMANDS.items():
+        for param in inspect.signature(fn).parameters.values():
+            cls = param.annotation if isinstance(param.annotation, type) else None
+            hints = inspect.get_annotations(fn, eval_str=True)
+            cls = hints.get(param.name)
+            if cls in (CloudConfig, ZmsParams, GraspConfig):
+                seen.add(cls)
+                assert param.default == cls(), f"{name} --{param.name}: default differs from {cls.__name__}()"
+    assert seen == {CloudConfig, ZmsParams, GraspConfig}
+
+    for cls in (CloudConfig, ZmsParams, GraspConfig):
+        parsed = tyro.cli(cls, args=[], config=(tyro.conf.OmitArgPrefixes,))
+        assert _fields(parsed) == _fields(cls), cls.__name__
+    parsed = tyro.cli(GraspConfig, args=["--gripper", "2f140", "--friction", "0.5", "--top-k", "3"],
+                      config=(tyro.conf.OmitArgPrefixes,))
+    assert parsed.gripper.name == "robotiq-2f140" and parsed.friction == 0.5 and parsed.top_k == 3
+
+
+def test_sweep_defaults_follow_the_cloud_config():
+    from jaxzms import cli
+    from jaxzms.pipeline import CloudConfig
+
+    params = inspect.signature(cli.sweep).parameters
+    assert params["near"].default == (CloudConfig().depth_min,)
+    assert params["noise_px"].default == (CloudConfig().noise_px,)
