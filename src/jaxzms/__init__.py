@@ -10,6 +10,7 @@ callers do; only the ball walks inside them are jitted sub-functions with static
 from jaxzms.host import ZmsReport, normals, voxel, zms
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.normals import Normals, estimate_normals
+from jaxzms.kernels.overflow import Overflow
 from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 
@@ -18,6 +19,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Intrinsics",
     "Normals",
+    "Overflow",
     "VoxelGrid",
     "ZeroMomentShift",
     "ZmsReport",
