@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from tolerances import AMBIGUITY
+
 
 def voxel_grid_dict(points: np.ndarray, leaf: float) -> dict[tuple[int, int, int], np.ndarray]:
     """PCL VoxelGrid by a Python dict: voxel floor(p * (1.0f / leaf)) in float32 -> centroid (float64)."""
@@ -18,8 +20,6 @@ def voxel_grid_dict(points: np.ndarray, leaf: float) -> dict[tuple[int, int, int
     return {k: np.mean(v, axis=0) for k, v in groups.items()}
 
 
-AMBIGUITY = 1e-6
-"""Relative shell |d - rho| <= AMBIGUITY * rho where float32 and float64 may disagree on membership."""
 
 
 def ambiguous_balls(points: np.ndarray, radius: float, valid: np.ndarray | None = None) -> np.ndarray:
@@ -70,6 +70,80 @@ def brute_zms(points: np.ndarray, radius: float):
     count = inside.sum(1)
     moment = (inside[:, :, None] * pts[None]).sum(1) / count[:, None]
     return moment - pts, count
+
+
+_HASH_PRIMES = (73856093, 19349663, 83492791)  # Teschner et al. 2003, as the cell grid documents
+
+
+def cell_grid(points: np.ndarray, radius: float, valid: np.ndarray | None = None):
+    """The ball walks' hashed cell grid, rebuilt in NumPy from its documented layout.
+
+    As `jaxzms.kernels.cellgrid` describes it: cells of side radius * (1 + margin) from the
+    valid points' minimum, margin = 1/256 + 8 eps32 * span / radius (float32 throughout, as
+    the kernel computes it); cell (i, j, k) lives in slot (i & 3) | (j & 3) << 2 | (k & 3) << 4
+    | h(i >> 2, j >> 2, k >> 2) << 6 of a table of max(64, pow2 >= 2 N) slots, h the
+    xor-of-primes hash with MurmurHash3's finaliser. Returns (cell (N, 3) int64, slot (N,)
+    int64 with -1 for unused rows, table_size).
+    """
+    pts = np.asarray(points, np.float32)
+    use = np.all(np.isfinite(pts), axis=1)
+    if valid is not None:
+        use &= np.asarray(valid, bool)
+    n = len(pts)
+    table = 16
+    while table < 2 * n:
+        table *= 2
+    table = max(64, table)
+    cell = np.zeros((n, 3), np.int64)
+    slot = np.full(n, -1, np.int64)
+    if use.any():
+        origin = pts[use].min(axis=0)
+        span = np.float32((pts[use] - origin).max())
+        r = np.float32(radius)
+        eps = np.float32(np.finfo(np.float32).eps)
+        margin = np.float32(1 / 256) + np.float32(8 * eps) * span / r
+        size = r * (np.float32(1) + margin)
+        cell[use] = np.floor((pts[use] - origin) / size).astype(np.int64)
+        slot[use] = slot_of(cell[use], table)
+    return cell, slot, table
+
+
+def slot_of(cell: np.ndarray, table_size: int) -> np.ndarray:
+    """Slot of cells (..., 3) in a table of `table_size` slots (see `cell_grid`)."""
+    c = np.asarray(cell, np.int64).astype(np.int32)
+    i, j, k = c[..., 0], c[..., 1], c[..., 2]
+    low = (i & 3) | ((j & 3) << 2) | ((k & 3) << 4)
+    h = np.zeros(i.shape, np.uint32)
+    for comp, prime in zip((i >> 2, j >> 2, k >> 2), _HASH_PRIMES):
+        h ^= comp.astype(np.uint32) * np.uint32(prime)
+    h ^= h >> np.uint32(16)
+    h *= np.uint32(0x85EBCA6B)
+    h ^= h >> np.uint32(13)
+    high = (h & np.uint32(table_size // 64 - 1)).astype(np.int64)
+    return low.astype(np.int64) | (high << 6)
+
+
+_NEIGHBOURS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)])
+
+
+def neighbour_fullest(points: np.ndarray, radius: float, valid: np.ndarray | None = None):
+    """(slot_max, cell_max): (N,) the most points in one of the 27 slots, and in one of the 27
+    cells (hash aside), around each point's cell of `cell_grid`; 0 for unused rows.
+
+    A ball walk scans those 27 slots, so it cuts a row's sums exactly where slot_max exceeds
+    its cell capacity; cell_max <= slot_max (cells sharing a slot add up).
+    """
+    cell, slot, table = cell_grid(points, radius, valid)
+    use = slot >= 0
+    slot_count = np.bincount(slot[use], minlength=table)
+    cells, cell_count = np.unique(cell[use], axis=0, return_counts=True)
+    by_cell = dict(zip(map(tuple, cells.tolist()), cell_count.tolist()))
+    around = cell[use][:, None, :] + _NEIGHBOURS  # (M, 27, 3)
+    slot_max = np.zeros(len(slot), np.int64)
+    cell_max = np.zeros(len(slot), np.int64)
+    slot_max[use] = slot_count[slot_of(around, table)].max(axis=1)
+    cell_max[use] = [max(by_cell.get(c, 0) for c in map(tuple, row)) for row in around.tolist()]
+    return slot_max, cell_max
 
 
 def lzf_compress(data: bytes) -> bytes:

@@ -21,7 +21,7 @@ LAYERS = {
     "io": 1, "capacity": 1, "shapes": 1,
     "host": 2, "gripper": 3, "pipeline": 3,
     "sim": 4, "grasp": 4, "outputs": 4,
-    "sweep": 5, "viewer": 5,
+    "sweep": 5, "viewer": 5, "distributed": 5,
     "cli": 6,
 }
 """Each top-level module or package of jaxzms and its layer: a module imports only its own
@@ -50,7 +50,8 @@ def _imports(tree: ast.AST, module: str):
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + [base]).strip(".")
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1] + [base]).strip(".")
             yield base, [a.name for a in node.names], node.lineno
 
 
@@ -130,7 +131,8 @@ def test_no_private_name_is_used_from_another_module(folder):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("jaxzms"):
                 aliases |= {a.asname or a.name for a in node.names}
             elif isinstance(node, ast.Import):
-                aliases |= {a.asname or a.name.split(".")[0] for a in node.names if a.name.startswith("jaxzms")}
+                aliases |= {a.asname or a.name.split(".")[0] for a in node.names
+                            if a.name.startswith("jaxzms")}
         for node in ast.walk(tree):
             if (isinstance(node, ast.Attribute) and _private(node.attr) and isinstance(node.value, ast.Name)
                     and node.value.id in aliases):
@@ -165,9 +167,7 @@ def test_cli_defaults_are_the_config_classes_defaults():
     seen = set()
     for name, fn in cli.SUBCOMMANDS.items():
         for param in inspect.signature(fn).parameters.values():
-            cls = param.annotation if isinstance(param.annotation, type) else None
-            hints = inspect.get_annotations(fn, eval_str=True)
-            cls = hints.get(param.name)
+            cls = inspect.get_annotations(fn, eval_str=True).get(param.name)
             if cls in (CloudConfig, ZmsParams, GraspConfig):
                 seen.add(cls)
                 assert param.default == cls(), f"{name} --{param.name}: default differs from {cls.__name__}()"

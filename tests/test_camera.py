@@ -8,10 +8,14 @@ import pytest
 
 import jaxzms
 from jaxzms.kernels.camera import D435_RESOLUTIONS
-
-
-def _fresh_rng():
-    return np.random.default_rng(np.random.SeedSequence().entropy)
+from tolerances import (
+    DEPROJECT_ATOL,
+    DEPROJECT_RTOL,
+    FLOAT32_RTOL,
+    FLOAT32_ULP_ATOL,
+    FOV_DEG_ATOL,
+    TRANSFORM_ATOL,
+)
 
 
 def _random_pose(rng):
@@ -22,8 +26,7 @@ def _random_pose(rng):
     return pose
 
 
-def test_deproject_matches_pinhole_formula():
-    rng = _fresh_rng()
+def test_deproject_matches_pinhole_formula(rng):
     k = jaxzms.Intrinsics(fx=400.0, fy=410.0, cx=150.3, cy=98.7, width=320, height=200)
     depth = rng.uniform(0.1, 12, (200, 320)).astype(np.float32)
     depth[5, 7] = 0
@@ -35,7 +38,7 @@ def test_deproject_matches_pinhole_formula():
     with np.errstate(invalid="ignore"):
         ref_valid = (np.isfinite(z) & (z >= 0.2) & (z <= 10.0) & (z > 0)).ravel()
     np.testing.assert_array_equal(valid, ref_valid)
-    np.testing.assert_allclose(pts[valid], ref[valid], rtol=2e-6, atol=1e-6)
+    np.testing.assert_allclose(pts[valid], ref[valid], rtol=DEPROJECT_RTOL, atol=DEPROJECT_ATOL)
     assert (pts[~valid] == 0).all()  # never NaN, never used: masked
 
 
@@ -45,7 +48,7 @@ def test_depth_scale_and_uint16_millimetres():
     mm[0, 0] = 0
     pts, valid = jaxzms.deproject_depth(mm, k, depth_scale=0.001, depth_min=0.5)
     assert not bool(valid[0]) and bool(valid[1])
-    np.testing.assert_allclose(np.asarray(pts)[1:, 2], 0.75, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(pts)[1:, 2], 0.75, rtol=FLOAT32_RTOL)
 
 
 def test_bad_depth_shape_and_range():
@@ -62,34 +65,32 @@ def test_bad_depth_shape_and_range():
 def test_d435_presets(res):
     k = jaxzms.Intrinsics.d435(*res)
     h, v = k.fov_deg
-    assert abs(v - 58.0) < 1e-6 and k.fx == k.fy
+    assert abs(v - 58.0) < FOV_DEG_ATOL and k.fx == k.fy
     if res[0] / res[1] > 1.7:  # 16:9 modes: about 87-90 degrees wide
         assert 86 < h < 91
 
 
-def test_transform_matches_numpy_and_broadcasts():
-    rng = _fresh_rng()
+def test_transform_matches_numpy_and_broadcasts(rng):
     pts = rng.uniform(-1, 1, (5, 100, 3)).astype(np.float32)
     poses = np.stack([_random_pose(rng) for _ in range(5)])
     out = np.asarray(jaxzms.transform_points(pts, poses[:, None].squeeze(1)))
     ref = np.einsum("bij,bnj->bni", poses[:, :3, :3], pts) + poses[:, None, :3, 3]
-    np.testing.assert_allclose(out, ref, atol=1e-6)
+    np.testing.assert_allclose(out, ref, atol=TRANSFORM_ATOL)
     one = np.asarray(jaxzms.transform_points(pts[0], poses[0]))
-    np.testing.assert_allclose(one, ref[0], atol=1e-6)
+    np.testing.assert_allclose(one, ref[0], atol=TRANSFORM_ATOL)
     with pytest.raises(ValueError, match="pose must have shape"):
         jaxzms.transform_points(pts[0], np.eye(3))
 
 
-def test_deproject_vmaps_over_views():
-    rng = _fresh_rng()
+def test_deproject_vmaps_over_views(rng):
     k = jaxzms.Intrinsics.d435(424, 240)
     depth = rng.uniform(0.3, 2, (6, 240, 424)).astype(np.float32)
     pts, valid = jax.jit(jax.vmap(lambda d: jaxzms.deproject_depth(d, k)))(depth)
     one, _ = jaxzms.deproject_depth(depth[3], k)
-    np.testing.assert_allclose(np.asarray(pts[3]), np.asarray(one), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(pts[3]), np.asarray(one), rtol=FLOAT32_RTOL)
     assert pts.shape == (6, 240 * 424, 3) and bool(valid.all())
     # A pixel's ray through the principal point is the optical axis.
     c = jaxzms.Intrinsics(100.0, 100.0, 10.0, 5.0, 21, 11)
     p, _ = jaxzms.deproject_depth(np.ones((11, 21)), c)
-    np.testing.assert_allclose(np.asarray(p).reshape(11, 21, 3)[5, 10], [0, 0, 1], atol=1e-7)
+    np.testing.assert_allclose(np.asarray(p).reshape(11, 21, 3)[5, 10], [0, 0, 1], atol=FLOAT32_ULP_ATOL)
     assert math.isclose(c.matrix()[0, 2], 10.0)

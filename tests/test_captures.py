@@ -17,6 +17,7 @@ from jaxzms import Intrinsics, cli, io, pipeline
 from jaxzms.io import captures
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
+from tolerances import CAPTURE_POINT_ATOL, CLOUD_FILES_P99_M, FLOAT64_ATOL
 
 RES = (424, 240)
 VOXEL, RHO = 0.001, 0.008
@@ -67,7 +68,8 @@ def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1",
     if ros == 1:  # noetic's store lacks tf2_msgs: its one-line definition
         from rosbags.typesys import get_types_from_msg
 
-        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                       "tf2_msgs/msg/TFMessage"))
     T = ts.types
     Time = T["builtin_interfaces/msg/Time"]
 
@@ -94,7 +96,8 @@ def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1",
     stamps = [10**9 * (v + 1) + 250_000 for v in range(len(depth))]
     with writer as w:
         c_img = w.add_connection(image_topic, "sensor_msgs/msg/Image", typestore=ts)
-        c_pc = w.add_connection("/camera/depth/points", "sensor_msgs/msg/PointCloud2", typestore=ts) if clouds else None
+        c_pc = (w.add_connection("/camera/depth/points", "sensor_msgs/msg/PointCloud2", typestore=ts)
+                if clouds else None)
         c_info = w.add_connection("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts)
         c_tf = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
         c_static = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
@@ -127,10 +130,12 @@ def _write_bag(path, depth, poses, k: Intrinsics, ros: int, *, encoding="32FC1",
                     data=np.frombuffer(xyz.tobytes(), np.uint8), is_dense=True)
                 w.write(c_pc, st, ser(pc, "sensor_msgs/msg/PointCloud2"))
             kmat = np.array([k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1], float)
-            roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+            roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                        do_rectify=False)
             fields = dict(header=header(st, "camera_depth_optical_frame"), height=k.height, width=k.width,
                           distortion_model="plumb_bob", binning_x=0, binning_y=0, roi=roi)
-            mats = dict(d=np.zeros(5), k=kmat, r=np.eye(3).ravel(), p=np.concatenate([kmat[:3], [0], kmat[3:6], [0], kmat[6:], [0]]))
+            mats = dict(d=np.zeros(5), k=kmat, r=np.eye(3).ravel(),
+                        p=np.concatenate([kmat[:3], [0], kmat[3:6], [0], kmat[6:], [0]]))
             if ros == 1:
                 mats = {key.upper(): val for key, val in mats.items()}
             info = T["sensor_msgs/msg/CameraInfo"](**fields, **mats)
@@ -155,7 +160,7 @@ def test_bag_gives_the_scan_cloud(views, tmp_path, ros):
                               "--info-topic", "/camera/depth/camera_info")
     assert len(ref) > 3000
     assert got.shape == ref.shape
-    assert np.abs(got - ref).max() <= 1e-6
+    assert np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
     assert len(summary["per_view"]) == 6
 
 
@@ -164,7 +169,7 @@ def test_bag_16bit_depth_and_topic_autodetect(views, tmp_path):
     ref = _reference(captures.quantize_depth(v.depth[0], 0.001), v.poses[0], cfg)
     bag = _write_bag(tmp_path / "z16", v.depth[0], v.poses[0], cfg.intrinsics, 2, encoding="16UC1")
     got, _ = _run_cloud(tmp_path, "--bag", bag)  # one Image and one CameraInfo topic: found
-    assert got.shape == ref.shape and np.abs(got - ref).max() <= 1e-6
+    assert got.shape == ref.shape and np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
 
 
 def test_depth_pngs_intrinsics_and_poses_or_joints(views, tmp_path):
@@ -177,12 +182,12 @@ def test_depth_pngs_intrinsics_and_poses_or_joints(views, tmp_path):
     captures.write_poses(tmp_path / "poses.json", v.poses[0])
     got, _ = _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k.json",
                         "--poses", tmp_path / "poses.json")
-    assert got.shape == ref.shape and np.abs(got - ref).max() <= 1e-6
+    assert got.shape == ref.shape and np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
     # UR5 joint angles instead of poses: the workcell's kinematics pose the views.
     np.savetxt(tmp_path / "joints.csv", v.qpos.reshape(-1, 6), delimiter=",", header="q1,q2,q3,q4,q5,q6")
     got, _ = _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k.json",
                         "--joints", tmp_path / "joints.csv")
-    assert got.shape == ref.shape and np.abs(got - ref).max() <= 1e-6
+    assert got.shape == ref.shape and np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
 
 
 def test_scan_export_views_round_trip(tmp_path):
@@ -192,7 +197,7 @@ def test_scan_export_views_round_trip(tmp_path):
     got, _ = _run_cloud(tmp_path, "--depth", *sorted(views.glob("view_*.png")), "--intrinsics",
                         views / "intrinsics.json", "--poses", views / "poses.json")
     ref = io.read_cloud(tmp_path / "scan" / "cloud.pcd")
-    assert got.shape == ref.shape and np.abs(got - ref).max() <= 1e-6
+    assert got.shape == ref.shape and np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
 
 
 def test_cloud_files_in_a_common_frame(views, tmp_path):
@@ -211,7 +216,7 @@ def test_cloud_files_in_a_common_frame(views, tmp_path):
     assert abs(len(got) - len(ref)) <= 0.01 * len(ref)
     from scipy.spatial import cKDTree
 
-    assert np.percentile(cKDTree(ref).query(got)[0], 99) < 1e-4
+    assert np.percentile(cKDTree(ref).query(got)[0], 99) < CLOUD_FILES_P99_M
     assert [x["depth_points"] for x in summary["per_view"]] == [int(k.sum()) for k in ok]
 
 
@@ -227,10 +232,12 @@ def test_bad_inputs_name_what_is_wrong(views, tmp_path):
     captures.write_poses(tmp_path / "poses.json", v.poses[0])
     captures.write_intrinsics(tmp_path / "k.json", Intrinsics.d435(640, 480), 0.001)
     with pytest.raises(SystemExit, match=r"d0.png: image is 424 x 240 but .*k.json says 640 x 480"):
-        _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k.json", "--poses", tmp_path / "poses.json")
+        _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k.json",
+                   "--poses", tmp_path / "poses.json")
     captures.write_intrinsics(tmp_path / "k2.json", cfg.intrinsics)  # no depth_scale
     with pytest.raises(SystemExit, match="d0.png: integer depth .* unknown units"):
-        _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k2.json", "--poses", tmp_path / "poses.json")
+        _run_cloud(tmp_path, "--depth", *files, "--intrinsics", tmp_path / "k2.json",
+                   "--poses", tmp_path / "poses.json")
     Image.fromarray(np.zeros((240, 424), np.uint8)).save(tmp_path / "eight.png")
     with pytest.raises(SystemExit, match="eight.png: L image"):
         _run_cloud(tmp_path, "--depth", tmp_path / "eight.png", "--intrinsics", tmp_path / "k.json",
@@ -240,14 +247,15 @@ def test_bad_inputs_name_what_is_wrong(views, tmp_path):
 
 
 def test_realsense_intrinsics_layout_and_pose_csv(tmp_path):
-    (tmp_path / "rs.json").write_text(json.dumps({"depth": {"width": 848, "height": 480, "ppx": 421.3, "ppy": 239.1,
-                                                            "fx": 424.2, "fy": 424.2, "model": "brown_conrady",
-                                                            "coeffs": [0, 0, 0, 0, 0]}, "depth_scale": 0.001}))
+    depth = {"width": 848, "height": 480, "ppx": 421.3, "ppy": 239.1, "fx": 424.2, "fy": 424.2,
+             "model": "brown_conrady", "coeffs": [0, 0, 0, 0, 0]}
+    (tmp_path / "rs.json").write_text(json.dumps({"depth": depth, "depth_scale": 0.001}))
     k, scale = captures.read_intrinsics(tmp_path / "rs.json")
     assert (k.width, k.height, k.cx, k.cy, scale) == (848, 480, 421.3, 239.1, 0.001)
-    (tmp_path / "p.csv").write_text("x,y,z,qx,qy,qz,qw\n0.1,0.2,0.3,0,0,0.7071067811865476,0.7071067811865476\n")
+    (tmp_path / "p.csv").write_text("x,y,z,qx,qy,qz,qw\n"
+                                    "0.1,0.2,0.3,0,0,0.7071067811865476,0.7071067811865476\n")
     p = captures.read_poses(tmp_path / "p.csv")
-    np.testing.assert_allclose(p[0][:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(p[0][:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=FLOAT64_ATOL)
     (tmp_path / "bad.csv").write_text("1,2,3\n")
     with pytest.raises(ValueError, match="bad.csv row 1: a pose is 16 numbers"):
         captures.read_poses(tmp_path / "bad.csv")
@@ -268,5 +276,5 @@ def test_pointcloud2_topic_moved_by_tf(views, tmp_path):
     # The tf move runs in float64 on the host, the depth path in float32: points on a voxel face
     # may change voxel, moving a few centroids by less than a leaf.
     dist = cKDTree(ref).query(got)[0]
-    assert np.median(dist) < 1e-6 and np.percentile(dist, 99) < VOXEL
+    assert np.median(dist) < CAPTURE_POINT_ATOL and np.percentile(dist, 99) < VOXEL
     assert summary["source"] == "points" and len(summary["per_view"]) == 6

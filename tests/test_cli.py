@@ -10,13 +10,16 @@ import pytest
 
 from jaxzms import cli, io, shapes
 from oracles import ambiguous_balls, ball_zms
+from tolerances import ZMS_ORACLE_ATOL
 
 
 def test_help_lists_every_subcommand():
-    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "--help"], capture_output=True, text=True,
+                         check=True)
     for name in cli.SUBCOMMANDS:
         assert name in out.stdout
-    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "zms", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "jaxzms.cli", "zms", "--help"], capture_output=True,
+                         text=True, check=True)
     assert "--radius" in out.stdout and "--voxel-size" in out.stdout
 
 
@@ -30,32 +33,35 @@ def test_demo_writes_consistent_outputs(tmp_path):
     shift = io.read_zms_array(tmp_path / "zms_array.txt")
     ref_shift, ref_count = ball_zms(cloud, 0.012)
     clear = ~ambiguous_balls(cloud, 0.012)
-    np.testing.assert_allclose(shift[clear], ref_shift[clear], atol=1e-6)
+    np.testing.assert_allclose(shift[clear], ref_shift[clear], atol=ZMS_ORACLE_ATOL)
     npz = np.load(tmp_path / "results.npz")
     np.testing.assert_array_equal(npz["count"][clear], ref_count[clear])
     np.testing.assert_array_equal(npz["shift"], shift.astype(np.float32))
     zm = io.read_pcd_fields(tmp_path / "zm_cloud.pcd")
     assert len(zm["x"]) == 2 * n
-    np.testing.assert_allclose(np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:][clear], (cloud + ref_shift)[clear], atol=1e-6)
+    zm_points = np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:]
+    np.testing.assert_allclose(zm_points[clear], (cloud + ref_shift)[clear], atol=ZMS_ORACLE_ATOL)
     assert (tmp_path / "zms_demo.pcd").exists()
 
 
 def test_zms_and_voxel_on_a_user_file(tmp_path):
     pts = shapes.sphere(3000, 0.05, seed=3)
     io.write_ply(tmp_path / "ball.ply", pts)
-    cli.main(["voxel", str(tmp_path / "ball.ply"), "--out", str(tmp_path / "down.pcd"), "--voxel-size", "0.005"])
+    cli.main(["voxel", str(tmp_path / "ball.ply"), "--out", str(tmp_path / "down.pcd"),
+              "--voxel-size", "0.005"])
     down = io.read_pcd(tmp_path / "down.pcd")
     assert 100 < len(down) < 3000
     cli.main(["zms", str(tmp_path / "down.pcd"), "--out", str(tmp_path / "z"), "--radius", "0.02"])
     clear = ~ambiguous_balls(down, 0.02)
     got = io.read_zms_array(tmp_path / "z" / "zms_array.txt")
-    np.testing.assert_allclose(got[clear], ball_zms(down, 0.02)[0][clear], atol=1e-6)
+    np.testing.assert_allclose(got[clear], ball_zms(down, 0.02)[0][clear], atol=ZMS_ORACLE_ATOL)
 
 
 def test_errors_are_clear(tmp_path):
     with pytest.raises(SystemExit, match="no such PCD file"):
         cli.main(["zms", str(tmp_path / "missing.pcd")])
-    (tmp_path / "bad.pcd").write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n0 0 0\n")
+    (tmp_path / "bad.pcd").write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\n"
+                                      "DATA ascii\n0 0 0\n")
     with pytest.raises(SystemExit, match="line 3: SIZE has 2 entries"):
         cli.main(["voxel", str(tmp_path / "bad.pcd"), "--out", str(tmp_path / "o.pcd")])
 
@@ -63,7 +69,8 @@ def test_errors_are_clear(tmp_path):
 @pytest.mark.parametrize("argv, match", [
     (["zms", "{ball}", "--radius", "0"], "radius must be finite and > 0"),
     (["zms", "{ball}", "--radius", "nan"], "radius must be finite and > 0"),
-    (["zms", "{ball}", "--voxel-size", "-0.001"], "--voxel-size \\(0: no voxel grid\\) must be finite and >= 0"),
+    (["zms", "{ball}", "--voxel-size", "-0.001"],
+     "--voxel-size \\(0: no voxel grid\\) must be finite and >= 0"),
     (["voxel", "{ball}", "--out", "{tmp}/o.pcd", "--voxel-size", "-1"], "voxel_size must be finite and > 0"),
     (["scan", "--voxel-size", "0"], "voxel_size must be finite and > 0"),
     (["scan", "--radius", "-0.008"], "radius must be finite and > 0"),

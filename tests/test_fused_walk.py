@@ -1,6 +1,6 @@
-"""The cell-blocked ball walks (the fused Pallas kernel: on GPU, else Pallas's interpreter; the
-lax.map version) against NumPy brute force and against the per-query XLA walk, on fresh random
-clouds."""
+"""The three ball walks (the fused Pallas kernel: on GPU, else Pallas's interpreter; its lax.map
+version; the per-query XLA walk) against NumPy brute force and against each other, on fresh
+random clouds."""
 
 import jax
 import jax.numpy as jnp
@@ -11,16 +11,19 @@ import jaxzms
 from jaxzms.kernels import neighbours
 from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk
 from oracles import ambiguous_balls
+from tolerances import (
+    RAYLEIGH_ATOL,
+    RAYLEIGH_RTOL,
+    WALK_S1_ORACLE_ATOL,
+    WALK_S1_SAME_ATOL,
+    WALK_S2_ORACLE_ATOL,
+    ZMS_SAME_SUMS_ATOL,
+)
 
 INTERPRET = jax.default_backend() != "gpu"
 
 
-def _fresh_seed():
-    return int(np.random.SeedSequence().entropy % 2**32)
-
-
-def _cloud(seed, n, kind):
-    rng = np.random.default_rng(seed)
+def _cloud(rng, n, kind):
     if kind == "surface":
         p = rng.normal(size=(n, 3))
         p = 0.04 * p / np.linalg.norm(p, axis=1, keepdims=True) + rng.normal(0, 1e-3, (n, 3))
@@ -40,35 +43,41 @@ def _brute(points, use, radius):
     return s1, inside.sum(1), s2
 
 
+WALKS = {
+    "fused": lambda p, u, r: fused_ball_walk(p, u, r, 512, second=True, block_q=32, block_c=16,
+                                             interpret=INTERPRET),
+    "blocked": lambda p, u, r: blocked_ball_walk(p, u, r, 512, second=True, block_q=32, block_c=16),
+    "xla": lambda p, u, r: jax.jit(neighbours.xla_ball_walk, static_argnums=3,
+                                   static_argnames="second")(p, u, r, 512, second=True),
+}
+
+
+@pytest.mark.parametrize("walk", sorted(WALKS))
 @pytest.mark.parametrize("kind", ["surface", "volume"])
-def test_fused_walk_matches_brute_force(kind):
-    seed = _fresh_seed()
+def test_every_walk_matches_brute_force(rng, kind, walk):
     n = 1500
-    pts = _cloud(seed, n, kind)
-    use = np.random.default_rng(seed + 1).random(n) > 0.1
+    pts = _cloud(rng, n, kind)
+    use = rng.random(n) > 0.1
     radius = 0.008
-    s1, cnt, trunc, s2 = jax.device_get(
-        fused_ball_walk(jnp.asarray(pts), jnp.asarray(use), radius, 512, second=True,
-                        block_q=32, block_c=16, interpret=INTERPRET)
-    )
+    s1, cnt, trunc, s2 = jax.device_get(WALKS[walk](jnp.asarray(pts), jnp.asarray(use), radius))
     b1, bc, b2 = _brute(pts, use, radius)
     ok = use & ~ambiguous_balls(pts, radius, use)
-    assert ok.sum() > 0.8 * n, f"seed {seed}"
+    assert ok.sum() > 0.8 * n
     assert not trunc[use].any()
-    np.testing.assert_array_equal(cnt[ok], bc[ok], err_msg=f"seed {seed}")
-    assert np.abs(s1[ok] - b1[ok]).max() <= 1e-5, f"seed {seed}"
-    assert np.abs(s2[ok] - b2[ok]).max() <= 1e-7, f"seed {seed}"
+    np.testing.assert_array_equal(cnt[ok], bc[ok])
+    assert np.abs(s1[ok] - b1[ok]).max() <= WALK_S1_ORACLE_ATOL
+    assert np.abs(s2[ok] - b2[ok]).max() <= WALK_S2_ORACLE_ATOL
     assert bc[ok].mean() > 10, "balls should hold many points"
 
 
-def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap():
+def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap(rng):
     """Small cell_capacity cuts cells: both walks scan the same first cell_capacity points of each slot and
     flag the same queries; vmapped over radii as a sweep does."""
-    seed = _fresh_seed()
-    pts = jnp.asarray(_cloud(seed, 1200, "volume"))
-    use = jnp.asarray(np.random.default_rng(seed).random(1200) > 0.05)
+    pts = jnp.asarray(_cloud(rng, 1200, "volume"))
+    use = jnp.asarray(rng.random(1200) > 0.05)
     radii = jnp.array([0.004, 0.012])
-    fused = jax.vmap(lambda r: fused_ball_walk(pts, use, r, 8, block_q=64, block_c=32, interpret=INTERPRET))(radii)
+    fused = jax.vmap(lambda r: fused_ball_walk(pts, use, r, 8, block_q=64, block_c=32,
+                                               interpret=INTERPRET))(radii)
     blocked = jax.vmap(lambda r: blocked_ball_walk(pts, use, r, 8, block_q=32, block_c=16))(radii)
     xla = jax.vmap(lambda r: neighbours.xla_ball_walk(pts, use, r, 8))(radii)
     fused, blocked, xla = jax.device_get((fused, blocked, xla))
@@ -77,21 +86,21 @@ def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap():
     for out in (fused, blocked):
         np.testing.assert_array_equal(out[2][:, u], xla[2][:, u])
         np.testing.assert_array_equal(out[1][:, u], xla[1][:, u])
-        assert np.abs(out[0][:, u] - xla[0][:, u]).max() <= 1e-6
+        assert np.abs(out[0][:, u] - xla[0][:, u]).max() <= WALK_S1_SAME_ATOL
 
 
 @pytest.mark.parametrize("backend", ["fused", "blocked"])
-def test_walk_backend_choice(monkeypatch, backend):
+def test_walk_backend_choice(rng, monkeypatch, backend):
     monkeypatch.setenv(neighbours.WALK_ENV, backend)
     assert neighbours.walk_backend() == backend
-    pts = _cloud(_fresh_seed(), 600, "surface")
+    pts = _cloud(rng, 600, "surface")
     res = jaxzms.zero_moment_shift(pts, 0.008, cell_capacity=256)  # through the chosen walk
     nr = jaxzms.estimate_normals(pts, 0.008, cell_capacity=256)
     monkeypatch.setenv(neighbours.WALK_ENV, "xla")
     ref = jaxzms.zero_moment_shift(pts, 0.008, cell_capacity=256)
     nref = jaxzms.estimate_normals(pts, 0.008, cell_capacity=256)
     np.testing.assert_array_equal(res.count, ref.count)
-    assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= 1e-7
+    assert np.abs(np.asarray(res.shift) - np.asarray(ref.shift)).max() <= ZMS_SAME_SUMS_ATOL
     np.testing.assert_array_equal(nr.count, nref.count)
     # Each normal minimises the Rayleigh quotient of its ball's covariance (float64 brute
     # force): robust where the two smallest eigenvalues nearly tie and the vector itself is
@@ -109,7 +118,7 @@ def test_walk_backend_choice(monkeypatch, backend):
     for normal in (nr.normal, nref.normal):
         v = np.asarray(normal, np.float64)[planar]
         quotient = np.einsum("ni,nij,nj->n", v, cov, v)
-        assert np.all(quotient - lam[:, 0] <= 1e-4 * scale + 1e-12)
+        assert np.all(quotient - lam[:, 0] <= RAYLEIGH_RTOL * scale + RAYLEIGH_ATOL)
     monkeypatch.setenv(neighbours.WALK_ENV, "triton")
     with pytest.raises(ValueError, match="JAXZMS_WALK"):
         neighbours.walk_backend()

@@ -14,17 +14,23 @@ from jaxzms import grasp, shapes
 from jaxzms.gripper import PRESETS, ROBOTIQ_2F85, ROBOTIQ_2F140, Gripper, pad_zms
 from jaxzms.kernels import locomo
 from oracles import locomo_grasps, pca_normals
-
-
-def _fresh_seed():
-    return int(np.random.SeedSequence().entropy % 2**32)
-
+from tolerances import (
+    ANTIPODAL_ATOL,
+    BATCH_SCORE_RTOL,
+    FLAT_PAD_REL,
+    LOCOMO_ATOL,
+    LOCOMO_RTOL,
+    NORMAL_ALIGN_TOL,
+    ROTATION_ATOL,
+    SPHERE_NORMAL_MAX_ERR,
+    SPHERE_NORMAL_MEDIAN_ERR,
+    UNIT_NORMAL_ATOL,
+)
 
 # ----------------------------------------------------------------------------- normals
 
 @pytest.mark.parametrize("kind", ["surface", "uniform"])
-def test_normals_match_numpy_pca_on_fresh_random_clouds(kind):
-    rng = np.random.default_rng(_fresh_seed())
+def test_normals_match_numpy_pca_on_fresh_random_clouds(rng, kind):
     if kind == "surface":
         pts = np.concatenate([shapes.sphere(3000, 0.04, seed=rng),
                               shapes.box(3000, (0.08, 0.05, 0.03), center=(0.12, 0, 0), seed=rng)])
@@ -36,8 +42,8 @@ def test_normals_match_numpy_pca_on_fresh_random_clouds(kind):
     np.testing.assert_array_equal(res.count, count)
     ok = (count >= 3) & (gap > 0.05)  # a well-separated smallest eigenvalue defines the normal
     assert ok.mean() > 0.5
-    assert np.all(1 - np.abs(np.sum(res.normal[ok] * ref[ok], axis=1)) < 1e-4)
-    np.testing.assert_allclose(np.linalg.norm(res.normal[count >= 3], axis=1), 1, atol=1e-5)
+    assert np.all(1 - np.abs(np.sum(res.normal[ok] * ref[ok], axis=1)) < NORMAL_ALIGN_TOL)
+    np.testing.assert_allclose(np.linalg.norm(res.normal[count >= 3], axis=1), 1, atol=UNIT_NORMAL_ATOL)
 
 
 def test_normals_on_a_sphere_are_radial_and_oriented_towards_the_viewpoint():
@@ -47,7 +53,7 @@ def test_normals_on_a_sphere_are_radial_and_oriented_towards_the_viewpoint():
     # Oriented towards the centre: n = -radial, to the sampling's accuracy (the spiral's
     # spacing is uneven near its poles).
     err = np.linalg.norm(res.normal + radial, axis=1)
-    assert np.max(err) < 1e-2 and np.median(err) < 2e-3
+    assert np.max(err) < SPHERE_NORMAL_MAX_ERR and np.median(err) < SPHERE_NORMAL_MEDIAN_ERR
     assert np.all(res.curvature < 0.01)
 
 
@@ -67,7 +73,7 @@ def test_flat_pads_have_zero_zms_and_presets_are_consistent():
         assert np.all(pads[..., 0] == 0)  # nothing normal to a flat pad
         # In-plane: only grid points lying exactly on the ball's sphere, which float32 rounding
         # admits on one side and not the other (a regular grid has many): far below Sigma.
-        assert np.abs(pads).max() < 2e-3 * 0.016
+        assert np.abs(pads).max() < FLAT_PAD_REL * 0.016
     assert ROBOTIQ_2F85.stroke == 0.085 and ROBOTIQ_2F140.stroke == 0.140
     with pytest.raises(ValueError, match="stroke"):
         dataclasses.replace(ROBOTIQ_2F85, stroke=-1.0)
@@ -94,8 +100,7 @@ def _random_scene(rng, n=1500):
     return pts, shift, valid
 
 
-def test_scorer_matches_plain_numpy_on_random_clouds():
-    rng = np.random.default_rng(_fresh_seed())
+def test_scorer_matches_plain_numpy_on_random_clouds(rng):
     # A slim gripper in a sparse random cloud, so that both colliding and free candidates occur.
     g = Gripper(name="slim", stroke=0.085, min_width=0.0, pad_width=0.012, pad_height=0.012,
                 finger_thickness=0.003, finger_length=0.01, palm_size=(0.092, 0.006, 0.006),
@@ -124,14 +129,14 @@ def test_scorer_matches_plain_numpy_on_random_clouds():
     agree = out.valid == ref["valid"]
     assert agree.mean() >= 0.99, (agree.mean(), out.reason[~agree])
     assert ref["valid"].sum() >= 5 and (~ref["valid"]).sum() >= 5, "test should mix outcomes"
-    both = out.valid & ref["valid"] & (out.contacts[..., 0] == ref["n1"]) & (out.contacts[..., 1] == ref["n2"])
+    both = (out.valid & ref["valid"] & (out.contacts[..., 0] == ref["n1"])
+            & (out.contacts[..., 1] == ref["n2"]))
     assert both.sum() >= 0.9 * ref["valid"].sum()
-    np.testing.assert_allclose(out.score[both], ref["score"][both], rtol=2e-4, atol=1e-6)
-    np.testing.assert_allclose(out.contact[..., 0][both], ref["c1"][both], rtol=2e-4, atol=1e-6)
+    np.testing.assert_allclose(out.score[both], ref["score"][both], rtol=LOCOMO_RTOL, atol=LOCOMO_ATOL)
+    np.testing.assert_allclose(out.contact[..., 0][both], ref["c1"][both], rtol=LOCOMO_RTOL, atol=LOCOMO_ATOL)
 
 
-def test_antipodal_pairs_are_the_most_antipodal_within_the_cone():
-    rng = np.random.default_rng(_fresh_seed())
+def test_antipodal_pairs_are_the_most_antipodal_within_the_cone(rng):
     pts = rng.uniform(-0.05, 0.05, (600, 3)).astype(np.float32)
     nrm = rng.normal(size=(600, 3))
     nrm = (nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32)
@@ -140,15 +145,16 @@ def test_antipodal_pairs_are_the_most_antipodal_within_the_cone():
     pairs = jax.device_get(locomo.antipodal_pairs(pts, nrm, valid, 3, params))
     anchors = pairs.first[:, 0]
     assert len(set(anchors.tolist())) == 40
-    for a, js, ok, q in zip(anchors, pairs.second, pairs.ok, pairs.quality):
+    for a, ok, q in zip(anchors, pairs.ok, pairs.quality):
         d = pts.astype(np.float64) - pts[a]
         dist = np.linalg.norm(d, axis=1)
         u = d / np.maximum(dist, 1e-12)[:, None]
         c1 = np.abs(u @ nrm[a])
         c2 = np.abs(np.sum(u * nrm, axis=1))
-        good = (dist >= ROBOTIQ_2F85.min_width) & (dist <= 0.085) & (c1 >= math.cos(0.5)) & (c2 >= math.cos(0.5))
+        good = ((dist >= ROBOTIQ_2F85.min_width) & (dist <= 0.085) & (c1 >= math.cos(0.5))
+                & (c2 >= math.cos(0.5)))
         best = np.sort(np.minimum(c1, c2)[good])[::-1][:3]
-        np.testing.assert_allclose(q[ok], best[: ok.sum()], atol=1e-5)
+        np.testing.assert_allclose(q[ok], best[: ok.sum()], atol=ANTIPODAL_ATOL)
         assert ok.sum() == min(3, good.sum())
 
 
@@ -157,9 +163,9 @@ def test_antipodal_pairs_are_the_most_antipodal_within_the_cone():
 CFG = grasp.GraspConfig(voxel_size=0.003, radius=0.012)
 
 
-def test_box_is_grasped_across_parallel_faces_never_on_an_edge():
+def test_box_is_grasped_across_parallel_faces_never_on_an_edge(rng):
     size = np.array([0.06, 0.04, 0.08])
-    pts = shapes.box(80000, size, center=(0.4, 0.0, 0.04), seed=_fresh_seed())
+    pts = shapes.box(80000, size, center=(0.4, 0.0, 0.04), seed=rng)
     gs = grasp.rank_grasps(pts, CFG, top_k=10)
     assert len(gs.score) == 10
     for pos, rot, w in zip(gs.position, gs.rotation, gs.width):
@@ -175,8 +181,8 @@ def test_box_is_grasped_across_parallel_faces_never_on_an_edge():
             assert np.all(local[others] < size[others] / 2 - 0.003), local
 
 
-def test_cylinder_is_grasped_across_its_axis():
-    pts = shapes.cylinder(80000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=_fresh_seed())
+def test_cylinder_is_grasped_across_its_axis(rng):
+    pts = shapes.cylinder(80000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=rng)
     gs = grasp.rank_grasps(pts, CFG, top_k=10)
     assert len(gs.score) == 10
     for pos, rot, w in zip(gs.position, gs.rotation, gs.width):
@@ -189,9 +195,9 @@ def test_cylinder_is_grasped_across_its_axis():
         assert abs(w - 0.06) < 0.004
 
 
-def test_sphere_top_grasps_pass_through_the_centre():
+def test_sphere_top_grasps_pass_through_the_centre(rng):
     centre = np.array([0.4, 0.0, 0.03])
-    pts = shapes.sphere(80000, 0.03, center=centre, seed=_fresh_seed())
+    pts = shapes.sphere(80000, 0.03, center=centre, seed=rng)
     gs = grasp.rank_grasps(pts, CFG, top_k=10)
     assert len(gs.score) == 10
     for pos, rot in zip(gs.position, gs.rotation):
@@ -204,10 +210,10 @@ def test_poses_are_proper_rotations_and_quaternions_match_them():
     pts = shapes.cylinder(30000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=1)
     gs = grasp.rank_grasps(pts, CFG, top_k=5)
     for rot, q in zip(gs.rotation, gs.quaternion_xyzw):
-        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-5)
+        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=ROTATION_ATOL)
         assert np.linalg.det(rot) > 0.999
-        np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), rot, atol=1e-5)
-        assert rot[2, 2] < -math.cos(math.radians(60)) + 1e-5  # approach from above
+        np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), rot, atol=ROTATION_ATOL)
+        assert rot[2, 2] < -math.cos(math.radians(60)) + ROTATION_ATOL  # approach from above
     assert np.all(np.diff(gs.score) <= 0)
 
 
@@ -220,7 +226,7 @@ def test_batch_equals_one_by_one_and_config_checks():
         # Same anchors and candidates; ZMS sums may differ in their last bits (summation order
         # follows the padded table size), so near-equal scores may swap places.
         assert (b.candidates, b.feasible, b.rejected) == (one.candidates, one.feasible, one.rejected)
-        np.testing.assert_allclose(b.score, one.score, rtol=1e-5)
+        np.testing.assert_allclose(b.score, one.score, rtol=BATCH_SCORE_RTOL)
     with pytest.raises(ValueError, match="weights"):
         grasp.GraspConfig(weights=(0.7, 0.7))
     with pytest.raises(ValueError, match="finite"):

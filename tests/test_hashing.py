@@ -10,9 +10,9 @@ from jaxzms.kernels import hashing
 # (dense_rounds, tail_fraction) over 5000 points: the default; no dense round and a tail of 1250
 # rows while ~4500 points still probe (the loop goes on over all points); a tail of every
 # point; no tail at all.
-@pytest.mark.parametrize("rounds,tail", [(hashing.DENSE_ROUNDS, hashing.TAIL_FRACTION), (0, 4), (1, 1), (0, None)])
-def test_insert_groups_exactly_under_heavy_collisions(rounds, tail):
-    rng = np.random.default_rng(np.random.SeedSequence().entropy)
+@pytest.mark.parametrize("rounds,tail",
+                         [(hashing.DENSE_ROUNDS, hashing.TAIL_FRACTION), (0, 4), (1, 1), (0, None)])
+def test_insert_groups_exactly_under_heavy_collisions(rng, rounds, tail):
     # 8 distinct keys, 5000 points, a 16-slot table: chains and collisions everywhere.
     distinct = rng.integers(-2**30, 2**30, (8, 3)).astype(np.int32)
     keys = distinct[rng.integers(0, 8, 5000)]
@@ -26,9 +26,10 @@ def test_insert_groups_exactly_under_heavy_collisions(rounds, tail):
         assert (slot[same] == slot[i]).all()
         assert owner[slot[i]] == same.min()  # lowest index owns: deterministic
     assert len(set(slot[valid])) == len({tuple(k) for k in keys[valid]})
-    found = np.asarray(hashing.lookup(table, jnp.asarray(keys), jnp.asarray(np.concatenate([distinct, distinct + 7]))))
+    queries = np.concatenate([distinct, distinct + 7])
+    found = np.asarray(hashing.lookup(table, jnp.asarray(keys), jnp.asarray(queries)))
     present = {tuple(k) for k in keys[valid]}
-    for q, s in zip(np.concatenate([distinct, distinct + 7]), found):
+    for q, s in zip(queries, found):
         if tuple(q) in present:
             assert s >= 0 and (keys[owner[s]] == q).all()
         else:

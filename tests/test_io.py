@@ -10,18 +10,18 @@ import pytest
 from jaxzms import io
 from jaxzms.io.pcd import lzf_decompress
 from oracles import lzf_compress
+from tolerances import COLOUR_ATOL, FLOAT32_ULP_ATOL
 
 
-def _cloud(n=500):
-    rng = np.random.default_rng(np.random.SeedSequence().entropy)
+def _cloud(rng, n=500):
     pts = rng.normal(0, 0.3, (n, 3)).astype(np.float32)
     rgb = rng.integers(0, 256, (n, 3)).astype(np.uint8)
     return pts, rgb
 
 
 @pytest.mark.parametrize("binary", [True, False])
-def test_pcd_round_trip(tmp_path, binary):
-    pts, rgb = _cloud()
+def test_pcd_round_trip(rng, tmp_path, binary):
+    pts, rgb = _cloud(rng)
     pts[3] = np.nan  # NaN rows survive, as in PCL
     path = io.write_pcd(tmp_path / "c.pcd", pts, rgb=rgb, extra={"zms_norm": pts[:, 0] ** 2}, binary=binary)
     f = io.read_pcd_fields(path)
@@ -31,11 +31,12 @@ def test_pcd_round_trip(tmp_path, binary):
     np.testing.assert_array_equal(io.read_pcd(path), pts)
 
 
-def test_pcd_binary_compressed_and_padding(tmp_path):
-    pts, _ = _cloud(300)
+def test_pcd_binary_compressed_and_padding(rng, tmp_path):
+    pts, _ = _cloud(rng, 300)
     pts[:50] = pts[0]  # repeats, so the compressor emits back references too
     intensity = np.arange(300, dtype=np.uint16)
-    soa = pts[:, 0].tobytes() + pts[:, 1].tobytes() + pts[:, 2].tobytes() + np.zeros(300 * 4, np.uint8).tobytes() + intensity.tobytes()
+    soa = (pts[:, 0].tobytes() + pts[:, 1].tobytes() + pts[:, 2].tobytes()
+           + np.zeros(300 * 4, np.uint8).tobytes() + intensity.tobytes())
     comp = lzf_compress(soa)
     assert lzf_decompress(comp, len(soa)) == soa
     header = ("VERSION 0.7\nFIELDS x y z _ intensity\nSIZE 4 4 4 1 2\nTYPE F F F U U\nCOUNT 1 1 1 4 1\n"
@@ -50,14 +51,20 @@ def test_pcd_binary_compressed_and_padding(tmp_path):
 @pytest.mark.parametrize(
     "header, match",
     [
-        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n", "line 3: SIZE has 2 entries"),
-        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F Q\nWIDTH 1\nPOINTS 1\nDATA ascii\n", "line 4: unsupported TYPE"),
-        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH two\nPOINTS 1\nDATA ascii\n", "line 5: WIDTH must be"),
-        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA zip\n", "line 7: DATA must be"),
-        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nPOINTS 3\nDATA ascii\n", "line 6: POINTS 3"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n",
+         "line 3: SIZE has 2 entries"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F Q\nWIDTH 1\nPOINTS 1\nDATA ascii\n",
+         "line 4: unsupported TYPE"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH two\nPOINTS 1\nDATA ascii\n",
+         "line 5: WIDTH must be"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA zip\n",
+         "line 7: DATA must be"),
+        ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nPOINTS 3\nDATA ascii\n",
+         "line 6: POINTS 3"),
         ("VERSION 0.7\nFIELDS x y z\nCOLOUR 1\n", "line 3: unknown header key 'COLOUR'"),
         ("VERSION 0.7\nFIELDS x y z\n", "header ends before a DATA line"),
-        ("VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n", "no x, y, z"),
+        ("VERSION 0.7\nFIELDS a b c\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n",
+         "no x, y, z"),
     ],
 )
 def test_malformed_pcd_names_file_and_line(tmp_path, header, match):
@@ -68,8 +75,8 @@ def test_malformed_pcd_names_file_and_line(tmp_path, header, match):
     assert str(path) in str(err.value)
 
 
-def test_truncated_binary_and_missing_file(tmp_path):
-    pts, _ = _cloud(100)
+def test_truncated_binary_and_missing_file(rng, tmp_path):
+    pts, _ = _cloud(rng, 100)
     path = io.write_pcd(tmp_path / "c.pcd", pts)
     path.write_bytes(path.read_bytes()[:-20])
     with pytest.raises(io.PcdError, match="binary data has"):
@@ -81,27 +88,29 @@ def test_truncated_binary_and_missing_file(tmp_path):
 
 
 @pytest.mark.parametrize("binary", [True, False])
-def test_ply_round_trip(tmp_path, binary):
-    pts, rgb = _cloud()
+def test_ply_round_trip(rng, tmp_path, binary):
+    pts, rgb = _cloud(rng)
     path = io.write_ply(tmp_path / "c.ply", pts, rgb=rgb, binary=binary)
     v = io.read_ply_vertices(path)
     np.testing.assert_array_equal(io.read_ply(path), pts)
     np.testing.assert_array_equal(np.stack([v["red"], v["green"], v["blue"]], 1), rgb)
 
 
-def test_ply_big_endian_and_faces(tmp_path):
-    pts, _ = _cloud(10)
-    head = "ply\nformat binary_big_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n"
+def test_ply_big_endian_and_faces(rng, tmp_path):
+    pts, _ = _cloud(rng, 10)
+    head = ("ply\nformat binary_big_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\n"
+            "property float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n")
     (tmp_path / "b.ply").write_bytes(head.encode() + pts.astype(">f4").tobytes())
     np.testing.assert_array_equal(io.read_ply(tmp_path / "b.ply"), pts)
-    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\nend_header\n")
+    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty quad x\n"
+                                      "end_header\n")
     with pytest.raises(io.PlyError, match="line 4: unsupported property"):
         io.read_ply(tmp_path / "bad.ply")
 
 
-def test_thesis_outputs(tmp_path):
-    pts, _ = _cloud(200)
-    shift = np.random.default_rng(1).normal(0, 1e-3, (200, 3)).astype(np.float32)
+def test_thesis_outputs(rng, tmp_path):
+    pts, _ = _cloud(rng, 200)
+    shift = rng.normal(0, 1e-3, (200, 3)).astype(np.float32)
     io.write_zms_array(tmp_path / "zms_array.txt", shift)
     lines = (tmp_path / "zms_array.txt").read_text().splitlines()
     assert len(lines) == 200 and len(lines[0].split()) == 3
@@ -115,8 +124,8 @@ def test_thesis_outputs(tmp_path):
     np.testing.assert_array_equal(np.array([f["x"][-2], f["y"][-2], f["z"][-2]]), pts[7])
 
 
-def test_atomic_write_leaves_old_file_on_failure(tmp_path):
-    pts, _ = _cloud(10)
+def test_atomic_write_leaves_old_file_on_failure(rng, tmp_path):
+    pts, _ = _cloud(rng, 10)
     path = io.write_pcd(tmp_path / "c.pcd", pts)
     before = path.read_bytes()
     with pytest.raises(ValueError):
@@ -125,23 +134,24 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["c.pcd"]
 
 
-def test_files_open_in_open3d(tmp_path):
+def test_files_open_in_open3d(rng, tmp_path):
     o3d = pytest.importorskip("open3d")
-    pts, rgb = _cloud()
+    pts, rgb = _cloud(rng)
     for binary in (True, False):
         io.write_pcd(tmp_path / f"c{binary}.pcd", pts, rgb=rgb, binary=binary)
         pc = o3d.io.read_point_cloud(str(tmp_path / f"c{binary}.pcd"))
-        np.testing.assert_allclose(np.asarray(pc.points), pts, atol=1e-7)
-        np.testing.assert_allclose(np.asarray(pc.colors), rgb / 255.0, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(pc.points), pts, atol=FLOAT32_ULP_ATOL)
+        np.testing.assert_allclose(np.asarray(pc.colors), rgb / 255.0, atol=COLOUR_ATOL)
     io.write_ply(tmp_path / "c.ply", pts, rgb=rgb)
     pc = o3d.io.read_point_cloud(str(tmp_path / "c.ply"))
-    np.testing.assert_allclose(np.asarray(pc.points), pts, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(pc.points), pts, atol=FLOAT32_ULP_ATOL)
 
 
-@pytest.mark.skipif(shutil.which("pcl_convert_pcd_ascii_binary") is None, reason="PCL's pcl-tools not installed")
+@pytest.mark.skipif(shutil.which("pcl_convert_pcd_ascii_binary") is None,
+                    reason="PCL's pcl-tools not installed")
 @pytest.mark.parametrize("binary", [True, False])
-def test_files_open_in_pcl(tmp_path, binary):
-    pts, rgb = _cloud()
+def test_files_open_in_pcl(rng, tmp_path, binary):
+    pts, rgb = _cloud(rng)
     src = io.write_pcd(tmp_path / "ours.pcd", pts, rgb=rgb, binary=binary)
     # PCL reads ours and writes it back as binary_compressed (format 2): we read PCL's file.
     subprocess.run(["pcl_convert_pcd_ascii_binary", str(src), str(tmp_path / "pcl.pcd"), "2"],

@@ -11,12 +11,18 @@ from scipy.spatial import cKDTree
 from jaxzms import Intrinsics, cli, io, pipeline
 from jaxzms.sim import meshes, render, scan, scene, trajectory
 from oracles import ur5_dh_fk
-
-NORMAL_TOL_M = 2e-6  # float32 renderers vs C MuJoCo: hit offset normal to the surface
-
-
-def _fresh_rng():
-    return np.random.default_rng(np.random.SeedSequence().entropy)
+from tolerances import (
+    BENCH_SIDE_BAND_M,
+    BENCH_TOP_ATOL,
+    KINEMATICS_POS_ATOL,
+    KINEMATICS_ROT_ATOL,
+    LOOK_AT_AZIMUTH_ATOL,
+    LOOK_AT_DIST_ATOL,
+    LOOK_AT_MIN_COS,
+    RENDER_DEPTH_MEDIAN_M,
+    RENDER_NORMAL_OFFSET_M,
+    ZMS_SAME_SUMS_ATOL,
+)
 
 
 @pytest.fixture(scope="module")
@@ -24,19 +30,21 @@ def can_scene():
     return scene.single("soda_can")
 
 
-def test_kinematics_match_ur5_dh(can_scene):
+def test_kinematics_match_ur5_dh(rng, can_scene):
     m = can_scene.model()
     d = mujoco.MjData(m)
     tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool0")
     base_link = np.diag([-1.0, -1.0, 1.0, 1.0])  # base_link -> DH base: pi about z
-    for q in _fresh_rng().uniform(-math.pi, math.pi, (20, 6)):
+    for q in rng.uniform(-math.pi, math.pi, (20, 6)):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         ref = base_link @ ur5_dh_fk(q, scene.UR5_D, scene.UR5_A, scene.UR5_ALPHA)
-        np.testing.assert_allclose(d.site_xpos[tool] - scene.BASE_IN_WORLD, ref[:3, 3], atol=1e-9)
-        np.testing.assert_allclose(d.site_xmat[tool].reshape(3, 3), ref[:3, :3], atol=1e-8)
+        np.testing.assert_allclose(d.site_xpos[tool] - scene.BASE_IN_WORLD, ref[:3, 3],
+                                   atol=KINEMATICS_POS_ATOL)
+        np.testing.assert_allclose(d.site_xmat[tool].reshape(3, 3), ref[:3, :3], atol=KINEMATICS_ROT_ATOL)
     for kind, name in [(mujoco.mjtObj.mjOBJ_BODY, "base_link"), (mujoco.mjtObj.mjOBJ_BODY, "tool0"),
-                       (mujoco.mjtObj.mjOBJ_BODY, "camera_depth_optical_frame"), (mujoco.mjtObj.mjOBJ_CAMERA, "d435_depth")]:
+                       (mujoco.mjtObj.mjOBJ_BODY, "camera_depth_optical_frame"),
+                       (mujoco.mjtObj.mjOBJ_CAMERA, "d435_depth")]:
         assert mujoco.mj_name2id(m, kind, name) >= 0, name
 
 
@@ -50,9 +58,11 @@ def test_camera_mount_and_optical_axes(can_scene):
     r_tool = d.site_xmat[tool].reshape(3, 3)
     # URDF rpy (0, -1.55, -1.55), then the optical frame: its z is camera_link's x.
     cy, sy, cp, sp = math.cos(-1.55), math.sin(-1.55), math.cos(-1.55), math.sin(-1.55)
-    r_mount = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    np.testing.assert_allclose(poses[0, :3, 2], r_tool @ r_mount[:, 0], atol=1e-9)
-    np.testing.assert_allclose(poses[0, :3, 3], d.site_xpos[tool] - scene.BASE_IN_WORLD + r_tool @ [0, -0.07, 0.01], atol=1e-9)
+    r_mount = (np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+               @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]]))
+    np.testing.assert_allclose(poses[0, :3, 2], r_tool @ r_mount[:, 0], atol=KINEMATICS_POS_ATOL)
+    mount = d.site_xpos[tool] - scene.BASE_IN_WORLD + r_tool @ [0, -0.07, 0.01]
+    np.testing.assert_allclose(poses[0, :3, 3], mount, atol=KINEMATICS_POS_ATOL)
 
 
 def _assert_same_surface(ours, ref, incidence, both, k):
@@ -64,14 +74,14 @@ def _assert_same_surface(ours, ref, incidence, both, k):
     """
     _, axis_cos = render.unit_rays(k)
     along_ray = np.abs(ours - ref) / axis_cos.reshape(k.height, k.width)
-    assert (along_ray * incidence)[both].max() < NORMAL_TOL_M
-    assert np.median(np.abs(ours - ref)[both]) < 1e-6
+    assert (along_ray * incidence)[both].max() < RENDER_NORMAL_OFFSET_M
+    assert np.median(np.abs(ours - ref)[both]) < RENDER_DEPTH_MEDIAN_M
 
 
-def test_mjx_ray_depth_matches_c_mujoco(can_scene):
+def test_mjx_ray_depth_matches_c_mujoco(rng, can_scene):
     m = can_scene.model()
     k = Intrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
-    views = trajectory.THESIS_VIEWS[[0, 3]] + _fresh_rng().normal(0, 0.02, (2, 6))
+    views = trajectory.THESIS_VIEWS[[0, 3]] + rng.normal(0, 0.02, (2, 6))
     ours = np.asarray(jax.jit(jax.vmap(render.mjx_depth_fn(m, k)))(views))
     ref, incidence = render.depth_mujoco(m, views, k, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998  # silhouette pixels may round either way
@@ -91,9 +101,11 @@ def test_depth_is_z_depth_on_the_bench(can_scene):
     on_bench = (geom.reshape(6, -1) == bench) & np.asarray(valid)
     hits = base[on_bench]
     # Past the bench's edges the rays meet its vertical sides (x = -0.5, 1.5; y = +-0.5).
-    side = (np.abs(hits[:, 0] + 0.5) < 1e-4) | (np.abs(hits[:, 0] - 1.5) < 1e-4) | (np.abs(np.abs(hits[:, 1]) - 0.5) < 1e-4)
+    band = BENCH_SIDE_BAND_M
+    side = ((np.abs(hits[:, 0] + 0.5) < band) | (np.abs(hits[:, 0] - 1.5) < band)
+            | (np.abs(np.abs(hits[:, 1]) - 0.5) < band))
     assert (~side).sum() > 10000
-    np.testing.assert_allclose(hits[~side][:, 2], 0.0, atol=1e-5)  # the bench top is z = 0
+    np.testing.assert_allclose(hits[~side][:, 2], 0.0, atol=BENCH_TOP_ATOL)  # the bench top is z = 0
 
 
 def test_clutter_is_reproducible_and_non_overlapping():
@@ -130,15 +142,15 @@ def test_soda_can_scan_geometry(can_scene):
     assert _coverage(pts, truth[top], 0.0015) >= 0.9
     # The ZMS that came with the cloud is the kernel's exact ZMS of that cloud.
     ref = __import__("jaxzms").zms(pts, 0.008)
-    np.testing.assert_allclose(out.zms.shift[0][: len(pts)], ref.shift, atol=1e-7)
+    np.testing.assert_allclose(out.zms.shift[0][: len(pts)], ref.shift, atol=ZMS_SAME_SUMS_ATOL)
 
 
-def test_unseen_mesh_by_object_flag(tmp_path):
+def test_unseen_mesh_by_object_flag(rng, tmp_path):
     import trimesh
 
-    rng = _fresh_rng()
     # A torus-knot-ish shape the project has never seen: a random rotated box plus a sphere.
-    parts = [trimesh.creation.box(rng.uniform(0.03, 0.07, 3)), trimesh.creation.icosphere(3, rng.uniform(0.02, 0.035))]
+    parts = [trimesh.creation.box(rng.uniform(0.03, 0.07, 3)),
+             trimesh.creation.icosphere(3, rng.uniform(0.02, 0.035))]
     parts[1].apply_translation([0, 0, 0.04])
     mesh = trimesh.util.concatenate(parts)
     mesh.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
@@ -172,7 +184,8 @@ def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
     both, caps = pipeline.run_scan_clouds(views.depth, views.poses, 0.003, 0.012, cfg)
     for w in range(2):
         one, _ = pipeline.run_scan_clouds(views.depth[w:w + 1], views.poses[w:w + 1], 0.003, 0.012, cfg,
-                                          max_points=caps.capacities.max_points, cell_capacity=caps.capacities.cell_capacity)
+                                          max_points=caps.capacities.max_points,
+                                          cell_capacity=caps.capacities.cell_capacity)
         assert int(one.count[0]) == int(both.count[w])
         np.testing.assert_array_equal(one.points[0], both.points[w])
     noisy = pipeline.CloudConfig(intrinsics=cfg.intrinsics, noise_px=0.08)
@@ -192,11 +205,11 @@ def test_look_at_views_aim_at_the_target(can_scene):
     poses = render.camera_poses(m, q)
     to_target = target - poses[:, :3, 3]
     dist = np.linalg.norm(to_target, axis=1)
-    np.testing.assert_allclose(dist, 0.4, atol=1e-4)
+    np.testing.assert_allclose(dist, 0.4, atol=LOOK_AT_DIST_ATOL)
     cos = np.sum(poses[:, :3, 2] * to_target, axis=1) / dist
-    assert (cos > 0.9999).all()  # the optical axis points at the target
+    assert (cos > LOOK_AT_MIN_COS).all()  # the optical axis points at the target
     az = np.degrees(np.arctan2(-to_target[:, 1], -to_target[:, 0]))
-    np.testing.assert_allclose(np.diff(np.unwrap(np.radians(az))), np.radians(60), atol=1e-3)
+    np.testing.assert_allclose(np.diff(np.unwrap(np.radians(az))), np.radians(60), atol=LOOK_AT_AZIMUTH_ATOL)
     _, geom = render.depth_mujoco(m, q, Intrinsics.d435(424, 240), with_geom=True)
     assert (np.isin(geom, np.flatnonzero(m.geom_group == 2)).sum(axis=(1, 2)) > 1000).all()
 
@@ -204,23 +217,25 @@ def test_look_at_views_aim_at_the_target(can_scene):
 def test_scan_cli_multi_world_outputs(tmp_path):
     import json
 
-    cli.main(["scan", "--scene", "clutter", "--worlds", "2", "--resolution", "424x240", "--voxel-size", "0.004",
-              "--radius", "0.012", "--out", str(tmp_path)])
+    cli.main(["scan", "--scene", "clutter", "--worlds", "2", "--resolution", "424x240",
+              "--voxel-size", "0.004", "--radius", "0.012", "--out", str(tmp_path)])
     for w in range(2):
         d = tmp_path / f"world_{w:03d}"
         summary = json.loads((d / "summary.json").read_text())
         assert summary["scene"] == f"clutter15_seed{w}" and len(summary["objects"]) == 15
         stages = summary["points_after_stage"]
-        assert stages["depth"] >= stages["z_crop"] >= stages["view_voxel"] == stages["assembled"] >= stages["x_crop"] >= stages["voxel"]
+        assert (stages["depth"] >= stages["z_crop"] >= stages["view_voxel"] == stages["assembled"]
+                >= stages["x_crop"] >= stages["voxel"])
         assert len(summary["per_view"]) == 6 and summary["timings_s"]["compile"] >= 0
         cloud = io.read_pcd(d / "cloud.pcd")
         assert len(cloud) == stages["voxel"] == len(io.read_zms_array(d / "zms_array.txt"))
 
 
-@pytest.mark.skipif(not render.warp_available(), reason="warp-lang not installed (pip install 'jaxzms[warp]')")
-def test_warp_renderer_matches_c_mujoco(can_scene):
+@pytest.mark.skipif(not render.warp_available(),
+                    reason="warp-lang not installed (pip install 'jaxzms[warp]')")
+def test_warp_renderer_matches_c_mujoco(rng, can_scene):
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
-    q = trajectory.THESIS_VIEWS + _fresh_rng().normal(0, 0.02, (6, 6))
+    q = trajectory.THESIS_VIEWS + rng.normal(0, 0.02, (6, 6))
     ours = render.depth_warp(can_scene.model(), q, cfg.intrinsics)
     ref, incidence = render.depth_mujoco(can_scene.model(), q, cfg.intrinsics, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998

@@ -7,11 +7,13 @@ import subprocess
 import sys
 import textwrap
 import time
+
 import numpy as np
 import pytest
 
 from jaxzms import shapes, sweep
 from oracles import ambiguous_balls, ball_zms
+from tolerances import SWEEP_PERCENTILE_ATOL, SWEEP_ROW_RTOL, ZMS_ORACLE_ATOL
 
 ARGS = ["--scenes", "cube", "soda_can", "--voxel-sizes", "0.003", "0.005", "--radii", "0.006", "0.012",
         "--resolution", "424x240"]
@@ -29,8 +31,8 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
-def test_zms_rows_match_the_oracle():
-    pts = shapes.sphere(4000, 0.05, seed=np.random.SeedSequence().entropy % 2**32)
+def test_zms_rows_match_the_oracle(rng):
+    pts = shapes.sphere(4000, 0.05, seed=rng)
     rows, *_ = sweep.zms_rows(pts, [0.01, 0.02])
     for row, r in zip(rows, [0.01, 0.02]):
         shift, count = ball_zms(pts, r)
@@ -38,9 +40,10 @@ def test_zms_rows_match_the_oracle():
         assert row["radius_m"] == r and row["points"] == 4000
         assert abs(row["ball_mean"] - count[clear].mean()) < 0.05 * count.mean() + 1
         norm = np.linalg.norm(shift, axis=1)
-        assert abs(row["zms_norm_mean_m"] - norm.mean()) < 1e-6
+        assert abs(row["zms_norm_mean_m"] - norm.mean()) < ZMS_ORACLE_ATOL
         for key, q in (("zms_norm_p50_m", 50), ("zms_norm_p95_m", 95), ("zms_norm_max_m", 100)):
-            assert abs(row[key] - np.percentile(norm, q)) < 1e-5, key  # a few balls are ambiguous
+            # A few balls are ambiguous.
+            assert abs(row[key] - np.percentile(norm, q)) < SWEEP_PERCENTILE_ATOL, key
         assert row["ball_max"] >= count[clear].max()
 
 
@@ -71,9 +74,10 @@ def test_shared_capacity_equals_per_scene_capacities(tmp_path):
     assert stats[True]["compile_ahead_s"] > 0 and "compile_ahead_s" not in stats[False]
     assert all(float(r["cloud_compile_s"]) == 0 and float(r["zms_compile_s"]) == 0 for r in out[True])
     for a, b in zip(out[False], out[True]):
-        assert (a["scene"], a["voxel_size_m"], a["radius_m"], a["points"]) == (b["scene"], b["voxel_size_m"], b["radius_m"], b["points"])
+        same = ("scene", "voxel_size_m", "radius_m", "points")
+        assert [a[k] for k in same] == [b[k] for k in same]
         for key in ("ball_mean", "zms_norm_mean_m", "zms_norm_p95_m", "zms_norm_max_m"):
-            assert abs(float(a[key]) - float(b[key])) <= 1e-6 * max(1.0, abs(float(a[key]))), key
+            assert abs(float(a[key]) - float(b[key])) <= SWEEP_ROW_RTOL * max(1.0, abs(float(a[key]))), key
 
 
 def test_sweep_is_tidy_and_resumes_after_sigkill(tmp_path):
@@ -109,12 +113,14 @@ def test_sharded_radii_equal_single_device(tmp_path):
         from jaxzms import shapes, sweep
         pts = shapes.sphere(3000, 0.05, seed=5)
         rows, *_ = sweep.zms_rows(pts, [0.004, 0.008, 0.012, 0.016])
-        print(jax.device_count(), repr([r["zms_norm_mean_m"] for r in rows]), repr([r["ball_mean"] for r in rows]))
+        print(jax.device_count(), repr([r["zms_norm_mean_m"] for r in rows]),
+              repr([r["ball_mean"] for r in rows]))
     """)
     outs = []
     for n in (1, 4):
         env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}", JAX_PLATFORMS="cpu")
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                             check=True)
         outs.append(res.stdout.split(" ", 1))
     assert outs[0][0] == "1" and outs[1][0] == "4"
     assert outs[0][1] == outs[1][1]

@@ -7,18 +7,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import jaxzms
 from jaxzms import io
 from oracles import voxel_grid_dict
+from tolerances import CENTROID_ATOL, CENTROID_REPEAT_ATOL, PCL_CENTROID_ATOL
 
-CENTROID_TOL_M = 2e-7  # float32 rounding of coordinates up to ~2 m
 vox_jit = jax.jit(jaxzms.voxel_down_sample, static_argnames="max_voxels")
-
-
-def _fresh_rng():
-    return np.random.default_rng(np.random.SeedSequence().entropy)
 
 
 def _keyed(centroids, leaf):
@@ -42,20 +39,18 @@ def _assert_matches_oracle(points, leaf, res):
     assert ours.keys() == ref.keys()
     keys = list(ref)
     np.testing.assert_allclose(np.array([ours[k] for k in keys]), np.array([ref[k] for k in keys]),
-                               atol=CENTROID_TOL_M, rtol=0)
+                               atol=CENTROID_ATOL, rtol=0)
 
 
 @pytest.mark.parametrize("leaf", [0.0005, 0.001, 0.003, 0.007])
-def test_matches_dict_oracle_on_fresh_clouds(leaf):
-    rng = _fresh_rng()
+def test_matches_dict_oracle_on_fresh_clouds(rng, leaf):
     pts = np.concatenate([rng.uniform([-1, -1, 0], [1, 1, 1], (4000, 3)), rng.normal(0.3, 0.004, (4000, 3))])
     pts = pts.astype(np.float32)
     _assert_matches_oracle(pts, leaf, vox_jit(pts, leaf))
 
 
-def test_half_millimetre_over_two_metres_has_no_overflow_or_merge():
+def test_half_millimetre_over_two_metres_has_no_overflow_or_merge(rng):
     # 4000^3 voxels: a linear index overflows int32 (Open3D raises, PCL warns); ours is exact.
-    rng = _fresh_rng()
     pts = rng.uniform(-1.0, 1.0, (30000, 3)).astype(np.float32)
     pts[:10] = [[-1, -1, -1], [1, 1, 1], [-1, 1, -1], [1, -1, 1], [0, 0, 0], [0.0002, 0, 0],
                 [0.0006, 0, 0], [-0.0001, 0, 0], [1, 1, -1], [-1, -1, 1]]
@@ -64,9 +59,9 @@ def test_half_millimetre_over_two_metres_has_no_overflow_or_merge():
 
 
 @pytest.mark.skipif(shutil.which("pcl_voxel_grid") is None, reason="PCL's pcl-tools not installed")
-def test_matches_pcl_voxel_grid_point_for_point(tmp_path):
-    rng = _fresh_rng()
-    pts = np.concatenate([rng.uniform(0, 0.3, (20000, 3)), rng.normal(0.15, 0.01, (20000, 3))]).astype(np.float32)
+def test_matches_pcl_voxel_grid_point_for_point(rng, tmp_path):
+    pts = np.concatenate([rng.uniform(0, 0.3, (20000, 3)), rng.normal(0.15, 0.01, (20000, 3))])
+    pts = pts.astype(np.float32)
     leaf = float(rng.uniform(0.001, 0.005))
     io.write_pcd(tmp_path / "in.pcd", pts)
     subprocess.run(["pcl_voxel_grid", str(tmp_path / "in.pcd"), str(tmp_path / "out.pcd"),
@@ -78,11 +73,10 @@ def test_matches_pcl_voxel_grid_point_for_point(tmp_path):
     assert len(theirs) == len(pcl) == len(ours) and ours.keys() == theirs.keys()
     keys = list(ours)
     np.testing.assert_allclose(np.array([ours[k] for k in keys]), np.array([theirs[k] for k in keys]),
-                               atol=1.2e-7, rtol=0)
+                               atol=PCL_CENTROID_ATOL, rtol=0)
 
 
-def test_nan_inf_and_mask_are_ignored():
-    rng = _fresh_rng()
+def test_nan_inf_and_mask_are_ignored(rng):
     pts = rng.uniform(0, 0.1, (3000, 3)).astype(np.float32)
     bad = pts.copy()
     bad[::5] = np.nan
@@ -101,8 +95,7 @@ def test_empty_and_all_invalid():
     assert int(res.count) == 0 and not bool(res.overflow) and not np.asarray(res.valid).any()
 
 
-def test_capacity_overflow_is_flagged_not_silent():
-    rng = _fresh_rng()
+def test_capacity_overflow_is_flagged_not_silent(rng):
     pts = rng.uniform(0, 1, (1000, 3)).astype(np.float32)
     res = vox_jit(pts, 0.01, max_voxels=100)
     occupied = len(voxel_grid_dict(pts, 0.01))  # ~1000: two points may share a voxel
@@ -118,14 +111,13 @@ def test_far_points_flag_overflow():
     assert bool(res.overflow) and int(res.count) == 1
 
 
-def test_deterministic_first_appearance_order():
-    rng = _fresh_rng()
+def test_deterministic_first_appearance_order(rng):
     pts = rng.uniform(0, 0.05, (2000, 3)).astype(np.float32)
     a, b = vox_jit(pts, 0.01), vox_jit(pts, 0.01)
     # Same rows in the same order; on a GPU the centroid sums (atomic adds) may differ in
     # their last bit between runs.
     np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
-    np.testing.assert_allclose(np.asarray(a.points), np.asarray(b.points), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(a.points), np.asarray(b.points), rtol=0, atol=CENTROID_REPEAT_ATOL)
     inv = np.float32(1) / np.float32(0.01)
     keys = [tuple(k) for k in np.floor(pts * inv).astype(np.int64)]
     first = list(dict.fromkeys(keys))  # voxels in order of their first point
@@ -133,8 +125,8 @@ def test_deterministic_first_appearance_order():
     assert out_keys == first
 
 
-@pytest.mark.parametrize("leaf, match", [(0.0, "voxel_size must be finite and > 0, got 0.0"), (-1e-3, "voxel_size"),
-                                         (float("inf"), "voxel_size")])
+@pytest.mark.parametrize("leaf, match", [(0.0, "voxel_size must be finite and > 0, got 0.0"),
+                                         (-1e-3, "voxel_size"), (float("inf"), "voxel_size")])
 def test_bad_leaf_raises(leaf, match):
     with pytest.raises(ValueError, match=match):
         jaxzms.voxel_down_sample(np.zeros((3, 3), np.float32), leaf)
@@ -147,8 +139,7 @@ def test_bad_points_raise():
         jaxzms.voxel_down_sample(np.zeros((3, 3), np.float32), 0.01, max_voxels=0)
 
 
-def test_vmap_over_leaf_sizes_and_views_equals_loop():
-    rng = _fresh_rng()
+def test_vmap_over_leaf_sizes_and_views_equals_loop(rng):
     views = rng.uniform(0, 0.2, (4, 2500, 3)).astype(np.float32)
     leaves = jnp.array([0.002, 0.005, 0.01, 0.02], jnp.float32)
     batched = jax.device_get(jax.jit(jax.vmap(jaxzms.voxel_down_sample))(views, leaves))
@@ -157,7 +148,7 @@ def test_vmap_over_leaf_sizes_and_views_equals_loop():
         assert int(batched.count[b]) == int(one.count)
         np.testing.assert_array_equal(batched.valid[b], one.valid)
         # Bitwise on CPU; a few ulps on a GPU, whose centroid sums are atomic adds.
-        np.testing.assert_allclose(batched.points[b], one.points, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(batched.points[b], one.points, rtol=0, atol=CENTROID_REPEAT_ATOL)
 
 
 @settings(max_examples=20, deadline=None)
@@ -172,19 +163,20 @@ def test_set_is_permutation_invariant_and_idempotent(seed, leaf):
     # Same voxels; centroids equal up to float32 summation order.
     ka, kb = _keyed(sa, leaf), _keyed(sb, leaf)
     assert ka.keys() == kb.keys()
-    np.testing.assert_allclose(np.array([ka[k] for k in ka]), np.array([kb[k] for k in ka]), atol=CENTROID_TOL_M)
+    np.testing.assert_allclose(np.array([ka[k] for k in ka]), np.array([kb[k] for k in ka]),
+                               atol=CENTROID_ATOL)
     # Idempotent: a centroid lies inside its voxel, so voxelising again changes nothing
     # (up to centroids within float32 rounding of a voxel face).
-    c = jax.device_get(vox_jit(np.pad(sa, ((0, 512 - len(sa)), (0, 0))), leaf, valid=np.arange(512) < len(sa)))
+    c = jax.device_get(vox_jit(np.pad(sa, ((0, 512 - len(sa)), (0, 0))), leaf,
+                               valid=np.arange(512) < len(sa)))
     sc = c.points[: int(c.count)]
     assert abs(len(sc) - len(sa)) <= max(1, len(sa) // 200)
     kc = _keyed(sc, leaf)
     for k in kc.keys() & ka.keys():
-        np.testing.assert_allclose(kc[k], ka[k], atol=CENTROID_TOL_M)
+        np.testing.assert_allclose(kc[k], ka[k], atol=CENTROID_ATOL)
 
 
-def test_crop_box_is_pass_through():
-    rng = _fresh_rng()
+def test_crop_box_is_pass_through(rng):
     pts = rng.uniform(-1, 2, (5000, 3)).astype(np.float32)
     pts[::13] = np.nan
     lower, upper = np.array([0.09, -np.inf, 0.002]), np.array([1.5, np.inf, 1.0])

@@ -4,18 +4,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import jaxzms
 from jaxzms import capacity, shapes
-from oracles import ambiguous_balls, ball_zms, brute_zms
+from jaxzms.kernels.overflow import Overflow
+from jaxzms.util import next_pow2
+from oracles import ambiguous_balls, ball_zms, brute_zms, neighbour_fullest
+from tolerances import (
+    FLOAT32_ULP_ATOL,
+    PLANE_MEAN_SHIFT_ATOL,
+    PLANE_SHIFT_ATOL,
+    SPHERE_MEDIAN_RTOL,
+    SPHERE_MIN_RADIAL_FRACTION,
+    SPHERE_NOISY_RTOL,
+    SPHERE_RADIAL_RTOL,
+    TRANSLATION_ATOL,
+    ZMS_ORACLE_ATOL,
+    ZMS_SAME_SUMS_ATOL,
+)
 
-TOL_M = 1e-6  # metres: the issue's bound for agreement with the oracle
 zms_jit = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
-
-
-def _fresh_seed():
-    return int(np.random.SeedSequence().entropy % 2**32)
 
 
 def _check_against_oracle(points, radius, cell_capacity=256, valid=None):
@@ -24,20 +34,19 @@ def _check_against_oracle(points, radius, cell_capacity=256, valid=None):
     ok = ~res.overflow & ~ambiguous_balls(points, radius, valid)
     assert ok.mean() > 0.99, "test cloud should mostly fit the capacity"
     np.testing.assert_array_equal(res.count[ok], count[ok])
-    assert np.abs(res.shift[ok] - shift[ok]).max(initial=0) <= TOL_M
-    np.testing.assert_allclose(res.moment[ok], (points + shift)[ok], atol=TOL_M)
+    assert np.abs(res.shift[ok] - shift[ok]).max(initial=0) <= ZMS_ORACLE_ATOL
+    np.testing.assert_allclose(res.moment[ok], (points + shift)[ok], atol=ZMS_ORACLE_ATOL)
     return res
 
 
 @pytest.mark.parametrize("kind", ["uniform", "surface", "clustered"])
-def test_matches_ckdtree_on_fresh_random_clouds(kind):
-    seed = _fresh_seed()
-    rng = np.random.default_rng(seed)
+def test_matches_ckdtree_on_fresh_random_clouds(rng, kind):
     n = 6000
     if kind == "uniform":
         pts = rng.uniform(-0.1, 0.1, (n, 3))
     elif kind == "surface":
-        pts = np.concatenate([shapes.sphere(n // 2, 0.05, seed=rng), shapes.box(n // 2, (0.1, 0.06, 0.04), seed=rng)])
+        pts = np.concatenate([shapes.sphere(n // 2, 0.05, seed=rng),
+                              shapes.box(n // 2, (0.1, 0.06, 0.04), seed=rng)])
     else:  # tight clusters far apart, off the origin: exercises hashing and empty cells
         centres = rng.uniform(-3, 3, (20, 3))
         pts = centres[rng.integers(0, 20, n)] + rng.normal(0, 0.01, (n, 3))
@@ -46,14 +55,13 @@ def test_matches_ckdtree_on_fresh_random_clouds(kind):
     _check_against_oracle(pts, radius, cell_capacity=512)
 
 
-def test_matches_brute_force_exactly_small():
-    rng = np.random.default_rng(_fresh_seed())
+def test_matches_brute_force_exactly_small(rng):
     pts = rng.uniform(0, 0.03, (300, 3)).astype(np.float32)
     res = jax.device_get(zms_jit(pts, 0.01, cell_capacity=300))
     shift, count = brute_zms(pts, 0.01)
     assert not res.overflow.any()
     np.testing.assert_array_equal(res.count, count)
-    np.testing.assert_allclose(res.shift, shift, atol=TOL_M)
+    np.testing.assert_allclose(res.shift, shift, atol=ZMS_ORACLE_ATOL)
 
 
 def test_ball_is_closed_and_includes_the_point():
@@ -62,34 +70,33 @@ def test_ball_is_closed_and_includes_the_point():
     res = jax.device_get(zms_jit(pts, 0.25, cell_capacity=8))
     np.testing.assert_array_equal(res.count, [2, 3, 2, 1])
     np.testing.assert_allclose(res.shift[3], 0.0)  # a lone point is its own ZM
-    np.testing.assert_allclose(res.shift[1], 0.0, atol=1e-7)
-    np.testing.assert_allclose(res.shift[0], [0.125, 0, 0], atol=1e-7)
+    np.testing.assert_allclose(res.shift[1], 0.0, atol=FLOAT32_ULP_ATOL)
+    np.testing.assert_allclose(res.shift[0], [0.125, 0, 0], atol=FLOAT32_ULP_ATOL)
 
 
 @pytest.mark.parametrize("big_r", [0.05, 0.1])
-def test_sphere_analytic_norm(big_r):
+def test_sphere_analytic_norm(rng, big_r):
     # Densely, evenly sampled sphere: |n_rho| = rho^2 / (4 R) (centroid of the ball's cap).
     centre = np.array([0.3, -0.2, 0.5])
     rho = 0.01
     pts = shapes.fibonacci_sphere(int(40_000 * (big_r / 0.05) ** 2), big_r, center=centre)
     rep = jaxzms.zms(pts, rho, cell_capacity=1024)
     expected = rho**2 / (4 * big_r)
-    assert abs(np.median(rep.norm) - expected) / expected < 0.03
+    assert abs(np.median(rep.norm) - expected) / expected < SPHERE_MEDIAN_RTOL
     # The shift points inward, towards the centre, and its mean radial part is the analytic value.
     inward = (centre - pts) / big_r
     radial = np.sum(rep.shift * inward, axis=1)
-    assert abs(radial.mean() - expected) / expected < 0.02
+    assert abs(radial.mean() - expected) / expected < SPHERE_RADIAL_RTOL
     # The spiral lattice's discreteness leaves a tangential residual of ~6 % of the signal.
-    assert np.median(radial / np.maximum(rep.norm, 1e-12)) > 0.98
+    assert np.median(radial / np.maximum(rep.norm, 1e-12)) > SPHERE_MIN_RADIAL_FRACTION
     # On a random (noisy) sample the radial mean still holds: noise averages out over points.
-    noisy = shapes.sphere(len(pts), big_r, center=centre, seed=_fresh_seed())
+    noisy = shapes.sphere(len(pts), big_r, center=centre, seed=rng)
     rep = jaxzms.zms(noisy, rho, cell_capacity=1024)
     radial = np.sum(rep.shift * (centre - noisy) / big_r, axis=1)
-    assert abs(radial.mean() - expected) / expected < 0.05
+    assert abs(radial.mean() - expected) / expected < SPHERE_NOISY_RTOL
 
 
-def test_plane_has_zero_shift():
-    rng = np.random.default_rng(_fresh_seed())
+def test_plane_has_zero_shift(rng):
     # A square lattice (1 mm) in a randomly rotated plane: interior balls are symmetric, n = 0.
     g = (np.arange(-100, 101) * 1e-3).astype(np.float64)
     lattice = np.column_stack([*(a.ravel() for a in np.meshgrid(g, g)), np.zeros(g.size**2)])
@@ -99,34 +106,82 @@ def test_plane_has_zero_shift():
     # ball's boundary where float32 rounding of the rotation would decide its membership.
     rep = jaxzms.zms(pts, 0.0083, cell_capacity=512)
     interior = np.all(np.abs(lattice[:, :2]) < 0.1 - 0.009, axis=1)
-    assert np.abs(rep.norm[interior]).max() < 1e-6
+    assert np.abs(rep.norm[interior]).max() < PLANE_SHIFT_ATOL
     # A random sample of a plane: no out-of-plane component, in-plane noise averages to zero.
     flat = shapes.plane(60_000, 0.2, center=(0, 0, 0.7), seed=rng)
     rep = jaxzms.zms(flat, 0.008, cell_capacity=512)
     inner = np.all(np.abs(flat[:, :2]) < 0.1 - 0.008, axis=1)
-    assert np.abs(rep.shift[inner, 2]).max() < 1e-6
-    assert np.linalg.norm(rep.shift[inner].mean(axis=0)) < 1e-5
+    assert np.abs(rep.shift[inner, 2]).max() < PLANE_SHIFT_ATOL
+    assert np.linalg.norm(rep.shift[inner].mean(axis=0)) < PLANE_MEAN_SHIFT_ATOL
 
 
-def test_overflow_is_flagged_and_host_zms_is_exact():
-    rng = np.random.default_rng(_fresh_seed())
-    dense = rng.normal(0, 0.002, (500, 3))  # 500 points in one small ball
+def _dense_and_sparse(rng):
+    """500 points in one small ball (its cells hold far more than 64) and 500 spread thin."""
+    dense = rng.normal(0, 0.002, (500, 3))
     sparse = rng.uniform(-0.2, 0.2, (500, 3))
-    pts = np.concatenate([dense, sparse]).astype(np.float32)
-    res = jax.device_get(zms_jit(pts, 0.01, cell_capacity=64))
-    shift, count = ball_zms(pts, 0.01)
-    assert res.overflow[count > 64].all(), "every ball over capacity must be flagged"
-    rep = jaxzms.zms(pts, 0.01, cell_capacity=64)
-    # One run whose capacity covers the fullest grid cell: exact though balls exceed it.
-    assert rep.attempts == 1 and count.max() > 64
-    assert rep.cell_capacity >= capacity.fullest_cell(pts, 0.01)
-    clear = ~ambiguous_balls(pts, 0.01)
-    np.testing.assert_array_equal(rep.count[clear], count[clear])
-    np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=TOL_M)
+    return (np.concatenate([dense, sparse]) + rng.uniform(-1, 1, 3)).astype(np.float32)
 
 
-def test_nan_and_invalid_never_leak():
-    rng = np.random.default_rng(_fresh_seed())
+def test_cut_cells_are_flagged_on_exactly_the_rows_they_cut(rng):
+    """At a too-small cell_capacity the kernel sets CELL_CUT on exactly the rows whose 27
+    neighbour slots (the grid it scans, rebuilt in NumPy by `oracles.cell_grid`) hold more
+    points than the capacity; rows without it equal brute force, rows with it lost points."""
+    pts = _dense_and_sparse(rng)
+    radius, cap = 0.01, 64
+    res = jax.device_get(zms_jit(pts, radius, cell_capacity=cap))
+    slot_max, cell_max = neighbour_fullest(pts, radius)
+    cut = (res.flags & Overflow.CELL_CUT) != 0
+    assert (cell_max > cap).sum() >= 400, "the dense cluster must overfill its cells"
+    assert (slot_max <= cap).sum() >= 300, "most of the sparse points must fit"
+    np.testing.assert_array_equal(cut, slot_max > cap)
+    # BALL_OVER is informational (the walk's own count above the capacity); nothing else is set.
+    np.testing.assert_array_equal((res.flags & Overflow.BALL_OVER) != 0, res.count > cap)
+    np.testing.assert_array_equal(res.flags & ~(Overflow.CELL_CUT | Overflow.BALL_OVER), 0)
+    np.testing.assert_array_equal(res.overflow, res.flags != 0)
+    shift, count = brute_zms(pts, radius)
+    clear = ~ambiguous_balls(pts, radius)
+    exact = ~cut & clear
+    np.testing.assert_array_equal(res.count[exact], count[exact])
+    np.testing.assert_allclose(res.shift[exact], shift[exact], atol=ZMS_ORACLE_ATOL)
+    # A cut row scans a subset of its ball's candidates: never more points, and in the dense
+    # cluster (whose balls hold ~all 500 points) fewer.
+    lossy = cut & clear
+    assert np.all(res.count[lossy] <= count[lossy])
+    assert np.mean(res.count[lossy] < count[lossy]) > 0.9
+
+
+def test_host_zms_sizes_the_capacity_by_the_fullest_cell_and_is_exact(rng, monkeypatch):
+    pts = _dense_and_sparse(rng)
+    radius = 0.01
+    fullest = int(neighbour_fullest(pts, radius)[0].max())
+    assert capacity.fullest_cell(pts, radius) == fullest  # the pre-pass counts the fullest slot
+    shift, count = brute_zms(pts, radius)
+    clear = ~ambiguous_balls(pts, radius)
+    assert count.max() > 64, "balls must hold more than the capacity asked for"
+
+    def check(rep):
+        np.testing.assert_array_equal(rep.count[clear], count[clear])
+        np.testing.assert_allclose(rep.shift[clear], shift[clear], atol=ZMS_ORACLE_ATOL)
+        np.testing.assert_allclose(rep.moment[clear], (pts + shift)[clear], atol=ZMS_ORACLE_ATOL)
+
+    rep = jaxzms.zms(pts, radius, cell_capacity=64)
+    # One run at a power of two that covers the fullest slot (and no more than the next one).
+    c = rep.cell_capacity
+    assert rep.attempts == 1 and c & (c - 1) == 0 and fullest <= c < 2 * max(64, fullest)
+    check(rep)
+    # Without the pre-pass the run starts too small: run_growing doubles the capacity on each
+    # CELL_CUT until no slot is cut, that is up to the first power of two >= the fullest slot.
+    monkeypatch.setattr(jaxzms.host, "cell_capacity_for", lambda *args, **kwargs: 1)
+    first = max(1, next_pow2(fullest) // 4)
+    expect, attempts = first, 1
+    while expect < fullest:
+        expect, attempts = 2 * expect, attempts + 1
+    rep = jaxzms.zms(pts, radius, cell_capacity=first)
+    assert (rep.cell_capacity, rep.attempts) == (expect, attempts) and attempts >= 3
+    check(rep)
+
+
+def test_nan_and_invalid_never_leak(rng):
     pts = rng.uniform(0, 0.05, (2000, 3)).astype(np.float32)
     bad = pts.copy()
     bad[::7] = np.nan
@@ -138,7 +193,7 @@ def test_nan_and_invalid_never_leak():
     assert np.all(np.isfinite(res.shift)) and np.all(np.isfinite(res.moment))
     clear = ~ambiguous_balls(bad, 0.01, use)
     np.testing.assert_array_equal(res.count[clear], np.where(use, count, 0)[clear])
-    np.testing.assert_allclose(res.shift[clear], shift[clear], atol=TOL_M)
+    np.testing.assert_allclose(res.shift[clear], shift[clear], atol=ZMS_ORACLE_ATOL)
     assert not res.overflow[~use].any()
 
 
@@ -176,15 +231,15 @@ def test_bad_mask_and_capacity_raise():
         jaxzms.zero_moment_shift(pts, 0.01, cell_capacity=0)
 
 
-def test_vmap_over_radii_and_clouds_equals_loop():
-    rng = np.random.default_rng(_fresh_seed())
+def test_vmap_over_radii_and_clouds_equals_loop(rng):
     clouds = rng.uniform(0, 0.1, (3, 1500, 3)).astype(np.float32)
     radii = jnp.array([0.008, 0.012, 0.02], jnp.float32)
     batched = jax.jit(jax.vmap(lambda p, r: jaxzms.zero_moment_shift(p, r, cell_capacity=256)))(clouds, radii)
     for b in range(3):
         one = zms_jit(clouds[b], float(radii[b]), cell_capacity=256)
         np.testing.assert_array_equal(np.asarray(batched.count[b]), np.asarray(one.count))
-        np.testing.assert_allclose(np.asarray(batched.shift[b]), np.asarray(one.shift), atol=1e-7)
+        np.testing.assert_allclose(np.asarray(batched.shift[b]), np.asarray(one.shift),
+                                   atol=ZMS_SAME_SUMS_ATOL)
     sweep = jax.jit(jax.vmap(lambda r: jaxzms.zero_moment_shift(clouds[0], r, cell_capacity=256)))(radii)
     for k in range(3):
         shift, count = ball_zms(clouds[0], float(radii[k]))
@@ -206,6 +261,6 @@ def test_translation_equivariance(seed, offset):
     # Translating a float32 cloud by up to 5 m rounds its points by up to 2.4e-7 m, which can
     # move a point across a ball boundary; equivariance holds wherever membership is unambiguous.
     d = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
-    clear = np.all(np.abs(d - 0.01) > 2e-6, axis=1)
+    clear = np.all(np.abs(d - 0.01) > TRANSLATION_ATOL, axis=1)
     np.testing.assert_array_equal(a.count[clear], b.count[clear])
-    np.testing.assert_allclose(a.shift[clear], b.shift[clear], atol=2e-6)
+    np.testing.assert_allclose(a.shift[clear], b.shift[clear], atol=TRANSLATION_ATOL)
