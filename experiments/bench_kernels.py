@@ -36,6 +36,16 @@ def surface_cloud(n: int, seed: int = 0) -> np.ndarray:
     return shapes.sphere(n, radius, center=(0.5, 0.0, 0.3), seed=seed)
 
 
+def markdown_table(caption: str, cols: list[str], rows: list[dict]) -> str:
+    """A caption line and a Markdown table of `rows` over `cols` (floats to 4 digits)."""
+    def cell(value):
+        return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+    lines = [caption, "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(cell(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
 def timed(fn, repeats: int) -> tuple[float, float]:
     """(first call seconds, median of `repeats` further calls)."""
     t0 = time.perf_counter()
@@ -151,18 +161,10 @@ def main() -> None:
             first, med = timed(lambda: zms_fn(dev, radius, cell_capacity=cap), args.repeats)
             res = jax.device_get(zms_fn(dev, radius, cell_capacity=cap))
             floor = 41 * n / bandwidth  # points in; shift, moment, count, overflow out
-            row = {
-                "kernel": "ZMS",
-                "points": n,
-                "param": f"rho {radius * 1e3:g} mm",
-                "out": f"{res.count.mean():.1f} nn",
-                "first_s": first,
-                "median_s": med,
-                "Mpts_per_s": n / med / 1e6,
-                "cell_capacity": cap,
-                "floor_s": floor,
-                "time_over_floor": med / floor,
-            }
+            row = {"kernel": "ZMS", "points": n, "param": f"rho {radius * 1e3:g} mm",
+                   "out": f"{res.count.mean():.1f} nn", "first_s": first, "median_s": med,
+                   "Mpts_per_s": n / med / 1e6, "cell_capacity": cap, "floor_s": floor,
+                   "time_over_floor": med / floor}
             pairs = float(res.count.sum())
             if pairs > args.peer_max_pairs:
                 row.update(peer=f"cKDTree skipped: {pairs:.2g} neighbour pairs > --peer-max-pairs")
@@ -175,58 +177,26 @@ def main() -> None:
                 peer_len = time.perf_counter() - t0
                 # Balls with a point within 1e-6 relative of the sphere: float32 (ours, PCL's) and
                 # float64 (cKDTree) may decide that point differently; compare the others.
-                ambiguous = ckdtree_counts(pts, radius * (1 + 1e-6)) != ckdtree_counts(
-                    pts, radius * (1 - 1e-6)
-                )
+                outer, inner = (ckdtree_counts(pts, radius * (1 + s * 1e-6)) for s in (1, -1))
+                ambiguous = outer != inner
                 clear = ~ambiguous  # no grid cell was cut (cap >= fullest cell): all exact
                 err = float(np.abs(ref - res.shift)[clear].max())
-                row.update(
-                    peer="cKDTree ball lists + mean, all cores",
-                    peer_s=peer,
-                    speedup=peer / med,
-                    ckdtree_counts_only_s=peer_len,
-                    max_abs_err_m=err,
-                    boundary_balls=int(ambiguous.sum()),
-                )
+                row.update(peer="cKDTree ball lists + mean, all cores", peer_s=peer, speedup=peer / med,
+                           ckdtree_counts_only_s=peer_len, max_abs_err_m=err,
+                           boundary_balls=int(ambiguous.sum()))
             add(row)
 
     stamp = datetime.date.today().isoformat()
     args.out.mkdir(parents=True, exist_ok=True)
     tag = f"{env['backend']}_{env['device'].replace(' ', '_')}"
-    (args.out / f"bench_kernels_{tag}.json").write_text(
-        json.dumps({"date": stamp, "environment": env, "rows": rows}, indent=2)
-    )
-    cols = [
-        "kernel",
-        "points",
-        "param",
-        "out",
-        "first_s",
-        "median_s",
-        "Mpts_per_s",
-        "floor_s",
-        "time_over_floor",
-        "peer",
-        "peer_s",
-        "speedup",
-        "ckdtree_counts_only_s",
-        "max_abs_err_m",
-        "boundary_balls",
-    ]
-    lines = [
-        f"Measured {stamp} on {env['device']} ({env['backend']}, {env['cpu_cores']} CPU cores), jax {env['jax']}, "  # noqa: E501 (a table row)
-        f"device copy {env['copy_GBps']:.0f} GB/s (floor = bytes in + out / that rate).",
-        "",
-        "| " + " | ".join(cols) + " |",
-        "|" + "---|" * len(cols),
-    ]
-    for r in rows:
-        lines.append(
-            "| "
-            + " | ".join(f"{r[c]:.4g}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols)
-            + " |"
-        )
-    md = "\n".join(lines) + "\n"
+    doc = {"date": stamp, "environment": env, "rows": rows}
+    (args.out / f"bench_kernels_{tag}.json").write_text(json.dumps(doc, indent=2))
+    cols = ["kernel", "points", "param", "out", "first_s", "median_s", "Mpts_per_s", "floor_s",
+            "time_over_floor", "peer", "peer_s", "speedup", "ckdtree_counts_only_s", "max_abs_err_m",
+            "boundary_balls"]
+    md = markdown_table(f"Measured {stamp} on {env['device']} ({env['backend']}, {env['cpu_cores']} CPU "
+                        f"cores), jax {env['jax']}, device copy {env['copy_GBps']:.0f} GB/s (floor = bytes "
+                        "in + out / that rate).", cols, rows)
     (args.out / f"bench_kernels_{tag}.md").write_text(md)
     print()
     print(md)

@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_kernels import surface_cloud, timed  # noqa: E402
+from bench_kernels import markdown_table, surface_cloud, timed  # noqa: E402
 
 from jaxzms import capacity  # noqa: E402
 from jaxzms.kernels import cellgrid, neighbours  # noqa: E402
@@ -54,115 +54,44 @@ def main() -> None:
         cap = capacity.cell_capacity_for(np.asarray(pts), radius)
         grid_fn = jax.jit(lambda p, u, r: cellgrid.build_cell_grid(p, u, r))
         first, med = timed(lambda: grid_fn(pts, use, radius), args.repeats)
-        rows.append(
-            dict(
-                points=n,
-                rho_mm=radius * 1e3,
-                cell_capacity=cap,
-                walk="cell grid only",
-                first_s=first,
-                median_s=med,
-            )
-        )
+        case = dict(points=n, rho_mm=radius * 1e3, cell_capacity=cap)
+        rows.append(dict(case, walk="cell grid only", first_s=first, median_s=med))
         print(rows[-1], flush=True)
         xla_fn = jax.jit(neighbours.xla_ball_walk, static_argnames=("cell_capacity", "second"))
-        first, med = timed(
-            lambda: xla_fn(pts, use, radius, cell_capacity=cap, second=args.second), args.repeats
-        )
+        first, med = timed(lambda: xla_fn(pts, use, radius, cell_capacity=cap, second=args.second),
+                           args.repeats)
         ref = jax.device_get(xla_fn(pts, use, radius, cell_capacity=cap, second=args.second))
         xla_med = med
-        rows.append(
-            dict(
-                points=n,
-                rho_mm=radius * 1e3,
-                cell_capacity=cap,
-                walk="xla",
-                first_s=first,
-                median_s=med,
-                mean_nn=float(ref[1].mean()),
-            )
-        )
+        rows.append(dict(case, walk="xla", first_s=first, median_s=med, mean_nn=float(ref[1].mean())))
         print(rows[-1], flush=True)
         fused = gpu or args.interpret
         # The blocked walk's sequential lax.map suits no GPU: there only the fused kernel runs.
         kinds = (["fused"] if fused else []) + ([] if gpu else ["blocked"])
-        for kind, bq, bc, w in itertools.product(kinds, args.block_q, args.block_c, args.warps):
-
+        for kind, bq, bc, w in itertools.product(kinds,
+                                                 args.block_q, args.block_c, args.warps):
             def run():
                 if kind == "blocked":
-                    return blocked_ball_walk(
-                        pts, use, radius, cap, second=args.second, block_q=bq, block_c=bc
-                    )
-                return fused_ball_walk(
-                    pts,
-                    use,
-                    radius,
-                    cap,
-                    second=args.second,
-                    block_q=bq,
-                    block_c=bc,
-                    num_warps=w,
-                    interpret=not gpu,
-                )
-
+                    return blocked_ball_walk(pts, use, radius, cap, second=args.second, block_q=bq,
+                                             block_c=bc)
+                return fused_ball_walk(pts, use, radius, cap, second=args.second, block_q=bq, block_c=bc,
+                                       num_warps=w, interpret=not gpu)
+            label = dict(case, walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""))
             try:
                 first, med = timed(run, args.repeats)
             except Exception as exc:  # a tile shape Triton rejects: report, go on
-                rows.append(
-                    dict(
-                        points=n,
-                        rho_mm=radius * 1e3,
-                        cell_capacity=cap,
-                        walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
-                        error=f"{type(exc).__name__}: {str(exc)[:200]}",
-                    )
-                )
+                rows.append(dict(label, error=f"{type(exc).__name__}: {str(exc)[:200]}"))
                 print(rows[-1], flush=True)
                 continue
             out = jax.device_get(run())
             sum_err = float(np.abs(out[0] - ref[0]).max())
             count_diff = int(np.abs(out[1] - ref[1]).max())
-            rows.append(
-                dict(
-                    points=n,
-                    rho_mm=radius * 1e3,
-                    cell_capacity=cap,
-                    walk=f"{kind} q{bq} c{bc}" + (f" w{w}" if kind == "fused" else ""),
-                    first_s=first,
-                    median_s=med,
-                    max_sum_diff_m=sum_err,
-                    max_count_diff=count_diff,
-                    speedup_vs_xla=xla_med / med,
-                )
-            )
+            rows.append(dict(label, first_s=first, median_s=med, max_sum_diff_m=sum_err,
+                             max_count_diff=count_diff, speedup_vs_xla=xla_med / med))
             print(rows[-1], flush=True)
-    cols = [
-        "points",
-        "rho_mm",
-        "cell_capacity",
-        "walk",
-        "first_s",
-        "median_s",
-        "speedup_vs_xla",
-        "mean_nn",
-        "max_sum_diff_m",
-        "max_count_diff",
-        "error",
-    ]
-    lines = [
-        f"Measured {datetime.date.today().isoformat()} on {env['device']} ({env['backend']}), jax {env['jax']}; "  # noqa: E501 (a table row)
-        f"second moments: {args.second}.",
-        "",
-        "| " + " | ".join(cols) + " |",
-        "|" + "---|" * len(cols),
-    ]
-    for r in rows:
-        lines.append(
-            "| "
-            + " | ".join(f"{r[c]:.4g}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols)
-            + " |"
-        )
-    md = "\n".join(lines) + "\n"
+    cols = ["points", "rho_mm", "cell_capacity", "walk", "first_s", "median_s", "speedup_vs_xla", "mean_nn",
+            "max_sum_diff_m", "max_count_diff", "error"]
+    md = markdown_table(f"Measured {datetime.date.today().isoformat()} on {env['device']} "
+                        f"({env['backend']}), jax {env['jax']}; second moments: {args.second}.", cols, rows)
     args.out.mkdir(parents=True, exist_ok=True)
     suffix = "_second" if args.second else ""
     (args.out / f"bench_walk_{env['device'].replace(' ', '_')}{suffix}.md").write_text(md)

@@ -209,19 +209,9 @@ def default_cell_capacity(voxel_size: float, radius: float) -> int:
     return next_pow2(max(16, int(2.5 * np.pi * (radius / voxel_size) ** 2)))
 
 
-def run_scan_clouds(
-    depth,
-    poses,
-    voxel_size: float,
-    radius: float,
-    config: CloudConfig,
-    *,
-    max_points: int = 1 << 15,
-    cell_capacity: int | None = None,
-    seed: int = 0,
-    max_attempts: int = 6,
-    to_host: bool = True,
-):
+def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
+                    max_points: int = 1 << 15, cell_capacity: int | None = None, seed: int = 0,
+                    max_attempts: int = 6, to_host: bool = True):
     """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
 
     Args:
@@ -236,16 +226,10 @@ def run_scan_clouds(
       (ScanCloud as NumPy (or device arrays) with a leading world axis, RunInfo: capacities,
        attempts, compile and run seconds).
     """
-    args = (
-        np.asarray(depth, np.float32),
-        np.asarray(poses, np.float32),
-        np.float32(voxel_size),
-        np.float32(radius),
-        jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]),
-    )
-    return _run(
-        scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts, to_host
-    )
+    args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
+            np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
+    return _run(scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts,
+                to_host)
 
 
 def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int, worlds: int, views: int):
@@ -254,36 +238,19 @@ def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int
     the compile seconds (0 if it was compiled already). Thread-safe to call beside rendering."""
     k = config.intrinsics
     f32 = np.float32
-    args = (
-        jax.ShapeDtypeStruct((worlds, views, k.height, k.width), f32),
-        jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
-        jax.ShapeDtypeStruct((), f32),
-        jax.ShapeDtypeStruct((), f32),
-        jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)),
-    )
+    args = (jax.ShapeDtypeStruct((worlds, views, k.height, k.width), f32),
+            jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
+            jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
+            jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)))
     return compiled_pipeline(config, max_points, cell_capacity, args, scan_cloud)[1]
 
 
-def run_point_views(
-    points,
-    valid,
-    voxel_size: float,
-    radius: float,
-    config: CloudConfig,
-    *,
-    max_points: int = 1 << 15,
-    cell_capacity: int | None = None,
-    max_attempts: int = 6,
-):
+def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,
+                    max_points: int = 1 << 15, cell_capacity: int | None = None, max_attempts: int = 6):
     """Host driver of `assemble_views` over worlds: (B, V, P, 3) base_link points and (B, V, P)
     masks in, the same (ScanCloud, RunInfo) as `run_scan_clouds` out."""
-    args = (
-        np.asarray(points, np.float32),
-        np.asarray(valid, bool),
-        np.float32(voxel_size),
-        np.float32(radius),
-        jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]),
-    )
+    args = (np.asarray(points, np.float32), np.asarray(valid, bool), np.float32(voxel_size),
+            np.float32(radius), jax.random.split(jax.random.PRNGKey(0), np.shape(points)[0]))
     return _run(assemble_views, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts)
 
 

@@ -60,20 +60,8 @@ def box(size) -> Mesh:
     """Axis-aligned box of the given (x, y, z) size standing on z = 0."""
     sx, sy, sz = np.asarray(size, float) / 2
     v = np.array([[x, y, z] for z in (0, 2 * sz) for y in (-sy, sy) for x in (-sx, sx)], float)
-    f = [
-        (0, 2, 3),
-        (0, 3, 1),
-        (4, 5, 7),
-        (4, 7, 6),
-        (0, 1, 5),
-        (0, 5, 4),
-        (2, 6, 7),
-        (2, 7, 3),
-        (0, 4, 6),
-        (0, 6, 2),
-        (1, 3, 7),
-        (1, 7, 5),
-    ]
+    f = [(0, 2, 3), (0, 3, 1), (4, 5, 7), (4, 7, 6), (0, 1, 5), (0, 5, 4),
+         (2, 6, 7), (2, 7, 3), (0, 4, 6), (0, 6, 2), (1, 3, 7), (1, 7, 5)]
     return v, np.asarray(f, int)
 
 
