@@ -160,6 +160,7 @@ def test_load_source_reads_cloud_files_and_scan_folders(rng, tmp_path):
     poses[:, :3, 3] = rng.uniform(-1, 1, (3, 3))
     qpos = rng.uniform(-np.pi, np.pi, (3, 6))
     np.savez(scan / "results.npz", camera_poses=poses, qpos=qpos, depth=np.zeros((3, 240, 424), np.float32))
+    (scan / "summary.json").write_text("{}")  # the completion marker a jaxzms run writes last
     src = viewer.load_source(scan)
     assert src.name == "scan_out" and src.intrinsics == (424, 240)
     np.testing.assert_array_equal(src.points, pts)

@@ -50,7 +50,7 @@ GROWS = {
 }
 """The capacity each growable bit names."""
 
-FATAL = Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL
+FATAL = Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | Overflow.INVALID_PARAMETER
 """Bits no capacity can fix."""
 
 
@@ -159,6 +159,8 @@ def _explain(flags: int) -> str:
                     "too small for the cloud's extent")
     if flags & Overflow.VIEW_VOXELS_FULL:
         text.append("a view's voxel grid overflowed its pixel count")
+    if flags & Overflow.INVALID_PARAMETER:
+        text.append("a traced voxel size or radius was not finite and > 0: the outputs are NaN")
     return "; ".join(text)
 
 

@@ -34,16 +34,30 @@ def _console():
 
 def _process(cloud: np.ndarray, voxel_size: float, radius: float, out: Path, params: dict,
              demo_index: int | None, timings: dict) -> dict:
-    """Voxelise (if voxel_size > 0), compute exact ZMS, write outputs, return the summary."""
+    """Drop NaN / inf rows, voxelise (if voxel_size > 0), compute exact ZMS, write outputs,
+    return the summary."""
     from jaxzms import host
+    from jaxzms.capacity import CapacityError
     from jaxzms.kernels.checks import at_least
     from jaxzms.outputs import write_zms_outputs
 
-    stages = {"input": int(len(cloud))}
-    t0 = time.perf_counter()
     at_least("--voxel-size (0: no voxel grid)", voxel_size)
+    cloud = np.asarray(cloud, np.float32)
+    finite = np.all(np.isfinite(cloud), axis=1)
+    stages = {"input": int(len(cloud)), "finite": int(finite.sum())}
+    if not finite.any():
+        why = f"all {len(cloud):,} rows have NaN or inf coordinates" if len(cloud) else "it is empty"
+        raise ValueError(f"{params.get('source', 'the cloud')}: no points to compute on: {why}")
+    if not finite.all():
+        _console().print(f"[yellow]dropped {len(cloud) - stages['finite']:,} of {len(cloud):,} rows with NaN "
+                         "or inf coordinates")
+        cloud = cloud[finite]
+    t0 = time.perf_counter()
     if voxel_size > 0:
-        cloud = host.voxel(cloud, voxel_size)
+        try:
+            cloud = host.voxel(cloud, voxel_size)
+        except CapacityError as err:
+            raise CapacityError(f"--voxel-size {voxel_size:g}: {err}") from None
     stages["voxel"] = int(len(cloud))
     t1 = time.perf_counter()
     report = host.zms(cloud, radius)
@@ -52,6 +66,7 @@ def _process(cloud: np.ndarray, voxel_size: float, radius: float, out: Path, par
     if demo_index is not None and not 0 <= demo_index < len(cloud):
         raise ValueError(f"--demo-index must be in [0, {len(cloud)}), got {demo_index}")
     summary = {"parameters": params, "points_after_stage": stages,
+               "points_dropped": {"invalid": stages["input"] - stages["finite"]},
                "timings_s_first_call_includes_compile": timings}
     write_zms_outputs(out, cloud, report, summary, demo_index=demo_index)
     return {"points": len(cloud), "report": report}
@@ -148,11 +163,21 @@ def voxel(
       voxel_size: leaf size, metres.
     """
     from jaxzms import host, io
+    from jaxzms.capacity import CapacityError
 
     points = io.read_cloud(cloud)
-    down = host.voxel(points, voxel_size)
+    finite = int(np.all(np.isfinite(points), axis=1).sum())
+    if finite == 0:
+        why = f"all {len(points):,} rows have NaN or inf coordinates" if len(points) else "it is empty"
+        raise ValueError(f"{cloud}: no points to voxelise: {why}")
+    try:
+        down = host.voxel(points, voxel_size)
+    except CapacityError as err:
+        raise CapacityError(f"--voxel-size {voxel_size:g}: {err}") from None
     io.write_cloud(out, down)
-    _console().print(f"{len(points):,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")
+    if finite < len(points):
+        _console().print(f"[yellow]dropped {len(points) - finite:,} rows with NaN or inf coordinates")
+    _console().print(f"{finite:,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")
 
 
 def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: int, seed: int):
@@ -242,12 +267,18 @@ def scan(
       config: the cloud construction's settings (the intrinsics come from --resolution).
     """
     from jaxzms import pipeline
+    from jaxzms.capacity import CapacityError
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.kernels.checks import at_least
     from jaxzms.sim import scan as sim_scan
 
     t_start = time.perf_counter()
     at_least("--depth-unit", depth_unit)
+    if export_views is not None:
+        a, b = export_views.resolve(), out.resolve()
+        if a == b or a in b.parents or b in a.parents:
+            raise ValueError(f"--export-views {export_views} and --out {out} must be separate folders "
+                             "(each is written whole, replacing what was there)")
     scenes = _scan_scenes(scene, object, object_scale, worlds, seed)
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
@@ -258,8 +289,12 @@ def scan(
         views.depth = quantize_depth(views.depth, depth_unit)
     if export_views is not None:
         _export_views(export_views, views, config, depth_unit)
-    cloud, info = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius,
-                                           config, seed=seed)
+    try:
+        cloud, info = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius,
+                                               config, seed=seed)
+    except CapacityError as err:
+        raise CapacityError(f"--voxel-size {params.voxel_size:g}: {err}" if "INDEX_RANGE" in str(err)
+                            else str(err)) from None
     parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
                   "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed}
     _write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start)
@@ -268,45 +303,58 @@ def scan(
 
 
 def _write_scan(out: Path, scenes, views, cloud, info, params, config, parameters: dict, t_start: float):
-    """Each world's outputs (OUT, or OUT/world_NNN/ for several worlds)."""
+    """Each world's outputs (OUT, or OUT/world_NNN/ for several worlds, then OUT/summary.json
+    listing them), as one folder: all of it or none (`io.folders.staged_folder`)."""
+    import contextlib
+
     from rich.progress import track
 
-    from jaxzms.outputs import write_scan_world
+    from jaxzms.io.folders import staged_folder
+    from jaxzms.outputs import write_scan_world, write_worlds_summary
 
-    for w in track(range(len(scenes)), description="writing", console=_console(), disable=len(scenes) == 1):
-        top = {"scene": scenes[w].name,
-               "objects": [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects]}
-        per_view = [{"qpos": views.qpos[w][v].tolist(), "object_pixels": int(views.object_pixels[w, v])}
-                    for v in range(views.depth.shape[1])]
-        timings = {"render_all_worlds": views.render_s, "worlds": len(scenes),
-                   "total_so_far": time.perf_counter() - t_start}
-        extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
-                  "object_pixels": views.object_pixels[w]}
-        write_scan_world(out if len(scenes) == 1 else out / f"world_{w:03d}", cloud, w, info, params, config,
-                         top=top, parameters=parameters, per_view=per_view, timings=timings, extras=extras)
+    many = len(scenes) > 1
+    with staged_folder(out) if many else contextlib.nullcontext(out) as folder:
+        for w in track(range(len(scenes)), description="writing", console=_console(), disable=not many):
+            objects = [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects]
+            top = {"scene": scenes[w].name, "objects": objects}
+            per_view = [{"qpos": views.qpos[w][v].tolist(), "object_pixels": int(views.object_pixels[w, v])}
+                        for v in range(views.depth.shape[1])]
+            timings = {"render_all_worlds": views.render_s, "worlds": len(scenes),
+                       "total_so_far": time.perf_counter() - t_start}
+            extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
+                      "object_pixels": views.object_pixels[w]}
+            target = folder / f"world_{w:03d}" if many else folder
+            write_scan_world(target, cloud, w, info, params, config, top=top, parameters=parameters,
+                             per_view=per_view, timings=timings, extras=extras)
+        if many:
+            write_worlds_summary(folder, [f"world_{w:03d}" for w in range(len(scenes))],
+                                 {"scenes": [s.name for s in scenes]})
 
 
 def _export_views(folder: Path, views, config, depth_unit: float) -> None:
-    """Write rendered views as a real capture would be stored (what `jaxzms cloud` reads)."""
+    """Write rendered views as a real capture would be stored (what `jaxzms cloud` reads), as one
+    folder: all of it or none (`io.folders.staged_folder`)."""
     from jaxzms.io import captures
     from jaxzms.io.atomic import atomic_open
+    from jaxzms.io.folders import staged_folder
 
-    for w in range(views.depth.shape[0]):
-        target = folder if views.depth.shape[0] == 1 else folder / f"world_{w:03d}"
-        target.mkdir(parents=True, exist_ok=True)
-        for v, d in enumerate(views.depth[w]):
-            if depth_unit > 0:
-                captures.write_depth_png(target / f"view_{v + 1:02d}.png", d, depth_unit)
-            else:
-                with atomic_open(target / f"view_{v + 1:02d}.npy", "wb") as f:
-                    np.save(f, np.nan_to_num(d, nan=0.0, posinf=0.0).astype(np.float32))
-        captures.write_intrinsics(target / "intrinsics.json", config.intrinsics, depth_unit or None)
-        captures.write_poses(target / "poses.json", views.poses[w])
-        qpos = views.qpos[w] if views.qpos.ndim == 3 else views.qpos
-        with atomic_open(target / "joints.csv", "w") as f:
-            f.write("shoulder_pan,shoulder_lift,elbow,wrist_1,wrist_2,wrist_3\n")
-            for q in qpos:
-                f.write(",".join(f"{x:.17g}" for x in q) + "\n")
+    with staged_folder(folder, flag="--export-views") as staging:
+        for w in range(views.depth.shape[0]):
+            target = staging if views.depth.shape[0] == 1 else staging / f"world_{w:03d}"
+            target.mkdir(parents=True, exist_ok=True)
+            for v, d in enumerate(views.depth[w]):
+                if depth_unit > 0:
+                    captures.write_depth_png(target / f"view_{v + 1:02d}.png", d, depth_unit)
+                else:
+                    with atomic_open(target / f"view_{v + 1:02d}.npy", "wb") as f:
+                        np.save(f, np.nan_to_num(d, nan=0.0, posinf=0.0).astype(np.float32))
+            captures.write_intrinsics(target / "intrinsics.json", config.intrinsics, depth_unit or None)
+            captures.write_poses(target / "poses.json", views.poses[w])
+            qpos = views.qpos[w] if views.qpos.ndim == 3 else views.qpos
+            with atomic_open(target / "joints.csv", "w") as f:
+                f.write("shoulder_pan,shoulder_lift,elbow,wrist_1,wrist_2,wrist_3\n")
+                for q in qpos:
+                    f.write(",".join(f"{x:.17g}" for x in q) + "\n")
 
 
 def sweep(
@@ -319,6 +367,7 @@ def sweep(
     resolution: Resolution = "640x480",
     trajectory: Literal["thesis", "look-at"] = "thesis",
     out: Path = Path("out/sweep"),
+    ray: str | None = None,
 ) -> None:
     """Sweep scenes x voxel sizes x radii (x near cut-off, noise) into a tidy CSV, resumably.
 
@@ -340,16 +389,26 @@ def sweep(
       resolution: D435 depth mode.
       trajectory: capture poses.
       out: output folder.
+      ray: run the groups as Ray tasks (pip install -e ".[ray]"): local[:N] starts a local
+        cluster of N workers (default one per core), an address (host:port, auto) joins a
+        running one; this process still writes every file, and a lost worker's group reruns.
     """
     from jaxzms import sweep as sw
 
     todo = sw.groups(scenes, voxel_sizes, near, noise_px, seed)
     w, h = map(int, resolution.split("x"))
     t0 = time.perf_counter()
-    stats = sw.run_sweep(out, todo, radii, resolution=(w, h), trajectory=trajectory)
+    if ray is None:
+        stats = sw.run_sweep(out, todo, radii, resolution=(w, h), trajectory=trajectory)
+    else:
+        from jaxzms import distributed
+
+        distributed.driver_on_cpu()
+        stats = distributed.run_sweep(out, todo, radii, ray=ray, resolution=(w, h), trajectory=trajectory)
     parts = [
         f"{name} {stats[key]:.1f} s"
         for key, name in (
+            ("cluster_s", "starting Ray"),
             ("render_s", "rendering"),
             ("compile_wait_s", "waiting for compiles"),
             ("groups_s", "groups"),
@@ -517,18 +576,31 @@ def cloud(
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from the capture).
     """
+    from jaxzms.capacity import CapacityError
     from jaxzms.outputs import write_scan_world
 
     t0 = time.perf_counter()
     views = _read_views(depth, intrinsics, poses, joints, bag, depth_topic, info_topic, cloud_topic, clouds,
                         base_frame, depth_scale)
     read_s = time.perf_counter() - t0
-    res, info, config, kind, extras = _cloud_of_views(views, params, config)
+    try:
+        res, info, config, kind, extras = _cloud_of_views(views, params, config)
+    except CapacityError as err:
+        raise CapacityError(f"--voxel-size {params.voxel_size:g}: {err}" if "INDEX_RANGE" in str(err)
+                            else str(err)) from None
     sources = (getattr(views, "sources", None) or [str(c) for c in clouds]
                or [f"{bag}:{cloud_topic}"] * len(views))
+    if depth and depth_scale is None:  # the scale the images were read with, for summary.json
+        from jaxzms.io.captures import read_intrinsics
+
+        depth_scale = read_intrinsics(intrinsics)[1]
+    elif bag is not None and depth_scale is None:
+        depth_scale = 0.001
+    rows = None if kind == "depth" else sum(len(v) for v in views)
     write_scan_world(out, res, 0, info, params, config, top={"source": kind},
-                     parameters={"base_frame": base_frame}, per_view=[{"from": s} for s in sources],
-                     timings={"read": read_s}, extras=extras)
+                     parameters={"base_frame": base_frame, "depth_scale": depth_scale},
+                     per_view=[{"from": s} for s in sources], timings={"read": read_s}, extras=extras,
+                     input_rows=rows)
     _console().print(f"{len(sources)} views -> {int(res.count[0]):,} points at {params.voxel_size * 1e3:g} "
                      f"mm, ZMS at rho {params.radius * 1e3:g} mm: wrote {out}/ in "
                      f"{time.perf_counter() - t0:.1f} s")

@@ -446,21 +446,31 @@ def write_grasp_meshes(path, grasps: GraspSet, gripper: Gripper):
 
 
 def load_grasps(path) -> tuple[GraspSet, Gripper]:
-    """Read a `jaxzms grasp` grasps.json back: (GraspSet without its cloud, the gripper)."""
-    import json
-    from pathlib import Path
+    """Read a `jaxzms grasp` grasps.json back: (GraspSet without its cloud, the gripper).
 
+    Raises ValueError naming the file (and for bad JSON its line and column, for a bad entry
+    the grasp and the field) where it is not such a file."""
+    from jaxzms.io.captures import read_json
 
-    doc = json.loads(Path(path).read_text())
-    g = doc["gripper"]
-    gripper = Gripper(**{**g, "palm_size": tuple(g["palm_size"])})
-    rows = doc["grasps"]
-    rot = np.array([quat_xyzw_to_matrix(r["quaternion_xyzw"]) for r in rows]).reshape(-1, 3, 3)
-    gs = GraspSet(
-        position=np.array([r["position"] for r in rows], float).reshape(-1, 3), rotation=rot,
-        width=np.array([r["width"] for r in rows], float), score=np.array([r["score"] for r in rows], float),
-        contact=np.array([r["contact_scores"] for r in rows], float).reshape(-1, 2),
-        contacts=np.array([r["contact_points"] for r in rows], int).reshape(-1, 2),
-        candidates=int(doc["candidates"]), feasible=int(doc["feasible"]), rejected=doc["rejected"],
-        cloud=np.zeros((0, 3), np.float32), timings=doc.get("timings_s", {}))
+    doc = read_json(path, "grasps")
+    try:
+        g = doc["gripper"]
+        gripper = Gripper(**{**g, "palm_size": tuple(g["palm_size"])})
+        rows = doc["grasps"]
+        rot = np.array([quat_xyzw_to_matrix(r["quaternion_xyzw"]) for r in rows]).reshape(-1, 3, 3)
+        gs = GraspSet(
+            position=np.array([r["position"] for r in rows], float).reshape(-1, 3), rotation=rot,
+            width=np.array([r["width"] for r in rows], float),
+            score=np.array([r["score"] for r in rows], float),
+            contact=np.array([r["contact_scores"] for r in rows], float).reshape(-1, 2),
+            contacts=np.array([r["contact_points"] for r in rows], int).reshape(-1, 2),
+            candidates=int(doc["candidates"]), feasible=int(doc["feasible"]), rejected=doc["rejected"],
+            cloud=np.zeros((0, 3), np.float32), timings=doc.get("timings_s", {}))
+    except KeyError as err:
+        raise ValueError(f"{path}: not a jaxzms grasps.json: no {err.args[0]!r} field") from None
+    except (TypeError, ValueError, AttributeError) as err:
+        raise ValueError(f"{path}: not a jaxzms grasps.json: a field has the wrong type or shape ({err})") \
+            from None
+    if not (np.all(np.isfinite(gs.position)) and np.all(np.isfinite(gs.rotation))):
+        raise ValueError(f"{path}: grasp positions and quaternions must be finite")
     return gs, gripper

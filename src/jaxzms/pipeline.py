@@ -261,7 +261,9 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
         raise ValueError("no worlds to scan (the batch axis is empty)")
     first = Capacities(
         max_points=max_points,
-        cell_capacity=default_cell_capacity(voxel_size, radius) if cell_capacity is None else cell_capacity,
+        # No cell holds more than the cloud: a leaf far below rho must not ask for 2^69 slots.
+        cell_capacity=min(default_cell_capacity(voxel_size, radius), next_pow2(max_points))
+        if cell_capacity is None else cell_capacity,
     )
 
     def attempt(caps: Capacities) -> Attempt:

@@ -81,15 +81,18 @@ class Source:
 
 def load_source(path: Path) -> Source:
     """A cloud file (.pcd, .ply, .npy, .xyz) or a `jaxzms scan`/`cloud` output folder (its
-    cloud.pcd and, where there, results.npz's camera poses and joint angles)."""
+    cloud.pcd and, where there, results.npz's camera poses and joint angles).
+
+    A folder must be complete (`io.folders.check_complete`): one a killed run left half written
+    is refused, never shown as whole."""
     from jaxzms import io
 
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file or folder: {path}")
     if path.is_dir():
-        pcd = path / "cloud.pcd"
-        if not pcd.exists():
-            raise ValueError(f"{path}: no cloud.pcd in this folder (is it a jaxzms scan output?)")
-        src = Source(io.read_cloud(pcd), name=path.name)
+        pcd = io.folders.folder_cloud(path)
+        src = Source(io.read_pcd(pcd), name=path.name)
         npz = path / "results.npz"
         if npz.exists():
             with np.load(npz) as z:

@@ -1,15 +1,18 @@
 """Point-cloud files: PCD, PLY, the thesis's zms_array.txt and ZM clouds, and npz bundles.
 
 Every writer is atomic (a temporary file renamed into place), so an interrupted run never
-leaves a torn file behind.
+leaves a torn file behind; `folders` does the same for whole output folders (staged beside,
+swapped in; summary.json last, as the completion marker readers check).
 """
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from jaxzms.io import folders
 from jaxzms.io.atomic import atomic_open
 from jaxzms.io.pcd import PcdError, pack_rgb, read_pcd, read_pcd_fields, unpack_rgb, write_pcd
 from jaxzms.io.ply import PlyError, read_ply, read_ply_vertices, write_ply
@@ -21,14 +24,25 @@ RED = (255, 0, 0)
 __all__ = [
     "PcdError", "PlyError", "pack_rgb", "unpack_rgb", "read_cloud", "read_pcd", "read_pcd_fields",
     "read_ply", "read_ply_vertices", "write_cloud", "write_pcd", "write_ply", "write_zms_array",
-    "read_zms_array", "write_zm_cloud", "write_zms_demo", "write_npz",
+    "read_zms_array", "write_zm_cloud", "write_zms_demo", "write_npz", "folders",
 ]
 
 
 def read_cloud(path) -> np.ndarray:
-    """(N, 3) float32 points from a .pcd, .ply, .npy or .xyz/.txt ("x y z" rows) file."""
+    """(N, 3) float32 points from a .pcd, .ply, .npy or .xyz/.txt ("x y z" rows) file, or from
+    a jaxzms output folder (its cloud.pcd).
+
+    A folder, and the cloud.pcd of one, must be complete (`folders.check_complete`: its
+    summary.json, written last, present and its files there): a run killed mid-write is refused,
+    not read as whole."""
     path = Path(path)
     suffix = path.suffix.lower()
+    if path.is_dir():
+        return read_pcd(folders.folder_cloud(path))
+    if not path.exists() and not suffix:
+        raise FileNotFoundError(f"no such file or folder: {path}")
+    if path.name == folders.CLOUD and path.is_file():
+        folders.check_complete(path.parent)
     if suffix == ".pcd":
         return read_pcd(path)
     if suffix == ".ply":
@@ -37,8 +51,17 @@ def read_cloud(path) -> np.ndarray:
         raise ValueError(f"{path}: unknown point-cloud format {suffix!r} (use .pcd, .ply, .npy, .xyz)")
     if not path.is_file():
         raise FileNotFoundError(f"no such point-cloud file: {path}")
-    pts = np.load(path) if suffix == ".npy" else np.loadtxt(path, ndmin=2)[:, :3]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # loadtxt's "input contained no data"
+            pts = np.load(path, allow_pickle=False) if suffix == ".npy" else np.loadtxt(path, ndmin=2)
+    except (ValueError, OSError, EOFError) as err:
+        raise ValueError(f"{path}: cannot read it as {suffix} points ({err})") from None
     pts = np.asarray(pts)
+    if suffix != ".npy":
+        pts = pts[:, :3] if pts.size else pts.reshape(0, 3)
+    if pts.dtype.kind not in "fiu":
+        raise ValueError(f"{path}: expected numbers, got an array of dtype {pts.dtype}")
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"{path}: expected (N, 3) points, got shape {pts.shape}")
     return pts.astype(np.float32)

@@ -48,12 +48,7 @@ def read_intrinsics(path) -> tuple[Intrinsics, float | None]:
 
     Returns (Intrinsics, depth_scale in metres per unit or None)."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: intrinsics file not found") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not JSON ({err})") from None
+    doc = read_json(path, "intrinsics")
     if isinstance(doc, dict) and "depth" in doc and isinstance(doc["depth"], dict):
         doc = {**doc["depth"], **{k: v for k, v in doc.items() if k == "depth_scale"}}
     if not isinstance(doc, dict):
@@ -76,18 +71,45 @@ def read_intrinsics(path) -> tuple[Intrinsics, float | None]:
     ]
     if missing:
         raise ValueError(f"{path}: intrinsics lack {', '.join(missing)}")
-    k = Intrinsics(
-        width=int(doc["width"]),
-        height=int(doc["height"]),
-        fx=float(doc["fx"]),
-        fy=float(doc["fy"]),
-        cx=float(cx),
-        cy=float(cy),
-    )
+    try:
+        k = Intrinsics(
+            width=int(doc["width"]),
+            height=int(doc["height"]),
+            fx=float(doc["fx"]),
+            fy=float(doc["fy"]),
+            cx=float(cx),
+            cy=float(cy),
+        )
+        scale = doc.get("depth_scale")
+        scale = None if scale is None else float(scale)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: intrinsics must be numbers ({err})") from None
     if not all(math.isfinite(v) and v > 0 for v in (k.fx, k.fy)) or k.width < 1 or k.height < 1:
         raise ValueError(f"{path}: intrinsics must have fx, fy > 0 and a positive image size")
-    scale = doc.get("depth_scale")
-    return k, (None if scale is None else float(scale))
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"{path}: depth_scale must be finite and > 0 (metres per unit), got {scale}")
+    return k, scale
+
+
+def read_json(path, what: str):
+    """A JSON document, with errors that name the file and, for bad JSON, the line and column.
+
+    Args:
+      path: the file.
+      what: what it holds, for the messages ("poses", "intrinsics").
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ValueError(f"{path}: {what} file not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot read the {what} file ({err})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        where = f"{path}: line {err.lineno} column {err.colno}"
+        raise ValueError(f"{where}: not valid JSON ({err.msg})") from None
 
 
 def write_intrinsics(path, intrinsics: Intrinsics, depth_scale: float | None = None) -> Path:
@@ -171,7 +193,10 @@ def quantize_depth(depth: np.ndarray, depth_scale: float) -> np.ndarray:
 
 
 def _pose_from_row(row, where: str) -> np.ndarray:
-    vals = [float(v) for v in row]
+    try:
+        vals = [float(v) for v in row]
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: a pose must be numbers, got {list(row)!r:.80}") from None
     if len(vals) == 16:
         t = np.array(vals).reshape(4, 4)
     elif len(vals) == 7:
@@ -198,14 +223,39 @@ def read_poses(path) -> np.ndarray:
     if not path.exists():
         raise ValueError(f"{path}: poses file not found")
     if path.suffix.lower() == ".json":
-        doc = json.loads(path.read_text())
+        doc = read_json(path, "poses")
         rows = doc["poses"] if isinstance(doc, dict) and "poses" in doc else doc
-        return np.stack([_pose_from_row(np.ravel(r), f"{path} pose {i}") for i, r in enumerate(rows)])
-    with open(path, newline="") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
-    if rows and not _is_number(rows[0][0]):
+        if not isinstance(rows, list) or not rows:
+            raise ValueError(f"{path}: expected a non-empty list of 4x4 poses (or {{\"poses\": [...]}})")
+        return np.stack([_pose_from_row(_flat(r, f"{path} pose {i}"), f"{path} pose {i}")
+                         for i, r in enumerate(rows)])
+    rows = _csv_rows(path)
+    if not rows:
+        raise ValueError(f"{path}: no poses in the file")
+    return np.stack([_pose_from_row(r, f"{path} row {i + 1}") for i, (_, r) in enumerate(rows)])
+
+
+def _flat(value, where: str) -> list:
+    """A JSON pose (nested lists of numbers) as one flat list."""
+    try:
+        return np.asarray(value, dtype=float).ravel().tolist()
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: a pose must be a 4x4 list of numbers or 7 numbers, got "
+                         f"{value!r:.80}") from None
+
+
+def _csv_rows(path: Path) -> list[tuple[int, list[str]]]:
+    """(line number, cells) of a CSV file's data rows: blank and '#' lines and a header row
+    (a first row that is not numbers) skipped."""
+    try:
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            rows = [(reader.line_num, r) for r in reader if r and not r[0].strip().startswith("#")]
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ValueError(f"{path}: cannot read it as CSV ({err})") from None
+    if rows and not _is_number(rows[0][1][0]):
         rows = rows[1:]
-    return np.stack([_pose_from_row(r, f"{path} row {i + 1}") for i, r in enumerate(rows)])
+    return rows
 
 
 def read_joints(path) -> np.ndarray:
@@ -214,16 +264,26 @@ def read_joints(path) -> np.ndarray:
     if not path.exists():
         raise ValueError(f"{path}: joints file not found")
     if path.suffix.lower() == ".json":
-        doc = json.loads(path.read_text())
-        q = np.asarray(doc["joints"] if isinstance(doc, dict) else doc, float)
+        doc = read_json(path, "joints")
+        try:
+            q = np.asarray(doc.get("joints") if isinstance(doc, dict) else doc, float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{path}: expected a list of 6 joint angles per view (or {{\"joints\": "
+                             "[...]}), in radians") from None
     else:
-        with open(path, newline="") as f:
-            rows = [r for r in csv.reader(f) if r and not r[0].startswith("#")]
-        if rows and not _is_number(rows[0][0]):
-            rows = rows[1:]
-        q = np.asarray([[float(v) for v in r] for r in rows])
+        table = []
+        for line, r in _csv_rows(path):
+            try:
+                table.append([float(v) for v in r])
+            except ValueError:
+                raise ValueError(f"{path} line {line}: joint angles must be numbers, got {r!r:.80}") from None
+            if len(r) != 6:
+                raise ValueError(f"{path} line {line}: expected 6 joint angles, got {len(r)}")
+        q = np.asarray(table).reshape(-1, 6)
     if q.ndim != 2 or q.shape[1] != 6:
         raise ValueError(f"{path}: expected 6 joint angles per view, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"{path}: joint angles must be finite")
     return q
 
 

@@ -44,7 +44,26 @@ class PcdError(ValueError):
 
 
 def lzf_decompress(data: bytes, expected_size: int) -> bytes:
-    """Decompress an LZF stream (liblzf format, as PCL's binary_compressed uses)."""
+    """Decompress an LZF stream (liblzf format, as PCL's binary_compressed uses): by liblzf
+    itself where `python-neo-lzf` is installed (`pip install 'jaxzms[fast]'`, hundreds of MB/s),
+    else in pure Python (a few MB/s)."""
+    try:
+        import lzf
+    except ImportError:
+        return lzf_decompress_python(data, expected_size)
+    try:
+        out = lzf.decompress(bytes(data), expected_size)
+    except ValueError as err:  # liblzf's own check: corrupt data or more than expected_size
+        raise ValueError(f"LZF data is corrupt or longer than the header's {expected_size} bytes ({err})") \
+            from None
+    if out is None or len(out) != expected_size:
+        got = 0 if out is None else len(out)
+        raise ValueError(f"LZF data gave {got} bytes, header says {expected_size}")
+    return out
+
+
+def lzf_decompress_python(data: bytes, expected_size: int) -> bytes:
+    """`lzf_decompress` in pure Python (the fallback without python-neo-lzf)."""
     out = bytearray(expected_size)
     i = o = 0
     n = len(data)

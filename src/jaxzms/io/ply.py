@@ -1,4 +1,4 @@
-"""PLY point clouds: read ascii / binary (little and big endian) vertices, write binary or ascii."""
+"""PLY point clouds: read any PLY's vertices (`plyfile`), write binary (default) or ascii."""
 
 from __future__ import annotations
 
@@ -8,78 +8,52 @@ import numpy as np
 
 from jaxzms.io.atomic import atomic_open
 
-_PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}
-
 
 class PlyError(ValueError):
     """A malformed PLY file; the message names the file and the header line."""
 
 
 def read_ply_vertices(path) -> dict[str, np.ndarray]:
-    """The vertex properties of a PLY file as {name: (N,) array} (faces, if any, are ignored)."""
+    """The vertex properties of a PLY file as {name: (N,) array} (`plyfile`: ascii, binary
+    little and big endian, elements in any order; other elements and list properties are
+    ignored)."""
+    import plyfile
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such PLY file: {path}")
-    raw = path.read_bytes()
-    end = raw.find(b"end_header")
-    if not raw.startswith(b"ply") or end < 0:
-        raise PlyError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
-    body_start = raw.index(b"\n", end) + 1
-    lines = raw[:end].decode("ascii", errors="replace").splitlines()
-    fmt, elements, current = None, [], None
-    for lineno, line in enumerate(lines, 1):
-        words = line.split()
-        if not words or words[0] in ("ply", "comment", "obj_info"):
-            continue
-        if words[0] == "format":
-            if len(words) < 2 or words[1] not in ("ascii", "binary_little_endian", "binary_big_endian"):
-                raise PlyError(f"{path}: line {lineno}: unknown format: {line!r}")
-            fmt = words[1]
-        elif words[0] == "element":
-            try:
-                current = (words[1], int(words[2]), [])
-            except (IndexError, ValueError):
-                raise PlyError(f"{path}: line {lineno}: bad element line: {line!r}") from None
-            elements.append(current)
-        elif words[0] == "property":
-            if current is None:
-                raise PlyError(f"{path}: line {lineno}: property before any element: {line!r}")
-            if words[1] == "list":
-                current[2].append((words[-1], None))
-            elif len(words) == 3 and words[1] in _PLY_TYPES:
-                current[2].append((words[2], _PLY_TYPES[words[1]]))
-            else:
-                raise PlyError(f"{path}: line {lineno}: unsupported property: {line!r}")
-        else:
-            raise PlyError(f"{path}: line {lineno}: unknown header line: {line!r}")
-    if fmt is None:
-        raise PlyError(f"{path}: header has no format line")
-    if not elements or elements[0][0] != "vertex":
-        raise PlyError(f"{path}: the first element must be 'vertex', got {[e[0] for e in elements]}")
-    _, count, props = elements[0]
-    if any(t is None for _, t in props):
-        raise PlyError(f"{path}: list properties on vertices are not supported")
-    body = raw[body_start:]
-    if fmt == "ascii":
-        rows = body.decode("ascii", errors="replace").split("\n")[:count]
+    with open(path, "rb") as f:
+        if f.read(3) != b"ply":
+            raise PlyError(f"{path}: not a PLY file (no 'ply' magic)")
+        f.seek(0)
         try:
-            table = np.array([r.split()[: len(props)] for r in rows], dtype=np.float64)
-        except ValueError:
-            raise PlyError(f"{path}: ascii vertex data is ragged or not numeric") from None
-        if table.shape != (count, len(props)):
-            raise PlyError(f"{path}: expected {count} vertices of {len(props)} values")
-        return {name: table[:, j].astype(t) for j, (name, t) in enumerate(props)}
-    order = "<" if fmt == "binary_little_endian" else ">"
-    dtype = np.dtype([(name, order + t) for name, t in props])
-    if len(body) < count * dtype.itemsize:
-        raise PlyError(f"{path}: binary vertex data is {len(body)} bytes, needs {count * dtype.itemsize}")
-    arr = np.frombuffer(body, dtype=dtype, count=count)
-    return {name: arr[name].astype(arr[name].dtype.newbyteorder("=")) for name, _ in props}
+            data = plyfile.PlyData.read(f, mmap=False)
+        except plyfile.PlyHeaderParseError as err:
+            raise PlyError(f"{path}: {_header_problem(path, err)}") from None
+        except (plyfile.PlyParseError, ValueError, EOFError) as err:
+            raise PlyError(f"{path}: cannot read its data: {err}") from None
+    names = [e.name for e in data.elements]
+    if "vertex" not in names:
+        raise PlyError(f"{path}: no 'vertex' element (elements: {names})")
+    table = data["vertex"].data
+    return {
+        name: np.asarray(table[name]).astype(table.dtype[name].newbyteorder("="))
+        for name in table.dtype.names
+        if table.dtype[name].kind != "O"  # list properties
+    }
+
+
+def _header_problem(path: Path, err) -> str:
+    """A plyfile header error as "line N: what: the line"."""
+    line = err.line if isinstance(err.line, int) else None
+    if line is None:
+        return f"bad header: {err.message}"
+    with open(path, "rb") as f:
+        lines = f.read(65536).split(b"\n")
+    text = lines[line - 1].decode("ascii", errors="replace").strip() if 0 < line <= len(lines) else ""
+    what = "unsupported property" if text.startswith("property") else "bad header line"
+    message = err.message.split(" not in [")[0] + (" is unknown" if " not in [" in err.message else "")
+    return f"line {line}: {what}: {text!r} ({message})"
 
 
 def read_ply(path) -> np.ndarray:

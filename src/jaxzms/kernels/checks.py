@@ -1,7 +1,8 @@
 """Argument checks shared by the kernels.
 
 They run on shapes, dtypes and Python scalars only, so they work on tracers under jit and vmap
-(a traced radius is accepted unchecked: its value is not known at trace time).
+(a traced radius cannot be checked at trace time: `traced_parameter` has the kernel flag it,
+`Overflow.INVALID_PARAMETER`, and return NaN where it is not finite and > 0).
 """
 
 from __future__ import annotations
@@ -13,8 +14,24 @@ import jax.numpy as jnp
 import numpy as np
 
 
+def _array_like(name: str, value, dtype=None):
+    """`value` itself if it is an array (NumPy, JAX, a tracer), else `np.asarray(value, dtype)`
+    (a nested list or tuple), with a one-line ValueError for what NumPy cannot make an array."""
+    if hasattr(value, "dtype") and hasattr(value, "shape"):
+        return value
+    try:
+        return np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got a {type(value).__name__} that is "
+                         "ragged or not numeric") from None
+
+
 def points_array(name: str, points, *, batch_ok: bool = True) -> jax.Array:
-    """Check `points` is (..., N, 3) floating and return it as a float32 array."""
+    """Check `points` is (..., N, 3) floating and return it as a float32 array.
+
+    Arrays keep their dtype check (integer arrays are refused); nested lists and tuples of
+    numbers are accepted as float32, as `jaxzms.zms` accepts array-likes."""
+    points = _array_like(name, points, np.float32)
     shape = np.shape(points)
     if len(shape) < 2 or shape[-1] != 3 or (not batch_ok and len(shape) != 2):
         want = "(..., N, 3)" if batch_ok else "(N, 3)"
@@ -29,6 +46,7 @@ def valid_mask(name: str, valid, shape: tuple[int, ...]) -> jax.Array | None:
     """Check an optional boolean mask of the given shape."""
     if valid is None:
         return None
+    valid = _array_like(name, valid)
     if np.shape(valid) != shape:
         raise ValueError(f"{name} must have shape {shape}, got {np.shape(valid)}")
     if jnp.result_type(valid) != jnp.bool_:
@@ -50,6 +68,22 @@ def at_least(name: str, value, low: float = 0.0, *, strict: bool = False) -> Non
     ok = arr > low if strict else arr >= low
     if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(ok):
         raise ValueError(f"{name} must be finite and {'>' if strict else '>='} {low:g}, got {value!r}")
+
+
+def traced_parameter(value, safe: float = 1.0):
+    """A leaf or radius the kernel may only see traced: (the value to compute with, () bool
+    `invalid` or None).
+
+    A concrete value is returned as it is with None (`positive` checked it up front). A traced
+    one cannot be checked at trace time: where it is not finite and > 0 the kernel computes with
+    `safe` instead (so its walk and grid see sane numbers) and must make its outputs NaN and set
+    `Overflow.INVALID_PARAMETER` where `invalid` holds: no plausible result from a bad parameter.
+    """
+    if not isinstance(value, jax.core.Tracer):
+        return value, None
+    v = jnp.asarray(value, jnp.float32)
+    invalid = ~(jnp.isfinite(v) & (v > 0))
+    return jnp.where(invalid, jnp.float32(safe), v), invalid
 
 
 def capacity(name: str, value) -> int:

@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels.checks import cloud_arguments, renamed_capacity
-from jaxzms.kernels.zms import ZeroMomentShift, ball_flags
+from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
 
 MIN_POINTS = 3
 """A ball needs at least this many points (the point included) to define a plane."""
@@ -99,7 +99,8 @@ def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, vie
 
     Args:
       points: (N, 3) float, metres; rows with NaN or inf are invalid.
-      radius: ball radius, metres, > 0 (may be traced).
+      radius: ball radius, metres, > 0 (may be traced: a traced radius that is not finite and
+        > 0 gives NaN normals and curvatures and INVALID_PARAMETER on every row).
       valid: optional (N,) bool mask.
       cell_capacity: the most points scanned per grid cell, as `zero_moment_shift`'s (not a
         neighbour cap: the ball itself may hold more).
@@ -120,6 +121,7 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     `zero_moment_shift(points, radius, ...)` (the same sums in the same order).
     """
     points, use, cell_capacity = cloud_arguments(points, radius, valid, cell_capacity)
+    radius, invalid = traced_parameter(radius)
     if points.shape[0] == 0:
         empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
         return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none),
@@ -140,8 +142,9 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     lowest = jnp.maximum(evals[:, 0], 0.0)
     curvature = jnp.where(ok & (total > 0), lowest / jnp.where(total > 0, total, 1.0), 0.0)
     count = jnp.where(use, count, 0)
-    flags = ball_flags(use, truncated, count, cell_capacity)
+    flags = ball_flags(use, truncated, count, cell_capacity, invalid)
     moment = jnp.where(use[:, None], points + shift, 0.0)
+    shift, moment, normal, curvature = nan_where(invalid, shift, moment, normal, curvature)
     return (
         ZeroMomentShift(shift, moment, count, flags != 0, flags),
         Normals(normal, curvature, count, flags != 0, flags),

@@ -34,10 +34,13 @@ class Overflow(enum.IntFlag):
     """A view's voxel grid was full (its capacity is the view's pixel count: a bug if seen)."""
     CONTACTS_FULL = 1 << 5
     """A LoCoMo contact neighbourhood held more than `contact_capacity` points. Grow it."""
+    INVALID_PARAMETER = 1 << 6
+    """A traced leaf / radius was not finite and > 0 (a concrete one raises ValueError up front,
+    a traced one cannot): the outputs are NaN. No capacity helps."""
 
 
 INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | \
-    Overflow.CONTACTS_FULL
+    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER
 """Bits that mean a result is incomplete (every bit but the informational BALL_OVER)."""
 
 

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import hashing
-from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, valid_mask
+from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, traced_parameter, valid_mask
 from jaxzms.kernels.overflow import Overflow, flag
 
 # floor(x / leaf) must fit in int32; beyond this the voxel index is not representable.
@@ -23,8 +23,9 @@ class VoxelGrid(NamedTuple):
       valid: (M,) bool, True for the first `count` rows.
       count: () int32, number of occupied voxels (may exceed M, see `overflow`).
       overflow: () bool, True if occupied voxels did not fit in M rows (the rows past M are
-        dropped) or a valid point was so far out that its voxel index does not fit in int32.
-      flags: () int32 `Overflow` code saying which: VOXELS_FULL, INDEX_RANGE.
+        dropped), a valid point was so far out that its voxel index does not fit in int32, or a
+        traced leaf was not finite and > 0 (then `points` are NaN).
+      flags: () int32 `Overflow` code saying which: VOXELS_FULL, INDEX_RANGE, INVALID_PARAMETER.
     """
 
     points: jax.Array
@@ -88,7 +89,9 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
 
     Args:
       points: (N, 3) float, metres. Rows with NaN or inf are ignored.
-      voxel_size: leaf size in metres, > 0 (a scalar; may be traced, e.g. vmapped over a sweep).
+      voxel_size: leaf size in metres, > 0 (a scalar; may be traced, e.g. vmapped over a sweep:
+        a traced leaf that is not finite and > 0 gives NaN points and INVALID_PARAMETER; a
+        concrete one raises ValueError).
       valid: optional (N,) bool mask of points to use.
       max_voxels: static output capacity M; default N (always enough).
 
@@ -97,13 +100,15 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     """
     points = points_array("points", points, batch_ok=False)
     positive("voxel_size", voxel_size)
+    voxel_size, invalid = traced_parameter(voxel_size)
     n = points.shape[0]
     m = n if max_voxels is None else capacity("max_voxels", max_voxels)
     valid = valid_mask("valid", valid, (n,))
     use = finite_rows(points) if valid is None else valid & finite_rows(points)
+    bad = jnp.int32(0) if invalid is None else flag(invalid, Overflow.INVALID_PARAMETER)
     if n == 0:
         zeros = jnp.zeros((m, 3), jnp.float32)
-        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), jnp.bool_(False), jnp.int32(0))
+        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), bad != 0, bad)
 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
@@ -125,5 +130,9 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     out_valid = jnp.arange(m) < count
     centroid = points[jnp.maximum(first_of, 0)] + sums / jnp.maximum(counts, 1.0)[:, None]
     centroid = jnp.where(out_valid[:, None], centroid, 0.0)
+    if invalid is not None:  # a traced leaf that is not finite and > 0: no plausible centroids
+        centroid = jnp.where(invalid, jnp.nan, centroid)
     flags = flag(count > m, Overflow.VOXELS_FULL) | flag(far, Overflow.INDEX_RANGE)
+    if invalid is not None:  # only that: the stand-in leaf's overflow says nothing of the real one
+        flags = jnp.where(invalid, bad, flags)
     return VoxelGrid(centroid, out_valid, count, flags != 0, flags)

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import neighbours
-from jaxzms.kernels.checks import cloud_arguments, renamed_capacity
+from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
 from jaxzms.kernels.overflow import Overflow, flag
 
 
@@ -23,7 +23,8 @@ class ZeroMomentShift(NamedTuple):
         exact.
       flags: (N,) int32 `Overflow` code per row: CELL_CUT (a cell around X held more than
         `cell_capacity` points: the sums were cut), BALL_OVER (the ball did: informational, the
-        row is exact without CELL_CUT).
+        row is exact without CELL_CUT), INVALID_PARAMETER (every row: a traced radius was not
+        finite and > 0; shift and moment are NaN).
     """
 
     shift: jax.Array
@@ -33,12 +34,22 @@ class ZeroMomentShift(NamedTuple):
     flags: jax.Array
 
 
-def ball_flags(use, truncated, count, cell_capacity: int) -> jax.Array:
+def ball_flags(use, truncated, count, cell_capacity: int, invalid=None) -> jax.Array:
     """(N,) int32 `Overflow` codes of ball-walk rows: CELL_CUT where a cell was cut, BALL_OVER
-    where the ball holds more than `cell_capacity` points; 0 for unused rows."""
-    return jnp.where(
+    where the ball holds more than `cell_capacity` points; 0 for unused rows; INVALID_PARAMETER
+    alone on every row where `invalid` (a () bool from `checks.traced_parameter`, or None) holds
+    (cuts at the stand-in radius say nothing of the real one)."""
+    flags = jnp.where(
         use, flag(truncated, Overflow.CELL_CUT) | flag(count > cell_capacity, Overflow.BALL_OVER), 0
     )
+    return flags if invalid is None else jnp.where(invalid, jnp.int32(int(Overflow.INVALID_PARAMETER)), flags)
+
+
+def nan_where(invalid, *arrays):
+    """The arrays, all NaN where `invalid` (a () bool, or None: unchanged) holds."""
+    if invalid is None:
+        return arrays
+    return tuple(jnp.where(invalid, jnp.nan, a) for a in arrays)
 
 
 def zero_moment_shift(
@@ -54,7 +65,9 @@ def zero_moment_shift(
     Args:
       points: (N, 3) float, metres. Rows with NaN or inf are invalid: they get zeros and are
         never in another point's ball.
-      radius: rho in metres, > 0 (may be traced, e.g. vmapped over a sweep).
+      radius: rho in metres, > 0 (may be traced, e.g. vmapped over a sweep: a traced radius
+        that is not finite and > 0 gives NaN shifts and INVALID_PARAMETER on every row; a
+        concrete one raises ValueError).
       valid: optional (N,) bool mask; masked points are neither queried nor neighbours.
       cell_capacity: the most points scanned per grid cell (cells have a side of ~ radius; not
         a neighbour cap as Open3D's `max_nn`: a ball may hold up to 27 cells' worth). The sums
@@ -67,6 +80,7 @@ def zero_moment_shift(
     """
     cell_capacity = renamed_capacity(cell_capacity, max_nn)
     points, use, cell_capacity = cloud_arguments(points, radius, valid, cell_capacity)
+    radius, invalid = traced_parameter(radius)
     if points.shape[0] == 0:
         empty = jnp.zeros((0, 3), jnp.float32)
         none = jnp.zeros((0,), jnp.int32)
@@ -74,6 +88,7 @@ def zero_moment_shift(
     total, count, truncated = neighbours.ball_walk(points, use, radius, cell_capacity)
     shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
     moment = jnp.where(use[:, None], points + shift, 0.0)
+    shift, moment = nan_where(invalid, shift, moment)
     count = jnp.where(use, count, 0)
-    flags = ball_flags(use, truncated, count, cell_capacity)
+    flags = ball_flags(use, truncated, count, cell_capacity, invalid)
     return ZeroMomentShift(shift, moment, count, flags != 0, flags)

@@ -113,8 +113,8 @@ def mjx_depth_fn(model, intrinsics: Intrinsics):
     import jax
     import jax.numpy as jnp
     import mujoco
-    from mujoco import mjx
 
+    mjx = quiet_mjx()
     mx = mjx.put_model(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, OPTICAL_SITE)
     rays, cos = unit_rays(intrinsics)
@@ -133,9 +133,25 @@ def mjx_depth_fn(model, intrinsics: Intrinsics):
     return depth
 
 
+def quiet_mjx():
+    """`mujoco.mjx`, imported without the "Failed to import warp" lines it prints where the
+    optional warp-lang is absent (an optional backend is quiet unless asked for)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
 def warp_available() -> bool:
-    """Whether the MJX Warp batch renderer can be used (warp-lang installed)."""
+    """Whether the MJX Warp batch renderer can be used (warp-lang installed); quiet either way."""
+    import importlib.util
+
+    if importlib.util.find_spec("warp") is None:
+        return False
     try:
+        quiet_mjx()
         import mujoco.mjx.warp as mjxw
 
         return bool(mjxw.WARP_INSTALLED)
@@ -158,7 +174,8 @@ def depth_warp(
     import jax
     import jax.numpy as jnp
     import mujoco
-    from mujoco import mjx
+
+    mjx = quiet_mjx()
     from mujoco.mjx.warp import warp as wp
 
     k = intrinsics

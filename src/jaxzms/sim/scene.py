@@ -13,13 +13,20 @@ collides (contype = conaffinity = 0): the scan needs kinematics and rays, not co
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import math
+import os
+import re
+import secrets
+import shutil
 import tempfile
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import numpy as np
 
+from jaxzms.io.folders import process_alive
 from jaxzms.sim import meshes
 
 # UR5 (not UR5e) standard DH parameters, metres / radians (Universal Robots' published DH table).
@@ -75,6 +82,12 @@ def _fmt(values) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
+def _attr(value) -> str:
+    """A value as the text of a double-quoted XML attribute (quotes, &, < and > escaped): a
+    user's file name or object label may hold any of them."""
+    return escape(str(value), {'"': "&quot;"})
+
+
 @dataclasses.dataclass(frozen=True)
 class PlacedObject:
     """A mesh resting on the bench.
@@ -95,9 +108,9 @@ class PlacedObject:
 
 
 def _geom(name, kind, group, material, **attrs) -> str:
-    extra = " ".join(f'{k}="{v}"' for k, v in attrs.items())
+    extra = " ".join(f'{k}="{_attr(v)}"' for k, v in attrs.items())
     return (
-        f'<geom name="{name}" type="{kind}" group="{group}" material="{material}" '
+        f'<geom name="{_attr(name)}" type="{kind}" group="{group}" material="{material}" '
         f'contype="0" conaffinity="0" {extra}/>'
     )
 
@@ -155,7 +168,7 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
         return str(path)
 
     assets = "\n".join(
-        f'<mesh name="mesh_{k}" file="{mesh_path(o)}" inertia="shell"/>' for k, o in enumerate(objects)
+        f'<mesh name="mesh_{k}" file="{_attr(mesh_path(o))}" inertia="shell"/>' for k, o in enumerate(objects)
     )
     bodies = []
     for k, o in enumerate(objects):
@@ -281,8 +294,47 @@ def user_object(path, *, scale: float = 1.0, workdir: Path | None = None) -> Pat
             "is it in millimetres? pass --object-scale 0.001"
         )
     v = v - [(v[:, 0].max() + v[:, 0].min()) / 2, (v[:, 1].max() + v[:, 1].min()) / 2, v[:, 2].min()]
-    out = Path(workdir or tempfile.mkdtemp(prefix="jaxzms_mesh_")) / f"{path.stem}.obj"
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.stem)[:64] or "mesh"
+    out = Path(workdir or mesh_workdir()) / f"{safe}-{secrets.token_hex(4)}.obj"
     return meshes.write_obj(out, (v, f))
+
+
+_MESH_DIR: list[Path] = []  # this process's folder of prepared meshes, made on first use
+_MESH_PREFIX = "jaxzms_mesh_"
+
+
+def mesh_workdir() -> Path:
+    """This process's folder (in the temporary directory) for prepared user meshes: removed
+    when the process exits; folders that killed processes left are removed on first use."""
+    if _MESH_DIR and _MESH_DIR[0].is_dir():
+        return _MESH_DIR[0]
+    _remove_stale_mesh_dirs()
+    pid = os.getpid()
+    folder = Path(tempfile.mkdtemp(prefix=f"{_MESH_PREFIX}{pid}_"))
+    _MESH_DIR[:] = [folder]
+    atexit.register(_remove_mesh_dir, folder, pid)
+    return folder
+
+
+def _remove_mesh_dir(folder: Path, pid: int) -> None:
+    if os.getpid() == pid:  # not from a forked child, whose parent still uses it
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _remove_stale_mesh_dirs() -> None:
+    pattern = re.compile(rf"^{_MESH_PREFIX}(\d+)_")
+    try:
+        entries = list(Path(tempfile.gettempdir()).iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        m = pattern.match(entry.name)
+        try:
+            mine = entry.stat().st_uid == os.getuid()
+        except (OSError, AttributeError):
+            continue
+        if m and mine and not process_alive(int(m.group(1))):
+            shutil.rmtree(entry, ignore_errors=True)
 
 
 def single(name: str = "soda_can", *, mesh_file: Path | None = None, yaw: float = 0.0) -> Scene:

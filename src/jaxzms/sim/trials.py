@@ -1,0 +1,765 @@
+"""Grasp trials: ranked grasps executed in MuJoCo on the scanned scene; each holds or fails.
+
+    Scene + grasps (base_link) -> trial model (bench, free objects, physical gripper; MjSpec)
+      -> per trial: pose noise, scripted mocap + finger command for every step (NumPy)
+      -> physics: C MuJoCo `mujoco.rollout` across cores, or one jitted, vmapped MJX function
+      -> sampled states -> contacts (C collision on each sample) -> outcome
+
+The protocol (`TrialConfig`, every number a field): the gripper waits open at the pre-grasp pose
+`pregrasp_distance` back along the approach while the objects settle; moves along the approach
+onto the grasp pose; closes with the force limit and squeezes; lifts `lift_height` straight up;
+shakes +-`shake_amplitude` along world x then y at a peak speed of `shake_speed`; holds. Every
+move is a minimum-jerk segment, so the commanded accelerations stay finite.
+
+Outcomes, judged from the simulated contacts at the samples (`sample_dt`):
+  "collision": before the close, the gripper touches an object or the bench, or the target
+               object moves more than `push_tolerance` during the approach;
+  "empty":     after the close, the pads do not both touch the target object, or they closed
+               past it (opening below `empty_opening`);
+  "slip":      after the lift, the target is not held or has not risen `min_lift`;
+  "drop":      at the end, the target is not held or is below `min_lift`;
+  "none":      success: held by both pads and at least `min_lift` above its resting height.
+The target of a grasp is the object nearest its centre. Trial 0 of each grasp runs the nominal
+pose; trials 1.. add seeded uniform noise of +-`position_noise` per axis and a rotation of up to
+`rotation_noise_deg` about a random axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from jaxzms.gripper import ROBOTIQ_2F85, Gripper
+from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import physics_objects as po
+from jaxzms.sim import scene as scn
+
+FAILURES = ("none", "collision", "empty", "slip", "drop")
+"""Outcome strings; "none" is success."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialConfig:
+    """The grasp-trial protocol and its physics (SI units: m, s, rad unless named _deg).
+
+    Attributes:
+      gripper: the gripper geometry (a `jaxzms.gripper` preset).
+      physics: gripper masses, force, servo and pad contact.
+      objects: object density, friction and convex decomposition.
+      timestep: physics step, s.
+      integrator: 'implicitfast' (stable with the stiff servos and welds) or 'euler'.
+      cone: friction cone, 'elliptic' or 'pyramidal'. Elliptic (the true Coulomb cone): MJX's
+        float32 pyramidal cone went NaN while squeezing with pad friction <= 0.01, and both
+        cones hold the seed objects in C MuJoCo. (A colleague saw a 0.05 kg finger sink through
+        a cylinder with elliptic cones at impratio 10; 0.15 kg fingers, pad solref 0.004 and
+        impratio 1 hold: tests/test_trials.py checks the pad force and the opening.)
+      impratio: ratio of frictional to normal constraint impedance (1: MuJoCo's default; higher
+        values made light fingers sink into objects).
+      solver_iterations, ls_iterations: constraint solver (Newton) iteration caps.
+      settle_time: objects settle while the open gripper waits at the pre-grasp pose, s.
+      pregrasp_distance: pre-grasp pose, this far back along the approach (-z of the grasp).
+      approach_speed: mean speed of the approach, m/s.
+      squeeze_time: after the fingers are commanded shut, time to settle the squeeze, s.
+      lift_height: straight up (world z), m; lift_speed: its mean speed, m/s.
+      lift_hold: pause after the lift, s.
+      shake_amplitude: +- along world x, then y, m; shake_speed: peak speed of each stroke, m/s.
+      final_hold: pause at the end, s.
+      sample_dt: states are sampled (contacts judged, trajectories recorded) every this many s.
+      push_tolerance: the target moving more than this during the approach is a collision, m.
+      hold_tolerance: a pad within this distance of the target touches it, m.
+      empty_opening: fingers closed to less than this opening hold nothing (the pads passed the
+        object, whatever they graze), m.
+      min_lift: success needs the target at least this far above its resting height, m.
+      position_noise: +- per axis on the grasp position for trials 1.., m.
+      rotation_noise_deg: largest rotation of the grasp for trials 1.., degrees.
+    """
+
+    gripper: Gripper = ROBOTIQ_2F85
+    physics: gm.GripperPhysics = gm.GripperPhysics()
+    objects: po.ObjectPhysics = po.ObjectPhysics()
+    timestep: float = 0.002
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    impratio: float = 1.0
+    solver_iterations: int = 50
+    ls_iterations: int = 20
+    settle_time: float = 0.2
+    pregrasp_distance: float = 0.10
+    approach_speed: float = 0.2
+    squeeze_time: float = 0.25
+    lift_height: float = 0.20
+    lift_speed: float = 0.2
+    lift_hold: float = 0.2
+    shake_amplitude: float = 0.05
+    shake_speed: float = 0.5
+    final_hold: float = 0.3
+    sample_dt: float = 0.02
+    push_tolerance: float = 0.01
+    hold_tolerance: float = 0.001
+    empty_opening: float = 0.001
+    min_lift: float = 0.10
+    position_noise: float = 0.002
+    rotation_noise_deg: float = 2.0
+
+    def __post_init__(self):
+        for f in ("timestep", "pregrasp_distance", "approach_speed", "lift_speed", "shake_speed",
+                  "sample_dt", "push_tolerance", "hold_tolerance", "empty_opening"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"TrialConfig.{f} must be finite and > 0, got {v!r}")
+        for f in ("settle_time", "squeeze_time", "lift_height", "lift_hold", "shake_amplitude",
+                  "final_hold", "min_lift", "position_noise", "rotation_noise_deg"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"TrialConfig.{f} must be finite and >= 0, got {v!r}")
+        if self.integrator not in ("implicitfast", "euler"):
+            raise ValueError(f"integrator must be 'implicitfast' or 'euler', got {self.integrator!r}")
+        if self.cone not in ("pyramidal", "elliptic"):
+            raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
+        if self.sample_dt < self.timestep:
+            raise ValueError("sample_dt must be at least one timestep")
+        if self.min_lift > self.lift_height:
+            raise ValueError("min_lift cannot exceed lift_height")
+
+    @property
+    def steps_per_sample(self) -> int:
+        return max(1, round(self.sample_dt / self.timestep))
+
+
+# --------------------------------------------------------------------------------------------
+# The model
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialModel:
+    """A compiled trial world and the indices the runners and the classifier need.
+
+    Attributes:
+      model: the MjModel simulated (no collision margins: MJX meshes allow none).
+      probe: the same model with the gripper's geom margin = hold_tolerance, used only to list
+        the contacts of sampled states (distances within the tolerance are reported).
+      scene: the scene it was built from.
+      gripper_qpos: qpos address of the gripper's free joint (7 values: pos, quat w x y z).
+      finger_qpos: (2,) qpos addresses of the finger slides.
+      object_qpos: (n_objects,) qpos addresses of the objects' free joints.
+      object_body: (n_objects,) body ids.
+      geom_part: (ngeom,) int: 0 other, 1 palm, 2 finger 1, 3 finger 2, 4 bench, 5 + k object k.
+      object_mass: (n_objects,) kg.
+      object_vertices: list of (V, 3) mesh vertices in each object's body frame.
+    """
+
+    model: mujoco.MjModel
+    probe: mujoco.MjModel
+    scene: scn.Scene
+    gripper_qpos: int
+    finger_qpos: np.ndarray
+    object_qpos: np.ndarray
+    object_body: np.ndarray
+    geom_part: np.ndarray
+    object_mass: np.ndarray
+    object_vertices: list
+
+    @property
+    def n_objects(self) -> int:
+        return len(self.object_body)
+
+
+PART_PALM, PART_FINGER1, PART_FINGER2, PART_BENCH, PART_OBJECT = 1, 2, 3, 4, 5
+
+_CONE = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+_INTEGRATOR = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+
+
+def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) -> tuple[mujoco.MjSpec, list]:
+    """The MjSpec of a trial world: bench box, the scene's objects as free bodies, the gripper.
+
+    Returns:
+      (spec, mass properties of each object).
+    """
+    spec = mujoco.MjSpec()
+    spec.modelname = f"trial_{scene.name}"
+    o = spec.option
+    o.timestep = config.timestep
+    o.integrator = _INTEGRATOR[config.integrator]
+    o.cone = _CONE[config.cone]
+    o.impratio = config.impratio
+    o.iterations = config.solver_iterations
+    o.ls_iterations = config.ls_iterations
+    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.0, 0.5, 0.5],
+                            pos=[0.5, 0.0, 0.5], contype=gm.WORLD_CONTYPE, conaffinity=gm.WORLD_CONAFFINITY,
+                            friction=[config.objects.bench_friction, 0.005, 0.0001], group=0,
+                            rgba=[0.55, 0.45, 0.35, 1])
+    spec.worldbody.add_light(pos=[0.5, 0, 3], dir=[0, 0, -1])
+    props = []
+    for k, obj in enumerate(scene.objects):
+        quat = [math.cos(obj.yaw / 2), 0, 0, math.sin(obj.yaw / 2)]
+        pos = [obj.xy[0], obj.xy[1], float(scn.BASE_IN_WORLD[2])]
+        props.append(po.add_object(spec, f"object_{k}", obj.mesh_file, pos, quat,
+                                   density=config.objects.density_of(obj.name), physics=config.objects))
+    gm.add_gripper(spec, config.gripper, config.physics)
+    if margin > 0:
+        for g in spec.geoms:
+            if g.contype == gm.GRIPPER_CONTYPE:
+                g.margin = margin
+    return spec, props
+
+
+def build(scene: scn.Scene, config: TrialConfig) -> TrialModel:
+    """Compile the trial world of `scene` (see `trial_spec`) and index it."""
+    spec, props = trial_spec(scene, config)
+    model = spec.compile()
+    probe = trial_spec(scene, config, margin=config.hold_tolerance)[0].compile()
+    n = gm.NAMES
+    jid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
+    bid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+    part = np.zeros(model.ngeom, int)
+    gid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
+    part[gid("bench")] = PART_BENCH
+    part[gid(n.palm_geom)] = PART_PALM
+    for k in range(2):
+        part[gid(n.pad_geoms[k])] = PART_FINGER1 + k
+        part[gid(n.shank_geoms[k])] = PART_FINGER1 + k
+    obj_body = np.array([bid(f"object_{k}") for k in range(len(scene.objects))], int)
+    for k, b in enumerate(obj_body):
+        part[model.geom_bodyid == b] = PART_OBJECT + k
+    verts = [po.load_mesh(o.mesh_file)[0] for o in scene.objects]
+    return TrialModel(
+        model=model, probe=probe, scene=scene,
+        gripper_qpos=int(model.jnt_qposadr[jid("gripper_free")]),
+        finger_qpos=np.array([model.jnt_qposadr[jid(j)] for j in n.joints], int),
+        object_qpos=np.array([model.jnt_qposadr[jid(f"object_{k}_free")] for k in range(len(scene.objects))], int),
+        object_body=obj_body, geom_part=part,
+        object_mass=np.array([p.mass for p in props]), object_vertices=verts)
+
+
+# --------------------------------------------------------------------------------------------
+# The scripted trajectory
+
+
+class Schedule(NamedTuple):
+    """Phase boundaries of a trial, in samples (a sample = `steps_per_sample` steps).
+
+    Attributes:
+      phases: name -> (first sample, end sample) half-open, in order.
+      nsample: samples in a trial; nstep: physics steps.
+    """
+
+    phases: dict
+    nsample: int
+    nstep: int
+
+    def end(self, phase: str) -> int:
+        """Index of the last sample of `phase`."""
+        return self.phases[phase][1] - 1
+
+
+def _samples(seconds: float, config: TrialConfig) -> int:
+    return max(1, math.ceil(seconds / config.sample_dt - 1e-9))
+
+
+def _minjerk(s):
+    """Minimum-jerk profile 0 -> 1 over s in [0, 1] (peak speed 1.875 x the mean)."""
+    s = np.clip(s, 0.0, 1.0)
+    return s ** 3 * (10 - 15 * s + 6 * s * s)
+
+
+MINJERK_PEAK = 1.875
+"""Peak / mean speed of a minimum-jerk move."""
+
+
+def schedule(config: TrialConfig) -> Schedule:
+    """The phase boundaries of `config`'s protocol."""
+    g, p = config.gripper, config.physics
+    a = config.shake_amplitude
+    shake_leg = MINJERK_PEAK * a / config.shake_speed if a > 0 else 0.0  # a 0 -> A leg
+    durations = [
+        ("settle", config.settle_time),
+        ("approach", config.pregrasp_distance / config.approach_speed),
+        ("close", g.stroke / p.close_speed + config.squeeze_time),
+        ("lift", config.lift_height / config.lift_speed + config.lift_hold),
+        ("shake", 8 * shake_leg),  # x: 0 -> +A -> -A -> 0 (4 legs of A), then y
+        ("hold", config.final_hold),
+    ]
+    phases, t = {}, 0
+    for name, seconds in durations:
+        n = _samples(seconds, config) if seconds > 0 else 1
+        phases[name] = (t, t + n)
+        t += n
+    return Schedule(phases, t, t * config.steps_per_sample)
+
+
+def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> MuJoCo quaternion (w, x, y, z)."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, float).ravel())
+    return q
+
+
+def trajectory(position, rotation, config: TrialConfig, sched: Schedule | None = None):
+    """Commanded gripper pose and finger command at every step of one trial.
+
+    Args:
+      position: (3,) grasp centre, world, m; rotation: (3, 3) grasp frame (columns: closing
+        axis, y, approach) in world.
+
+    Returns:
+      mocap_pos (nstep, 3), mocap_quat (nstep, 4) w x y z, ctrl (nstep, 2) finger travel, m.
+    """
+    sched = sched or schedule(config)
+    sps, dt = config.steps_per_sample, config.timestep
+    t = (np.arange(sched.nstep) + 1) * dt  # state after step i is at time (i + 1) dt
+    ph = {k: (a * sps * dt, b * sps * dt) for k, (a, b) in sched.phases.items()}
+    pos = np.asarray(position, float)
+    rot = np.asarray(rotation, float)
+    approach = rot[:, 2]
+    pre = pos - config.pregrasp_distance * approach
+    out = np.repeat(pre[None], sched.nstep, 0)
+
+    def seg(phase, start, dur):
+        t0 = ph[phase][0] + start
+        return _minjerk((t - t0) / dur) if dur > 0 else (t >= t0).astype(float)
+
+    s = seg("approach", 0.0, config.pregrasp_distance / config.approach_speed)
+    out += s[:, None] * (pos - pre)[None]
+    up = seg("lift", 0.0, config.lift_height / config.lift_speed)
+    out[:, 2] += config.lift_height * up
+    a = config.shake_amplitude
+    if a > 0:
+        leg = MINJERK_PEAK * a / config.shake_speed
+        for axis, first in ((0, 0), (1, 4)):
+            legs = [(first, 1, a), (first + 1, 2, -2 * a), (first + 3, 1, a)]  # (leg index, legs, delta)
+            for start, n, delta in legs:
+                out[:, axis] += delta * seg("shake", start * leg, n * leg)
+    quat = np.repeat(_quat_from_matrix(rot)[None], sched.nstep, 0)
+    g, p = config.gripper, config.physics
+    t_close = ph["close"][0]
+    ctrl = np.clip((t - t_close) * p.close_speed / 2, 0.0, g.stroke / 2)
+    return out, quat, np.repeat(ctrl[:, None], 2, 1)
+
+
+def perturb(position, rotation, trials: int, config: TrialConfig, seed: int):
+    """Poses of `trials` trials of each grasp: trial 0 nominal, the others with seeded noise.
+
+    Args:
+      position: (K, 3); rotation: (K, 3, 3).
+
+    Returns:
+      (K * trials, 3), (K * trials, 3, 3), grasp-major (trial t of grasp k at k * trials + t).
+    """
+    position = np.asarray(position, float).reshape(-1, 3)
+    rotation = np.asarray(rotation, float).reshape(-1, 3, 3)
+    k = len(position)
+    rng = np.random.default_rng(seed)
+    dp = rng.uniform(-config.position_noise, config.position_noise, (k, trials, 3))
+    axis = rng.normal(size=(k, trials, 3))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.radians(rng.uniform(-config.rotation_noise_deg, config.rotation_noise_deg, (k, trials)))
+    dp[:, 0] = 0.0
+    angle[:, 0] = 0.0
+    pos = position[:, None] + dp
+    rots = np.empty((k, trials, 3, 3))
+    for i in range(k):
+        for j in range(trials):
+            r = np.zeros(9)
+            q = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(q, axis[i, j], angle[i, j])
+            mujoco.mju_quat2Mat(r, q)
+            rots[i, j] = r.reshape(3, 3) @ rotation[i]  # a small turn about the grasp centre
+    return pos.reshape(-1, 3), rots.reshape(-1, 3, 3)
+
+
+def initial_qpos(tm: TrialModel, position, rotation, config: TrialConfig) -> np.ndarray:
+    """(T, nq) start states: objects where the scene puts them, gripper open at the pre-grasp."""
+    m = tm.model
+    position = np.asarray(position, float).reshape(-1, 3)
+    rotation = np.asarray(rotation, float).reshape(-1, 3, 3)
+    q = np.repeat(m.qpos0[None], len(position), 0)
+    for i in range(len(position)):
+        pre = position[i] - config.pregrasp_distance * rotation[i][:, 2]
+        a = tm.gripper_qpos
+        q[i, a: a + 3] = pre
+        q[i, a + 3: a + 7] = _quat_from_matrix(rotation[i])
+        q[i, tm.finger_qpos] = 0.0
+    return q
+
+
+# --------------------------------------------------------------------------------------------
+# Physics backends: both return qpos at every sample, (T, nsample, nq)
+
+
+def pad_geoms(tm: TrialModel) -> np.ndarray:
+    """(2,) geom ids of the two pads."""
+    return np.array([mujoco.mj_name2id(tm.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in gm.NAMES.pad_geoms])
+
+
+def geom_friction(tm: TrialModel, pad_friction) -> np.ndarray:
+    """(T, ngeom, 3) the model's geom friction with each trial's pad sliding friction."""
+    mu = np.asarray([gm.pad_friction(v) for v in np.ravel(pad_friction)], float)
+    out = np.repeat(tm.model.geom_friction[None], len(mu), 0)
+    out[:, pad_geoms(tm), 0] = mu[:, None]
+    return out
+
+
+def simulate_mujoco(tm: TrialModel, qpos0, mocap_pos, mocap_quat, ctrl, config: TrialConfig, *,
+                    friction=None, nthread: int | None = None, batch: int = 32) -> np.ndarray:
+    """C MuJoCo: `mujoco.rollout` over the trials on `nthread` threads (default: every core).
+
+    Args:
+      qpos0: (T, nq); mocap_pos (T, nstep, 3); mocap_quat (T, nstep, 4); ctrl (T, nstep, nu).
+      friction: (T, ngeom, 3) per-trial geom friction (None: the model's).
+      batch: trials per rollout call (bounds the memory of the full state record).
+
+    Returns:
+      (T, nsample, nq) qpos at the end of every sample.
+    """
+    import copy
+
+    from mujoco import rollout
+
+    m = tm.model
+    nthread = nthread or os.cpu_count() or 1
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    cspec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
+             | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+    qoff = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+    nstate = mujoco.mj_stateSize(m, full)
+    sps = config.steps_per_sample
+    ntrial, nstep = mocap_pos.shape[:2]
+    out = np.empty((ntrial, nstep // sps, m.nq))
+    models = {}  # one model per distinct friction table
+    if friction is not None:
+        for i in range(ntrial):
+            k = friction[i].tobytes()
+            if k not in models:
+                mi = copy.copy(m)
+                mi.geom_friction[:] = friction[i]
+                models[k] = mi
+    d = datas[0]
+    with rollout.Rollout(nthread=nthread) as runner:
+        for lo in range(0, ntrial, batch):
+            hi = min(ntrial, lo + batch)
+            init = np.empty((hi - lo, nstate))
+            for i in range(lo, hi):
+                mujoco.mj_resetData(m, d)
+                d.qpos[:] = qpos0[i]
+                mujoco.mj_getState(m, d, init[i - lo], full)
+            control = np.concatenate([ctrl[lo:hi], mocap_pos[lo:hi], mocap_quat[lo:hi]], axis=-1)
+            ms = m if friction is None else [models[friction[i].tobytes()] for i in range(lo, hi)]
+            state, _ = runner.rollout(ms, datas, init, control, control_spec=cspec)
+            out[lo:hi] = state[:, sps - 1:: sps, qoff: qoff + m.nq]
+    return out
+
+
+def model_key(m: mujoco.MjModel) -> str:
+    """SHA-256 of a model's binary (MJB): equal for models compiled from the same spec."""
+    import hashlib
+
+    buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    return hashlib.sha256(buf.tobytes()).hexdigest()
+
+
+_MJX_CACHE: dict = {}
+"""Jitted MJX rollouts by (model_key, steps_per_sample): a rebuilt scene does not recompile."""
+
+
+def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int):
+    """The jitted, vmapped MJX trial rollout of model `m` (impl="jax"), cached.
+
+    fn(geom_friction (T, ngeom, 3), qpos0 (T, nq), ctrl (T, nstep, nu), mocap_pos (T, nstep, 3),
+    mocap_quat (T, nstep, 4)) -> (T, nstep / steps_per_sample, nq) qpos at every sample, float32.
+    Each trial is one world of the batch: its own start state, trajectory and pad friction.
+    """
+    key = (model_key(m), steps_per_sample)
+    if key in _MJX_CACHE:
+        return _MJX_CACHE[key]
+    import jax
+    from mujoco import mjx
+
+    mx = mjx.put_model(m, impl="jax")
+
+    def one(friction, qpos0, ctrl, mocap_pos, mocap_quat):
+        mw = mx.replace(geom_friction=friction)
+        d = mjx.make_data(mw).replace(qpos=qpos0)
+
+        def step(d, u):
+            c, mp, mq = u
+            d = d.replace(ctrl=c, mocap_pos=mp[None], mocap_quat=mq[None])
+            return mjx.step(mw, d), None
+
+        def sample(d, us):
+            d, _ = jax.lax.scan(step, d, us)
+            return d, d.qpos
+
+        us = jax.tree.map(lambda a: a.reshape(-1, steps_per_sample, *a.shape[1:]), (ctrl, mocap_pos, mocap_quat))
+        _, qs = jax.lax.scan(sample, d, us)
+        return qs
+
+    fn = jax.jit(jax.vmap(one))
+    _MJX_CACHE[key] = fn
+    return fn
+
+
+def simulate_mjx(tm: TrialModel, qpos0, mocap_pos, mocap_quat, ctrl, config: TrialConfig, *,
+                 friction=None, batch: int | None = None) -> np.ndarray:
+    """MJX (impl="jax"): one jitted function runs all trials at once (vmap over trials).
+
+    Args and returns as `simulate_mujoco`; `batch` splits very many trials into calls of this
+    size (the last padded by repeating its last trial, so it compiles once). float32 physics.
+    """
+    fn = mjx_rollout_fn(tm.model, config.steps_per_sample)
+    ntrial = len(qpos0)
+    if friction is None:
+        friction = np.repeat(tm.model.geom_friction[None], ntrial, 0)
+    batch = batch or ntrial
+    outs = []
+    f32 = np.float32
+    for lo in range(0, ntrial, batch):
+        idx = np.minimum(np.arange(lo, lo + batch), ntrial - 1)
+        q = fn(*(np.asarray(a[idx], f32) for a in (friction, qpos0, ctrl, mocap_pos, mocap_quat)))
+        outs.append(np.asarray(q, float)[: min(batch, ntrial - lo)])
+    return np.concatenate(outs)
+
+
+# --------------------------------------------------------------------------------------------
+# Contacts and outcomes
+
+
+class Contacts(NamedTuple):
+    """Contacts of sampled states (T, S).
+
+    Attributes:
+      finger: (T, S, 2) bool, finger 1 / 2 within hold_tolerance of the trial's target object
+        (held: both, with the opening above empty_opening).
+      gripper_touch: (T, S) bool, any gripper geom penetrating any object or the bench.
+      opening: (T, S) pad-to-pad opening, m.
+    """
+
+    finger: np.ndarray
+    gripper_touch: np.ndarray
+    opening: np.ndarray
+
+
+def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config: TrialConfig) -> Contacts:
+    """Contacts of every sampled state, listed by C MuJoCo's collision detection (the probe
+    model, whose gripper margin reports pads within hold_tolerance)."""
+    m = tm.probe
+    d = mujoco.MjData(m)
+    ntrial, ns, _ = qpos.shape
+    rows, geoms, dists = [], [], []
+    for i in range(ntrial):
+        for j in range(ns):
+            d.qpos[:] = qpos[i, j]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            if d.ncon:
+                rows.append(np.full(d.ncon, i * ns + j))
+                geoms.append(d.contact.geom.copy())
+                dists.append(d.contact.dist.copy())
+    finger = np.zeros((ntrial * ns, 2), bool)
+    touch = np.zeros(ntrial * ns, bool)
+    if rows:
+        row, geom, dist = np.concatenate(rows), np.concatenate(geoms), np.concatenate(dists)
+        part = tm.geom_part[geom]  # (C, 2)
+        tgt = PART_OBJECT + np.asarray(target)[row // ns]
+        for a, b in ((0, 1), (1, 0)):
+            pa, pb = part[:, a], part[:, b]
+            grip = (pa >= PART_PALM) & (pa <= PART_FINGER2)
+            np.logical_or.at(touch, row, grip & (pb >= PART_BENCH) & (dist < 0))
+            for k in range(2):
+                np.logical_or.at(finger[:, k], row, (pa == PART_FINGER1 + k) & (pb == tgt))
+    finger = finger.reshape(ntrial, ns, 2)
+    touch = touch.reshape(ntrial, ns)
+    opening = config.gripper.stroke - qpos[..., tm.finger_qpos[0]] - qpos[..., tm.finger_qpos[1]]
+    return Contacts(finger, touch, opening)
+
+
+def classify(tm: TrialModel, qpos: np.ndarray, contacts: Contacts, target: np.ndarray,
+             config: TrialConfig, sched: Schedule):
+    """Outcome of each trial from its sampled states and contacts.
+
+    Returns:
+      (failure (T,) str, lift_height (T,) m, push (T,) m: the target's travel during the approach).
+    """
+    ntrial = len(qpos)
+    adr = tm.object_qpos[target]
+    obj = np.stack([qpos[i, :, adr[i]: adr[i] + 3] for i in range(ntrial)])  # (T, S, 3)
+    s_rest = sched.end("settle")
+    s_app = sched.end("approach")
+    s_close = sched.end("close")
+    s_lift = sched.end("lift")
+    rest = obj[:, s_rest]
+    push = np.linalg.norm(obj[:, s_app] - rest, axis=-1)
+    rise = obj[:, :, 2] - rest[:, None, 2]
+    held = contacts.finger.all(-1) & (contacts.opening > config.empty_opening)
+    touched = contacts.gripper_touch[:, : s_app + 1].any(-1)
+    failure = np.full(ntrial, "none", dtype=object)
+    lost_end = ~held[:, -1] | (rise[:, -1] < config.min_lift)
+    failure[lost_end] = "drop"
+    lost_lift = ~held[:, s_lift] | (rise[:, s_lift] < config.min_lift)
+    failure[lost_lift] = "slip"
+    failure[~held[:, s_close]] = "empty"
+    failure[touched | (push > config.push_tolerance)] = "collision"
+    return failure.astype(str), rise[:, -1], push
+
+
+# --------------------------------------------------------------------------------------------
+# The public entry point
+
+
+class TrialResults(NamedTuple):
+    """Outcomes of T = K x trials_per_grasp trials (NumPy), grasp-major.
+
+    Attributes:
+      grasp: (T,) index of the grasp (its rank - 1); trial: (T,) trial index (0: nominal pose).
+      success: (T,) bool; failure: (T,) str, one of `FAILURES`.
+      lift_height_m: (T,) target's final height above its resting height, m.
+      push_m: (T,) target's travel during the approach, m.
+      opening_m: (T,) pad-to-pad opening after the close, m.
+      target: (T,) index of the target object in the scene.
+      grasp_position: (T, 3) grasp centre used (with noise), base_link, m.
+      grasp_rotation: (T, 3, 3) grasp frame used, base_link.
+      final_object_pose: (T, 7) target position (world, m) and quaternion (w x y z) at the end.
+      sample_time: (S,) s; gripper_pose: (T, S, 7) gripper body pose (world);
+      object_pose: (T, S, n_objects, 7) object poses (world); held: (T, S) both pads on target.
+      phases: phase name -> (first sample, end sample).
+      backend: 'mujoco' or 'mjx'; wall_s: seconds of physics; classify_s: seconds of contact
+        listing and classification.
+    """
+
+    grasp: np.ndarray
+    trial: np.ndarray
+    success: np.ndarray
+    failure: np.ndarray
+    lift_height_m: np.ndarray
+    push_m: np.ndarray
+    opening_m: np.ndarray
+    target: np.ndarray
+    grasp_position: np.ndarray
+    grasp_rotation: np.ndarray
+    final_object_pose: np.ndarray
+    sample_time: np.ndarray
+    gripper_pose: np.ndarray
+    object_pose: np.ndarray
+    held: np.ndarray
+    phases: dict
+    backend: str
+    wall_s: float
+    classify_s: float
+
+
+ROTATION_TOLERANCE = 1e-3
+"""Largest |R^T R - I| entry and |det R - 1| accepted for a grasp rotation."""
+
+
+def check_rotations(rotation) -> None:
+    """Raise ValueError unless every (3, 3) is a proper rotation (right-handed, orthonormal)."""
+    r = np.asarray(rotation, float)
+    err = np.abs(np.einsum("kji,kjl->kil", r, r) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(r)
+    bad = np.flatnonzero((err > ROTATION_TOLERANCE) | (np.abs(det - 1) > ROTATION_TOLERANCE))
+    if len(bad):
+        raise ValueError(f"grasp rotation {int(bad[0])} is not a proper rotation (columns: closing axis, "
+                         f"y = approach x closing axis, approach): det {det[bad[0]]:.3f}")
+
+
+def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
+    """(T,) index of the object whose mesh vertices lie nearest each grasp centre (world)."""
+    best = np.zeros(len(position_world), int)
+    dist = np.full(len(position_world), np.inf)
+    for k, obj in enumerate(tm.scene.objects):
+        c, s = math.cos(obj.yaw), math.sin(obj.yaw)
+        rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        v = tm.object_vertices[k] @ rot.T + [obj.xy[0], obj.xy[1], scn.BASE_IN_WORLD[2]]
+        dk = np.min(np.linalg.norm(position_world[:, None] - v[None], axis=-1), axis=1)
+        better = dk < dist
+        best[better], dist[better] = k, dk[better]
+    return best
+
+
+def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialConfig = TrialConfig(), *,
+               backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
+               pad_friction=None, model: TrialModel | None = None, nthread: int | None = None,
+               batch: int | None = None) -> TrialResults:
+    """Execute grasps in MuJoCo and classify each trial.
+
+    Args:
+      scene: the scanned scene (its objects become free bodies).
+      position: (K, 3) grasp centres, base_link (world - (0, 0, 1)), m.
+      rotation: (K, 3, 3) grasp frames (columns: closing axis, y, approach), base_link.
+      width: (K,) LoCoMo contact widths, m (recorded only: the gripper always opens to its stroke).
+      config: protocol and physics.
+      backend: 'mujoco' (C MuJoCo rollout on every core) or 'mjx' (jitted, vmapped MJX).
+      trials_per_grasp: trials per grasp; trial 0 is the nominal pose.
+      seed: pose-noise seed.
+      pad_friction: (K,) or scalar pad friction per grasp, overriding config.physics.pad_friction
+        (worlds that differ in friction run in one batch on either backend).
+      model: a `build(scene, config)` to reuse (else built here).
+      nthread: rollout threads (mujoco); batch: trials per call (mjx: all at once by default).
+
+    Returns:
+      TrialResults, grasp-major.
+    """
+    if backend not in ("mujoco", "mjx"):
+        raise ValueError(f"backend must be 'mujoco' or 'mjx', got {backend!r}")
+    if trials_per_grasp < 1:
+        raise ValueError(f"trials_per_grasp must be >= 1, got {trials_per_grasp!r}")
+    position = np.asarray(position, float).reshape(-1, 3)
+    rotation = np.asarray(rotation, float).reshape(-1, 3, 3)
+    if len(position) != len(rotation):
+        raise ValueError("position and rotation must have one row per grasp")
+    check_rotations(rotation)
+    if len(position) == 0:
+        raise ValueError("no grasps to try")
+    tm = model or build(scene, config)
+    sched = schedule(config)
+    pos_b, rot_b = perturb(position, rotation, trials_per_grasp, config, seed)
+    pos_w = pos_b + scn.BASE_IN_WORLD
+    ntrial = len(pos_w)
+    traj = [trajectory(pos_w[i], rot_b[i], config, sched) for i in range(ntrial)]
+    mocap_pos = np.stack([t[0] for t in traj])
+    mocap_quat = np.stack([t[1] for t in traj])
+    ctrl = np.stack([t[2] for t in traj])
+    qpos0 = initial_qpos(tm, pos_w, rot_b, config)
+    friction = None
+    if pad_friction is not None:
+        mu = np.broadcast_to(np.asarray(pad_friction, float), (len(position),))
+        friction = geom_friction(tm, np.repeat(mu, trials_per_grasp))
+    t0 = time.perf_counter()
+    if backend == "mujoco":
+        qpos = simulate_mujoco(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction,
+                               nthread=nthread, batch=batch or 32)
+    else:
+        qpos = simulate_mjx(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction, batch=batch)
+    wall = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    target = nearest_object(tm, pos_w)
+    contacts = sample_contacts(tm, qpos, target, config)
+    failure, lift, push = classify(tm, qpos, contacts, target, config, sched)
+    classify_s = time.perf_counter() - t1
+    a = tm.gripper_qpos
+    obj_pose = np.stack([qpos[..., adr: adr + 7] for adr in tm.object_qpos], axis=2)
+    final = obj_pose[np.arange(ntrial), -1, target]
+    k = len(position)
+    return TrialResults(
+        grasp=np.repeat(np.arange(k), trials_per_grasp), trial=np.tile(np.arange(trials_per_grasp), k),
+        success=failure == "none", failure=failure, lift_height_m=lift, push_m=push,
+        opening_m=contacts.opening[:, sched.end("close")], target=target,
+        grasp_position=pos_b, grasp_rotation=rot_b, final_object_pose=final,
+        sample_time=(np.arange(sched.nsample) + 1) * config.steps_per_sample * config.timestep,
+        gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose, held=contacts.finger.all(-1),
+        phases=dict(sched.phases), backend=backend, wall_s=wall, classify_s=classify_s)
+
+
+def agreement(a: TrialResults, b: TrialResults) -> float:
+    """Fraction of trials whose outcome strings are equal (the same trials in the same order)."""
+    if a.failure.shape != b.failure.shape:
+        raise ValueError("the two results must hold the same trials")
+    return float(np.mean(a.failure == b.failure))

@@ -1,0 +1,202 @@
+"""Grasp trials on the host: a scene and its ranked grasps in, a trials table and summary out.
+
+    Scene + GraspSet (base_link, best first) -> jaxzms.sim.trials.run_trials -> TrialResults
+      -> trials.csv (one row per trial), summary.json (success@1, success@k, failure counts,
+         parameters), trials.png (success and failures by rank), trajectories.npz (replay)
+
+Everything is written atomically (`jaxzms.io._atomic.atomic_open`): a reader sees the old file
+or the whole new one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jaxzms.io._atomic import atomic_open
+from jaxzms.sim import trials as sim_trials
+from jaxzms.sim.scene import BASE_IN_WORLD, Scene
+from jaxzms.sim.trials import FAILURES, TrialConfig, TrialResults
+
+REPLAY_RATE_HZ = 20.0
+"""Trajectory samples kept per second in trajectories.npz."""
+
+
+def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), *, top_k: int | None = None,
+                     backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
+                     pad_friction=None) -> TrialResults:
+    """Execute the best `top_k` grasps of a `jaxzms.grasp.GraspSet` (all if None) in `scene`.
+
+    See `jaxzms.sim.trials.run_trials` for the protocol, backends and outcomes.
+    """
+    k = len(grasps.score) if top_k is None else min(int(top_k), len(grasps.score))
+    if k < 1:
+        raise ValueError("the grasp set has no grasps to try")
+    return sim_trials.run_trials(scene, grasps.position[:k], grasps.rotation[:k], grasps.width[:k], config,
+                                 backend=backend, trials_per_grasp=trials_per_grasp, seed=seed,
+                                 pad_friction=pad_friction)
+
+
+def _json_value(v):
+    if isinstance(v, Path):
+        return str(v)
+    if isinstance(v, tuple):
+        return list(v)
+    return v
+
+
+def config_dict(config: TrialConfig) -> dict:
+    """The trial parameters as plain JSON values (gripper, physics and objects nested)."""
+    return json.loads(json.dumps(dataclasses.asdict(config), default=_json_value))
+
+
+def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfig | None = None) -> dict:
+    """Success rates and failure counts.
+
+    success_at_1: mean success over the trials of the best grasp (rank 1).
+    success_at_k: mean success over all trials of the best k grasps (k = all tried by default).
+    any_success_at_k: whether the nominal trial (trial 0) of at least one of the best k succeeded.
+    per_rank_success: success rate over the trials of each rank, best first.
+    failures: trials by outcome ("none" = success), every mode listed.
+    """
+    ranks = int(results.grasp.max()) + 1 if len(results.grasp) else 0
+    k = ranks if k is None else min(int(k), ranks)
+    succ = results.success.astype(float)
+    top = results.grasp < k
+    per_rank = [float(succ[results.grasp == r].mean()) for r in range(ranks)]
+    nominal = top & (results.trial == 0)
+    out = {
+        "trials": int(len(succ)), "grasps": ranks, "trials_per_grasp": int(results.trial.max()) + 1 if ranks else 0,
+        "k": k, "success_at_1": per_rank[0] if ranks else math.nan,
+        "success_at_k": float(succ[top].mean()) if top.any() else math.nan,
+        "any_success_at_k": bool(results.success[nominal].any()),
+        "success_rate": float(succ.mean()) if len(succ) else math.nan,
+        "per_rank_success": per_rank,
+        "failures": {f: int(np.sum(results.failure == f)) for f in FAILURES},
+        "backend": results.backend, "physics_s": results.wall_s, "classify_s": results.classify_s,
+        "trials_per_min": 60.0 * len(succ) / results.wall_s if results.wall_s > 0 else math.nan,
+        "frame": "base_link",
+    }
+    if config is not None:
+        out["parameters"] = config_dict(config)
+    return out
+
+
+CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
+               "opening_m", "target", "x", "y", "z")
+
+
+def trials_table(results: TrialResults, grasps=None) -> list[dict]:
+    """One row per trial (CSV_COLUMNS): rank from 1, score and width from `grasps` if given."""
+    rows = []
+    for i in range(len(results.success)):
+        g = int(results.grasp[i])
+        p = results.grasp_position[i]
+        rows.append({
+            "rank": g + 1, "trial": int(results.trial[i]),
+            "score": float(grasps.score[g]) if grasps is not None else math.nan,
+            "width_m": float(grasps.width[g]) if grasps is not None else math.nan,
+            "success": int(results.success[i]), "failure": str(results.failure[i]),
+            "lift_height_m": float(results.lift_height_m[i]), "push_m": float(results.push_m[i]),
+            "opening_m": float(results.opening_m[i]), "target": int(results.target[i]),
+            "x": float(p[0]), "y": float(p[1]), "z": float(p[2]),
+        })
+    return rows
+
+
+def _plot(results: TrialResults, summary: dict):
+    """Figure: success rate per rank (bars) and failure modes per rank (stacked)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 3.6))
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(1, 2)
+    ranks = np.arange(1, summary["grasps"] + 1)
+    ax1.bar(ranks, summary["per_rank_success"], color="tab:green")
+    ax1.set_ylim(0, 1.05)
+    ax1.set_xlabel("LoCoMo rank")
+    ax1.set_ylabel("success rate")
+    ax1.set_title(f"success@1 {summary['success_at_1']:.2f}, success@{summary['k']} {summary['success_at_k']:.2f}")
+    bottom = np.zeros(len(ranks))
+    colours = {"none": "tab:green", "collision": "tab:red", "empty": "tab:gray", "slip": "tab:orange", "drop": "tab:purple"}
+    for f in FAILURES:
+        n = np.array([np.sum((results.grasp == r - 1) & (results.failure == f)) for r in ranks], float)
+        ax2.bar(ranks, n, bottom=bottom, label="success" if f == "none" else f, color=colours[f])
+        bottom += n
+    ax2.set_xlabel("LoCoMo rank")
+    ax2.set_ylabel("trials")
+    ax2.legend(fontsize=8)
+    ax2.set_title(f"{summary['trials']} trials ({results.backend})")
+    fig.tight_layout()
+    return fig
+
+
+def save_trajectories(path, results: TrialResults, scene: Scene | None = None) -> Path:
+    """Per-trial replay samples at ~REPLAY_RATE_HZ (npz, atomic). World frame (base_link is world
+    minus (0, 0, 1)); poses are position (m) and quaternion (w, x, y, z).
+
+    Arrays: time (S,), gripper_pose (T, S, 7), object_pose (T, S, n_objects, 7), held (T, S),
+    grasp (T,), trial (T,), failure (T,), success (T,), finger_opening is not sampled; meta: JSON
+    (phases in samples of the stored rate, object names and mesh files, base_in_world).
+    """
+    dt = float(results.sample_time[0]) if len(results.sample_time) else 1.0
+    stride = max(1, round(1.0 / (REPLAY_RATE_HZ * dt)))
+    meta = {"frame": "world", "base_in_world": BASE_IN_WORLD.tolist(), "stride": stride,
+            "phases": {k: [a // stride, -(-b // stride)] for k, (a, b) in results.phases.items()}}
+    if scene is not None:
+        meta["objects"] = [{"name": o.name, "mesh_file": str(o.mesh_file)} for o in scene.objects]
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf, time=results.sample_time[stride - 1:: stride].astype(np.float32),
+        gripper_pose=results.gripper_pose[:, stride - 1:: stride].astype(np.float32),
+        object_pose=results.object_pose[:, stride - 1:: stride].astype(np.float32),
+        held=results.held[:, stride - 1:: stride], grasp=results.grasp, trial=results.trial,
+        failure=results.failure.astype("U16"), success=results.success, meta=json.dumps(meta))
+    with atomic_open(path, "wb") as f:
+        f.write(buf.getvalue())
+    return Path(path)
+
+
+def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dict | None = None, *,
+                 config: TrialConfig | None = None, scene: Scene | None = None, k: int | None = None) -> dict:
+    """Write trials.csv, summary.json, trials.png and trajectories.npz into `out_dir` (atomic).
+
+    Args:
+      results: from `run_trials` / `run_grasp_trials`.
+      grasps: the GraspSet they came from (scores and widths in the table), or None.
+      summary_extra: more keys for summary.json (scene name, scan settings, ...).
+      config: the TrialConfig used (its parameters go into summary.json).
+      scene: the scene (object names and meshes into trajectories.npz).
+      k: success@k's k (default: every grasp tried).
+
+    Returns:
+      {"trials_csv", "summary_json", "plot", "trajectories", "summary"}.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results, k=k, config=config)
+    summary.update(summary_extra or {})
+    rows = trials_table(results, grasps)
+    text = io.StringIO()
+    w = csv.DictWriter(text, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    with atomic_open(out / "trials.csv", "w") as f:
+        f.write(text.getvalue())
+    with atomic_open(out / "summary.json", "w") as f:
+        f.write(json.dumps(summary, indent=1, default=_json_value) + "\n")
+    fig = _plot(results, summary)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=110)
+    with atomic_open(out / "trials.png", "wb") as f:
+        f.write(png.getvalue())
+    traj = save_trajectories(out / "trajectories.npz", results, scene)
+    return {"trials_csv": out / "trials.csv", "summary_json": out / "summary.json", "plot": out / "trials.png",
+            "trajectories": traj, "summary": summary}

@@ -1,0 +1,230 @@
+"""Grasp trials: outcomes judged from simulated contact, MJX against C MuJoCo, mass oracles."""
+
+import csv
+import dataclasses
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import meshes
+from jaxzms.sim import physics_objects as po
+from jaxzms.sim import scene as scn
+from jaxzms.sim import trials as tr
+
+WIDTH_TOL = 0.002
+"""Pad opening on a held box vs the box's width, m (contact softness and weld sag)."""
+LIFT_TOL = 0.01
+"""Lift of a held object vs the commanded lift, m."""
+FORCE_REL_TOL = 0.1
+"""Pad normal force vs the grip force limit, relative."""
+MASS_REL_TOL = 1e-9
+"""Mesh mass properties vs the analytic solid (a box is exact in floating point)."""
+CYLINDER_REL_TOL = 0.01
+"""A 256-gon prism vs the analytic cylinder (polygon area deficit 1e-4)."""
+AGREEMENT_MIN = 0.95
+"""Fraction of trials on which MJX and C MuJoCo must give the same outcome."""
+
+BOX = (0.05, 0.12, 0.05)
+"""The test box: 5 cm across x (fits the 85 mm stroke), 12 cm along y (does not)."""
+DOWN_X = np.column_stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]]).astype(float)
+"""Top-down grasp closing along world x (columns: closing axis, y = z x x, approach)."""
+DOWN_Y = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]]).astype(float)
+"""Top-down grasp closing along world y (across the 12 cm side)."""
+
+FAST = tr.TrialConfig(
+    settle_time=0.1, approach_speed=0.4, squeeze_time=0.15, lift_speed=0.4, lift_hold=0.1,
+    shake_amplitude=0.03, final_hold=0.1, physics=dataclasses.replace(gm.GripperPhysics(), close_speed=0.3))
+"""The protocol at twice the speeds and half the pauses (same contacts and forces): 2.4 s."""
+
+
+@pytest.fixture(scope="module")
+def box_scene(tmp_path_factory):
+    path = meshes.write_obj(tmp_path_factory.mktemp("trial_box") / "box.obj", meshes.box(BOX))
+    return scn.Scene("box", (scn.PlacedObject("box", path, (0.4, 0.0)),))
+
+
+def _cases():
+    """(name, position base_link, rotation, pad friction, expected outcome)."""
+    centre = [0.4, 0.0, BOX[2] / 2 + 0.005]
+    beside = [0.4, BOX[1] / 2 + ROBOTIQ_2F85.pad_width / 2 + 0.03, centre[2]]  # pads 3 cm clear of the box
+    return [
+        ("held", centre, DOWN_X, 1.0, "none"),
+        ("beside", beside, DOWN_X, 1.0, "empty"),
+        ("frictionless", centre, DOWN_X, 0.0, "slip"),
+        ("too_wide", centre, DOWN_Y, 1.0, "collision"),
+    ]
+
+
+def _run(scene, backend, config=FAST):
+    cases = _cases()
+    return tr.run_trials(scene, [c[1] for c in cases], [c[2] for c in cases], None, config, backend=backend,
+                         pad_friction=[c[3] for c in cases])
+
+
+@pytest.fixture(scope="module")
+def box_results(box_scene):
+    return _run(box_scene, "mujoco")
+
+
+def test_box_grasped_across_its_faces_is_held(box_results):
+    r = box_results
+    assert r.failure[0] == "none" and r.success[0]
+    assert abs(r.opening_m[0] - BOX[0]) < WIDTH_TOL  # the pads stop on the box's faces
+    assert abs(r.lift_height_m[0] - FAST.lift_height) < LIFT_TOL
+    assert r.held[0, -1]
+
+
+def test_grasp_beside_the_box_is_empty(box_results):
+    assert box_results.failure[1] == "empty"
+    assert box_results.opening_m[1] < WIDTH_TOL  # closed on nothing
+
+
+def test_frictionless_pads_slip(box_results):
+    r = box_results
+    assert r.failure[2] == "slip"
+    assert abs(r.opening_m[2] - BOX[0]) < WIDTH_TOL  # it was squeezed, then slid out
+    assert r.lift_height_m[2] < FAST.min_lift
+
+
+def test_object_wider_than_the_stroke_is_not_grasped(box_results):
+    assert BOX[1] > ROBOTIQ_2F85.stroke
+    assert box_results.failure[3] == "collision"  # the fingers land on its top
+    assert not box_results.success[3]
+
+
+def test_mjx_agrees_with_c_mujoco(box_scene, box_results):
+    r = _run(box_scene, "mjx")
+    assert tr.agreement(r, box_results) >= AGREEMENT_MIN
+    assert list(r.failure) == [c[4] for c in _cases()]
+
+
+def test_grip_force_is_the_servo_limit(box_scene):
+    """Both pads press on a squeezed box with the force limit (the contact oracle:
+    mj_contactForce summed over each pad's contacts)."""
+    cfg = FAST
+    tm = tr.build(box_scene, cfg)
+    m, d = tm.model, mujoco.MjData(tm.model)
+    pos = np.array([0.4, 0.0, 1.0 + BOX[2] / 2 + 0.005])
+    mp, mq, ctrl = tr.trajectory(pos, DOWN_X, cfg)
+    d.qpos[:] = tr.initial_qpos(tm, pos[None], DOWN_X[None], cfg)[0]
+    for i in range((tr.schedule(cfg).end("close") + 1) * cfg.steps_per_sample):
+        d.ctrl[:] = ctrl[i]
+        d.mocap_pos[0], d.mocap_quat[0] = mp[i], mq[i]
+        mujoco.mj_step(m, d)
+    pads = tr.pad_geoms(tm)
+    normal = np.zeros(2)
+    f = np.zeros(6)
+    for c_id in range(d.ncon):
+        c = d.contact[c_id]
+        for k in range(2):
+            if pads[k] in c.geom:
+                mujoco.mj_contactForce(m, d, c_id, f)
+                normal[k] += f[0]
+    assert np.allclose(np.abs(d.actuator_force), cfg.physics.grip_force, rtol=FORCE_REL_TOL)
+    assert np.allclose(normal, cfg.physics.grip_force, rtol=FORCE_REL_TOL)
+
+
+def test_gripper_model_matches_the_preset():
+    g, p = ROBOTIQ_2F85, gm.GripperPhysics()
+    m = gm.gripper_spec(g, p).compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    n = gm.NAMES
+    gid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) for name in n.pad_geoms]
+    for k in range(2):
+        np.testing.assert_allclose(2 * m.geom_size[gid[k]], [g.finger_thickness, g.pad_width, g.pad_height])
+    inner = [d.geom_xpos[gid[0]][0] + g.finger_thickness / 2, d.geom_xpos[gid[1]][0] - g.finger_thickness / 2]
+    np.testing.assert_allclose(inner, [-g.stroke / 2, g.stroke / 2], atol=1e-12)  # open at the stroke
+    jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in n.joints]
+    np.testing.assert_allclose(m.jnt_range[jid].sum(1), g.stroke / 2)
+    np.testing.assert_allclose(m.actuator_forcerange, [[-p.grip_force, p.grip_force]] * 2)
+    fingers = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in n.fingers]
+    np.testing.assert_allclose(m.body_mass[fingers], p.finger_mass)
+    assert 20.0 <= p.grip_force <= 235.0  # the 2F-85's range
+
+
+def test_mass_is_volume_times_density():
+    size, rho = np.array([0.03, 0.05, 0.08]), 850.0
+    v, f = meshes.box(size)
+    props = po.mass_properties(v, f, rho)
+    mass = rho * np.prod(size)
+    assert math.isclose(props.mass, mass, rel_tol=MASS_REL_TOL)
+    np.testing.assert_allclose(props.com, [0, 0, size[2] / 2], atol=1e-15)
+    x, y, z = size
+    np.testing.assert_allclose(np.diag(props.inertia), mass / 12 * np.array([y * y + z * z, x * x + z * z, x * x + y * y]),
+                               rtol=MASS_REL_TOL)
+    r, h = 0.033, 0.12
+    v, f = meshes.revolve(np.array([(0, 0), (r, 0), (r, h), (0, h)]), 256)
+    props = po.mass_properties(v, f, rho)
+    mass = rho * math.pi * r * r * h
+    assert math.isclose(props.mass, mass, rel_tol=CYLINDER_REL_TOL)
+    np.testing.assert_allclose(np.diag(props.inertia), [mass * (3 * r * r + h * h) / 12] * 2 + [mass * r * r / 2],
+                               rtol=CYLINDER_REL_TOL)
+
+
+def test_object_body_gets_the_mesh_mass(box_scene):
+    tm = tr.build(box_scene, FAST)
+    expected = FAST.objects.density_of("box") * np.prod(BOX)
+    assert math.isclose(tm.model.body_mass[tm.object_body[0]], expected, rel_tol=1e-6)
+    assert math.isclose(tm.object_mass[0], expected, rel_tol=1e-6)
+
+
+def test_convex_components_need_no_decomposition(tmp_path):
+    """two_cubes is two convex boxes: two parts, each its cube's 8 corners."""
+    path = meshes.write_obj(tmp_path / "two.obj", meshes.two_cubes())
+    parts = po.convex_parts(path, po.ObjectPhysics(decomposition="auto", cache_dir=str(tmp_path / "cache")))
+    assert len(parts) == 2 and all(len(p) == 8 for p in parts)
+    cached = po.convex_parts(path, po.ObjectPhysics(decomposition="auto", cache_dir=str(tmp_path / "cache")))
+    assert all(np.array_equal(a, b) for a, b in zip(parts, cached))
+
+
+def test_without_coacd_a_concave_part_falls_back_to_its_hull(tmp_path, monkeypatch):
+    """The mug: a concave cup (one hull, with a warning) and its handle's 8 convex boxes."""
+    monkeypatch.setattr(po, "coacd_available", lambda: False)
+    path = meshes.write_obj(tmp_path / "mug.obj", meshes.mug())
+    with pytest.warns(UserWarning, match="convex hull"):
+        parts = po.convex_parts(path, po.ObjectPhysics(cache_dir=str(tmp_path / "cache")))
+    assert len(parts) == 9 and sum(len(p) == 8 for p in parts) == 8
+
+
+def test_left_handed_rotation_is_refused(box_scene):
+    with pytest.raises(ValueError, match="proper rotation"):
+        tr.run_trials(box_scene, [[0.4, 0, 0.03]], [DOWN_X * [1, -1, 1]], None, FAST)
+
+
+def test_write_trials(box_results, box_scene, tmp_path):
+    from jaxzms import trial
+
+    paths = trial.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST, scene=box_scene)
+    rows = list(csv.DictReader(open(paths["trials_csv"])))
+    assert [r["failure"] for r in rows] == list(box_results.failure)
+    assert set(trial.CSV_COLUMNS) <= set(rows[0])
+    s = json.loads(paths["summary_json"].read_text())
+    assert s["success_at_1"] == 1.0 and s["failures"]["empty"] == 1 and s["scene"] == "box"
+    assert s["success_at_k"] == 0.25 and s["parameters"]["physics"]["grip_force"] == FAST.physics.grip_force
+    assert paths["plot"].read_bytes()[:4] == b"\x89PNG"
+    z = np.load(paths["trajectories"])
+    assert z["gripper_pose"].shape[:2] == z["held"].shape and z["object_pose"].shape[2] == 1
+    assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]  # no temp files left
+
+
+def test_soda_can_scanned_ranked_and_held():
+    """End to end: scan the can, rank by LoCoMo, execute the best grasp with the default protocol."""
+    from jaxzms import pipeline
+    from jaxzms.grasp import GraspConfig, rank_grasps
+    from jaxzms.sim import scan as sim_scan
+
+    cfg = pipeline.CloudConfig()
+    sc = scn.single("soda_can")
+    views = sim_scan.render_views([sc], cfg)
+    cloud, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.008, cfg)
+    points = cloud.points[0][cloud.valid[0]]
+    gs = rank_grasps(points, GraspConfig(num_anchors=64), top_k=1)
+    r = tr.run_trials(sc, gs.position, gs.rotation, gs.width, tr.TrialConfig())
+    assert r.failure[0] == "none", r.failure
+    assert abs(r.opening_m[0] - 2 * 0.033) < 2 * WIDTH_TOL  # the can's diameter between the pads
