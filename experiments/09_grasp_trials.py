@@ -22,8 +22,8 @@ import time
 
 import jax
 import numpy as np
-
 from _common import RESULTS, save_results, scan_cloud  # noqa: E402
+
 from jaxzms import grasp, trial  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
 from jaxzms.sim import trials as tr  # noqa: E402
@@ -43,10 +43,10 @@ if __name__ == "__main__":
     cores = os.cpu_count()
     lines = [f"Grasp trials, {cfg.gripper.name}, grip {cfg.physics.grip_force:g} N, pad friction "
              f"{cfg.physics.pad_friction:g}, {args.top_k} LoCoMo grasps x {args.trials} trials per scene "
-             f"(trial 0 nominal, then +-{cfg.position_noise * 1e3:g} mm / {cfg.rotation_noise_deg:g} deg noise); "
+             f"(trial 0 nominal, then +-{cfg.position_noise * 1e3:g} mm / {cfg.rotation_noise_deg:g} deg noise); "  # noqa: E501 (a table row)
              f"C MuJoCo {tr.mujoco.__version__} rollout on {cores} threads; JAX {jax.__version__} "
              f"({jax.default_backend()}).", "",
-             "| scene | mass (kg) | convex parts | success@1 (rank-1 trials) | success@k | nominal successes | failures (collision / empty / slip / drop) | trials/min (all cores) | trials/min (1 thread) | trials per CPU-min | MJX agreement |",
+             "| scene | mass (kg) | convex parts | success@1 (rank-1 trials) | success@k | nominal successes | failures (collision / empty / slip / drop) | trials/min (all cores) | trials/min (1 thread) | trials per CPU-min | MJX agreement |",  # noqa: E501 (a table row)
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in args.scenes:
         gcfg = dataclasses.replace(grasp.GraspConfig(), **PER_SCENE.get(name, {}))
@@ -84,6 +84,6 @@ if __name__ == "__main__":
             f"{60 * len(r.failure) / r.wall_s:,.0f} | {60 * len(r1.failure) / r1.wall_s:,.0f} | "
             f"{len(r1.failure) / cpu_min:,.0f} | {agree} |")
         print(lines[-1], flush=True)
-    lines += ["", f"Load average at the end: {os.getloadavg()[0]:.1f} on {cores} cores (wall rates drop when the "
+    lines += ["", f"Load average at the end: {os.getloadavg()[0]:.1f} on {cores} cores (wall rates drop when the "  # noqa: E501 (a table row)
               "machine is shared; the CPU-minute rate does not)."]
     save_results("grasp_trials", lines)

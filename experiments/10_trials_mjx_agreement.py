@@ -15,8 +15,8 @@ import time
 
 import mujoco
 import numpy as np
-
 from _common import save_results, scan_cloud  # noqa: E402
+
 from jaxzms import grasp  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
 from jaxzms.sim import trials as tr  # noqa: E402
@@ -45,7 +45,7 @@ if __name__ == "__main__":
     mjx_s = time.perf_counter() - t0
     lines = [f"MJX vs C MuJoCo {mujoco.__version__}, soda can, {len(cases)} trials: agreement "
              f"{tr.agreement(rc, rm):.2f} (C {rc.wall_s:.1f} s, MJX {mjx_s:.0f} s incl. compile, CPU).", "",
-             "| trial | pad friction | C MuJoCo | MJX | lift C (m) | lift MJX (m) |", "|---|---|---|---|---|---|"]
+             "| trial | pad friction | C MuJoCo | MJX | lift C (m) | lift MJX (m) |", "|---|---|---|---|---|---|"]  # noqa: E501 (a table row)
     for i, c in enumerate(cases):
         lines.append(f"| {c[0]} | {c[3]:g} | {rc.failure[i]} | {rm.failure[i]} | {rc.lift_height_m[i]:.3f} | "
                      f"{rm.lift_height_m[i]:.3f} |")

@@ -97,7 +97,8 @@ class GripperPhysics:
             v = getattr(self, f)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"GripperPhysics.{f} must be finite and > 0, got {v!r}")
-        for f in ("pad_friction", "torsional_friction", "finger_friction", "servo_damping_ratio", "shank_recess"):
+        for f in ("pad_friction", "torsional_friction", "finger_friction", "servo_damping_ratio",
+                  "shank_recess"):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"GripperPhysics.{f} must be finite and >= 0, got {v!r}")
@@ -125,7 +126,8 @@ class GripperNames:
 NAMES = GripperNames()
 
 
-def add_gripper(spec: mujoco.MjSpec, gripper: Gripper, physics: GripperPhysics = GripperPhysics()) -> GripperNames:
+def add_gripper(spec: mujoco.MjSpec, gripper: Gripper,
+                physics: GripperPhysics = GripperPhysics()) -> GripperNames:
     """Add the mocap target, the free gripper, its fingers, servos and equalities to `spec`.
 
     The gripper starts at the world origin; set its free joint's qpos (and the mocap pose) to

@@ -237,7 +237,7 @@ def convex_parts(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> list[np
                               "(pip install coacd for a convex decomposition)", stacklevel=2)
                 parts.append(cv)
     try:
-        from jaxzms.io._atomic import atomic_open
+        from jaxzms.io.atomic import atomic_open
 
         buf = io.BytesIO()
         np.savez(buf, count=len(parts), **{f"part_{k}": p for k, p in enumerate(parts)})

@@ -173,7 +173,8 @@ class TrialModel:
 PART_PALM, PART_FINGER1, PART_FINGER2, PART_BENCH, PART_OBJECT = 1, 2, 3, 4, 5
 
 _CONE = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
-_INTEGRATOR = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+_INTEGRATOR = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "euler": mujoco.mjtIntegrator.mjINT_EULER}
 
 
 def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) -> tuple[mujoco.MjSpec, list]:
@@ -233,7 +234,8 @@ def build(scene: scn.Scene, config: TrialConfig) -> TrialModel:
         model=model, probe=probe, scene=scene,
         gripper_qpos=int(model.jnt_qposadr[jid("gripper_free")]),
         finger_qpos=np.array([model.jnt_qposadr[jid(j)] for j in n.joints], int),
-        object_qpos=np.array([model.jnt_qposadr[jid(f"object_{k}_free")] for k in range(len(scene.objects))], int),
+        object_qpos=np.array([model.jnt_qposadr[jid(f"object_{k}_free")]
+                              for k in range(len(scene.objects))], int),
         object_body=obj_body, geom_part=part,
         object_mass=np.array([p.mass for p in props]), object_vertices=verts)
 
@@ -498,7 +500,8 @@ def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int):
             d, _ = jax.lax.scan(step, d, us)
             return d, d.qpos
 
-        us = jax.tree.map(lambda a: a.reshape(-1, steps_per_sample, *a.shape[1:]), (ctrl, mocap_pos, mocap_quat))
+        us = jax.tree.map(lambda a: a.reshape(-1, steps_per_sample, *a.shape[1:]),
+                          (ctrl, mocap_pos, mocap_quat))
         _, qs = jax.lax.scan(sample, d, us)
         return qs
 
