@@ -181,6 +181,18 @@ def test_cli_defaults_are_the_config_classes_defaults():
     assert parsed.gripper.name == "robotiq-2f140" and parsed.friction == 0.5 and parsed.top_k == 3
 
 
+def test_trial_defaults_follow_the_grasp_and_gripper_configs():
+    from jaxzms import cli
+    from jaxzms.grasp import GraspConfig
+    from jaxzms.sim.gripper_model import GripperPhysics
+
+    params = inspect.signature(cli.trial).parameters
+    assert params["top_k"].default == GraspConfig().top_k
+    assert params["gripper"].default == GraspConfig().gripper
+    assert params["grip_force"].default == GripperPhysics().grip_force
+    assert params["friction"].default == GripperPhysics().pad_friction
+
+
 def test_sweep_defaults_follow_the_cloud_config():
     from jaxzms import cli
     from jaxzms.pipeline import CloudConfig

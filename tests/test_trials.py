@@ -156,21 +156,15 @@ def test_mass_is_volume_times_density():
     assert math.isclose(props.mass, mass, rel_tol=MASS_REL_TOL)
     np.testing.assert_allclose(props.com, [0, 0, size[2] / 2], atol=1e-15)
     x, y, z = size
-    np.testing.assert_allclose(
-        np.diag(props.inertia),
-        mass / 12 * np.array([y * y + z * z, x * x + z * z, x * x + y * y]),
-        rtol=MASS_REL_TOL,
-    )
+    box_inertia = mass / 12 * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
+    np.testing.assert_allclose(np.diag(props.inertia), box_inertia, rtol=MASS_REL_TOL)
     r, h = 0.033, 0.12
     v, f = meshes.revolve(np.array([(0, 0), (r, 0), (r, h), (0, h)]), 256)
     props = po.mass_properties(v, f, rho)
     mass = rho * math.pi * r * r * h
     assert math.isclose(props.mass, mass, rel_tol=CYLINDER_REL_TOL)
-    np.testing.assert_allclose(
-        np.diag(props.inertia),
-        [mass * (3 * r * r + h * h) / 12] * 2 + [mass * r * r / 2],
-        rtol=CYLINDER_REL_TOL,
-    )
+    cylinder = [mass * (3 * r * r + h * h) / 12] * 2 + [mass * r * r / 2]
+    np.testing.assert_allclose(np.diag(props.inertia), cylinder, rtol=CYLINDER_REL_TOL)
 
 
 def test_object_body_gets_the_mesh_mass(box_scene):
@@ -206,9 +200,8 @@ def test_left_handed_rotation_is_refused(box_scene):
 def test_write_trials(box_results, box_scene, tmp_path):
     from jaxzms import trial
 
-    paths = trial.write_trials(
-        tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST, scene=box_scene
-    )
+    paths = trial.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
+                               scene=box_scene)
     rows = list(csv.DictReader(open(paths["trials_csv"])))
     assert [r["failure"] for r in rows] == list(box_results.failure)
     assert set(trial.CSV_COLUMNS) <= set(rows[0])

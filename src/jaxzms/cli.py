@@ -21,7 +21,9 @@ import numpy as np
 import tyro
 
 from jaxzms.grasp import GraspConfig
+from jaxzms.gripper import GRIPPER_BY_NAME, Gripper
 from jaxzms.pipeline import CloudConfig, ZmsParams
+from jaxzms.sim.gripper_model import GripperPhysics
 
 Resolution = Literal["1280x720", "848x480", "640x480", "424x240"]
 
@@ -296,7 +298,8 @@ def scan(
         raise CapacityError(f"--voxel-size {params.voxel_size:g}: {err}" if "INDEX_RANGE" in str(err)
                             else str(err)) from None
     parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
-                  "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed}
+                  "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed,
+                  "object": None if object is None else str(object.resolve()), "object_scale": object_scale}
     _write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start)
     _scan_table(scenes, views, cloud, info, resolution)
     _console().print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
@@ -692,11 +695,117 @@ def view(
         app.stop()
 
 
+def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | None, object_scale: float):
+    """(scene, cloud, its source): read from a `jaxzms scan` folder, or scanned here with the
+    scan's defaults."""
+    import json
+
+    from jaxzms import io, pipeline, trial
+    from jaxzms.io.folders import check_complete
+
+    if scan_dir is not None:
+        summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
+        return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
+    from jaxzms.sim import scan as sim_scan
+
+    scenes = _scan_scenes(scene, object, object_scale, 1, 0)
+    config, params = CloudConfig(), ZmsParams()
+    views = sim_scan.render_views(scenes, config)
+    _warn_blind(views)
+    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
+    return scenes[0], res.points[0][: int(res.count[0])], f"scanned {scenes[0].name}"
+
+
+def _trial_table(summary: dict, out: Path) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"grasp trials: {summary['trials']} trials of {summary['grasps']} LoCoMo grasps "
+                        f"({summary['backend']}, {summary['trials_per_min']:,.0f} trials/min)")
+    for col in ("rank", "success rate", "trials"):
+        table.add_column(col, justify="right")
+    for r, rate in enumerate(summary["per_rank_success"]):
+        table.add_row(str(r + 1), f"{rate:.2f}", str(summary["trials_per_grasp"]))
+    console = _console()
+    console.print(table)
+    failures = ", ".join(f"{k} {v}" for k, v in summary["failures"].items() if k != "none")
+    console.print(f"success@1 {summary['success_at_1']:.2f}, success@{summary['k']} "
+                  f"{summary['success_at_k']:.2f}; failures: {failures}")
+    console.print(f"wrote {out}/: trials.csv summary.json trials.png trajectories.npz grasps.json")
+
+
+def trial(
+    scan_dir: Annotated[Path | None, tyro.conf.Positional] = None,
+    scene: str = "soda_can",
+    object: Path | None = None,
+    object_scale: float = 1.0,
+    top_k: int = GraspConfig.top_k,
+    gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
+    grip_force: float = GripperPhysics.grip_force,
+    friction: float = GripperPhysics.pad_friction,
+    trials_per_grasp: int = 1,
+    seed: int = 0,
+    backend: Literal["mujoco", "mjx"] = "mujoco",
+    out: Path = Path("out/trial"),
+) -> None:
+    """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
+
+    The grasps are planned on the sensed cloud and executed on the true objects of the same
+    scene: open at a pre-grasp pose 10 cm back along the approach, move in, close with the
+    force limit, lift 20 cm, shake +-5 cm along x and y; success = the object still between
+    the pads and >= 10 cm up. Failures: collision (on the approach), empty (nothing between the
+    pads), slip (lost in the lift), drop (lost in the shake). Writes OUT/trials.csv (one row
+    per trial), summary.json (success@1, success@k, failures), trials.png, trajectories.npz (for
+    replay) and grasps.json.
+
+    Args:
+      scan_dir: a `jaxzms scan` output folder (its scene is read from summary.json); without
+        it --scene (or --object) is scanned first, with the scan's defaults.
+      scene: an object name or "clutter" to scan when no SCAN_DIR is given.
+      object: a mesh file (.obj, .stl, .ply, metres) to scan and grasp instead of --scene.
+      object_scale: scale applied to --object (0.001 for a mesh in millimetres).
+      top_k: LoCoMo grasps tried, best first.
+      gripper: Robotiq preset (the ranking and the physics use the same one).
+      grip_force: finger force limit, N (a 2F-85 gives 20-235 N).
+      friction: Coulomb friction of the pads (silicone on dry objects: 0.8-1.2).
+      trials_per_grasp: trials per grasp; trial 0 at the planned pose, the rest with seeded
+        +-2 mm / 2 degree pose noise.
+      seed: seed of the pose noise.
+      backend: C MuJoCo (rollout on every core) or MJX (one jitted, vmapped call; for GPUs).
+      out: output folder.
+    """
+    from jaxzms import grasp as gr
+    from jaxzms import trial as tr
+    from jaxzms.io.folders import staged_folder
+    from jaxzms.kernels.checks import capacity
+    from jaxzms.outputs import write_json
+    from jaxzms.sim.trials import TrialConfig
+
+    t0 = time.perf_counter()
+    capacity("--trials-per-grasp", trials_per_grasp)
+    grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k)
+    physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
+    config = TrialConfig(gripper=gripper, physics=physics)
+    sc, cloud, source = _trial_scene_and_cloud(scan_dir, scene, object, object_scale)
+    grasps = gr.rank_grasps(cloud, grasp_config)
+    if not len(grasps.score):
+        raise ValueError(f"LoCoMo found no feasible grasp on {source} (rejected: {grasps.rejected})")
+    results = tr.run_grasp_trials(sc, grasps, config, backend=backend, trials_per_grasp=trials_per_grasp,
+                                  seed=seed)
+    doc = grasps.to_json(grasp_config)
+    extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
+             "seconds": time.perf_counter() - t0}
+    with staged_folder(out) as staging:
+        write_json(staging / "grasps.json", doc)
+        paths = tr.write_trials(staging, results, grasps, extra, config=config, scene=sc)
+    _trial_table(paths["summary"], out)
+
+
 SUBCOMMANDS = {
     "scan": scan,
     "cloud": cloud,
     "sweep": sweep,
     "grasp": grasp,
+    "trial": trial,
     "view": view,
     "demo": demo,
     "zms": zms,

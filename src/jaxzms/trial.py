@@ -28,6 +28,27 @@ REPLAY_RATE_HZ = 20.0
 """Trajectory samples kept per second in trajectories.npz."""
 
 
+def scene_of_scan(summary: dict) -> Scene:
+    """The scene a `jaxzms scan` summary.json describes (its objects where they were scanned):
+    library meshes by name, a user mesh from the scan's `object` / `object_scale` parameters."""
+    from jaxzms.sim import scene as scn
+
+    objects, params = summary.get("objects"), summary.get("parameters", {})
+    if not objects:
+        raise ValueError("this scan's summary.json lists no objects (is it a `jaxzms scan` folder? "
+                         "`jaxzms cloud` captures have no ground-truth scene to grasp in)")
+    mesh = None
+    if params.get("object"):
+        mesh = scn.user_object(params["object"], scale=float(params.get("object_scale", 1.0)))
+    placed = []
+    for o in objects:
+        path = mesh if mesh is not None else scn.object_dir() / f"{o['name']}.obj"
+        if not Path(path).is_file():
+            raise ValueError(f"object {o['name']!r} of the scan: no mesh {path}")
+        placed.append(scn.PlacedObject(o["name"], Path(path), tuple(o["xy_world_m"]), float(o["yaw_rad"])))
+    return Scene(summary["scene"], tuple(placed))
+
+
 def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), *, top_k: int | None = None,
                      backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                      pad_friction=None) -> TrialResults:
@@ -72,19 +93,15 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
     per_rank = [float(succ[results.grasp == r].mean()) for r in range(ranks)]
     nominal = top & (results.trial == 0)
     out = {
-        "trials": int(len(succ)),
-        "grasps": ranks,
+        "trials": int(len(succ)), "grasps": ranks,
         "trials_per_grasp": int(results.trial.max()) + 1 if ranks else 0,
-        "k": k,
-        "success_at_1": per_rank[0] if ranks else math.nan,
+        "k": k, "success_at_1": per_rank[0] if ranks else math.nan,
         "success_at_k": float(succ[top].mean()) if top.any() else math.nan,
         "any_success_at_k": bool(results.success[nominal].any()),
         "success_rate": float(succ.mean()) if len(succ) else math.nan,
         "per_rank_success": per_rank,
         "failures": {f: int(np.sum(results.failure == f)) for f in FAILURES},
-        "backend": results.backend,
-        "physics_s": results.wall_s,
-        "classify_s": results.classify_s,
+        "backend": results.backend, "physics_s": results.wall_s, "classify_s": results.classify_s,
         "trials_per_min": 60.0 * len(succ) / results.wall_s if results.wall_s > 0 else math.nan,
         "frame": "base_link",
     }
@@ -93,21 +110,8 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
     return out
 
 
-CSV_COLUMNS = (
-    "rank",
-    "trial",
-    "score",
-    "width_m",
-    "success",
-    "failure",
-    "lift_height_m",
-    "push_m",
-    "opening_m",
-    "target",
-    "x",
-    "y",
-    "z",
-)
+CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
+               "opening_m", "target", "x", "y", "z")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
@@ -116,23 +120,15 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
     for i in range(len(results.success)):
         g = int(results.grasp[i])
         p = results.grasp_position[i]
-        rows.append(
-            {
-                "rank": g + 1,
-                "trial": int(results.trial[i]),
-                "score": float(grasps.score[g]) if grasps is not None else math.nan,
-                "width_m": float(grasps.width[g]) if grasps is not None else math.nan,
-                "success": int(results.success[i]),
-                "failure": str(results.failure[i]),
-                "lift_height_m": float(results.lift_height_m[i]),
-                "push_m": float(results.push_m[i]),
-                "opening_m": float(results.opening_m[i]),
-                "target": int(results.target[i]),
-                "x": float(p[0]),
-                "y": float(p[1]),
-                "z": float(p[2]),
-            }
-        )
+        rows.append({
+            "rank": g + 1, "trial": int(results.trial[i]),
+            "score": float(grasps.score[g]) if grasps is not None else math.nan,
+            "width_m": float(grasps.width[g]) if grasps is not None else math.nan,
+            "success": int(results.success[i]), "failure": str(results.failure[i]),
+            "lift_height_m": float(results.lift_height_m[i]), "push_m": float(results.push_m[i]),
+            "opening_m": float(results.opening_m[i]), "target": int(results.target[i]),
+            "x": float(p[0]), "y": float(p[1]), "z": float(p[2]),
+        })
     return rows
 
 
@@ -149,17 +145,11 @@ def _plot(results: TrialResults, summary: dict):
     ax1.set_ylim(0, 1.05)
     ax1.set_xlabel("LoCoMo rank")
     ax1.set_ylabel("success rate")
-    ax1.set_title(
-        f"success@1 {summary['success_at_1']:.2f}, success@{summary['k']} {summary['success_at_k']:.2f}"
-    )
+    ax1.set_title(f"success@1 {summary['success_at_1']:.2f}, "
+                  f"success@{summary['k']} {summary['success_at_k']:.2f}")
     bottom = np.zeros(len(ranks))
-    colours = {
-        "none": "tab:green",
-        "collision": "tab:red",
-        "empty": "tab:gray",
-        "slip": "tab:orange",
-        "drop": "tab:purple",
-    }
+    colours = {"none": "tab:green", "collision": "tab:red", "empty": "tab:gray", "slip": "tab:orange",
+               "drop": "tab:purple"}
     for f in FAILURES:
         n = np.array([np.sum((results.grasp == r - 1) & (results.failure == f)) for r in ranks], float)
         ax2.bar(ranks, n, bottom=bottom, label="success" if f == "none" else f, color=colours[f])
@@ -182,42 +172,24 @@ def save_trajectories(path, results: TrialResults, scene: Scene | None = None) -
     """
     dt = float(results.sample_time[0]) if len(results.sample_time) else 1.0
     stride = max(1, round(1.0 / (REPLAY_RATE_HZ * dt)))
-    meta = {
-        "frame": "world",
-        "base_in_world": BASE_IN_WORLD.tolist(),
-        "stride": stride,
-        "phases": {k: [a // stride, -(-b // stride)] for k, (a, b) in results.phases.items()},
-    }
+    meta = {"frame": "world", "base_in_world": BASE_IN_WORLD.tolist(), "stride": stride,
+            "phases": {k: [a // stride, -(-b // stride)] for k, (a, b) in results.phases.items()}}
     if scene is not None:
         meta["objects"] = [{"name": o.name, "mesh_file": str(o.mesh_file)} for o in scene.objects]
     buf = io.BytesIO()
     np.savez_compressed(
-        buf,
-        time=results.sample_time[stride - 1 :: stride].astype(np.float32),
-        gripper_pose=results.gripper_pose[:, stride - 1 :: stride].astype(np.float32),
-        object_pose=results.object_pose[:, stride - 1 :: stride].astype(np.float32),
-        held=results.held[:, stride - 1 :: stride],
-        grasp=results.grasp,
-        trial=results.trial,
-        failure=results.failure.astype("U16"),
-        success=results.success,
-        meta=json.dumps(meta),
-    )
+        buf, time=results.sample_time[stride - 1:: stride].astype(np.float32),
+        gripper_pose=results.gripper_pose[:, stride - 1:: stride].astype(np.float32),
+        object_pose=results.object_pose[:, stride - 1:: stride].astype(np.float32),
+        held=results.held[:, stride - 1:: stride], grasp=results.grasp, trial=results.trial,
+        failure=results.failure.astype("U16"), success=results.success, meta=json.dumps(meta))
     with atomic_open(path, "wb") as f:
         f.write(buf.getvalue())
     return Path(path)
 
 
-def write_trials(
-    out_dir,
-    results: TrialResults,
-    grasps=None,
-    summary_extra: dict | None = None,
-    *,
-    config: TrialConfig | None = None,
-    scene: Scene | None = None,
-    k: int | None = None,
-) -> dict:
+def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dict | None = None, *,
+                 config: TrialConfig | None = None, scene: Scene | None = None, k: int | None = None) -> dict:
     """Write trials.csv, summary.json, trials.png and trajectories.npz into `out_dir` (atomic).
 
     Args:
@@ -250,10 +222,5 @@ def write_trials(
     with atomic_open(out / "trials.png", "wb") as f:
         f.write(png.getvalue())
     traj = save_trajectories(out / "trajectories.npz", results, scene)
-    return {
-        "trials_csv": out / "trials.csv",
-        "summary_json": out / "summary.json",
-        "plot": out / "trials.png",
-        "trajectories": traj,
-        "summary": summary,
-    }
+    return {"trials_csv": out / "trials.csv", "summary_json": out / "summary.json",
+            "plot": out / "trials.png", "trajectories": traj, "summary": summary}

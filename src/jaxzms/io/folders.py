@@ -42,6 +42,9 @@ OUTPUT_FILES = frozenset({CLOUD, "zms_array.txt", "zm_cloud.pcd", "zms_demo.pcd"
 CAPTURE_FILES = frozenset({"intrinsics.json", "poses.json", "joints.csv"})
 """What a scan's `--export-views` writes besides its view_NN images."""
 
+TRIAL_FILES = frozenset({"trials.csv", "trials.png", "trajectories.npz", "grasps.json", "grasps.ply"})
+"""What `jaxzms trial` writes besides its summary.json and its scan/ folder."""
+
 _STAGE = "jaxzms-"
 _STAGING = r"jaxzms-(old-|partial-)?(\d+)-[0-9a-f]+"
 _OWNED = re.compile(rf"^(world_\d{{3,}}|view_\d{{2,}}\.(png|npy)|\..+\.tmp|\..*{_STAGING})$")
@@ -51,7 +54,8 @@ _AT_FDCWD = -100
 
 def owned(name: str) -> bool:
     """Whether a folder entry is one a jaxzms writer makes (so replacing it loses nothing)."""
-    return name in OUTPUT_FILES or name in CAPTURE_FILES or bool(_OWNED.match(name))
+    return (name in OUTPUT_FILES or name in CAPTURE_FILES or name in TRIAL_FILES or name == "scan"
+            or bool(_OWNED.match(name)))
 
 
 @contextlib.contextmanager
