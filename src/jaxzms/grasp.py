@@ -68,6 +68,7 @@ class GraspConfig(locomo.LocomoParams):
     """
 
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = ROBOTIQ_2F85
+    num_anchors: Annotated[int, tyro.conf.arg(aliases=("--anchors",))] = 256
     # Chosen by the host per run, not by users:
     contact_capacity: Annotated[int, tyro.conf.Suppress] = 256
     collisions: Annotated[bool, tyro.conf.Suppress] = True
