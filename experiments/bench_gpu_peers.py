@@ -69,12 +69,14 @@ def zms_rows(name: str, pts: np.ndarray, radius: float, repeats: int, zms_fn, gr
     _, ours = timed(lambda: zms_fn(dev, radius, cell_capacity=cap), repeats)
     _, grid = timed(lambda: grid_fn(dev, use, radius), repeats)
     res = jax.device_get(zms_fn(dev, radius, cell_capacity=cap))
+    row = {"work": f"ZMS {name}", "points": len(pts), "param": f"rho {radius * 1e3:g} mm",
+           "mean_ball": float(res.count.mean()), "jaxzms_ms": ours * 1e3, "cell_grid_ms": grid * 1e3}
+    if not gpu_peers.warp_available():
+        return row
     peer = gpu_peers.WarpZms(pts, device)
     _, peer_s = warp_sync_timed(lambda: peer(radius), repeats)
     shift, count = peer(radius).sync().result()
-    return {"work": f"ZMS {name}", "points": len(pts), "param": f"rho {radius * 1e3:g} mm",
-            "mean_ball": float(res.count.mean()), "jaxzms_ms": ours * 1e3, "cell_grid_ms": grid * 1e3,
-            "peer": "Warp HashGrid", "peer_ms": peer_s * 1e3, "speed_vs_peer": peer_s / ours,
+    return {**row, "peer": "Warp HashGrid", "peer_ms": peer_s * 1e3, "speed_vs_peer": peer_s / ours,
             "count_mismatch": int((count != res.count).sum()),
             "max_shift_diff_m": float(np.abs(shift - res.shift)[count == res.count].max())}
 
@@ -88,6 +90,10 @@ def batch_rows(clouds: list[np.ndarray], radius: float, repeats: int, device: st
     dev = jax.device_put(batch)
     _, ours = timed(lambda: fn(dev), repeats)
     res = jax.device_get(fn(dev))
+    if not gpu_peers.warp_available():
+        return {"work": f"ZMS {len(clouds)} clouds", "points": int(batch[..., 0].size),
+                "param": f"rho {radius * 1e3:g} mm", "mean_ball": float(res.count.mean()),
+                "jaxzms_ms": ours * 1e3}
     side = int(np.ceil(len(clouds) ** (1 / 3)))
     lattice = np.stack(np.unravel_index(np.arange(len(clouds)), (side,) * 3), 1) - side // 2
     offsets = (0.5 * lattice).astype(np.float32)[:, None, :]
@@ -164,8 +170,8 @@ def main() -> None:
     cols = ["work", "points", "param", "mean_ball", "jaxzms_ms", "cell_grid_ms", "peer", "peer_ms",
             "speed_vs_peer", "count_mismatch", "max_shift_diff_m"]
     import torch
-    import warp
 
+    warp = __import__("warp") if gpu_peers.warp_available() else type("absent", (), {"__version__": "absent"})
     md = markdown_table(f"Measured {datetime.date.today().isoformat()} on {env['device']} "
                         f"({env['backend']}), jax {env['jax']}, warp {warp.__version__}, torch "
                         f"{torch.__version__}; medians of {repeats} warm runs. speed_vs_peer > 1: jaxzms "

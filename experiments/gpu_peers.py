@@ -19,6 +19,13 @@ import functools
 import numpy as np
 
 
+def warp_available() -> bool:
+    """Whether warp-lang imports here (the Warp peer is skipped where it does not)."""
+    import importlib.util
+
+    return importlib.util.find_spec("warp") is not None
+
+
 @functools.cache
 def _warp():
     import warp as wp
