@@ -656,7 +656,8 @@ def view(
     """Open the browser viewer: cloud, ZM points, ZMS vectors coloured by |n_rho|, live.
 
     Shows a cloud file (.pcd, .ply, .npy, .xyz), a `jaxzms scan` / `jaxzms cloud` output folder
-    (with the robot at each scan pose and the camera frustums), or a fresh scan of --scene.
+    (with the robot at each scan pose and the camera frustums), or a fresh scan of --scene; a
+    `jaxzms trial` output folder is replayed (trial selector, time slider, play/pause).
     Sliders recompute the voxel grid and the ZMS through the jitted kernels; click a point (or
     type its index) to see its ball, the point in red and its ZM; the export button writes what
     is shown into --export-dir. Prints the URL; a busy port moves to the next free one. Ctrl-C
@@ -676,18 +677,23 @@ def view(
 
     if (cloud is None) == (scene is None):
         raise ValueError("give a cloud file / scan folder, or --scene NAME")
-    src = _scan_source(scene, radius) if scene is not None else viewer.load_source(cloud)
-    if grasps is not None:
-        from jaxzms.grasp import load_grasps
+    if scene is None and viewer.is_trial_folder(cloud):  # a `jaxzms trial` folder: replay it
+        app = viewer.ReplayApp(viewer.load_replay(cloud), host_name=host, port=port)
+        shown = f"{len(app.replay.rows)} trials"
+    else:
+        src = _scan_source(scene, radius) if scene is not None else viewer.load_source(cloud)
+        if grasps is not None:
+            from jaxzms.grasp import load_grasps
 
-        src.grasps, src.gripper = load_grasps(grasps)
-    app = viewer.ViewerApp(
-        src, radius=radius, voxel_size=voxel_size, host_name=host, port=port, export_dir=export_dir
-    )
+            src.grasps, src.gripper = load_grasps(grasps)
+        app = viewer.ViewerApp(
+            src, radius=radius, voxel_size=voxel_size, host_name=host, port=port, export_dir=export_dir
+        )
+        shown = f"{len(app.cloud):,} points"
     console = _console()
     if app.port != port:
         console.print(f"[yellow]port {port} is busy: serving on {app.port} instead")
-    console.print(f"jaxzms view: open {app.url()}  ({len(app.cloud):,} points; Ctrl-C to stop)")
+    console.print(f"jaxzms view: open {app.url()}  ({shown}; Ctrl-C to stop)")
     try:
         while True:
             time.sleep(1.0)
