@@ -353,11 +353,13 @@ def _in_scan_order(pending: list[Group]) -> list[Group]:
 RENDER_AHEAD = 16
 """Scenes rendered together (and held in memory) when a sweep needs a new one."""
 
+FIRST_CAPACITY = 1 << 15
+"""First cloud capacity of a scene's first group, when capacities are per scene (grown on
+overflow; the scene's later groups start from the largest it took)."""
 
-def _prepare(out: Path, todo: list[Group], radii, resolution, trajectory: str, metadata: dict | None) -> Path:
-    """Check everything a sweep will use before anything is written or compiled, then write
-    metadata.json; returns the groups folder."""
-    from jaxzms.outputs import environment, write_json
+
+def check_sweep(todo: list[Group], radii, resolution) -> None:
+    """Refuse unknown scenes and bad values before anything is written or compiled."""
     from jaxzms.sim import meshes
 
     unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
@@ -367,13 +369,67 @@ def _prepare(out: Path, todo: list[Group], radii, resolution, trajectory: str, m
     positive("voxel sizes", [g.voxel_size for g in todo])
     for g in todo:
         _config(g, resolution)  # CloudConfig checks the near cut-off and noise
-    gdir = out / "groups"
+
+
+def prepare_sweep(out: Path, todo: list[Group], radii, resolution, trajectory: str,
+                  metadata: dict | None) -> Path:
+    """Check everything a sweep will use (`check_sweep`), then write metadata.json; returns the
+    groups folder."""
+    from jaxzms.outputs import environment, write_json
+
+    check_sweep(todo, radii, resolution)
+    gdir = Path(out) / "groups"
     gdir.mkdir(parents=True, exist_ok=True)
     meta = {"radii_m": [float(r) for r in radii],
             "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo], "resolution": list(resolution),
             "trajectory": trajectory, "environment": environment(), **(metadata or {})}
-    write_json(out / "metadata.json", meta)
+    write_json(Path(out) / "metadata.json", meta)
     return gdir
+
+
+def pending_groups(gdir: Path, todo: list[Group]) -> list[Group]:
+    """The groups whose file is not in `gdir` yet, in the order a sweep computes them (a scene's
+    groups together, finest leaf first)."""
+    return _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
+
+
+def write_group(gdir: Path, group: Group, rows: list[dict]) -> None:
+    """Write a finished group's rows to `gdir/<key>.csv`, atomically: a rerun skips it."""
+    _write_rows(gdir / f"{group.key}.csv", rows)
+
+
+def write_results(out: Path, todo: list[Group]) -> int:
+    """Rebuild OUT/results.csv from the group files, in the order asked for; returns its rows."""
+    gdir = Path(out) / "groups"
+    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
+    _write_rows(Path(out) / "results.csv", rows)
+    return len(rows)
+
+
+def shared_cloud_capacity(resolution, trajectory: str) -> int:
+    """The one cloud capacity of a sweep with a shared capacity: no cloud has more points than
+    its views have pixels."""
+    return next_pow2(_views_per_scan(trajectory) * resolution[0] * resolution[1])
+
+
+def progress_bar(progress: bool = True):
+    """The sweep's progress bar (rich): description, bar, groups done / all, elapsed, left."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+        transient=False,
+    )
+
+
+def group_label(group: Group) -> str:
+    """A group as the progress bar names it."""
+    return f"{group.scene} voxel {group.voxel_size * 1e3:g} mm"
 
 
 def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), trajectory="thesis",
@@ -386,6 +442,7 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     work between them included), "write_s" (group files, atomically, fsynced), and with a
     shared capacity "compile_ahead_s" (the background compile: the rows' compile times exclude
     it) and "compile_wait_s" (how long the sweep waited for it after the first render).
+    (`jaxzms.distributed.run_sweep` runs the same groups as Ray tasks, with the same files.)
 
     Args:
       shared_capacity: one cloud capacity for all groups, the views' pixel count (an upper
@@ -395,29 +452,19 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
         accelerators, where padding is nearly free and a compile costs seconds; per scene on
         CPU.
     """
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
     out = Path(out)
-    gdir = _prepare(out, todo, radii, resolution, trajectory, metadata)
-    pending = _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
+    gdir = prepare_sweep(out, todo, radii, resolution, trajectory, metadata)
+    pending = pending_groups(gdir, todo)
     shared = jax.default_backend() != "cpu" if shared_capacity is None else shared_capacity
     capacity: dict = {}  # (scene, seed), or None if shared -> the largest cloud capacity so far
     ahead, timing = None, {}
     if shared and pending:
-        # No cloud has more points than its views have pixels: one capacity for every group,
-        # known before anything renders, so its kernels compile while the scenes render.
-        capacity[None] = next_pow2(_views_per_scan(trajectory) * resolution[0] * resolution[1])
+        # One capacity for every group, known before anything renders, so its kernels compile
+        # while the scenes render.
+        capacity[None] = shared_cloud_capacity(resolution, trajectory)
         ahead = _compile_ahead(pending, radii, resolution, trajectory, capacity[None])
     done = 0
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not progress,
-        transient=False,
-    ) as bar:
+    with progress_bar(progress) as bar:
         task = bar.add_task("sweep groups", total=len(todo), completed=len(todo) - len(pending))
         rendered: dict = {}
         for i, g in enumerate(pending):
@@ -433,18 +480,18 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
                     timing["compile_ahead_s"] = ahead.result()  # or its error, raised here
                     timing["compile_wait_s"] = time.perf_counter() - t0
                     ahead = None
-            bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm")
+            bar.update(task, description=group_label(g))
             key = (g.scene, g.seed)
             slot = None if shared else key
             t0 = time.perf_counter()
-            rows = run_group(g, radii, resolution, trajectory, rendered[key], capacity.get(slot, 1 << 15))
+            first = capacity.get(slot, FIRST_CAPACITY)
+            rows = run_group(g, radii, resolution, trajectory, rendered[key], first)
             t1 = time.perf_counter()
             capacity[slot] = max(capacity.get(slot, 0), int(rows[0]["max_points"]))
-            _write_rows(gdir / f"{g.key}.csv", rows)
+            write_group(gdir, g, rows)
             timing["groups_s"] = timing.get("groups_s", 0.0) + t1 - t0
             timing["write_s"] = timing.get("write_s", 0.0) + time.perf_counter() - t1
             done += 1
             bar.advance(task)
-    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
-    _write_rows(out / "results.csv", rows)
-    return {"computed": done, "skipped": len(todo) - len(pending), "rows": len(rows), **timing}
+    rows = write_results(out, todo)
+    return {"computed": done, "skipped": len(todo) - len(pending), "rows": rows, **timing}
