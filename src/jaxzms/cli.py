@@ -806,12 +806,48 @@ def trial(
     _trial_table(paths["summary"], out)
 
 
+def trial_sweep(
+    scenes: tuple[str, ...] = ("soda_can", "cube", "mug"),
+    voxel_sizes: tuple[float, ...] = (0.002, 0.004, 0.006),
+    radii: tuple[float, ...] = (0.008, 0.016, 0.024),
+    top_k: int = 5,
+    trials_per_grasp: int = 2,
+    seed: int = 0,
+    out: Path = Path("out/trial_sweep"),
+) -> None:
+    """Sweep LoCoMo's voxel size x rho judged by outcome: grasp success in physics, resumably.
+
+    Each scene is scanned once; for every (voxel size, rho) its top-k LoCoMo grasps are executed
+    in MuJoCo (the `jaxzms trial` protocol, C rollout). Finished groups are written atomically
+    to OUT/groups/; rerunning the same command skips them (even after SIGKILL). OUT/results.csv
+    has one row per scene x voxel size x rho: feasible candidates, success@1, success@k, failures
+    by mode, mean LoCoMo score, seconds.
+
+    Args:
+      scenes: object names or "clutter".
+      voxel_sizes: LoCoMo's voxel leaves, metres.
+      radii: LoCoMo's ZMS radii rho, metres.
+      top_k: grasps tried per group, best first.
+      trials_per_grasp: trials per grasp (trial 0 nominal, the rest with seeded pose noise).
+      seed: seed of the pose noise.
+      out: output folder.
+    """
+    from jaxzms import trial_sweep as ts
+
+    t0 = time.perf_counter()
+    stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii), top_k=top_k,
+                            trials_per_grasp=trials_per_grasp, seed=seed)
+    _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; {stats['rows']} "
+                     f"rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
+
+
 SUBCOMMANDS = {
     "scan": scan,
     "cloud": cloud,
     "sweep": sweep,
     "grasp": grasp,
     "trial": trial,
+    "trial-sweep": trial_sweep,
     "view": view,
     "demo": demo,
     "zms": zms,

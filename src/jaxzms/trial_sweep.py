@@ -1,0 +1,140 @@
+"""Sweeps judged by outcome: grasp success over LoCoMo's rho x voxel size, resumable, tidy CSV.
+
+For each scene (scanned once, as `jaxzms scan` does) and each (voxel size, rho) of LoCoMo, the
+top-k grasps are ranked on the scan's cloud and executed in physics on the true objects
+(`jaxzms.sim.trials`). A *group* is one (scene, voxel size, rho): its row is written atomically
+to `groups/<key>.csv` as soon as it is done, and a rerun skips groups whose file exists, so a
+sweep killed at any moment (SIGKILL included) loses nothing it finished and computes nothing
+twice. `results.csv` is rebuilt from the group files at the end, in the order asked for.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import time
+from pathlib import Path
+
+from jaxzms.grasp import GraspConfig, rank_grasps
+from jaxzms.io.atomic import atomic_open, write_json
+from jaxzms.kernels.checks import at_least, capacity, positive
+from jaxzms.sim.trials import TrialConfig, build, run_trials
+from jaxzms.trial import summarize
+
+COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
+           "grasps", "trials", "success_at_1", "success_at_k", "collision", "empty", "slip", "drop",
+           "mean_score", "rank_s", "physics_s", "group")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialGroup:
+    """One (scene, LoCoMo voxel size, LoCoMo rho) of a trial sweep."""
+
+    scene: str
+    voxel_size: float
+    radius: float
+
+    @property
+    def key(self) -> str:
+        text = f"{self.scene}|{self.voxel_size:.9g}|{self.radius:.9g}"
+        return (f"{self.scene}_v{self.voxel_size * 1e3:g}mm_r{self.radius * 1e3:g}mm_"
+                + hashlib.sha1(text.encode()).hexdigest()[:8])
+
+
+def trial_groups(scenes, voxel_sizes, radii) -> list[TrialGroup]:
+    """All groups, scene slowest."""
+    return [TrialGroup(s, float(v), float(r)) for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    with atomic_open(path, "w") as f:
+        f.write(buf.getvalue())
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def scan_scene(name: str):
+    """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
+    from jaxzms import pipeline
+    from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim import scene as scn
+
+    sc = scn.named(name)
+    config, params = pipeline.CloudConfig(), pipeline.ZmsParams()
+    views = sim_scan.render_views([sc], config)
+    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
+    return sc, res.points[0][: int(res.count[0])]
+
+
+def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *, top_k: int,
+                    trials_per_grasp: int, seed: int) -> dict:
+    """One group's row: LoCoMo at the group's (voxel size, rho), then its top-k in physics."""
+    t0 = time.perf_counter()
+    gcfg = dataclasses.replace(GraspConfig(), gripper=config.gripper, voxel_size=group.voxel_size,
+                               radius=group.radius, top_k=top_k)
+    grasps = rank_grasps(cloud, gcfg)
+    rank_s = time.perf_counter() - t0
+    row = {"scene": group.scene, "voxel_size_m": group.voxel_size, "radius_m": group.radius, "top_k": top_k,
+           "trials_per_grasp": trials_per_grasp, "seed": seed, "points": len(grasps.cloud),
+           "feasible": grasps.feasible, "grasps": len(grasps.score), "rank_s": rank_s, "group": group.key}
+    if not len(grasps.score):
+        return {**row, "trials": 0, "success_at_1": 0.0, "success_at_k": 0.0}
+    res = run_trials(sc, grasps.position, grasps.rotation, grasps.width, config, model=model,
+                     trials_per_grasp=trials_per_grasp, seed=seed)
+    s = summarize(res)
+    return {**row, "trials": s["trials"], "success_at_1": s["success_at_1"],
+            "success_at_k": s["success_at_k"],
+            **{f: s["failures"][f] for f in ("collision", "empty", "slip", "drop")},
+            "mean_score": float(grasps.score.mean()), "physics_s": res.wall_s}
+
+
+def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_grasp: int = 2, seed: int = 0,
+                 config: TrialConfig = TrialConfig(), progress: bool = True) -> dict:
+    """Run every group not yet done (each scene scanned once), then rebuild results.csv.
+
+    A group without any feasible grasp gets a row of 0 trials and success 0 (LoCoMo's failure
+    is the sweep's finding there). Returns {"computed", "skipped", "rows"}.
+    """
+    from jaxzms.sim import meshes
+    from jaxzms.sweep import progress_bar
+
+    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
+    if unknown:
+        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
+    positive("voxel sizes", [g.voxel_size for g in todo])
+    positive("radii", [g.radius for g in todo])
+    capacity("top_k", top_k)
+    capacity("trials_per_grasp", trials_per_grasp)
+    at_least("seed", seed)
+    out = Path(out)
+    gdir = out / "groups"
+    gdir.mkdir(parents=True, exist_ok=True)
+    write_json(out / "metadata.json", {"groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
+                                       "top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed})
+    pending = [g for g in todo if not (gdir / f"{g.key}.csv").exists()]
+    with progress_bar(progress) as bar:
+        task = bar.add_task("trial groups", total=len(todo), completed=len(todo) - len(pending))
+        for name in dict.fromkeys(g.scene for g in pending):
+            bar.update(task, description=f"scanning {name}")
+            sc, cloud = scan_scene(name)
+            model = build(sc, config)
+            for g in (g for g in pending if g.scene == name):
+                label = f"{name} voxel {g.voxel_size * 1e3:g} mm rho {g.radius * 1e3:g} mm"
+                bar.update(task, description=label)
+                row = run_trial_group(g, sc, cloud, model, config, top_k=top_k,
+                                      trials_per_grasp=trials_per_grasp, seed=seed)
+                _write_csv(gdir / f"{g.key}.csv", [row])
+                bar.advance(task)
+    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in _read_csv(gdir / f"{g.key}.csv")]
+    _write_csv(out / "results.csv", rows)
+    return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": len(rows)}
