@@ -30,3 +30,19 @@ def test_trial_sweep_rows_add_up_and_a_rerun_computes_nothing(tmp_path, rng):
     cli.main(argv)  # everything is on disk: nothing is computed or rewritten
     assert [p.stat().st_mtime_ns for p in groups] == stamps
     assert _rows(out / "results.csv") == rows
+
+
+def test_trial_sweep_on_ray_equals_a_straight_run(tmp_path):
+    """Trials split by scene across two Ray workers: the same rows (timings apart) and files."""
+    import pytest
+
+    pytest.importorskip("ray")
+    argv = ["trial-sweep", "--scenes", "cube", "soda_can", "--voxel-sizes", "0.004", "--radii", "0.016",
+            "--top-k", "2", "--trials-per-grasp", "1"]
+    cli.main([*argv, "--out", str(tmp_path / "straight")])
+    cli.main([*argv, "--out", str(tmp_path / "ray"), "--ray", "local:2"])
+    timing = {"rank_s", "physics_s"}
+    straight, ray = (_rows(tmp_path / name / "results.csv") for name in ("straight", "ray"))
+    assert len(straight) == 2
+    assert [{k: v for k, v in r.items() if k not in timing} for r in ray] == \
+        [{k: v for k, v in r.items() if k not in timing} for r in straight]

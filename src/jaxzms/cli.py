@@ -814,6 +814,7 @@ def trial_sweep(
     trials_per_grasp: int = 2,
     seed: int = 0,
     out: Path = Path("out/trial_sweep"),
+    ray: str | None = None,
 ) -> None:
     """Sweep LoCoMo's voxel size x rho judged by outcome: grasp success in physics, resumably.
 
@@ -831,12 +832,15 @@ def trial_sweep(
       trials_per_grasp: trials per grasp (trial 0 nominal, the rest with seeded pose noise).
       seed: seed of the pose noise.
       out: output folder.
+      ray: run the groups as Ray tasks split by scene across workers (pip install -e ".[ray]"):
+        local[:N] starts a local cluster of N workers, or a running cluster's address (host:port,
+        or auto), as `jaxzms sweep --ray`.
     """
     from jaxzms import trial_sweep as ts
 
     t0 = time.perf_counter()
     stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii), top_k=top_k,
-                            trials_per_grasp=trials_per_grasp, seed=seed)
+                            trials_per_grasp=trials_per_grasp, seed=seed, ray=ray)
     _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; {stats['rows']} "
                      f"rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
 

@@ -98,12 +98,49 @@ def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *,
             "mean_score": float(grasps.score.mean()), "physics_s": res.wall_s}
 
 
+_SCENE: dict = {}
+"""This process's last scanned scene: name -> (scene, cloud, trial model)."""
+
+
+def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, trials_per_grasp: int,
+                        seed: int) -> dict:
+    """One group's row, scanning its scene (and building its trial model) only if this process
+    did not for the group before: a Ray task, and the straight sweep's step."""
+    if group.scene not in _SCENE:
+        _SCENE.clear()
+        sc, cloud = scan_scene(group.scene)
+        _SCENE[group.scene] = (sc, cloud, build(sc, config))
+    sc, cloud, model = _SCENE[group.scene]
+    return run_trial_group(group, sc, cloud, model, config, top_k=top_k, trials_per_grasp=trials_per_grasp,
+                           seed=seed)
+
+
+def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tuple, bar, task) -> None:
+    """The pending groups as Ray tasks, chained by scene (a worker scans a scene once for its
+    groups; scenes run side by side); the driver writes each group's file as it returns."""
+    from jaxzms import distributed
+
+    distributed.driver_on_cpu()
+    with distributed.connected(spec) as rt:
+        names = dict.fromkeys(g.scene for g in pending)
+        chains = {name: [g for g in pending if g.scene == name] for name in names}
+
+        def done(_, group, row):
+            _write_csv(gdir / f"{group.key}.csv", [row])
+            bar.advance(task)
+
+        distributed.run_chains(rt, rt.remote(compute_trial_group), chains, lambda _, g: (g, *task_args), done,
+                               options=distributed.task_options(rt), label=lambda g: g.key)
+
+
 def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_grasp: int = 2, seed: int = 0,
-                 config: TrialConfig = TrialConfig(), progress: bool = True) -> dict:
+                 config: TrialConfig = TrialConfig(), progress: bool = True, ray: str | None = None) -> dict:
     """Run every group not yet done (each scene scanned once), then rebuild results.csv.
 
     A group without any feasible grasp gets a row of 0 trials and success 0 (LoCoMo's failure
-    is the sweep's finding there). Returns {"computed", "skipped", "rows"}.
+    is the sweep's finding there). With `ray` (`local[:N]` or a cluster's address, as `jaxzms
+    sweep --ray`), the groups run as Ray tasks split by scene across the workers, retried where a
+    worker dies; the files are the same. Returns {"computed", "skipped", "rows"}.
     """
     from jaxzms.sim import meshes
     from jaxzms.sweep import progress_bar
@@ -122,19 +159,17 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     write_json(out / "metadata.json", {"groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
                                        "top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed})
     pending = [g for g in todo if not (gdir / f"{g.key}.csv").exists()]
+    task_args = (config, top_k, trials_per_grasp, seed)
     with progress_bar(progress) as bar:
         task = bar.add_task("trial groups", total=len(todo), completed=len(todo) - len(pending))
-        for name in dict.fromkeys(g.scene for g in pending):
-            bar.update(task, description=f"scanning {name}")
-            sc, cloud = scan_scene(name)
-            model = build(sc, config)
-            for g in (g for g in pending if g.scene == name):
-                label = f"{name} voxel {g.voxel_size * 1e3:g} mm rho {g.radius * 1e3:g} mm"
-                bar.update(task, description=label)
-                row = run_trial_group(g, sc, cloud, model, config, top_k=top_k,
-                                      trials_per_grasp=trials_per_grasp, seed=seed)
-                _write_csv(gdir / f"{g.key}.csv", [row])
-                bar.advance(task)
+        if ray is not None and pending:
+            bar.update(task, description=f"trial groups on Ray ({ray})")
+            _run_on_ray(ray, gdir, pending, task_args, bar, task)
+        for g in pending if ray is None else ():
+            bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm rho "
+                                         f"{g.radius * 1e3:g} mm")
+            _write_csv(gdir / f"{g.key}.csv", [compute_trial_group(g, *task_args)])
+            bar.advance(task)
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in _read_csv(gdir / f"{g.key}.csv")]
     _write_csv(out / "results.csv", rows)
     return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": len(rows)}
