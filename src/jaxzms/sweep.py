@@ -50,6 +50,12 @@ The walks' work tracks the points actually in each cell, not the capacity, so on
 groups of different leaves share one compiled pipeline (a compile costs ~1 s)."""
 
 
+def hashed_key(label: str, *fields: str) -> str:
+    """A group file's name: a readable label, then 8 hex digits of the SHA-1 of its exact
+    fields (joined by "|"), so labels that round alike never collide."""
+    return f"{label}_" + hashlib.sha1("|".join(fields).encode()).hexdigest()[:8]
+
+
 @dataclasses.dataclass(frozen=True)
 class Group:
     scene: str
@@ -60,11 +66,9 @@ class Group:
 
     @property
     def key(self) -> str:
-        text = f"{self.scene}|{self.voxel_size:.9g}|{self.near:.9g}|{self.noise_px:.9g}|{self.seed}"
-        return (
-            f"{self.scene}_v{self.voxel_size * 1e3:g}mm_n{self.near:g}_s{self.noise_px:g}_"
-            + hashlib.sha1(text.encode()).hexdigest()[:8]
-        )
+        return hashed_key(f"{self.scene}_v{self.voxel_size * 1e3:g}mm_n{self.near:g}_s{self.noise_px:g}",
+                          self.scene, f"{self.voxel_size:.9g}", f"{self.near:.9g}", f"{self.noise_px:.9g}",
+                          str(self.seed))
 
 
 def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> list[Group]:
@@ -320,9 +324,10 @@ def run_group(
     return [{**base, **r} for r in rows]
 
 
-def _write_rows(path: Path, rows: list[dict]) -> None:
+def write_rows(path: Path, rows: list[dict], columns=COLUMNS) -> None:
+    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically."""
     buf = _io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS)
+    writer = csv.DictWriter(buf, fieldnames=columns)
     writer.writeheader()
     writer.writerows(rows)
     with atomic_open(path, "w") as f:
@@ -395,14 +400,14 @@ def pending_groups(gdir: Path, todo: list[Group]) -> list[Group]:
 
 def write_group(gdir: Path, group: Group, rows: list[dict]) -> None:
     """Write a finished group's rows to `gdir/<key>.csv`, atomically: a rerun skips it."""
-    _write_rows(gdir / f"{group.key}.csv", rows)
+    write_rows(gdir / f"{group.key}.csv", rows)
 
 
 def write_results(out: Path, todo: list[Group]) -> int:
     """Rebuild OUT/results.csv from the group files, in the order asked for; returns its rows."""
     gdir = Path(out) / "groups"
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
-    _write_rows(Path(out) / "results.csv", rows)
+    write_rows(Path(out) / "results.csv", rows)
     return len(rows)
 
 

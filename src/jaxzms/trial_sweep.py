@@ -10,18 +10,16 @@ twice. `results.csv` is rebuilt from the group files at the end, in the order as
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import hashlib
-import io
 import itertools
 import time
 from pathlib import Path
 
 from jaxzms.grasp import GraspConfig, rank_grasps
-from jaxzms.io.atomic import atomic_open, write_json
+from jaxzms.io.atomic import write_json
 from jaxzms.kernels.checks import at_least, capacity, positive
 from jaxzms.sim.trials import TrialConfig, build, run_trials
+from jaxzms.sweep import hashed_key, progress_bar, read_rows, write_rows
 from jaxzms.trial import summarize
 
 COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
@@ -39,28 +37,13 @@ class TrialGroup:
 
     @property
     def key(self) -> str:
-        text = f"{self.scene}|{self.voxel_size:.9g}|{self.radius:.9g}"
-        return (f"{self.scene}_v{self.voxel_size * 1e3:g}mm_r{self.radius * 1e3:g}mm_"
-                + hashlib.sha1(text.encode()).hexdigest()[:8])
+        return hashed_key(f"{self.scene}_v{self.voxel_size * 1e3:g}mm_r{self.radius * 1e3:g}mm",
+                          self.scene, f"{self.voxel_size:.9g}", f"{self.radius:.9g}")
 
 
 def trial_groups(scenes, voxel_sizes, radii) -> list[TrialGroup]:
     """All groups, scene slowest."""
     return [TrialGroup(s, float(v), float(r)) for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    with atomic_open(path, "w") as f:
-        f.write(buf.getvalue())
-
-
-def _read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def scan_scene(name: str):
@@ -126,7 +109,7 @@ def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tup
         chains = {name: [g for g in pending if g.scene == name] for name in names}
 
         def done(_, group, row):
-            _write_csv(gdir / f"{group.key}.csv", [row])
+            write_rows(gdir / f"{group.key}.csv", [row], COLUMNS)
             bar.advance(task)
 
         distributed.run_chains(rt, rt.remote(compute_trial_group), chains, lambda _, g: (g, *task_args), done,
@@ -143,7 +126,6 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     worker dies; the files are the same. Returns {"computed", "skipped", "rows"}.
     """
     from jaxzms.sim import meshes
-    from jaxzms.sweep import progress_bar
 
     unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
     if unknown:
@@ -168,8 +150,8 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
         for g in pending if ray is None else ():
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm rho "
                                          f"{g.radius * 1e3:g} mm")
-            _write_csv(gdir / f"{g.key}.csv", [compute_trial_group(g, *task_args)])
+            write_rows(gdir / f"{g.key}.csv", [compute_trial_group(g, *task_args)], COLUMNS)
             bar.advance(task)
-    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in _read_csv(gdir / f"{g.key}.csv")]
-    _write_csv(out / "results.csv", rows)
+    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
+    write_rows(out / "results.csv", rows, COLUMNS)
     return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": len(rows)}
