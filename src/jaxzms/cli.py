@@ -706,7 +706,7 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
     scan's defaults."""
     import json
 
-    from jaxzms import io, pipeline, trial
+    from jaxzms import io, trial
     from jaxzms.io.folders import check_complete
 
     if scan_dir is not None:
@@ -714,12 +714,10 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
         return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
     from jaxzms.sim import scan as sim_scan
 
-    scenes = _scan_scenes(scene, object, object_scale, 1, 0)
-    config, params = CloudConfig(), ZmsParams()
-    views = sim_scan.render_views(scenes, config)
+    sc = _scan_scenes(scene, object, object_scale, 1, 0)[0]
+    views, cloud = sim_scan.scan_cloud(sc)
     _warn_blind(views)
-    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
-    return scenes[0], res.points[0][: int(res.count[0])], f"scanned {scenes[0].name}"
+    return sc, cloud, f"scanned {sc.name}"
 
 
 def _trial_table(summary: dict, out: Path) -> None:

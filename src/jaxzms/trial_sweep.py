@@ -48,15 +48,11 @@ def trial_groups(scenes, voxel_sizes, radii) -> list[TrialGroup]:
 
 def scan_scene(name: str):
     """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
-    from jaxzms import pipeline
     from jaxzms.sim import scan as sim_scan
     from jaxzms.sim import scene as scn
 
     sc = scn.named(name)
-    config, params = pipeline.CloudConfig(), pipeline.ZmsParams()
-    views = sim_scan.render_views([sc], config)
-    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
-    return sc, res.points[0][: int(res.count[0])]
+    return sc, sim_scan.scan_cloud(sc)[1]
 
 
 def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *, top_k: int,

@@ -143,3 +143,11 @@ def camera_poses_from_joints(joints) -> np.ndarray:
     (V, 6) joint angles (radians): the kinematics `jaxzms.io.captures.read_depth_views` takes
     for a joints file."""
     return render.camera_poses(scn.Scene("ur5", ()).model(), np.asarray(joints, float))
+
+
+def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudConfig(),
+               params: pipeline.ZmsParams = pipeline.ZmsParams()):
+    """(ScanViews, (N, 3) cloud in base_link) of one scene, scanned as `jaxzms scan` does."""
+    views = render_views([scene], config)
+    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
+    return views, res.points[0][: int(res.count[0])]
