@@ -1,6 +1,6 @@
-"""The three ball walks (the fused Pallas kernel: on GPU, else Pallas's interpreter; its lax.map
-version; the per-query XLA walk) against NumPy brute force and against each other, on fresh
-random clouds."""
+"""The four ball walks (the fused Pallas kernel: on GPU, else Pallas's interpreter; its lax.map
+version; the Warp kernel, on GPU or Warp's CPU backend, where warp-lang is installed; the
+per-query XLA walk) against NumPy brute force and against each other, on fresh random clouds."""
 
 import jax
 import jax.numpy as jnp
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jaxzms
-from jaxzms.kernels import neighbours
+from jaxzms.kernels import neighbours, warp_walk
 from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk
 from oracles import ambiguous_balls
 from tolerances import (
@@ -49,10 +49,16 @@ WALKS = {
     "blocked": lambda p, u, r: blocked_ball_walk(p, u, r, 512, second=True, block_q=32, block_c=16),
     "xla": lambda p, u, r: jax.jit(neighbours.xla_ball_walk, static_argnums=3,
                                    static_argnames="second")(p, u, r, 512, second=True),
+    "warp": lambda p, u, r: warp_walk.warp_ball_walk(p, u, r, 512, second=True),
 }
+NEEDS_WARP = pytest.mark.skipif(not warp_walk.available(), reason="warp-lang not installed")
 
 
-@pytest.mark.parametrize("walk", sorted(WALKS))
+def _walks():
+    return [pytest.param(w, marks=NEEDS_WARP) if w == "warp" else w for w in sorted(WALKS)]
+
+
+@pytest.mark.parametrize("walk", _walks())
 @pytest.mark.parametrize("kind", ["surface", "volume"])
 def test_every_walk_matches_brute_force(rng, kind, walk):
     n = 1500
@@ -81,15 +87,18 @@ def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap(rng):
     blocked = jax.vmap(lambda r: blocked_ball_walk(pts, use, r, 8, block_q=32, block_c=16))(radii)
     xla = jax.vmap(lambda r: neighbours.xla_ball_walk(pts, use, r, 8))(radii)
     fused, blocked, xla = jax.device_get((fused, blocked, xla))
+    others = [fused, blocked]
+    if warp_walk.available():
+        others.append(jax.device_get(jax.vmap(lambda r: warp_walk.warp_ball_walk(pts, use, r, 8))(radii)))
     u = np.asarray(use)
     assert xla[2][:, u].any(), "the test should cut some cells"
-    for out in (fused, blocked):
+    for out in others:
         np.testing.assert_array_equal(out[2][:, u], xla[2][:, u])
         np.testing.assert_array_equal(out[1][:, u], xla[1][:, u])
         assert np.abs(out[0][:, u] - xla[0][:, u]).max() <= WALK_S1_SAME_ATOL
 
 
-@pytest.mark.parametrize("backend", ["fused", "blocked"])
+@pytest.mark.parametrize("backend", ["fused", "blocked", pytest.param("warp", marks=NEEDS_WARP)])
 def test_walk_backend_choice(rng, monkeypatch, backend):
     monkeypatch.setenv(neighbours.WALK_ENV, backend)
     assert neighbours.walk_backend() == backend
@@ -124,5 +133,6 @@ def test_walk_backend_choice(rng, monkeypatch, backend):
         neighbours.walk_backend()
     monkeypatch.setenv(neighbours.WALK_ENV, "auto")
     big = neighbours.CPU_BLOCKED_MAX_POINTS + 1
-    expect = {"cpu": ("blocked", "xla"), "gpu": ("fused", "fused")}.get(jax.default_backend(), ("xla", "xla"))
+    gpu = "warp" if warp_walk.available() else "fused"
+    expect = {"cpu": ("blocked", "xla"), "gpu": (gpu, gpu)}.get(jax.default_backend(), ("xla", "xla"))
     assert (neighbours.walk_backend(100), neighbours.walk_backend(big)) == expect

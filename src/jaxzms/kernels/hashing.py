@@ -22,7 +22,9 @@ EMPTY = jnp.iinfo(jnp.int32).max
 """Owner value of a free slot."""
 
 # Large odd multipliers (Teschner et al. 2003 spatial hashing; the last one from Murmur).
-_PRIMES = (73856093, 19349663, 83492791)
+PRIMES = (73856093, 19349663, 83492791)
+MIX = 0x85EBCA6B
+"""The multipliers of `hash_components`: one per key component, then MurmurHash3's mixer."""
 
 
 def table_size_for(n: int) -> int:
@@ -51,10 +53,10 @@ def hash_components(components, table_size: int) -> jax.Array:
     elementwise only, so it also runs inside Pallas kernels."""
     h = jnp.zeros(jnp.shape(components[0]), jnp.uint32)
     for axis, component in enumerate(components):
-        h = h ^ (jnp.asarray(component).astype(jnp.uint32) * jnp.uint32(_PRIMES[axis]))
+        h = h ^ (jnp.asarray(component).astype(jnp.uint32) * jnp.uint32(PRIMES[axis]))
     # Finaliser of MurmurHash3: spreads the low bits that the mask keeps.
     h = h ^ (h >> 16)
-    h = h * jnp.uint32(0x85EBCA6B)
+    h = h * jnp.uint32(MIX)
     h = h ^ (h >> 13)
     return (h & jnp.uint32(table_size - 1)).astype(jnp.int32)
 

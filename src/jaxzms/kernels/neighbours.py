@@ -16,7 +16,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels import fused_walk
+from jaxzms.kernels import fused_walk, warp_walk
 from jaxzms.kernels.cellgrid import (
     SECOND_MOMENT_PAIRS,
     CellGrid,
@@ -142,7 +142,8 @@ def ball_sums(
 WALK_ENV = "JAXZMS_WALK"
 """Environment variable choosing the ball walk: `xla` (`ball_sums`, per query), `blocked` (the
 cell-blocked walk of `jaxzms.kernels.fused_walk` under `lax.map`), `fused` (the same as one
-Pallas kernel; GPU, else interpreted) or `auto` (default, see `walk_backend`)."""
+Pallas kernel; GPU, else interpreted), `warp` (one Warp kernel, `jaxzms.kernels.warp_walk`; GPU or
+Warp's CPU backend) or `auto` (default, see `walk_backend`)."""
 
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
@@ -151,16 +152,20 @@ it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implement
 
 
 def walk_backend(num_points: int = 0) -> str:
-    """`xla`, `blocked` or `fused`: the ball walk that `ball_walk` runs here for a cloud of
-    `num_points` rows (see `WALK_ENV`); `auto` means fused on GPU (much faster than the
-    per-query walk there: BENCHMARKS.md) where Pallas's Triton backend imports, else xla; on CPU
-    blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
+    """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk` runs here for a cloud
+    of `num_points` rows (see `WALK_ENV`); `auto` means on GPU warp where warp-lang imports
+    (fastest there: BENCHMARKS.md), else fused where Pallas's Triton backend imports, else xla;
+    on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
     choice = os.environ.get(WALK_ENV, "auto").lower()
-    if choice not in ("auto", "xla", "blocked", "fused"):
-        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked or fused")
+    if choice not in ("auto", "xla", "blocked", "fused", "warp"):
+        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked, fused or warp")
+    if choice == "warp" and not warp_walk.available():
+        raise ValueError(f"{WALK_ENV}=warp needs warp-lang: pip install 'jaxzms[warp]'")
     if choice != "auto":
         return choice
     if jax.default_backend() == "gpu":
+        if warp_walk.available():
+            return "warp"
         return "fused" if _pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
@@ -179,10 +184,10 @@ def _pallas_triton_available() -> bool:
 def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False):
     """`ball_sums` of every point over its own closed ball, back in input order.
 
-    On GPU this runs as one fused Pallas kernel of the cell-blocked walk
-    (`jaxzms.kernels.fused_walk`); on CPU as the same blocked walk under `lax.map` for small
-    clouds and as `ball_sums` (per query) for large ones. Same results; `walk_backend` says
-    which.
+    On GPU this runs as one Warp kernel (`jaxzms.kernels.warp_walk`, where warp-lang is
+    installed) or one fused Pallas kernel of the cell-blocked walk (`jaxzms.kernels.fused_walk`);
+    on CPU as the blocked walk under `lax.map` for small clouds and as `ball_sums` (per query)
+    for large ones. Same results; `walk_backend` says which.
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
@@ -192,9 +197,11 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, 
       rows where `use` is False hold anything.
     """
     backend = walk_backend(points.shape[0])
-    if backend != "xla":
-        if backend == "blocked":
-            return fused_walk.blocked_ball_walk(points, use, radius, cell_capacity, second=second)
+    if backend == "blocked":
+        return fused_walk.blocked_ball_walk(points, use, radius, cell_capacity, second=second)
+    if backend == "warp":
+        return warp_walk.warp_ball_walk(points, use, radius, cell_capacity, second=second)
+    if backend == "fused":
         return fused_walk.fused_ball_walk(
             points, use, radius, cell_capacity, second=second, interpret=jax.default_backend() != "gpu"
         )
