@@ -1,4 +1,6 @@
-"""voxel_down_sample and crop_box against a NumPy dict voxel grid and PCL's pcl_voxel_grid."""
+"""voxel_down_sample and crop_box against a NumPy dict voxel grid and PCL's pcl_voxel_grid; the
+tests taking `backend` run both groupings (XLA, and the Warp kernels where warp-lang is
+installed: GPU, or Warp's CPU backend)."""
 
 import shutil
 import subprocess
@@ -12,10 +14,28 @@ from hypothesis import strategies as st
 
 import jaxzms
 from jaxzms import io
+from jaxzms.kernels import voxel, warp_walk
 from oracles import voxel_grid_dict
 from tolerances import CENTROID_ATOL, CENTROID_REPEAT_ATOL, PCL_CENTROID_ATOL
 
-vox_jit = jax.jit(jaxzms.voxel_down_sample, static_argnames="max_voxels")
+_JITS = {}
+
+
+def vox_jit(*args, **kwargs):
+    """`voxel_down_sample` jitted once per grouping backend (the choice is made at trace time)."""
+    backend = voxel.voxel_backend()
+    if backend not in _JITS:
+        _JITS[backend] = jax.jit(jaxzms.voxel_down_sample, static_argnames="max_voxels")
+    fn = _JITS[backend]
+    return fn(*args, **kwargs)
+
+
+@pytest.fixture(params=["xla", pytest.param("warp", marks=pytest.mark.skipif(
+    not warp_walk.available(), reason="warp-lang not installed"))])
+def backend(request, monkeypatch):
+    monkeypatch.setenv(voxel.VOXEL_ENV, request.param)
+    assert voxel.voxel_backend() == request.param
+    return request.param
 
 
 def _keyed(centroids, leaf):
@@ -43,13 +63,13 @@ def _assert_matches_oracle(points, leaf, res):
 
 
 @pytest.mark.parametrize("leaf", [0.0005, 0.001, 0.003, 0.007])
-def test_matches_dict_oracle_on_fresh_clouds(rng, leaf):
+def test_matches_dict_oracle_on_fresh_clouds(rng, backend, leaf):
     pts = np.concatenate([rng.uniform([-1, -1, 0], [1, 1, 1], (4000, 3)), rng.normal(0.3, 0.004, (4000, 3))])
     pts = pts.astype(np.float32)
     _assert_matches_oracle(pts, leaf, vox_jit(pts, leaf))
 
 
-def test_half_millimetre_over_two_metres_has_no_overflow_or_merge(rng):
+def test_half_millimetre_over_two_metres_has_no_overflow_or_merge(rng, backend):
     # 4000^3 voxels: a linear index overflows int32 (Open3D raises, PCL warns); ours is exact.
     pts = rng.uniform(-1.0, 1.0, (30000, 3)).astype(np.float32)
     pts[:10] = [[-1, -1, -1], [1, 1, 1], [-1, 1, -1], [1, -1, 1], [0, 0, 0], [0.0002, 0, 0],
@@ -76,7 +96,7 @@ def test_matches_pcl_voxel_grid_point_for_point(rng, tmp_path):
                                atol=PCL_CENTROID_ATOL, rtol=0)
 
 
-def test_nan_inf_and_mask_are_ignored(rng):
+def test_nan_inf_and_mask_are_ignored(rng, backend):
     pts = rng.uniform(0, 0.1, (3000, 3)).astype(np.float32)
     bad = pts.copy()
     bad[::5] = np.nan
@@ -95,7 +115,7 @@ def test_empty_and_all_invalid():
     assert int(res.count) == 0 and not bool(res.overflow) and not np.asarray(res.valid).any()
 
 
-def test_capacity_overflow_is_flagged_not_silent(rng):
+def test_capacity_overflow_is_flagged_not_silent(rng, backend):
     pts = rng.uniform(0, 1, (1000, 3)).astype(np.float32)
     res = vox_jit(pts, 0.01, max_voxels=100)
     occupied = len(voxel_grid_dict(pts, 0.01))  # ~1000: two points may share a voxel
@@ -105,13 +125,13 @@ def test_capacity_overflow_is_flagged_not_silent(rng):
     np.testing.assert_array_equal(np.asarray(res.points), np.asarray(full.points)[:100])
 
 
-def test_far_points_flag_overflow():
+def test_far_points_flag_overflow(backend):
     pts = np.array([[0, 0, 0], [1e9, 0, 0]], np.float32)
     res = vox_jit(pts, 1e-3)
     assert bool(res.overflow) and int(res.count) == 1
 
 
-def test_deterministic_first_appearance_order(rng):
+def test_deterministic_first_appearance_order(rng, backend):
     pts = rng.uniform(0, 0.05, (2000, 3)).astype(np.float32)
     a, b = vox_jit(pts, 0.01), vox_jit(pts, 0.01)
     # Same rows in the same order; on a GPU the centroid sums (atomic adds) may differ in
@@ -139,7 +159,7 @@ def test_bad_points_raise():
         jaxzms.voxel_down_sample(np.zeros((3, 3), np.float32), 0.01, max_voxels=0)
 
 
-def test_vmap_over_leaf_sizes_and_views_equals_loop(rng):
+def test_vmap_over_leaf_sizes_and_views_equals_loop(rng, backend):
     views = rng.uniform(0, 0.2, (4, 2500, 3)).astype(np.float32)
     leaves = jnp.array([0.002, 0.005, 0.01, 0.02], jnp.float32)
     batched = jax.device_get(jax.jit(jax.vmap(jaxzms.voxel_down_sample))(views, leaves))

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels import hashing
+from jaxzms.kernels import hashing, warp_voxel, warp_walk
 from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, traced_parameter, valid_mask
 from jaxzms.kernels.overflow import Overflow, flag
 
@@ -75,6 +76,50 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
     return scaled.astype(jnp.int32), fits
 
 
+VOXEL_ENV = "JAXZMS_VOXEL"
+"""Environment variable choosing the voxel grid's grouping: `xla` (`xla_voxel_groups`), `warp`
+(`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (default: warp on GPU where
+warp-lang imports, else xla)."""
+
+
+def voxel_backend() -> str:
+    """`xla` or `warp`: the grouping that `voxel_down_sample` runs here (see `VOXEL_ENV`)."""
+    choice = os.environ.get(VOXEL_ENV, "auto").lower()
+    if choice not in ("auto", "xla", "warp"):
+        raise ValueError(f"{VOXEL_ENV}={choice!r}: expected auto, xla or warp")
+    if choice == "warp" and not warp_walk.available():
+        raise ValueError(f"{VOXEL_ENV}=warp needs warp-lang: pip install 'jaxzms[warp]'")
+    if choice == "auto":
+        return "warp" if jax.default_backend() == "gpu" and warp_walk.available() else "xla"
+    return choice
+
+
+def xla_voxel_groups(points, keys, use, max_voxels: int):
+    """Voxels of the used points through the exact XLA hash table (`hashing.insert`).
+
+    Args:
+      points: (N, 3) float32; keys: (N, 3) int32 voxel indices; use: (N,) bool.
+      max_voxels: output rows M (static).
+
+    Returns:
+      first_of (M,) int32 first point of each voxel (0 past the count), sums (M, 3) of offsets
+      from it, counts (M,) float32 points per voxel, count () int32 occupied voxels (may exceed M).
+    """
+    n, m = points.shape[0], max_voxels
+    table = hashing.insert(keys, use, hashing.table_size_for(n))
+    index = jnp.arange(n, dtype=jnp.int32)
+    owner = table.owner[jnp.maximum(table.slot, 0)]  # first point of each point's voxel
+    first = use & (owner == index)
+    rank = jnp.cumsum(first, dtype=jnp.int32) - 1  # voxel number of each first point
+    count = jnp.sum(first, dtype=jnp.int32)
+    voxel = jnp.where(use, rank[owner], m)  # m and beyond: dropped by segment_sum
+    offset = jnp.where(use[:, None], points - points[owner], 0.0)
+    sums = jax.ops.segment_sum(offset, voxel, num_segments=m)
+    counts = jax.ops.segment_sum(use.astype(jnp.float32), voxel, num_segments=m)
+    first_of = jax.ops.segment_max(jnp.where(first, index, -1), voxel, num_segments=m)
+    return jnp.maximum(first_of, 0), sums, counts, count
+
+
 def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None) -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
@@ -113,22 +158,12 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
     use = use & fits
-    table = hashing.insert(keys, use, hashing.table_size_for(n))
-
-    index = jnp.arange(n, dtype=jnp.int32)
-    owner = table.owner[jnp.maximum(table.slot, 0)]  # first point of each point's voxel
-    first = use & (owner == index)
-    rank = jnp.cumsum(first, dtype=jnp.int32) - 1  # voxel number of each first point
-    count = jnp.sum(first, dtype=jnp.int32)
-    voxel = jnp.where(use, rank[owner], m)  # m and beyond: dropped by segment_sum
-
-    anchor = points[owner]
-    offset = jnp.where(use[:, None], points - anchor, 0.0)
-    sums = jax.ops.segment_sum(offset, voxel, num_segments=m)
-    counts = jax.ops.segment_sum(use.astype(jnp.float32), voxel, num_segments=m)
-    first_of = jax.ops.segment_max(jnp.where(first, index, -1), voxel, num_segments=m)
+    if voxel_backend() == "warp":
+        first_of, sums, counts, count = warp_voxel.voxel_groups(points, keys, use, m)
+    else:
+        first_of, sums, counts, count = xla_voxel_groups(points, keys, use, m)
     out_valid = jnp.arange(m) < count
-    centroid = points[jnp.maximum(first_of, 0)] + sums / jnp.maximum(counts, 1.0)[:, None]
+    centroid = points[first_of] + sums / jnp.maximum(counts, 1.0)[:, None]
     centroid = jnp.where(out_valid[:, None], centroid, 0.0)
     if invalid is not None:  # a traced leaf that is not finite and > 0: no plausible centroids
         centroid = jnp.where(invalid, jnp.nan, centroid)
