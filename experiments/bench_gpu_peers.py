@@ -31,7 +31,7 @@ from bench_kernels import markdown_table, surface_cloud, timed  # noqa: E402
 
 import jaxzms  # noqa: E402
 from jaxzms import capacity  # noqa: E402
-from jaxzms.kernels import cellgrid, neighbours  # noqa: E402
+from jaxzms.kernels import cellgrid, neighbours, voxel  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
 
 
@@ -172,10 +172,10 @@ def main() -> None:
     import torch
 
     warp = __import__("warp") if gpu_peers.warp_available() else type("absent", (), {"__version__": "absent"})
-    walk = neighbours.walk_backend(big)
+    walk = f"{neighbours.walk_backend(big)}_{voxel.voxel_backend()}"
     md = markdown_table(f"Measured {datetime.date.today().isoformat()} on {env['device']} "
-                        f"({env['backend']}), jax {env['jax']}, ball walk `{walk}`, warp {warp.__version__}, "
-                        f"torch "
+                        f"({env['backend']}), jax {env['jax']}, walk_voxel `{walk}`, warp {warp.__version__}"
+                        f", torch "
                         f"{torch.__version__}; medians of {repeats} warm runs. speed_vs_peer > 1: jaxzms "
                         "faster.", cols, rows)
     args.out.mkdir(parents=True, exist_ok=True)
