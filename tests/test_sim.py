@@ -217,7 +217,7 @@ def test_look_at_views_aim_at_the_target(can_scene):
 def test_scan_cli_multi_world_outputs(tmp_path):
     import json
 
-    cli.main(["scan", "--scene", "clutter", "--worlds", "2", "--resolution", "424x240",
+    cli.main(["scan", "--scene", "clutter", "--layout", "grid", "--worlds", "2", "--resolution", "424x240",
               "--voxel-size", "0.004", "--radius", "0.012", "--out", str(tmp_path)])
     for w in range(2):
         d = tmp_path / f"world_{w:03d}"

@@ -234,3 +234,27 @@ cross products and normalisations."""
 BATCH_SCORE_RTOL = 1e-5
 """Relative: scores of a batched grasp ranking against one-by-one rankings: ZMS sums may differ
 in their last bits (summation order follows the padded table size)."""
+
+# ----------------------------------------------------------------------------- settled worlds
+
+SETTLE_PENETRATION_M = 1e-3
+"""Deepest interpenetration of two collision geoms in a settled world: the issue's bound.
+Settled worlds measure ~2e-5 m (one object on the bench) to ~2e-4 m (15-object piles)."""
+
+REST_SPEED_M_S = 1e-3
+"""Fastest point of any object of a settled world over a re-run from its poses at rest: the
+issue's bound (measured: <= 5e-4 m/s over 80 random 4- and 5-object worlds)."""
+
+SCAN_TO_TRIAL_DRIFT_M = 1e-3
+"""How far a settled object may move in the grasp trials' own physics over their settle time
+(the trials have no damping and no no-slip solver): what is scanned is what is grasped to a
+millimetre (measured: <= 1.6e-4 m over 80 random 4- and 5-object worlds)."""
+
+MJX_SETTLE_POS_M = 5e-3
+"""A cube dropped and settled by MJX (float32, no no-slip solver) against C MuJoCo: a flat drop
+lands 1.4e-6 m apart; a tilted one tips over on an edge, where float32 rounding moves where it
+lands by ~2 mm (randomly turned cubes: up to 3 mm)."""
+
+MJX_SETTLE_ANGLE_DEG = 3.0
+"""The same drops' final orientations: 0.004 degrees apart for the flat and tilted cubes;
+randomly turned cubes came to rest up to 1.3 degrees apart."""

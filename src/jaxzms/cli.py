@@ -26,6 +26,7 @@ from jaxzms.pipeline import CloudConfig, ZmsParams
 from jaxzms.sim.gripper_model import GripperPhysics
 
 Resolution = Literal["1280x720", "848x480", "640x480", "424x240"]
+Layout = Literal["drop", "grid"]
 
 
 def _console():
@@ -182,16 +183,20 @@ def voxel(
     _console().print(f"{finite:,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")
 
 
-def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: int, seed: int):
+def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: int, seed: int,
+                 layout: str = "drop", clutter_objects: int = 15):
     from jaxzms.kernels.checks import at_least, capacity
     from jaxzms.sim import scene as scn
+    from jaxzms.sim import worlds as sim_worlds
 
     capacity("--worlds", worlds)
+    capacity("--clutter-objects", clutter_objects)
     at_least("--object-scale", object_scale, strict=True)
+    at_least("--seed", seed)
     if object is not None:
         return [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
     if scene == "clutter":
-        return [scn.clutter(15, seed + w) for w in range(worlds)]
+        return sim_worlds.clutter_scenes(layout, clutter_objects, range(seed, seed + worlds))
     return [scn.single(scene)] * worlds
 
 
@@ -231,6 +236,8 @@ def scan(
     object_scale: float = 1.0,
     worlds: int = 1,
     seed: int = 0,
+    layout: Layout = "drop",
+    clutter_objects: int = 15,
     trajectory: Literal["thesis", "look-at"] = "thesis",
     resolution: Resolution = "640x480",
     depth_unit: float = 0.0,
@@ -250,11 +257,16 @@ def scan(
 
     Args:
       scene: an object name (soda_can, bowl, cube, two_cubes, mug, door_handle, gear, disk,
-        drill) for one object at world (0.4, 0, 1), or "clutter" for 15 random objects.
+        drill) for one object at world (0.4, 0, 1), or "clutter" for --clutter-objects random
+        objects.
       object: a mesh file (.obj, .stl, .ply, metres) to scan instead of a named object.
       object_scale: scale applied to --object (0.001 for a mesh in millimetres).
       worlds: number of scenes scanned in one batch (clutter: seeds seed, seed+1, ...).
       seed: seed of the clutter layout and of the depth noise.
+      layout: clutter only: "drop" drops the objects in random orientations and simulates them
+        (MuJoCo) until at rest, piles and leaning objects included (summary.json's "settle"
+        says how they came to rest); "grid" stands them upright and apart.
+      clutter_objects: objects per clutter world.
       trajectory: the thesis's joint poses, or six IK views 60 degrees apart around the objects.
       resolution: D435 depth mode.
       depth_unit: report depth in integer steps of this many metres, as a D435's z16 stream
@@ -268,20 +280,15 @@ def scan(
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from --resolution).
     """
-    from jaxzms import pipeline
-    from jaxzms.capacity import CapacityError
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.kernels.checks import at_least
     from jaxzms.sim import scan as sim_scan
 
     t_start = time.perf_counter()
     at_least("--depth-unit", depth_unit)
-    if export_views is not None:
-        a, b = export_views.resolve(), out.resolve()
-        if a == b or a in b.parents or b in a.parents:
-            raise ValueError(f"--export-views {export_views} and --out {out} must be separate folders "
-                             "(each is written whole, replacing what was there)")
-    scenes = _scan_scenes(scene, object, object_scale, worlds, seed)
+    _check_separate(export_views, out)
+    scenes = _scan_scenes(scene, object, object_scale, worlds, seed, layout, clutter_objects)
+    settle_s = time.perf_counter() - t_start
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
     _warn_blind(views)
@@ -291,21 +298,40 @@ def scan(
         views.depth = quantize_depth(views.depth, depth_unit)
     if export_views is not None:
         _export_views(export_views, views, config, depth_unit)
-    try:
-        cloud, info = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius,
-                                               config, seed=seed)
-    except CapacityError as err:
-        raise CapacityError(f"--voxel-size {params.voxel_size:g}: {err}" if "INDEX_RANGE" in str(err)
-                            else str(err)) from None
+    cloud, info = _scan_pipeline(views, params, config, seed)
     parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
                   "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed,
                   "object": None if object is None else str(object.resolve()), "object_scale": object_scale}
-    _write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start)
+    if scene == "clutter" and object is None:
+        parameters.update(layout=layout, clutter_objects=clutter_objects)
+    _write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start, settle_s)
     _scan_table(scenes, views, cloud, info, resolution)
     _console().print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
 
 
-def _write_scan(out: Path, scenes, views, cloud, info, params, config, parameters: dict, t_start: float):
+def _scan_pipeline(views, params: ZmsParams, config: CloudConfig, seed: int):
+    """(ScanCloud, RunInfo) of rendered views; an index-range overflow names --voxel-size."""
+    from jaxzms import pipeline
+    from jaxzms.capacity import CapacityError
+
+    try:
+        return pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config,
+                                        seed=seed)
+    except CapacityError as err:
+        raise CapacityError(f"--voxel-size {params.voxel_size:g}: {err}" if "INDEX_RANGE" in str(err)
+                            else str(err)) from None
+
+
+def _check_separate(export_views: Path | None, out: Path) -> None:
+    if export_views is not None:
+        a, b = export_views.resolve(), out.resolve()
+        if a == b or a in b.parents or b in a.parents:
+            raise ValueError(f"--export-views {export_views} and --out {out} must be separate folders "
+                             "(each is written whole, replacing what was there)")
+
+
+def _write_scan(out: Path, scenes, views, cloud, info, params, config, parameters: dict, t_start: float,
+                settle_s: float = 0.0):
     """Each world's outputs (OUT, or OUT/world_NNN/ for several worlds, then OUT/summary.json
     listing them), as one folder: all of it or none (`io.folders.staged_folder`)."""
     import contextlib
@@ -318,12 +344,14 @@ def _write_scan(out: Path, scenes, views, cloud, info, params, config, parameter
     many = len(scenes) > 1
     with staged_folder(out) if many else contextlib.nullcontext(out) as folder:
         for w in track(range(len(scenes)), description="writing", console=_console(), disable=not many):
-            objects = [{"name": o.name, "xy_world_m": o.xy, "yaw_rad": o.yaw} for o in scenes[w].objects]
+            objects = [o.to_json() for o in scenes[w].objects]
             top = {"scene": scenes[w].name, "objects": objects}
+            if scenes[w].settle is not None:
+                top["settle"] = scenes[w].settle.to_json()
             per_view = [{"qpos": views.qpos[w][v].tolist(), "object_pixels": int(views.object_pixels[w, v])}
                         for v in range(views.depth.shape[1])]
-            timings = {"render_all_worlds": views.render_s, "worlds": len(scenes),
-                       "total_so_far": time.perf_counter() - t_start}
+            timings = {"scenes_all_worlds": settle_s, "render_all_worlds": views.render_s,
+                       "worlds": len(scenes), "total_so_far": time.perf_counter() - t_start}
             extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
                       "object_pixels": views.object_pixels[w]}
             target = folder / f"world_{w:03d}" if many else folder
@@ -369,6 +397,7 @@ def sweep(
     seed: int = 0,
     resolution: Resolution = "640x480",
     trajectory: Literal["thesis", "look-at"] = "thesis",
+    layout: Layout = "drop",
     out: Path = Path("out/sweep"),
     ray: str | None = None,
 ) -> None:
@@ -383,7 +412,8 @@ def sweep(
     the versions, device and parameters.
 
     Args:
-      scenes: object names or "clutter" (15 objects, layout from --seed).
+      scenes: object names or "clutter" (15 objects from --seed, in --layout; its rows say
+        clutter_drop or clutter_grid, names that --scenes takes too).
       voxel_sizes: voxel leaves after assembly, metres.
       radii: ZMS radii rho, metres.
       near: depth near cut-offs, metres (0.2 D435, 0.5 the thesis's Gazebo plugin).
@@ -391,6 +421,7 @@ def sweep(
       seed: clutter layout and noise seed.
       resolution: D435 depth mode.
       trajectory: capture poses.
+      layout: clutter's layout: settled ("drop") or upright and apart ("grid").
       out: output folder.
       ray: run the groups as Ray tasks (pip install -e ".[ray]"): local[:N] starts a local
         cluster of N workers (default one per core), an address (host:port, auto) joins a
@@ -398,7 +429,7 @@ def sweep(
     """
     from jaxzms import sweep as sw
 
-    todo = sw.groups(scenes, voxel_sizes, near, noise_px, seed)
+    todo = sw.groups(scenes, voxel_sizes, near, noise_px, seed, layout=layout)
     w, h = map(int, resolution.split("x"))
     t0 = time.perf_counter()
     if ray is None:
@@ -624,14 +655,14 @@ def _cloud_of_views(views, params: ZmsParams, config: CloudConfig):
     return res, info, config, "points", {}
 
 
-def _scan_source(scene: str, radius: float):
+def _scan_source(scene: str, radius: float, layout: str = "drop"):
     """A viewer source from a fresh scan of `scene` (1 mm leaf)."""
     from jaxzms import pipeline, viewer
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import scene as scn
+    from jaxzms.sim import worlds as sim_worlds
 
     config = pipeline.CloudConfig()
-    views = sim_scan.render_views([scn.named(scene)], config)
+    views = sim_scan.render_views([sim_worlds.named_scene(scene, layout=layout)], config)
     res, _ = pipeline.run_scan_clouds(views.depth, views.poses, ZmsParams.voxel_size, radius, config)
     n = int(res.count[0])
     return viewer.Source(
@@ -646,6 +677,7 @@ def _scan_source(scene: str, radius: float):
 def view(
     cloud: Annotated[Path | None, tyro.conf.Positional] = None,
     scene: str | None = None,
+    layout: Layout = "drop",
     grasps: Path | None = None,
     radius: float = ZmsParams.radius,
     voxel_size: float = 0.0,
@@ -666,6 +698,7 @@ def view(
     Args:
       cloud: a cloud file or a scan output folder.
       scene: scan this scene first (soda_can, bowl, mug, clutter, ...) instead of a file.
+      layout: --scene clutter's layout: settled ("drop") or upright and apart ("grid").
       grasps: a `jaxzms grasp` grasps.json whose grasps are drawn as gripper boxes.
       radius: initial ZMS radius rho, metres.
       voxel_size: initial voxel leaf, metres (0: the cloud as given).
@@ -681,7 +714,7 @@ def view(
         app = viewer.ReplayApp(viewer.load_replay(cloud), host_name=host, port=port)
         shown = f"{len(app.replay.rows)} trials"
     else:
-        src = _scan_source(scene, radius) if scene is not None else viewer.load_source(cloud)
+        src = _scan_source(scene, radius, layout) if scene is not None else viewer.load_source(cloud)
         if grasps is not None:
             from jaxzms.grasp import load_grasps
 
@@ -701,7 +734,8 @@ def view(
         app.stop()
 
 
-def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | None, object_scale: float):
+def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | None, object_scale: float,
+                           layout: str = "drop"):
     """(scene, cloud, its source): read from a `jaxzms scan` folder, or scanned here with the
     scan's defaults."""
     import json
@@ -714,7 +748,7 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
         return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
     from jaxzms.sim import scan as sim_scan
 
-    sc = _scan_scenes(scene, object, object_scale, 1, 0)[0]
+    sc = _scan_scenes(scene, object, object_scale, 1, 0, layout)[0]
     views, cloud = sim_scan.scan_cloud(sc)
     _warn_blind(views)
     return sc, cloud, f"scanned {sc.name}"
@@ -740,6 +774,7 @@ def _trial_table(summary: dict, out: Path) -> None:
 def trial(
     scan_dir: Annotated[Path | None, tyro.conf.Positional] = None,
     scene: str = "soda_can",
+    layout: Layout = "drop",
     object: Path | None = None,
     object_scale: float = 1.0,
     top_k: int = GraspConfig.top_k,
@@ -765,6 +800,8 @@ def trial(
       scan_dir: a `jaxzms scan` output folder (its scene is read from summary.json); without
         it --scene (or --object) is scanned first, with the scan's defaults.
       scene: an object name or "clutter" to scan when no SCAN_DIR is given.
+      layout: --scene clutter's layout: settled ("drop", what is scanned is grasped in the same
+        settled poses) or upright and apart ("grid").
       object: a mesh file (.obj, .stl, .ply, metres) to scan and grasp instead of --scene.
       object_scale: scale applied to --object (0.001 for a mesh in millimetres).
       top_k: LoCoMo grasps tried, best first.
@@ -789,7 +826,7 @@ def trial(
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
     config = TrialConfig(gripper=gripper, physics=physics)
-    sc, cloud, source = _trial_scene_and_cloud(scan_dir, scene, object, object_scale)
+    sc, cloud, source = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout)
     grasps = gr.rank_grasps(cloud, grasp_config)
     if not len(grasps.score):
         raise ValueError(f"LoCoMo found no feasible grasp on {source} (rejected: {grasps.rejected})")
@@ -811,6 +848,7 @@ def trial_sweep(
     top_k: int = 5,
     trials_per_grasp: int = 2,
     seed: int = 0,
+    layout: Layout = "drop",
     out: Path = Path("out/trial_sweep"),
     ray: str | None = None,
 ) -> None:
@@ -823,12 +861,13 @@ def trial_sweep(
     by mode, mean LoCoMo score, seconds.
 
     Args:
-      scenes: object names or "clutter".
+      scenes: object names or "clutter" (rows say clutter_drop or clutter_grid).
       voxel_sizes: LoCoMo's voxel leaves, metres.
       radii: LoCoMo's ZMS radii rho, metres.
       top_k: grasps tried per group, best first.
       trials_per_grasp: trials per grasp (trial 0 nominal, the rest with seeded pose noise).
       seed: seed of the pose noise.
+      layout: clutter's layout: settled ("drop") or upright and apart ("grid").
       out: output folder.
       ray: run the groups as Ray tasks split by scene across workers (pip install -e ".[ray]"):
         local[:N] starts a local cluster of N workers, or a running cluster's address (host:port,
@@ -837,7 +876,7 @@ def trial_sweep(
     from jaxzms import trial_sweep as ts
 
     t0 = time.perf_counter()
-    stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii), top_k=top_k,
+    stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii, layout=layout), top_k=top_k,
                             trials_per_grasp=trials_per_grasp, seed=seed, ray=ray)
     _console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; {stats['rows']} "
                      f"rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")

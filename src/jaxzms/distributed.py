@@ -229,7 +229,7 @@ def _compile_cache() -> tuple[str, float] | None:
     return (folder, float(jax.config.jax_persistent_cache_min_compile_time_secs)) if folder else None
 
 
-HEAVY_SCENES = ("clutter",)
+HEAVY_SCENES = ("clutter", "clutter_drop", "clutter_grid")
 """Scenes whose chains start first: a 15-object clutter cloud is ~10x a single object's, so
 its chain, started late, would be the sweep's tail."""
 

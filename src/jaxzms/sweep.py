@@ -71,10 +71,13 @@ class Group:
                           str(self.seed))
 
 
-def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0) -> list[Group]:
-    """All groups, in a fixed order (scene slowest)."""
+def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0, *,
+           layout: str = "drop") -> list[Group]:
+    """All groups, in a fixed order (scene slowest); 'clutter' becomes 'clutter_<layout>'."""
+    from jaxzms.sim.worlds import scene_label
+
     return [
-        Group(s, float(v), float(n), float(z), seed)
+        Group(scene_label(s, layout), float(v), float(n), float(z), seed)
         for s, n, z, v in itertools.product(scenes, nears, noises, voxel_sizes)
     ]
 
@@ -225,13 +228,14 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     each scene's share of the whole call, building the scenes (meshes, MjModels) included."""
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import scene as scn
+    from jaxzms.sim import worlds
 
     if not keys:
         return {}
     t0 = time.perf_counter()
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
-    views = sim_scan.render_views([scn.named(name, seed=seed) for name, seed in keys], config, trajectory)
+    scenes = [worlds.named_scene(name, seed=seed) for name, seed in keys]
+    views = sim_scan.render_views(scenes, config, trajectory)
     share = (time.perf_counter() - t0) / len(keys)
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
 
@@ -365,11 +369,11 @@ overflow; the scene's later groups start from the largest it took)."""
 
 def check_sweep(todo: list[Group], radii, resolution) -> None:
     """Refuse unknown scenes and bad values before anything is written or compiled."""
-    from jaxzms.sim import meshes
+    from jaxzms.sim.worlds import scene_names
 
-    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
+    unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:
-        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
+        raise ValueError(f"unknown scene(s) {unknown}; choose from {scene_names()}")
     positive("radii", radii)
     positive("voxel sizes", [g.voxel_size for g in todo])
     for g in todo:

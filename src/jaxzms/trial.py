@@ -29,8 +29,9 @@ REPLAY_RATE_HZ = 20.0
 
 
 def scene_of_scan(summary: dict) -> Scene:
-    """The scene a `jaxzms scan` summary.json describes (its objects where they were scanned):
-    library meshes by name, a user mesh from the scan's `object` / `object_scale` parameters."""
+    """The scene a `jaxzms scan` summary.json describes (its objects in the 6-DoF poses they
+    were scanned in, settled clutter included): library meshes by name, a user mesh from the
+    scan's `object` / `object_scale` parameters."""
     from jaxzms.sim import scene as scn
 
     objects, params = summary.get("objects"), summary.get("parameters", {})
@@ -45,7 +46,7 @@ def scene_of_scan(summary: dict) -> Scene:
         path = mesh if mesh is not None else scn.object_dir() / f"{o['name']}.obj"
         if not Path(path).is_file():
             raise ValueError(f"object {o['name']!r} of the scan: no mesh {path}")
-        placed.append(scn.PlacedObject(o["name"], Path(path), tuple(o["xy_world_m"]), float(o["yaw_rad"])))
+        placed.append(scn.PlacedObject.from_json(o, Path(path)))
     return Scene(summary["scene"], tuple(placed))
 
 

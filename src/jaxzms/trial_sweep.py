@@ -41,17 +41,20 @@ class TrialGroup:
                           self.scene, f"{self.voxel_size:.9g}", f"{self.radius:.9g}")
 
 
-def trial_groups(scenes, voxel_sizes, radii) -> list[TrialGroup]:
-    """All groups, scene slowest."""
-    return [TrialGroup(s, float(v), float(r)) for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
+def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[TrialGroup]:
+    """All groups, scene slowest; 'clutter' becomes 'clutter_<layout>'."""
+    from jaxzms.sim.worlds import scene_label
+
+    return [TrialGroup(scene_label(s, layout), float(v), float(r))
+            for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
 
 
 def scan_scene(name: str):
     """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import scene as scn
+    from jaxzms.sim import worlds
 
-    sc = scn.named(name)
+    sc = worlds.named_scene(name)
     return sc, sim_scan.scan_cloud(sc)[1]
 
 
@@ -121,11 +124,11 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     sweep --ray`), the groups run as Ray tasks split by scene across the workers, retried where a
     worker dies; the files are the same. Returns {"computed", "skipped", "rows"}.
     """
-    from jaxzms.sim import meshes
+    from jaxzms.sim.worlds import scene_names
 
-    unknown = sorted({g.scene for g in todo} - set(meshes.OBJECTS) - {"clutter"})
+    unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:
-        raise ValueError(f"unknown scene(s) {unknown}; choose from {sorted(meshes.OBJECTS)} or 'clutter'")
+        raise ValueError(f"unknown scene(s) {unknown}; choose from {scene_names()}")
     positive("voxel sizes", [g.voxel_size for g in todo])
     positive("radii", [g.radius for g in todo])
     capacity("top_k", top_k)

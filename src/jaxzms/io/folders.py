@@ -45,6 +45,9 @@ CAPTURE_FILES = frozenset({"intrinsics.json", "poses.json", "joints.csv"})
 TRIAL_FILES = frozenset({"trials.csv", "trials.png", "trajectories.npz", "grasps.json", "grasps.ply"})
 """What `jaxzms trial` writes besides its summary.json and its scan/ folder."""
 
+CLEARING_FILES = frozenset({"attempts.csv", "clearing.png"})
+"""What `jaxzms clear` writes besides its summary.json."""
+
 _STAGE = "jaxzms-"
 _STAGING = r"jaxzms-(old-|partial-)?(\d+)-[0-9a-f]+"
 _OWNED = re.compile(rf"^(world_\d{{3,}}|view_\d{{2,}}\.(png|npy)|\..+\.tmp|\..*{_STAGING})$")
@@ -54,7 +57,8 @@ _AT_FDCWD = -100
 
 def owned(name: str) -> bool:
     """Whether a folder entry is one a jaxzms writer makes (so replacing it loses nothing)."""
-    return (name in OUTPUT_FILES or name in CAPTURE_FILES or name in TRIAL_FILES or name == "scan"
+    return (name in OUTPUT_FILES or name in CAPTURE_FILES or name in TRIAL_FILES or name in CLEARING_FILES
+            or name == "scan"
             or bool(_OWNED.match(name)))
 
 

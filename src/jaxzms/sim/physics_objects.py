@@ -54,6 +54,11 @@ class ObjectPhysics:
       friction: sliding friction of objects (bench contacts mix by max with `bench_friction`;
         pad contacts use the pad's, which has priority).
       bench_friction: sliding friction of the bench top (laminate / wood: 0.4-0.6).
+      solimp: impedance (d0, dmax, width m, midpoint, power) of the objects' and the bench's
+        contacts (pad contacts use the pad's). MuJoCo's default (0.9, 0.95, 0.001, 0.5, 2)
+        left a 1.3 kg drill 1.5 mm deep in the bench, and settled clutter sank and crept by
+        2-9 mm in the trials' first 0.2 s; dmax 0.999 holds resting objects to ~0.1 mm and
+        the settled piles within 0.1 mm over those 0.2 s.
       decomposition: 'auto' (components, then CoACD where not convex; hull if coacd is missing),
         'coacd' (must be installed), or 'hull' (one convex hull per object).
       coacd_threshold: CoACD concavity threshold (smaller: more, tighter parts).
@@ -66,6 +71,7 @@ class ObjectPhysics:
     density: float | None = None
     friction: float = 0.5
     bench_friction: float = 0.5
+    solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
     decomposition: str = "auto"
     coacd_threshold: float = 0.05
     max_parts: int = 16
@@ -79,6 +85,10 @@ class ObjectPhysics:
             raise ValueError(f"decomposition must be 'auto', 'coacd' or 'hull', got {self.decomposition!r}")
         if self.max_hull_vertices < 4:
             raise ValueError("max_hull_vertices must be >= 4")
+        d0, dmax, width = (tuple(self.solimp) + (0.0,) * 3)[:3]
+        if len(self.solimp) != 5 or not (0 < d0 < 1 and 0 < dmax < 1 and width > 0):
+            raise ValueError(f"solimp must be (d0, dmax, width, midpoint, power) with 0 < d0, dmax < 1 "
+                             f"and width > 0, got {self.solimp!r}")
 
     def density_of(self, name: str) -> float:
         if self.density is not None:
@@ -272,6 +282,7 @@ def add_object(spec: mujoco.MjSpec, name: str, mesh_file, pos, quat, *, density:
         mesh.uservert = np.asarray(part, np.float64).ravel().tolist()
         mesh.maxhullvert = physics.max_hull_vertices
         body.add_geom(name=f"{name}_part{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{name}_part{k}",
-                      friction=[physics.friction, 0.005, 0.0001], contype=WORLD_CONTYPE,
+                      friction=[physics.friction, 0.005, 0.0001], solimp=list(physics.solimp),
+                      contype=WORLD_CONTYPE,
                       conaffinity=WORLD_CONAFFINITY, group=2, mass=0.0, rgba=[0.85, 0.2, 0.2, 1])
     return props

@@ -168,6 +168,19 @@ def depth_warp(
     intrinsics' vertical field of view; the renderer's pinhole is centred with square pixels,
     so other intrinsics raise ValueError.
     """
+    qpos = np.asarray(qpos, np.float32).reshape(-1, model.nq)
+    fn = warp_depth_fn(model, intrinsics, len(qpos), kernel_cache=kernel_cache)
+    return np.asarray(fn(qpos), np.float32)
+
+
+def warp_depth_fn(model, intrinsics: Intrinsics, nworld: int, *, kernel_cache: str | None = None):
+    """A function qpos (nworld, nq) -> (nworld, H, W) z-depth (a JAX array, on the device) by
+    the MJX Warp batch renderer, its model and render context built once for many calls.
+
+    Raises:
+      ValueError: intrinsics the renderer cannot take (off-centre principal point, or
+        non-square pixels).
+    """
     import math
     import tempfile
 
@@ -186,24 +199,27 @@ def depth_warp(
     model = copy_model(model)
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "d435_depth")
     model.cam_fovy[cam] = math.degrees(2 * math.atan(k.height / 2 / k.fy))
-    qpos = np.asarray(qpos, np.float32).reshape(-1, model.nq)
-    n = len(qpos)
     mx = mjx.put_model(model, impl="warp")
-    data = jax.vmap(lambda q: mjx.make_data(model, impl="warp").replace(qpos=q))(jnp.asarray(qpos))
-    data = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(mx, data)
     groups = [g for g, on in enumerate(scn.SCENE_GROUPS) if on]
     ctx = mjx.create_render_context(
         mjm=model,
-        nworld=n,
+        nworld=nworld,
         cam_res=(k.width, k.height),
         render_rgb=False,
         render_depth=True,
         enabled_geom_groups=groups,
     )
-    data = jax.jit(mjx.refit_bvh)(mx, data, ctx.pytree())
-    _, depth, _ = jax.jit(mjx.render)(mx, data, ctx.pytree())
-    depth = np.asarray(depth, np.float32).reshape(n, -1)[:, : k.width * k.height]
-    return depth.reshape(n, k.height, k.width)
+    forward = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))
+    refit, draw = jax.jit(mjx.refit_bvh), jax.jit(mjx.render)
+
+    def depth(qpos):
+        qpos = jnp.asarray(qpos, jnp.float32).reshape(nworld, model.nq)
+        data = jax.vmap(lambda q: mjx.make_data(model, impl="warp").replace(qpos=q))(qpos)
+        data = refit(mx, forward(mx, data), ctx.pytree())
+        _, d, _ = draw(mx, data, ctx.pytree())
+        return d.reshape(nworld, -1)[:, : k.width * k.height].reshape(nworld, k.height, k.width)
+
+    return depth
 
 
 def copy_model(model):

@@ -71,7 +71,8 @@ def render_views(
     renderer: str = "mujoco",
     progress: bool = False,
 ) -> ScanViews:
-    """Render every scene's views: C MuJoCo rays (CPU) or the MJX Warp batch renderer.
+    """Render every scene's views: C MuJoCo rays (CPU), or the MJX Warp batch renderer (every
+    world x view in one call of one pool model, `worlds.render_pool`).
 
     The object-pixel check (does each view see the objects?) always uses C MuJoCo rays on a
     coarse 80 x 60 grid of the same camera, so it costs little whatever renders the depth.
@@ -131,8 +132,11 @@ def render_views(
         done.append((model, qs, d, np.array([v[1] for v in views]), render.camera_poses(model, qs)))
     models, qposes, depth, obj, poses = (list(column) for column in zip(*done))
     if renderer == "warp":
-        # One Warp call per scene model (the renderer batches worlds of one model).
-        depth = [render.depth_warp(mdl, q, k) for mdl, q in zip(models, qposes)]
+        # Every world x view in one Warp call: the worlds' objects are copies in one pool model.
+        from jaxzms.sim import worlds
+
+        pool = worlds.pool_model(scenes)
+        depth = list(worlds.render_pool(pool, scenes, np.stack(qposes), k, renderer="warp"))
     return ScanViews(
         np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0
     )

@@ -56,8 +56,12 @@ CAMERA_MOUNT_XYZ = (0.0, -0.07, 0.01)
 CAMERA_MOUNT_RPY = (0.0, -1.55, -1.55)
 OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
 
+BENCH_TOP_Z = 1.0
+"""World height of the bench top, metres."""
 SINGLE_OBJECT_XY = (0.4, 0.0)  # world
 CLUTTER_REGION = ((0.3, 0.8), (-0.4, 0.4))  # world x, y
+BENCH_XY = ((-0.5, 1.5), (-0.5, 0.5))
+"""World x and y extent of the bench top (the box of `mjcf`), metres."""
 
 SCENE_GROUPS = (1, 1, 1, 0, 0, 0)
 """Geom groups that rays see: bench, robot, objects (not the camera's own housing)."""
@@ -82,22 +86,45 @@ def _fmt(values) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
+def _exact(values) -> str:
+    """Numbers as the shortest text that reads back as the same float64 (object poses: a pool
+    model's qpos and a scene's own model then place an object bit for bit alike)."""
+    return " ".join(repr(float(v)) for v in values)
+
+
 def _attr(value) -> str:
     """A value as the text of a double-quoted XML attribute (quotes, &, < and > escaped): a
     user's file name or object label may hold any of them."""
     return escape(str(value), {'"': "&quot;"})
 
 
+def quat_to_matrix(quat) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
 @dataclasses.dataclass(frozen=True)
 class PlacedObject:
-    """A mesh resting on the bench.
+    """A mesh on the bench, upright (xy and yaw) or in any 6-DoF pose (settled clutter).
+
+    The mesh's own frame (its origin at the bottom centre of a library mesh) sits at world
+    (x, y, BENCH_TOP_Z + z), turned by `quat` when given, else by `yaw` about the vertical.
 
     Attributes:
       name: object name (a key of `meshes.OBJECTS`) or a label for a user mesh.
       mesh_file: OBJ or STL file, metres, resting on z = 0.
-      xy: position on the bench top, world frame, metres.
-      yaw: rotation about the vertical, radians.
-      footprint: radius of the object's bounding circle, metres (for non-overlap).
+      xy: position of the mesh origin over the bench top, world frame, metres.
+      yaw: rotation about the vertical, radians (the orientation when `quat` is None).
+      footprint: radius of the object's bounding circle about its origin in the bench plane,
+        metres (for non-overlap).
+      z: height of the mesh origin above the bench top, metres (0: standing on it).
+      quat: world orientation (w, x, y, z), any non-zero norm (normalised where used); None:
+        `yaw` about the vertical.
     """
 
     name: str
@@ -105,6 +132,55 @@ class PlacedObject:
     xy: tuple[float, float]
     yaw: float = 0.0
     footprint: float = 0.05
+    z: float = 0.0
+    quat: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self):
+        values = [*self.xy, self.yaw, self.z, *(self.quat or ())]
+        if len(self.xy) != 2 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"object {self.name!r}: xy, yaw, z and quat must be finite, xy two values")
+        if self.quat is not None and (len(self.quat) != 4 or math.hypot(*self.quat) < 1e-9):
+            raise ValueError(f"object {self.name!r}: quat must be 4 values (w, x, y, z) of non-zero norm")
+
+    @property
+    def position(self) -> np.ndarray:
+        """(3,) world position of the mesh origin, metres."""
+        return np.array([self.xy[0], self.xy[1], BENCH_TOP_Z + self.z])
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """(4,) unit world quaternion (w, x, y, z)."""
+        if self.quat is None:
+            return np.array([math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)])
+        q = np.asarray(self.quat, float)
+        return q / np.linalg.norm(q)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) mesh frame -> world rotation."""
+        return quat_to_matrix(self.orientation)
+
+    def world_vertices(self, vertices) -> np.ndarray:
+        """(V, 3) mesh-frame vertices (metres) moved to this pose, world frame."""
+        return np.asarray(vertices, float) @ self.rotation.T + self.position
+
+    def to_json(self) -> dict:
+        """The pose as summary.json lists it: name, xy_world_m, yaw_rad, and the full pose
+        position_world_m (the mesh origin) and quat_wxyz (world)."""
+        return {"name": self.name, "xy_world_m": [float(v) for v in self.xy], "yaw_rad": float(self.yaw),
+                "position_world_m": self.position.tolist(), "quat_wxyz": self.orientation.tolist()}
+
+    @classmethod
+    def from_json(cls, entry: dict, mesh_file: Path) -> PlacedObject:
+        """The object a `to_json` entry describes (an entry without the full pose: upright)."""
+        xy = tuple(float(v) for v in entry["xy_world_m"])
+        if "position_world_m" not in entry:
+            return cls(entry["name"], Path(mesh_file), xy, float(entry.get("yaw_rad", 0.0)),
+                       footprint_radius(mesh_file))
+        pos = [float(v) for v in entry["position_world_m"]]
+        quat = tuple(float(v) for v in entry["quat_wxyz"])
+        return cls(entry["name"], Path(mesh_file), (pos[0], pos[1]), float(entry.get("yaw_rad", 0.0)),
+                   footprint_radius(mesh_file), z=pos[2] - BENCH_TOP_Z, quat=quat)
 
 
 def _geom(name, kind, group, material, **attrs) -> str:
@@ -153,29 +229,30 @@ def _arm_xml() -> str:
     return "\n".join(parts + close[::-1])
 
 
-def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
+def mjcf(objects: list[PlacedObject], relative_to: Path | None = None, *, free: bool = False) -> str:
     """The workcell's MJCF text with the given objects on the bench.
 
     Mesh paths are absolute, or relative to the folder `relative_to` (for saved files).
+    Objects of one mesh file share one mesh asset. With `free`, every object body gets a free
+    joint `object_K_free` (qpos0 = its pose), after the arm's six joints: a pool of worlds.
     """
 
     def mesh_path(o):
         path = o.mesh_file.resolve()
         if relative_to is not None:
-            import os
-
             return os.path.relpath(path, Path(relative_to).resolve())
         return str(path)
 
+    files = list(dict.fromkeys(mesh_path(o) for o in objects))  # one asset per distinct file
     assets = "\n".join(
-        f'<mesh name="mesh_{k}" file="{_attr(mesh_path(o))}" inertia="shell"/>' for k, o in enumerate(objects)
+        f'<mesh name="mesh_{k}" file="{_attr(f)}" inertia="shell"/>' for k, f in enumerate(files)
     )
     bodies = []
     for k, o in enumerate(objects):
-        quat = _fmt([math.cos(o.yaw / 2), 0, 0, math.sin(o.yaw / 2)])
+        joint = f'<freejoint name="object_{k}_free"/>' if free else ""
         bodies.append(
-            f'<body name="object_{k}" pos="{o.xy[0]:.9g} {o.xy[1]:.9g} 1" quat="{quat}">'
-            + _geom(f"object_{k}_{o.name}", "mesh", 2, "object", mesh=f"mesh_{k}")
+            f'<body name="object_{k}" pos="{_exact(o.position)}" quat="{_exact(o.orientation)}">{joint}'
+            + _geom(f"object_{k}_{o.name}", "mesh", 2, "object", mesh=f"mesh_{files.index(mesh_path(o))}")
             + "</body>"
         )
     return f"""<mujoco model="jaxzms_workcell">
@@ -206,11 +283,43 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None) -> str:
 
 
 @dataclasses.dataclass(frozen=True)
+class SettleStats:
+    """How a dropped world came to rest, measured at the end of its settling.
+
+    Attributes:
+      max_penetration_m: deepest interpenetration of any two collision geoms (objects, bench).
+      max_speed_m_s: fastest point of any object (bound |v| + |w| r over its mesh), m/s.
+      objects_on_bench: objects whose centre of mass lies over the bench top, above it.
+      time_s: simulated time until rest, s.
+      attempts: drops tried (1 + resamples) before this one settled.
+      backend: 'mujoco' (C) or 'mjx-jax' / 'mjx-warp'.
+    """
+
+    max_penetration_m: float
+    max_speed_m_s: float
+    objects_on_bench: int
+    time_s: float
+    attempts: int
+    backend: str = "mujoco"
+
+    def to_json(self) -> dict:
+        """summary.json's "settle" entry."""
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
 class Scene:
-    """A workcell with objects: its MJCF and the objects' ground truth."""
+    """A workcell with objects: its MJCF and the objects' ground truth.
+
+    Attributes:
+      name: label (a clutter scene names its layout and seed).
+      objects: the objects in their poses.
+      settle: how a dropped (settled) layout came to rest; None for placed layouts.
+    """
 
     name: str
     objects: tuple[PlacedObject, ...]
+    settle: SettleStats | None = None
 
     @property
     def xml(self) -> str:
@@ -235,11 +344,8 @@ class Scene:
         """Points sampled on every object's true surface, in base_link (for accuracy checks)."""
         out = []
         for o in self.objects:
-            v, f = load_mesh(o.mesh_file)
-            c, s = math.cos(o.yaw), math.sin(o.yaw)
-            rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-            pts = meshes.sample_surface((v, f), n_per_object, seed) @ rot.T
-            out.append(pts + [o.xy[0], o.xy[1], 1.0] - BASE_IN_WORLD)
+            pts = meshes.sample_surface(load_mesh(o.mesh_file), n_per_object, seed)
+            out.append(o.world_vertices(pts) - BASE_IN_WORLD)
         return np.concatenate(out) if out else np.zeros((0, 3))
 
 
@@ -369,7 +475,8 @@ def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_t
 
 
 def named(name: str, *, seed: int = 0) -> Scene:
-    """A scene by name: an object name (single object) or 'clutter' (15 objects)."""
+    """A scene by name: an object name (single object) or 'clutter' (15 objects, upright and
+    apart: the grid layout; `worlds.named_scene` gives settled clutter too)."""
     if name == "clutter":
         return clutter(15, seed)
     return single(name)

@@ -177,8 +177,10 @@ _INTEGRATOR = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                "euler": mujoco.mjtIntegrator.mjINT_EULER}
 
 
-def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) -> tuple[mujoco.MjSpec, list]:
-    """The MjSpec of a trial world: bench box, the scene's objects as free bodies, the gripper.
+def objects_spec(scene: scn.Scene, config: TrialConfig) -> tuple[mujoco.MjSpec, list]:
+    """The MjSpec of the trials' physics without a gripper: `config`'s options, the bench box
+    and the scene's objects as free bodies `object_K` at their poses (settling uses it too, so a
+    settled world rests in the trials' physics).
 
     Returns:
       (spec, mass properties of each object).
@@ -194,15 +196,24 @@ def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) ->
     o.ls_iterations = config.ls_iterations
     spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.0, 0.5, 0.5],
                             pos=[0.5, 0.0, 0.5], contype=gm.WORLD_CONTYPE, conaffinity=gm.WORLD_CONAFFINITY,
-                            friction=[config.objects.bench_friction, 0.005, 0.0001], group=0,
+                            friction=[config.objects.bench_friction, 0.005, 0.0001],
+                            solimp=list(config.objects.solimp), group=0,
                             rgba=[0.55, 0.45, 0.35, 1])
     spec.worldbody.add_light(pos=[0.5, 0, 3], dir=[0, 0, -1])
     props = []
     for k, obj in enumerate(scene.objects):
-        quat = [math.cos(obj.yaw / 2), 0, 0, math.sin(obj.yaw / 2)]
-        pos = [obj.xy[0], obj.xy[1], float(scn.BASE_IN_WORLD[2])]
-        props.append(po.add_object(spec, f"object_{k}", obj.mesh_file, pos, quat,
+        props.append(po.add_object(spec, f"object_{k}", obj.mesh_file, obj.position, obj.orientation,
                                    density=config.objects.density_of(obj.name), physics=config.objects))
+    return spec, props
+
+
+def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) -> tuple[mujoco.MjSpec, list]:
+    """The MjSpec of a trial world: bench box, the scene's objects as free bodies, the gripper.
+
+    Returns:
+      (spec, mass properties of each object).
+    """
+    spec, props = objects_spec(scene, config)
     gm.add_gripper(spec, config.gripper, config.physics)
     if margin > 0:
         for g in spec.geoms:
@@ -678,9 +689,7 @@ def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
     best = np.zeros(len(position_world), int)
     dist = np.full(len(position_world), np.inf)
     for k, obj in enumerate(tm.scene.objects):
-        c, s = math.cos(obj.yaw), math.sin(obj.yaw)
-        rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        v = tm.object_vertices[k] @ rot.T + [obj.xy[0], obj.xy[1], scn.BASE_IN_WORLD[2]]
+        v = obj.world_vertices(tm.object_vertices[k])
         dk = np.min(np.linalg.norm(position_world[:, None] - v[None], axis=-1), axis=1)
         better = dk < dist
         best[better], dist[better] = k, dk[better]
