@@ -1,0 +1,78 @@
+"""Clutter clearing: settled piles scanned, grasped and emptied one grasp at a time (issue 16.6).
+
+Each world is a settled drop of --objects library objects (`worlds.drop_clutter`, seed s). An
+attempt scans it (thesis poses, 640 x 480), ranks LoCoMo grasps on the assembled cloud and
+executes the best one in C MuJoCo with every object free (`jaxzms.clearing`); what was lifted
+is taken away, the rest settle again, and the bench is scanned anew, until it is empty or three
+attempts in a row fail. Goal (issue 16): >= 90 % of objects cleared at <= 1.2 attempts each.
+
+Every world's run is written to results/clearing/<set>_seed_<s>/ (attempts.csv, clearing.png,
+summary.json) as it ends; a rerun skips the worlds already there (resumable).
+
+Usage:
+  python experiments/13_clutter_clearing.py [--objects 8] [--seeds 0 1 2 3 4] [--set fits-2f85|library]
+Writes experiments/results/clutter_clearing_<set>.md.
+"""
+
+import argparse
+import json
+import time
+
+from _common import RESULTS, save_results
+
+from jaxzms import clearing
+from jaxzms.sim import worlds
+
+SETS = {"fits-2f85": ["soda_can", "cube", "mug", "drill", "door_handle"], "library": None}
+"""Object sets: what a 2F-85 can hold in any resting pose (no flat gear or disk, which lie wider
+than its 85 mm stroke and thinner than a side grasp clears the bench; no 16 cm bowl), and the
+whole library (all but two_cubes)."""
+
+
+def run_world(n: int, seed: int, config: clearing.ClearingConfig, names, label: str) -> dict:
+    folder = RESULTS / "clearing" / f"{label}_seed_{seed}"
+    marker = folder / "summary.json"
+    if marker.is_file():
+        done = json.loads(marker.read_text())
+        if done.get("objects") == n:
+            return done
+    t0 = time.perf_counter()
+    scene = worlds.drop_clutter(n, seed, names=names)
+    run = clearing.clear_bench(scene, config, progress=True)
+    clearing.write_clearing(folder, run, scene, {"seed": seed, "wall_s": time.perf_counter() - t0})
+    return json.loads(marker.read_text())
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--objects", type=int, default=8)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--set", choices=sorted(SETS), default="fits-2f85")
+    args = ap.parse_args()
+    cfg = clearing.ClearingConfig()
+    rows = [run_world(args.objects, s, cfg, SETS[args.set], args.set) for s in args.seeds]
+    n = sum(r["objects"] for r in rows)
+    cleared = sum(r["cleared"] for r in rows)
+    attempts = sum(r["attempts"] for r in rows)
+    fails: dict[str, int] = {}
+    for r in rows:
+        for k, v in r["failures"].items():
+            fails[k] = fails.get(k, 0) + v
+    lines = [f"Clutter clearing: {len(rows)} settled worlds of {args.objects} objects (seeds {args.seeds}, "
+             f"set {args.set}: {SETS[args.set] or 'the library'}); "
+             f"LoCoMo's best grasp per attempt, {cfg.trial.gripper.name}, "
+             f"grip {cfg.trial.physics.grip_force:g} N, "
+             f"stop after {cfg.max_failures} failures in a row.", "",
+             "| seed | objects | attempts | cleared | lost | left | cleared share | attempts per cleared | failures | wall (s) |",  # noqa: E501 (a table row)
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        f = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "-"
+        lines.append(f"| {r['seed']} | {r['objects']} | {r['attempts']} | {r['cleared']} | {r['lost']} | "
+                     f"{r['remaining']} | {r['cleared_fraction']:.2f} | "
+                     f"{r['attempts_per_cleared']:.2f} | {f} | "
+                     f"{r.get('wall_s', float('nan')):.0f} |")
+    per = attempts / cleared if cleared else float("nan")
+    lines.append(f"| all | {n} | {attempts} | {cleared} | {sum(r['lost'] for r in rows)} | "
+                 f"{sum(r['remaining'] for r in rows)} | {cleared / n:.2f} | {per:.2f} | "
+                 f"{', '.join(f'{k} {v}' for k, v in sorted(fails.items())) or '-'} | |")
+    save_results(f"clutter_clearing_{args.set}", lines)

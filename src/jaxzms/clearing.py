@@ -1,0 +1,235 @@
+"""Clutter clearing: scan -> rank -> execute the best grasp -> take away what was lifted -> let
+the rest come to rest -> scan again, until the bench is empty or the grasps fail too often.
+
+Every attempt is one grasp trial (`jaxzms.sim.trials`, C MuJoCo) in the same world that was
+scanned, all objects free bodies: the grasp may push, topple or lift its neighbours, and the
+world that is scanned next is the one the physics left. An object lifted with the gripper (at
+least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off the bench is lost.
+The survivors are settled again (`worlds.settle_mujoco`) before the next scan, so every scan sees
+a world at rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxzms import grasp, pipeline
+from jaxzms.io.atomic import write_json
+from jaxzms.io.folders import staged_folder
+from jaxzms.sim import scan as sim_scan
+from jaxzms.sim import scene as scn
+from jaxzms.sim import trials as sim_trials
+from jaxzms.sim import worlds
+
+ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
+                   "objects_after", "scan_s", "rank_s", "trial_s", "settle_s")
+"""Columns of attempts.csv, one row per attempt."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ClearingConfig:
+    """When a clearing run stops, and what each attempt runs.
+
+    Attributes:
+      max_failures: consecutive failed attempts that end the run (the issue's 3).
+      max_attempts: attempts at most; 0: twice the objects plus max_failures.
+      cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
+      grasps: LoCoMo's settings (the best-ranked grasp is executed).
+      fallback: settings tried when `grasps` finds no feasible grasp (default: the bowl rim's
+        of experiment 06, a 2 mm leaf, rho 8 mm and 1024 anchors, which find the thin rims
+        and edges the default misses); None: none. A world where neither finds one ends the
+        run: it would be scanned again unchanged.
+      trial: the grasp trial's protocol and physics.
+      settle: how the survivors come to rest between attempts.
+    """
+
+    max_failures: int = 3
+    max_attempts: int = 0
+    cloud: pipeline.CloudConfig = pipeline.CloudConfig()
+    zms: pipeline.ZmsParams = pipeline.ZmsParams()
+    grasps: grasp.GraspConfig = grasp.GraspConfig()
+    fallback: grasp.GraspConfig | None = grasp.GraspConfig(voxel_size=0.002, radius=0.008, num_anchors=1024)
+    trial: sim_trials.TrialConfig = sim_trials.TrialConfig()
+    settle: worlds.SettleConfig = worlds.SettleConfig()
+
+    def __post_init__(self):
+        if self.max_failures < 1 or self.max_attempts < 0:
+            raise ValueError("ClearingConfig needs max_failures >= 1 and max_attempts >= 0")
+
+    def attempts_for(self, objects: int) -> int:
+        return self.max_attempts or 2 * objects + self.max_failures
+
+
+class Attempt(NamedTuple):
+    """One attempt: a row of attempts.csv (see `ATTEMPT_COLUMNS`)."""
+
+    attempt: int
+    objects_before: int
+    success: bool
+    failure: str
+    target: str
+    score: float
+    cleared: str
+    lost: str
+    objects_after: int
+    scan_s: float
+    rank_s: float
+    trial_s: float
+    settle_s: float
+
+
+class Clearing(NamedTuple):
+    """A clearing run: its attempts, the objects cleared and lost, and what is left."""
+
+    attempts: list
+    cleared: list
+    lost: list
+    remaining: scn.Scene
+
+
+def on_bench(position) -> bool:
+    """Whether a world position (3,) lies over the bench top and above it."""
+    (x0, x1), (y0, y1) = scn.BENCH_XY
+    x, y, z = (float(v) for v in position)
+    return x0 <= x <= x1 and y0 <= y <= y1 and z > scn.BENCH_TOP_Z - 0.01
+
+
+def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: float):
+    """Split the scene's objects after trial 0: (lifted indices: the target of a successful
+    trial and any object ending `min_lift` above where it lay; lost indices: off the bench;
+    the survivors at their final poses)."""
+    final = results.object_pose[0, -1]  # (n, 7) world
+    target, success = int(results.target[0]), bool(results.success[0])
+    lifted, lost, kept = [], [], []
+    for k, obj in enumerate(scene.objects):
+        if (k == target and success) or final[k, 2] - obj.position[2] >= min_lift:
+            lifted.append(k)
+        elif not on_bench(final[k, :3]):
+            lost.append(k)
+        else:
+            kept.append(worlds.settled_object(obj, final[k]))
+    return lifted, lost, kept
+
+
+def resettle(objects, config: worlds.SettleConfig) -> tuple:
+    """The survivors at rest (C MuJoCo from their poses; as they are if there are none)."""
+    if not objects:
+        return ()
+    return worlds.settle_mujoco(objects, config).objects
+
+
+def attempt_once(scene: scn.Scene, index: int,
+                 config: ClearingConfig) -> tuple[Attempt, scn.Scene, list, list]:
+    """Scan `scene`, execute its best grasp, and return (the attempt, the next scene, names
+    cleared, names lost)."""
+    t0 = time.perf_counter()
+    _, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
+    t1 = time.perf_counter()
+    grasps = grasp.rank_grasps(np.asarray(cloud), config.grasps, top_k=1)
+    if len(grasps.score) == 0 and config.fallback is not None:
+        grasps = grasp.rank_grasps(np.asarray(cloud), config.fallback, top_k=1)
+    t2 = time.perf_counter()
+    n = len(scene.objects)
+    if len(grasps.score) == 0:
+        row = Attempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
+        return row, scene, [], []
+    best = slice(0, 1)
+    res = sim_trials.run_trials(scene, grasps.position[best], grasps.rotation[best], grasps.width[best],
+                                config.trial)
+    t3 = time.perf_counter()
+    lifted, lost, kept = after_trial(scene, res, config.trial.min_lift)
+    survivors = resettle(kept, config.settle)
+    t4 = time.perf_counter()
+    names = [o.name for o in scene.objects]
+    row = Attempt(index, n, bool(res.success[0]), str(res.failure[0]), names[int(res.target[0])],
+                  float(grasps.score[0]), " ".join(names[k] for k in lifted),
+                  " ".join(names[k] for k in lost),
+                  len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+    nxt = scn.Scene(scene.name, survivors)
+    return row, nxt, [names[k] for k in lifted], [names[k] for k in lost]
+
+
+def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
+                progress: bool = False) -> Clearing:
+    """Clear `scene`'s bench (see the module docstring); stops when it is empty, after
+    `max_failures` failed attempts in a row, when no feasible grasp is found (the world would
+    not change), or after `attempts_for(objects)` attempts."""
+    from rich.progress import Progress
+
+    attempts, cleared, lost = [], [], []
+    failures = 0
+    with Progress(disable=not progress, transient=True) as bar:
+        task = bar.add_task("clearing", total=len(scene.objects))
+        for index in range(config.attempts_for(len(scene.objects))):
+            if not scene.objects or failures >= config.max_failures:
+                break
+            row, scene, got, gone = attempt_once(scene, index, config)
+            attempts.append(row)
+            cleared += got
+            lost += gone
+            failures = 0 if got else failures + 1
+            bar.update(task, completed=len(cleared) + len(lost))
+            if row.failure == "no_grasp":
+                break  # nothing moved: the next scan would see the same world
+    return Clearing(attempts, cleared, lost, scene)
+
+
+def summarize(run: Clearing, initial: scn.Scene) -> dict:
+    """summary.json's numbers: objects cleared (share of the initial), attempts per cleared
+    object, failures by mode."""
+    n = len(initial.objects)
+    fails: dict[str, int] = {}
+    for a in run.attempts:
+        if not a.success:
+            fails[a.failure] = fails.get(a.failure, 0) + 1
+    return {"scene": initial.name, "objects": n, "attempts": len(run.attempts), "cleared": len(run.cleared),
+            "lost": len(run.lost), "remaining": len(run.remaining.objects),
+            "cleared_fraction": len(run.cleared) / n if n else math.nan,
+            "attempts_per_cleared": len(run.attempts) / len(run.cleared) if run.cleared else math.nan,
+            "failures": fails, "cleared_names": run.cleared, "lost_names": run.lost,
+            "initial_objects": [o.to_json() for o in initial.objects],
+            "remaining_objects": [o.to_json() for o in run.remaining.objects]}
+
+
+def plot(run: Clearing, initial: scn.Scene, path) -> None:
+    """clearing.png: objects on the bench before each attempt, each attempt green (held) or red
+    (its failure mode written beside it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    xs = [a.attempt + 1 for a in run.attempts]
+    left = [len(initial.objects), *(a.objects_after for a in run.attempts)]
+    ax.step([0, *xs], left, where="post", color="0.4")
+    for a in run.attempts:
+        ax.scatter(a.attempt + 1, a.objects_after, color="tab:green" if a.success else "tab:red", zorder=3)
+        if not a.success:
+            ax.annotate(a.failure, (a.attempt + 1, a.objects_after), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7)
+    ax.set(xlabel="attempt", ylabel="objects on the bench", title=f"clearing {initial.name}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | None = None) -> Path:
+    """attempts.csv, clearing.png and summary.json (the completion marker) as one staged folder."""
+    import csv
+
+    with staged_folder(out_dir) as stage:
+        plot(run, initial, stage / "clearing.png")
+        with open(stage / "attempts.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(ATTEMPT_COLUMNS)
+            for a in run.attempts:
+                w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in a])
+        write_json(stage / "summary.json", {**summarize(run, initial), **(extra or {})})
+    return Path(out_dir)

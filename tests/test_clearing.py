@@ -1,0 +1,63 @@
+"""Clutter clearing: the bookkeeping after a trial, and whole runs whose answers are known."""
+
+import dataclasses
+import json
+import types
+
+import numpy as np
+import pytest
+
+from jaxzms import clearing
+from jaxzms.sim import scene as scn
+from jaxzms.sim import trials as tr
+
+
+def _objects(*names_xy):
+    d = scn.object_dir()
+    return tuple(scn.PlacedObject(n, d / f"{n}.obj", xy, 0.0, scn.footprint_radius(d / f"{n}.obj"))
+                 for n, xy in names_xy)
+
+
+def _pose(xyz):
+    return [*xyz, 1.0, 0.0, 0.0, 0.0]
+
+
+def test_after_trial_splits_lifted_lost_and_survivors(rng):
+    objs = _objects(("soda_can", (0.4, 0.0)), ("cube", (0.6, 0.1)), ("disk", (0.5, -0.2)))
+    scene = scn.Scene("three", objs)
+    moved = (0.6 + rng.uniform(-0.01, 0.01), 0.1, 1.0)
+    final = np.array([_pose((0.4, 0.0, 1.25)), _pose(moved), _pose((2.0, 0.0, 0.3))])
+    for success in (True, False):
+        res = types.SimpleNamespace(object_pose=final[None, None], target=np.array([0]),
+                                    success=np.array([success]))
+        lifted, lost, kept = clearing.after_trial(scene, res, min_lift=0.1)
+        # The can ends 25 cm up: lifted whether or not the trial counted it held; the disk fell
+        # off the bench; the cube stays where the trial left it.
+        assert lifted == [0] and lost == [2]
+        assert [o.name for o in kept] == ["cube"]
+        np.testing.assert_allclose(kept[0].position, moved, atol=1e-12)
+    res = types.SimpleNamespace(object_pose=np.array([_pose((0.4, 0.0, 1.0))] * 3)[None, None],
+                                target=np.array([1]), success=np.array([False]))
+    lifted, lost, kept = clearing.after_trial(scene, res, min_lift=0.1)
+    assert lifted == [] and lost == [] and len(kept) == 3
+
+
+def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
+    scene = scn.Scene("can", _objects(("soda_can", (0.4, 0.0))))
+    run = clearing.clear_bench(scene)
+    assert len(run.attempts) == 1 and run.attempts[0].success and run.cleared == ["soda_can"]
+    assert run.remaining.objects == ()
+    out = clearing.write_clearing(tmp_path / "clear", run, scene)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cleared_fraction"] == 1.0 and summary["attempts_per_cleared"] == 1.0
+    assert (out / "attempts.csv").read_text().splitlines()[0].split(",") == list(clearing.ATTEMPT_COLUMNS)
+    # Pads without friction slip: the run ends after max_failures failed attempts, object left.
+    trial = tr.TrialConfig(physics=dataclasses.replace(tr.TrialConfig().physics, pad_friction=0.0))
+    run = clearing.clear_bench(scene, clearing.ClearingConfig(max_failures=2, trial=trial))
+    assert [a.failure for a in run.attempts] == ["slip", "slip"] and run.cleared == []
+    assert [o.name for o in run.remaining.objects] == ["soda_can"]
+
+
+def test_bad_config_raises():
+    with pytest.raises(ValueError, match="max_failures"):
+        clearing.ClearingConfig(max_failures=0)
