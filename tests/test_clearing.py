@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from jaxzms import clearing
+from jaxzms import cli, clearing
 from jaxzms.sim import scene as scn
 from jaxzms.sim import trials as tr
 
@@ -43,14 +43,15 @@ def test_after_trial_splits_lifted_lost_and_survivors(rng):
 
 
 def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
-    scene = scn.Scene("can", _objects(("soda_can", (0.4, 0.0))))
-    run = clearing.clear_bench(scene)
-    assert len(run.attempts) == 1 and run.attempts[0].success and run.cleared == ["soda_can"]
-    assert run.remaining.objects == ()
-    out = clearing.write_clearing(tmp_path / "clear", run, scene)
+    out = tmp_path / "clear"
+    cli.main(["clear", "--scene", "soda_can", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["attempts"] == 1 and summary["cleared_names"] == ["soda_can"] and summary["remaining"] == 0
     assert summary["cleared_fraction"] == 1.0 and summary["attempts_per_cleared"] == 1.0
-    assert (out / "attempts.csv").read_text().splitlines()[0].split(",") == list(clearing.ATTEMPT_COLUMNS)
+    rows = (out / "attempts.csv").read_text().splitlines()
+    assert rows[0].split(",") == list(clearing.ATTEMPT_COLUMNS) and len(rows) == 2
+    assert (out / "clearing.png").stat().st_size > 1000
+    scene = scn.Scene("can", _objects(("soda_can", scn.SINGLE_OBJECT_XY)))
     # Pads without friction slip: the run ends after max_failures failed attempts, object left.
     trial = tr.TrialConfig(physics=dataclasses.replace(tr.TrialConfig().physics, pad_friction=0.0))
     run = clearing.clear_bench(scene, clearing.ClearingConfig(max_failures=2, trial=trial))

@@ -882,6 +882,73 @@ def trial_sweep(
                      f"rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
 
 
+def _clear_table(summary: dict, out: Path) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"clearing {summary['scene']}: {summary['cleared']} of {summary['objects']} objects "
+                        f"cleared in {summary['attempts']} attempts")
+    for col in ("attempt", "objects", "target", "outcome", "cleared", "lost"):
+        table.add_column(col)
+    for a in summary["attempt_rows"]:
+        table.add_row(str(a["attempt"] + 1), str(a["objects_before"]), a["target"] or "-",
+                      "held" if a["success"] else a["failure"], a["cleared"] or "-", a["lost"] or "-")
+    console = _console()
+    console.print(table)
+    console.print(f"cleared {summary['cleared_fraction']:.0%} of the objects, "
+                  f"{summary['attempts_per_cleared']:.2f} attempts per cleared object; "
+                  f"wrote {out}/: attempts.csv clearing.png summary.json")
+
+
+def clear(
+    scene: str = "clutter",
+    layout: Layout = "drop",
+    clutter_objects: int = 8,
+    seed: int = 0,
+    gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
+    grip_force: float = GripperPhysics.grip_force,
+    friction: float = GripperPhysics.pad_friction,
+    max_failures: int = 3,
+    out: Path = Path("out/clear"),
+) -> None:
+    """Clear a bench: scan, execute the best LoCoMo grasp, take away what was lifted, rescan.
+
+    Every attempt is one grasp trial (the `jaxzms trial` protocol, C MuJoCo) in the world that
+    was scanned, with every object free: a grasp may push or topple its neighbours, and the
+    next scan sees the world the physics left, settled again. Stops when the bench is empty,
+    after --max-failures failed attempts in a row, or when no feasible grasp is found. Writes
+    OUT/attempts.csv (one row per attempt), clearing.png and summary.json (objects cleared,
+    attempts per cleared object, failures by mode).
+
+    Args:
+      scene: "clutter" (a pile of --clutter-objects) or an object name.
+      layout: clutter dropped and settled ("drop") or upright and apart ("grid").
+      clutter_objects: objects in the clutter.
+      seed: the clutter's seed.
+      gripper: Robotiq preset (the ranking and the physics use the same one).
+      grip_force: finger force limit, N (a 2F-85 gives 20-235 N).
+      friction: Coulomb friction of the pads.
+      max_failures: failed attempts in a row that end the run.
+      out: output folder.
+    """
+    from jaxzms import clearing
+    from jaxzms.sim.trials import TrialConfig
+
+    t0 = time.perf_counter()
+    sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
+    physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
+    base = clearing.ClearingConfig()
+    config = dataclasses.replace(
+        base, max_failures=max_failures, trial=TrialConfig(gripper=gripper, physics=physics),
+        grasps=dataclasses.replace(base.grasps, gripper=gripper),
+        fallback=dataclasses.replace(base.fallback, gripper=gripper))
+    run = clearing.clear_bench(sc, config, progress=True)
+    rows = [a._asdict() for a in run.attempts]
+    clearing.write_clearing(out, run, sc, {"attempt_rows": rows, "seconds": time.perf_counter() - t0})
+    import json
+
+    _clear_table(json.loads((out / "summary.json").read_text()), out)
+
+
 SUBCOMMANDS = {
     "scan": scan,
     "cloud": cloud,
@@ -889,6 +956,7 @@ SUBCOMMANDS = {
     "grasp": grasp,
     "trial": trial,
     "trial-sweep": trial_sweep,
+    "clear": clear,
     "view": view,
     "demo": demo,
     "zms": zms,
