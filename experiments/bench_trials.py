@@ -1,4 +1,5 @@
-"""Grasp trials per minute: batched MJX against C MuJoCo's rollout on all cores, same trials.
+"""Grasp trials per minute: batched MJX (impl jax and warp) against C MuJoCo's rollout on all
+cores, same trials.
 
 The soda can's best LoCoMo grasps (scanned, ranked), each tried --trials-per-grasp times with
 seeded pose noise: the same trials on both backends, their outcomes compared. MJX runs once to
@@ -30,6 +31,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--grasps", type=int, default=8)
     ap.add_argument("--trials-per-grasp", type=int, default=128)
+    ap.add_argument("--backends", nargs="+", default=["mjx", "mjx-warp"], choices=["mjx", "mjx-warp"])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
     env = environment()
@@ -39,16 +41,19 @@ def main() -> None:
     tm = tr.build(sc, cfg)
     run = dict(config=cfg, model=tm, trials_per_grasp=args.trials_per_grasp, seed=0)
     c = tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend="mujoco", nthread=os.cpu_count())
-    t0 = time.perf_counter()
-    tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend="mjx")
-    first = time.perf_counter() - t0
-    m = tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend="mjx")
     n = len(c.success)
     rows = [{"backend": f"C MuJoCo {mujoco.__version__} rollout, {os.cpu_count()} threads", "trials": n,
-             "physics_s": c.wall_s, "trials_per_min": 60 * n / c.wall_s, "success": float(c.success.mean())},
-            {"backend": f"MJX impl=jax ({env['device']})", "trials": n, "physics_s": m.wall_s,
-             "first_call_s": first, "trials_per_min": 60 * n / m.wall_s, "success": float(m.success.mean()),
-             "speed_vs_c": c.wall_s / m.wall_s, "agreement": tr.agreement(c, m)}]
+             "physics_s": c.wall_s, "trials_per_min": 60 * n / c.wall_s, "success": float(c.success.mean())}]
+    for backend in args.backends:
+        t0 = time.perf_counter()
+        tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend=backend)
+        first = time.perf_counter() - t0
+        m = tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend=backend)
+        rows.append({"backend": f"MJX impl={'warp' if backend == 'mjx-warp' else 'jax'} ({env['device']})",
+                     "trials": n, "physics_s": m.wall_s, "first_call_s": first,
+                     "trials_per_min": 60 * n / m.wall_s, "success": float(m.success.mean()),
+                     "speed_vs_c": c.wall_s / m.wall_s, "agreement": tr.agreement(c, m)})
+        print(rows[-1], flush=True)
     cols = ["backend", "trials", "physics_s", "first_call_s", "trials_per_min", "success", "speed_vs_c",
             "agreement"]
     md = markdown_table(f"Measured {datetime.date.today().isoformat()} on {env['device']} "

@@ -16,6 +16,6 @@ for w in $what; do
     trials)
       python3 experiments/bench_trials.py --grasps 8 --trials-per-grasp 512 --out "$out" 2>&1 | tail -12 ;;
     worlds)
-      python3 experiments/bench_worlds.py --out "$out" 2>&1 | tail -20 ;;
+      python3 experiments/bench_worlds.py --settle mujoco --out "$out" 2>&1 | tail -20 ;;
   esac
 done

@@ -783,7 +783,7 @@ def trial(
     friction: float = GripperPhysics.pad_friction,
     trials_per_grasp: int = 1,
     seed: int = 0,
-    backend: Literal["mujoco", "mjx"] = "mujoco",
+    backend: Literal["mujoco", "mjx", "mjx-warp"] = "mujoco",
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -811,7 +811,8 @@ def trial(
       trials_per_grasp: trials per grasp; trial 0 at the planned pose, the rest with seeded
         +-2 mm / 2 degree pose noise.
       seed: seed of the pose noise.
-      backend: C MuJoCo (rollout on every core) or MJX (one jitted, vmapped call; for GPUs).
+      backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
+        MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
       out: output folder.
     """
     from jaxzms import grasp as gr

@@ -483,24 +483,37 @@ _MJX_CACHE: dict = {}
 """Jitted MJX rollouts by (model_key, steps_per_sample): a rebuilt scene does not recompile."""
 
 
-def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int):
-    """The jitted, vmapped MJX trial rollout of model `m` (impl="jax"), cached.
+MJX_CONTACTS_PER_WORLD = 128
+"""Contacts MJX impl "warp" allocates per trial world (and 4x as many constraint rows): the
+pads, fingers and palm against the object's convex parts and the bench, with room to spare (48,
+the default, overflowed and changed outcomes)."""
+
+
+def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int, impl: str = "jax", nworld: int = 1,
+                   per_world_friction: bool = True):
+    """The jitted, vmapped MJX trial rollout of model `m`, cached.
 
     fn(geom_friction (T, ngeom, 3), qpos0 (T, nq), ctrl (T, nstep, nu), mocap_pos (T, nstep, 3),
     mocap_quat (T, nstep, 4)) -> (T, nstep / steps_per_sample, nq) qpos at every sample, float32.
-    Each trial is one world of the batch: its own start state, trajectory and pad friction.
+    Each trial is one world of the batch: its own start state, trajectory and (with
+    `per_world_friction`) pad friction. impl "warp" (MuJoCo Warp: GPU, or Warp's CPU backend)
+    allocates `MJX_CONTACTS_PER_WORLD` contacts for each of `nworld` worlds.
     """
-    key = (model_key(m), steps_per_sample)
+    key = (model_key(m), steps_per_sample, impl, nworld if impl == "warp" else 0, per_world_friction)
     if key in _MJX_CACHE:
         return _MJX_CACHE[key]
     import jax
-    from mujoco import mjx
 
-    mx = mjx.put_model(m, impl="jax")
+    from jaxzms.sim.render import quiet_mjx
+
+    mjx = quiet_mjx()
+    mx = mjx.put_model(m, impl=impl)
+    ncon = MJX_CONTACTS_PER_WORLD
+    sizes = {"naconmax": nworld * ncon, "njmax": 4 * ncon} if impl == "warp" else {}
 
     def one(friction, qpos0, ctrl, mocap_pos, mocap_quat):
-        mw = mx.replace(geom_friction=friction)
-        d = mjx.make_data(mw).replace(qpos=qpos0)
+        mw = mx.replace(geom_friction=friction) if per_world_friction else mx
+        d = mjx.make_data(m, impl=impl, **sizes).replace(qpos=qpos0)
 
         def step(d, u):
             c, mp, mq = u
@@ -522,17 +535,19 @@ def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int):
 
 
 def simulate_mjx(tm: TrialModel, qpos0, mocap_pos, mocap_quat, ctrl, config: TrialConfig, *,
-                 friction=None, batch: int | None = None) -> np.ndarray:
-    """MJX (impl="jax"): one jitted function runs all trials at once (vmap over trials).
+                 friction=None, batch: int | None = None, impl: str = "jax") -> np.ndarray:
+    """MJX: one jitted function runs all trials at once (vmap over trials).
 
     Args and returns as `simulate_mujoco`; `batch` splits very many trials into calls of this
-    size (the last padded by repeating its last trial, so it compiles once). float32 physics.
+    size (the last padded by repeating its last trial, so it compiles once); impl "jax" or
+    "warp" (MuJoCo Warp). float32 physics.
     """
-    fn = mjx_rollout_fn(tm.model, config.steps_per_sample)
     ntrial = len(qpos0)
+    batch = batch or ntrial
+    fn = mjx_rollout_fn(tm.model, config.steps_per_sample, impl, nworld=batch,
+                        per_world_friction=friction is not None)
     if friction is None:
         friction = np.repeat(tm.model.geom_friction[None], ntrial, 0)
-    batch = batch or ntrial
     outs = []
     f32 = np.float32
     for lo in range(0, ntrial, batch):
@@ -696,6 +711,10 @@ def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
     return best
 
 
+BACKENDS = ("mujoco", "mjx", "mjx-warp")
+"""Trial backends: C MuJoCo's rollout on every core, MJX impl "jax", MJX impl "warp"."""
+
+
 def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialConfig = TrialConfig(), *,
                backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                pad_friction=None, model: TrialModel | None = None, nthread: int | None = None,
@@ -708,7 +727,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
       rotation: (K, 3, 3) grasp frames (columns: closing axis, y, approach), base_link.
       width: (K,) LoCoMo contact widths, m (recorded only: the gripper always opens to its stroke).
       config: protocol and physics.
-      backend: 'mujoco' (C MuJoCo rollout on every core) or 'mjx' (jitted, vmapped MJX).
+      backend: 'mujoco' (C MuJoCo rollout on every core), 'mjx' (jitted, vmapped MJX impl
+        "jax") or 'mjx-warp' (the same with MuJoCo Warp: GPUs).
       trials_per_grasp: trials per grasp; trial 0 is the nominal pose.
       seed: pose-noise seed.
       pad_friction: (K,) or scalar pad friction per grasp, overriding config.physics.pad_friction
@@ -719,8 +739,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
     Returns:
       TrialResults, grasp-major.
     """
-    if backend not in ("mujoco", "mjx"):
-        raise ValueError(f"backend must be 'mujoco' or 'mjx', got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if trials_per_grasp < 1:
         raise ValueError(f"trials_per_grasp must be >= 1, got {trials_per_grasp!r}")
     position = np.asarray(position, float).reshape(-1, 3)
@@ -749,7 +769,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
         qpos = simulate_mujoco(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction,
                                nthread=nthread, batch=batch or 32)
     else:
-        qpos = simulate_mjx(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction, batch=batch)
+        qpos = simulate_mjx(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction, batch=batch,
+                            impl="warp" if backend == "mjx-warp" else "jax")
     wall = time.perf_counter() - t0
     t1 = time.perf_counter()
     target = nearest_object(tm, pos_w)
