@@ -103,6 +103,22 @@ def test_mjx_agrees_with_c_mujoco(box_scene, box_results):
     assert list(r.failure) == [c[4] for c in _cases()]
 
 
+def test_the_target_is_the_object_whose_surface_is_nearest(box_scene):
+    """A grasp at the box's centre targets the box, 25 mm from its faces, not a can beside it
+    whose surface is 37 mm away: nearer than the box's corners (69 mm), its only vertices."""
+    can = scn.object_dir() / "soda_can.obj"
+    box = box_scene.objects[0]
+    scene = scn.Scene("box_and_can", (box, scn.PlacedObject("soda_can", can, (0.47, 0.0))))
+    tm = tr.build(scene, FAST)
+    centre = np.array([[0.4, 0.0, 1.0 + BOX[2] / 2]])
+    corner = np.min(np.linalg.norm(box.world_vertices(meshes.box(BOX)[0]) - centre, axis=1))
+    can_points = scene.objects[1].world_vertices(tm.object_vertices[1])
+    can_surface = np.min(np.linalg.norm(can_points - centre, axis=1))
+    assert BOX[0] / 2 < can_surface < corner  # the case the vertices alone get wrong
+    assert tr.nearest_object(tm, centre).tolist() == [0]
+    assert tr.nearest_object(tm, centre + [0.05, 0, 0]).tolist() == [1]
+
+
 def test_grip_force_is_the_servo_limit(box_scene):
     """Both pads press on a squeezed box with the force limit (the contact oracle:
     mj_contactForce summed over each pad's contacts)."""

@@ -37,6 +37,7 @@ import numpy as np
 
 from jaxzms.gripper import ROBOTIQ_2F85, Gripper
 from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import meshes
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
 
@@ -151,7 +152,9 @@ class TrialModel:
       object_body: (n_objects,) body ids.
       geom_part: (ngeom,) int: 0 other, 1 palm, 2 finger 1, 3 finger 2, 4 bench, 5 + k object k.
       object_mass: (n_objects,) kg.
-      object_vertices: list of (V, 3) mesh vertices in each object's body frame.
+      object_vertices: list of (V, 3) points on each object's surface in its body frame: the
+        mesh vertices and `SURFACE_SAMPLES` points spread over its faces (a box's 8 corners
+        alone put a grasp on its face nearer another object's dense vertices).
     """
 
     model: mujoco.MjModel
@@ -222,6 +225,16 @@ def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) ->
     return spec, props
 
 
+SURFACE_SAMPLES = 4096
+"""Points sampled on each object's faces for `nearest_object` (spacing ~2 mm on a can)."""
+
+
+def surface_points(mesh_file) -> np.ndarray:
+    """(V + SURFACE_SAMPLES, 3) the mesh's vertices and points spread over its faces (seeded)."""
+    v, f = po.load_mesh(mesh_file)
+    return np.concatenate([v, meshes.sample_surface((v, f), SURFACE_SAMPLES, 0)])
+
+
 def build(scene: scn.Scene, config: TrialConfig) -> TrialModel:
     """Compile the trial world of `scene` (see `trial_spec`) and index it."""
     spec, props = trial_spec(scene, config)
@@ -240,7 +253,7 @@ def build(scene: scn.Scene, config: TrialConfig) -> TrialModel:
     obj_body = np.array([bid(f"object_{k}") for k in range(len(scene.objects))], int)
     for k, b in enumerate(obj_body):
         part[model.geom_bodyid == b] = PART_OBJECT + k
-    verts = [po.load_mesh(o.mesh_file)[0] for o in scene.objects]
+    verts = [surface_points(o.mesh_file) for o in scene.objects]
     return TrialModel(
         model=model, probe=probe, scene=scene,
         gripper_qpos=int(model.jnt_qposadr[jid("gripper_free")]),
@@ -700,7 +713,7 @@ def check_rotations(rotation) -> None:
 
 
 def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
-    """(T,) index of the object whose mesh vertices lie nearest each grasp centre (world)."""
+    """(T,) index of the object whose surface lies nearest each grasp centre (world)."""
     best = np.zeros(len(position_world), int)
     dist = np.full(len(position_world), np.inf)
     for k, obj in enumerate(tm.scene.objects):
