@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from jaxzms import cli, clearing
+from jaxzms import clearing, cli
 from jaxzms.sim import scene as scn
 from jaxzms.sim import trials as tr
 

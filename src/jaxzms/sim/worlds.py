@@ -502,10 +502,10 @@ def mjx_settle_fn(model: mujoco.MjModel, radius, config: SettleConfig, impl: str
 
 
 def default_impl() -> str:
-    """MJX implementation for settling: 'warp' on a GPU with warp-lang, else 'jax'."""
-    import jax
-
-    return "warp" if jax.default_backend() == "gpu" and render.warp_available() else "jax"
+    """MJX implementation for settling: 'warp' where warp-lang is installed (GPU, or CPU after
+    a ~90 s first compile), else 'jax' (which suits only drops of few convex parts:
+    `settle_mjx`)."""
+    return "warp" if render.warp_available() else "jax"
 
 
 def settle_mjx(drops, config: SettleConfig = SettleConfig(), *, impl: str | None = None,
@@ -516,7 +516,12 @@ def settle_mjx(drops, config: SettleConfig = SettleConfig(), *, impl: str | None
     `settle_mujoco`'s: the first rest window, unless an object left the region before.
 
     MJX runs float32 and, with impl "jax", without the no-slip solver: worlds come to rest
-    like C MuJoCo's but not in the same poses, except in simple drops (one object).
+    like C MuJoCo's but not in the same poses, except in simple drops (one object). Impl "jax"
+    has no broad phase: it collides every pair of convex parts of the pool every step, fine for
+    a few parts (the tests' cubes) but not for clutter (2 worlds of 3 objects, ~40 parts, ran
+    over 10 minutes on a CPU); impl "warp" (MuJoCo Warp, broad phase and no-slip solver) is
+    the batched path, on a GPU (on a CPU it settled those 2 worlds in 45 s, as C MuJoCo did:
+    the same rest time, one world losing the same object).
     Penetration is measured by C collision at the final poses. `slots` (`slot_files` of a
     bigger batch) keeps the pool, and so the compiled function, across calls.
     """
