@@ -11,22 +11,33 @@ summary.json) as it ends; a rerun skips the worlds already there (resumable).
 
 Usage:
   python experiments/13_clutter_clearing.py [--objects 8] [--seeds 0 1 2 3 4] [--set fits-2f85|library]
+      [--gripper 2f85|2f140]
 Writes experiments/results/clutter_clearing_<set>.md.
 """
 
 import argparse
+import dataclasses
 import json
 import time
 
 from _common import RESULTS, save_results
 
 from jaxzms import clearing
+from jaxzms.gripper import PRESETS
 from jaxzms.sim import worlds
 
 SETS = {"fits-2f85": ["soda_can", "cube", "mug", "drill", "door_handle"], "library": None}
 """Object sets: what a 2F-85 can hold in any resting pose (no flat gear or disk, which lie wider
 than its 85 mm stroke and thinner than a side grasp clears the bench; no 16 cm bowl), and the
 whole library (all but two_cubes)."""
+
+
+def with_gripper(config: clearing.ClearingConfig, gripper) -> clearing.ClearingConfig:
+    """The clearing with one gripper for the ranking (both configs) and the physics."""
+    return dataclasses.replace(
+        config, grasps=dataclasses.replace(config.grasps, gripper=gripper),
+        fallback=dataclasses.replace(config.fallback, gripper=gripper),
+        trial=dataclasses.replace(config.trial, gripper=gripper))
 
 
 def run_world(n: int, seed: int, config: clearing.ClearingConfig, names, label: str) -> dict:
@@ -48,9 +59,11 @@ if __name__ == "__main__":
     ap.add_argument("--objects", type=int, default=8)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--set", choices=sorted(SETS), default="fits-2f85")
+    ap.add_argument("--gripper", choices=sorted(PRESETS), default="2f85")
     args = ap.parse_args()
-    cfg = clearing.ClearingConfig()
-    rows = [run_world(args.objects, s, cfg, SETS[args.set], args.set) for s in args.seeds]
+    cfg = with_gripper(clearing.ClearingConfig(), PRESETS[args.gripper])
+    label = args.set if args.gripper == "2f85" else f"{args.set}_{args.gripper}"
+    rows = [run_world(args.objects, s, cfg, SETS[args.set], label) for s in args.seeds]
     n = sum(r["objects"] for r in rows)
     cleared = sum(r["cleared"] for r in rows)
     attempts = sum(r["attempts"] for r in rows)
@@ -75,4 +88,4 @@ if __name__ == "__main__":
     lines.append(f"| all | {n} | {attempts} | {cleared} | {sum(r['lost'] for r in rows)} | "
                  f"{sum(r['remaining'] for r in rows)} | {cleared / n:.2f} | {per:.2f} | "
                  f"{', '.join(f'{k} {v}' for k, v in sorted(fails.items())) or '-'} | |")
-    save_results(f"clutter_clearing_{args.set}", lines)
+    save_results(f"clutter_clearing_{label}", lines)

@@ -88,16 +88,8 @@ def _kernels():
 
 @functools.partial(jax.jit, static_argnames="max_voxels")
 def voxel_groups(points, keys, use, max_voxels: int):
-    """Voxels of the used points by the Warp kernels: what `voxel.voxel_down_sample` needs.
-
-    Args:
-      points: (N, 3) float32; keys: (N, 3) int32 voxel indices; use: (N,) bool.
-      max_voxels: output rows M (static).
-
-    Returns:
-      first_of (M,) int32 first point of each voxel (0 past the count), sums (M, 3) of offsets
-      from it, counts (M,) float32 points per voxel, count () int32 occupied voxels (may exceed M).
-    """
+    """`voxel.xla_voxel_groups` by the Warp kernels: the same arguments, the same voxels in
+    the same order (first_of, counts, count equal; sums to float32 rounding)."""
     from jaxzms.kernels.hashing import table_size_for
 
     n, m = points.shape[0], max_voxels
