@@ -932,9 +932,11 @@ def clear(
       out: output folder.
     """
     from jaxzms import clearing
+    from jaxzms.kernels.checks import capacity
     from jaxzms.sim.trials import TrialConfig
 
     t0 = time.perf_counter()
+    capacity("--max-failures", max_failures)
     sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
     base = clearing.ClearingConfig()
