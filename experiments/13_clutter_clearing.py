@@ -82,7 +82,7 @@ if __name__ == "__main__":
         f = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "-"
         lines.append(f"| {r['seed']} | {r['objects']} | {r['attempts']} | {r['cleared']} | {r['lost']} | "
                      f"{r['remaining']} | {r['cleared_fraction']:.2f} | "
-                     f"{r['attempts_per_cleared']:.2f} | {f} | "
+                     f"{r['attempts_per_cleared'] or float('nan'):.2f} | {f} | "
                      f"{r.get('wall_s', float('nan')):.0f} |")
     per = attempts / cleared if cleared else float("nan")
     lines.append(f"| all | {n} | {attempts} | {cleared} | {sum(r['lost'] for r in rows)} | "

@@ -57,6 +57,9 @@ def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
     run = clearing.clear_bench(scene, clearing.ClearingConfig(max_failures=2, trial=trial))
     assert [a.failure for a in run.attempts] == ["slip", "slip"] and run.cleared == []
     assert [o.name for o in run.remaining.objects] == ["soda_can"]
+    out = clearing.write_clearing(tmp_path / "none", run, scene)
+    text = (out / "summary.json").read_text()
+    assert "NaN" not in text and json.loads(text)["attempts_per_cleared"] is None  # strict JSON
 
 
 def test_bad_config_raises():

@@ -37,7 +37,8 @@ class ClearingConfig:
     """When a clearing run stops, and what each attempt runs.
 
     Attributes:
-      max_failures: consecutive failed attempts that end the run (the issue's 3).
+      max_failures: consecutive failed attempts (attempts that cleared nothing) that end the
+        run (the issue's 3).
       max_attempts: attempts at most; 0: twice the objects plus max_failures.
       cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
       grasps: LoCoMo's settings (the best-ranked grasp is executed).
@@ -182,7 +183,7 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
 
 def summarize(run: Clearing, initial: scn.Scene) -> dict:
     """summary.json's numbers: objects cleared (share of the initial), attempts per cleared
-    object, failures by mode."""
+    object (null where none was cleared), failures by mode, and every attempt's row."""
     n = len(initial.objects)
     fails: dict[str, int] = {}
     for a in run.attempts:
@@ -190,9 +191,11 @@ def summarize(run: Clearing, initial: scn.Scene) -> dict:
             fails[a.failure] = fails.get(a.failure, 0) + 1
     return {"scene": initial.name, "objects": n, "attempts": len(run.attempts), "cleared": len(run.cleared),
             "lost": len(run.lost), "remaining": len(run.remaining.objects),
-            "cleared_fraction": len(run.cleared) / n if n else math.nan,
-            "attempts_per_cleared": len(run.attempts) / len(run.cleared) if run.cleared else math.nan,
+            "cleared_fraction": len(run.cleared) / n if n else None,
+            "attempts_per_cleared": len(run.attempts) / len(run.cleared) if run.cleared else None,
             "failures": fails, "cleared_names": run.cleared, "lost_names": run.lost,
+            "attempt_rows": [{k: (None if isinstance(v, float) and math.isnan(v) else v)
+                              for k, v in a._asdict().items()} for a in run.attempts],
             "initial_objects": [o.to_json() for o in initial.objects],
             "remaining_objects": [o.to_json() for o in run.remaining.objects]}
 

@@ -895,8 +895,9 @@ def _clear_table(summary: dict, out: Path) -> None:
                       "held" if a["success"] else a["failure"], a["cleared"] or "-", a["lost"] or "-")
     console = _console()
     console.print(table)
+    per = summary["attempts_per_cleared"]
     console.print(f"cleared {summary['cleared_fraction']:.0%} of the objects, "
-                  f"{summary['attempts_per_cleared']:.2f} attempts per cleared object; "
+                  f"{'-' if per is None else f'{per:.2f}'} attempts per cleared object; "
                   f"wrote {out}/: attempts.csv clearing.png summary.json")
 
 
@@ -945,8 +946,7 @@ def clear(
         grasps=dataclasses.replace(base.grasps, gripper=gripper),
         fallback=dataclasses.replace(base.fallback, gripper=gripper))
     run = clearing.clear_bench(sc, config, progress=True)
-    rows = [a._asdict() for a in run.attempts]
-    clearing.write_clearing(out, run, sc, {"attempt_rows": rows, "seconds": time.perf_counter() - t0})
+    clearing.write_clearing(out, run, sc, {"seconds": time.perf_counter() - t0})
     import json
 
     _clear_table(json.loads((out / "summary.json").read_text()), out)
