@@ -56,10 +56,21 @@ def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
     trial = tr.TrialConfig(physics=dataclasses.replace(tr.TrialConfig().physics, pad_friction=0.0))
     run = clearing.clear_bench(scene, clearing.ClearingConfig(max_failures=2, trial=trial))
     assert [a.failure for a in run.attempts] == ["slip", "slip"] and run.cleared == []
+    first, second = (np.array([a.grasp_x_m, a.grasp_y_m, a.grasp_z_m]) for a in run.attempts)
+    assert np.linalg.norm(first - second) > clearing.AVOID_RADIUS  # not the grasp that slipped
     assert [o.name for o in run.remaining.objects] == ["soda_can"]
     out = clearing.write_clearing(tmp_path / "none", run, scene)
     text = (out / "summary.json").read_text()
     assert "NaN" not in text and json.loads(text)["attempts_per_cleared"] is None  # strict JSON
+
+
+def test_a_failed_grasp_is_not_tried_again(rng):
+    centres = rng.uniform(-0.1, 0.1, (5, 3))
+    grasps = types.SimpleNamespace(position=centres)
+    assert clearing.best_untried(grasps, np.zeros((0, 3))) == 0
+    near = centres[0] + 0.5 * clearing.AVOID_RADIUS * np.array([1.0, 0, 0])
+    assert clearing.best_untried(grasps, np.array([near])) == 1  # the best one was just tried
+    assert clearing.best_untried(grasps, centres) is None
 
 
 def test_bad_config_raises():

@@ -28,7 +28,8 @@ from jaxzms.sim import trials as sim_trials
 from jaxzms.sim import worlds
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
-                   "objects_after", "scan_s", "rank_s", "trial_s", "settle_s")
+                   "objects_after", "scan_s", "rank_s", "trial_s", "settle_s", "grasp_x_m", "grasp_y_m",
+                   "grasp_z_m")
 """Columns of attempts.csv, one row per attempt."""
 
 
@@ -68,7 +69,8 @@ class ClearingConfig:
 
 
 class Attempt(NamedTuple):
-    """One attempt: a row of attempts.csv (see `ATTEMPT_COLUMNS`)."""
+    """One attempt: a row of attempts.csv (see `ATTEMPT_COLUMNS`; the grasp centre executed,
+    base_link, NaN where none was found)."""
 
     attempt: int
     objects_before: int
@@ -83,6 +85,9 @@ class Attempt(NamedTuple):
     rank_s: float
     trial_s: float
     settle_s: float
+    grasp_x_m: float = math.nan
+    grasp_y_m: float = math.nan
+    grasp_z_m: float = math.nan
 
 
 class Clearing(NamedTuple):
@@ -119,28 +124,61 @@ def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: fl
 
 
 def resettle(objects, config: worlds.SettleConfig) -> tuple:
-    """The survivors at rest (C MuJoCo from their poses; as they are if there are none)."""
+    """The survivors at rest (C MuJoCo from their poses, anywhere over the bench; as they are
+    if there are none). A pile that does not come to rest in `config.max_time` goes on as it
+    ended, with a warning."""
     if not objects:
         return ()
-    return worlds.settle_mujoco(objects, config).objects
+    res = worlds.settle_mujoco(objects, config, region=scn.BENCH_XY)
+    if not res.settled:
+        import warnings
+
+        warnings.warn(f"the survivors did not come to rest in {config.max_time:g} s (fastest "
+                      f"{res.stats.max_speed_m_s * 1e3:.1f} mm/s): scanning them as they are", stacklevel=2)
+    return res.objects
 
 
-def attempt_once(scene: scn.Scene, index: int,
-                 config: ClearingConfig) -> tuple[Attempt, scn.Scene, list, list]:
-    """Scan `scene`, execute its best grasp, and return (the attempt, the next scene, names
-    cleared, names lost)."""
+AVOID_RADIUS = 0.01
+"""A grasp whose centre lies within this of a grasp that failed since the last clearing is
+passed over (the world barely moved, so the ranking would pick it again), m."""
+
+
+def best_untried(grasps, avoid) -> int | None:
+    """Index of the best grasp whose centre is farther than `AVOID_RADIUS` from every centre
+    in `avoid` ((K, 3) base_link), or None."""
+    for i, p in enumerate(np.asarray(grasps.position).reshape(-1, 3)):
+        if not len(avoid) or np.min(np.linalg.norm(np.asarray(avoid) - p, axis=1)) > AVOID_RADIUS:
+            return i
+    return None
+
+
+def ranked(cloud, config: ClearingConfig, avoid):
+    """(grasps, index of the one to execute or None): the best untried grasp of the ranking,
+    else of the fallback's."""
+    for cfg in (config.grasps, config.fallback):
+        if cfg is None:
+            continue
+        grasps = grasp.rank_grasps(np.asarray(cloud), cfg, top_k=max(1, cfg.top_k))
+        pick = best_untried(grasps, avoid) if len(grasps.score) else None
+        if pick is not None:
+            return grasps, pick
+    return grasps, None
+
+
+def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
+                 avoid=()) -> tuple[Attempt, scn.Scene, list, list, np.ndarray | None]:
+    """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`,
+    and return (the attempt, the next scene, names cleared, names lost, the grasp centre)."""
     t0 = time.perf_counter()
     _, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
     t1 = time.perf_counter()
-    grasps = grasp.rank_grasps(np.asarray(cloud), config.grasps, top_k=1)
-    if len(grasps.score) == 0 and config.fallback is not None:
-        grasps = grasp.rank_grasps(np.asarray(cloud), config.fallback, top_k=1)
+    grasps, pick = ranked(cloud, config, avoid)
     t2 = time.perf_counter()
     n = len(scene.objects)
-    if len(grasps.score) == 0:
+    if pick is None:
         row = Attempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
-        return row, scene, [], []
-    best = slice(0, 1)
+        return row, scene, [], [], None
+    best = slice(pick, pick + 1)
     res = sim_trials.run_trials(scene, grasps.position[best], grasps.rotation[best], grasps.width[best],
                                 config.trial)
     t3 = time.perf_counter()
@@ -149,11 +187,11 @@ def attempt_once(scene: scn.Scene, index: int,
     t4 = time.perf_counter()
     names = [o.name for o in scene.objects]
     row = Attempt(index, n, bool(res.success[0]), str(res.failure[0]), names[int(res.target[0])],
-                  float(grasps.score[0]), " ".join(names[k] for k in lifted),
+                  float(grasps.score[pick]), " ".join(names[k] for k in lifted),
                   " ".join(names[k] for k in lost),
-                  len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+                  len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3, *map(float, grasps.position[pick]))
     nxt = scn.Scene(scene.name, survivors)
-    return row, nxt, [names[k] for k in lifted], [names[k] for k in lost]
+    return row, nxt, [names[k] for k in lifted], [names[k] for k in lost], grasps.position[pick]
 
 
 def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
@@ -163,18 +201,19 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
     not change), or after `attempts_for(objects)` attempts."""
     from rich.progress import Progress
 
-    attempts, cleared, lost = [], [], []
+    attempts, cleared, lost, avoid = [], [], [], []
     failures = 0
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("clearing", total=len(scene.objects))
         for index in range(config.attempts_for(len(scene.objects))):
             if not scene.objects or failures >= config.max_failures:
                 break
-            row, scene, got, gone = attempt_once(scene, index, config)
+            row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)))
             attempts.append(row)
             cleared += got
             lost += gone
             failures = 0 if got else failures + 1
+            avoid = [] if got else [*avoid, *([] if centre is None else [centre])]
             bar.update(task, completed=len(cleared) + len(lost))
             if row.failure == "no_grasp":
                 break  # nothing moved: the next scan would see the same world
@@ -183,17 +222,22 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
 
 def summarize(run: Clearing, initial: scn.Scene) -> dict:
     """summary.json's numbers: objects cleared (share of the initial), attempts per cleared
-    object (null where none was cleared), failures by mode, and every attempt's row."""
+    object (null where none was cleared), failed attempts (those that cleared nothing) by mode,
+    every trial judged failed by mode (`trial_failures`: a trial that touched on the approach
+    may still lift its object), and every attempt's row."""
     n = len(initial.objects)
-    fails: dict[str, int] = {}
+    fails: dict[str, int] = {}  # attempts that cleared nothing, by the trial's outcome
+    judged: dict[str, int] = {}  # every trial the protocol judged failed (some still lifted)
     for a in run.attempts:
         if not a.success:
-            fails[a.failure] = fails.get(a.failure, 0) + 1
+            judged[a.failure] = judged.get(a.failure, 0) + 1
+            if not a.cleared:
+                fails[a.failure] = fails.get(a.failure, 0) + 1
     return {"scene": initial.name, "objects": n, "attempts": len(run.attempts), "cleared": len(run.cleared),
             "lost": len(run.lost), "remaining": len(run.remaining.objects),
             "cleared_fraction": len(run.cleared) / n if n else None,
             "attempts_per_cleared": len(run.attempts) / len(run.cleared) if run.cleared else None,
-            "failures": fails, "cleared_names": run.cleared, "lost_names": run.lost,
+            "failures": fails, "trial_failures": judged, "cleared_names": run.cleared, "lost_names": run.lost,
             "attempt_rows": [{k: (None if isinstance(v, float) and math.isnan(v) else v)
                               for k, v in a._asdict().items()} for a in run.attempts],
             "initial_objects": [o.to_json() for o in initial.objects],
@@ -201,8 +245,8 @@ def summarize(run: Clearing, initial: scn.Scene) -> dict:
 
 
 def plot(run: Clearing, initial: scn.Scene, path) -> None:
-    """clearing.png: objects on the bench before each attempt, each attempt green (held) or red
-    (its failure mode written beside it)."""
+    """clearing.png: objects on the bench after each attempt, each attempt green (it cleared an
+    object) or red, the trial's failure mode written beside those it judged failed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -213,7 +257,7 @@ def plot(run: Clearing, initial: scn.Scene, path) -> None:
     left = [len(initial.objects), *(a.objects_after for a in run.attempts)]
     ax.step([0, *xs], left, where="post", color="0.4")
     for a in run.attempts:
-        ax.scatter(a.attempt + 1, a.objects_after, color="tab:green" if a.success else "tab:red", zorder=3)
+        ax.scatter(a.attempt + 1, a.objects_after, color="tab:green" if a.cleared else "tab:red", zorder=3)
         if not a.success:
             ax.annotate(a.failure, (a.attempt + 1, a.objects_after), textcoords="offset points",
                         xytext=(4, 4), fontsize=7)

@@ -895,8 +895,8 @@ def _clear_table(summary: dict, out: Path) -> None:
                       "held" if a["success"] else a["failure"], a["cleared"] or "-", a["lost"] or "-")
     console = _console()
     console.print(table)
-    per = summary["attempts_per_cleared"]
-    console.print(f"cleared {summary['cleared_fraction']:.0%} of the objects, "
+    per, share = summary["attempts_per_cleared"], summary["cleared_fraction"] or 0.0
+    console.print(f"cleared {share:.0%} of the objects, "
                   f"{'-' if per is None else f'{per:.2f}'} attempts per cleared object; "
                   f"wrote {out}/: attempts.csv clearing.png summary.json")
 

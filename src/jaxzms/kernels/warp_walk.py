@@ -10,7 +10,10 @@ cells beyond the ball and two passes over the output.
 
 The semantics are `ball_sums`'s exactly: the same grid, the same slots, each cell scanned up to
 `cell_capacity` points, `truncated` where any of the 27 cells held more (pruned or not), the
-same float32 test |p - q|^2 <= r^2; only the float summation order differs.
+same float32 test |p - q|^2 <= r^2; only the float summation order differs (and, on a GPU,
+NVRTC's contraction of that test into fused multiply-adds, where XLA may contract otherwise:
+a point within an ulp of the sphere may then be counted by one and not the other, as with any
+two float32 implementations; counts elsewhere are equal).
 
 It runs under `jax.jit` and `jax.vmap` (Warp folds the mapped axis into the launch's first
 dimension) on GPU and, through Warp's CPU backend, on CPU (where the XLA walks are the default;

@@ -289,9 +289,10 @@ def window_speed(speeds, index: int, config: SettleConfig) -> float:
     return float(np.max(speeds[max(0, index - config.rest_checks + 1): index + 1]))
 
 
-def settle_mujoco(objects, config: SettleConfig = SettleConfig()) -> Settled:
+def settle_mujoco(objects, config: SettleConfig = SettleConfig(), *, region=scn.CLUTTER_REGION) -> Settled:
     """Drop `objects` from their poses and simulate (C MuJoCo) until at rest, an object leaves
-    the clutter region, or `max_time`."""
+    `region` ((x0, x1), (y0, y1), world, grown by `config.region_margin`; default the clutter
+    region), or `max_time`."""
     model = settle_model(objects, config)
     data = mujoco.MjData(model)
     radius = reach(objects)
@@ -303,7 +304,7 @@ def settle_mujoco(objects, config: SettleConfig = SettleConfig()) -> Settled:
             top = max(top, float(object_speeds(data.qvel, radius).max(initial=0.0)))
         speeds.append(top)
         times.append(data.time)
-        if not inside(data.xipos[1:], scn.CLUTTER_REGION, config.region_margin).all():
+        if not inside(data.xipos[1:], region, config.region_margin).all():
             lost = True
             break
         if rest_index(speeds, times, config) is not None:
