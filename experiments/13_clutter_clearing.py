@@ -68,18 +68,24 @@ if __name__ == "__main__":
     cleared = sum(r["cleared"] for r in rows)
     attempts = sum(r["attempts"] for r in rows)
     fails: dict[str, int] = {}
+    judged: dict[str, int] = {}
     for r in rows:
         for k, v in r["failures"].items():
             fails[k] = fails.get(k, 0) + v
+        for k, v in r.get("trial_failures", r["failures"]).items():
+            judged[k] = judged.get(k, 0) + v
     lines = [f"Clutter clearing: {len(rows)} settled worlds of {args.objects} objects (seeds {args.seeds}, "
              f"set {args.set}: {SETS[args.set] or 'the library'}); "
              f"LoCoMo's best grasp per attempt, {cfg.trial.gripper.name}, "
              f"grip {cfg.trial.physics.grip_force:g} N, "
              f"stop after {cfg.max_failures} failures in a row.", "",
-             "| seed | objects | attempts | cleared | lost | left | cleared share | attempts per cleared | failures | wall (s) |",  # noqa: E501 (a table row)
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| seed | objects | attempts | cleared | lost | left | cleared share | attempts per cleared | failed attempts | trials judged failed | wall (s) |",  # noqa: E501 (a table row)
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    def modes(counts):
+        return ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "-"
+
     for r in rows:
-        f = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "-"
+        f = f"{modes(r['failures'])} | {modes(r.get('trial_failures', r['failures']))}"
         lines.append(f"| {r['seed']} | {r['objects']} | {r['attempts']} | {r['cleared']} | {r['lost']} | "
                      f"{r['remaining']} | {r['cleared_fraction']:.2f} | "
                      f"{r['attempts_per_cleared'] or float('nan'):.2f} | {f} | "
@@ -87,5 +93,5 @@ if __name__ == "__main__":
     per = attempts / cleared if cleared else float("nan")
     lines.append(f"| all | {n} | {attempts} | {cleared} | {sum(r['lost'] for r in rows)} | "
                  f"{sum(r['remaining'] for r in rows)} | {cleared / n:.2f} | {per:.2f} | "
-                 f"{', '.join(f'{k} {v}' for k, v in sorted(fails.items())) or '-'} | |")
+                 f"{modes(fails)} | {modes(judged)} | |")
     save_results(f"clutter_clearing_{label}", lines)
