@@ -713,12 +713,14 @@ def check_rotations(rotation) -> None:
 
 
 def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
-    """(T,) index of the object whose surface lies nearest each grasp centre (world)."""
+    """(T,) index of the object whose surface lies nearest each grasp centre (world; a k-d tree
+    per object, so memory stays linear in trials and points)."""
+    from scipy.spatial import cKDTree
+
     best = np.zeros(len(position_world), int)
     dist = np.full(len(position_world), np.inf)
     for k, obj in enumerate(tm.scene.objects):
-        v = obj.world_vertices(tm.object_vertices[k])
-        dk = np.min(np.linalg.norm(position_world[:, None] - v[None], axis=-1), axis=1)
+        dk = cKDTree(obj.world_vertices(tm.object_vertices[k])).query(np.asarray(position_world, float))[0]
         better = dk < dist
         best[better], dist[better] = k, dk[better]
     return best
