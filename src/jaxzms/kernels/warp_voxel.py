@@ -24,7 +24,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels.hashing import EMPTY, MIX, PRIMES
+from jaxzms.kernels import warp_walk
+from jaxzms.kernels.hashing import EMPTY
 
 
 @functools.cache
@@ -32,18 +33,12 @@ def _kernels():
     """The Warp kernels, wrapped for JAX (compiled once per device on first use)."""
     import warp as wp
 
-    wp.config.quiet = True
-    wp.init()
-    p0, p1, p2, mix = (wp.constant(wp.uint32(v)) for v in (*PRIMES, MIX))
+    mix3 = warp_walk.hash_function()  # initialises Warp
     empty = wp.constant(int(EMPTY))
 
     @wp.func
     def home(i: int, j: int, k: int, mask: int) -> int:
-        h = (wp.uint32(i) * p0) ^ (wp.uint32(j) * p1) ^ (wp.uint32(k) * p2)
-        h = h ^ (h >> wp.uint32(16))
-        h = h * mix
-        h = h ^ (h >> wp.uint32(13))
-        return int(h & wp.uint32(mask))
+        return int(mix3(i, j, k) & wp.uint32(mask))
 
     @wp.kernel(enable_backward=False)
     def claim(use: wp.array2d(dtype=int), key: wp.array2d(dtype=wp.vec3i), owner: wp.array2d(dtype=int),

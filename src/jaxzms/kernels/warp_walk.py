@@ -47,8 +47,9 @@ def available() -> bool:
 
 
 @functools.cache
-def _functions():
-    """The Warp functions of the kernel: a cell's slot and a cell's distance along one axis."""
+def hash_function():
+    """`hashing.hash_components` of three int32 components as a Warp function (uint32, before
+    the table mask), for the Warp kernels of this module and of `warp_voxel`."""
     import warp as wp
 
     wp.config.quiet = True
@@ -56,13 +57,27 @@ def _functions():
     p0, p1, p2, mix = (wp.constant(wp.uint32(v)) for v in (*PRIMES, MIX))
 
     @wp.func
+    def mix3(i: int, j: int, k: int) -> wp.uint32:
+        h = (wp.uint32(i) * p0) ^ (wp.uint32(j) * p1) ^ (wp.uint32(k) * p2)
+        h = h ^ (h >> wp.uint32(16))
+        h = h * mix
+        return h ^ (h >> wp.uint32(13))
+
+    return mix3
+
+
+@functools.cache
+def _functions():
+    """The Warp functions of the kernel: a cell's slot and a cell's distance along one axis."""
+    import warp as wp
+
+    mix3 = hash_function()
+
+    @wp.func
     def slot(i: int, j: int, k: int, table_size: int) -> int:
         # cellgrid.slot_of: the low six bits from the cell within its 4^3 block, the rest hashed.
         low = (i & 3) | ((j & 3) << 2) | ((k & 3) << 4)
-        h = (wp.uint32(i >> 2) * p0) ^ (wp.uint32(j >> 2) * p1) ^ (wp.uint32(k >> 2) * p2)
-        h = h ^ (h >> wp.uint32(16))
-        h = h * mix
-        h = h ^ (h >> wp.uint32(13))
+        h = mix3(i >> 2, j >> 2, k >> 2)
         return low | (int(h & wp.uint32(table_size / 64 - 1)) << 6)
 
     @wp.func
