@@ -16,7 +16,6 @@ Writes experiments/results/clutter_clearing_<set>.md.
 """
 
 import argparse
-import dataclasses
 import json
 import time
 
@@ -30,14 +29,6 @@ SETS = {"fits-2f85": ["soda_can", "cube", "mug", "drill", "door_handle"], "libra
 """Object sets: what a 2F-85 can hold in any resting pose (no flat gear or disk, which lie wider
 than its 85 mm stroke and thinner than a side grasp clears the bench; no 16 cm bowl), and the
 whole library (all but two_cubes)."""
-
-
-def with_gripper(config: clearing.ClearingConfig, gripper) -> clearing.ClearingConfig:
-    """The clearing with one gripper for the ranking (both configs) and the physics."""
-    return dataclasses.replace(
-        config, grasps=dataclasses.replace(config.grasps, gripper=gripper),
-        fallback=dataclasses.replace(config.fallback, gripper=gripper),
-        trial=dataclasses.replace(config.trial, gripper=gripper))
 
 
 def run_world(n: int, seed: int, config: clearing.ClearingConfig, names, label: str) -> dict:
@@ -61,7 +52,7 @@ if __name__ == "__main__":
     ap.add_argument("--set", choices=sorted(SETS), default="fits-2f85")
     ap.add_argument("--gripper", choices=sorted(PRESETS), default="2f85")
     args = ap.parse_args()
-    cfg = with_gripper(clearing.ClearingConfig(), PRESETS[args.gripper])
+    cfg = clearing.ClearingConfig().with_gripper(PRESETS[args.gripper])
     label = args.set if args.gripper == "2f85" else f"{args.set}_{args.gripper}"
     rows = [run_world(args.objects, s, cfg, SETS[args.set], label) for s in args.seeds]
     n = sum(r["objects"] for r in rows)

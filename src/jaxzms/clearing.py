@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -66,6 +67,15 @@ class ClearingConfig:
 
     def attempts_for(self, objects: int) -> int:
         return self.max_attempts or 2 * objects + self.max_failures
+
+    def with_gripper(self, gripper, physics=None) -> ClearingConfig:
+        """This clearing with one gripper for both rankings and the trial (and the trial's
+        gripper physics, if given)."""
+        trial = dataclasses.replace(self.trial, gripper=gripper)
+        return dataclasses.replace(
+            self, grasps=dataclasses.replace(self.grasps, gripper=gripper),
+            fallback=None if self.fallback is None else dataclasses.replace(self.fallback, gripper=gripper),
+            trial=trial if physics is None else dataclasses.replace(trial, physics=physics))
 
 
 class Attempt(NamedTuple):
@@ -131,8 +141,6 @@ def resettle(objects, config: worlds.SettleConfig) -> tuple:
         return ()
     res = worlds.settle_mujoco(objects, config, region=scn.BENCH_XY)
     if not res.settled:
-        import warnings
-
         warnings.warn(f"the survivors did not come to rest in {config.max_time:g} s (fastest "
                       f"{res.stats.max_speed_m_s * 1e3:.1f} mm/s): scanning them as they are", stacklevel=2)
     return res.objects
@@ -158,7 +166,7 @@ def ranked(cloud, config: ClearingConfig, avoid):
     for cfg in (config.grasps, config.fallback):
         if cfg is None:
             continue
-        grasps = grasp.rank_grasps(np.asarray(cloud), cfg, top_k=max(1, cfg.top_k))
+        grasps = grasp.rank_grasps(np.asarray(cloud), cfg)
         pick = best_untried(grasps, avoid) if len(grasps.score) else None
         if pick is not None:
             return grasps, pick

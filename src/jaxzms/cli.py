@@ -934,17 +934,12 @@ def clear(
     """
     from jaxzms import clearing
     from jaxzms.kernels.checks import capacity
-    from jaxzms.sim.trials import TrialConfig
 
     t0 = time.perf_counter()
     capacity("--max-failures", max_failures)
     sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
-    base = clearing.ClearingConfig()
-    config = dataclasses.replace(
-        base, max_failures=max_failures, trial=TrialConfig(gripper=gripper, physics=physics),
-        grasps=dataclasses.replace(base.grasps, gripper=gripper),
-        fallback=dataclasses.replace(base.fallback, gripper=gripper))
+    config = clearing.ClearingConfig(max_failures=max_failures).with_gripper(gripper, physics)
     run = clearing.clear_bench(sc, config, progress=True)
     clearing.write_clearing(out, run, sc, {"seconds": time.perf_counter() - t0})
     import json
