@@ -294,3 +294,65 @@ def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, ma
             out["score"][pi, r] = cs[0] ** weights[0] * cs[1] ** weights[1]
     return out
 
+
+
+def away_from_spheres(points: np.ndarray, radius: float, margin: float) -> np.ndarray:
+    """(N,) bool: a greedy subset of rows in which no two points lie at a distance within
+    `margin` of `radius`, so moving each point by less than margin / 2 changes no ball."""
+    pts = np.asarray(points, np.float64)
+    pairs = cKDTree(pts).query_pairs(radius + margin, output_type="ndarray")
+    dist = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1)
+    keep = np.ones(len(pts), bool)
+    for a, b in pairs[dist >= radius - margin]:
+        if keep[a] and keep[b]:
+            keep[b] = False
+    return keep
+
+
+def ball_index_matrix(points: np.ndarray, radius: float):
+    """Closed-ball neighbour lists by cKDTree in float64, padded: (idx (N, K) int, mask (N, K))."""
+    pts = np.asarray(points, np.float64)
+    lists = cKDTree(pts).query_ball_point(pts, radius)
+    k = max(len(ix) for ix in lists)
+    idx = np.zeros((len(pts), k), int)
+    mask = np.zeros((len(pts), k), bool)
+    for i, ix in enumerate(lists):
+        idx[i, : len(ix)] = ix
+        mask[i, : len(ix)] = True
+    return idx, mask
+
+
+def zms_vjp(points: np.ndarray, radius: float, cotangent: np.ndarray) -> np.ndarray:
+    """d/dx of sum_i g_i . n_rho(x_i) with the balls held fixed, float64 brute force:
+    sum over the balls B_i holding x_j of g_i / |B_i|, minus g_j."""
+    idx, mask = ball_index_matrix(points, radius)
+    g = np.asarray(cotangent, np.float64)
+    share = g / mask.sum(1)[:, None]
+    out = -g.copy()
+    for i in range(len(g)):
+        np.add.at(out, idx[i, mask[i]], share[i])
+    return out
+
+
+def fixed_ball_normals(points: np.ndarray, idx: np.ndarray, mask: np.ndarray):
+    """PCA normals and curvatures over given (fixed) neighbour lists, float64 np.linalg.eigh:
+    (normal (N, 3), curvature (N,) = lambda_0 / sum lambda). Signs are arbitrary."""
+    pts = np.asarray(points, np.float64)
+    w = mask / mask.sum(1, keepdims=True)
+    q = pts[idx]
+    mean = np.einsum("nk,nkd->nd", w, q)
+    d = q - mean[:, None]
+    cov = np.einsum("nk,nka,nkb->nab", w, d, d)
+    evals, evecs = np.linalg.eigh(cov)
+    return evecs[..., 0], evals[:, 0] / evals.sum(1)
+
+
+def central_differences(fn, x: np.ndarray, step: float) -> np.ndarray:
+    """Gradient of a scalar float64 function of an array by central differences, every entry."""
+    x = np.asarray(x, np.float64)
+    out = np.zeros_like(x)
+    for k in np.ndindex(x.shape):
+        e = np.zeros_like(x)
+        e[k] = step
+        out[k] = (fn(x + e) - fn(x - e)) / (2 * step)
+    return out

@@ -258,3 +258,26 @@ lands by ~2 mm (randomly turned cubes: up to 3 mm)."""
 MJX_SETTLE_ANGLE_DEG = 3.0
 """The same drops' final orientations: 0.004 degrees apart for the flat and tilted cubes;
 randomly turned cubes came to rest up to 1.3 degrees apart."""
+
+# ----------------------------------------------------------------------------- gradients
+
+GRAD_ORACLE_ATOL = 1e-5
+"""A float32 gradient of ZMS (jaxzms.kernels.ball_grad) against the float64 fixed-ball oracle,
+relative to its largest entry: each entry is a sum of ~50 terms g_i / |B_i| rounded in float32
+(~1e-7 each), so 1e-5 of the largest is a wide margin."""
+
+GRAD_JVP_RTOL = 1e-4
+"""<grad, v> against jvp along v, relative to sum |grad * v|: the two are transposes of one
+linear map, computed by different float32 walks (scatter against gather order)."""
+
+GRAD_FD_RTOL = 1e-3
+"""<grad, v> against central differences of the float32 ZMS itself with a step of rho / 400
+(no ball changes: the test cloud keeps every pair 0.01 rho off the sphere): ZMS is linear in the
+points with the balls fixed, so what remains is float32 rounding of the loss (~1e-8 of ~1)
+over the step (2.5e-5 m), ~1e-4; 1e-3 is the margin."""
+
+NORMAL_GRAD_RTOL = 1e-3
+"""A float32 gradient of a loss of PCA normals and curvatures against float64 central
+differences of the same loss over the same (fixed) balls, relative to its largest entry: the
+float32 covariance of a flat ball (thickness 0.03 rho) loses ~1e-4 relative to cancellation
+(RAYLEIGH_RTOL), and the eigenvector's derivative divides by the eigenvalue gap."""

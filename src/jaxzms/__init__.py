@@ -7,6 +7,7 @@ callers do; only the ball walks inside them are jitted sub-functions with static
 (`jaxzms.capacity`) and jit for you.
 """
 
+from jaxzms import shapes
 from jaxzms.host import ZmsReport, normals, voxel, zms
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.normals import Normals, estimate_normals
@@ -27,6 +28,7 @@ __all__ = [
     "deproject_depth",
     "estimate_normals",
     "normals",
+    "shapes",
     "transform_points",
     "voxel",
     "voxel_down_sample",

@@ -14,12 +14,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels import neighbours
+from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
 
 MIN_POINTS = 3
 """A ball needs at least this many points (the point included) to define a plane."""
+
+_STAND_IN = jnp.diag(jnp.array([1.0, 2.0, 3.0], jnp.float32))
 
 
 class Normals(NamedTuple):
@@ -54,19 +56,22 @@ def _covariance(s1, s2, n):
     return cov - m[:, :, None] * m[:, None, :]
 
 
-def sym3_eig_smallest(cov):
-    """Eigenvalues (ascending) and the smallest one's unit eigenvector of symmetric 3 x 3
-    matrices, in closed form (trigonometric eigenvalues, cross products of the rows of
-    A - lambda_0 I): elementwise work only, so it fuses on CPU and GPU (no batched LAPACK or
-    cuSolver call, which rejects very large batches on GPU).
+def _null_vector(a, lam):
+    """A unit vector v with (A - lam I) v ~ 0, by the largest cross product of two rows of
+    A - lam I ((0, 0, 1) where every cross product vanishes, A a multiple of I)."""
+    r = a - lam[..., None, None] * jnp.eye(3, dtype=a.dtype)
+    crosses = jnp.stack([jnp.cross(r[..., 0, :], r[..., 1, :]), jnp.cross(r[..., 0, :], r[..., 2, :]),
+                         jnp.cross(r[..., 1, :], r[..., 2, :])], axis=-2)  # (..., 3, 3)
+    norms = jnp.sum(crosses * crosses, axis=-1)
+    best = jnp.argmax(norms, axis=-1)
+    v = jnp.take_along_axis(crosses, best[..., None, None], axis=-2)[..., 0, :]
+    n = jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True))
+    fallback = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0], a.dtype), v.shape)
+    return jnp.where(n > 0, v / jnp.where(n > 0, n, 1.0), fallback)
 
-    Args:
-      cov: (..., 3, 3) symmetric.
 
-    Returns:
-      evals (..., 3) ascending, normal (..., 3) unit (any unit vector where A is a multiple of I).
-    """
-    a = cov
+def _eigenvalues(a):
+    """Ascending eigenvalues (..., 3) of symmetric 3 x 3 matrices, trigonometric closed form."""
     m = (a[..., 0, 0] + a[..., 1, 1] + a[..., 2, 2]) / 3.0
     b = a - m[..., None, None] * jnp.eye(3, dtype=a.dtype)
     p2 = jnp.sum(b * b, axis=(-2, -1)) / 6.0
@@ -79,18 +84,57 @@ def sym3_eig_smallest(cov):
     phi = jnp.arccos(jnp.clip(det / 2.0, -1.0, 1.0)) / 3.0
     hi = m + 2.0 * p * jnp.cos(phi)
     lo = m + 2.0 * p * jnp.cos(phi + 2.0 * jnp.pi / 3.0)
-    mid = 3.0 * m - hi - lo
-    evals = jnp.stack([lo, mid, hi], axis=-1)
-    r = a - lo[..., None, None] * jnp.eye(3, dtype=a.dtype)
-    crosses = jnp.stack([jnp.cross(r[..., 0, :], r[..., 1, :]), jnp.cross(r[..., 0, :], r[..., 2, :]),
-                         jnp.cross(r[..., 1, :], r[..., 2, :])], axis=-2)  # (..., 3, 3)
-    norms = jnp.sum(crosses * crosses, axis=-1)
-    best = jnp.argmax(norms, axis=-1)
-    v = jnp.take_along_axis(crosses, best[..., None, None], axis=-2)[..., 0, :]
-    n = jnp.sqrt(jnp.sum(v * v, axis=-1, keepdims=True))
-    fallback = jnp.broadcast_to(jnp.array([0.0, 0.0, 1.0], a.dtype), v.shape)
-    normal = jnp.where(n > 0, v / jnp.where(n > 0, n, 1.0), fallback)
-    return evals, normal
+    return jnp.stack([lo, 3.0 * m - hi - lo, hi], axis=-1)
+
+
+@jax.custom_jvp
+def sym3_eig_smallest(cov):
+    """Eigenvalues (ascending) and the smallest one's unit eigenvector of symmetric 3 x 3
+    matrices, in closed form (trigonometric eigenvalues, cross products of the rows of
+    A - lambda_0 I): elementwise work only, so it fuses on CPU and GPU (no batched LAPACK or
+    cuSolver call, which rejects very large batches on GPU).
+
+    Differentiable (jvp and grad) by first-order eigen-perturbation, not through the closed
+    form (whose arccos is singular where the two largest eigenvalues meet, as on every round
+    patch of a plane): d lambda_k = v_k^T dA v_k and dv_0 = -(A - lambda_0 I)^+ dA v_0. Well
+    conditioned wherever lambda_0 is simple; where lambda_0 = lambda_1 (a line, an isotropic
+    blob) the normal has no derivative and the gradient is large or NaN.
+
+    Args:
+      cov: (..., 3, 3) symmetric.
+
+    Returns:
+      evals (..., 3) ascending, normal (..., 3) unit (any unit vector where A is a multiple of I).
+    """
+    evals = _eigenvalues(cov)
+    return evals, _null_vector(cov, evals[..., 0])
+
+
+def _inverse3(b):
+    """Inverses of (..., 3, 3) matrices by the adjugate (elementwise work)."""
+    cof = jnp.stack([jnp.cross(b[..., 1, :], b[..., 2, :]), jnp.cross(b[..., 2, :], b[..., 0, :]),
+                     jnp.cross(b[..., 0, :], b[..., 1, :])], axis=-1)  # columns: adjugate
+    det = jnp.sum(b[..., 0, :] * cof[..., :, 0], axis=-1)
+    return cof / jnp.where(det != 0, det, 1.0)[..., None, None]
+
+
+@sym3_eig_smallest.defjvp
+def _sym3_eig_smallest_jvp(primals, tangents):
+    (a,), (da,) = primals, tangents
+    evals, v0 = sym3_eig_smallest(a)
+    v2 = _null_vector(a, evals[..., 2])
+
+    def form(v):
+        return jnp.einsum("...i,...ij,...j->...", v, da, v)
+
+    dl0, dl2 = form(v0), form(v2)
+    dl1 = da[..., 0, 0] + da[..., 1, 1] + da[..., 2, 2] - dl0 - dl2
+    outer = v0[..., :, None] * v0[..., None, :]
+    shifted = a - evals[..., 0, None, None] * jnp.eye(3, dtype=a.dtype) + outer  # invertible
+    w = jnp.einsum("...ij,...j->...i", da, v0)
+    w = w - jnp.sum(w * v0, -1, keepdims=True) * v0  # the part off v0
+    dv0 = -jnp.einsum("...ij,...j->...i", _inverse3(shifted), w)
+    return (evals, v0), (jnp.stack([dl0, dl1, dl2], -1), dv0)
 
 
 def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
@@ -126,17 +170,19 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
         empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
         return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none),
                 Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool), none))
-    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, cell_capacity, second=True)
+    s1, count, truncated, s2 = ball_grad.ball_moments(points, use, radius, cell_capacity, True)
     shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)
-    cov = _covariance(s1 * scale, s2 * scale**2, count)
+    ok = use & (count >= MIN_POINTS)
+    # Rows without a plane get a stand-in with distinct eigenvalues: their (discarded) eigensolve
+    # then has finite derivatives, which keeps NaN out of the gradient of the whole cloud.
+    cov = jnp.where(ok[:, None, None], _covariance(s1 * scale, s2 * scale**2, count), _STAND_IN)
     evals, normal = sym3_eig_smallest(cov)  # ascending
     if viewpoint is not None:
         vp = jnp.asarray(viewpoint, jnp.float32).reshape(3)
         flip = jnp.sum(normal * (vp - points), axis=1) < 0
         normal = jnp.where(flip[:, None], -normal, normal)
-    ok = use & (count >= MIN_POINTS)
     normal = jnp.where(ok[:, None], normal, 0.0)
     total = jnp.sum(jnp.maximum(evals, 0.0), axis=1)
     lowest = jnp.maximum(evals[:, 0], 0.0)

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels import neighbours
+from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
 from jaxzms.kernels.overflow import Overflow, flag
 
@@ -85,7 +85,7 @@ def zero_moment_shift(
         empty = jnp.zeros((0, 3), jnp.float32)
         none = jnp.zeros((0,), jnp.int32)
         return ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none)
-    total, count, truncated = neighbours.ball_walk(points, use, radius, cell_capacity)
+    total, count, truncated = ball_grad.ball_moments(points, use, radius, cell_capacity)
     shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
     moment = jnp.where(use[:, None], points + shift, 0.0)
     shift, moment = nan_where(invalid, shift, moment)

@@ -1,0 +1,202 @@
+"""Derivatives of the ball sums with respect to the points, the neighbour sets held fixed.
+
+`ball_moments` is `neighbours.ball_walk` (any backend) with a custom JVP whose tangent map carries
+its own transpose (`_linear_map`), so both `jax.jvp` and `jax.grad`
+(and `jax.vjp`, `jacrev` of small clouds) work through ZMS and PCA normals. As PyTorch3D's
+`ball_query` does, which points are in which ball is held fixed: the derivative is that of the
+sums over the balls as they are at the given points (a point crossing a sphere changes the sums
+by a jump, which has no derivative). The radius, the counts and the flags get no derivative.
+
+Both derivative maps are themselves walks of the same cell grid, so memory stays linear in N
+(no N x K neighbour matrix). With d_ij = x_j - x_i over j in B_i:
+
+  s1_i = sum_j d_ij,            ds1_i = sum_j dx_j - c_i dx_i,
+  s2_i = sum_j d_ij d_ij^T,     ds2_i = sum_j (dx_j d_ij^T + d_ij dx_j^T) - (dx_i s1_i^T + s1_i dx_i^T).
+
+The ball relation is symmetric (closed balls of one radius, and the float32 test
+|x_j - x_i|^2 <= rho^2 gives the same answer both ways round), so j in B_i iff i in B_j and the
+transpose is a walk over every point's own ball again: with cotangents G1_i (3) and G2_i (the six
+second-moment components, as the symmetric M_i of the bilinear form),
+
+  gx_j = sum_{i in B_j} (G1_i - M_i (x_i - x_j)) - c_j G1_j - M_j s1_j.
+
+Exact where no cell around the point was cut (`Overflow.CELL_CUT`): a cut walk scans a
+prefix of each cell, which is not a symmetric relation.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxzms.kernels import neighbours
+from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
+
+
+def _value_chunk(sorted_points, sorted_values, r2, x, first, size, nxt, term):
+    """Sums of term(values of p, p - x) over the used p within the ball of each of C queries x,
+    by the walk of `neighbours.walk_chunk` (`SCAN_BLOCK` candidates per query per step)."""
+    n = sorted_points.shape[0]
+    rows = jnp.arange(x.shape[0])
+    lanes = jnp.arange(neighbours.SCAN_BLOCK, dtype=jnp.int32)
+    width = term(jnp.zeros((1, 1, sorted_values.shape[1])), jnp.zeros((1, 1, 3))).shape[-1]
+
+    def body(state):
+        k, off, acc = state
+        first_k, size_k = first[rows, k], size[rows, k]
+        offset = off[:, None] + lanes  # (C, B)
+        idx = jnp.minimum(first_k[:, None] + offset, n - 1)
+        d = sorted_points[idx] - x[:, None, :]
+        inside = (offset < size_k[:, None]) & (jnp.sum(d * d, axis=-1) <= r2)
+        d = jnp.where(inside[..., None], d, 0.0)  # +inf rows (invalid points) never enter a term
+        t = term(sorted_values[idx], d)
+        acc = acc + jnp.sum(jnp.where(inside[..., None], t, 0.0), axis=1)
+        off = off + neighbours.SCAN_BLOCK
+        done = off >= size_k
+        k = jnp.where(done, nxt[rows, jnp.minimum(k + 1, 27)], k)
+        return k, jnp.where(done, 0, off), acc
+
+    init = (nxt[:, 0], jnp.zeros(x.shape[:1], jnp.int32), jnp.zeros((x.shape[0], width), jnp.float32))
+    return jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)[2]
+
+
+def value_sums(points, use, radius, cell_capacity: int, values, term, *, chunk: int | None = None):
+    """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
+
+    The same grid, cells, cuts and float32 membership test as the forward walks.
+
+    Args:
+      points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
+      radius: metres (may be traced).
+      cell_capacity: most points scanned per cell (static).
+      values: (N, F) float32 per-point values v_i.
+      term: static function of (v (C, B, F), d (C, B, 3)) -> (C, B, K), elementwise over C, B.
+      chunk: queries walked together (static); default `neighbours.default_chunk`.
+
+    Returns:
+      (N, K) float32 sums, input order (rows where `use` is False hold anything).
+    """
+    n = points.shape[0]
+    grid = build_cell_grid(points, use, radius)
+    order = grid.order
+    chunk = neighbours.default_chunk(n, cell_capacity) if chunk is None else max(1, min(chunk, n))
+    start, count, next_cell, _ = neighbours.walk_plan(grid, grid.cell[order], cell_capacity)
+    r2 = jnp.asarray(radius, jnp.float32) ** 2
+    pad = (-n) % chunk
+
+    def split(a, fill=0):
+        a = jnp.pad(a, [(0, pad)] + [(0, 0)] * (a.ndim - 1), constant_values=fill)
+        return a.reshape(-1, chunk, *a.shape[1:])
+
+    sorted_values = jnp.asarray(values, jnp.float32)[order]
+    acc = jax.lax.map(
+        lambda args: _value_chunk(grid.sorted_points, sorted_values, r2, *args, term),
+        (split(points[order]), split(start), split(count), split(next_cell, 27)),
+    )
+    return acc.reshape(n + pad, -1)[:n][inverse_permutation(order)]
+
+
+def pair_products(u, v):
+    """(..., 6) components u_a v_b + v_a u_b of u v^T + v u^T, in `SECOND_MOMENT_PAIRS` order."""
+    return jnp.stack([u[..., a] * v[..., b] + v[..., a] * u[..., b] for a, b in SECOND_MOMENT_PAIRS], -1)
+
+
+def form_times(m6, d):
+    """M d for the symmetric M of the bilinear form sum_k G_k (d d^T)_k, from G (..., 6) in
+    `SECOND_MOMENT_PAIRS` order: M_aa = 2 G_aa, M_ab = M_ba = G_ab."""
+    xx, yy, zz, xy, xz, yz = (m6[..., k] for k in range(6))
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    return jnp.stack([2 * xx * dx + xy * dy + xz * dz, xy * dx + 2 * yy * dy + yz * dz,
+                      xz * dx + yz * dy + 2 * zz * dz], -1)
+
+
+def _tangent_term(v, d):
+    return jnp.concatenate([v, pair_products(v, d)], -1)
+
+
+def _first_term(v, d):
+    return v
+
+
+def _transpose_term(v, d):
+    return v[..., :3] - form_times(v[..., 3:], d)
+
+
+def _tangent(cell_capacity: int, second: bool, res, dx):
+    """The tangents (ds1[, ds2]) of the ball sums for point tangents dx (N, 3)."""
+    points, use, radius, count, s1 = res
+    dx = jnp.where(use[:, None], dx, 0.0)
+    walk = value_sums(points, use, radius, cell_capacity, dx, _tangent_term if second else _first_term)
+    ds1 = walk[:, :3] - count[:, None].astype(jnp.float32) * dx
+    if not second:
+        return (jnp.where(use[:, None], ds1, 0.0),)
+    ds2 = walk[:, 3:] - pair_products(dx, s1)
+    return jnp.where(use[:, None], ds1, 0.0), jnp.where(use[:, None], ds2, 0.0)
+
+
+def _transpose(cell_capacity: int, second: bool, res, cts):
+    """The cotangent of the points (N, 3) for cotangents (G1[, G2]) of the ball sums."""
+    points, use, radius, count, s1 = res
+    g1 = jnp.where(use[:, None], jnp.asarray(cts[0], jnp.float32), 0.0)
+    if second:
+        g2 = jnp.where(use[:, None], jnp.asarray(cts[1], jnp.float32), 0.0)
+        walk = value_sums(points, use, radius, cell_capacity, jnp.concatenate([g1, g2], -1), _transpose_term)
+        gx = walk - count[:, None].astype(jnp.float32) * g1 - form_times(g2, s1)
+    else:
+        walk = value_sums(points, use, radius, cell_capacity, g1, _first_term)
+        gx = walk - count[:, None].astype(jnp.float32) * g1
+    return jnp.where(use[:, None], gx, 0.0)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4))
+def ball_moments(points, use, radius, cell_capacity: int, second: bool = False):
+    """`neighbours.ball_walk`, differentiable (forward and reverse mode) in `points`.
+
+    Args:
+      points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
+      radius: metres (may be traced; gets no derivative).
+      cell_capacity: most points scanned per cell (static).
+      second: also the six second-moment sums (static).
+
+    Returns:
+      sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_walk`.
+    """
+    return neighbours.ball_walk(points, use, radius, cell_capacity, second=second)
+
+
+def _linear_map(cell_capacity: int, second: bool, res, dpoints):
+    """The tangent map dx -> (ds1[, ds2]) as a primitive that JAX can transpose and batch.
+
+    `lax.custom_linear_solve` is the public primitive that carries a linear map together with
+    its transpose, with batching (vmap) and transposition (grad) rules: its `solve` here is the
+    tangent map itself and `transpose_solve` its transpose (`matvec` is never inverted; the
+    identity stands in). It wants a square map, so dx is padded to the width of the output.
+    """
+    k = 9 if second else 3
+
+    def tangent(_, z):
+        return jnp.concatenate(_tangent(cell_capacity, second, res, z[:, :3]), -1)
+
+    def transpose(_, ct):
+        cts = (ct[:, :3], ct[:, 3:]) if second else (ct,)
+        return jnp.pad(_transpose(cell_capacity, second, res, cts), ((0, 0), (0, k - 3)))
+
+    z = jnp.pad(dpoints, ((0, 0), (0, k - 3)))
+    out = jax.lax.custom_linear_solve(lambda v: v, z, solve=tangent, transpose_solve=transpose)
+    return (out[:, :3], out[:, 3:]) if second else (out,)
+
+
+@ball_moments.defjvp
+def _ball_moments_jvp(cell_capacity, second, primals, tangents):
+    points, use, radius = primals
+    out = ball_moments(points, use, radius, cell_capacity, second)
+    res = (points, use, radius, out[1], out[0])
+    lin = _linear_map(cell_capacity, second, res, jnp.asarray(tangents[0], jnp.float32))
+    zero_int = np.zeros(out[1].shape, jax.dtypes.float0)
+    zero_bool = np.zeros(out[2].shape, jax.dtypes.float0)
+    if second:
+        return out, (lin[0], zero_int, zero_bool, lin[1])
+    return out, (lin[0], zero_int, zero_bool)

@@ -1,0 +1,121 @@
+"""Gradients of ZMS and PCA normals with respect to the points (jaxzms.kernels.ball_grad):
+against float64 brute force with the balls held fixed, central differences, jvp."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxzms
+from oracles import away_from_spheres, ball_index_matrix, central_differences, fixed_ball_normals, zms_vjp
+from tolerances import GRAD_FD_RTOL, GRAD_JVP_RTOL, GRAD_ORACLE_ATOL, NORMAL_GRAD_RTOL
+
+RADIUS = 0.01
+MARGIN = 0.01 * RADIUS
+ROWS = 512
+"""Test clouds are padded to this many rows (NaN: invalid), so each function compiles once."""
+
+
+def _cloud(rng, n, *, surface=False):
+    """(ROWS, 3) float32: up to n points in a 4 rho cube (or on a gently curved, noisy patch),
+    none near another's sphere, then NaN rows; and the (ROWS,) mask of the points."""
+    if surface:
+        xy = rng.uniform(0, 4 * RADIUS, (n, 2))
+        z = 0.1 * (xy[:, 0] - 2 * RADIUS) ** 2 / RADIUS + rng.normal(0, 0.03 * RADIUS, n)
+        pts = np.column_stack([xy, z])
+    else:
+        pts = rng.uniform(0, 4 * RADIUS, (n, 3))
+    pts = (pts + rng.uniform(-1, 1, 3)).astype(np.float32)
+    pts = pts[away_from_spheres(pts, RADIUS, MARGIN)]
+    out = np.full((ROWS, 3), np.nan, np.float32)
+    out[: len(pts)] = pts
+    return out, np.arange(ROWS) < len(pts)
+
+
+def zms_loss(p, g, valid):
+    return jnp.sum(jaxzms.zero_moment_shift(p, RADIUS, valid=valid, cell_capacity=256).shift * g)
+
+
+def normals_loss(p, w, c):  # sign-free in the normals: the PCA sign is arbitrary
+    res = jaxzms.estimate_normals(p, RADIUS, cell_capacity=256)
+    return jnp.sum(jnp.sum(res.normal * w, 1) ** 2) + jnp.sum(c * res.curvature)
+
+
+@functools.cache
+def _jitted(loss):
+    def tangent(p, a, b, v):
+        return jax.jvp(lambda q: loss(q, a, b), (p,), (v,))[1]
+    return jax.jit(loss), jax.jit(jax.grad(loss)), jax.jit(tangent)
+
+
+def _check_jvp(loss, p, a, b, grad, rng):
+    v = np.where(np.isfinite(p), rng.uniform(-1, 1, p.shape), 0).astype(np.float32)
+    tangent = float(_jitted(loss)[2](p, a, b, v))
+    scale = np.sum(np.abs(grad * v))
+    assert abs(tangent - np.sum(grad * v)) <= GRAD_JVP_RTOL * scale
+    return v, scale
+
+
+def test_zms_grad_matches_fixed_ball_oracle_jvp_and_differences(rng):
+    pts, use = _cloud(rng, 500)
+    g = rng.normal(size=pts.shape).astype(np.float32)
+    grad = np.asarray(_jitted(zms_loss)[1](pts, g, use))
+    assert np.all(grad[~use] == 0)
+    want = zms_vjp(pts[use], RADIUS, g[use])
+    assert np.abs(grad[use] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
+    v, scale = _check_jvp(zms_loss, pts, g, use, grad, rng)
+    step = MARGIN / 4  # |v| <= sqrt(3): no pair distance moves by MARGIN
+    value = _jitted(zms_loss)[0]
+    fd = (float(value(pts + step * v, g, use)) - float(value(pts - step * v, g, use))) / (2 * step)
+    assert abs(fd - np.sum(grad * v)) <= GRAD_FD_RTOL * scale
+
+
+def test_zms_grad_is_zero_on_masked_rows_and_vmaps(rng):
+    pts, use = _cloud(rng, 300)
+    masked = use.copy()
+    masked[:3] = False  # valid points, masked out: neither queried nor neighbours
+    g = rng.normal(size=pts.shape).astype(np.float32)
+    both = jax.jit(jax.vmap(jax.grad(zms_loss), in_axes=(None, None, 0)))(pts, g, np.stack([use, masked]))
+    both = np.asarray(both)
+    assert np.all(both[1][~masked] == 0)
+    want = zms_vjp(pts[masked], RADIUS, g[masked])
+    assert np.abs(both[1][masked] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
+    want = zms_vjp(pts[use], RADIUS, g[use])
+    assert np.abs(both[0][use] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
+
+
+def test_normals_grad_matches_float64_differences_of_fixed_balls(rng):
+    pts, use = _cloud(rng, 160, surface=True)
+    p = pts[use]
+    idx, mask = ball_index_matrix(p, RADIUS)
+    plane = np.zeros(ROWS, bool)
+    plane[: len(p)] = mask.sum(1) >= 8  # the loss reads balls that hold a plane's worth of points
+    w = (rng.normal(size=pts.shape) * plane[:, None]).astype(np.float32)
+    c = (rng.normal(size=ROWS) * plane).astype(np.float32)
+
+    def oracle(q):
+        normal, curvature = fixed_ball_normals(q, idx, mask)
+        return np.sum(np.sum(normal * w[use], 1) ** 2) + np.sum(c[use] * curvature)
+
+    grad = np.asarray(_jitted(normals_loss)[1](pts, w, c))
+    assert np.all(grad[~use] == 0)
+    want = central_differences(oracle, p, 1e-7)
+    assert np.abs(grad[use] - want).max() <= NORMAL_GRAD_RTOL * np.abs(want).max()
+
+
+def test_grad_at_100k_points_runs_in_linear_memory(rng):
+    """100 k points (a sphere at rho 4 mm, ~40 per ball): the backward is one more walk of the
+    grid, no (N, K) neighbour matrix; it compiles and runs in seconds on 2 CPU cores."""
+    pts = jaxzms.shapes.sphere(100_000, 0.1, seed=rng)
+    w = rng.normal(size=pts.shape).astype(np.float32)
+
+    def loss(p):
+        shift = jaxzms.zero_moment_shift(p, 0.004, cell_capacity=64).shift
+        return jnp.sum(shift * w) + jnp.sum(jaxzms.estimate_normals(p, 0.004, cell_capacity=64).curvature)
+
+    compiled = jax.jit(jax.grad(loss)).lower(pts).compile()
+    temp = compiled.memory_analysis().temp_size_in_bytes
+    assert temp < 400 * pts.nbytes, f"{temp / 1e6:.0f} MB of temporaries, cloud {pts.nbytes / 1e6:.1f} MB"
+    grad = np.asarray(compiled(pts))
+    assert grad.shape == pts.shape and np.all(np.isfinite(grad))
