@@ -347,12 +347,38 @@ def fixed_ball_normals(points: np.ndarray, idx: np.ndarray, mask: np.ndarray):
     return evecs[..., 0], evals[:, 0] / evals.sum(1)
 
 
-def central_differences(fn, x: np.ndarray, step: float) -> np.ndarray:
-    """Gradient of a scalar float64 function of an array by central differences, every entry."""
+def central_differences(fn, x: np.ndarray, step: float, entries=None) -> np.ndarray:
+    """Gradient of a scalar float64 function of an array by central differences, at every
+    entry (or only at `entries`, a list of index tuples; NaN elsewhere)."""
     x = np.asarray(x, np.float64)
-    out = np.zeros_like(x)
-    for k in np.ndindex(x.shape):
+    out = np.zeros_like(x) if entries is None else np.full_like(x, np.nan)
+    for k in np.ndindex(x.shape) if entries is None else entries:
         e = np.zeros_like(x)
         e[k] = step
         out[k] = (fn(x + e) - fn(x - e)) / (2 * step)
+    return out
+
+
+def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma_inv, gripper, *,
+                        contact_depth, clearance, weights):
+    """LoCoMo's R = C_1^w1 C_2^w2 of given poses by NumPy loops in float64 (the pad part of
+    `locomo_grasps`, for any pose; no feasibility tests): (K,) scores."""
+    pts, sh = np.asarray(points, np.float64), np.asarray(shift, np.float64)
+    hw, hh = gripper.pad_width / 2, gripper.pad_height / 2
+    ny, nz = pad_shift.shape[1:3]
+    out = np.zeros(len(centre))
+    for k, (c, rot, w) in enumerate(zip(np.asarray(centre, np.float64), np.asarray(rotation, np.float64),
+                                        np.asarray(width, np.float64))):
+        loc = (pts - c) @ rot
+        cs = []
+        for f, sign in ((0, -1.0), (1, 1.0)):
+            depth_in = sign * (sign * w / 2 - loc[:, 0])
+            under = ((np.abs(loc[:, 1]) <= hw) & (np.abs(loc[:, 2]) <= hh)
+                     & (depth_in >= -clearance) & (depth_in <= contact_depth))
+            iy = np.clip(np.floor((loc[under, 1] + hw) / (2 * hw) * ny).astype(int), 0, ny - 1)
+            iz = np.clip(np.floor((loc[under, 2] + hh) / (2 * hh) * nz).astype(int), 0, nz - 1)
+            eps = sh[under] - pad_shift[f][iy, iz] @ rot.T
+            c_rho = np.exp(-0.5 * np.einsum("ni,ij,nj->n", eps, sigma_inv, eps))
+            cs.append(c_rho.mean() if under.any() else 0.0)
+        out[k] = cs[0] ** weights[0] * cs[1] ** weights[1]
     return out

@@ -8,7 +8,14 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxzms
-from oracles import away_from_spheres, ball_index_matrix, central_differences, fixed_ball_normals, zms_vjp
+from oracles import (
+    away_from_spheres,
+    ball_index_matrix,
+    central_differences,
+    fixed_ball_normals,
+    pose_contact_scores,
+    zms_vjp,
+)
 from tolerances import GRAD_FD_RTOL, GRAD_JVP_RTOL, GRAD_ORACLE_ATOL, NORMAL_GRAD_RTOL
 
 RADIUS = 0.01
@@ -119,3 +126,54 @@ def test_grad_at_100k_points_runs_in_linear_memory(rng):
     assert temp < 400 * pts.nbytes, f"{temp / 1e6:.0f} MB of temporaries, cloud {pts.nbytes / 1e6:.1f} MB"
     grad = np.asarray(compiled(pts))
     assert grad.shape == pts.shape and np.all(np.isfinite(grad))
+
+
+def test_locomo_pose_score_grad_matches_float64_differences(rng):
+    """d R / d points through the cloud's ZMS (balls and pad windows held fixed) and d R / d
+    rotation through curved pads' ZMS, against float64 central differences of the NumPy score."""
+    from jaxzms.gripper import ROBOTIQ_2F85
+    from jaxzms.kernels.locomo import LocomoParams, pose_scores
+
+    radius, margin = 0.008, 0.0001
+    yz = rng.uniform([-0.013, -0.021], [0.013, 0.021], (400, 2))
+    side = np.where(np.arange(400) % 2 == 0, -1.0, 1.0)
+    x = side * (0.02 - 0.6 * yz[:, 0] ** 2 - 0.4 * yz[:, 1] ** 2) + rng.normal(0, 4e-4, 400)
+    pts = np.column_stack([x, yz]).astype(np.float32)
+    pts = pts[away_from_spheres(pts, radius, margin)]
+    valid = np.ones(len(pts), bool)
+    params = LocomoParams(gripper=ROBOTIQ_2F85, min_contacts=1)
+    ny, nz = ROBOTIQ_2F85.pad_grid()
+    pad_shift = rng.normal(0, 3e-4, (2, ny, nz, 3)).astype(np.float32)  # curved pads
+    sigma_inv = (np.eye(3) / 1e-3**2).astype(np.float32)
+    theta = rng.uniform(-0.1, 0.1, 2)
+    rot = np.stack([_rot_x(t) for t in theta]).astype(np.float32)
+    centre = rng.uniform(-0.001, 0.001, (2, 3)).astype(np.float32)
+    width = np.full(2, 0.04, np.float32)
+
+    def loss(p, r):
+        shift = jaxzms.zero_moment_shift(p, radius, cell_capacity=256).shift
+        return jnp.sum(pose_scores(p, shift, valid, centre, r, width, pad_shift, sigma_inv, params)[0])
+
+    idx, mask = ball_index_matrix(pts, radius)
+
+    def oracle(p, r):
+        shift = np.einsum("nk,nkd->nd", mask / mask.sum(1, keepdims=True), p[idx]) - p
+        return np.sum(pose_contact_scores(p, shift, centre, r, width, pad_shift.astype(np.float64),
+                                          sigma_inv.astype(np.float64), ROBOTIQ_2F85,
+                                          contact_depth=params.contact_depth, clearance=params.clearance,
+                                          weights=params.weights))
+
+    g_pts, g_rot = (np.asarray(a) for a in jax.jit(jax.grad(loss, argnums=(0, 1)))(pts, rot))
+    assert oracle(pts, rot) > 0.1, "the test poses should touch the patches"
+    some = [tuple(k) for k in np.argwhere(np.ones(pts.shape, bool))[rng.choice(pts.size, 120, replace=False)]]
+    want = central_differences(lambda p: oracle(p, rot), pts, 1e-7, some)
+    known = np.isfinite(want)
+    assert np.abs(want[known]).max() > 0
+    assert np.abs(g_pts[known] - want[known]).max() <= NORMAL_GRAD_RTOL * np.abs(want[known]).max()
+    want = central_differences(lambda r: oracle(pts, r), rot, 1e-7)
+    assert np.abs(g_rot - want).max() <= NORMAL_GRAD_RTOL * np.abs(want).max()
+
+
+def _rot_x(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])

@@ -414,6 +414,50 @@ def pad_contact_scores(
     return jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1), cnt.astype(jnp.int32)
 
 
+def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, params: LocomoParams):
+    """LoCoMo's contact score R (eq. 2.9) of K given grasp poses, differentiable.
+
+    The scores of `score_grasps` (`pad_contact_scores` for each pad, R = C_1^w1 C_2^w2, times
+    the centroid weight if `params.centroid_sigma`), for any poses and without the feasibility
+    tests: use it to take gradients of the score. Reverse and forward mode work with respect to
+    `shift`, and so, through `zero_moment_shift`, to the points (as PyTorch3D's ball_query, the
+    discrete choices are held fixed: which points lie under each pad, which pad sample each
+    meets, and the ZMS balls), and with respect to `rotation` (through the pads' own ZMS turned
+    into the cloud's frame: zero for flat pads) and `centre` (only through the centroid weight).
+    With the hard pad windows of eq. 2.8, moving a pose changes the score only by points
+    entering or leaving a window, which has no derivative: for flat pads and no centroid weight
+    the gradient with respect to the pose is zero almost everywhere.
+
+    Args:
+      points: (N, 3) cloud, metres; shift: (N, 3) its ZMS; valid: (N,) bool.
+      centre: (K, 3) grasp centres; rotation: (K, 3, 3) columns x (closing axis), y, z
+        (approach), as `Grasps.rotation`; width: (K,) pad-to-pad distance, metres.
+      pad_shift: (2, ny, nz, 3) the pads' ZMS in the gripper frame; sigma_inv: (3, 3).
+      params: static `LocomoParams` (gripper, contact_depth, clearance, weights, min_contacts,
+        centroid_sigma).
+
+    Returns:
+      (score (K,) float32, 0 where a pad has fewer than `min_contacts` points under it;
+      contact (K, 2) C_1, C_2; contacts (K, 2) int32 points under each pad). Memory K x N.
+    """
+    f = PairFrames(centre, rotation[..., 0], width, rotation[..., 2], -rotation[..., 1])
+    cos, sin = jnp.ones((1,), jnp.float32), jnp.zeros((1,), jnp.float32)
+    yax, zax = rotation[:, None, :, 1], rotation[:, None, :, 2]
+    q = jnp.where(valid[:, None], points, jnp.inf)[None] - centre[:, None]
+    s_obj = jnp.broadcast_to(shift[None], q.shape)
+    pads = jnp.asarray(pad_shift, jnp.float32)
+    c1, n1, c2, n2 = (v for finger in (0, 1) for v in pad_contact_scores(
+        q, s_obj, f, yax, zax, cos, sin, pads, finger, sigma_inv, params))
+    contact = jnp.concatenate([c1, c2], -1)  # (K, 2)
+    ok = (jnp.minimum(n1, n2)[:, 0] >= params.min_contacts) & jnp.all(contact > 0, -1)
+    safe = jnp.where(ok[:, None], contact, 1.0)  # no derivative of x^w at 0
+    score = jnp.power(safe[:, 0], params.weights[0]) * jnp.power(safe[:, 1], params.weights[1])
+    if params.centroid_sigma is not None:
+        centroid = jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1)
+        score = score * jnp.exp(-0.5 * jnp.sum((centre - centroid) ** 2, -1) / params.centroid_sigma**2)
+    return jnp.where(ok, score, 0.0), contact, jnp.concatenate([n1, n2], -1)
+
+
 def first_failure(ok0, tilt, bench, collide, few):
     """(C, R) int32 `Grasps.reason`: the first failed test, 0 where all pass."""
     return jnp.where(
