@@ -16,7 +16,7 @@ import jaxzms
 from jaxzms import io
 from jaxzms.kernels import voxel, warp_walk
 from oracles import voxel_grid_dict
-from tolerances import CENTROID_ATOL, CENTROID_REPEAT_ATOL, PCL_CENTROID_ATOL
+from tolerances import CENTROID_ATOL, CENTROID_REPEAT_ATOL, FEATURE_MEAN_ATOL, PCL_CENTROID_ATOL
 
 _JITS = {}
 
@@ -208,3 +208,40 @@ def test_crop_box_is_pass_through(rng):
     np.testing.assert_array_equal(np.asarray(jaxzms.crop_box(pts, mask, lower, upper)), ref & mask)
     batched = jax.vmap(lambda p: jaxzms.crop_box(p, None, lower, upper))(np.stack([pts, pts]))
     np.testing.assert_array_equal(np.asarray(batched[1]), ref)
+
+
+def test_inverse_map_reproduces_centroids_and_features_average_as_pcl(rng):
+    n = 3000
+    pts = rng.uniform(-0.05, 0.05, (n, 3)).astype(np.float32) + rng.uniform(-1, 1, 3).astype(np.float32)
+    pts[:5] = np.nan
+    valid = rng.random(n) > 0.1
+    feats = rng.normal(size=(n, 4)).astype(np.float32)
+    res = jax.device_get(vox_jit(pts, 0.01, valid=valid, features=feats))
+    m = int(res.count)
+    use = valid & np.all(np.isfinite(pts), 1)
+    assert np.all(res.index[~use] == -1) and np.all((res.index[use] >= 0) & (res.index[use] < m))
+    counts = np.bincount(res.index[use], minlength=m)
+    mean = np.zeros((m, 3))
+    np.add.at(mean, res.index[use], pts[use])
+    np.testing.assert_allclose(mean / counts[:, None], res.points[:m], atol=CENTROID_ATOL)
+    # features against the dict oracle: voxel key -> mean of the points' features
+    keys = np.floor(pts[use] * (np.float32(1) / np.float32(0.01))).astype(np.int64)
+    groups = {}
+    for key, f in zip(map(tuple, keys), feats[use].astype(np.float64)):
+        groups.setdefault(key, []).append(f)
+    row_key = {int(r): tuple(k) for r, k in zip(res.index[use], keys)}
+    assert len(set(row_key.values())) == m == len(groups)  # one voxel per row, every voxel a row
+    assert all(row_key[int(r)] == tuple(k) for r, k in zip(res.index[use], keys))
+    want = np.array([np.mean(groups[row_key[r]], 0) for r in range(m)])
+    np.testing.assert_allclose(res.features[:m], want, atol=FEATURE_MEAN_ATOL)
+    cents, means, index = jaxzms.voxel(pts, 0.01, valid=valid, features=feats, return_index=True)
+    np.testing.assert_array_equal(index, res.index)
+    np.testing.assert_allclose(means, res.features[:m], atol=FEATURE_MEAN_ATOL)
+    assert cents.shape == (m, 3)
+
+
+def test_inverse_map_is_minus_one_past_the_capacity(rng):
+    pts = rng.uniform(0, 1, (500, 3)).astype(np.float32)
+    res = jax.device_get(vox_jit(pts, 0.01, max_voxels=100))
+    assert res.flags & jaxzms.Overflow.VOXELS_FULL and not res.exact
+    assert set(np.unique(res.index)) <= set(range(-1, 100)) and np.sum(res.index >= 0) == 100

@@ -264,3 +264,15 @@ def test_translation_equivariance(seed, offset):
     clear = np.all(np.abs(d - 0.01) > TRANSLATION_ATOL, axis=1)
     np.testing.assert_array_equal(a.count[clear], b.count[clear])
     np.testing.assert_allclose(a.shift[clear], b.shift[clear], atol=TRANSLATION_ATOL)
+
+
+def test_exact_is_true_on_ball_over_rows_and_false_on_cut_cells(rng):
+    pts = rng.uniform(0, 0.03, (600, 3)).astype(np.float32)
+    slot_max, _ = neighbour_fullest(pts, 0.01)
+    fits = int(slot_max.max())
+    res = jax.device_get(zms_jit(pts, 0.01, cell_capacity=fits))
+    assert np.all(res.exact) and np.any(res.flags & Overflow.BALL_OVER)  # overflow, yet exact
+    assert np.all(res.overflow == ((res.flags & Overflow.BALL_OVER) != 0))
+    cut = jax.device_get(zms_jit(pts, 0.01, cell_capacity=fits - 1))
+    np.testing.assert_array_equal(cut.exact, slot_max <= fits - 1)
+    np.testing.assert_allclose(cut.shift[cut.exact], res.shift[cut.exact], atol=ZMS_SAME_SUMS_ATOL)

@@ -111,6 +111,10 @@ CENTROID_ATOL = 2e-7
 """Voxel centroids (float32 sums) against the float64 dict oracle: float32 rounding of
 coordinates up to ~2 m (ulp 2.4e-7) and of their running sums."""
 
+FEATURE_MEAN_ATOL = 1e-6
+"""Per-voxel means of O(1) per-point features (float32 segment sums of a few terms) against
+float64 means: a few roundings of O(1) values."""
+
 PCL_CENTROID_ATOL = 1.2e-7
 """Voxel centroids against PCL's pcl_voxel_grid: both float32, so they differ only in the
 summation order of the centroid, by about an ulp of sub-metre coordinates."""

@@ -44,6 +44,10 @@ class ZmsReport:
       cell_capacity: the capacity the answer was computed with (>= the fullest grid cell; a
         ball may hold more).
       attempts: kernel runs it took (1 unless a cell was cut: the pre-pass sizes it).
+      exact: (property) (N,) bool, all True (exact by construction).
+
+    NumPy out, so not differentiable: for gradients call `jaxzms.zero_moment_shift` with a
+    `cell_capacity` chosen outside (`jaxzms.capacity.cell_capacity_for`), under `jax.grad`.
     """
 
     shift: np.ndarray
@@ -58,6 +62,12 @@ class ZmsReport:
     def norm(self) -> np.ndarray:
         """(N,) |n_rho|, LoCoMo's L1 curvature cue, metres."""
         return np.linalg.norm(self.shift, axis=1)
+
+    @property
+    def exact(self) -> np.ndarray:
+        """(N,) bool, all True: a host run grows its capacity until no cell is cut, so every
+        row is exact (the kernels' result types say it per row)."""
+        return np.ones(len(self.shift), bool)
 
     @property
     def max_nn(self) -> int:
@@ -127,15 +137,32 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
     return _exact_ball_run(_jitted_normals(), pts, radius, valid, cell_capacity, "normals", viewpoint=vp)[0]
 
 
-def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:
-    """Voxel-grid downsample on the host: (M, 3) float32 centroids (NumPy)."""
+def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False):
+    """Voxel-grid downsample on the host (NumPy), PCL VoxelGrid semantics.
+
+    Args:
+      points: (N, 3) array-like, metres; NaN / inf rows are ignored.
+      voxel_size: leaf, metres, > 0.
+      valid: optional (N,) bool mask.
+      features: optional (N, F) per-point attributes, averaged per voxel (as PCL averages every
+        field; unpack a packed rgb float first).
+      return_index: also return the inverse map.
+
+    Returns:
+      (M, 3) float32 centroids; with `features` or `return_index`, a tuple (centroids,
+      [(M, F) float32 mean features], [(N,) int32 output row of each point's voxel, -1 for
+      unused points]) holding what was asked for, in that order.
+    """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
 
     def attempt(caps: Capacities) -> Attempt:
-        out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid))
+        out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid, features=features))
         return Attempt(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")
-    return res.points[: int(res.count)]
+    m = int(res.count)
+    out = (res.points[:m],) + (() if features is None else (res.features[:m],))
+    out += (res.index,) if return_index else ()
+    return out[0] if len(out) == 1 else out

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels.cellgrid import inverse_permutation
 from jaxzms.kernels.hashing import hash_keys
-from jaxzms.kernels.overflow import Overflow, flag
+from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,6 +127,7 @@ class Grasps(NamedTuple):
       neighbourhood: (M,) int32 points in the larger of the pair's two contact neighbourhoods
         (the contact capacity that would have sufficed).
       flags: (M,) int32 `Overflow` code: CONTACTS_FULL where `overflow`.
+      exact: (property) (M,) bool, no CONTACTS_FULL: the pair's scores are complete.
     """
 
     centre: jax.Array
@@ -140,6 +141,13 @@ class Grasps(NamedTuple):
     overflow: jax.Array
     neighbourhood: jax.Array
     flags: jax.Array
+
+    @property
+    def exact(self):
+        """(M,) bool: `overflow.is_exact(flags)`, no bit that changes the answer is set (no CELL_CUT,
+        CONTACTS_FULL): the pair's scores are those of its whole pad neighbourhoods. `overflow` is wider:
+        any capacity exceeded, BALL_OVER included."""
+        return is_exact(self.flags)
 
 
 def anchor_priority(n: int, seed) -> jax.Array:

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.overflow import is_exact
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
 
 MIN_POINTS = 3
@@ -33,8 +34,17 @@ class Normals(NamedTuple):
         (PCL's `curvature`); 0 where the normal is zero.
       count: (N,) int32 points in the ball, the point included.
       overflow: (N,) bool, the ball or a grid cell around the point held more than `cell_capacity`
-        points; where True the row may be inexact.
+        points (the ball alone, BALL_OVER, leaves the row exact: ask `exact`).
       flags: (N,) int32 `Overflow` code per row, as `ZeroMomentShift.flags`.
+      exact: (property) (N,) bool, the row is the exact PCA normal: no CELL_CUT, no
+        INVALID_PARAMETER.
+
+    Derivatives (jax.grad, jax.jvp): normal and curvature are differentiable in the points with
+    the balls held fixed, through the ball sums (`jaxzms.kernels.ball_grad`) and
+    `sym3_eig_smallest`'s eigen-perturbation rule; not where the smallest eigenvalue is double
+    (a line, an isotropic blob) nor at rows with fewer than 3 points (their zero normal is
+    constant). The normal's sign is arbitrary without a `viewpoint`: differentiate sign-free
+    losses (n . w)^2, or orient by a viewpoint. count, flags: integers; radius: no derivative.
     """
 
     normal: jax.Array
@@ -42,6 +52,13 @@ class Normals(NamedTuple):
     count: jax.Array
     overflow: jax.Array
     flags: jax.Array
+
+    @property
+    def exact(self):
+        """(N,) bool: `overflow.is_exact(flags)`, no bit that changes the answer is set (no CELL_CUT, no
+        INVALID_PARAMETER): the row equals the brute-force PCA normal. `overflow` is wider: any capacity
+        exceeded, BALL_OVER included."""
+        return is_exact(self.flags)
 
 
 def _covariance(s1, s2, n):

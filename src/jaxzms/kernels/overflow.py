@@ -44,6 +44,12 @@ INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Over
 """Bits that mean a result is incomplete (every bit but the informational BALL_OVER)."""
 
 
+def is_exact(flags) -> jax.Array:
+    """Elementwise True where a flag code holds no `INEXACT` bit: the result is the whole answer
+    (BALL_OVER alone, informational, still counts as exact). Works on JAX and NumPy codes."""
+    return (flags & int(INEXACT)) == 0
+
+
 def flag(condition, bit: Overflow) -> jax.Array:
     """int32 `bit` where `condition` holds (elementwise), else 0."""
     return jnp.where(condition, jnp.int32(int(bit)), jnp.int32(0))

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import hashing, warp_voxel, warp_walk
 from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, traced_parameter, valid_mask
-from jaxzms.kernels.overflow import Overflow, flag
+from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
 # floor(x / leaf) must fit in int32; beyond this the voxel index is not representable.
 _INDEX_LIMIT = 2.0**31 - 256
@@ -27,6 +27,13 @@ class VoxelGrid(NamedTuple):
         dropped), a valid point was so far out that its voxel index does not fit in int32, or a
         traced leaf was not finite and > 0 (then `points` are NaN).
       flags: () int32 `Overflow` code saying which: VOXELS_FULL, INDEX_RANGE, INVALID_PARAMETER.
+      index: (N,) int32, the inverse map: the output row of each input point's voxel, -1 for
+        points not used (invalid, masked, out of index range, or in a voxel past M); with it
+        any per-point attribute follows the grid (`jax.ops.segment_sum` by `index`), as
+        Open3D's `voxel_down_sample_and_trace`.
+      features: (M, F) float32 per-voxel means of the `features` given (PCL's VoxelGrid
+        averages every field); zeros past `count`; None where no features were given.
+      exact: (property) () bool, no bit set: every occupied voxel is in the output.
     """
 
     points: jax.Array
@@ -34,6 +41,15 @@ class VoxelGrid(NamedTuple):
     count: jax.Array
     overflow: jax.Array
     flags: jax.Array
+    index: jax.Array | None = None
+    features: jax.Array | None = None
+
+    @property
+    def exact(self):
+        """() bool: `overflow.is_exact(flags)`, no bit that changes the answer is set (no CELL_CUT,
+        VOXELS_FULL, INDEX_RANGE, INVALID_PARAMETER): every occupied voxel is in the output. `overflow` is
+        wider: any capacity exceeded, BALL_OVER included."""
+        return is_exact(self.flags)
 
 
 def crop_box(points, valid, lower, upper) -> jax.Array:
@@ -103,7 +119,8 @@ def xla_voxel_groups(points, keys, use, max_voxels: int):
 
     Returns:
       first_of (M,) int32 first point of each voxel (0 past the count), sums (M, 3) of offsets
-      from it, counts (M,) float32 points per voxel, count () int32 occupied voxels (may exceed M).
+      from it, counts (M,) float32 points per voxel, count () int32 occupied voxels (may exceed M),
+      voxel (N,) int32 voxel number of each point (-1 where unused; may be >= M).
     """
     n, m = points.shape[0], max_voxels
     table = hashing.insert(keys, use, hashing.table_size_for(n))
@@ -117,10 +134,20 @@ def xla_voxel_groups(points, keys, use, max_voxels: int):
     sums = jax.ops.segment_sum(offset, voxel, num_segments=m)
     counts = jax.ops.segment_sum(use.astype(jnp.float32), voxel, num_segments=m)
     first_of = jax.ops.segment_max(jnp.where(first, index, -1), voxel, num_segments=m)
-    return jnp.maximum(first_of, 0), sums, counts, count
+    return jnp.maximum(first_of, 0), sums, counts, count, jnp.where(use, voxel, -1)
 
 
-def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None) -> VoxelGrid:
+def voxel_features(features, index, counts, m: int) -> jax.Array:
+    """(M, F) float32 per-voxel means of per-point `features` (N, F) over the inverse map
+    `index` (N,) (-1: not counted), given the points per voxel `counts` (M,)."""
+    features = jnp.asarray(features, jnp.float32)
+    seg = jnp.where(index >= 0, index, m)
+    sums = jax.ops.segment_sum(jnp.where((index >= 0)[:, None], features, 0.0), seg, num_segments=m)
+    return sums / jnp.maximum(counts, 1.0)[:, None]
+
+
+def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
+                      features=None) -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
     PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is
@@ -139,9 +166,16 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
         concrete one raises ValueError).
       valid: optional (N,) bool mask of points to use.
       max_voxels: static output capacity M; default N (always enough).
+      features: optional (N, F) float per-point attributes (intensity, colour channels as
+        separate columns, normals, labels as one-hot), averaged per voxel into
+        `VoxelGrid.features` (a packed PCL rgb float must be unpacked first: its bits are not a
+        number to average).
 
     Returns:
-      VoxelGrid.
+      VoxelGrid, with `index` (the inverse map) and `features` (None unless given).
+
+    Derivatives: the centroids (and averaged features) are differentiable in the points (and
+    features) with the voxel assignment held fixed.
     """
     points = points_array("points", points, batch_ok=False)
     positive("voxel_size", voxel_size)
@@ -151,17 +185,22 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     valid = valid_mask("valid", valid, (n,))
     use = finite_rows(points) if valid is None else valid & finite_rows(points)
     bad = jnp.int32(0) if invalid is None else flag(invalid, Overflow.INVALID_PARAMETER)
+    if features is not None and (jnp.ndim(features) != 2 or jnp.shape(features)[0] != n):
+        raise ValueError(f"features must have shape ({n}, F), got {jnp.shape(features)}")
     if n == 0:
         zeros = jnp.zeros((m, 3), jnp.float32)
-        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), bad != 0, bad)
+        feats = None if features is None else jnp.zeros((m, jnp.shape(features)[1]), jnp.float32)
+        return VoxelGrid(zeros, jnp.zeros((m,), bool), jnp.int32(0), bad != 0, bad,
+                         jnp.zeros((0,), jnp.int32), feats)
 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
     use = use & fits
     if voxel_backend() == "warp":
-        first_of, sums, counts, count = warp_voxel.voxel_groups(points, keys, use, m)
+        first_of, sums, counts, count, voxel = warp_voxel.voxel_groups(points, keys, use, m)
     else:
-        first_of, sums, counts, count = xla_voxel_groups(points, keys, use, m)
+        first_of, sums, counts, count, voxel = xla_voxel_groups(points, keys, use, m)
+    index = jnp.where((voxel >= 0) & (voxel < m), voxel, -1).astype(jnp.int32)
     out_valid = jnp.arange(m) < count
     centroid = points[first_of] + sums / jnp.maximum(counts, 1.0)[:, None]
     centroid = jnp.where(out_valid[:, None], centroid, 0.0)
@@ -170,4 +209,5 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     flags = flag(count > m, Overflow.VOXELS_FULL) | flag(far, Overflow.INDEX_RANGE)
     if invalid is not None:  # only that: the stand-in leaf's overflow says nothing of the real one
         flags = jnp.where(invalid, bad, flags)
-    return VoxelGrid(centroid, out_valid, count, flags != 0, flags)
+    feats = None if features is None else voxel_features(features, index, counts, m)
+    return VoxelGrid(centroid, out_valid, count, flags != 0, flags, index, feats)

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
-from jaxzms.kernels.overflow import Overflow, flag
+from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
 
 class ZeroMomentShift(NamedTuple):
@@ -19,12 +19,17 @@ class ZeroMomentShift(NamedTuple):
       shift: (N, 3) float32, metres: n_rho = M0 - X; zeros for invalid points.
       moment: (N, 3) float32, metres: the zero moment M0 (mean of the ball); zeros for invalid.
       count: (N,) int32, points in the closed ball, X itself included; 0 for invalid points.
-      overflow: (N,) bool, `flags` != 0: where True the row may be inexact, elsewhere it is
-        exact.
+      overflow: (N,) bool, `flags` != 0: some capacity was exceeded at the row (BALL_OVER
+        alone leaves it exact: ask `exact`).
       flags: (N,) int32 `Overflow` code per row: CELL_CUT (a cell around X held more than
         `cell_capacity` points: the sums were cut), BALL_OVER (the ball did: informational, the
         row is exact without CELL_CUT), INVALID_PARAMETER (every row: a traced radius was not
         finite and > 0; shift and moment are NaN).
+      exact: (property) (N,) bool, the row is the exact ZMS: no CELL_CUT, no INVALID_PARAMETER.
+
+    Derivatives (jax.grad, jax.jvp, vmap of both): shift and moment are differentiable in the
+    points with the balls held fixed (`jaxzms.kernels.ball_grad`; exact where `exact`); count
+    and flags are integers; the radius gets no derivative.
     """
 
     shift: jax.Array
@@ -32,6 +37,13 @@ class ZeroMomentShift(NamedTuple):
     count: jax.Array
     overflow: jax.Array
     flags: jax.Array
+
+    @property
+    def exact(self):
+        """(N,) bool: `overflow.is_exact(flags)`, no bit that changes the answer is set (no CELL_CUT, no
+        INVALID_PARAMETER): the row equals the brute-force ZMS. `overflow` is wider: any capacity exceeded,
+        BALL_OVER included."""
+        return is_exact(self.flags)
 
 
 def ball_flags(use, truncated, count, cell_capacity: int, invalid=None) -> jax.Array:
