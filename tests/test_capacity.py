@@ -124,3 +124,63 @@ def test_scan_pipeline_started_at_capacity_one_grows_to_the_exact_zms(rng):
     np.testing.assert_array_equal(out.zms.count[0][:n][clear], count[clear])
     np.testing.assert_allclose(out.zms.shift[0][:n][clear], shift[clear], atol=ZMS_ORACLE_ATOL)
     assert not (out.zms.flags[0] & Overflow.CELL_CUT).any()
+
+
+BACKEND_COMPILES = []
+"""Durations of the XLA backend compiles seen while `_counting` is on."""
+_COUNTING = [False]
+
+
+def _on_event(event: str, duration: float, **kwargs) -> None:
+    if _COUNTING[0] and event == "/jax/core/compile/backend_compile_duration":
+        BACKEND_COMPILES.append(duration)
+
+
+def test_bucket_sizes_and_padding():
+    assert [capacity.bucket_size(n) for n in (1, 256, 257, 4096, 4097, 5000, 6000, 6144, 6145)] == \
+        [256, 256, 384, 4096, 6144, 6144, 6144, 6144, 8192]
+    pts = np.arange(15, dtype=np.float32).reshape(5, 3)
+    padded, valid = jaxzms.pad_to_bucket(pts, valid=np.array([1, 1, 0, 1, 1], bool))
+    assert padded.shape == (256, 3) and np.isnan(padded[5:]).all()
+    np.testing.assert_array_equal(padded[:5], pts)
+    assert valid[:5].tolist() == [True, True, False, True, True] and not valid[5:].any()
+
+
+def test_clouds_of_5000_and_5100_points_share_one_compile(rng):
+    import jax
+
+    jax.monitoring.register_event_duration_secs_listener(_on_event)
+    first = rng.uniform(0, 0.1, (5000, 3)).astype(np.float32)
+    second = rng.uniform(0, 0.1, (5100, 3)).astype(np.float32)
+    jaxzms.zms(first, 0.01, cell_capacity=256)  # compiles (or loads) the kernel and pre-pass
+    _COUNTING[0] = True
+    try:
+        rep = jaxzms.zms(second, 0.01, cell_capacity=256)
+    finally:
+        _COUNTING[0] = False
+    assert BACKEND_COMPILES == [], f"{len(BACKEND_COMPILES)} compiles for a cloud of another size"
+    _COUNTING[0] = True
+    try:  # the listener does see compiles
+        jax.jit(lambda x: x * 3 - 1)(np.ones(7, np.float32)).block_until_ready()
+    finally:
+        _COUNTING[0] = False
+    assert len(BACKEND_COMPILES) == 1
+    shift, count = brute_zms(second, 0.01)
+    ok = ~ambiguous_balls(second, 0.01)
+    assert rep.shift.shape == (5100, 3)
+    np.testing.assert_array_equal(rep.count[ok], count[ok])
+    assert np.abs(rep.shift[ok] - shift[ok]).max() <= ZMS_ORACLE_ATOL
+
+
+def test_enable_compile_cache_writes_the_folder(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    folder = str(tmp_path / "xla")
+    code = (f"import jax, jaxzms; print(jaxzms.enable_compile_cache({folder!r}, min_compile_time_s=0)); "
+            "jax.jit(lambda x: x * 2 + 1)(jax.numpy.ones(3)).block_until_ready()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert out.stdout.strip() == str(tmp_path / "xla")
+    assert any((tmp_path / "xla").iterdir())

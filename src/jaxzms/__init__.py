@@ -8,12 +8,14 @@ callers do; only the ball walks inside them are jitted sub-functions with static
 """
 
 from jaxzms import shapes
+from jaxzms.capacity import bucket_size, pad_to_bucket
 from jaxzms.host import ZmsReport, normals, voxel, zms
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.overflow import Overflow
 from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
+from jaxzms.util import enable_compile_cache
 
 __version__ = "0.1.0"
 
@@ -24,10 +26,13 @@ __all__ = [
     "VoxelGrid",
     "ZeroMomentShift",
     "ZmsReport",
+    "bucket_size",
     "crop_box",
     "deproject_depth",
+    "enable_compile_cache",
     "estimate_normals",
     "normals",
+    "pad_to_bucket",
     "shapes",
     "transform_points",
     "voxel",

@@ -204,3 +204,43 @@ def cell_capacity_for(points, radii, *, valid=None, at_least: int = 16) -> int:
     radii = np.atleast_1d(np.asarray(radii, float))
     fullest = max(fullest_cell(points, float(r), valid=valid) for r in set(radii.tolist()))
     return next_pow2(max(at_least, fullest))
+
+
+MIN_BUCKET = 256
+"""Smallest size class of `bucket_size`."""
+
+
+def bucket_size(n: int, *, minimum: int = MIN_BUCKET) -> int:
+    """The size class of a cloud of n rows: the smallest of minimum, and 2^k and 1.5 x 2^k
+    (..., 4096, 6144, 8192, 12288, ...) that holds n. Clouds of one class share one compile of
+    every kernel; padding costs at most half the rows (N = 4097..6144 all run at 6144)."""
+    n = max(int(n), int(minimum))
+    p = next_pow2(n)
+    return p * 3 // 4 if p >= 4 and n <= p * 3 // 4 else p
+
+
+def pad_to_bucket(points, *, valid=None, minimum: int = MIN_BUCKET):
+    """A cloud padded to its size class (`bucket_size`), so clouds of nearby sizes share one
+    compile (jit compiles once per shape): `(padded, valid)`.
+
+    Args:
+      points: (N, 3) array-like, metres.
+      valid: optional (N,) bool mask of the rows to use.
+      minimum: smallest size class.
+
+    Returns:
+      padded: (B, 3) float32, B = bucket_size(N), the points then NaN rows (which every kernel
+        treats as invalid, mask or not); valid: (B,) bool, the used rows (finite, in `valid`),
+        False on the padding. Results of row-wise kernels come back for row i < N at row i:
+        slice them with [:N].
+    """
+    pts = np.asarray(points, np.float32)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+    n = len(pts)
+    b = bucket_size(n, minimum=minimum)
+    padded = np.full((b, 3), np.nan, np.float32)
+    padded[:n] = pts
+    use = np.zeros(b, bool)
+    use[:n] = usable_rows(pts, valid)
+    return padded, use

@@ -8,7 +8,14 @@ import functools
 import jax
 import numpy as np
 
-from jaxzms.capacity import Attempt, Capacities, cell_capacity_for, run_growing, timed_call, usable_rows
+from jaxzms.capacity import (
+    Attempt,
+    Capacities,
+    cell_capacity_for,
+    pad_to_bucket,
+    run_growing,
+    timed_call,
+)
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
@@ -82,7 +89,9 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
     what it scans; a ball's size alone cuts nothing). A sort-free pre-pass counts the fullest
     cell (`jaxzms.capacity.cell_capacity_for`), so the run uses a capacity at least that large;
     a run that still flags a cut cell is grown and repeated (`jaxzms.capacity.run_growing`).
-    Capacities are powers of two, so each compiles once per cloud size.
+    Capacities are powers of two and the cloud is padded to its size class
+    (`jaxzms.capacity.pad_to_bucket`: N = 4097..6144 all run at 6144 rows), so clouds of
+    nearby sizes share one compile.
 
     Args:
       points: (N, 3) array-like, metres; NaN / inf rows are invalid.
@@ -96,8 +105,10 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("radius", radius)
-    res, info = _exact_ball_run(_jitted_zms(), pts, radius, valid, cell_capacity, "zms")
-    return ZmsReport(res.shift, res.moment, res.count, usable_rows(pts, valid), float(radius),
+    padded, use = pad_to_bucket(pts, valid=valid)
+    res, info = _exact_ball_run(_jitted_zms(), padded, radius, use, cell_capacity, "zms")
+    n = len(pts)
+    return ZmsReport(res.shift[:n], res.moment[:n], res.count[:n], use[:n], float(radius),
                      info.capacities.cell_capacity, info.attempts)
 
 
@@ -134,7 +145,9 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
     _check_cloud(pts, valid)
     positive("radius", radius)
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
-    return _exact_ball_run(_jitted_normals(), pts, radius, valid, cell_capacity, "normals", viewpoint=vp)[0]
+    padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
+    res = _exact_ball_run(_jitted_normals(), padded, radius, use, cell_capacity, "normals", viewpoint=vp)[0]
+    return type(res)(*(a[: len(pts)] for a in res))
 
 
 def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False):
@@ -156,13 +169,20 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
+    padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
+    n = len(pts)
+    if features is not None:
+        features = np.asarray(features, np.float32)
+        if features.ndim != 2 or len(features) != n:
+            raise ValueError(f"features must have shape ({n}, F), got {features.shape}")
+        features = np.concatenate([features, np.zeros((len(padded) - n, features.shape[1]), np.float32)])
 
     def attempt(caps: Capacities) -> Attempt:
-        out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid, features=features))
+        out = jax.device_get(_jitted_voxel()(padded, float(voxel_size), valid=use, features=features))
         return Attempt(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")
     m = int(res.count)
     out = (res.points[:m],) + (() if features is None else (res.features[:m],))
-    out += (res.index,) if return_index else ()
+    out += (res.index[:n],) if return_index else ()
     return out[0] if len(out) == 1 else out
