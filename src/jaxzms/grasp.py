@@ -29,7 +29,7 @@ from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.transforms import matrix_to_quat_xyzw, quat_xyzw_to_matrix
-from jaxzms.util import next_pow2
+from jaxzms.util import next_pow2, warn_implausible
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,8 +212,9 @@ def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts) == 0:
         raise ValueError("the cloud has no finite points to grasp")
+    warn_implausible(pts, radius=config.radius, voxel_size=config.leaf, bench_z=config.bench_z, stacklevel=4)
     if config.leaf is not None:
-        pts = host.voxel(pts, config.leaf)
+        pts = host.voxel(pts, config.leaf, check_units=False)
     return pts
 
 

@@ -21,6 +21,7 @@ from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.util import warn_implausible
 
 
 @functools.cache
@@ -82,7 +83,7 @@ class ZmsReport:
         return self.cell_capacity
 
 
-def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsReport:
+def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, check_units: bool = True) -> ZmsReport:
     """Exact Zero Moment Shift of a cloud, in one kernel run.
 
     The kernel is exact wherever no grid cell holds more than `cell_capacity` points (cells are
@@ -98,6 +99,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
       radius: rho, metres, > 0.
       valid: optional (N,) bool mask.
       cell_capacity: smallest capacity used.
+      check_units: warn (`jaxzms.util.UnitsWarning`) where the cloud or radius looks like
+        millimetres (`jaxzms.util.implausible`).
 
     Returns:
       ZmsReport (NumPy arrays).
@@ -105,6 +108,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("radius", radius)
+    if check_units:
+        warn_implausible(pts, valid=valid, radius=radius)
     padded, use = pad_to_bucket(pts, valid=valid)
     res, info = _exact_ball_run(_jitted_zms(), padded, radius, use, cell_capacity, "zms")
     n = len(pts)
@@ -130,7 +135,8 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
 
 
-def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64):
+def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64,
+            check_units: bool = True):
     """Exact PCA normals over the closed radius ball, in one run (capacity as `zms`): NumPy
     `Normals`.
 
@@ -140,17 +146,21 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
       valid: optional (N,) bool mask.
       viewpoint: optional (3,) point to orient the normals towards.
       cell_capacity: smallest capacity used.
+      check_units: warn where the cloud or radius looks like millimetres, as `zms`.
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("radius", radius)
+    if check_units:
+        warn_implausible(pts, valid=valid, radius=radius)
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
     padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
     res = _exact_ball_run(_jitted_normals(), padded, radius, use, cell_capacity, "normals", viewpoint=vp)[0]
     return type(res)(*(a[: len(pts)] for a in res))
 
 
-def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False):
+def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False,
+          check_units: bool = True):
     """Voxel-grid downsample on the host (NumPy), PCL VoxelGrid semantics.
 
     Args:
@@ -160,6 +170,7 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
       features: optional (N, F) per-point attributes, averaged per voxel (as PCL averages every
         field; unpack a packed rgb float first).
       return_index: also return the inverse map.
+      check_units: warn where the cloud or voxel size looks like millimetres, as `zms`.
 
     Returns:
       (M, 3) float32 centroids; with `features` or `return_index`, a tuple (centroids,
@@ -169,6 +180,8 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
+    if check_units:
+        warn_implausible(pts, valid=valid, voxel_size=voxel_size)
     padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
     n = len(pts)
     if features is not None:
