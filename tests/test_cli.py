@@ -37,6 +37,8 @@ def test_demo_writes_consistent_outputs(tmp_path):
     npz = np.load(tmp_path / "results.npz")
     np.testing.assert_array_equal(npz["count"][clear], ref_count[clear])
     np.testing.assert_array_equal(npz["shift"], shift.astype(np.float32))
+    balls = summary["zms"]["ball_count"]  # over the points, each ball holding at least itself
+    assert balls["min"] == int(npz["count"].min()) >= 1 and balls["max"] == int(npz["count"].max())
     zm = io.read_pcd_fields(tmp_path / "zm_cloud.pcd")
     assert len(zm["x"]) == 2 * n
     zm_points = np.stack([zm["x"], zm["y"], zm["z"]], 1)[n:]

@@ -244,3 +244,10 @@ def pad_to_bucket(points, *, valid=None, minimum: int = MIN_BUCKET):
     use = np.zeros(b, bool)
     use[:n] = usable_rows(pts, valid)
     return padded, use
+
+
+__all__ = [
+    "Attempt", "Capacities", "CapacityError", "FATAL", "GROWS", "MIN_BUCKET", "RunInfo", "bucket_size",
+    "cell_capacity_for", "fullest_cell", "grown", "jitted_fullest_cell", "pad_to_bucket", "run_growing",
+    "timed_call", "usable_rows"
+]

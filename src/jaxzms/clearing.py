@@ -288,3 +288,10 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
                 w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in a])
         write_json(stage / "summary.json", {**summarize(run, initial), **(extra or {})})
     return Path(out_dir)
+
+
+__all__ = [
+    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Attempt", "Clearing", "ClearingConfig", "after_trial",
+    "attempt_once", "best_untried", "clear_bench", "on_bench", "plot", "ranked", "resettle",
+    "summarize", "write_clearing"
+]

@@ -1004,3 +1004,8 @@ def main(args: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+__all__ = [
+    "SUBCOMMANDS", "main"
+]

@@ -310,3 +310,10 @@ def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", 
                                         bar, task, max_retries)
     rows = sweep.write_results(out, todo)
     return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": rows, **timing}
+
+
+__all__ = [
+    "ENV_PASSED", "HEAVY_SCENES", "MAX_RETRIES", "VIEWS_KEPT", "chain_order", "compute_group",
+    "connected", "driver_on_cpu", "import_ray", "parse_address", "run_chains", "run_sweep",
+    "runtime_env", "task_options", "task_slots"
+]

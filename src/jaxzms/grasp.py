@@ -476,3 +476,10 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
     if not (np.all(np.isfinite(gs.position)) and np.all(np.isfinite(gs.rotation))):
         raise ValueError(f"{path}: grasp positions and quaternions must be finite")
     return gs, gripper
+
+
+__all__ = [
+    "COLLISION_BATCH", "GraspConfig", "GraspSet", "HOST_CHOSEN", "REASONS", "SAME_ANGLE_DEG",
+    "gripper_boxes", "load_grasps", "prepare_cloud", "rank_grasps", "rank_grasps_batch",
+    "write_grasp_meshes"
+]

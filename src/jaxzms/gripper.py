@@ -128,3 +128,8 @@ def pad_zms(gripper: Gripper, radius: float) -> np.ndarray:
     out = np.stack([shift, mirrored]).astype(np.float32)
     out.flags.writeable = False  # cached: shared by every caller
     return out
+
+
+__all__ = [
+    "GRIPPER_BY_NAME", "Gripper", "PRESETS", "ROBOTIQ_2F140", "ROBOTIQ_2F85", "pad_zms", "preset_name"
+]

@@ -199,3 +199,8 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
     out = (res.points[:m],) + (() if features is None else (res.features[:m],))
     out += (res.index[:n],) if return_index else ()
     return out[0] if len(out) == 1 else out
+
+
+__all__ = [
+    "ZmsReport", "normals", "voxel", "zms"
+]

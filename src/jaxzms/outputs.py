@@ -98,16 +98,18 @@ def _zms_files(folder: Path, cloud, report: ZmsReport, demo_index, extra_arrays)
 
 
 def _zms_stats(cloud, report: ZmsReport) -> dict:
-    norm = report.norm
+    # Over the valid points only: an invalid row's count is 0 and its shift zero. (A min with
+    # NumPy's initial=0 is 0 whatever the counts.)
+    count, norm = report.count[report.valid], report.norm[report.valid]
     return {
         "points": int(len(cloud)),
         "radius_m": report.radius,
         "cell_capacity": report.cell_capacity,
         "attempts": report.attempts,
         "ball_count": {
-            "min": int(report.count.min(initial=0)),
-            "mean": float(report.count.mean()) if len(cloud) else 0.0,
-            "max": int(report.count.max(initial=0)),
+            "min": int(count.min()) if len(count) else 0,
+            "mean": float(count.mean()) if len(count) else 0.0,
+            "max": int(count.max(initial=0)),
         },
         "zms_norm_m": {
             "mean": float(norm.mean()) if len(norm) else 0.0,
@@ -302,3 +304,9 @@ def write_scan_world(
         summary,
         extra_arrays={**extras, "view_counts": cloud.view_counts[w]},
     )
+
+
+__all__ = [
+    "empty_reason", "environment", "input_counts", "scan_summary", "write_scan_world",
+    "write_worlds_summary", "write_zms_outputs"
+]

@@ -280,3 +280,10 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
         out = jax.device_get(out)
         info = dataclasses.replace(info, run_s=info.run_s + time.perf_counter() - t0)
     return out, info
+
+
+__all__ = [
+    "CloudConfig", "ScanCloud", "ZmsParams", "assemble_views", "compile_scan_clouds",
+    "compiled_pipeline", "default_cell_capacity", "run_point_views", "run_scan_clouds", "scan_cloud",
+    "stereo_noise"
+]

@@ -77,3 +77,8 @@ def fibonacci_sphere(n: int, radius: float = 0.05, center=(0.0, 0.0, 0.0)) -> np
     theta = np.pi * (1 + 5**0.5) * i
     pts = np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
     return (radius * pts + np.asarray(center)).astype(np.float32)
+
+
+__all__ = [
+    "box", "cylinder", "demo_scene", "fibonacci_sphere", "plane", "sphere"
+]

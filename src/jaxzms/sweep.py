@@ -504,3 +504,11 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
             bar.advance(task)
     rows = write_results(out, todo)
     return {"computed": done, "skipped": len(todo) - len(pending), "rows": rows, **timing}
+
+
+__all__ = [
+    "COLUMNS", "FIRST_CAPACITY", "Group", "MIN_CELL_CAPACITY", "RENDER_AHEAD", "check_sweep",
+    "group_label", "groups", "hashed_key", "pending_groups", "prepare_sweep", "progress_bar",
+    "read_rows", "render_scenes", "run_group", "run_sweep", "shared_cloud_capacity", "write_group",
+    "write_results", "write_rows", "zms_rows"
+]

@@ -36,3 +36,8 @@ def matrix_to_quat_xyzw(r: np.ndarray) -> np.ndarray:
     q = np.asarray(q)
     q = q / np.linalg.norm(q)
     return q if q[3] >= 0 else -q
+
+
+__all__ = [
+    "matrix_to_quat_xyzw", "quat_xyzw_to_matrix"
+]

@@ -225,3 +225,9 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
     traj = save_trajectories(out / "trajectories.npz", results, scene)
     return {"trials_csv": out / "trials.csv", "summary_json": out / "summary.json",
             "plot": out / "trials.png", "trajectories": traj, "summary": summary}
+
+
+__all__ = [
+    "CSV_COLUMNS", "REPLAY_RATE_HZ", "config_dict", "run_grasp_trials", "save_trajectories",
+    "scene_of_scan", "summarize", "trials_table", "write_trials"
+]

@@ -154,3 +154,9 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
     write_rows(out / "results.csv", rows, COLUMNS)
     return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": len(rows)}
+
+
+__all__ = [
+    "COLUMNS", "TrialGroup", "compute_trial_group", "run_trial_group", "scan_scene", "sweep_trials",
+    "trial_groups"
+]

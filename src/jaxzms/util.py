@@ -108,3 +108,9 @@ def warn_implausible(points, *, stacklevel: int = 3, **checks) -> None:
     """`warnings.warn` (`UnitsWarning`) each finding of `implausible(points, **checks)`."""
     for text in implausible(points, **checks):
         warnings.warn(text, UnitsWarning, stacklevel=stacklevel)
+
+
+__all__ = [
+    "BELOW_BENCH_M", "COMPILE_CACHE_ENV", "MAX_EXTENT_M", "UnitsWarning", "compiled_once",
+    "enable_compile_cache", "implausible", "next_pow2", "warn_implausible"
+]

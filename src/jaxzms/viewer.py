@@ -706,3 +706,9 @@ class ReplayApp:
         self._player.join(timeout=2.0)
         self.server.stop()
 
+
+__all__ = [
+    "FAILURE_RGB", "GeomMesh", "OUTCOME_GEOMS", "Replay", "ReplayApp", "SUCCESS_RGB", "Source",
+    "TRIAL_FILES", "ViewerApp", "colormap", "geom_meshes", "geom_poses", "geom_shape",
+    "is_trial_folder", "legend_html", "load_replay", "load_source", "replay_model", "trial_gripper"
+]

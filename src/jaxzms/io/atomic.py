@@ -58,3 +58,8 @@ def write_json(path, data: dict) -> Path:
         json.dump(data, f, indent=2, sort_keys=True, default=float)
         f.write("\n")
     return Path(path)
+
+
+__all__ = [
+    "atomic_open", "default_mode", "umask", "write_json"
+]

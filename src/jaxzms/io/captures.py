@@ -639,3 +639,10 @@ def read_bag(
         if cloud_t is not None:
             return _bag_clouds(bag, cloud_t, base_frame)
         return _bag_depth(bag, depth_t, info_topic, base_frame, depth_scale)
+
+
+__all__ = [
+    "DepthViews", "TfBuffer", "pad_views", "quantize_depth", "read_bag", "read_depth_image",
+    "read_depth_views", "read_intrinsics", "read_joints", "read_json", "read_point_views", "read_poses",
+    "write_depth_png", "write_intrinsics", "write_poses"
+]

@@ -264,3 +264,10 @@ def folder_cloud(folder) -> Path:
         raise ValueError(f"{folder}: no {CLOUD} here: it holds {len(worlds)} worlds ({worlds[0]} ... "
                          f"{worlds[-1]}): give one of them")
     raise ValueError(f"{folder}: no {CLOUD} in this folder (is it a jaxzms scan output?)")
+
+
+__all__ = [
+    "CAPTURE_FILES", "CLEARING_FILES", "CLOUD", "OUTPUT_FILES", "SUMMARY", "TRIAL_FILES",
+    "check_complete", "exchange", "folder_cloud", "incomplete_reason", "owned", "process_alive",
+    "staged_folder"
+]

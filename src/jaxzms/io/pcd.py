@@ -309,3 +309,9 @@ def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool
                 table[:, j] = v.astype(np.int64) if types[j] == "U" else v.astype(np.float64)
             np.savetxt(f, table, fmt=fmt)
     return Path(path)
+
+
+__all__ = [
+    "PcdError", "lzf_decompress", "lzf_decompress_python", "pack_rgb", "read_pcd", "read_pcd_fields",
+    "unpack_rgb", "write_pcd"
+]

@@ -97,3 +97,8 @@ def write_ply(path, points, *, rgb=None, binary: bool = True) -> Path:
             fmt = ["%.9g"] * 3 + (["%d"] * 3 if rgb is not None else [])
             np.savetxt(f, np.array([list(r) for r in table.tolist()], dtype=object), fmt=fmt)
     return Path(path)
+
+
+__all__ = [
+    "PlyError", "read_ply", "read_ply_vertices", "write_ply"
+]

@@ -200,3 +200,8 @@ def _ball_moments_jvp(cell_capacity, second, primals, tangents):
     if second:
         return out, (lin[0], zero_int, zero_bool, lin[1])
     return out, (lin[0], zero_int, zero_bool)
+
+
+__all__ = [
+    "ball_moments", "form_times", "pair_products", "value_sums"
+]

@@ -133,3 +133,8 @@ def transform_points(points, pose) -> jax.Array:
     translation = pose[..., None, :3, 3]
     return jnp.einsum("...ij,...nj->...ni", rotation, points) + translation
 
+
+__all__ = [
+    "D435_RESOLUTIONS", "D435_VFOV_DEG", "Intrinsics", "deproject_depth", "pixel_rays",
+    "transform_points"
+]

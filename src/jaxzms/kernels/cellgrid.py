@@ -128,3 +128,9 @@ def inverse_permutation(order: jax.Array) -> jax.Array:
     """(N,) int32 `inverse` with inverse[order[r]] = r: takes rows in `order` back to input order."""
     n = order.shape[0]
     return jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+
+
+__all__ = [
+    "CellGrid", "OFFSETS", "SECOND_MOMENT_PAIRS", "build_cell_grid", "cell_slots", "fullest_cell",
+    "inverse_permutation", "neighbour_cells", "slot_of"
+]

@@ -120,3 +120,9 @@ def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
     warnings.warn("max_nn is now cell_capacity (the most points scanned per grid cell)",
                   DeprecationWarning, stacklevel=3)
     return max_nn
+
+
+__all__ = [
+    "at_least", "capacity", "cloud_arguments", "finite_rows", "points_array", "positive",
+    "renamed_capacity", "traced_parameter", "valid_mask"
+]

@@ -224,3 +224,9 @@ def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool =
 
     outs = jax.lax.map(one, jnp.arange(sp.shape[0] // block_q))
     return _unsort(grid, [o.reshape(-1) for o in outs], n, second)
+
+
+__all__ = [
+    "BLOCK_C", "BLOCK_Q", "GPU_BLOCK_C", "GPU_BLOCK_Q", "NUM_WARPS", "blocked_ball_walk",
+    "fused_ball_walk"
+]

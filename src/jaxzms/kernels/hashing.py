@@ -178,3 +178,9 @@ def lookup(table: HashTable, table_keys: jax.Array, queries: jax.Array) -> jax.A
     init = (slot0, jnp.full(slot0.shape, -1, jnp.int32), jnp.zeros(slot0.shape, bool))
     _, found, _ = jax.lax.while_loop(cond, body, init)
     return found.reshape(queries.shape[:-1])
+
+
+__all__ = [
+    "DENSE_ROUNDS", "EMPTY", "HashTable", "MIX", "PRIMES", "TAIL_FRACTION", "hash_components",
+    "hash_keys", "insert", "lookup", "table_size_for"
+]

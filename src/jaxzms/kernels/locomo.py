@@ -609,3 +609,11 @@ def rank_scene(
         collision, collision_valid = points, valid
     pairs = antipodal_pairs(points, normals, valid, seed, params)
     return score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs, params, sigma_inv)
+
+
+__all__ = [
+    "ANCHOR_CHUNK", "Grasps", "LocomoParams", "PairFrames", "Pairs", "SceneInputs", "anchor_priority",
+    "antipodal_pairs", "bench_and_tilt", "candidate_collisions", "contact_neighbourhoods",
+    "first_failure", "pad_contact_scores", "pad_reach", "pose_scores", "rank_scene", "score_chunk",
+    "score_grasps", "skipped_chunk", "swept_collisions"
+]

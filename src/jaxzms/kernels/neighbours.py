@@ -216,3 +216,9 @@ def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int,
     out = ball_sums(grid, points[order], grid.cell[order], radius, cell_capacity, second=second)
     inverse = inverse_permutation(order)
     return tuple(o[inverse] for o in out)
+
+
+__all__ = [
+    "CPU_BLOCKED_MAX_POINTS", "SCAN_BLOCK", "WALK_ENV", "ball_sums", "ball_walk", "default_chunk",
+    "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
+]

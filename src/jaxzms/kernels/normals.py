@@ -212,3 +212,8 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
         ZeroMomentShift(shift, moment, count, flags != 0, flags),
         Normals(normal, curvature, count, flags != 0, flags),
     )
+
+
+__all__ = [
+    "MIN_POINTS", "Normals", "ball_features", "estimate_normals", "sym3_eig_smallest"
+]

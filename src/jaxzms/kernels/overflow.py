@@ -66,3 +66,8 @@ def names(code: int) -> list[str]:
     """Names of the bits set in a concrete flag code, e.g. ['CELL_CUT', 'VOXELS_FULL']."""
     code = int(code)
     return [f.name for f in Overflow if f and code & f]
+
+
+__all__ = [
+    "INEXACT", "Overflow", "flag", "is_exact", "names", "reduce_flags"
+]

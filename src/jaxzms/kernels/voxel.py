@@ -211,3 +211,9 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
         flags = jnp.where(invalid, bad, flags)
     feats = None if features is None else voxel_features(features, index, counts, m)
     return VoxelGrid(centroid, out_valid, count, flags != 0, flags, index, feats)
+
+
+__all__ = [
+    "VOXEL_ENV", "VoxelGrid", "crop_box", "voxel_backend", "voxel_down_sample", "voxel_features",
+    "voxel_indices", "xla_voxel_groups"
+]

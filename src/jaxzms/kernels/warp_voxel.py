@@ -101,3 +101,8 @@ def voxel_groups(points, keys, use, max_voxels: int):
     (sums,) = accumulate(points[None], anchor[None], voxel[None], jnp.zeros((1, m, 4), jnp.float32))
     first_of = jnp.zeros((m,), jnp.int32).at[jnp.where(is_first, rank, m)].set(index, mode="drop")
     return first_of, sums[0, :, :3], sums[0, :, 3], jnp.sum(is_first, dtype=jnp.int32), voxel
+
+
+__all__ = [
+    "voxel_groups"
+]

@@ -190,3 +190,8 @@ def warp_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = Fa
     sx, sy, sz, cnt, trunc, outer = (o[0] for o in outs)
     result = (jnp.stack([sx, sy, sz], axis=-1), cnt, trunc > 0)
     return (*result, outer) if second else result
+
+
+__all__ = [
+    "available", "hash_function", "warp_ball_walk"
+]

@@ -104,3 +104,8 @@ def zero_moment_shift(
     count = jnp.where(use, count, 0)
     flags = ball_flags(use, truncated, count, cell_capacity, invalid)
     return ZeroMomentShift(shift, moment, count, flags != 0, flags)
+
+
+__all__ = [
+    "ZeroMomentShift", "ball_flags", "nan_where", "zero_moment_shift"
+]

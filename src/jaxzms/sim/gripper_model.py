@@ -194,3 +194,9 @@ def gripper_spec(gripper: Gripper, physics: GripperPhysics = GripperPhysics()) -
 def opening(gripper: Gripper, q1, q2):
     """Pad-to-pad opening, m, from the finger joint positions (closing travel, m)."""
     return gripper.stroke - np.asarray(q1) - np.asarray(q2)
+
+
+__all__ = [
+    "GRIPPER_CONTYPE", "GripperNames", "GripperPhysics", "MIN_PAD_FRICTION", "NAMES",
+    "WORLD_CONAFFINITY", "WORLD_CONTYPE", "add_gripper", "gripper_spec", "opening", "pad_friction"
+]

@@ -206,3 +206,9 @@ def sample_surface(mesh: Mesh, n: int, seed=0) -> np.ndarray:
     flip = u + w > 1
     u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
     return a[tri] + u[:, None] * (b[tri] - a[tri]) + w[:, None] * (c[tri] - a[tri])
+
+
+__all__ = [
+    "OBJECTS", "bowl", "box", "cube", "disk", "door_handle", "drill", "extrude", "gear", "merge",
+    "moved", "mug", "revolve", "sample_surface", "soda_can", "two_cubes", "write_obj"
+]

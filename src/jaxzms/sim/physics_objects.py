@@ -286,3 +286,9 @@ def add_object(spec: mujoco.MjSpec, name: str, mesh_file, pos, quat, *, density:
                       contype=WORLD_CONTYPE,
                       conaffinity=WORLD_CONAFFINITY, group=2, mass=0.0, rgba=[0.85, 0.2, 0.2, 1])
     return props
+
+
+__all__ = [
+    "CONVEX_RATIO", "DEFAULT_DENSITY", "DENSITY", "MassProperties", "ObjectPhysics", "add_object",
+    "coacd_available", "components", "convex_parts", "load_mesh", "mass_properties"
+]

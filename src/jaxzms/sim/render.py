@@ -227,3 +227,9 @@ def copy_model(model):
     import copy
 
     return copy.deepcopy(model)
+
+
+__all__ = [
+    "OPTICAL_SITE", "camera_poses", "copy_model", "depth_mujoco", "depth_warp", "mjx_depth_fn",
+    "quiet_mjx", "unit_rays", "warp_available", "warp_depth_fn"
+]

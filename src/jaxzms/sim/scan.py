@@ -155,3 +155,9 @@ def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudCo
     views = render_views([scene], config)
     res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
     return views, res.points[0][: int(res.count[0])]
+
+
+__all__ = [
+    "MIN_OBJECT_PIXELS", "ScanViews", "camera_poses_from_joints", "choose_renderer", "render_views",
+    "scan_cloud", "view_poses"
+]

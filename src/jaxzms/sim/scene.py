@@ -480,3 +480,12 @@ def named(name: str, *, seed: int = 0) -> Scene:
     if name == "clutter":
         return clutter(15, seed)
     return single(name)
+
+
+__all__ = [
+    "BASE_IN_WORLD", "BENCH_TOP_Z", "BENCH_XY", "CAMERA_MOUNT_RPY", "CAMERA_MOUNT_XYZ",
+    "CLUTTER_REGION", "LINK_RADIUS", "OPTICAL_RPY", "PlacedObject", "SCENE_GROUPS", "SINGLE_OBJECT_XY",
+    "Scene", "SettleStats", "UR5_A", "UR5_ALPHA", "UR5_D", "UR5_JOINTS", "UR5_LINKS", "clutter",
+    "footprint_radius", "load_mesh", "mesh_workdir", "mjcf", "named", "object_dir", "quat_to_matrix",
+    "rpy_to_quat", "single", "user_object"
+]

@@ -97,3 +97,8 @@ def look_at_views(
             raise ValueError(f"look-at view {k + 1}: no IK solution at azimuth {math.degrees(az):.0f} deg")
         out.append(best)
     return np.asarray(out)
+
+
+__all__ = [
+    "HOME", "LOOK_AT_VIEWS", "THESIS_VIEWS", "look_at_views"
+]

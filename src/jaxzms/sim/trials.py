@@ -811,3 +811,12 @@ def agreement(a: TrialResults, b: TrialResults) -> float:
     if a.failure.shape != b.failure.shape:
         raise ValueError("the two results must hold the same trials")
     return float(np.mean(a.failure == b.failure))
+
+
+__all__ = [
+    "BACKENDS", "Contacts", "FAILURES", "MINJERK_PEAK", "MJX_CONTACTS_PER_WORLD", "ROTATION_TOLERANCE",
+    "SURFACE_SAMPLES", "Schedule", "TrialConfig", "TrialModel", "TrialResults", "agreement", "build",
+    "check_rotations", "classify", "geom_friction", "initial_qpos", "mjx_rollout_fn", "model_key",
+    "nearest_object", "objects_spec", "pad_geoms", "perturb", "run_trials", "sample_contacts",
+    "schedule", "simulate_mjx", "simulate_mujoco", "surface_points", "trajectory", "trial_spec"
+]

@@ -732,3 +732,15 @@ def named_scene(name: str, *, seed: int = 0, layout: str = "drop") -> scn.Scene:
     if name not in meshes.OBJECTS:
         raise ValueError(f"unknown scene {name!r}; choose from {scene_names()}")
     return scn.single(name)
+
+
+__all__ = [
+    "BENCH_CENTRE", "BENCH_HALF", "CLUTTER_OBJECTS", "CONTACTS_PER_OBJECT", "LAYOUTS", "PARK_HEIGHT",
+    "Pool", "SettleConfig", "Settled", "apply_damping", "clutter_scenes", "composition", "default_impl",
+    "drop_clutter", "drop_clutters", "drop_clutters_mjx", "drop_name", "drop_poses", "inside",
+    "library_files", "mesh_vertices", "mjx_settle_fn", "named_scene", "object_speeds", "outcome",
+    "park_pose", "penetration", "physics_pool", "pool_model", "pool_rows", "random_quat", "reach",
+    "read_world", "render_pool", "rest_index", "scene_label", "scene_names", "settle_mjx",
+    "settle_model", "settle_mujoco", "settled_object", "slot_files", "window_speed", "world_qpos",
+    "world_slots"
+]
