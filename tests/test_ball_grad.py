@@ -6,6 +6,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxzms
 from oracles import (
@@ -177,3 +178,26 @@ def test_locomo_pose_score_grad_matches_float64_differences(rng):
 def _rot_x(t):
     c, s = np.cos(t), np.sin(t)
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+@pytest.mark.parametrize("backend", ["xla", "blocked", "fused"])
+def test_value_walks_of_every_backend_match_brute_force(rng, backend, monkeypatch):
+    """The derivative walks (`ball_grad.value_sums`) of each backend (fused: Pallas's
+    interpreter on CPU) against NumPy sums over cKDTree balls: sum_i v_i and v_i d^T + d v_i^T."""
+    from jaxzms.kernels import ball_grad
+    from jaxzms.kernels.neighbours import WALK_ENV
+
+    monkeypatch.setenv(WALK_ENV, backend)
+    pts, use = _cloud(rng, 300)
+    use[:2] = False  # masked rows are no one's neighbour
+    v = rng.normal(size=(ROWS, 3)).astype(np.float32)
+    p = jnp.asarray(np.where(use[:, None], pts, 0.0))
+    got = np.asarray(ball_grad.value_sums(p, jnp.asarray(use), RADIUS, 256, v, ball_grad.tangent_term, 9))
+    idx, mask = ball_index_matrix(pts[use], RADIUS)
+    vv, pp = v[use].astype(np.float64), pts[use].astype(np.float64)
+    d = pp[idx] - pp[:, None]
+    w = vv[idx] * mask[..., None]
+    pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+    want = np.concatenate([w.sum(1), np.stack([(w[..., a] * d[..., b] + d[..., a] * w[..., b]).sum(1)
+                                               for a, b in pairs], -1)], -1)
+    assert np.abs(got[use] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()

@@ -32,17 +32,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.kernels import neighbours
+from jaxzms.kernels import fused_walk, neighbours
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
 
 
-def _value_chunk(sorted_points, sorted_values, r2, x, first, size, nxt, term):
+def _cols(a):
+    """The last axis of an array as a tuple of arrays."""
+    return tuple(a[..., i] for i in range(a.shape[-1]))
+
+
+def _value_chunk(sorted_points, sorted_values, r2, x, first, size, nxt, term, n_out: int):
     """Sums of term(values of p, p - x) over the used p within the ball of each of C queries x,
     by the walk of `neighbours.walk_chunk` (`SCAN_BLOCK` candidates per query per step)."""
     n = sorted_points.shape[0]
     rows = jnp.arange(x.shape[0])
     lanes = jnp.arange(neighbours.SCAN_BLOCK, dtype=jnp.int32)
-    width = term(jnp.zeros((1, 1, sorted_values.shape[1])), jnp.zeros((1, 1, 3))).shape[-1]
 
     def body(state):
         k, off, acc = state
@@ -52,33 +56,20 @@ def _value_chunk(sorted_points, sorted_values, r2, x, first, size, nxt, term):
         d = sorted_points[idx] - x[:, None, :]
         inside = (offset < size_k[:, None]) & (jnp.sum(d * d, axis=-1) <= r2)
         d = jnp.where(inside[..., None], d, 0.0)  # +inf rows (invalid points) never enter a term
-        t = term(sorted_values[idx], d)
+        t = jnp.stack(term(_cols(sorted_values[idx]), _cols(d)), -1)
         acc = acc + jnp.sum(jnp.where(inside[..., None], t, 0.0), axis=1)
         off = off + neighbours.SCAN_BLOCK
         done = off >= size_k
         k = jnp.where(done, nxt[rows, jnp.minimum(k + 1, 27)], k)
         return k, jnp.where(done, 0, off), acc
 
-    init = (nxt[:, 0], jnp.zeros(x.shape[:1], jnp.int32), jnp.zeros((x.shape[0], width), jnp.float32))
+    init = (nxt[:, 0], jnp.zeros(x.shape[:1], jnp.int32), jnp.zeros((x.shape[0], n_out), jnp.float32))
     return jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)[2]
 
 
-def value_sums(points, use, radius, cell_capacity: int, values, term, *, chunk: int | None = None):
-    """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
-
-    The same grid, cells, cuts and float32 membership test as the forward walks.
-
-    Args:
-      points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
-      radius: metres (may be traced).
-      cell_capacity: most points scanned per cell (static).
-      values: (N, F) float32 per-point values v_i.
-      term: static function of (v (C, B, F), d (C, B, 3)) -> (C, B, K), elementwise over C, B.
-      chunk: queries walked together (static); default `neighbours.default_chunk`.
-
-    Returns:
-      (N, K) float32 sums, input order (rows where `use` is False hold anything).
-    """
+def xla_value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, *,
+                   chunk: int | None = None):
+    """`value_sums` by the per-query XLA walk (`neighbours.ball_sums`'s), on any backend."""
     n = points.shape[0]
     grid = build_cell_grid(points, use, radius)
     order = grid.order
@@ -93,43 +84,87 @@ def value_sums(points, use, radius, cell_capacity: int, values, term, *, chunk: 
 
     sorted_values = jnp.asarray(values, jnp.float32)[order]
     acc = jax.lax.map(
-        lambda args: _value_chunk(grid.sorted_points, sorted_values, r2, *args, term),
+        lambda args: _value_chunk(grid.sorted_points, sorted_values, r2, *args, term, n_out),
         (split(points[order]), split(start), split(count), split(next_cell, 27)),
     )
     return acc.reshape(n + pad, -1)[:n][inverse_permutation(order)]
 
 
+def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int):
+    """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
+
+    The same grid, cells, cuts and float32 membership test as the forward walks, by the walk
+    `neighbours.walk_backend` picks for the forward (the blocked walk on CPU up to 65,536
+    points, the fused Pallas kernel on GPU where the forward takes it or Warp; else per query).
+
+    Args:
+      points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
+      radius: metres (may be traced).
+      cell_capacity: most points scanned per cell (static).
+      values: (N, F) float32 per-point values v_i.
+      term: static function of (v: F arrays, d: 3 arrays) -> `n_out` arrays, elementwise
+        (broadcasting) over the candidate arrays.
+
+    Returns:
+      (N, n_out) float32 sums, input order (rows where `use` is False hold anything).
+    """
+    backend = neighbours.walk_backend(points.shape[0])
+    if backend == "blocked":
+        return fused_walk.blocked_value_walk(points, use, radius, cell_capacity, values, term=term,
+                                             n_out=n_out)
+    gpu = jax.default_backend() == "gpu"
+    if backend == "fused" or (backend == "warp" and gpu and neighbours.pallas_triton_available()):
+        return fused_walk.fused_value_walk(points, use, radius, cell_capacity, values, term=term, n_out=n_out,
+                                           interpret=not gpu)
+    return xla_value_sums(points, use, radius, cell_capacity, values, term, n_out)
+
+
+def _pairs(u, v):
+    """The six components u_a v_b + v_a u_b of u v^T + v u^T (`SECOND_MOMENT_PAIRS` order), of
+    3-tuples of arrays."""
+    return tuple(u[a] * v[b] + v[a] * u[b] for a, b in SECOND_MOMENT_PAIRS)
+
+
+def _form(m, d):
+    """M d for the symmetric M of the bilinear form sum_k G_k (d d^T)_k, G a 6-tuple in
+    `SECOND_MOMENT_PAIRS` order (M_aa = 2 G_aa, M_ab = M_ba = G_ab), d a 3-tuple."""
+    xx, yy, zz, xy, xz, yz = m
+    dx, dy, dz = d
+    return (2 * xx * dx + xy * dy + xz * dz, xy * dx + 2 * yy * dy + yz * dz, xz * dx + yz * dy + 2 * zz * dz)
+
+
 def pair_products(u, v):
-    """(..., 6) components u_a v_b + v_a u_b of u v^T + v u^T, in `SECOND_MOMENT_PAIRS` order."""
-    return jnp.stack([u[..., a] * v[..., b] + v[..., a] * u[..., b] for a, b in SECOND_MOMENT_PAIRS], -1)
+    """(..., 6) components of u v^T + v u^T for (..., 3) arrays, `SECOND_MOMENT_PAIRS` order."""
+    return jnp.stack(_pairs(_cols(u), _cols(v)), -1)
 
 
 def form_times(m6, d):
-    """M d for the symmetric M of the bilinear form sum_k G_k (d d^T)_k, from G (..., 6) in
-    `SECOND_MOMENT_PAIRS` order: M_aa = 2 G_aa, M_ab = M_ba = G_ab."""
-    xx, yy, zz, xy, xz, yz = (m6[..., k] for k in range(6))
-    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
-    return jnp.stack([2 * xx * dx + xy * dy + xz * dz, xy * dx + 2 * yy * dy + yz * dz,
-                      xz * dx + yz * dy + 2 * zz * dz], -1)
+    """(..., 3) M d for the bilinear form's (..., 6) components (see `_form`)."""
+    return jnp.stack(_form(_cols(m6), _cols(d)), -1)
 
 
-def _tangent_term(v, d):
-    return jnp.concatenate([v, pair_products(v, d)], -1)
+def first_term(v, d):
+    """The walk term of ds1 and of its transpose: v."""
+    return tuple(v)
 
 
-def _first_term(v, d):
-    return v
+def tangent_term(v, d):
+    """The walk term of (ds1, ds2): v and v d^T + d v^T."""
+    return tuple(v) + _pairs(v, d)
 
 
-def _transpose_term(v, d):
-    return v[..., :3] - form_times(v[..., 3:], d)
+def transpose_term(v, d):
+    """The walk term of the transpose of (ds1, ds2): G1 - M d, v = (G1, G2)."""
+    f = _form(v[3:], d)
+    return tuple(v[i] - f[i] for i in range(3))
 
 
 def _tangent(cell_capacity: int, second: bool, res, dx):
     """The tangents (ds1[, ds2]) of the ball sums for point tangents dx (N, 3)."""
     points, use, radius, count, s1 = res
     dx = jnp.where(use[:, None], dx, 0.0)
-    walk = value_sums(points, use, radius, cell_capacity, dx, _tangent_term if second else _first_term)
+    walk = value_sums(points, use, radius, cell_capacity, dx, tangent_term if second else first_term,
+                      9 if second else 3)
     ds1 = walk[:, :3] - count[:, None].astype(jnp.float32) * dx
     if not second:
         return (jnp.where(use[:, None], ds1, 0.0),)
@@ -143,10 +178,11 @@ def _transpose(cell_capacity: int, second: bool, res, cts):
     g1 = jnp.where(use[:, None], jnp.asarray(cts[0], jnp.float32), 0.0)
     if second:
         g2 = jnp.where(use[:, None], jnp.asarray(cts[1], jnp.float32), 0.0)
-        walk = value_sums(points, use, radius, cell_capacity, jnp.concatenate([g1, g2], -1), _transpose_term)
+        g = jnp.concatenate([g1, g2], -1)
+        walk = value_sums(points, use, radius, cell_capacity, g, transpose_term, 3)
         gx = walk - count[:, None].astype(jnp.float32) * g1 - form_times(g2, s1)
     else:
-        walk = value_sums(points, use, radius, cell_capacity, g1, _first_term)
+        walk = value_sums(points, use, radius, cell_capacity, g1, first_term, 3)
         gx = walk - count[:, None].astype(jnp.float32) * g1
     return jnp.where(use[:, None], gx, 0.0)
 
@@ -203,5 +239,6 @@ def _ball_moments_jvp(cell_capacity, second, primals, tangents):
 
 
 __all__ = [
-    "ball_moments", "form_times", "pair_products", "value_sums"
+    "ball_moments", "first_term", "form_times", "pair_products", "tangent_term", "transpose_term",
+    "value_sums", "xla_value_sums"
 ]

@@ -42,27 +42,28 @@ NUM_WARPS = 4
 """Triton warps per program of the Pallas kernel (see GPU_BLOCK_Q)."""
 
 
-def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, block_c: int, second: bool):
+def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, block_c: int, second: bool,
+                values=(), term=None, n_out: int = 0):
     """Ball sums of one block of queries that share few cells.
 
     Args:
-      q: three (B,) float32 query coordinates, +inf for rows that walk nothing.
-      qc: three (B,) int32 query cells.
+      q, qc: three (B,) float32 query coordinates (+inf: walk nothing), three (B,) int32 cells.
       r2: () float32 squared radius.
       px, py, pz: (N,) sorted point coordinates; start, count: (T,) slot runs. Anything indexable
         with int arrays and scalars: jax arrays, or Pallas refs inside a kernel.
+      values, term, n_out: with a `term`, sums of term(v, d) (`n_out` arrays) instead of d (and
+        d d^T): v the candidates' `values` ((N,) each, as px), d = p - q, tuples of (B, C) arrays.
 
     Returns:
-      (sums: tuple of 3 (+6 if second) (B,) float32, count (B,) int32, truncated (B,) int32).
+      (sums: tuple of 3 (+6 if second; n_out) (B,) float32, count (B,) int32, truncated (B,) int32).
     """
-    qx, qy, qz = q
-    qcx, qcy, qcz = qc
+    (qx, qy, qz), (qcx, qcy, qcz) = q, qc
     block_q = qx.shape[0]
     n = px.shape[0]
     table_size = start.shape[0]
     lanes_q = jnp.arange(block_q, dtype=jnp.int32)
     lanes_c = jnp.arange(block_c, dtype=jnp.int32)
-    n_acc = 3 + (6 if second else 0)
+    n_acc = n_out if term is not None else 3 + (6 if second else 0)
 
     def tile(j, state, member, first, size):
         accs, cnt = state
@@ -75,7 +76,9 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, bloc
         inside = (dx * dx + dy * dy + dz * dz <= r2) & use_c[None, :] & member[:, None]
         d = (dx, dy, dz)
         terms = list(d)
-        if second:
+        if term is not None:
+            terms = list(term(tuple(v[idx][None, :] for v in values), d))
+        elif second:
             terms += [d[a] * d[b] for a, b in SECOND_MOMENT_PAIRS]
         accs = tuple(acc + jnp.sum(jnp.where(inside, t, 0.0), axis=1) for acc, t in zip(accs, terms))
         cnt = cnt + jnp.sum(inside.astype(jnp.int32), axis=1)
@@ -122,12 +125,15 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, bloc
 
 
 def _walk_kernel(r2_ref, px_ref, py_ref, pz_ref, qx_ref, qy_ref, qz_ref, cx_ref, cy_ref, cz_ref,
-                 start_ref, count_ref, *out_refs, cell_capacity: int, block_c: int, second: bool):
-    # px/py/pz, start, count: whole arrays; queries, their cells, outputs: this program's block.
+                 start_ref, count_ref, *refs, cell_capacity: int, block_c: int, second: bool,
+                 n_values: int = 0, term=None, n_out: int = 0):
+    # px/py/pz, start, count, values: whole arrays; queries, their cells, outputs: this block.
+    value_refs, out_refs = refs[:n_values], refs[n_values:]
     q = (qx_ref[...], qy_ref[...], qz_ref[...])
     qc = (cx_ref[...], cy_ref[...], cz_ref[...])
     accs, cnt, trunc = _block_walk(q, qc, r2_ref[0], px_ref, py_ref, pz_ref, start_ref, count_ref,
-                                   cell_capacity=cell_capacity, block_c=block_c, second=second)
+                                   cell_capacity=cell_capacity, block_c=block_c, second=second,
+                                   values=value_refs, term=term, n_out=n_out)
     for ref, value in zip(out_refs, (*accs, cnt, trunc)):
         ref[...] = value
 
@@ -155,6 +161,34 @@ def _unsort(grid, outs, n, second):
     return acc, cnt, truncated
 
 
+def _pallas_walk(grid, sp, sc, r2, values, *, cell_capacity, second, block_q, block_c, num_warps,
+                 interpret, term=None, n_out=0):
+    """The Pallas call of the walk over sorted, padded inputs: the raw per-row outputs (sums,
+    count, truncated), sorted order."""
+    from jax.experimental.pallas import triton as plt
+
+    total = sp.shape[0]
+    n_acc = n_out if term is not None else 3 + (6 if second else 0)
+    out_shape = (
+        [jax.ShapeDtypeStruct((total,), jnp.float32)] * n_acc
+        + [jax.ShapeDtypeStruct((total,), jnp.int32)] * 2
+    )
+    kernel = functools.partial(_walk_kernel, cell_capacity=cell_capacity, block_c=block_c, second=second,
+                               n_values=len(values), term=term, n_out=n_out)
+    whole = pl.BlockSpec()
+    block = pl.BlockSpec((block_q,), lambda i: (i,))
+    return pl.pallas_call(
+        kernel,
+        out_shape=out_shape,
+        grid=(total // block_q,),
+        in_specs=[whole] * 4 + [block] * 6 + [whole] * (2 + len(values)),
+        out_specs=[block] * len(out_shape),
+        interpret=interpret,
+        compiler_params=None if interpret else plt.CompilerParams(num_warps=num_warps),
+    )(r2.reshape(1), *(sp[:, i] for i in range(3)), *(sp[:, i] for i in range(3)),
+      *(sc[:, i] for i in range(3)), grid.start, grid.count, *values)
+
+
 @functools.partial(
     jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c", "num_warps", "interpret")
 )
@@ -175,38 +209,54 @@ def fused_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = F
     Returns:
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], input order.
     """
-    from jax.experimental.pallas import triton as plt
-
     n = points.shape[0]
     grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
-    total = sp.shape[0]
-    n_acc = 3 + (6 if second else 0)
-    out_shape = (
-        [jax.ShapeDtypeStruct((total,), jnp.float32)] * n_acc
-        + [jax.ShapeDtypeStruct((total,), jnp.int32)] * 2
-    )
-    kernel = functools.partial(_walk_kernel, cell_capacity=cell_capacity, block_c=block_c, second=second)
-    whole = pl.BlockSpec()
-    block = pl.BlockSpec((block_q,), lambda i: (i,))
-    outs = pl.pallas_call(
-        kernel,
-        out_shape=out_shape,
-        grid=(total // block_q,),
-        in_specs=[whole] * 4 + [block] * 6 + [whole] * 2,
-        out_specs=[block] * len(out_shape),
-        interpret=interpret,
-        compiler_params=None if interpret else plt.CompilerParams(num_warps=num_warps),
-    )(r2.reshape(1), *(sp[:, i] for i in range(3)), *(sp[:, i] for i in range(3)),
-      *(sc[:, i] for i in range(3)), grid.start, grid.count)
+    outs = _pallas_walk(grid, sp, sc, r2, (), cell_capacity=cell_capacity, second=second, block_q=block_q,
+                        block_c=block_c, num_warps=num_warps, interpret=interpret)
     return _unsort(grid, outs, n, second)
 
 
-@functools.partial(jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c"))
-def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False,
-                      block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
-    """The fused kernel's block body under `lax.map` (XLA, any backend): same results."""
+def _sorted_values(grid, values, total):
+    """(F,) tuple of (total,) float32 columns of `values` (N, F) in slot order, zero-padded."""
+    v = jnp.asarray(values, jnp.float32)[grid.order]
+    v = jnp.pad(v, ((0, total - v.shape[0]), (0, 0)))
+    return tuple(v[:, f] for f in range(v.shape[1]))
+
+
+def _unsort_values(grid, outs, n, n_out):
+    return jnp.stack(outs[:n_out], axis=-1)[:n][inverse_permutation(grid.order)]
+
+
+@functools.partial(jax.jit, static_argnames=("cell_capacity", "term", "n_out", "block_q", "block_c",
+                                             "num_warps", "interpret"))
+def fused_value_walk(points, use, radius, cell_capacity: int, values, *, term, n_out: int,
+                     block_q: int = GPU_BLOCK_Q, block_c: int = GPU_BLOCK_C, num_warps: int = NUM_WARPS,
+                     interpret: bool = False):
+    """For every point q: the sum of term(v_p, p - q) over the used points p of its closed ball,
+    by the fused kernel (`jaxzms.kernels.ball_grad.value_sums`'s semantics; `term` over tuples
+    of arrays, see `_block_walk`): (N, n_out) float32, input order."""
     n = points.shape[0]
     grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
+    vals = _sorted_values(grid, values, sp.shape[0])
+    outs = _pallas_walk(grid, sp, sc, r2, vals, cell_capacity=cell_capacity, second=False, block_q=block_q,
+                        block_c=block_c, num_warps=num_warps, interpret=interpret, term=term, n_out=n_out)
+    return _unsort_values(grid, outs, n, n_out)
+
+
+@functools.partial(jax.jit, static_argnames=("cell_capacity", "term", "n_out", "block_q", "block_c"))
+def blocked_value_walk(points, use, radius, cell_capacity: int, values, *, term, n_out: int,
+                       block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
+    """`fused_value_walk` by the block body under `lax.map` (XLA, any backend)."""
+    n = points.shape[0]
+    grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
+    vals = _sorted_values(grid, values, sp.shape[0])
+    outs = _map_blocks(grid, sp, sc, r2, cell_capacity=cell_capacity, block_q=block_q, block_c=block_c,
+                       second=False, values=vals, term=term, n_out=n_out)
+    return _unsort_values(grid, outs, n, n_out)
+
+
+def _map_blocks(grid, sp, sc, r2, *, cell_capacity, block_q, block_c, second, values=(), term=None, n_out=0):
+    """The block body over every block of the sorted cloud under `lax.map`: flat outputs."""
     px, py, pz = (sp[:, i] for i in range(3))
     cells = tuple(sc[:, i] for i in range(3))
 
@@ -219,14 +269,26 @@ def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool =
         accs, cnt, trunc = _block_walk(
             tuple(cut(a) for a in (px, py, pz)), tuple(cut(c) for c in cells), r2,
             px, py, pz, grid.start, grid.count, cell_capacity=cell_capacity, block_c=block_c, second=second,
+            values=values, term=term, n_out=n_out,
         )
         return (*accs, cnt, trunc)
 
     outs = jax.lax.map(one, jnp.arange(sp.shape[0] // block_q))
-    return _unsort(grid, [o.reshape(-1) for o in outs], n, second)
+    return [o.reshape(-1) for o in outs]
+
+
+@functools.partial(jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c"))
+def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False,
+                      block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
+    """The fused kernel's block body under `lax.map` (XLA, any backend): same results."""
+    n = points.shape[0]
+    grid, sp, sc, r2 = _sorted_inputs(points, use, radius, block_q)
+    outs = _map_blocks(grid, sp, sc, r2, cell_capacity=cell_capacity, block_q=block_q, block_c=block_c,
+                       second=second)
+    return _unsort(grid, outs, n, second)
 
 
 __all__ = [
     "BLOCK_C", "BLOCK_Q", "GPU_BLOCK_C", "GPU_BLOCK_Q", "NUM_WARPS", "blocked_ball_walk",
-    "fused_ball_walk"
+    "blocked_value_walk", "fused_ball_walk", "fused_value_walk"
 ]

@@ -166,14 +166,15 @@ def walk_backend(num_points: int = 0) -> str:
     if jax.default_backend() == "gpu":
         if warp_walk.available():
             return "warp"
-        return "fused" if _pallas_triton_available() else "xla"
+        return "fused" if pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
     return "blocked" if num_points <= CPU_BLOCKED_MAX_POINTS else "xla"
 
 
 @functools.cache
-def _pallas_triton_available() -> bool:
+def pallas_triton_available() -> bool:
+    """Whether Pallas's Triton backend (the fused walk's) imports here."""
     try:  # deprecated in jax 0.11 (Mosaic GPU is its successor): fall back once it is gone
         from jax.experimental.pallas import triton
     except ImportError:
@@ -220,5 +221,5 @@ def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int,
 
 __all__ = [
     "CPU_BLOCKED_MAX_POINTS", "SCAN_BLOCK", "WALK_ENV", "ball_sums", "ball_walk", "default_chunk",
-    "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
+    "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
 ]
