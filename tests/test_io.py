@@ -10,7 +10,7 @@ import pytest
 from jaxzms import io
 from jaxzms.io.pcd import lzf_decompress
 from oracles import lzf_compress
-from tolerances import COLOUR_ATOL, FLOAT32_ULP_ATOL
+from tolerances import COLOUR_ATOL, FEATURE_MEAN_RTOL, FLOAT32_ULP_ATOL
 
 
 def _cloud(rng, n=500):
@@ -159,3 +159,39 @@ def test_files_open_in_pcl(rng, tmp_path, binary):
     f = io.read_pcd_fields(tmp_path / "pcl.pcd")
     np.testing.assert_array_equal(np.stack([f["x"], f["y"], f["z"]], 1), pts)
     np.testing.assert_array_equal(io.unpack_rgb(f["rgb"]), rgb)
+
+
+@pytest.mark.parametrize("suffix", [".pcd", ".ply"])
+def test_fields_beyond_xyz_survive_the_voxel_grid_and_a_round_trip(tmp_path, rng, suffix):
+    """`jaxzms voxel` carries colours, intensity and labels (PCL's VoxelGrid averages colour
+    per channel and every field, and votes labels): against NumPy per-voxel means."""
+    from jaxzms import cli
+
+    n = 2000
+    pts = rng.uniform(0, 0.05, (n, 3)).astype(np.float32)
+    colour = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    intensity = rng.uniform(0, 100, n).astype(np.float32)
+    label = rng.integers(0, 3, n)
+    if suffix == ".pcd":
+        io.write_pcd(tmp_path / "in.pcd", pts, rgb=colour, extra={"intensity": intensity, "label": label})
+    else:
+        io.write_ply(tmp_path / "in.ply", pts, rgb=colour, extra={"intensity": intensity})
+    cli.main(["voxel", str(tmp_path / f"in{suffix}"), "--out", str(tmp_path / f"out{suffix}"),
+              "--voxel-size", "0.01"])
+    down, fields = io.read_cloud_fields(tmp_path / f"out{suffix}")
+    keys = np.floor(pts * (np.float32(1) / np.float32(0.01))).astype(np.int64)
+    out_keys = np.floor(down * (np.float32(1) / np.float32(0.01))).astype(np.int64)
+    row = {tuple(k): i for i, k in enumerate(out_keys)}
+    which = np.array([row[tuple(k)] for k in keys])
+    m = len(down)
+    want_i = np.bincount(which, intensity, m) / np.bincount(which, minlength=m)
+    np.testing.assert_allclose(fields["intensity"], want_i, rtol=FEATURE_MEAN_RTOL)
+    want_c = np.stack([np.bincount(which, colour[:, c].astype(float), m) for c in range(3)], 1)
+    want_c = np.rint(want_c / np.bincount(which, minlength=m)[:, None])
+    got_c = io.unpack_rgb(fields["rgb"]) if suffix == ".pcd" else \
+        np.stack([fields["red"], fields["green"], fields["blue"]], 1)
+    assert np.abs(got_c.astype(int) - want_c).max() <= 1  # rounding of a mean at .5
+    if suffix == ".pcd":  # labels by majority, ties to the smallest
+        votes = np.zeros((m, 3), int)
+        np.add.at(votes, (which, label), 1)
+        np.testing.assert_array_equal(fields["label"], np.argmax(votes, 1))

@@ -115,6 +115,10 @@ FEATURE_MEAN_ATOL = 1e-6
 """Per-voxel means of O(1) per-point features (float32 segment sums of a few terms) against
 float64 means: a few roundings of O(1) values."""
 
+FEATURE_MEAN_RTOL = 1e-5
+"""Per-voxel means of a float32 field written to a file and read back (float32 sums of a few
+terms, relative): a few roundings."""
+
 PCL_CENTROID_ATOL = 1.2e-7
 """Voxel centroids against PCL's pcl_voxel_grid: both float32, so they differ only in the
 summation order of the centroid, by about an ulp of sub-metre coordinates."""

@@ -168,16 +168,16 @@ def voxel(
     from jaxzms import host, io
     from jaxzms.capacity import CapacityError
 
-    points = io.read_cloud(cloud)
+    points, fields = io.read_cloud_fields(cloud)  # fields beyond xyz are carried (PCL averages them)
     finite = int(np.all(np.isfinite(points), axis=1).sum())
     if finite == 0:
         why = f"all {len(points):,} rows have NaN or inf coordinates" if len(points) else "it is empty"
         raise ValueError(f"{cloud}: no points to voxelise: {why}")
     try:
-        down = host.voxel(points, voxel_size)
+        down, fields = host.voxel_fields(points, voxel_size, fields)
     except CapacityError as err:
         raise CapacityError(f"--voxel-size {voxel_size:g}: {err}") from None
-    io.write_cloud(out, down)
+    io.write_cloud(out, down, fields=fields)
     if finite < len(points):
         _console().print(f"[yellow]dropped {len(points) - finite:,} rows with NaN or inf coordinates")
     _console().print(f"{finite:,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")

@@ -16,6 +16,7 @@ from jaxzms.capacity import (
     run_growing,
     timed_call,
 )
+from jaxzms.io.pcd import pack_rgb, unpack_rgb
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
@@ -201,6 +202,66 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
     return out[0] if len(out) == 1 else out
 
 
+
+PACKED_COLOUR_FIELDS = ("rgb", "rgba")
+"""PCD fields holding PCL's packed colour: averaged per channel, as PCL's VoxelGrid does."""
+
+LABEL_FIELDS = ("label",)
+"""Fields voted, not averaged: a voxel takes its points' most frequent label (PCL's
+`AccumulatorLabel`)."""
+
+
+def voxel_fields(points, voxel_size: float, fields: dict, *, valid=None):
+    """`voxel` carrying a cloud file's per-point fields (`jaxzms.io.read_cloud_fields`), as PCL's
+    VoxelGrid does: packed rgb / rgba averaged per channel, `LABEL_FIELDS` by majority, every
+    other numeric field averaged (as float32).
+
+    Args:
+      points: (N, 3) metres; voxel_size: leaf, metres; valid: optional (N,) bool mask.
+      fields: {name: (N,) array}.
+
+    Returns:
+      ((M, 3) float32 centroids, {name: (M,) array}: packed colours as uint32 bits, labels in
+      their own dtype, the rest float32).
+    """
+    n = len(np.asarray(points))
+    columns, layout = [], []
+    for name, values in fields.items():
+        values = np.asarray(values)
+        if values.shape != (n,) or name in LABEL_FIELDS:
+            continue
+        if name in PACKED_COLOUR_FIELDS:
+            columns.append(unpack_rgb(values).astype(np.float32))
+            layout.append((name, 3))
+        else:
+            columns.append(values.astype(np.float32)[:, None])
+            layout.append((name, 1))
+    feats = np.concatenate(columns, 1) if columns else np.zeros((n, 0), np.float32)
+    down, means, index = voxel(points, voxel_size, valid=valid, features=feats, return_index=True)
+    out, col = {}, 0
+    for name, width in layout:
+        block = means[:, col : col + width]
+        col += width
+        out[name] = pack_rgb(np.clip(np.rint(block), 0, 255)).view(np.uint32) if width == 3 else block[:, 0]
+    for name in LABEL_FIELDS:
+        if name in fields and np.shape(fields[name]) == (n,):
+            out[name] = _majority(np.asarray(fields[name]), index, len(down))
+    return down, out
+
+
+def _majority(labels: np.ndarray, index: np.ndarray, m: int) -> np.ndarray:
+    """(m,) the most frequent of `labels` (N,) among the points of each voxel (`index`, -1: none);
+    ties to the smallest label."""
+    used = index >= 0
+    pairs, counts = np.unique(np.stack([index[used], labels[used].astype(np.int64)], 1), axis=0,
+                              return_counts=True)
+    order = np.lexsort((pairs[:, 1], -counts, pairs[:, 0]))  # by voxel, most frequent, smallest
+    first = np.unique(pairs[order, 0], return_index=True)[1]
+    out = np.zeros(m, labels.dtype)
+    out[pairs[order[first], 0]] = pairs[order[first], 1].astype(labels.dtype)
+    return out
+
+
 __all__ = [
-    "ZmsReport", "normals", "voxel", "zms"
+    "LABEL_FIELDS", "PACKED_COLOUR_FIELDS", "ZmsReport", "voxel_fields", "normals", "voxel", "zms"
 ]

@@ -22,7 +22,8 @@ BLACK = (0, 0, 0)
 RED = (255, 0, 0)
 
 __all__ = [
-    "PcdError", "PlyError", "pack_rgb", "unpack_rgb", "read_cloud", "read_pcd", "read_pcd_fields",
+    "PcdError", "PlyError", "pack_rgb", "unpack_rgb", "read_cloud", "read_cloud_fields", "read_pcd",
+    "read_pcd_fields",
     "read_ply", "read_ply_vertices", "write_cloud", "write_pcd", "write_ply", "write_zms_array",
     "read_zms_array", "write_zm_cloud", "write_zms_demo", "write_npz", "folders",
 ]
@@ -67,13 +68,28 @@ def read_cloud(path) -> np.ndarray:
     return pts.astype(np.float32)
 
 
-def write_cloud(path, points, *, rgb=None) -> Path:
-    """Write a cloud by suffix: .pcd (binary) or .ply (binary)."""
+def read_cloud_fields(path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A cloud file's points and every other per-point field: ((N, 3) float32 as `read_cloud`,
+    {name: (N,) array}) from a PCD's FIELDS or a PLY's vertex properties (fields of COUNT > 1
+    dropped); .npy / .xyz files and output folders have none."""
+    points = read_cloud(path)
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if path.is_dir() or suffix not in (".pcd", ".ply"):
+        return points, {}
+    table = read_pcd_fields(path) if suffix == ".pcd" else read_ply_vertices(path)
+    return points, {k: v for k, v in table.items() if k not in ("x", "y", "z") and np.ndim(v) == 1}
+
+
+def write_cloud(path, points, *, rgb=None, fields: dict | None = None) -> Path:
+    """Write a cloud by suffix: .pcd (binary) or .ply (binary), with optional (N,) `fields`
+    (`read_cloud_fields`'s; written as float32, PLY colours red / green / blue as uchar, a
+    PCD's packed rgb as it was)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".pcd":
-        return write_pcd(path, points, rgb=rgb)
+        return write_pcd(path, points, rgb=rgb, extra=fields)
     if suffix == ".ply":
-        return write_ply(path, points, rgb=rgb)
+        return write_ply(path, points, rgb=rgb, extra=fields)
     raise ValueError(f"{path}: unknown point-cloud format {suffix!r} (use .pcd or .ply)")
 
 

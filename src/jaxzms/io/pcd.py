@@ -275,7 +275,10 @@ def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool
             raise ValueError(f"rgb must have shape ({n}, 3), got {rgb.shape}")
         cols.append(("rgb", pack_rgb(rgb)))
     for name, values in (extra or {}).items():
-        values = np.asarray(values, np.float32)
+        values = np.asarray(values)
+        # float32 keeps a packed rgb's bits; other fields become float32 (exact below 2^24)
+        values = values.view(np.float32) if values.dtype == np.uint32 and name in ("rgb", "rgba") else \
+            values.astype(np.float32)
         if values.shape != (n,):
             raise ValueError(f"extra field {name!r} must have shape ({n},), got {values.shape}")
         cols.append((name, values))

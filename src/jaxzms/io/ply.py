@@ -65,8 +65,13 @@ def read_ply(path) -> np.ndarray:
     return np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float32)
 
 
-def write_ply(path, points, *, rgb=None, binary: bool = True) -> Path:
-    """Write points (and optional (N, 3) uint8 colours) as a PLY vertex cloud, atomically."""
+COLOUR_PROPERTIES = ("red", "green", "blue", "alpha")
+"""Vertex properties written as uchar."""
+
+
+def write_ply(path, points, *, rgb=None, extra: dict | None = None, binary: bool = True) -> Path:
+    """Write points (and optional (N, 3) uint8 colours, optional {name: (N,)} further vertex
+    properties: float32, or uchar for `COLOUR_PROPERTIES`) as a PLY vertex cloud, atomically."""
     pts = np.asarray(points, np.float32)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
@@ -76,10 +81,17 @@ def write_ply(path, points, *, rgb=None, binary: bool = True) -> Path:
         if rgb.shape != pts.shape:
             raise ValueError(f"rgb must have shape {pts.shape}, got {rgb.shape}")
         fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    extra = {k: np.asarray(v) for k, v in (extra or {}).items()}
+    for name, values in extra.items():
+        if values.shape != (len(pts),):
+            raise ValueError(f"extra property {name!r} must have shape ({len(pts)},), got {values.shape}")
+        fields.append((name, "u1" if name in COLOUR_PROPERTIES else "<f4"))
     table = np.empty(len(pts), dtype=fields)
     table["x"], table["y"], table["z"] = pts.T
     if rgb is not None:
         table["red"], table["green"], table["blue"] = rgb.T
+    for name, values in extra.items():
+        table[name] = np.clip(np.rint(values), 0, 255) if name in COLOUR_PROPERTIES else values
     names = {"<f4": "float", "u1": "uchar"}
     header = [
         "ply",
@@ -94,7 +106,7 @@ def write_ply(path, points, *, rgb=None, binary: bool = True) -> Path:
         if binary:
             f.write(table.tobytes())
         elif len(pts):
-            fmt = ["%.9g"] * 3 + (["%d"] * 3 if rgb is not None else [])
+            fmt = ["%d" if t == "u1" else "%.9g" for _, t in fields]
             np.savetxt(f, np.array([list(r) for r in table.tolist()], dtype=object), fmt=fmt)
     return Path(path)
 
