@@ -245,3 +245,42 @@ def test_soda_can_scanned_ranked_and_held():
     r = tr.run_trials(sc, gs.position, gs.rotation, gs.width, tr.TrialConfig())
     assert r.failure[0] == "none", r.failure
     assert abs(r.opening_m[0] - 2 * 0.033) < 2 * WIDTH_TOL  # the can's diameter between the pads
+
+
+def _verdict(touch_at: int | None, push: float, held_until: int | None):
+    """classify on one synthetic trial: the target rests, then rises with the lift; the gripper
+    touches something at sample `touch_at` of the approach; the pads hold it from the close
+    until sample `held_until` (None: to the end)."""
+    sched = tr.schedule(FAST)
+    ns = sched.nsample
+    qpos = np.zeros((1, ns, 7))
+    qpos[0, :, 3] = 1.0
+    s_app, s_close = sched.end("approach"), sched.end("close")
+    qpos[0, s_app:, 0] = push  # pushed along x during the approach
+    lift0, lift1 = sched.phases["lift"]
+    qpos[0, lift0:lift1, 2] = np.linspace(0, FAST.lift_height, lift1 - lift0)
+    qpos[0, lift1:, 2] = FAST.lift_height
+    touch = np.zeros((1, ns), bool)
+    if touch_at is not None:
+        touch[0, touch_at] = True
+    finger = np.zeros((1, ns, 2), bool)
+    finger[0, s_close: held_until] = True
+    contacts = tr.Contacts(finger, touch, np.full((1, ns), 0.05), np.full((1, 2), -1), np.full(1, -1))
+    tm = type("TM", (), {"object_qpos": np.array([0])})()
+    return tr.classify(tm, qpos, contacts, np.array([0]), FAST, sched)
+
+
+def test_a_brush_on_the_approach_that_still_holds_is_a_success():
+    """As VGN / GIGA judge: held after the lift and the shake is a success, whatever touched on
+    the way in; the touch and the push are recorded and only the clean rate counts them."""
+    s_app = tr.schedule(FAST).end("approach")
+    v = _verdict(touch_at=s_app - 2, push=0.015, held_until=None)
+    assert v.failure.tolist() == ["none"]
+    assert v.approach_contact.tolist() == [True] and not v.clean[0]
+    assert v.push[0] == pytest.approx(0.015)
+    clean = _verdict(touch_at=None, push=0.0, held_until=None)
+    assert clean.failure.tolist() == ["none"] and clean.clean.tolist() == [True]
+    # The same touch on a trial that then loses the object: the approach knocked it.
+    lift_end = tr.schedule(FAST).end("lift")
+    assert _verdict(touch_at=s_app - 2, push=0.015, held_until=lift_end - 3).failure.tolist() == ["collision"]
+    assert _verdict(touch_at=None, push=0.0, held_until=lift_end - 3).failure.tolist() == ["slip"]

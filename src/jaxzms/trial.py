@@ -86,6 +86,9 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
     any_success_at_k: whether the nominal trial (trial 0) of at least one of the best k succeeded.
     per_rank_success: success rate over the trials of each rank, best first.
     failures: trials by outcome ("none" = success), every mode listed.
+    clean_success_at_1 / clean_success_rate: the same as success_at_1 / success_rate, counting
+      only clean successes (no touch on the approach, no push: the stricter rate).
+    approach_contacts: trials whose approach touched an object or the bench.
     """
     ranks = int(results.grasp.max()) + 1 if len(results.grasp) else 0
     k = ranks if k is None else min(int(k), ranks)
@@ -101,6 +104,9 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
         "any_success_at_k": bool(results.success[nominal].any()),
         "success_rate": float(succ.mean()) if len(succ) else math.nan,
         "per_rank_success": per_rank,
+        "clean_success_at_1": float(results.clean[results.grasp == 0].mean()) if ranks else math.nan,
+        "clean_success_rate": float(results.clean.mean()) if len(succ) else math.nan,
+        "approach_contacts": int(np.sum(results.approach_contact)),
         "failures": {f: int(np.sum(results.failure == f)) for f in FAILURES},
         "backend": results.backend, "physics_s": results.wall_s, "classify_s": results.classify_s,
         "trials_per_min": 60.0 * len(succ) / results.wall_s if results.wall_s > 0 else math.nan,
@@ -112,7 +118,8 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
 
 
 CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
-               "opening_m", "target", "x", "y", "z")
+               "opening_m", "target", "x", "y", "z", "approach_contact", "clean_success", "first_contact",
+               "first_contact_s")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
@@ -129,6 +136,8 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "lift_height_m": float(results.lift_height_m[i]), "push_m": float(results.push_m[i]),
             "opening_m": float(results.opening_m[i]), "target": int(results.target[i]),
             "x": float(p[0]), "y": float(p[1]), "z": float(p[2]),
+            "approach_contact": int(results.approach_contact[i]), "clean_success": int(results.clean[i]),
+            "first_contact": str(results.first_contact[i]), "first_contact_s": float(results.first_contact_s[i]),
         })
     return rows
 

@@ -72,7 +72,8 @@ class TrialConfig:
       shake_amplitude: +- along world x, then y, m; shake_speed: peak speed of each stroke, m/s.
       final_hold: pause at the end, s.
       sample_dt: states are sampled (contacts judged, trajectories recorded) every this many s.
-      push_tolerance: the target moving more than this during the approach is a collision, m.
+      push_tolerance: the target moving more than this during the approach is a push (recorded;
+        a failed trial that was pushed is a collision), m.
       hold_tolerance: a pad within this distance of the target touches it, m.
       empty_opening: fingers closed to less than this opening hold nothing (the pads passed the
         object, whatever they graze), m.
@@ -582,11 +583,31 @@ class Contacts(NamedTuple):
         (held: both, with the opening above empty_opening).
       gripper_touch: (T, S) bool, any gripper geom penetrating any object or the bench.
       opening: (T, S) pad-to-pad opening, m.
+      first_part: (T, 2) int, the parts (`PART_*`: gripper part, then what it touched: bench or
+        5 + object k) of the first gripper contact that penetrates, -1 where none ever does.
+      first_sample: (T,) int, the sample of that contact, -1 where none.
     """
 
     finger: np.ndarray
     gripper_touch: np.ndarray
     opening: np.ndarray
+    first_part: np.ndarray
+    first_sample: np.ndarray
+
+
+def _first_touch(row, pa, pb, hit, ntrial: int, ns: int):
+    """(T, 2) parts and (T,) sample of each trial's first penetrating gripper contact."""
+    first_part = np.full((ntrial, 2), -1, int)
+    first_sample = np.full(ntrial, -1, int)
+    idx = np.flatnonzero(hit)
+    order = idx[np.argsort(row[idx], kind="stable")]
+    trial, sample = row[order] // ns, row[order] % ns
+    _, first = np.unique(trial, return_index=True)
+    for i in first:
+        t = trial[i]
+        first_part[t] = pa[order[i]], pb[order[i]]
+        first_sample[t] = sample[i]
+    return first_part, first_sample
 
 
 def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config: TrialConfig) -> Contacts:
@@ -607,6 +628,8 @@ def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config
                 dists.append(d.contact.dist.copy())
     finger = np.zeros((ntrial * ns, 2), bool)
     touch = np.zeros(ntrial * ns, bool)
+    first_part = np.full((ntrial, 2), -1, int)
+    first_sample = np.full(ntrial, -1, int)
     if rows:
         row, geom, dist = np.concatenate(rows), np.concatenate(geoms), np.concatenate(dists)
         part = tm.geom_part[geom]  # (C, 2)
@@ -614,21 +637,61 @@ def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config
         for a, b in ((0, 1), (1, 0)):
             pa, pb = part[:, a], part[:, b]
             grip = (pa >= PART_PALM) & (pa <= PART_FINGER2)
-            np.logical_or.at(touch, row, grip & (pb >= PART_BENCH) & (dist < 0))
+            hit = grip & (pb >= PART_BENCH) & (dist < 0)
+            np.logical_or.at(touch, row, hit)
+            fp, fs = _first_touch(row, pa, pb, hit, ntrial, ns)
+            earlier = (fs >= 0) & ((first_sample < 0) | (fs < first_sample))
+            first_part[earlier], first_sample[earlier] = fp[earlier], fs[earlier]
             for k in range(2):
                 np.logical_or.at(finger[:, k], row, (pa == PART_FINGER1 + k) & (pb == tgt))
     finger = finger.reshape(ntrial, ns, 2)
     touch = touch.reshape(ntrial, ns)
     opening = config.gripper.stroke - qpos[..., tm.finger_qpos[0]] - qpos[..., tm.finger_qpos[1]]
-    return Contacts(finger, touch, opening)
+    return Contacts(finger, touch, opening, first_part, first_sample)
+
+
+PART_NAMES = {PART_PALM: "palm", PART_FINGER1: "finger1", PART_FINGER2: "finger2", PART_BENCH: "bench"}
+
+
+def part_name(part: int, target: int | None = None) -> str:
+    """A `geom_part` value as a word: palm, finger1, finger2, bench, target (the trial's target
+    object) or object_K; "" for -1 (none)."""
+    if part < 0:
+        return ""
+    if part >= PART_OBJECT:
+        k = part - PART_OBJECT
+        return "target" if target is not None and k == target else f"object_{k}"
+    return PART_NAMES.get(int(part), "other")
+
+
+class Outcome(NamedTuple):
+    """`classify`'s verdict per trial (T,).
+
+    Attributes:
+      failure: str, one of `FAILURES` ("none": held after the lift and the shake).
+      lift_height: target's final height above its resting height, m.
+      push: the target's travel during the settle + approach, m.
+      approach_contact: a gripper geom penetrated an object or the bench during the approach.
+      clean: success with no approach contact and push <= push_tolerance (the strict rate).
+    """
+
+    failure: np.ndarray
+    lift_height: np.ndarray
+    push: np.ndarray
+    approach_contact: np.ndarray
+    clean: np.ndarray
 
 
 def classify(tm: TrialModel, qpos: np.ndarray, contacts: Contacts, target: np.ndarray,
-             config: TrialConfig, sched: Schedule):
-    """Outcome of each trial from its sampled states and contacts.
-
-    Returns:
-      (failure (T,) str, lift_height (T,) m, push (T,) m: the target's travel during the approach).
+             config: TrialConfig, sched: Schedule) -> Outcome:
+    """Outcome of each trial from its sampled states and contacts, as the field judges it
+    (VGN, GIGA, GraspDataGen): success = the target still between both pads and at least
+    `min_lift` up at the end of the lift and at the end (after the shake). A touch or a push on
+    the approach does not fail a trial that holds; it is recorded (`approach_contact`, `push`)
+    and makes the stricter `clean` rate. A failed trial is `collision` when the approach
+    touched something or pushed the target more than `push_tolerance` (the approach knocked
+    it, so it was not held), else empty (nothing between the pads after the close), slip
+    (lost in the lift) or drop (lost in the shake).
     """
     ntrial = len(qpos)
     adr = tm.object_qpos[target]
@@ -642,14 +705,16 @@ def classify(tm: TrialModel, qpos: np.ndarray, contacts: Contacts, target: np.nd
     rise = obj[:, :, 2] - rest[:, None, 2]
     held = contacts.finger.all(-1) & (contacts.opening > config.empty_opening)
     touched = contacts.gripper_touch[:, : s_app + 1].any(-1)
+    knocked = touched | (push > config.push_tolerance)
     failure = np.full(ntrial, "none", dtype=object)
     lost_end = ~held[:, -1] | (rise[:, -1] < config.min_lift)
     failure[lost_end] = "drop"
     lost_lift = ~held[:, s_lift] | (rise[:, s_lift] < config.min_lift)
     failure[lost_lift] = "slip"
     failure[~held[:, s_close]] = "empty"
-    failure[touched | (push > config.push_tolerance)] = "collision"
-    return failure.astype(str), rise[:, -1], push
+    failed = failure != "none"
+    failure[failed & knocked] = "collision"
+    return Outcome(failure.astype(str), rise[:, -1], push, touched, ~failed & ~knocked)
 
 
 # --------------------------------------------------------------------------------------------
@@ -664,6 +729,11 @@ class TrialResults(NamedTuple):
       success: (T,) bool; failure: (T,) str, one of `FAILURES`.
       lift_height_m: (T,) target's final height above its resting height, m.
       push_m: (T,) target's travel during the approach, m.
+      approach_contact: (T,) bool, a gripper geom touched an object or the bench on the way in.
+      clean: (T,) bool, success with no approach contact and no push (the strict rate).
+      first_contact: (T,) str, "gripper part>what it touched" of the first penetrating gripper
+        contact (e.g. "finger1>target", "palm>bench"), "" if none; first_contact_s: (T,) its
+        time, s (NaN if none).
       opening_m: (T,) pad-to-pad opening after the close, m.
       target: (T,) index of the target object in the scene.
       grasp_position: (T, 3) grasp centre used (with noise), base_link, m.
@@ -682,6 +752,10 @@ class TrialResults(NamedTuple):
     failure: np.ndarray
     lift_height_m: np.ndarray
     push_m: np.ndarray
+    approach_contact: np.ndarray
+    clean: np.ndarray
+    first_contact: np.ndarray
+    first_contact_s: np.ndarray
     opening_m: np.ndarray
     target: np.ndarray
     grasp_position: np.ndarray
@@ -790,19 +864,24 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
     t1 = time.perf_counter()
     target = nearest_object(tm, pos_w)
     contacts = sample_contacts(tm, qpos, target, config)
-    failure, lift, push = classify(tm, qpos, contacts, target, config, sched)
+    verdict = classify(tm, qpos, contacts, target, config, sched)
     classify_s = time.perf_counter() - t1
+    sample_time = (np.arange(sched.nsample) + 1) * config.steps_per_sample * config.timestep
+    first = np.array([f"{part_name(a)}>{part_name(b, target[i])}" if a >= 0 else ""
+                      for i, (a, b) in enumerate(contacts.first_part)], dtype=str)
+    first_s = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)], np.nan)
     a = tm.gripper_qpos
     obj_pose = np.stack([qpos[..., adr: adr + 7] for adr in tm.object_qpos], axis=2)
     final = obj_pose[np.arange(ntrial), -1, target]
     k = len(position)
     return TrialResults(
         grasp=np.repeat(np.arange(k), trials_per_grasp), trial=np.tile(np.arange(trials_per_grasp), k),
-        success=failure == "none", failure=failure, lift_height_m=lift, push_m=push,
+        success=verdict.failure == "none", failure=verdict.failure, lift_height_m=verdict.lift_height,
+        push_m=verdict.push, approach_contact=verdict.approach_contact, clean=verdict.clean,
+        first_contact=first, first_contact_s=first_s,
         opening_m=contacts.opening[:, sched.end("close")], target=target,
         grasp_position=pos_b, grasp_rotation=rot_b, final_object_pose=final,
-        sample_time=(np.arange(sched.nsample) + 1) * config.steps_per_sample * config.timestep,
-        gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose, held=contacts.finger.all(-1),
+        sample_time=sample_time, gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose, held=contacts.finger.all(-1),
         phases=dict(sched.phases), backend=backend, wall_s=wall, classify_s=classify_s)
 
 
