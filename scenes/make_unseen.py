@@ -75,7 +75,7 @@ def make_object(seed: int):
 
     rng = np.random.default_rng([24, seed])
     parts, kinds = [], []
-    for i in range(int(rng.integers(2, 6))):
+    for _ in range(int(rng.integers(2, 6))):
         kind, dims, mesh = primitive(rng)
         t = np.eye(4)
         t[:3, :3] = axis_turn(rng)

@@ -137,7 +137,8 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "opening_m": float(results.opening_m[i]), "target": int(results.target[i]),
             "x": float(p[0]), "y": float(p[1]), "z": float(p[2]),
             "approach_contact": int(results.approach_contact[i]), "clean_success": int(results.clean[i]),
-            "first_contact": str(results.first_contact[i]), "first_contact_s": float(results.first_contact_s[i]),
+            "first_contact": str(results.first_contact[i]),
+            "first_contact_s": float(results.first_contact_s[i]),
         })
     return rows
 

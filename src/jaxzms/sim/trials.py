@@ -869,7 +869,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
     sample_time = (np.arange(sched.nsample) + 1) * config.steps_per_sample * config.timestep
     first = np.array([f"{part_name(a)}>{part_name(b, target[i])}" if a >= 0 else ""
                       for i, (a, b) in enumerate(contacts.first_part)], dtype=str)
-    first_s = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)], np.nan)
+    first_s = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)],
+                       np.nan)
     a = tm.gripper_qpos
     obj_pose = np.stack([qpos[..., adr: adr + 7] for adr in tm.object_qpos], axis=2)
     final = obj_pose[np.arange(ntrial), -1, target]
