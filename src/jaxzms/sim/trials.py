@@ -882,7 +882,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
         first_contact=first, first_contact_s=first_s,
         opening_m=contacts.opening[:, sched.end("close")], target=target,
         grasp_position=pos_b, grasp_rotation=rot_b, final_object_pose=final,
-        sample_time=sample_time, gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose, held=contacts.finger.all(-1),
+        sample_time=sample_time, gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose,
+        held=contacts.finger.all(-1),
         phases=dict(sched.phases), backend=backend, wall_s=wall, classify_s=classify_s)
 
 
