@@ -112,5 +112,5 @@ def write_ply(path, points, *, rgb=None, extra: dict | None = None, binary: bool
 
 
 __all__ = [
-    "PlyError", "read_ply", "read_ply_vertices", "write_ply"
+    "COLOUR_PROPERTIES", "PlyError", "read_ply", "read_ply_vertices", "write_ply"
 ]

@@ -1,0 +1,4 @@
+__all__ = [  # the submodules
+    "gripper_model", "meshes", "physics_objects", "render", "scan", "scene", "trajectory", "trials",
+    "worlds"
+]

@@ -895,6 +895,7 @@ def agreement(a: TrialResults, b: TrialResults) -> float:
 
 
 __all__ = [
+    "Outcome", "PART_NAMES", "part_name",
     "BACKENDS", "Contacts", "FAILURES", "MINJERK_PEAK", "MJX_CONTACTS_PER_WORLD", "ROTATION_TOLERANCE",
     "SURFACE_SAMPLES", "Schedule", "TrialConfig", "TrialModel", "TrialResults", "agreement", "build",
     "check_rotations", "classify", "geom_friction", "initial_qpos", "mjx_rollout_fn", "model_key",
