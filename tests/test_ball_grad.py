@@ -201,3 +201,25 @@ def test_value_walks_of_every_backend_match_brute_force(rng, backend, monkeypatc
     want = np.concatenate([w.sum(1), np.stack([(w[..., a] * d[..., b] + d[..., a] * w[..., b]).sum(1)
                                                for a, b in pairs], -1)], -1)
     assert np.abs(got[use] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
+
+
+def test_second_derivatives_of_zms_are_exact_and_of_normals_refused(rng):
+    """ZMS is linear in the points with the balls fixed, so jvp of grad equals J^T (2 w J v);
+    the normals' derivative maps are first order, so a second derivative raises."""
+    pts, use = _cloud(rng, 200)
+    g = rng.normal(size=pts.shape).astype(np.float32)
+    v = np.where(use[:, None], rng.normal(size=pts.shape), 0).astype(np.float32)
+
+    def shift(p):
+        return jaxzms.zero_moment_shift(p, RADIUS, valid=use, cell_capacity=256).shift
+
+    @jax.jit
+    def both(p, t):
+        hv = jax.jvp(jax.grad(lambda q: jnp.sum(shift(q) ** 2 * g)), (p,), (t,))[1]
+        jv = jax.jvp(shift, (p,), (t,))[1]
+        return hv, jax.vjp(shift, p)[1](2 * g * jv)[0]
+
+    hv, want = (np.asarray(a) for a in both(pts, v))
+    assert np.abs(hv - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
+    with pytest.raises(NotImplementedError, match="second derivatives of PCA normals"):
+        jax.jit(lambda p, t: jax.jvp(jax.grad(lambda q: normals_loss(q, g, g[:, 0])), (p,), (t,)))(pts, v)

@@ -225,11 +225,30 @@ def _linear_map(cell_capacity: int, second: bool, res, dpoints):
     return (out[:, :3], out[:, 3:]) if second else (out,)
 
 
+@jax.custom_jvp
+def first_order_only(x):
+    """x; differentiating it raises NotImplementedError. The residuals of the second-moment
+    tangent map pass through it: `lax.custom_linear_solve` does not differentiate what its
+    solve closes over, so a second derivative (jax.hessian, jvp of grad) of normals would miss
+    terms. (ZMS's tangent map reads the points only through which balls hold them, so its
+    second derivatives are exact and go unguarded.)"""
+    return x
+
+
+@first_order_only.defjvp
+def _first_order_only_jvp(primals, tangents):
+    raise NotImplementedError(
+        "second derivatives of PCA normals / ball second moments are not supported (jaxzms.kernels."
+        "ball_grad is first order there); ZMS's second derivatives are")
+
+
 @ball_moments.defjvp
 def _ball_moments_jvp(cell_capacity, second, primals, tangents):
     points, use, radius = primals
     out = ball_moments(points, use, radius, cell_capacity, second)
     res = (points, use, radius, out[1], out[0])
+    if second:  # the tangent map reads the points and s1 as numbers, not only as balls
+        res = (first_order_only(points), use, radius, out[1], first_order_only(out[0]))
     lin = _linear_map(cell_capacity, second, res, jnp.asarray(tangents[0], jnp.float32))
     zero_int = np.zeros(out[1].shape, jax.dtypes.float0)
     zero_bool = np.zeros(out[2].shape, jax.dtypes.float0)
@@ -239,6 +258,6 @@ def _ball_moments_jvp(cell_capacity, second, primals, tangents):
 
 
 __all__ = [
-    "ball_moments", "first_term", "form_times", "pair_products", "tangent_term", "transpose_term",
-    "value_sums", "xla_value_sums"
+    "ball_moments", "first_order_only", "first_term", "form_times", "pair_products", "tangent_term",
+    "transpose_term", "value_sums", "xla_value_sums"
 ]
