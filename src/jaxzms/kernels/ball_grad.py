@@ -21,7 +21,11 @@ second-moment components, as the symmetric M_i of the bilinear form),
   gx_j = sum_{i in B_j} (G1_i - M_i (x_i - x_j)) - c_j G1_j - M_j s1_j.
 
 Exact where no cell around the point was cut (`Overflow.CELL_CUT`): a cut walk scans a
-prefix of each cell, which is not a symmetric relation.
+prefix of each cell, which is not a symmetric relation. The walks run on the forward's backend
+(`value_sums`: blocked on CPU for small clouds, the fused Pallas kernel on GPU, per query
+otherwise). First order: second derivatives are exact for the first moments (ZMS: the tangent
+map reads the points only through the balls) and refused for the second moments
+(`first_order_only`).
 """
 
 from __future__ import annotations
