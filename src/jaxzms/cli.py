@@ -27,6 +27,7 @@ from jaxzms.sim.gripper_model import GripperPhysics
 
 Resolution = Literal["1280x720", "848x480", "640x480", "424x240"]
 Layout = Literal["drop", "grid"]
+Pose = Literal["auto", "drop", "settle", "as-is"]
 
 
 def _console():
@@ -184,7 +185,7 @@ def voxel(
 
 
 def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: int, seed: int,
-                 layout: str = "drop", clutter_objects: int = 15):
+                 layout: str = "drop", clutter_objects: int = 15, pose: str = "auto"):
     from jaxzms.kernels.checks import at_least, capacity
     from jaxzms.sim import scene as scn
     from jaxzms.sim import worlds as sim_worlds
@@ -193,11 +194,14 @@ def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: i
     capacity("--clutter-objects", clutter_objects)
     at_least("--object-scale", object_scale, strict=True)
     at_least("--seed", seed)
-    if object is not None:
-        return [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
-    if scene == "clutter":
+    if scene == "clutter" and object is None:
         return sim_worlds.clutter_scenes(layout, clutter_objects, range(seed, seed + worlds))
-    return [scn.single(scene)] * worlds
+    if pose == "as-is" or (pose == "auto" and object is None):
+        if object is not None:
+            return [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
+        return [scn.single(scene)] * worlds
+    return [sim_worlds.resting_object(scene, mesh_file=object, scale=object_scale, pose=pose, seed=s)
+            for s in range(seed, seed + worlds)]
 
 
 def _warn_blind(views) -> None:
@@ -238,6 +242,7 @@ def scan(
     seed: int = 0,
     layout: Layout = "drop",
     clutter_objects: int = 15,
+    pose: Pose = "auto",
     trajectory: Literal["thesis", "look-at"] = "thesis",
     resolution: Resolution = "640x480",
     depth_unit: float = 0.0,
@@ -263,10 +268,11 @@ def scan(
       object_scale: scale applied to --object (0.001 for a mesh in millimetres).
       worlds: number of scenes scanned in one batch (clutter: seeds seed, seed+1, ...).
       seed: seed of the clutter layout and of the depth noise.
-      layout: clutter only: "drop" drops the objects in random orientations and simulates them
-        (MuJoCo) until at rest, piles and leaning objects included (summary.json's "settle"
-        says how they came to rest); "grid" stands them upright and apart.
+      layout: clutter only: "drop" drops the objects in random orientations and settles them
+        (MuJoCo; summary.json's "settle" says how); "grid" stands them upright and apart.
       clutter_objects: objects per clutter world.
+      pose: one object "drop"ped from a seeded random orientation and settled, "settle"d from
+        its file's orientation, or "as-is"; auto: drop for --object, as-is for library objects.
       trajectory: the thesis's joint poses, or six IK views 60 degrees apart around the objects.
       resolution: D435 depth mode.
       depth_unit: report depth in integer steps of this many metres, as a D435's z16 stream
@@ -287,7 +293,7 @@ def scan(
     t_start = time.perf_counter()
     at_least("--depth-unit", depth_unit)
     _check_separate(export_views, out)
-    scenes = _scan_scenes(scene, object, object_scale, worlds, seed, layout, clutter_objects)
+    scenes = _scan_scenes(scene, object, object_scale, worlds, seed, layout, clutter_objects, pose)
     settle_s = time.perf_counter() - t_start
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
@@ -735,7 +741,7 @@ def view(
 
 
 def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | None, object_scale: float,
-                           layout: str = "drop"):
+                           layout: str = "drop", pose: str = "auto", seed: int = 0):
     """(scene, cloud, its source): read from a `jaxzms scan` folder, or scanned here with the
     scan's defaults."""
     import json
@@ -745,13 +751,13 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
 
     if scan_dir is not None:
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
-        return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
+        return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), None
     from jaxzms.sim import scan as sim_scan
 
-    sc = _scan_scenes(scene, object, object_scale, 1, 0, layout)[0]
+    sc = _scan_scenes(scene, object, object_scale, 1, seed, layout, pose=pose)[0]
     views, cloud = sim_scan.scan_cloud(sc)
     _warn_blind(views)
-    return sc, cloud, f"scanned {sc.name}"
+    return sc, cloud, f"scanned {sc.name}", views
 
 
 def _trial_table(summary: dict, out: Path) -> None:
@@ -777,6 +783,9 @@ def trial(
     layout: Layout = "drop",
     object: Path | None = None,
     object_scale: float = 1.0,
+    pose: Pose = "auto",
+    ranker: Literal["verified", "locomo", "random"] = "verified",
+    occlusion: bool = True,
     top_k: int = GraspConfig.top_k,
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
     grip_force: float = GripperPhysics.grip_force,
@@ -791,10 +800,11 @@ def trial(
     The grasps are planned on the sensed cloud and executed on the true objects of the same
     scene: open at a pre-grasp pose 10 cm back along the approach, move in, close with the
     force limit, lift 20 cm, shake +-5 cm along x and y; success = the object still between
-    the pads and >= 10 cm up. Failures: collision (on the approach), empty (nothing between the
-    pads), slip (lost in the lift), drop (lost in the shake). Writes OUT/trials.csv (one row
-    per trial), summary.json (success@1, success@k, failures), trials.png, trajectories.npz (for
-    replay) and grasps.json.
+    the pads and >= 10 cm up after the lift and the shake (as VGN / GIGA judge); a touch or
+    push on the approach is recorded (approach_contact, push_m, first_contact) for the clean
+    rate. Failures: collision (touched or pushed on the approach, not held), empty, slip (lost
+    in the lift), drop (in the shake). Writes OUT/trials.csv, summary.json (success@1,
+    success@k, clean rates, failures, resting pose), trials.png, trajectories.npz, grasps.json.
 
     Args:
       scan_dir: a `jaxzms scan` output folder (its scene is read from summary.json); without
@@ -804,18 +814,23 @@ def trial(
         settled poses) or upright and apart ("grid").
       object: a mesh file (.obj, .stl, .ply, metres) to scan and grasp instead of --scene.
       object_scale: scale applied to --object (0.001 for a mesh in millimetres).
-      top_k: LoCoMo grasps tried, best first.
+      pose: one object "drop"ped from a seeded random orientation and settled, "settle"d from
+        its file's orientation, or "as-is"; auto: drop for --object, as-is for library objects.
+      ranker: "verified" (LoCoMo's best 10 tried first in simulation on a model of the sensed
+        cloud and unknown space, never the true mesh, ranked by simulated success),
+        "locomo" (LoCoMo's R) or "random" (feasible candidates in a seeded random order).
+      occlusion: reject candidates that sweep through space no view saw free (not with SCAN_DIR).
+      top_k: grasps tried, best first.
       gripper: Robotiq preset (the ranking and the physics use the same one).
       grip_force: finger force limit, N (a 2F-85 gives 20-235 N).
       friction: Coulomb friction of the pads (silicone on dry objects: 0.8-1.2).
       trials_per_grasp: trials per grasp; trial 0 at the planned pose, the rest with seeded
         +-2 mm / 2 degree pose noise.
-      seed: seed of the pose noise.
+      seed: seed of the pose noise and of --pose drop's orientation.
       backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
         MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
       out: output folder.
     """
-    from jaxzms import grasp as gr
     from jaxzms import trial as tr
     from jaxzms.io.folders import staged_folder
     from jaxzms.kernels.checks import capacity
@@ -825,17 +840,20 @@ def trial(
     t0 = time.perf_counter()
     capacity("--trials-per-grasp", trials_per_grasp)
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k)
-    physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
-    config = TrialConfig(gripper=gripper, physics=physics)
-    sc, cloud, source = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout)
-    grasps = gr.rank_grasps(cloud, grasp_config)
+    config = TrialConfig(gripper=gripper, physics=dataclasses.replace(GripperPhysics(), grip_force=grip_force,
+                                                                      pad_friction=friction))
+    sc, cloud, source, views = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout, pose,
+                                                      seed)
+    grasps, plan = tr.plan_grasps(cloud, grasp_config, ranker=ranker, views=views, cloud_config=CloudConfig(),
+                                  occlusion=occlusion, trial_config=config, seed=seed)
     if not len(grasps.score):
         raise ValueError(f"LoCoMo found no feasible grasp on {source} (rejected: {grasps.rejected})")
     results = tr.run_grasp_trials(sc, grasps, config, backend=backend, trials_per_grasp=trials_per_grasp,
                                   seed=seed)
     doc = grasps.to_json(grasp_config)
     extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
-             "seconds": time.perf_counter() - t0}
+             "objects": [o.to_json() for o in sc.objects], "plan": plan,
+             "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t0}
     with staged_folder(out) as staging:
         write_json(staging / "grasps.json", doc)
         paths = tr.write_trials(staging, results, grasps, extra, config=config, scene=sc)

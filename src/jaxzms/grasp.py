@@ -23,7 +23,7 @@ import tyro
 from jaxzms import host
 from jaxzms.capacity import Attempt, Capacities, cell_capacity_for, run_growing
 from jaxzms.gripper import GRIPPER_BY_NAME, ROBOTIQ_2F85, Gripper, pad_zms
-from jaxzms.kernels import locomo
+from jaxzms.kernels import locomo, occupancy
 from jaxzms.kernels.checks import at_least, capacity, positive
 from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
@@ -130,6 +130,8 @@ class GraspSet:
       rejected: counts by reason (no pair, tilt, bench, collision, few contacts).
       cloud: (N, 3) the cloud that was ranked (after the voxel grid).
       timings: seconds (prepare, rank, compile apart where measured).
+      tip_shift: (K,) how far each grasp is drawn back from its contacts along the approach,
+        m: > 0 for a fingertip grasp (`LocomoParams.fingertip`); None: all 0.
     """
 
     position: np.ndarray
@@ -143,6 +145,7 @@ class GraspSet:
     rejected: dict
     cloud: np.ndarray
     timings: dict
+    tip_shift: np.ndarray | None = None
 
     @property
     def quaternion_xyzw(self) -> np.ndarray:
@@ -160,6 +163,7 @@ class GraspSet:
                 "closing_axis": rot[:, 0].tolist(), "approach": rot[:, 2].tolist(),
                 "width": float(self.width[i]), "contact_scores": self.contact[i].tolist(),
                 "contact_points": self.contacts[i].tolist(),
+                "tip_shift": float(self.tip_shift[i]) if self.tip_shift is not None else 0.0,
             })
         g = dataclasses.asdict(config.gripper)
         cfg = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_CHOSEN}
@@ -173,7 +177,7 @@ HOST_CHOSEN = ("gripper", "contact_capacity", "collisions", "chunk")
 """GraspConfig fields not written as its `config` (the gripper has its own entry; the rest are
 chosen per run)."""
 
-REASONS = ("no_pair", "tilt", "bench", "collision", "few_contacts")
+REASONS = ("no_pair", "tilt", "bench", "collision", "few_contacts", "unknown_space")
 SAME_ANGLE_DEG = 20.0
 """Two grasps closer than min_separation are one grasp when their closing axes and their
 approaches are also within this angle."""
@@ -270,15 +274,26 @@ def _jitted_collisions(params: locomo.LocomoParams):
     return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
 
 
-def _collider(g: locomo.Grasps, cloud, valid, params: locomo.LocomoParams):
-    """`collide(indices) -> (len,) bool` for candidates of `g` (flat indices), in fixed batches
-    of COLLISION_BATCH (indices repeated to fill one), so it compiles once."""
+def _collider(g: locomo.Grasps, cloud, valid, params: locomo.LocomoParams, obstacles=None):
+    """`collide(indices) -> (len,) int` reject reason (0 none, 4 collision with the cloud, 6
+    unknown space: `obstacles` only) for candidates of `g` (flat indices), in fixed batches of
+    COLLISION_BATCH (indices repeated to fill one), so it compiles once per shape."""
     fn = _jitted_collisions(params)
     cen, rot, wid = g.centre.reshape(-1, 3), g.rotation.reshape(-1, 3, 3), g.width.reshape(-1)
+    if obstacles is not None:
+        n_obs = next_pow2(max(len(obstacles), 1))
+        obs = np.zeros((n_obs, 3), np.float32)
+        obs[: len(obstacles)] = obstacles
+        obs_valid = np.arange(n_obs) < len(obstacles)
 
     def collide(idx):
         sel = np.resize(idx, COLLISION_BATCH)
-        return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+        hit = np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+        code = np.where(hit, 4, 0)
+        if obstacles is not None:
+            unseen = np.asarray(fn(obs, obs_valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+            code = np.where(~hit & unseen, 6, code)
+        return code
 
     return collide
 
@@ -315,10 +330,11 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
     for start in range(0, len(order), step):
         batch = order[start: start + step]
         if collide is not None:
-            hit = collide(batch)
+            code = collide(batch)
+            hit = code > 0
             checked += len(batch)
             valid[batch[hit]] = False
-            reason[batch[hit]] = 4
+            reason[batch[hit]] = code[hit]
         for i in batch:
             if len(picked) >= top_k:
                 break
@@ -339,7 +355,7 @@ def _select(g: locomo.Grasps, cloud: np.ndarray, top_k: int, min_separation: flo
         width=g.width.reshape(-1)[picked], score=score[picked],
         contact=g.contact.reshape(-1, 2)[picked], contacts=g.contacts.reshape(-1, 2)[picked],
         candidates=int(score.size), feasible=feasible, rejected=rejected, cloud=cloud,
-        timings=timings)
+        timings=timings, tip_shift=g.tip_shift.reshape(-1)[picked])
 
 
 def _selection(config: GraspConfig, top_k, min_separation) -> tuple[int, float]:
@@ -351,7 +367,8 @@ def _selection(config: GraspConfig, top_k, min_separation) -> tuple[int, float]:
 
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
-                min_separation: float | None = None, exhaustive: bool = False) -> GraspSet:
+                min_separation: float | None = None, exhaustive: bool = False,
+                obstacles=None) -> GraspSet:
     """Rank parallel-jaw grasps on one cloud by LoCoMo.
 
     Args:
@@ -364,6 +381,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
         By default only the best-scored are tested, in batches of `COLLISION_BATCH`, until
         top_k pass: the same grasps, with `feasible` counting only tested candidates and
         `rejected["collision_untested"]` the rest.
+      obstacles: (K, 3) more points the fingers and the palm must not sweep through, beside
+        the cloud: the unknown space of `unknown_space` (no view saw it free). A candidate
+        that meets only these is rejected as `unknown_space`. They are tested on the
+        best-scored candidates lazily, whatever `exhaustive` says.
 
     Returns:
       GraspSet, best first.
@@ -378,7 +399,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
                                   collisions=exhaustive)
     t2 = time.perf_counter()
     timings = {"features_s": t1 - t0, "rank_s": rank_s}
-    collide = None if exhaustive else _collider(g, cloud, valid, params)
+    if obstacles is not None and len(obstacles):
+        collide = _collider(g, cloud, valid, params, np.asarray(obstacles, np.float32).reshape(-1, 3))
+    else:
+        collide = None if exhaustive else _collider(g, cloud, valid, params)
     result = _select(g, cloud, top_k, min_separation, timings, collide)
     timings["select_s"] = time.perf_counter() - t2
     timings["total_s"] = time.perf_counter() - t0
@@ -465,6 +489,7 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
             score=np.array([r["score"] for r in rows], float),
             contact=np.array([r["contact_scores"] for r in rows], float).reshape(-1, 2),
             contacts=np.array([r["contact_points"] for r in rows], int).reshape(-1, 2),
+            tip_shift=np.array([r.get("tip_shift", 0.0) for r in rows], float),
             candidates=int(doc["candidates"]), feasible=int(doc["feasible"]), rejected=doc["rejected"],
             cloud=np.zeros((0, 3), np.float32), timings=doc.get("timings_s", {}))
     except KeyError as err:
@@ -475,3 +500,44 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
     if not (np.all(np.isfinite(gs.position)) and np.all(np.isfinite(gs.rotation))):
         raise ValueError(f"{path}: grasp positions and quaternions must be finite")
     return gs, gripper
+
+
+UNKNOWN_VOXEL = 0.004
+"""Voxel edge of the free / unknown space map of `unknown_space`, m."""
+
+
+@functools.cache
+def _jitted_space(grid_shape: tuple, intrinsics, depth_min: float, depth_max: float):
+    def run(points, valid, depth, poses, origin, voxel):
+        grid = occupancy.Grid(origin, voxel, grid_shape)
+        return occupancy.space_map(points, valid, depth, poses, intrinsics, grid, depth_min=depth_min,
+                                   depth_max=depth_max, band=UNKNOWN_VOXEL)
+
+    return jax.jit(run)
+
+
+def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspConfig(), *,
+                  depth_min: float = 0.2, depth_max: float = 10.0,
+                  voxel: float = UNKNOWN_VOXEL) -> np.ndarray:
+    """(K, 3) centres of the voxels near `cloud` that no view saw free and no cloud point
+    occupies: what a grasp must not sweep through (`rank_grasps(..., obstacles=)`).
+
+    The grid covers the cloud's bounding box grown by the gripper's open reach in x and y, from
+    the bench top to the palm's height above the cloud (`kernels.occupancy`).
+
+    Args:
+      cloud: (N, 3) the sensed cloud, base_link; depth: (V, H, W) the views' z-depth, m;
+        poses: (V, 4, 4) optical -> base_link; intrinsics: the views' `Intrinsics`.
+    """
+    g = config.gripper
+    reach = g.stroke / 2 + g.finger_thickness + config.open_margin
+    height = g.pad_height + g.finger_length + g.palm_size[2]
+    cloud = np.asarray(cloud, np.float32)
+    grid = occupancy.grid_around(cloud, voxel=voxel, margin_xy=reach, height=height, bench_z=config.bench_z)
+    n = next_pow2(len(cloud))
+    pts = np.zeros((n, 3), np.float32)
+    pts[: len(cloud)] = cloud
+    fn = _jitted_space(grid.shape, intrinsics, float(depth_min), float(depth_max))
+    sm = fn(pts, np.arange(n) < len(cloud), np.asarray(depth, np.float32), np.asarray(poses, np.float32),
+            grid.origin, np.float32(grid.voxel))
+    return np.asarray(sm.centre)[np.asarray(sm.unknown)]

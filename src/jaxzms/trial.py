@@ -24,6 +24,57 @@ from jaxzms.sim import trials as sim_trials
 from jaxzms.sim.scene import BASE_IN_WORLD, Scene
 from jaxzms.sim.trials import FAILURES, TrialConfig, TrialResults
 
+RANKERS = ("locomo", "verified", "random")
+"""Grasp rankings `plan_grasps` offers: LoCoMo's R, LoCoMo's best re-ranked by physics on the
+sensed model (`jaxzms.verified`), a seeded random order of LoCoMo's feasible candidates."""
+
+
+def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_config=None,
+                occlusion: bool = True, trial_config: TrialConfig = TrialConfig(), verify=None,
+                seed: int = 0):
+    """Rank grasps on a sensed cloud: LoCoMo candidates, rejected where the fingers or the palm
+    would sweep the cloud or (with `occlusion` and the views) space no view saw free, then
+    ordered by `ranker`. Nothing here reads the true objects.
+
+    Args:
+      cloud: (N, 3) base_link; config: a `GraspConfig` (its top_k: grasps returned).
+      ranker: one of `RANKERS`.
+      views: the scan's `ScanViews` (depth and poses of world 0) for the unknown-space test.
+      cloud_config: the scan's `CloudConfig` (intrinsics, near and far limits).
+      verify: a `jaxzms.verified.VerifyConfig` (ranker 'verified').
+
+    Returns:
+      (GraspSet best first, info dict: unknown_voxels, the ranker, predicted success rates and
+      seconds of verification where verified).
+    """
+    from jaxzms import grasp as gr
+    from jaxzms import verified as vf
+
+    if ranker not in RANKERS:
+        raise ValueError(f"ranker must be one of {RANKERS}, got {ranker!r}")
+    verify = verify or vf.VerifyConfig(seed=seed)
+    info = {"ranker": ranker, "unknown_voxels": 0}
+    unknown = np.zeros((0, 3), np.float32)
+    if occlusion and views is not None:
+        cc = cloud_config
+        unknown = gr.unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config,
+                                   depth_min=cc.depth_min, depth_max=cc.depth_max)
+        info["unknown_voxels"] = int(len(unknown))
+    wide = max(config.top_k, verify.candidates) if ranker == "verified" else config.top_k
+    if ranker == "random":
+        wide = max(4 * config.top_k, 20)
+    grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide), obstacles=unknown)
+    if ranker == "random" and len(grasps.score):
+        grasps = vf.random_order(grasps, seed)
+    elif ranker == "verified" and len(grasps.score):
+        v = vf.verify_grasps(grasps, cloud, unknown, trial_config, verify)
+        rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)
+        grasps = vf.take(grasps, np.concatenate([v.order, rest]))
+        info.update(predicted_success=v.predicted.tolist(), verify_s=v.seconds,
+                    verify=dataclasses.asdict(verify))
+    return vf.take(grasps, np.arange(min(config.top_k, len(grasps.score)))), info
+
+
 REPLAY_RATE_HZ = 20.0
 """Trajectory samples kept per second in trajectories.npz."""
 

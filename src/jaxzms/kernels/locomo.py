@@ -64,6 +64,15 @@ class LocomoParams:
       centroid_sigma: optional length scale of the centroid weight exp(-d^2 / 2 s^2), d the
         grasp centre's distance to the cloud's centroid (the thesis's proposal, for single
         homogeneous objects); None for none.
+      fingertip: fingertip grasps: a candidate whose fingers or palm would reach below the
+        bench top plus `clearance` is drawn back along its approach until its lowest point
+        keeps `tip_clearance` from the bench, so the pads' lower part carries the contact
+        (parts lower than the pads, gear rims); it is kept while the contact stays at least
+        `tip_contact` above the finger tips (`tip_shift` <= pad_height / 2 - tip_contact), and
+        its score is multiplied by the pad-contact fraction 1 - shift / pad_height.
+        Candidates that clear the bench unshifted are unchanged.
+      tip_clearance: finger tips keep this height above the bench top in a fingertip grasp.
+      tip_contact: least distance from a fingertip grasp's contact to the finger tips.
       chunk: point pairs scored together (memory per step ~ chunk x rotations x points).
     """
 
@@ -83,6 +92,9 @@ class LocomoParams:
     weights: tuple[float, float] = (0.5, 0.5)
     centroid_sigma: float | None = None
     chunk: int = 16
+    fingertip: bool = True
+    tip_clearance: float = 0.003
+    tip_contact: float = 0.004
 
     @property
     def cone(self) -> float:
@@ -113,7 +125,8 @@ class Grasps(NamedTuple):
     """Every candidate of a scene, (M, R) = (pairs, rotations), in the cloud's frame.
 
     Attributes:
-      centre: (M, R, 3) grasp centre (between the pad centres).
+      centre: (M, R, 3) grasp centre (between the pad centres; a fingertip grasp's lies
+        `tip_shift` back along the approach from the contacts' midpoint).
       rotation: (M, R, 3, 3) columns: closing axis x, y = z cross x, approach z.
       width: (M, R) pad-to-pad distance at contact.
       contact: (M, R, 2) C_1, C_2 (eq. 2.8).
@@ -127,6 +140,8 @@ class Grasps(NamedTuple):
       neighbourhood: (M,) int32 points in the larger of the pair's two contact neighbourhoods
         (the contact capacity that would have sufficed).
       flags: (M,) int32 `Overflow` code: CONTACTS_FULL where `overflow`.
+      tip_shift: (M, R) how far a fingertip grasp is drawn back along its approach, m (0: a
+        grasp at the contacts, as LoCoMo places it).
     """
 
     centre: jax.Array
@@ -140,6 +155,7 @@ class Grasps(NamedTuple):
     overflow: jax.Array
     neighbourhood: jax.Array
     flags: jax.Array
+    tip_shift: jax.Array
 
 
 def anchor_priority(n: int, seed) -> jax.Array:
@@ -350,18 +366,18 @@ def _local(f: PairFrames, cos, sin, d):
     )
 
 
-def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams):
+def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams, shift=0.0):
     """(C, R) bool: a finger's swept box or the palm meets a point of `col` (Nc, 3; +inf rows are
-    no points)."""
+    no points), each candidate drawn back by `shift` (C, R) along its approach."""
     x, ly, lz = _local(f, cos, sin, col[None] - f.centre[:, None])
+    lz = lz + jnp.asarray(shift)[..., None] if jnp.ndim(shift) else lz + shift
     w = f.width[:, None, None]
     hits = _hits(jnp.abs(x), ly, lz, w, _outer(f.width, params)[:, None, None], params)
     return jnp.any(hits, axis=-1)
 
 
-def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
-    """((C, R) the fingers or the palm reach below the bench top plus clearance, (C, R) the
-    approach is more than max_tilt from straight down)."""
+def lowest_point(f: PairFrames, yax, zax, params: LocomoParams):
+    """(C, R) lowest height of the open fingers' boxes and the palm of each candidate."""
     g = params.gripper
     hw, hh = g.pad_width / 2, g.pad_height / 2
     px, py, pz = g.palm_size[0] / 2, g.palm_size[1] / 2, g.palm_size[2]
@@ -370,13 +386,35 @@ def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
     o = _outer(f.width, params)[:, None]
     fmin = _box_min_z(cz, kx, ky, kz, (-o, -hw, -g.finger_length), (o, hw, hh))
     pmin = _box_min_z(cz, kx, ky, kz, (-px, -py, -g.finger_length - pz), (px, py, -g.finger_length))
-    bench = jnp.minimum(fmin, pmin) < params.bench_z + params.clearance
+    return jnp.minimum(fmin, pmin)
+
+
+def tip_shift(lowest, zax, params: LocomoParams):
+    """((C, R) the draw-back along the approach that lifts a candidate's lowest point to
+    `tip_clearance` above the bench (0 where it clears the bench already, or `fingertip` is
+    off), (C, R) whether that shift keeps the contact on the pads)."""
+    if not params.fingertip:
+        return jnp.zeros_like(lowest), jnp.zeros(lowest.shape, bool)
+    hh = params.gripper.pad_height / 2
+    low = lowest < params.bench_z + params.clearance
+    rise = -zax[..., 2]  # height gained per metre drawn back (the approach points down)
+    need = (params.bench_z + params.tip_clearance - lowest) / jnp.maximum(rise, 1e-6)
+    limit = hh - params.tip_contact
+    ok = low & (rise > 1e-3) & (need <= limit)
+    return jnp.where(ok, need, 0.0), ok
+
+
+def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
+    """((C, R) the fingers or the palm reach below the bench top plus clearance, (C, R) the
+    approach is more than max_tilt from straight down)."""
+    bench = lowest_point(f, yax, zax, params) < params.bench_z + params.clearance
     tilt = zax[..., 2] > -jnp.cos(jnp.float32(params.max_tilt)) + 1e-6
     return bench, tilt
 
 
 def pad_contact_scores(
-    q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int, sigma_inv, params: LocomoParams
+    q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int, sigma_inv, params: LocomoParams,
+    shift=0.0,
 ):
     """C_i of eq. 2.8 for one finger over its gathered neighbourhood.
 
@@ -385,6 +423,7 @@ def pad_contact_scores(
         s_obj: (C, K, 3) their ZMS.
       finger: 0 (pad plane at x = -w/2, facing +x) or 1 (x = +w/2, facing -x).
       pad_shift: (2, ny, nz, 3) the pads' ZMS in the gripper frame.
+      shift: (C, R) each candidate's draw-back along its approach (`tip_shift`), m.
 
     Returns:
       (C_i (C, R) float32, points under the pad (C, R) int32).
@@ -394,6 +433,7 @@ def pad_contact_scores(
     ny, nz = pad_shift.shape[1:3]
     sign = 1.0 if finger else -1.0
     qx, qy, qz = _local(f, cos, sin, q)
+    qz = qz + jnp.asarray(shift)[..., None] if jnp.ndim(shift) else qz + shift
     depth_in = sign * (sign * f.width[:, None, None] / 2 - qx)  # > 0 in front of the pad
     under = (
         (jnp.abs(qy) <= hw)
@@ -470,24 +510,28 @@ def score_chunk(scene: SceneInputs, params: LocomoParams, cap: int, c, ax, w, u0
     cos, sin = scene.cos, scene.sin
     zax = cos[None, :, None] * u0[:, None] + sin[None, :, None] * u1[:, None]  # (C, R, 3)
     yax = sin[None, :, None] * u0[:, None] - cos[None, :, None] * u1[:, None]
+    bench, tilt = bench_and_tilt(f, yax, zax, params)
+    back, lifted = tip_shift(lowest_point(f, yax, zax, params), zax, params)
+    bench = bench & ~lifted
     if params.collisions:
-        collide = swept_collisions(scene.collision, f, cos, sin, params)
+        collide = swept_collisions(scene.collision, f, cos, sin, params, back)
     else:
         collide = jnp.zeros((c.shape[0], cos.shape[0]), bool)
-    bench, tilt = bench_and_tilt(f, yax, zax, params)
     c1, n1, c2, n2 = (v for finger, idx in enumerate((idx1, idx2)) for v in pad_contact_scores(
         scene.points[idx] - c[:, None], scene.shift[idx], f, yax, zax, cos, sin, scene.pad_shift, finger,
-        scene.sigma_inv, params))
+        scene.sigma_inv, params, back))
     few = (n1 < params.min_contacts) | (n2 < params.min_contacts)
     reason = first_failure(ok0, tilt, bench, collide, few)
     score = jnp.power(c1, params.weights[0]) * jnp.power(c2, params.weights[1])
+    score = score * (1.0 - back / params.gripper.pad_height)  # the pads' contact fraction
     if params.centroid_sigma is not None:
         near = jnp.exp(-0.5 * jnp.sum((c - scene.centroid) ** 2, -1) / params.centroid_sigma**2)
         score = score * near[:, None]
     score = jnp.where(reason == 0, score, 0.0)
     rot = jnp.stack([jnp.broadcast_to(ax[:, None], yax.shape), yax, zax], axis=-1)
+    centre = c[:, None] - back[..., None] * zax
     return (rot, jnp.stack([c1, c2], -1), jnp.stack([n1, n2], -1), score, reason == 0, reason,
-            (size1 > cap) | (size2 > cap), jnp.maximum(size1, size2))
+            (size1 > cap) | (size2 > cap), jnp.maximum(size1, size2), centre, back)
 
 
 def skipped_chunk(rotations: int, c: int):
@@ -495,7 +539,7 @@ def skipped_chunk(rotations: int, c: int):
     zf, zi = jnp.zeros((c, rotations), jnp.float32), jnp.zeros((c, rotations), jnp.int32)
     return (jnp.zeros((c, rotations, 3, 3), jnp.float32), jnp.zeros((c, rotations, 2), jnp.float32),
             jnp.zeros((c, rotations, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
-            jnp.zeros((c,), jnp.int32))
+            jnp.zeros((c,), jnp.int32), jnp.zeros((c, rotations, 3), jnp.float32), zf)
 
 
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
@@ -528,15 +572,16 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         centroid=jnp.sum(jnp.where(valid[:, None], points, 0.0), 0) / jnp.maximum(jnp.sum(valid), 1),
         pad_shift=jnp.asarray(pad_shift, jnp.float32), cos=cos, sin=sin, sigma_inv=sigma_inv)
     hoods = contact_neighbourhoods(points, valid, pairs, params, cap, chunk)
-    rot, contact, contacts, score, good, reason, over, size = _map_valid_first(
+    rot, contact, contacts, score, good, reason, over, size, cen, back = _map_valid_first(
         lambda *xs: score_chunk(scene, params, cap, *xs), lambda *xs: skipped_chunk(r, xs[0].shape[0]),
         (centre, a, width, b0, e2, pair_ok, *hoods), pair_ok, chunk)
     over = over & pair_ok
+    skipped = ~pair_ok[:, None, None]  # a skipped chunk's centres are zeros: the pair's midpoint
     return Grasps(
-        centre=jnp.broadcast_to(centre[:, None], (m, r, 3)), rotation=rot,
+        centre=jnp.where(skipped, centre[:, None], cen), rotation=rot,
         width=jnp.broadcast_to(width[:, None], (m, r)), contact=contact, contacts=contacts, score=score,
         valid=good, reason=reason, overflow=over, neighbourhood=jnp.where(pair_ok, size, 0),
-        flags=flag(over, Overflow.CONTACTS_FULL))
+        flags=flag(over, Overflow.CONTACTS_FULL), tip_shift=back)
 
 
 def rank_scene(

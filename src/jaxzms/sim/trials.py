@@ -664,6 +664,15 @@ def part_name(part: int, target: int | None = None) -> str:
     return PART_NAMES.get(int(part), "other")
 
 
+def first_contacts(contacts: Contacts, target, sample_time):
+    """((T,) "gripper part>what it touched" of each trial's first penetrating gripper contact,
+    "" if none; (T,) its time, s, NaN if none)."""
+    first = np.array([f"{part_name(a)}>{part_name(b, target[i])}" if a >= 0 else ""
+                      for i, (a, b) in enumerate(contacts.first_part)], dtype=str)
+    at = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)], np.nan)
+    return first, at
+
+
 class Outcome(NamedTuple):
     """`classify`'s verdict per trial (T,).
 
@@ -867,10 +876,7 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
     verdict = classify(tm, qpos, contacts, target, config, sched)
     classify_s = time.perf_counter() - t1
     sample_time = (np.arange(sched.nsample) + 1) * config.steps_per_sample * config.timestep
-    first = np.array([f"{part_name(a)}>{part_name(b, target[i])}" if a >= 0 else ""
-                      for i, (a, b) in enumerate(contacts.first_part)], dtype=str)
-    first_s = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)],
-                       np.nan)
+    first, first_s = first_contacts(contacts, target, sample_time)
     a = tm.gripper_qpos
     obj_pose = np.stack([qpos[..., adr: adr + 7] for adr in tm.object_qpos], axis=2)
     final = obj_pose[np.arange(ntrial), -1, target]
