@@ -842,16 +842,15 @@ def trial(
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k)
     config = TrialConfig(gripper=gripper, physics=dataclasses.replace(GripperPhysics(), grip_force=grip_force,
                                                                       pad_friction=friction))
-    sc, cloud, source, views = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout, pose,
-                                                      seed)
+    sc, cloud, src, views = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout, pose, seed)
     grasps, plan = tr.plan_grasps(cloud, grasp_config, ranker=ranker, views=views, cloud_config=CloudConfig(),
                                   occlusion=occlusion, trial_config=config, seed=seed)
     if not len(grasps.score):
-        raise ValueError(f"LoCoMo found no feasible grasp on {source} (rejected: {grasps.rejected})")
+        raise ValueError(f"LoCoMo found no feasible grasp on {src} (rejected: {grasps.rejected})")
     results = tr.run_grasp_trials(sc, grasps, config, backend=backend, trials_per_grasp=trials_per_grasp,
                                   seed=seed)
     doc = grasps.to_json(grasp_config)
-    extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
+    extra = {"scene": sc.name, "source": src, "grasp_config": doc["config"],
              "objects": [o.to_json() for o in sc.objects], "plan": plan,
              "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t0}
     with staged_folder(out) as staging:
