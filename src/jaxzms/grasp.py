@@ -57,7 +57,10 @@ class GraspConfig(locomo.LocomoParams):
       radius: rho of the ZMS compared by LoCoMo, metres (the LoCoMo authors used 4 x voxel).
       voxel_size: voxel grid applied to the cloud first, metres (None or 0: the cloud as given).
       normal_radius: PCA ball radius for normals, metres (None: rho, so one walk of the cell
-        grid gives both the ZMS and the normals).
+        grid gives both the ZMS and the normals). 10 mm: at rho = 16 mm the ball of a point on
+        a small part's side spans the neighbouring faces, its normal tilts out of the friction
+        cone and the antipodal pairing fails (on the tune split of scenes/unseen, 44 settled
+        parts: a feasible grasp on 37 with rho-sized balls, 42 at 8 mm, 43 at 10 mm).
       sigma: standard deviation of the isotropic Gaussian of eq. 2.5, metres (None: Sigma =
         (rho/100) I as in the LoCoMo authors' code, i.e. sigma = sqrt(rho / 100)).
       seed: anchor sampling seed.
@@ -75,7 +78,7 @@ class GraspConfig(locomo.LocomoParams):
     chunk: Annotated[int, tyro.conf.Suppress] = 16
     radius: float = 0.016
     voxel_size: float | None = 0.004
-    normal_radius: float | None = None
+    normal_radius: float | None = 0.010
     sigma: float | None = None
     seed: int = 0
     top_k: int = 10

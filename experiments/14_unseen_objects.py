@@ -1,0 +1,152 @@
+"""Grasps on objects nobody modelled (issue 24): top-1 success, success@5, clean success and
+"no feasible grasp" on the generated unseen parts and on the library, per ranker.
+
+Each object is dropped from a seeded orientation and settled (`--pose drop`), scanned with the
+thesis's six views, and ranked four ways on the sensed cloud only:
+  locomo          LoCoMo's R, collisions against the visible cloud (the earlier behaviour);
+  locomo+occl     the same, also rejecting candidates that sweep unknown space;
+  verified        locomo+occl's best 10 re-ranked by simulated trials on the sensed model;
+  random          a seeded random order of locomo+occl's feasible candidates.
+The top 5 of each are executed on the true mesh (C MuJoCo, the `jaxzms trial` protocol, one
+nominal trial each): success = held after the lift and the shake. Verified ranking's precision:
+of its candidates predicted to hold (simulated success >= 0.5), the fraction that held on the
+true object.
+
+Per object results are kept in OUT/objects/NAME.json (rerunning skips them); the table goes to
+OUT/unseen_objects.md and .csv. Tune on `scenes/unseen/tune`, report on `scenes/unseen/test`.
+
+Usage:
+  python experiments/14_unseen_objects.py --split test --count 100
+  python experiments/14_unseen_objects.py --library
+  python experiments/14_unseen_objects.py --split tune --count 5 --out /tmp/u   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from jaxzms import grasp as gr  # noqa: E402
+from jaxzms import trial as tr  # noqa: E402
+from jaxzms.io.atomic import atomic_open  # noqa: E402
+from jaxzms.pipeline import CloudConfig  # noqa: E402
+from jaxzms.sim import meshes  # noqa: E402
+from jaxzms.sim import scan as sim_scan  # noqa: E402
+from jaxzms.sim import trials as sim_trials  # noqa: E402
+from jaxzms.sim import worlds  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RANKERS = {"locomo": ("locomo", False), "locomo+occl": ("locomo", True), "verified": ("verified", True),
+           "random": ("random", True)}
+TOP_K = 5
+
+
+def one_object(name: str, mesh: Path | None, seed: int) -> dict:
+    """Every ranker's outcomes on one object (dropped with `seed`)."""
+    t0 = time.perf_counter()
+    pose = "drop"
+    sc = worlds.resting_object(name, mesh_file=mesh, pose=pose, seed=seed)
+    views, cloud = sim_scan.scan_cloud(sc)
+    tc = sim_trials.TrialConfig()
+    cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)
+    model = sim_trials.build(sc, tc)
+    row = {"object": name, "seed": seed, "points": int(len(cloud)), "scan_s": time.perf_counter() - t0,
+           "resting_quat_wxyz": sc.objects[0].orientation.tolist(), "rankers": {}}
+    for label, (ranker, occl) in RANKERS.items():
+        t1 = time.perf_counter()
+        grasps, info = tr.plan_grasps(cloud, cfg, ranker=ranker, views=views, cloud_config=CloudConfig(),
+                                      occlusion=occl, trial_config=tc, seed=seed)
+        plan_s = time.perf_counter() - t1
+        out = {"feasible": int(len(grasps.score)), "plan_s": plan_s, "unknown_voxels": info["unknown_voxels"],
+               "rejected": grasps.rejected}
+        if len(grasps.score):
+            res = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
+            out.update(success=res.success.astype(int).tolist(), failure=res.failure.tolist(),
+                       clean=res.clean.astype(int).tolist(), position=grasps.position.round(4).tolist())
+            if ranker == "verified":
+                out["predicted"] = info["predicted_success"][: len(grasps.score)]
+        row["rankers"][label] = out
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    table = []
+    for label in RANKERS:
+        rs = [r["rankers"][label] for r in rows]
+        n = len(rs)
+        top1 = [bool(r.get("success", [0])[0]) for r in rs]
+        any5 = [any(r.get("success", [])) for r in rs]
+        clean1 = [bool(r.get("clean", [0])[0]) for r in rs]
+        none = [r["feasible"] == 0 for r in rs]
+        entry = {"ranker": label, "objects": n, "top1": np.mean(top1), "success@5": np.mean(any5),
+                 "clean_top1": np.mean(clean1), "no_feasible": np.mean(none),
+                 "plan_s": np.mean([r["plan_s"] for r in rs])}
+        if label == "verified":
+            pred = [(p >= 0.5, s) for r in rs for p, s in zip(r.get("predicted", []), r.get("success", []))]
+            held = [s for p, s in pred if p]
+            entry["precision"] = float(np.mean(held)) if held else float("nan")
+        table.append(entry)
+    return table
+
+
+def markdown(table: list[dict], title: str) -> str:
+    lines = [f"### {title}", "", "| ranker | objects | top-1 | success@5 | clean top-1 | no feasible | plan s/object |"
+             " verified precision |", "|---|---|---|---|---|---|---|---|"]
+    for e in table:
+        prec = f"{e['precision']:.2f}" if "precision" in e else "-"
+        lines.append(f"| {e['ranker']} | {e['objects']} | {e['top1']:.2f} | {e['success@5']:.2f} | "
+                     f"{e['clean_top1']:.2f} | {e['no_feasible']:.2f} | {e['plan_s']:.1f} | {prec} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--split", choices=["tune", "test"], default="test")
+    ap.add_argument("--count", type=int, default=100)
+    ap.add_argument("--library", action="store_true", help="the library objects instead of the unseen set")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "unseen")
+    args = ap.parse_args(argv)
+    if args.library:
+        items = [(k, None) for k in sorted(meshes.OBJECTS) if k != "two_cubes"]
+        tag = "library"
+    else:
+        files = sorted((ROOT / "scenes" / "unseen" / args.split).glob("*.obj"))[: args.count]
+        items = [(f.stem, f) for f in files]
+        tag = args.split
+    folder = args.out / f"objects_{tag}"
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for k, (name, mesh) in enumerate(items):
+        path = folder / f"{name}.json"
+        if path.is_file():
+            rows.append(json.loads(path.read_text()))
+            continue
+        try:
+            row = one_object(name, mesh, args.seed)
+        except ValueError as err:  # no rest pose, etc.: recorded, not hidden
+            row = {"object": name, "error": str(err)}
+        with atomic_open(path, "w") as f:
+            json.dump(row, f, indent=1)
+        rows.append(row)
+        done = [r for r in rows if "rankers" in r]
+        print(f"[{k + 1}/{len(items)}] {name}: " + ", ".join(
+            f"{lab} {r.get('success', ['-'])[:1]}" for lab, r in row.get("rankers", {}).items()), flush=True)
+    done = [r for r in rows if "rankers" in r]
+    table = summarize(done)
+    text = markdown(table, f"{tag}: {len(done)} objects (errors: {len(rows) - len(done)}), drop seed {args.seed}")
+    with atomic_open(args.out / f"unseen_objects_{tag}.md", "w") as f:
+        f.write(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
