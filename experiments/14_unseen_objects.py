@@ -37,10 +37,12 @@ from jaxzms import grasp as gr  # noqa: E402
 from jaxzms import trial as tr  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.pipeline import CloudConfig  # noqa: E402
-from jaxzms.sim import meshes  # noqa: E402
+from jaxzms.sim import (
+    meshes,  # noqa: E402
+    worlds,  # noqa: E402
+)
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim import trials as sim_trials  # noqa: E402
-from jaxzms.sim import worlds  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RANKERS = {"locomo": ("locomo", False), "locomo+occl": ("locomo", True), "verified": ("verified", True),
@@ -64,8 +66,8 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
         grasps, info = tr.plan_grasps(cloud, cfg, ranker=ranker, views=views, cloud_config=CloudConfig(),
                                       occlusion=occl, trial_config=tc, seed=seed)
         plan_s = time.perf_counter() - t1
-        out = {"feasible": int(len(grasps.score)), "plan_s": plan_s, "unknown_voxels": info["unknown_voxels"],
-               "rejected": grasps.rejected}
+        out = {"feasible": int(len(grasps.score)), "plan_s": plan_s,
+               "unknown_voxels": info["unknown_voxels"], "rejected": grasps.rejected}
         if len(grasps.score):
             res = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
             out.update(success=res.success.astype(int).tolist(), failure=res.failure.tolist(),
@@ -98,8 +100,8 @@ def summarize(rows: list[dict]) -> list[dict]:
 
 
 def markdown(table: list[dict], title: str) -> str:
-    lines = [f"### {title}", "", "| ranker | objects | top-1 | success@5 | clean top-1 | no feasible | plan s/object |"
-             " verified precision |", "|---|---|---|---|---|---|---|---|"]
+    lines = [f"### {title}", "", "| ranker | objects | top-1 | success@5 | clean top-1 | no feasible "
+             "| plan s/object | verified precision |", "|---|---|---|---|---|---|---|---|"]
     for e in table:
         prec = f"{e['precision']:.2f}" if "precision" in e else "-"
         lines.append(f"| {e['ranker']} | {e['objects']} | {e['top1']:.2f} | {e['success@5']:.2f} | "
