@@ -144,7 +144,8 @@ def main(argv=None) -> None:
             f"{lab} {r.get('success', ['-'])[:1]}" for lab, r in row.get("rankers", {}).items()), flush=True)
     done = [r for r in rows if "rankers" in r]
     table = summarize(done)
-    text = markdown(table, f"{tag}: {len(done)} objects (errors: {len(rows) - len(done)}), drop seed {args.seed}")
+    title = f"{tag}: {len(done)} objects (errors: {len(rows) - len(done)}), drop seed {args.seed}"
+    text = markdown(table, title)
     with atomic_open(args.out / f"unseen_objects_{tag}.md", "w") as f:
         f.write(text)
     print(text)
