@@ -244,4 +244,6 @@ def test_inverse_map_is_minus_one_past_the_capacity(rng):
     pts = rng.uniform(0, 1, (500, 3)).astype(np.float32)
     res = jax.device_get(vox_jit(pts, 0.01, max_voxels=100))
     assert res.flags & jaxzms.Overflow.VOXELS_FULL and not res.exact
-    assert set(np.unique(res.index)) <= set(range(-1, 100)) and np.sum(res.index >= 0) == 100
+    kept = res.index[res.index >= 0]
+    assert set(np.unique(res.index)) <= set(range(-1, 100)) and np.unique(kept).size == 100
+    assert np.sum(res.index == -1) > 0  # the points of the voxels past the capacity
