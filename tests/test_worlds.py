@@ -209,3 +209,18 @@ def test_mjx_settles_simple_drops_as_c_mujoco_does():
         np.testing.assert_allclose(res.objects[0].position, ref.objects[0].position, atol=MJX_SETTLE_POS_M)
         cos = abs(float(np.dot(res.objects[0].orientation, ref.objects[0].orientation)))
         assert math.degrees(2 * math.acos(min(1.0, cos))) < MJX_SETTLE_ANGLE_DEG
+
+
+@pytest.mark.parametrize("layout", ["pile", "packed"])
+def test_benchmark_layouts_are_deterministic_per_seed_and_at_rest(layout):
+    """VGN / GIGA's layouts of the user's meshes: the same seed gives the same world, every
+    object rests on the bench (slower than the rest speed), none lost."""
+    folder = scene.object_dir()
+    files = {k: folder / f"{k}.obj" for k in ("cube", "soda_can", "mug")}
+    a = worlds.benchmark_scene(layout, files, 4)
+    b = worlds.benchmark_scene(layout, files, 4)
+    assert [o.to_json() for o in a.objects] == [o.to_json() for o in b.objects]
+    assert a.settle.objects_on_bench == 3 and a.settle.max_speed_m_s < worlds.SettleConfig().rest_speed
+    if layout == "packed":  # each stands in its own resting pose: the library's upright ones
+        assert all(abs(o.rotation[2, 2]) > 0.99 for o in a.objects)
+    assert a.name.startswith(layout)

@@ -101,12 +101,19 @@ class Attempt(NamedTuple):
 
 
 class Clearing(NamedTuple):
-    """A clearing run: its attempts, the objects cleared and lost, and what is left."""
+    """A clearing run: its attempts, the objects cleared and lost, what is left, and why it
+    stopped (`STOPS`)."""
 
     attempts: list
     cleared: list
     lost: list
     remaining: scn.Scene
+    stop: str = ""
+
+
+STOPS = ("emptied", "failures", "no_grasp", "max_attempts")
+"""Why a clearing run stopped: the bench is empty, max_failures failed attempts in a row, no
+feasible grasp (the world would not change), or the attempt cap."""
 
 
 def on_bench(position) -> bool:
@@ -160,13 +167,19 @@ def best_untried(grasps, avoid) -> int | None:
     return None
 
 
-def ranked(cloud, config: ClearingConfig, avoid):
+def ranked(cloud, config: ClearingConfig, avoid, views=None):
     """(grasps, index of the one to execute or None): the best untried grasp of the ranking,
-    else of the fallback's."""
+    else of the fallback's; with the scan's `views`, candidates sweeping space no view saw
+    free are rejected (`grasp.unknown_space`)."""
+    unknown = None
+    if views is not None:
+        cc = config.cloud
+        unknown = grasp.unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config.grasps,
+                                      depth_min=cc.depth_min, depth_max=cc.depth_max)
     for cfg in (config.grasps, config.fallback):
         if cfg is None:
             continue
-        grasps = grasp.rank_grasps(np.asarray(cloud), cfg)
+        grasps = grasp.rank_grasps(np.asarray(cloud), cfg, obstacles=unknown)
         pick = best_untried(grasps, avoid) if len(grasps.score) else None
         if pick is not None:
             return grasps, pick
@@ -178,9 +191,9 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`,
     and return (the attempt, the next scene, names cleared, names lost, the grasp centre)."""
     t0 = time.perf_counter()
-    _, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
+    views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
     t1 = time.perf_counter()
-    grasps, pick = ranked(cloud, config, avoid)
+    grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
     n = len(scene.objects)
     if pick is None:
@@ -202,6 +215,21 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     return row, nxt, [names[k] for k in lifted], [names[k] for k in lost], grasps.position[pick]
 
 
+def user_scene(meshes, layout: str, seed: int = 0, *, scale: float = 1.0,
+               config: worlds.SettleConfig = worlds.SettleConfig()) -> scn.Scene:
+    """A bench of the user's meshes, each once, in `layout` (`worlds.benchmark_scene`): labels
+    are the file stems, numbered where a stem repeats."""
+    files: dict = {}
+    for path in meshes:
+        label, k = Path(path).stem, 1
+        while label in files:
+            label, k = f"{Path(path).stem}_{k}", k + 1
+        files[label] = scn.user_object(path, scale=scale)
+    if not files:
+        raise ValueError("no meshes to clear")
+    return worlds.benchmark_scene(layout, files, seed, config=config)
+
+
 def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
                 progress: bool = False) -> Clearing:
     """Clear `scene`'s bench (see the module docstring); stops when it is empty, after
@@ -210,11 +238,12 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
     from rich.progress import Progress
 
     attempts, cleared, lost, avoid = [], [], [], []
-    failures = 0
+    failures, stop = 0, "max_attempts"
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("clearing", total=len(scene.objects))
         for index in range(config.attempts_for(len(scene.objects))):
             if not scene.objects or failures >= config.max_failures:
+                stop = "emptied" if not scene.objects else "failures"
                 break
             row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)))
             attempts.append(row)
@@ -224,13 +253,19 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
             avoid = [] if got else [*avoid, *([] if centre is None else [centre])]
             bar.update(task, completed=len(cleared) + len(lost))
             if row.failure == "no_grasp":
+                stop = "no_grasp"
                 break  # nothing moved: the next scan would see the same world
-    return Clearing(attempts, cleared, lost, scene)
+        else:
+            stop = "emptied" if not scene.objects else ("failures" if failures >= config.max_failures
+                                                        else "max_attempts")
+    return Clearing(attempts, cleared, lost, scene, stop)
 
 
 def summarize(run: Clearing, initial: scn.Scene) -> dict:
-    """summary.json's numbers: objects cleared (share of the initial), attempts per cleared
-    object (null where none was cleared), failed attempts (those that cleared nothing) by mode,
+    """summary.json's numbers: objects cleared (share of the initial, and percent_cleared as
+    VGN / GIGA report it), success_rate (held / grasps attempted: trials judged successful over
+    attempts that executed a grasp), stop_reason, attempts per cleared object (null where none
+    was cleared), failed attempts (those that cleared nothing) by mode,
     every trial judged failed by mode (`trial_failures`: a trial that touched on the approach
     may still lift its object), and every attempt's row."""
     n = len(initial.objects)
@@ -241,7 +276,11 @@ def summarize(run: Clearing, initial: scn.Scene) -> dict:
             judged[a.failure] = judged.get(a.failure, 0) + 1
             if not a.cleared:
                 fails[a.failure] = fails.get(a.failure, 0) + 1
+    grasped = [a for a in run.attempts if a.failure != "no_grasp"]  # attempts that executed a grasp
     return {"scene": initial.name, "objects": n, "attempts": len(run.attempts), "cleared": len(run.cleared),
+            "grasp_attempts": len(grasped),
+            "success_rate": sum(a.success for a in grasped) / len(grasped) if grasped else None,
+            "percent_cleared": 100.0 * len(run.cleared) / n if n else None, "stop_reason": run.stop,
             "lost": len(run.lost), "remaining": len(run.remaining.objects),
             "cleared_fraction": len(run.cleared) / n if n else None,
             "attempts_per_cleared": len(run.attempts) / len(run.cleared) if run.cleared else None,

@@ -913,14 +913,18 @@ def _clear_table(summary: dict, out: Path) -> None:
     console = _console()
     console.print(table)
     per, share = summary["attempts_per_cleared"], summary["cleared_fraction"] or 0.0
-    console.print(f"cleared {share:.0%} of the objects, "
-                  f"{'-' if per is None else f'{per:.2f}'} attempts per cleared object; "
-                  f"wrote {out}/: attempts.csv clearing.png summary.json")
+    rate = summary["success_rate"]
+    rate = "-" if rate is None else f"{rate:.2f}"
+    console.print(f"cleared {share:.0%} of the objects, success rate {rate}, "
+                  f"{'-' if per is None else f'{per:.2f}'} attempts per cleared object (stopped: "
+                  f"{summary['stop_reason']}); wrote {out}/: attempts.csv clearing.png summary.json")
 
 
 def clear(
     scene: str = "clutter",
-    layout: Layout = "drop",
+    objects: tuple[Path, ...] = (),
+    object_scale: float = 1.0,
+    layout: Literal["drop", "grid", "pile", "packed"] = "drop",
     clutter_objects: int = 8,
     seed: int = 0,
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
@@ -934,15 +938,20 @@ def clear(
     Every attempt is one grasp trial (the `jaxzms trial` protocol, C MuJoCo) in the world that
     was scanned, with every object free: a grasp may push or topple its neighbours, and the
     next scan sees the world the physics left, settled again. Stops when the bench is empty,
-    after --max-failures failed attempts in a row, or when no feasible grasp is found. Writes
-    OUT/attempts.csv (one row per attempt), clearing.png and summary.json (objects cleared,
-    attempts per cleared object, failures by mode).
+    after --max-failures failed attempts in a row (the benchmark protocol uses 2), or when no
+    feasible grasp is found. Writes OUT/attempts.csv (one row per attempt), clearing.png and
+    summary.json (objects, cleared, attempts, success_rate = held / grasps attempted,
+    percent_cleared, stop_reason, failures by mode).
 
     Args:
       scene: "clutter" (a pile of --clutter-objects) or an object name.
-      layout: clutter dropped and settled ("drop") or upright and apart ("grid").
+      objects: mesh files (.obj, .stl, .ply) to clear instead, each placed once by --layout.
+      object_scale: scale applied to --objects (0.001 for meshes in millimetres).
+      layout: dropped and settled ("drop"), upright and apart ("grid"), or the VGN / GIGA
+        benchmark's "pile" (dropped into a 20 cm box, settled, the box removed) and "packed"
+        (each in its resting pose, side by side); pile and packed need --objects.
       clutter_objects: objects in the clutter.
-      seed: the clutter's seed.
+      seed: the layout's seed.
       gripper: Robotiq preset (the ranking and the physics use the same one).
       grip_force: finger force limit, N (a 2F-85 gives 20-235 N).
       friction: Coulomb friction of the pads.
@@ -954,7 +963,12 @@ def clear(
 
     t0 = time.perf_counter()
     capacity("--max-failures", max_failures)
-    sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
+    if objects:
+        sc = clearing.user_scene(objects, layout, seed, scale=object_scale)
+    elif layout in ("pile", "packed"):
+        raise ValueError(f"--layout {layout} places the meshes of --objects; give some")
+    else:
+        sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
     config = clearing.ClearingConfig(max_failures=max_failures).with_gripper(gripper, physics)
     run = clearing.clear_bench(sc, config, progress=True)

@@ -506,7 +506,10 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
 
 
 UNKNOWN_VOXEL = 0.004
-"""Voxel edge of the free / unknown space map of `unknown_space`, m."""
+"""Voxel edge of the free / unknown space map of `unknown_space`, m (coarser where the scene
+would need more than `SPACE_VOXELS`)."""
+SPACE_VOXELS = 300_000
+"""Most voxels `unknown_space` maps before it coarsens its grid."""
 
 
 @functools.cache
@@ -523,7 +526,8 @@ def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspCo
                   depth_min: float = 0.2, depth_max: float = 10.0,
                   voxel: float = UNKNOWN_VOXEL) -> np.ndarray:
     """(K, 3) centres of the voxels near `cloud` that no view saw free and no cloud point
-    occupies: what a grasp must not sweep through (`rank_grasps(..., obstacles=)`).
+    occupies: what a grasp must not sweep through (`rank_grasps(..., obstacles=)`). A cloud
+    in millimetres is refused (the grid would be enormous).
 
     The grid covers the cloud's bounding box grown by the gripper's open reach in x and y, from
     the bench top to the palm's height above the cloud (`kernels.occupancy`).
@@ -536,7 +540,14 @@ def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspCo
     reach = g.stroke / 2 + g.finger_thickness + config.open_margin
     height = g.pad_height + g.finger_length + g.palm_size[2]
     cloud = np.asarray(cloud, np.float32)
-    grid = occupancy.grid_around(cloud, voxel=voxel, margin_xy=reach, height=height, bench_z=config.bench_z)
+    if len(cloud) and np.all(np.isfinite(cloud)):  # a wide scene (clutter) gets coarser voxels
+        span = np.ptp(cloud, axis=0) + [2 * reach, 2 * reach, height]
+        voxel = max(voxel, float(np.cbrt(np.prod(span) / SPACE_VOXELS)) * 1.05)
+        if voxel > 0.02:
+            raise ValueError(f"the cloud spans {np.ptp(cloud, axis=0).max():.3g} m: too wide for a "
+                             "tabletop's unknown-space map (is it in millimetres?)")
+    grid = occupancy.grid_around(cloud, voxel=voxel, margin_xy=reach, height=height, bench_z=config.bench_z,
+                                 max_voxels=2 * SPACE_VOXELS)
     n = next_pow2(len(cloud))
     pts = np.zeros((n, 3), np.float32)
     pts[: len(cloud)] = cloud

@@ -152,11 +152,12 @@ def random_quat(rng: np.random.Generator) -> np.ndarray:
 
 
 def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generator,
-               config: SettleConfig = SettleConfig()) -> tuple[scn.PlacedObject, ...]:
+               config: SettleConfig = SettleConfig(), *,
+               region=scn.CLUTTER_REGION) -> tuple[scn.PlacedObject, ...]:
     """Start poses of a drop: each object turned at random, its bounding circle inside the
     clutter region, at a spot clear of the objects before it if one is found in
     `placement_tries`, its lowest point `drop_gap` above the bench or the objects under it."""
-    (x0, x1), (y0, y1) = scn.CLUTTER_REGION
+    (x0, x1), (y0, y1) = region
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
         q = random_quat(rng)
@@ -203,7 +204,7 @@ def apply_damping(model: mujoco.MjModel, rate: float) -> None:
         model.dof_damping[adr + 3: adr + 6] = rate * model.body_inertia[b].mean()
 
 
-def settle_model(objects, config: SettleConfig = SettleConfig()) -> mujoco.MjModel:
+def settle_model(objects, config: SettleConfig = SettleConfig(), *, walls=None) -> mujoco.MjModel:
     """The settling world of `objects` (at their start poses): the trials' physics and free
     objects (bodies 1..n, qpos and qvel in object order) with `config`'s damping and no-slip
     passes, and the bench as the plane of its top. (On the box, MJX's float32 box-mesh
@@ -216,6 +217,16 @@ def settle_model(objects, config: SettleConfig = SettleConfig()) -> mujoco.MjMod
     bench.type = mujoco.mjtGeom.mjGEOM_PLANE
     bench.pos = [BENCH_CENTRE[0], BENCH_CENTRE[1], scn.BENCH_TOP_Z]
     bench.size = [BENCH_HALF[0], BENCH_HALF[1], 0.01]
+    if walls is not None:  # a box round ((x0, x1), (y0, y1)) for the objects to pile in
+        (x0, x1), (y0, y1) = walls
+        t, h = 0.01, 0.3
+        for k, (cx, cy, hx, hy) in enumerate((((x0 + x1) / 2, y0 - t, (x1 - x0) / 2 + 2 * t, t),
+                                              ((x0 + x1) / 2, y1 + t, (x1 - x0) / 2 + 2 * t, t),
+                                              (x0 - t, (y0 + y1) / 2, t, (y1 - y0) / 2),
+                                              (x1 + t, (y0 + y1) / 2, t, (y1 - y0) / 2))):
+            spec.worldbody.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, h],
+                                    pos=[cx, cy, scn.BENCH_TOP_Z + h], contype=bench.contype,
+                                    conaffinity=bench.conaffinity, friction=bench.friction)
     model = spec.compile()
     apply_damping(model, config.damping)
     return model
@@ -289,11 +300,12 @@ def window_speed(speeds, index: int, config: SettleConfig) -> float:
     return float(np.max(speeds[max(0, index - config.rest_checks + 1): index + 1]))
 
 
-def settle_mujoco(objects, config: SettleConfig = SettleConfig(), *, region=scn.CLUTTER_REGION) -> Settled:
+def settle_mujoco(objects, config: SettleConfig = SettleConfig(), *, region=scn.CLUTTER_REGION,
+                  walls=None) -> Settled:
     """Drop `objects` from their poses and simulate (C MuJoCo) until at rest, an object leaves
     `region` ((x0, x1), (y0, y1), world, grown by `config.region_margin`; default the clutter
-    region), or `max_time`."""
-    model = settle_model(objects, config)
+    region), or `max_time`; `walls`: a box round that rectangle holds them (a pile's)."""
+    model = settle_model(objects, config, walls=walls)
     data = mujoco.MjData(model)
     radius = reach(objects)
     speeds, times, lost = [], [], False
@@ -792,6 +804,104 @@ def resting_object(name: str | None = None, *, mesh_file=None, scale: float = 1.
     else:
         scene = scn.single(name)
     return rest_single(scene, pose=pose, seed=seed, config=config)
+
+
+# --------------------------------------------------------------------------------------------
+# The clutter benchmark's layouts (VGN, CoRL 2020; GIGA, RSS 2021)
+
+
+BENCHMARK_LAYOUTS = ("pile", "packed")
+PILE_BOX = ((0.45, 0.65), (-0.1, 0.1))
+"""The box a pile is dropped into (world x, y), 20 cm square as VGN's 30 cm workspace scaled to
+the 2F-85, m."""
+
+
+def pile_scene(files: dict[str, Path], seed: int = 0, *, config: SettleConfig = SettleConfig(),
+               region=PILE_BOX, walls=PILE_BOX, label: str = "pile") -> scn.Scene:
+    """A pile as VGN / GIGA build one: every object of `files` ({label: prepared mesh}, each
+    once) dropped in a seeded random orientation into a box over `region`, settled, the box
+    removed, settled again (`walls` None: no box, a plain drop onto `region`)."""
+    names = list(files)
+    for attempt in range(config.max_attempts):
+        rng = np.random.default_rng([seed, attempt])
+        drop = drop_poses(names, files, rng, config, region=region)
+        boxed = settle_mujoco(drop, config, region=region, walls=walls)
+        if not boxed.settled:
+            continue
+        res = settle_mujoco(boxed.objects, config, region=scn.BENCH_XY) if walls is not None else boxed
+        if res.settled and res.stats.objects_on_bench == len(names):
+            return scn.Scene(f"{label}{len(names)}_seed{seed}", res.objects,
+                             dataclasses.replace(res.stats, attempts=attempt + 1))
+    raise ValueError(f"{label} of {len(names)} objects, seed {seed}: no drop came to rest in "
+                     f"{config.max_attempts} attempts")
+
+
+def packed_scene(files: dict[str, Path], seed: int = 0, *, gap: float = 0.01,
+                 config: SettleConfig = SettleConfig()) -> scn.Scene:
+    """Packed as VGN / GIGA build it: every object standing in its own resting pose (its file's
+    orientation, settled) at a seeded yaw, side by side in the clutter region with `gap`
+    between footprints, then settled together."""
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = scn.CLUTTER_REGION
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    placed = []
+    for name, path in files.items():
+        obj0 = scn.PlacedObject(name, Path(path), (cx, cy), footprint=scn.footprint_radius(path))
+        single = scn.Scene(name, (obj0,))
+        rest = rest_single(single, pose="settle", seed=seed, config=config).objects[0]
+        yaw = rng.uniform(0, 2 * math.pi)
+        turn = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+        q = quat_mul(turn, rest.orientation)
+        v = scn.PlacedObject(name, rest.mesh_file, (0.0, 0.0), z=rest.z, quat=tuple(q)).world_vertices(
+            mesh_vertices(rest.mesh_file))
+        mid = (v[:, :2].min(0) + v[:, :2].max(0)) / 2
+        r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
+        for _ in range(2000):  # spots nearest the centre first: side by side, not scattered
+            spread = 0.02 + 0.002 * _
+            c = np.array([cx, cy]) + rng.uniform(-spread, spread, 2)
+            if all(math.dist(c, p[1]) >= r + p[2] + gap for p in placed):
+                break
+        else:
+            raise ValueError(f"packed layout, seed {seed}: no room for {name!r}")
+        obj = scn.PlacedObject(name, rest.mesh_file, (float(c[0] - mid[0]), float(c[1] - mid[1])), yaw=yaw,
+                               footprint=r, z=rest.z + 0.001, quat=tuple(float(x) for x in q))
+        placed.append((obj, c, r))
+    res = settle_mujoco([p[0] for p in placed], config, region=scn.BENCH_XY)
+    if not res.settled:
+        raise ValueError(f"packed layout of {len(placed)} objects, seed {seed}: did not come to rest")
+    return scn.Scene(f"packed{len(placed)}_seed{seed}", res.objects, res.stats)
+
+
+def quat_mul(a, b) -> np.ndarray:
+    """Hamilton product a * b of (w, x, y, z) quaternions (MuJoCo's mju_mulQuat)."""
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
+def benchmark_scene(layout: str, files: dict[str, Path], seed: int = 0, *,
+                    config: SettleConfig = SettleConfig()) -> scn.Scene:
+    """A clearing world of the given objects: 'pile' or 'packed' (`BENCHMARK_LAYOUTS`), 'drop'
+    (dropped onto the clutter region and settled) or 'grid' (their file's pose, apart)."""
+    if layout == "pile":
+        return pile_scene(files, seed, config=config)
+    if layout == "packed":
+        return packed_scene(files, seed, config=config)
+    if layout == "drop":
+        return pile_scene(files, seed, config=config, region=scn.CLUTTER_REGION, walls=None, label="drop")
+    if layout == "grid":
+        rng = np.random.default_rng(seed)
+        (x0, x1), (y0, y1) = scn.CLUTTER_REGION
+        placed = []
+        for name, path in files.items():
+            r = scn.footprint_radius(path)
+            for _ in range(10000):
+                xy = (float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r)))
+                if all(math.dist(xy, p.xy) > r + p.footprint + 0.005 for p in placed):
+                    break
+            placed.append(scn.PlacedObject(name, Path(path), xy, float(rng.uniform(0, 2 * math.pi)), r))
+        return scn.Scene(f"grid{len(files)}_seed{seed}", tuple(placed))
+    raise ValueError(f"layout must be one of {BENCHMARK_LAYOUTS + LAYOUTS}, got {layout!r}")
 
 
 # --------------------------------------------------------------------------------------------
