@@ -52,10 +52,12 @@ def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
     assert rows[0].split(",") == list(clearing.ATTEMPT_COLUMNS) and len(rows) == 2
     assert (out / "clearing.png").stat().st_size > 1000
     scene = scn.Scene("can", _objects(("soda_can", scn.SINGLE_OBJECT_XY)))
-    # Pads without friction slip: the run ends after max_failures failed attempts, object left.
+    # Pads without friction hold nothing (the can slips out in the lift, or squeezes out as
+    # they close): the run ends after max_failures failed attempts, the object left.
     trial = tr.TrialConfig(physics=dataclasses.replace(tr.TrialConfig().physics, pad_friction=0.0))
     run = clearing.clear_bench(scene, clearing.ClearingConfig(max_failures=2, trial=trial))
-    assert [a.failure for a in run.attempts] == ["slip", "slip"] and run.cleared == []
+    assert len(run.attempts) == 2 and run.cleared == [] and run.stop == "failures"
+    assert all(a.failure in ("slip", "empty") for a in run.attempts)
     first, second = (np.array([a.grasp_x_m, a.grasp_y_m, a.grasp_z_m]) for a in run.attempts)
     assert np.linalg.norm(first - second) > clearing.AVOID_RADIUS  # not the grasp that slipped
     assert [o.name for o in run.remaining.objects] == ["soda_can"]
