@@ -1,0 +1,110 @@
+"""The clutter-clearing benchmark of VGN (CoRL 2020) and GIGA (RSS 2021) on jaxzms: R rounds of
+pile and packed scenes of 5 objects, grasped until the bench is empty or 2 attempts in a row
+fail; success rate (held / grasps attempted) and percent cleared, per layout.
+
+Objects are drawn per round (seeded) from a named set: `unseen-test` / `unseen-tune`
+(scenes/unseen's splits), `library` (jaxzms's objects but two_cubes), or a folder of meshes.
+Each round is one `jaxzms clear --objects ... --layout L --max-failures 2 --seed S` run, kept in
+OUT/L_seedS/ (rerunning skips finished rounds); the table, with its seeds, goes to
+OUT/clutter_benchmark_SET.md.
+
+Published (simulated, single view unless said): GIGA packed 87.9 % success / 86.0 % cleared,
+pile 69.8 / 51.1; VGN 74.5 / 79.2 and 60.7 / 44.0; multi-view GIGA 88.8 / 69.6 success.
+
+Usage:
+  python experiments/15_clutter_benchmark.py --set unseen-test --rounds 40
+  python experiments/15_clutter_benchmark.py --set library --rounds 2 --out /tmp/bench   # smoke
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from jaxzms import cli  # noqa: E402
+from jaxzms.io.atomic import atomic_open  # noqa: E402
+from jaxzms.io.folders import check_complete  # noqa: E402
+from jaxzms.sim import meshes  # noqa: E402
+from jaxzms.sim import scene as scn  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+OBJECTS_PER_SCENE = 5
+PUBLISHED = {"pile": "GIGA 69.8 / 51.1, VGN 60.7 / 44.0", "packed": "GIGA 87.9 / 86.0, VGN 74.5 / 79.2"}
+
+
+def object_set(name: str) -> list[Path]:
+    if name.startswith("unseen-"):
+        return sorted((ROOT / "scenes" / "unseen" / name.split("-", 1)[1]).glob("*.obj"))
+    if name == "library":
+        return [scn.object_dir() / f"{k}.obj" for k in sorted(meshes.OBJECTS) if k != "two_cubes"]
+    folder = Path(name)
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in (".obj", ".stl", ".ply"))
+    if not files:
+        raise SystemExit(f"{folder}: no .obj / .stl / .ply meshes")
+    return files
+
+
+def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
+    folder = out / f"{layout}_seed{seed}"
+    try:
+        check_complete(folder)
+    except (FileNotFoundError, ValueError):
+        rng = np.random.default_rng([15, seed])
+        pick = [str(files[i]) for i in rng.choice(len(files), OBJECTS_PER_SCENE, replace=False)]
+        try:
+            cli.main(["clear", "--objects", *pick, "--layout", layout, "--max-failures", "2",
+                      "--seed", str(seed), "--out", str(folder)])
+        except SystemExit as err:  # a layout that does not settle: recorded, not hidden
+            return {"layout": layout, "seed": seed, "error": str(err)}
+    return json.loads((folder / "summary.json").read_text())
+
+
+def table(rows: list[dict], set_name: str) -> str:
+    lines = [f"### Clutter benchmark on `{set_name}` ({OBJECTS_PER_SCENE} objects, --max-failures 2)", "",
+             "| layout | rounds | success rate | percent cleared | attempts | failed rounds | published |",
+             "|---|---|---|---|---|---|---|"]
+    for layout in ("pile", "packed"):
+        rs = [r for r in rows if r.get("layout", r.get("scene", "")).startswith(layout) and "objects" in r]
+        errs = sum(1 for r in rows if r.get("layout") == layout and "error" in r)
+        if not rs:
+            continue
+        grasped = sum(r["grasp_attempts"] for r in rs)
+        held = sum(round((r["success_rate"] or 0) * r["grasp_attempts"]) for r in rs)
+        cleared = sum(r["cleared"] for r in rs) / sum(r["objects"] for r in rs)
+        lines.append(f"| {layout} | {len(rs)} | {held / max(grasped, 1):.3f} | {100 * cleared:.1f} | "
+                     f"{sum(r['attempts'] for r in rs)} | {errs} | {PUBLISHED[layout]} |")
+    seeds = sorted({r.get("seed", -1) for r in rows})
+    return "\n".join(lines) + f"\n\nseeds {seeds}\n"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--set", default="unseen-test")
+    ap.add_argument("--rounds", type=int, default=40)
+    ap.add_argument("--layouts", nargs="+", default=["pile", "packed"])
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
+    args = ap.parse_args(argv)
+    files = object_set(args.set)
+    rows = []
+    for seed in range(args.rounds):
+        for layout in args.layouts:
+            row = one_round(files, layout, seed, args.out / args.set)
+            row.setdefault("layout", layout)
+            row.setdefault("seed", seed)
+            rows.append(row)
+            said = row.get("error") or (f"{row['cleared']}/{row['objects']} cleared, "
+                                        f"success {row['success_rate']}")
+            print(f"{layout} seed {seed}: {said}", flush=True)
+    text = table(rows, args.set)
+    with atomic_open(args.out / f"clutter_benchmark_{args.set}.md", "w") as f:
+        f.write(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
