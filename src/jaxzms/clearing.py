@@ -330,7 +330,7 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
 
 
 __all__ = [
-    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Attempt", "Clearing", "ClearingConfig", "after_trial",
+    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Attempt", "Clearing", "ClearingConfig", "STOPS", "after_trial",
     "attempt_once", "best_untried", "clear_bench", "on_bench", "plot", "ranked", "resettle",
-    "summarize", "write_clearing"
+    "summarize", "user_scene", "write_clearing"
 ]

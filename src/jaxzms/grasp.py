@@ -560,6 +560,6 @@ def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspCo
 
 __all__ = [
     "COLLISION_BATCH", "GraspConfig", "GraspSet", "HOST_CHOSEN", "REASONS", "SAME_ANGLE_DEG",
-    "UNKNOWN_VOXEL", "gripper_boxes", "load_grasps", "prepare_cloud", "rank_grasps",
+    "SPACE_VOXELS", "UNKNOWN_VOXEL", "gripper_boxes", "load_grasps", "prepare_cloud", "rank_grasps",
     "rank_grasps_batch", "unknown_space", "write_grasp_meshes"
 ]

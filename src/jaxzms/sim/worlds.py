@@ -938,12 +938,14 @@ def named_scene(name: str, *, seed: int = 0, layout: str = "drop") -> scn.Scene:
 
 
 __all__ = [
-    "BENCH_CENTRE", "BENCH_HALF", "CLUTTER_OBJECTS", "CONTACTS_PER_OBJECT", "LAYOUTS", "PARK_HEIGHT",
-    "POSES", "Pool", "SINGLE_REGION_HALF", "SettleConfig", "Settled", "apply_damping", "clutter_scenes",
-    "composition", "default_impl", "drop_clutter", "drop_clutters", "drop_clutters_mjx", "drop_name",
-    "drop_poses", "inside", "library_files", "mesh_vertices", "mjx_settle_fn", "named_scene",
-    "object_speeds", "outcome", "park_pose", "penetration", "physics_pool", "pool_model", "pool_rows",
-    "random_quat", "reach", "read_world", "recentred", "render_pool", "rest_index", "rest_single",
-    "resting_object", "scene_label", "scene_names", "settle_mjx", "settle_model", "settle_mujoco",
-    "settled_object", "slot_files", "start_pose", "window_speed", "world_qpos", "world_slots"
+    "BENCHMARK_LAYOUTS", "BENCH_CENTRE", "BENCH_HALF", "CLUTTER_OBJECTS", "CONTACTS_PER_OBJECT",
+    "LAYOUTS", "PARK_HEIGHT", "PILE_BOX", "POSES", "Pool", "SINGLE_REGION_HALF", "SettleConfig",
+    "Settled", "apply_damping", "benchmark_scene", "clutter_scenes", "composition", "default_impl",
+    "drop_clutter", "drop_clutters", "drop_clutters_mjx", "drop_name", "drop_poses", "inside",
+    "library_files", "mesh_vertices", "mjx_settle_fn", "named_scene", "object_speeds", "outcome",
+    "packed_scene", "park_pose", "penetration", "physics_pool", "pile_scene", "pool_model", "pool_rows",
+    "quat_mul", "random_quat", "reach", "read_world", "recentred", "render_pool", "rest_index",
+    "rest_single", "resting_object", "scene_label", "scene_names", "settle_mjx", "settle_model",
+    "settle_mujoco", "settled_object", "slot_files", "start_pose", "window_speed", "world_qpos",
+    "world_slots"
 ]
