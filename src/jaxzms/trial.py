@@ -29,12 +29,20 @@ RANKERS = ("locomo", "verified", "random")
 sensed model (`jaxzms.verified`), a seeded random order of LoCoMo's feasible candidates."""
 
 
+FINE = {"voxel_size": 0.002, "radius": 0.008, "normal_radius": 0.006, "num_anchors": 1024}
+"""LoCoMo settings `plan_grasps` tries when the given ones find no feasible grasp: a 10 mm thin
+part at a 4 mm leaf has too few points and its 10 mm normal balls span its faces (on the tune
+split's nine parts under 5 cm this took one part from 0 feasible grasps to 5 and left the others
+with grasps)."""
+
+
 def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_config=None,
                 occlusion: bool = True, trial_config: TrialConfig = TrialConfig(), verify=None,
                 seed: int = 0):
     """Rank grasps on a sensed cloud: LoCoMo candidates, rejected where the fingers or the palm
     would sweep the cloud or (with `occlusion` and the views) space no view saw free, then
-    ordered by `ranker`. Nothing here reads the true objects.
+    ordered by `ranker` (settings `FINE` are tried where `config` finds none feasible). Nothing
+    here reads the true objects.
 
     Args:
       cloud: (N, 3) base_link; config: a `GraspConfig` (its top_k: grasps returned).
@@ -64,6 +72,9 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
     if ranker == "random":
         wide = max(4 * config.top_k, 20)
     grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide), obstacles=unknown)
+    if not len(grasps.score) and FINE is not None:  # a small or thin part: finer leaf and balls
+        grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide, **FINE), obstacles=unknown)
+        info["fine"] = True
     if ranker == "random" and len(grasps.score):
         grasps = vf.random_order(grasps, seed)
     elif ranker == "verified" and len(grasps.score):
