@@ -20,7 +20,7 @@ LAYERS = {
     "kernels": 0, "util": 0, "transforms": 0,
     "io": 1, "capacity": 1, "shapes": 1,
     "host": 2, "gripper": 3, "pipeline": 3,
-    "sim": 4, "grasp": 4, "outputs": 4,
+    "sim": 4, "grasp": 4, "grasping": 4, "outputs": 4,
     "sweep": 5, "viewer": 5, "trial": 5, "trial_sweep": 5, "distributed": 5, "clearing": 5,
     "cli": 6,
 }

@@ -6,7 +6,7 @@ import pytest
 
 import jaxzms
 from jaxzms import capacity, pipeline
-from jaxzms.capacity import Attempt, Capacities, CapacityError
+from jaxzms.capacity import Capacities, CapacityError, RunOutcome
 from jaxzms.kernels.overflow import Overflow
 from jaxzms.util import next_pow2
 from oracles import ambiguous_balls, brute_zms, neighbour_fullest
@@ -21,10 +21,10 @@ class Scripted:
         self.reports = list(reports)
         self.seen = []
 
-    def __call__(self, caps: Capacities) -> Attempt:
+    def __call__(self, caps: Capacities) -> RunOutcome:
         self.seen.append(caps)
         flags, need = self.reports[min(len(self.seen), len(self.reports)) - 1]
-        return Attempt(out=len(self.seen), flags=int(flags), need=need, compile_s=1.0, run_s=0.25)
+        return RunOutcome(out=len(self.seen), flags=int(flags), need=need, compile_s=1.0, run_s=0.25)
 
 
 def test_cell_cut_twice_then_done_grows_by_doubling_and_by_need():

@@ -58,7 +58,7 @@ class CapacityError(RuntimeError):
     """A run overflowed in a way no growth fixes, or still overflowed after every attempt."""
 
 
-class Attempt(NamedTuple):
+class RunOutcome(NamedTuple):
     """What one run reports to `run_growing`.
 
     Attributes:
@@ -112,12 +112,12 @@ def grown(capacities: Capacities, flags: int, need: dict, limits: dict | None = 
     return dataclasses.replace(capacities, **changes)
 
 
-def run_growing(attempt: Callable[[Capacities], Attempt], capacities: Capacities, *,
+def run_growing(attempt: Callable[[Capacities], RunOutcome], capacities: Capacities, *,
                 max_attempts: int = 6, limits: dict | None = None, what: str = "run"):
     """Run `attempt(capacities)` until its flags hold no growable bit, growing as they say.
 
     Args:
-      attempt: runs the kernel at the given capacities and reports an `Attempt`.
+      attempt: runs the kernel at the given capacities and reports a `RunOutcome`.
       capacities: the first capacities (`allocate`d by the caller).
       max_attempts: runs before giving up.
       limits: optional largest value per capacity name (a capacity that reaches its limit and

@@ -20,7 +20,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms import grasp, pipeline
+from jaxzms import pipeline
+from jaxzms.grasping import registry
+from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.ranking import rank_grasps
 from jaxzms.io.atomic import write_json
 from jaxzms.io.folders import staged_folder
 from jaxzms.sim import scan as sim_scan
@@ -30,7 +33,7 @@ from jaxzms.sim import worlds
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
                    "objects_after", "scan_s", "rank_s", "trial_s", "settle_s", "grasp_x_m", "grasp_y_m",
-                   "grasp_z_m")
+                   "grasp_z_m", "type")
 """Columns of attempts.csv, one row per attempt."""
 
 
@@ -43,11 +46,13 @@ class ClearingConfig:
         run (the issue's 3).
       max_attempts: attempts at most; 0: twice the objects plus max_failures.
       cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
-      grasps: LoCoMo's settings (the best-ranked grasp is executed).
-      fallback: settings tried when `grasps` finds no feasible grasp (default: the bowl rim's
-        of experiment 06, a 2 mm leaf, rho 8 mm and 1024 anchors, which find the thin rims
-        and edges the default misses); None: none. A world where neither finds one ends the
-        run: it would be scanned again unchanged.
+      grasps: the ranking's settings (the best-ranked grasp is executed).
+      types: grasp types (`jaxzms.grasping.registry`) tried in order: the first with an
+        untried feasible grasp is executed (default: LoCoMo's antipodal pairs, then the `rim`
+        type, experiment 06's bowl-rim settings, which finds the thin rims and edges the
+        default misses). A world where none finds one ends the run: it would be scanned again
+        unchanged.
+      ranker: the ranker (registry name) that orders each type's candidates.
       trial: the grasp trial's protocol and physics.
       settle: how the survivors come to rest between attempts.
     """
@@ -56,31 +61,36 @@ class ClearingConfig:
     max_attempts: int = 0
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
     zms: pipeline.ZmsParams = pipeline.ZmsParams()
-    grasps: grasp.GraspConfig = grasp.GraspConfig()
-    fallback: grasp.GraspConfig | None = grasp.GraspConfig(voxel_size=0.002, radius=0.008, num_anchors=1024)
+    grasps: GraspConfig = GraspConfig()
+    types: tuple[str, ...] = ("antipodal", "rim")
+    ranker: str = registry.DEFAULT_RANKER
     trial: sim_trials.TrialConfig = sim_trials.TrialConfig()
     settle: worlds.SettleConfig = worlds.SettleConfig()
 
     def __post_init__(self):
         if self.max_failures < 1 or self.max_attempts < 0:
             raise ValueError("ClearingConfig needs max_failures >= 1 and max_attempts >= 0")
+        if not self.types:
+            raise ValueError("ClearingConfig needs at least one grasp type")
+        for name in self.types:
+            registry.grasp_type(name)
+        registry.ranker(self.ranker)
 
     def attempts_for(self, objects: int) -> int:
         return self.max_attempts or 2 * objects + self.max_failures
 
     def with_gripper(self, gripper, physics=None) -> ClearingConfig:
-        """This clearing with one gripper for both rankings and the trial (and the trial's
+        """This clearing with one gripper for every ranking and the trial (and the trial's
         gripper physics, if given)."""
         trial = dataclasses.replace(self.trial, gripper=gripper)
         return dataclasses.replace(
             self, grasps=dataclasses.replace(self.grasps, gripper=gripper),
-            fallback=None if self.fallback is None else dataclasses.replace(self.fallback, gripper=gripper),
             trial=trial if physics is None else dataclasses.replace(trial, physics=physics))
 
 
-class Attempt(NamedTuple):
-    """One attempt: a row of attempts.csv (see `ATTEMPT_COLUMNS`; the grasp centre executed,
-    base_link, NaN where none was found)."""
+class PickAttempt(NamedTuple):
+    """One pick attempt of a clearing run: a row of attempts.csv (see `ATTEMPT_COLUMNS`; the
+    grasp centre executed, base_link, NaN where none was found; its grasp type)."""
 
     attempt: int
     objects_before: int
@@ -98,6 +108,7 @@ class Attempt(NamedTuple):
     grasp_x_m: float = math.nan
     grasp_y_m: float = math.nan
     grasp_z_m: float = math.nan
+    type: str = ""
 
 
 class Clearing(NamedTuple):
@@ -161,12 +172,10 @@ def best_untried(grasps, avoid) -> int | None:
 
 
 def ranked(cloud, config: ClearingConfig, avoid):
-    """(grasps, index of the one to execute or None): the best untried grasp of the ranking,
-    else of the fallback's."""
-    for cfg in (config.grasps, config.fallback):
-        if cfg is None:
-            continue
-        grasps = grasp.rank_grasps(np.asarray(cloud), cfg)
+    """(grasps, index of the one to execute or None): the best untried grasp of the first grasp
+    type (`config.types`, in order) that has one."""
+    for name in config.types:
+        grasps = rank_grasps(np.asarray(cloud), config.grasps, grasp_type=name, ranker=config.ranker)
         pick = best_untried(grasps, avoid) if len(grasps.score) else None
         if pick is not None:
             return grasps, pick
@@ -174,7 +183,7 @@ def ranked(cloud, config: ClearingConfig, avoid):
 
 
 def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
-                 avoid=()) -> tuple[Attempt, scn.Scene, list, list, np.ndarray | None]:
+                 avoid=()) -> tuple[PickAttempt, scn.Scene, list, list, np.ndarray | None]:
     """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`,
     and return (the attempt, the next scene, names cleared, names lost, the grasp centre)."""
     t0 = time.perf_counter()
@@ -184,7 +193,7 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     t2 = time.perf_counter()
     n = len(scene.objects)
     if pick is None:
-        row = Attempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
+        row = PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
         return row, scene, [], [], None
     best = slice(pick, pick + 1)
     res = sim_trials.run_trials(scene, grasps.position[best], grasps.rotation[best], grasps.width[best],
@@ -194,10 +203,11 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     survivors = resettle(kept, config.settle)
     t4 = time.perf_counter()
     names = [o.name for o in scene.objects]
-    row = Attempt(index, n, bool(res.success[0]), str(res.failure[0]), names[int(res.target[0])],
+    row = PickAttempt(index, n, bool(res.success[0]), str(res.failure[0]), names[int(res.target[0])],
                   float(grasps.score[pick]), " ".join(names[k] for k in lifted),
                   " ".join(names[k] for k in lost),
-                  len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3, *map(float, grasps.position[pick]))
+                  len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3, *map(float, grasps.position[pick]),
+                  str(grasps.type[pick]))
     nxt = scn.Scene(scene.name, survivors)
     return row, nxt, [names[k] for k in lifted], [names[k] for k in lost], grasps.position[pick]
 

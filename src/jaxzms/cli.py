@@ -464,11 +464,12 @@ def _grasp_table(result) -> None:
         title=f"LoCoMo: {len(result.cloud):,} points, {result.candidates:,} candidates, "
         f"{result.feasible:,} feasible"
     )
-    for col in ("rank", "score", "C1", "C2", "width (mm)", "position (m)"):
+    for col in ("rank", "type", "score", "C1", "C2", "width (mm)", "position (m)"):
         table.add_column(col, justify="right")
     for i in range(len(result.score)):
         table.add_row(
             str(i + 1),
+            str(result.type[i]),
             f"{result.score[i]:.4f}",
             f"{result.contact[i, 0]:.4f}",
             f"{result.contact[i, 1]:.4f}",
@@ -483,10 +484,26 @@ def _grasp_table(result) -> None:
         )
 
 
+def _types_table() -> None:
+    from rich.table import Table
+
+    from jaxzms.grasping import registry
+
+    table = Table(title="grasp types and rankers (jaxzms.grasping.registry)")
+    for col in ("kind", "name", "what"):
+        table.add_column(col)
+    for row in registry.describe():
+        table.add_row(*row)
+    _console().print(table)
+
+
 def grasp(
-    cloud: Annotated[Path, tyro.conf.Positional],
+    cloud: Annotated[Path | None, tyro.conf.Positional] = None,
     out: Path = Path("out/grasp"),
     exhaustive: bool = False,
+    type: str = "antipodal",
+    ranker: str = "locomo",
+    types: bool = False,
     config: GraspConfig = GraspConfig(),
 ) -> None:
     """Rank parallel-jaw grasps on a cloud by LoCoMo (Local Contact Moment matching).
@@ -504,14 +521,22 @@ def grasp(
       out: output folder.
       exhaustive: test every candidate for collision (exact feasible and rejection counts);
         by default only the best-scored are tested until top-k pass (the same grasps, faster).
+      type: the grasp type (`--types` lists them).
+      ranker: the ranker that orders the feasible candidates (`--types` lists them).
+      types: list the registered grasp types and rankers, and stop.
       config: LoCoMo's settings.
     """
     from jaxzms import grasp as gr
     from jaxzms import io
     from jaxzms.outputs import environment, write_json
 
+    if types:
+        return _types_table()
+    if cloud is None:
+        raise ValueError("give a cloud file or scan folder (or --types)")
     path = cloud / "cloud.pcd" if cloud.is_dir() else cloud
-    result = gr.rank_grasps(io.read_cloud(path), config, exhaustive=exhaustive)
+    result = gr.rank_grasps(io.read_cloud(path), config, exhaustive=exhaustive, grasp_type=type,
+                            ranker=ranker)
     out.mkdir(parents=True, exist_ok=True)
     doc = result.to_json(config)
     doc.update(source=str(path), environment=environment())
@@ -784,6 +809,8 @@ def trial(
     trials_per_grasp: int = 1,
     seed: int = 0,
     backend: Literal["mujoco", "mjx", "mjx-warp"] = "mujoco",
+    type: str = "antipodal",
+    ranker: str = "locomo",
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -813,6 +840,8 @@ def trial(
       seed: seed of the pose noise.
       backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
         MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
+      type: the grasp type (`jaxzms grasp --types` lists them).
+      ranker: the ranker of the feasible candidates (locomo, random, ...).
       out: output folder.
     """
     from jaxzms import grasp as gr
@@ -828,9 +857,9 @@ def trial(
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
     config = TrialConfig(gripper=gripper, physics=physics)
     sc, cloud, source = _trial_scene_and_cloud(scan_dir, scene, object, object_scale, layout)
-    grasps = gr.rank_grasps(cloud, grasp_config)
+    grasps = gr.rank_grasps(cloud, grasp_config, grasp_type=type, ranker=ranker)
     if not len(grasps.score):
-        raise ValueError(f"LoCoMo found no feasible grasp on {source} (rejected: {grasps.rejected})")
+        raise ValueError(f"{type} found no feasible grasp on {source} (rejected: {grasps.rejected})")
     results = tr.run_grasp_trials(sc, grasps, config, backend=backend, trials_per_grasp=trials_per_grasp,
                                   seed=seed)
     doc = grasps.to_json(grasp_config)

@@ -8,7 +8,7 @@ import functools
 import jax
 import numpy as np
 
-from jaxzms.capacity import Attempt, Capacities, cell_capacity_for, run_growing, timed_call, usable_rows
+from jaxzms.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing, timed_call, usable_rows
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
@@ -93,10 +93,10 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
 
 def _exact_ball_run(jitted, pts, radius, valid, smallest: int, what: str, **kwargs):
     """A ball kernel run with a cell capacity from the pre-pass, grown if a cell is cut."""
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         out, run_s = timed_call(functools.partial(jitted, valid=valid, cell_capacity=caps.cell_capacity,
                                                   **kwargs), pts, float(radius))
-        return Attempt(jax.device_get(out), int(reduce_flags(out.flags)), {}, 0.0, run_s)
+        return RunOutcome(jax.device_get(out), int(reduce_flags(out.flags)), {}, 0.0, run_s)
 
     first = max(int(smallest), cell_capacity_for(pts, radius, valid=valid))
     return run_growing(attempt, Capacities(cell_capacity=first), what=what)
@@ -133,9 +133,9 @@ def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:
     _check_cloud(pts, valid)
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
 
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid))
-        return Attempt(out, int(out.flags), {})
+        return RunOutcome(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")
     return res.points[: int(res.count)]

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxzms.capacity import Attempt, Capacities, run_growing
+from jaxzms.capacity import Capacities, RunOutcome, run_growing
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.checks import at_least, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
@@ -266,13 +266,13 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
         if cell_capacity is None else cell_capacity,
     )
 
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         fn, compile_s = compiled_pipeline(config, caps.max_points, caps.cell_capacity, args, stage)
         t0 = time.perf_counter()
         out = jax.block_until_ready(fn(*args))
         # Only what decides a retry comes to the host here.
         flags, count = jax.device_get((reduce_flags(out.flags), jnp.max(out.count)))
-        return Attempt(out, int(flags), {"max_points": int(count)}, compile_s, time.perf_counter() - t0)
+        return RunOutcome(out, int(flags), {"max_points": int(count)}, compile_s, time.perf_counter() - t0)
 
     out, info = run_growing(attempt, first, max_attempts=max_attempts, what="scan pipeline")
     if to_host:

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.capacity import Attempt, Capacities, run_growing
+from jaxzms.capacity import Capacities, RunOutcome, run_growing
 from jaxzms.io.atomic import atomic_open
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.overflow import reduce_flags
@@ -191,11 +191,12 @@ def zms_rows(
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
 
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         fn, compile_s = _zms_compiled(caps.cell_capacity, size, r_dev, sharding is not None)
         t0 = time.perf_counter()
         res = jax.device_get(jax.block_until_ready(fn(pts, valid, r_dev)))
-        return Attempt(res, int(np.bitwise_or.reduce(res["flags"])), {}, compile_s, time.perf_counter() - t0)
+        flags = int(np.bitwise_or.reduce(res["flags"]))
+        return RunOutcome(res, flags, {}, compile_s, time.perf_counter() - t0)
 
     # By default the capacity is the padded size: no cell can hold more, so one run is exact.
     res, info = run_growing(

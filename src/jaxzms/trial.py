@@ -112,11 +112,12 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
 
 
 CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
-               "opening_m", "target", "x", "y", "z")
+               "opening_m", "target", "x", "y", "z", "type")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
-    """One row per trial (CSV_COLUMNS): rank from 1, score and width from `grasps` if given."""
+    """One row per trial (CSV_COLUMNS): rank from 1; score, width and grasp type from `grasps` if
+    given."""
     rows = []
     for i in range(len(results.success)):
         g = int(results.grasp[i])
@@ -129,6 +130,7 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "lift_height_m": float(results.lift_height_m[i]), "push_m": float(results.push_m[i]),
             "opening_m": float(results.opening_m[i]), "target": int(results.target[i]),
             "x": float(p[0]), "y": float(p[1]), "z": float(p[2]),
+            "type": str(grasps.type[g]) if grasps is not None else "",
         })
     return rows
 

@@ -284,7 +284,7 @@ class ViewerApp:
                 colour = (230, 40, 40) if i == 0 else (120, 120, 220)
                 for j, (centre, size) in enumerate(gripper_boxes(src.gripper, float(g.width[i]))):
                     scene.add_box(
-                        f"/grasps/g{i}_{j}",
+                        f"/grasps/{g.type[i]}/g{i}_{j}",
                         color=colour,
                         dimensions=tuple(size),
                         position=g.rotation[i] @ centre + g.position[i],
@@ -549,7 +549,8 @@ class Replay:
     def label(self, t: int) -> str:
         r = self.rows[t]
         outcome = "success" if int(r["success"]) else f"failure: {r['failure']}"
-        return f"rank {r['rank']} / trial {r['trial']} ({outcome})"
+        kind = f"{r['type']} " if r.get("type") else ""
+        return f"{kind}rank {r['rank']} / trial {r['trial']} ({outcome})"
 
 
 def is_trial_folder(path) -> bool:

@@ -25,6 +25,7 @@ masks, so one scene's ranking jits and vmaps over scenes.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from typing import Any, NamedTuple
 
@@ -34,6 +35,24 @@ import jax.numpy as jnp
 from jaxzms.kernels.cellgrid import inverse_permutation
 from jaxzms.kernels.hashing import hash_keys
 from jaxzms.kernels.overflow import Overflow, flag
+
+
+class Reject(enum.IntEnum):
+    """Why a candidate was rejected: the first failed test (`Grasps.reason`), 0 where it passed.
+    Reported by name (`reject_name`: "no_pair", "tilt", ...); the values are what the kernels
+    write, so they never change."""
+
+    OK = 0
+    NO_PAIR = 1
+    TILT = 2
+    BENCH = 3
+    COLLISION = 4
+    FEW_CONTACTS = 5
+
+    @property
+    def label(self) -> str:
+        """The name reports use: "no_pair", "tilt", "bench", "collision", "few_contacts"."""
+        return self.name.lower()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,8 +139,7 @@ class Grasps(NamedTuple):
       contacts: (M, R, 2) int32 object points under each pad (N_S).
       score: (M, R) R = k prod C_i^w_i (times the centroid weight); 0 where not valid.
       valid: (M, R) candidate passed every test.
-      reason: (M, R) int32 first failed test: 0 ok, 1 no pair, 2 tilt, 3 bench, 4 collision,
-        5 too few contacts.
+      reason: (M, R) int32 first failed test, a `Reject` value (0: passed every test).
       overflow: (M,) a contact neighbourhood held more than `contact_capacity` points (the
         pair's scores may be inexact: grow the capacity).
       neighbourhood: (M,) int32 points in the larger of the pair's two contact neighbourhoods
@@ -415,10 +433,10 @@ def pad_contact_scores(
 
 
 def first_failure(ok0, tilt, bench, collide, few):
-    """(C, R) int32 `Grasps.reason`: the first failed test, 0 where all pass."""
-    return jnp.where(
-        ~ok0[:, None], 1, jnp.where(tilt, 2, jnp.where(bench, 3, jnp.where(collide, 4, jnp.where(few, 5, 0))))
-    ).astype(jnp.int32)
+    """(C, R) int32 `Grasps.reason`: the first failed test (`Reject`), OK where all pass."""
+    r = Reject
+    return jnp.where(~ok0[:, None], r.NO_PAIR, jnp.where(tilt, r.TILT, jnp.where(bench, r.BENCH, jnp.where(
+        collide, r.COLLISION, jnp.where(few, r.FEW_CONTACTS, r.OK))))).astype(jnp.int32)
 
 
 def contact_neighbourhoods(points, valid, pairs: Pairs, params: LocomoParams, cap: int, chunk: int):
@@ -491,10 +509,11 @@ def score_chunk(scene: SceneInputs, params: LocomoParams, cap: int, c, ax, w, u0
 
 
 def skipped_chunk(rotations: int, c: int):
-    """What `score_chunk` gives a chunk of C pairs without a partner (reason 1, nothing else)."""
+    """What `score_chunk` gives a chunk of C pairs without a partner (NO_PAIR, nothing else)."""
     zf, zi = jnp.zeros((c, rotations), jnp.float32), jnp.zeros((c, rotations), jnp.int32)
     return (jnp.zeros((c, rotations, 3, 3), jnp.float32), jnp.zeros((c, rotations, 2), jnp.float32),
-            jnp.zeros((c, rotations, 2), jnp.int32), zf, zf > 0, zi + 1, jnp.zeros((c,), bool),
+            jnp.zeros((c, rotations, 2), jnp.int32), zf, zf > 0, zi + int(Reject.NO_PAIR),
+            jnp.zeros((c,), bool),
             jnp.zeros((c,), jnp.int32))
 
 

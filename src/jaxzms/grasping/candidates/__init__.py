@@ -1,0 +1,2 @@
+"""Candidate generators, one module per grasp type (each exposes `GRASP_TYPE`); the registry
+(`jaxzms.grasping.registry`) names them."""

@@ -1,0 +1,23 @@
+"""Rims and edges: LoCoMo's antipodal pairs on a finer sensed scene (2 mm leaf, rho 8 mm, 1024
+anchors: experiment 06's bowl settings), which find the thin rims and edges that the default
+leaf misses. Clearing tries it where the default type finds no feasible grasp."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from jaxzms.grasping.candidates import antipodal
+from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.protocol import GraspType
+
+RIM = {"voxel_size": 0.002, "radius": 0.008, "num_anchors": 1024}
+"""The fields the rim type sets on the config it is given."""
+
+
+def configure(config: GraspConfig) -> GraspConfig:
+    return dataclasses.replace(config, **RIM)
+
+
+GRASP_TYPE = GraspType(
+    name="rim", generate=antipodal.generate, configure=configure,
+    description="antipodal pairs on rims and edges: 2 mm leaf, rho 8 mm, 1024 anchors")

@@ -1,0 +1,131 @@
+"""Feasibility tests every grasp type shares, and the selection that applies them lazily.
+
+Tilt (the approach within `max_tilt_deg` of straight down), bench (fingers and palm above the
+bench top plus clearance) and swept-volume collisions (the fingers' boxes from the pre-grasp
+opening to the contact, and the palm, clear of the sensed cloud) are LoCoMo's own kernels
+(`jaxzms.kernels.locomo`) applied to any candidate pose. Swept volumes are tested against the
+occupied space (the cloud); unknown space joins once the sensed scene carries it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import numpy as np
+
+from jaxzms.grasping.protocol import Candidates, GraspSet
+from jaxzms.kernels import locomo
+from jaxzms.kernels.locomo import Reject
+
+REASONS = tuple(r.label for r in Reject if r != Reject.OK)
+"""Reject reasons by name, in `Reject` order: no_pair, tilt, bench, collision, few_contacts."""
+
+SAME_ANGLE_DEG = 20.0
+"""Two grasps closer than min_separation are one grasp when their closing axes and their
+approaches are also within this angle."""
+
+COLLISION_BATCH = 256
+"""Candidates tested for collision per step when ranking lazily."""
+
+
+@functools.cache
+def _jitted_pose_tests(params: locomo.LocomoParams):
+    def run(centre, rotation, width):
+        f = locomo.PairFrames(centre, rotation[:, :, 0], width, rotation[:, :, 2], rotation[:, :, 1])
+        bench, tilt = locomo.bench_and_tilt(f, rotation[:, None, :, 1], rotation[:, None, :, 2], params)
+        return bench[:, 0], tilt[:, 0]
+
+    return jax.jit(run)
+
+
+def pose_tests(c: Candidates, params: locomo.LocomoParams) -> Candidates:
+    """`c` with tilt and bench applied (LoCoMo's `bench_and_tilt` on each pose) where the
+    generator did not; the first failed test wins, as in the kernel."""
+    if c.pose_tested or not len(c.score):
+        return c._replace(pose_tested=True)
+    f32 = np.float32
+    bench, tilt = (np.asarray(a) for a in _jitted_pose_tests(params)(
+        np.asarray(c.centre, f32), np.asarray(c.rotation, f32), np.asarray(c.width, f32)))
+    ok = c.reason == Reject.OK
+    reason = c.reason.copy()
+    reason[ok & tilt] = Reject.TILT
+    reason[ok & ~tilt & bench] = Reject.BENCH
+    valid = c.valid & (reason == Reject.OK)
+    return c._replace(valid=valid, reason=reason, score=np.where(valid, c.score, 0.0), pose_tested=True)
+
+
+@functools.cache
+def _jitted_collisions(params: locomo.LocomoParams):
+    return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
+
+
+def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams):
+    """`collide(indices) -> (len,) bool` for candidates of `c` (flat indices), in fixed batches
+    of COLLISION_BATCH (indices repeated to fill one), so it compiles once."""
+    fn = _jitted_collisions(params)
+    cen = np.asarray(c.centre, np.float32)
+    rot, wid = np.asarray(c.rotation, np.float32), np.asarray(c.width, np.float32)
+
+    def collide(idx):
+        sel = np.resize(idx, COLLISION_BATCH)
+        return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+
+    return collide
+
+
+def is_duplicate(picked, i, centre, rot, min_separation) -> bool:
+    if min_separation <= 0 or not picked:
+        return False
+    cos_same = math.cos(math.radians(SAME_ANGLE_DEG))
+    near = np.linalg.norm(centre[picked] - centre[i], axis=1) < min_separation
+    # Closing axes are sign-free (the fingers are alike); approaches are not.
+    axis = np.abs(rot[picked][:, :, 0] @ rot[i][:, 0]) > cos_same
+    appr = rot[picked][:, :, 2] @ rot[i][:, 2] > cos_same
+    return bool(np.any(near & axis & appr))
+
+
+def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict,
+           collide=None, *, type_name: str = "antipodal", ranker: str = "locomo") -> GraspSet:
+    """Top-k by `priority` (a ranker's). `collide(indices) -> bool array` tests candidates that
+    `g` did not test for collision, best first, in batches, until top_k are found (lazy: the
+    same top-k as testing all, for a fraction of the work)."""
+    score = np.asarray(g.score).reshape(-1)
+    valid = np.asarray(g.valid).reshape(-1).copy()
+    reason = np.asarray(g.reason).reshape(-1).copy()
+    order = np.argsort(-np.where(valid, np.asarray(priority, float).reshape(-1), -np.inf), kind="stable")
+    order = order[valid[order]]
+    centre = np.asarray(g.centre).reshape(-1, 3)
+    rot = np.asarray(g.rotation).reshape(-1, 3, 3)
+    picked, checked = [], 0
+    step = COLLISION_BATCH if collide is not None else max(len(order), 1)
+    for start in range(0, len(order), step):
+        batch = order[start: start + step]
+        if collide is not None:
+            hit = collide(batch)
+            checked += len(batch)
+            valid[batch[hit]] = False
+            reason[batch[hit]] = Reject.COLLISION
+        for i in batch:
+            if len(picked) >= top_k:
+                break
+            if valid[i] and not is_duplicate(picked, i, centre, rot, min_separation):
+                picked.append(i)
+        if len(picked) >= top_k:
+            break
+    picked = np.asarray(picked, int)
+    rejected = {r.label: int(np.sum(reason == r)) for r in Reject if r != Reject.OK}
+    if collide is not None:  # only the tested candidates are known to be feasible
+        untested = order[checked:]
+        feasible = int(valid.sum() - len(untested))
+        rejected["collision_untested"] = int(len(untested))
+    else:
+        feasible = int(valid.sum())
+    return GraspSet(
+        position=centre[picked], rotation=rot[picked],
+        width=np.asarray(g.width).reshape(-1)[picked], score=score[picked],
+        contact=np.asarray(g.contact).reshape(-1, 2)[picked],
+        contacts=np.asarray(g.contacts).reshape(-1, 2)[picked],
+        candidates=int(score.size), feasible=feasible, rejected=rejected, cloud=cloud,
+        timings=timings, type=np.full(len(picked), type_name, dtype=object), ranker=ranker)

@@ -1,0 +1,166 @@
+"""The grasping seam: what flows between a sensed scene, candidate generators, the shared
+feasibility tests, rankers and the trials.
+
+    SensedScene (cloud, ZMS, normals; free / unknown space when it exists)
+      -> GraspType.generate -> Candidates (one named type, fixed shapes, a valid mask, a reason)
+      -> feasibility (tilt, bench, swept-volume collisions: shared by every type)
+      -> Ranker.priority -> the feasible candidates in order -> GraspSet (best first)
+      -> trials (`jaxzms.grasp_trials`) execute any of them: a pose and an opening
+
+A grasp type is a module exposing `GRASP_TYPE` (a `GraspType`), a ranker one exposing `RANKER`
+(a `Ranker`); `jaxzms.grasping.registry` names them. Nothing here may read the true meshes:
+only what was sensed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxzms.transforms import matrix_to_quat_xyzw
+
+
+class SensedScene(NamedTuple):
+    """What a candidate generator may read: the sensed cloud and its features (NumPy).
+
+    Attributes:
+      cloud: (N, 3) float32 the cloud after the type's voxel grid, metres, z up.
+      valid: (N,) bool.
+      shift: (N, 3) its ZMS n_rho at the type's rho; normals: (N, 3) PCA normals (sign-free).
+      free, unknown: free and unknown space fields of the views' depth, when they exist (None
+        for now: no generator may rely on them yet).
+    """
+
+    cloud: np.ndarray
+    valid: np.ndarray
+    shift: np.ndarray
+    normals: np.ndarray
+    free: object = None
+    unknown: object = None
+
+
+class Candidates(NamedTuple):
+    """M candidates of one grasp type, flat, in the cloud's frame (NumPy).
+
+    Attributes:
+      centre: (M, 3) grasp centre (between the pad centres); rotation: (M, 3, 3) columns:
+        closing axis, y = approach x closing axis, approach.
+      width: (M,) pad-to-pad opening at contact, m.
+      score: (M,) the type's own quality (LoCoMo's R for the antipodal types; 0 where invalid).
+      valid: (M,) passed every test applied so far; reason: (M,) int32 `Reject` value of the
+        first failed test (0 where valid).
+      contact: (M, 2) per-pad contact scores (C_1, C_2; 0 for a type without them);
+        contacts: (M, 2) int points under each pad (0 for a type without them).
+      pose_tested: tilt and bench already tested by the generator (else `feasibility` does).
+      collision_tested: swept-volume collisions already tested (else tested lazily, best first).
+      rank_s: seconds the generator took (compile apart where it measured so).
+      extra: what the generator keeps for the shared tests (e.g. its compiled kernel parameters).
+    """
+
+    centre: np.ndarray
+    rotation: np.ndarray
+    width: np.ndarray
+    score: np.ndarray
+    valid: np.ndarray
+    reason: np.ndarray
+    contact: np.ndarray
+    contacts: np.ndarray
+    pose_tested: bool = False
+    collision_tested: bool = False
+    rank_s: float = 0.0
+    extra: object = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspType:
+    """A named grasp type: how its candidates come out of a sensed scene.
+
+    Attributes:
+      name: the registry's name (also the `type` column of grasps.json and trials.csv).
+      description: one line for `jaxzms grasp --types`.
+      generate: (SensedScene, GraspConfig, exhaustive) -> Candidates.
+      configure: GraspConfig -> the GraspConfig this type runs at (e.g. a finer leaf); identity
+        by default.
+    """
+
+    name: str
+    description: str
+    generate: Callable
+    configure: Callable = lambda config: config
+
+
+@dataclasses.dataclass(frozen=True)
+class Ranker:
+    """A named ranker: (Candidates, GraspConfig) -> (M,) priority, higher first (only valid
+    candidates are ever picked; ties keep candidate order)."""
+
+    name: str
+    description: str
+    priority: Callable
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSet:
+    """Ranked grasps of one cloud, best first, in the cloud's frame (NumPy).
+
+    Attributes:
+      position: (K, 3) grasp centre, between the pad centres.
+      rotation: (K, 3, 3) columns: closing axis, y, approach.
+      width: (K,) pad-to-pad distance at contact.
+      score: (K,) the generator's score (LoCoMo rank R for the antipodal types).
+      contact: (K, 2) C_1, C_2; contacts: (K, 2) points under each pad.
+      candidates: candidates scored; feasible: candidates that passed every test.
+      rejected: counts by reason name (`Reject`: no_pair, tilt, bench, collision, few_contacts).
+      cloud: (N, 3) the cloud that was ranked (after the voxel grid).
+      timings: seconds (prepare, rank, compile apart where measured).
+      type: (K,) str, each grasp's grasp type (registry name).
+      ranker: the ranker that ordered them.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    width: np.ndarray
+    score: np.ndarray
+    contact: np.ndarray
+    contacts: np.ndarray
+    candidates: int
+    feasible: int
+    rejected: dict
+    cloud: np.ndarray
+    timings: dict
+    type: np.ndarray | None = None
+    ranker: str = "locomo"
+
+    def __post_init__(self):
+        if self.type is None:
+            object.__setattr__(self, "type", np.full(len(self.score), "antipodal", dtype=object))
+
+    @property
+    def quaternion_xyzw(self) -> np.ndarray:
+        """(K, 4) rotations as unit quaternions (x, y, z, w), the ROS order."""
+        return np.array([matrix_to_quat_xyzw(r) for r in self.rotation]).reshape(-1, 4)
+
+    def to_json(self, config) -> dict:
+        """grasps.json's document (`config`: the GraspConfig it was ranked with)."""
+        from jaxzms.grasping.config import HOST_CHOSEN
+
+        rows = []
+        for i in range(len(self.score)):
+            rot = self.rotation[i]
+            rows.append({
+                "rank": i + 1, "type": str(self.type[i]), "score": float(self.score[i]),
+                "position": self.position[i].tolist(),
+                "quaternion_xyzw": self.quaternion_xyzw[i].tolist(),
+                "closing_axis": rot[:, 0].tolist(), "approach": rot[:, 2].tolist(),
+                "width": float(self.width[i]), "contact_scores": self.contact[i].tolist(),
+                "contact_points": self.contacts[i].tolist(),
+            })
+        g = dataclasses.asdict(config.gripper)
+        cfg = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_CHOSEN}
+        return {"frame": "base_link", "gripper": g, "config": cfg, "sigma_m": config.sigma_m,
+                "normal_radius_m": config.normal_ball, "points": int(len(self.cloud)),
+                "candidates": self.candidates, "feasible": self.feasible, "ranker": self.ranker,
+                "rejected": self.rejected, "timings_s": self.timings, "grasps": rows}

@@ -1,0 +1,1 @@
+"""Rankers, one module per ranker (each exposes `RANKER`); the registry names them."""
