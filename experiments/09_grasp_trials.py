@@ -24,9 +24,9 @@ import jax
 import numpy as np
 from _common import RESULTS, save_results, scan_cloud  # noqa: E402
 
-from jaxzms import grasp, trial  # noqa: E402
+from jaxzms import grasp, grasp_trials  # noqa: E402
+from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
-from jaxzms.sim import trials as tr  # noqa: E402
 
 PER_SCENE = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06)."""
@@ -56,14 +56,14 @@ if __name__ == "__main__":
         t0 = time.perf_counter()
         tm = tr.build(sc, cfg)
         build_s = time.perf_counter() - t0
-        r = trial.run_grasp_trials(sc, gs, cfg, trials_per_grasp=args.trials)
+        r = grasp_trials.run_grasp_trials(sc, gs, cfg, trials_per_grasp=args.trials)
         c0 = time.process_time()
         r1 = tr.run_trials(sc, gs.position, gs.rotation, gs.width, cfg, trials_per_grasp=args.trials,
                            model=tm, nthread=1)
         cpu_min = (time.process_time() - c0) / 60
         if not (r1.failure == r.failure).all():  # each trial is independent: threads must not matter
             print(f"{name}: outcomes differ between {cores} threads and 1 thread")
-        out = trial.write_trials(RESULTS / f"trials_{name}", r, gs, {"scene": name, "grasp_config": {
+        out = grasp_trials.write_trials(RESULTS / f"trials_{name}", r, gs, {"scene": name, "grasp_config": {
             k: v for k, v in dataclasses.asdict(gcfg).items() if k != "gripper"}}, config=cfg, scene=sc)
         s = out["summary"]
         agree = "-"

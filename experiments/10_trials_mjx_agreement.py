@@ -18,8 +18,8 @@ import numpy as np
 from _common import save_results, scan_cloud  # noqa: E402
 
 from jaxzms import grasp  # noqa: E402
+from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
-from jaxzms.sim import trials as tr  # noqa: E402
 
 if __name__ == "__main__":
     cfg = tr.TrialConfig()

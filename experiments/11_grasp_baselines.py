@@ -52,9 +52,9 @@ from _common import RESULTS, save_results  # noqa: E402
 
 from jaxzms import Intrinsics, grasp, pipeline  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
+from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
-from jaxzms.sim import trials as tr  # noqa: E402
 
 PER_OBJECT = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06 and 09)."""

@@ -17,9 +17,9 @@ import itertools
 
 from _common import save_results  # noqa: E402
 
-from jaxzms import Intrinsics, grasp, pipeline, trial  # noqa: E402
+from jaxzms import Intrinsics, grasp, grasp_trials, pipeline  # noqa: E402
+from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan, scene  # noqa: E402
-from jaxzms.sim import trials as tr  # noqa: E402
 
 
 def cloud_of(name: str, near: float, noise_px: float, seed: int = 0):
@@ -56,7 +56,7 @@ if __name__ == "__main__":
                 continue
             r = tr.run_trials(sc, gs.position, gs.rotation, gs.width, cfg, model=tm,
                               trials_per_grasp=args.trials)
-            s = trial.summarize(r)
+            s = grasp_trials.summarize(r)
             f = s["failures"]
             lines.append(f"| {name} | {near:g} | {noise:g} | {len(cloud):,} | {s['success_at_1']:.2f} | "
                          f"{s['success_at_k']:.2f} ({int(r.success.sum())}/{len(r.success)}) | "

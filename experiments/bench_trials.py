@@ -23,8 +23,8 @@ from bench_kernels import markdown_table
 
 from jaxzms import grasp
 from jaxzms.outputs import environment
+from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 
 def main() -> None:

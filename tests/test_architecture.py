@@ -21,7 +21,7 @@ LAYERS = {
     "io": 1, "capacity": 1, "shapes": 1,
     "host": 2, "gripper": 3, "pipeline": 3,
     "sim": 4, "grasp": 4, "grasping": 4, "outputs": 4,
-    "sweep": 5, "viewer": 5, "trial": 5, "trial_sweep": 5, "distributed": 5, "clearing": 5,
+    "sweep": 5, "viewer": 5, "grasp_trials": 5, "outcome_sweep": 5, "distributed": 5, "clearing": 5,
     "cli": 6,
 }
 """Each top-level module or package of jaxzms and its layer: a module imports only its own

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from jaxzms import clearing, cli
+from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 
 def _objects(*names_xy):

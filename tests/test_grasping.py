@@ -69,8 +69,8 @@ def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
 
 def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, tmp_path):
     from jaxzms import io
+    from jaxzms.grasp_trials import trials_table
     from jaxzms.sim import scene as scn
-    from jaxzms.trial import trials_table
     from jaxzms.viewer import Replay
 
     box = shapes.box(20000, (0.05, 0.05, 0.08), center=(0.4, 0.0, 0.04), seed=3)
@@ -87,7 +87,7 @@ def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, 
     doc = json.loads((tmp_path / "g" / "grasps.json").read_text())
     assert {g["type"] for g in doc["grasps"]} == {toy}
     # Executed in physics (the trial runs any candidate): trials.csv and the replay name it.
-    from jaxzms.trial import run_grasp_trials, write_trials
+    from jaxzms.grasp_trials import run_grasp_trials, write_trials
 
     sc = scn.single("cube")
     res = run_grasp_trials(sc, gs, top_k=1)

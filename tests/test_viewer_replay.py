@@ -1,5 +1,5 @@
 """The trial replay of the viewer (`jaxzms view OUT` on a `jaxzms trial` folder), headless: a tiny
-real trial (a box held, a grasp beside it), written by `jaxzms.trial.write_trials`, drawn where
+real trial (a box held, a grasp beside it), written by `jaxzms.grasp_trials.write_trials`, drawn where
 trajectories.npz says, in the colours trials.csv says."""
 
 import csv
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxzms import cli, trial, viewer
+from jaxzms import cli, grasp_trials, viewer
 from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_model as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 POSE_ATOL = 2e-5
 """Drawn vs recorded world vertices, m (trajectories.npz stores float32 poses)."""
@@ -27,7 +27,7 @@ DOWN_X = np.column_stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]]).astype(float)
 FAST = tr.TrialConfig(
     settle_time=0.1, approach_speed=0.4, squeeze_time=0.15, lift_speed=0.4, lift_hold=0.1,
     shake_amplitude=0.03, final_hold=0.1, physics=dataclasses.replace(gm.GripperPhysics(), close_speed=0.3))
-"""tests/test_trials.py's fast protocol (2.4 s)."""
+"""tests/test_execution.py's fast protocol (2.4 s)."""
 
 
 def _free_port() -> int:
@@ -69,7 +69,7 @@ def folder(tmp_path_factory):
     beside = [0.4, BOX[1] / 2 + ROBOTIQ_2F85.pad_width / 2 + 0.03, centre[2]]
     res = tr.run_trials(scene, [centre, beside], [DOWN_X, DOWN_X], None, FAST, backend="mujoco")
     assert list(res.failure) == ["none", "empty"]
-    trial.write_trials(tmp / "out", res, config=FAST, scene=scene)
+    grasp_trials.write_trials(tmp / "out", res, config=FAST, scene=scene)
     return tmp / "out"
 
 

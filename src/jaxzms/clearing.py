@@ -1,7 +1,7 @@
 """Clutter clearing: scan -> rank -> execute the best grasp -> take away what was lifted -> let
 the rest come to rest -> scan again, until the bench is empty or the grasps fail too often.
 
-Every attempt is one grasp trial (`jaxzms.sim.trials`, C MuJoCo) in the same world that was
+Every attempt is one grasp trial (`jaxzms.sim.execution`, C MuJoCo) in the same world that was
 scanned, all objects free bodies: the grasp may push, topple or lift its neighbours, and the
 world that is scanned next is the one the physics left. An object lifted with the gripper (at
 least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off the bench is lost.
@@ -26,9 +26,9 @@ from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.ranking import rank_grasps
 from jaxzms.io.atomic import write_json
 from jaxzms.io.folders import staged_folder
+from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as sim_trials
 from jaxzms.sim import worlds
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",

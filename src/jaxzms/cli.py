@@ -765,12 +765,12 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
     scan's defaults."""
     import json
 
-    from jaxzms import io, trial
+    from jaxzms import grasp_trials, io
     from jaxzms.io.folders import check_complete
 
     if scan_dir is not None:
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
-        return trial.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
+        return grasp_trials.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
     from jaxzms.sim import scan as sim_scan
 
     sc = _scan_scenes(scene, object, object_scale, 1, 0, layout)[0]
@@ -845,11 +845,11 @@ def trial(
       out: output folder.
     """
     from jaxzms import grasp as gr
-    from jaxzms import trial as tr
+    from jaxzms import grasp_trials as tr
     from jaxzms.io.folders import staged_folder
     from jaxzms.kernels.checks import capacity
     from jaxzms.outputs import write_json
-    from jaxzms.sim.trials import TrialConfig
+    from jaxzms.sim.execution import TrialConfig
 
     t0 = time.perf_counter()
     capacity("--trials-per-grasp", trials_per_grasp)
@@ -903,7 +903,7 @@ def trial_sweep(
         local[:N] starts a local cluster of N workers, or a running cluster's address (host:port,
         or auto), as `jaxzms sweep --ray`.
     """
-    from jaxzms import trial_sweep as ts
+    from jaxzms import outcome_sweep as ts
 
     t0 = time.perf_counter()
     stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii, layout=layout), top_k=top_k,

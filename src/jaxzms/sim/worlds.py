@@ -33,7 +33,7 @@ import numpy as np
 from jaxzms.kernels.camera import Intrinsics
 from jaxzms.sim import meshes, render
 from jaxzms.sim import scene as scn
-from jaxzms.sim.trials import TrialConfig, objects_spec
+from jaxzms.sim.execution import TrialConfig, objects_spec
 
 BENCH_CENTRE = np.array([0.5, 0.0, 0.5])
 """World centre of the bench box (`scene.mjcf`'s); a pool parks unused copies inside it."""
@@ -468,7 +468,7 @@ def mjx_settle_fn(model: mujoco.MjModel, radius, config: SettleConfig, impl: str
     import jax
     import jax.numpy as jnp
 
-    from jaxzms.sim.trials import model_key
+    from jaxzms.sim.execution import model_key
 
     key = (model_key(model), config, impl, np.asarray(radius).tobytes(), nworld, objects)
     if key in _MJX_SETTLE:

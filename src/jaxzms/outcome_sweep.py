@@ -2,7 +2,7 @@
 
 For each scene (scanned once, as `jaxzms scan` does) and each (voxel size, rho) of LoCoMo, the
 top-k grasps are ranked on the scan's cloud and executed in physics on the true objects
-(`jaxzms.sim.trials`). A *group* is one (scene, voxel size, rho): its row is written atomically
+(`jaxzms.sim.execution`). A *group* is one (scene, voxel size, rho): its row is written atomically
 to `groups/<key>.csv` as soon as it is done, and a rerun skips groups whose file exists, so a
 sweep killed at any moment (SIGKILL included) loses nothing it finished and computes nothing
 twice. `results.csv` is rebuilt from the group files at the end, in the order asked for.
@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 from jaxzms.grasp import GraspConfig, rank_grasps
+from jaxzms.grasp_trials import summarize
 from jaxzms.io.atomic import write_json
 from jaxzms.kernels.checks import at_least, capacity, positive
-from jaxzms.sim.trials import TrialConfig, build, run_trials
+from jaxzms.sim.execution import TrialConfig, build, run_trials
 from jaxzms.sweep import hashed_key, progress_bar, read_rows, write_rows
-from jaxzms.trial import summarize
 
 COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
            "grasps", "trials", "success_at_1", "success_at_k", "collision", "empty", "slip", "drop",

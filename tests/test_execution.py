@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_model as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 WIDTH_TOL = 0.002
 """Pad opening on a held box vs the box's width, m (contact softness and weld sag)."""
@@ -214,13 +214,13 @@ def test_left_handed_rotation_is_refused(box_scene):
 
 
 def test_write_trials(box_results, box_scene, tmp_path):
-    from jaxzms import trial
+    from jaxzms import grasp_trials
 
-    paths = trial.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
+    paths = grasp_trials.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
                                scene=box_scene)
     rows = list(csv.DictReader(open(paths["trials_csv"])))
     assert [r["failure"] for r in rows] == list(box_results.failure)
-    assert set(trial.CSV_COLUMNS) <= set(rows[0])
+    assert set(grasp_trials.CSV_COLUMNS) <= set(rows[0])
     s = json.loads(paths["summary_json"].read_text())
     assert s["success_at_1"] == 1.0 and s["failures"]["empty"] == 1 and s["scene"] == "box"
     assert s["success_at_k"] == 0.25 and s["parameters"]["physics"]["grip_force"] == FAST.physics.grip_force

@@ -1,6 +1,6 @@
-"""Grasp trials on the host: a scene and its ranked grasps in, a trials table and summary out.
+"""Grasp trials of a GraspSet on the host: run them (`jaxzms.sim.execution`) and write their files.
 
-    Scene + GraspSet (base_link, best first) -> jaxzms.sim.trials.run_trials -> TrialResults
+    Scene + GraspSet (base_link, best first) -> jaxzms.sim.execution.run_trials -> TrialResults
       -> trials.csv (one row per trial), summary.json (success@1, success@k, failure counts,
          parameters), trials.png (success and failures by rank), trajectories.npz (replay)
 
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from jaxzms.io.atomic import atomic_open
-from jaxzms.sim import trials as sim_trials
+from jaxzms.sim import execution as sim_trials
+from jaxzms.sim.execution import FAILURES, TrialConfig, TrialResults
 from jaxzms.sim.scene import BASE_IN_WORLD, Scene
-from jaxzms.sim.trials import FAILURES, TrialConfig, TrialResults
 
 REPLAY_RATE_HZ = 20.0
 """Trajectory samples kept per second in trajectories.npz."""
@@ -55,7 +55,7 @@ def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), 
                      pad_friction=None) -> TrialResults:
     """Execute the best `top_k` grasps of a `jaxzms.grasp.GraspSet` (all if None) in `scene`.
 
-    See `jaxzms.sim.trials.run_trials` for the protocol, backends and outcomes.
+    See `jaxzms.sim.execution.run_trials` for the protocol, backends and outcomes.
     """
     k = len(grasps.score) if top_k is None else min(int(top_k), len(grasps.score))
     if k < 1:
