@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
-from jaxzms.sim import scan, scene  # noqa: E402
+from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 LEAVES_MM = [0.5, 1, 2, 4, 5, 7]
 THESIS = {  # Table 6.1 (0.5, 1, 5 mm) and Table 6.2 (1, 2, 4, 5, 7 mm)
@@ -40,7 +40,7 @@ def main() -> None:
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(w, h))
     rows = {}
     for name in ["mug", "two_cubes", "soda_can", "clutter"]:
-        s = scene.named(name)
+        s = scene_registry.named_scene(name, layout="grid")
         views = scan.render_views([s], cfg)
         counts = []
         for leaf in LEAVES_MM:

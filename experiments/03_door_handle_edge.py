@@ -10,14 +10,14 @@ Writes experiments/results/door_handle_edge.md.
 """
 
 import numpy as np
-from _common import save_results, scan_cloud
+from _common import named_cloud, save_results
 
 import jaxzms
 
 THESIS = {0.002: 6.93e-4, 0.004: 1.243e-3, 0.008: 2.329e-3}
 
 if __name__ == "__main__":
-    cloud = scan_cloud("door_handle", 0.001)
+    cloud = named_cloud("door_handle", 0.001)
     index = int(np.argmax(cloud[:, 0]))
     lines = [
         f"Door handle, 1 mm voxels, {len(cloud):,} points; edge point {index} at "

@@ -13,7 +13,7 @@ import statistics
 import time
 
 import jax
-from _common import save_results, scan_cloud
+from _common import named_cloud, save_results
 
 import jaxzms
 
@@ -33,7 +33,7 @@ if __name__ == "__main__":
         "|---|---|---|---|---|---|---|",
     ]
     for name in ["clutter", "bowl"]:
-        cloud = scan_cloud(name, 0.004)
+        cloud = named_cloud(name, 0.004)
         for rho_mm, thesis in THESIS_S[name].items():
             cap = jaxzms.zms(cloud, rho_mm / 1000).cell_capacity
             t0 = time.perf_counter()

@@ -22,7 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import RESULTS, save_results, scan_cloud  # noqa: E402
+from _common import RESULTS, named_cloud, save_results  # noqa: E402
 
 from jaxzms import grasp  # noqa: E402
 
@@ -60,7 +60,7 @@ if __name__ == "__main__":
     ]
     fig = plt.figure(figsize=(5 * len(args.scenes), 5))
     for k, name in enumerate(args.scenes):
-        cloud = scan_cloud(name, 0.001)
+        cloud = named_cloud(name, 0.001)
         cfg = dataclasses.replace(base, **per_scene.get(name, {}))
         t0 = time.perf_counter()
         gs = grasp.rank_grasps(cloud, cfg, top_k=10, min_separation=0.01)

@@ -18,7 +18,7 @@ import jax
 from _common import save_results
 
 from jaxzms import Intrinsics, pipeline
-from jaxzms.sim import scan, scene
+from jaxzms.sim import scan, scene_registry
 
 LEAVES_MM = [1, 2, 4, 5, 7]
 THESIS = {  # Table 6.2: time (s) and points per leaf
@@ -40,7 +40,7 @@ if __name__ == "__main__":
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, ref in THESIS.items():
-        s = scene.named(name)
+        s = scene_registry.named_scene(name, layout="grid")
         t0 = time.perf_counter()
         views = scan.render_views([s], cfg)
         render = time.perf_counter() - t0

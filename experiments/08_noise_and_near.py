@@ -21,14 +21,14 @@ from _common import save_results  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from jaxzms import Intrinsics, pipeline  # noqa: E402
-from jaxzms.sim import scan, scene  # noqa: E402
+from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 NOISE = [0.0, 0.04, 0.08, 0.16]
 NEAR = [0.2, 0.5]
 CAN_R, CAN_H, CAN_XY = 0.033, 0.122, (0.4, 0.0)
 
 if __name__ == "__main__":
-    s = scene.single("soda_can")
+    s = scene_registry.named_scene("soda_can")
     truth = s.object_surface(40000, seed=0)
     rel = truth - [CAN_XY[0], CAN_XY[1], 0.0]
     side = np.abs(np.hypot(rel[:, 0], rel[:, 1]) - CAN_R) < 1e-3

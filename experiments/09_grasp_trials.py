@@ -22,11 +22,11 @@ import time
 
 import jax
 import numpy as np
-from _common import RESULTS, save_results, scan_cloud  # noqa: E402
+from _common import RESULTS, named_cloud, save_results  # noqa: E402
 
 from jaxzms import grasp, grasp_trials  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
-from jaxzms.sim import scene as scn  # noqa: E402
+from jaxzms.sim import scene_registry  # noqa: E402
 
 PER_SCENE = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06)."""
@@ -50,9 +50,9 @@ if __name__ == "__main__":
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in args.scenes:
         gcfg = dataclasses.replace(grasp.GraspConfig(), **PER_SCENE.get(name, {}))
-        cloud = scan_cloud(name, 0.001)
+        cloud = named_cloud(name, 0.001)
         gs = grasp.rank_grasps(cloud, gcfg, top_k=args.top_k, min_separation=0.01)
-        sc = scn.single(name)
+        sc = scene_registry.named_scene(name)
         t0 = time.perf_counter()
         tm = tr.build(sc, cfg)
         build_s = time.perf_counter() - t0

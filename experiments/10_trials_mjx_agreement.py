@@ -15,15 +15,15 @@ import time
 
 import mujoco
 import numpy as np
-from _common import save_results, scan_cloud  # noqa: E402
+from _common import named_cloud, save_results  # noqa: E402
 
 from jaxzms import grasp  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
-from jaxzms.sim import scene as scn  # noqa: E402
+from jaxzms.sim import scene_registry  # noqa: E402
 
 if __name__ == "__main__":
     cfg = tr.TrialConfig()
-    gs = grasp.rank_grasps(scan_cloud("soda_can", 0.001), grasp.GraspConfig(), top_k=1)
+    gs = grasp.rank_grasps(named_cloud("soda_can", 0.001), grasp.GraspConfig(), top_k=1)
     p0, r0 = gs.position[0], gs.rotation[0]
     cases = [(f"pad friction {mu:g}", p0, r0, mu) for mu in (0.0, 0.03, 0.04, 0.06, 0.1, 1.0)]
     cases += [(f"{dy * 100:g} cm sideways", p0 + dy * r0[:, 1], r0, 1.0) for dy in (0.02, 0.03, 0.045, 0.06)]
@@ -36,7 +36,7 @@ if __name__ == "__main__":
         mujoco.mju_quat2Mat(m9, q)
         cases.append((f"random turn {k}", p0 + rng.uniform(-0.01, 0.01, 3), m9.reshape(3, 3) @ r0,
                       float(rng.choice([0.05, 0.2, 1.0]))))
-    sc = scn.single("soda_can")
+    sc = scene_registry.named_scene("soda_can")
     tm = tr.build(sc, cfg)
     args = ([c[1] for c in cases], [c[2] for c in cases], None, cfg)
     rc = tr.run_trials(sc, *args, model=tm, pad_friction=[c[3] for c in cases])

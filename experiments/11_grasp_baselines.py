@@ -28,7 +28,7 @@ friction 0.3, +-5 mm / 5 degrees), since the default protocol holds nearly every
 
 Objects: soda_can, cube, mug, bowl (the bowl with its rim settings: voxel 2 mm, rho 8 mm, 1024
 anchors) and an L-shaped bracket the project never saw (an extruded L, 90 x 40 mm foot, 60 mm
-upright, 10 mm thick; written to a temporary OBJ and scanned through `scene.user_object`).
+upright, 10 mm thick; written to a temporary OBJ and scanned through `scene_registry.user_scene`).
 
 Usage:
   python experiments/11_grasp_baselines.py [--objects soda_can cube mug bowl bracket] [--top-k 5]
@@ -55,6 +55,7 @@ from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
+from jaxzms.sim import scene_registry  # noqa: E402
 
 PER_OBJECT = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06 and 09)."""
@@ -88,16 +89,14 @@ def bracket_mesh(folder: Path) -> Path:
 
 def make_scene(name: str, tmp: Path) -> scn.Scene:
     if name == "bracket":
-        return scn.single("l_bracket", mesh_file=scn.user_object(bracket_mesh(tmp)))
-    return scn.single(name)
+        return scene_registry.user_scene(bracket_mesh(tmp))
+    return scene_registry.named_scene(name)
 
 
 def scan_scene(sc: scn.Scene, voxel_size: float = 0.001) -> np.ndarray:
-    """(N, 3) assembled cloud of a scene in base_link (as `_common.scan_cloud`, for any Scene)."""
+    """(N, 3) assembled cloud of a scene in base_link (`sim.scan.scan_cloud`, as `_common.named_cloud`)."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480))
-    views = sim_scan.render_views([sc], cfg)
-    out, _ = pipeline.run_scan_clouds(views.depth, views.poses, voxel_size, 2 * voxel_size, cfg)
-    return out.points[0][: int(out.count[0])]
+    return sim_scan.scan_cloud(sc, cfg, pipeline.ZmsParams(voxel_size, 2 * voxel_size))[1]
 
 
 def separated(order, position, rotation, k: int, min_sep: float) -> np.ndarray:

@@ -19,13 +19,13 @@ from _common import save_results  # noqa: E402
 
 from jaxzms import Intrinsics, grasp, grasp_trials, pipeline  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
-from jaxzms.sim import scan, scene  # noqa: E402
+from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 
 def cloud_of(name: str, near: float, noise_px: float, seed: int = 0):
     """The scan's cloud (1 mm leaf) of a named scene at a near cut-off and noise level."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480), depth_min=near, noise_px=noise_px)
-    views = scan.render_views([scene.named(name)], cfg)
+    views = scan.render_views([scene_registry.named_scene(name, layout="grid")], cfg)
     out, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.002, cfg, seed=seed)
     return out.points[0][: int(out.count[0])]
 
@@ -44,7 +44,7 @@ if __name__ == "__main__":
              "| scene | near (m) | noise (px) | cloud points | success@1 | success@k | failures "
              "(collision / empty / slip / drop) | mean LoCoMo R |", "|---|---|---|---|---|---|---|---|"]
     for name in args.scenes:
-        sc = scene.single(name)
+        sc = scene_registry.named_scene(name)
         tm = tr.build(sc, cfg)
         for near, noise in itertools.product((0.2, 0.5), (0.0, 0.08)):
             cloud = cloud_of(name, near, noise)

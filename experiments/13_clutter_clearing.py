@@ -1,6 +1,6 @@
 """Clutter clearing: settled piles scanned, grasped and emptied one grasp at a time (issue 16.6).
 
-Each world is a settled drop of --objects library objects (`worlds.drop_clutter`, seed s). An
+Each world is a settled drop of --objects library objects (`scene_registry.clutter`, seed s). An
 attempt scans it (thesis poses, 640 x 480), ranks LoCoMo grasps on the assembled cloud and
 executes the best one in C MuJoCo with every object free (`jaxzms.clearing`); what was lifted
 is taken away, the rest settle again, and the bench is scanned anew, until it is empty or three
@@ -23,7 +23,7 @@ from _common import RESULTS, save_results
 
 from jaxzms import clearing
 from jaxzms.gripper import PRESETS
-from jaxzms.sim import worlds
+from jaxzms.sim import scene_registry
 
 SETS = {"fits-2f85": ["soda_can", "cube", "mug", "drill", "door_handle"], "library": None}
 """Object sets: what a 2F-85 can hold in any resting pose (no flat gear or disk, which lie wider
@@ -39,7 +39,7 @@ def run_world(n: int, seed: int, config: clearing.ClearingConfig, names, label: 
         if done.get("objects") == n:
             return done
     t0 = time.perf_counter()
-    scene = worlds.drop_clutter(n, seed, names=names)
+    scene = scene_registry.clutter(n, [seed], names=names)[0]
     run = clearing.clear_bench(scene, config, progress=True)
     clearing.write_clearing(folder, run, scene, {"seed": seed, "wall_s": time.perf_counter() - t0})
     return json.loads(marker.read_text())

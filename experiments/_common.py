@@ -10,7 +10,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
-from jaxzms.sim import scan, scene  # noqa: E402
+from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -27,9 +27,9 @@ def save_results(stem: str, lines: list[str], fig=None, dpi: int = 110) -> None:
     print("\n".join(lines))
 
 
-def scan_cloud(name: str, voxel_size: float, resolution=(640, 480), seed: int = 0) -> np.ndarray:
-    """(N, 3) assembled, voxelised cloud of a named scene in base_link (thesis poses)."""
+def named_cloud(name: str, voxel_size: float, resolution=(640, 480), seed: int = 0) -> np.ndarray:
+    """(N, 3) assembled, voxelised cloud (rho = 2 x voxel) of a named scene in base_link (thesis
+    poses; clutter upright and apart), by the library's one scan function `sim.scan.scan_cloud`."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
-    views = scan.render_views([scene.named(name, seed=seed)], cfg)
-    out, _ = pipeline.run_scan_clouds(views.depth, views.poses, voxel_size, 2 * voxel_size, cfg)
-    return out.points[0][: int(out.count[0])]
+    sc = scene_registry.named_scene(name, seed=seed, layout="grid")
+    return scan.scan_cloud(sc, cfg, pipeline.ZmsParams(voxel_size, 2 * voxel_size))[1]

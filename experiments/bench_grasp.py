@@ -11,13 +11,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 import jax
 import numpy as np
-from _common import scan_cloud
+from _common import named_cloud
 
 from jaxzms import grasp
 
 cfg = grasp.GraspConfig()
 t0 = time.perf_counter()
-clouds = [scan_cloud("clutter", 0.001, seed=s) for s in range(8)]
+clouds = [named_cloud("clutter", 0.001, seed=s) for s in range(8)]
 print("scanned 8 clutters", time.perf_counter() - t0, flush=True)
 clouds = [clouds[i % 8] for i in range(64)]
 rows = {}

@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
-from jaxzms.sim import scan, scene  # noqa: E402
+from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 
 def main() -> None:
@@ -49,7 +49,7 @@ def main() -> None:
     distinct = min(args.render_worlds or biggest, biggest)
     t0 = time.perf_counter()
     views = scan.render_views(
-        [scene.clutter(15, seed) for seed in range(distinct)], cfg, renderer=args.renderer
+        scene_registry.clutter(15, range(distinct), "grid"), cfg, renderer=args.renderer
     )
     render_s = time.perf_counter() - t0
     if distinct < biggest:  # tile the rendered worlds to the biggest batch

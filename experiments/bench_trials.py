@@ -18,13 +18,13 @@ import time
 from pathlib import Path
 
 import mujoco
-from _common import scan_cloud
+from _common import named_cloud
 from bench_kernels import markdown_table
 
 from jaxzms import grasp
 from jaxzms.outputs import environment
 from jaxzms.sim import execution as tr
-from jaxzms.sim import scene as scn
+from jaxzms.sim import scene_registry
 
 
 def main() -> None:
@@ -36,8 +36,8 @@ def main() -> None:
     args = ap.parse_args()
     env = environment()
     cfg = tr.TrialConfig()
-    gs = grasp.rank_grasps(scan_cloud("soda_can", 0.001), grasp.GraspConfig(), top_k=args.grasps)
-    sc = scn.single("soda_can")
+    gs = grasp.rank_grasps(named_cloud("soda_can", 0.001), grasp.GraspConfig(), top_k=args.grasps)
+    sc = scene_registry.named_scene("soda_can")
     tm = tr.build(sc, cfg)
     run = dict(config=cfg, model=tm, trials_per_grasp=args.trials_per_grasp, seed=0)
     c = tr.run_trials(sc, gs.position, gs.rotation, gs.width, **run, backend="mujoco", nthread=os.cpu_count())

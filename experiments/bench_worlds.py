@@ -6,7 +6,7 @@ Stages, each timed on its first call (compiles included) and, for render and clo
   settle       W drops settled to rest: MJX (impl warp) on a GPU, C MuJoCo threads on a CPU
   pool         one MjModel with free copies of every mesh, qpos rows for W x V views
   render       every world x view in one MJX Warp call (GPU), or C MuJoCo rays (CPU)
-  cloud + ZMS  `pipeline.scan_cloud` batched over the worlds (depth stays on the device)
+  cloud + ZMS  `pipeline.views_to_cloud` batched over the worlds (depth stays on the device)
 "poses -> cloud + ZMS" = render + cloud + ZMS, warm: the issue's target is <= 1 s for 256
 worlds x 6 views at 640 x 480 on a GPU.
 

@@ -14,7 +14,7 @@ import time
 from _common import RESULTS
 
 from jaxzms import pipeline, viewer
-from jaxzms.sim import scan, scene
+from jaxzms.sim import scan, scene_registry
 
 if __name__ == "__main__":
     from playwright.sync_api import sync_playwright
@@ -28,7 +28,7 @@ if __name__ == "__main__":
         )
         for name in ("soda_can", "clutter"):
             cfg = pipeline.CloudConfig()
-            views = scan.render_views([scene.named(name)], cfg)
+            views = scan.render_views([scene_registry.named_scene(name, layout="grid")], cfg)
             res, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.002, 0.008, cfg)
             n = int(res.count[0])
             src = viewer.Source(

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms.sim import meshes, scene  # noqa: E402
+from jaxzms.sim import meshes, scene_registry  # noqa: E402
 
 if __name__ == "__main__":
     out = Path(__file__).parent / "objects"
@@ -20,4 +20,4 @@ if __name__ == "__main__":
         v, f = make()
         print(f"{path}: {len(v)} vertices, {len(f)} triangles")
     for name in list(meshes.OBJECTS) + ["clutter"]:
-        print(scene.named(name).save(Path(__file__).parent / f"{name}.xml"))
+        print(scene_registry.named_scene(name, layout="grid").save(Path(__file__).parent / f"{name}.xml"))

@@ -13,8 +13,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
-from jaxzms.grasp_trials import scene_of_scan
 from jaxzms.sim import render, scene, trajectory, trials, worlds
+from jaxzms.sim.scene_registry import scene_of_scan
 from tolerances import (
     FLOAT64_ATOL,
     MJX_SETTLE_ANGLE_DEG,

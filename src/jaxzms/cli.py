@@ -183,23 +183,6 @@ def voxel(
     _console().print(f"{finite:,} points -> {len(down):,} voxels at {voxel_size * 1e3:g} mm: {out}")
 
 
-def _scan_scenes(scene: str, object: Path | None, object_scale: float, worlds: int, seed: int,
-                 layout: str = "drop", clutter_objects: int = 15):
-    from jaxzms.kernels.checks import at_least, capacity
-    from jaxzms.sim import scene as scn
-    from jaxzms.sim import worlds as sim_worlds
-
-    capacity("--worlds", worlds)
-    capacity("--clutter-objects", clutter_objects)
-    at_least("--object-scale", object_scale, strict=True)
-    at_least("--seed", seed)
-    if object is not None:
-        return [scn.single(object.stem, mesh_file=scn.user_object(object, scale=object_scale))] * worlds
-    if scene == "clutter":
-        return sim_worlds.clutter_scenes(layout, clutter_objects, range(seed, seed + worlds))
-    return [scn.single(scene)] * worlds
-
-
 def _warn_blind(views) -> None:
     from jaxzms.sim import scan as sim_scan
 
@@ -287,7 +270,9 @@ def scan(
     t_start = time.perf_counter()
     at_least("--depth-unit", depth_unit)
     _check_separate(export_views, out)
-    scenes = _scan_scenes(scene, object, object_scale, worlds, seed, layout, clutter_objects)
+    from jaxzms.sim import scene_registry
+
+    scenes = scene_registry.cli_scenes(scene, object, object_scale, worlds, seed, layout, clutter_objects)
     settle_s = time.perf_counter() - t_start
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
@@ -684,10 +669,10 @@ def _scan_source(scene: str, radius: float, layout: str = "drop"):
     """A viewer source from a fresh scan of `scene` (1 mm leaf)."""
     from jaxzms import pipeline, viewer
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import worlds as sim_worlds
+    from jaxzms.sim import scene_registry
 
     config = pipeline.CloudConfig()
-    views = sim_scan.render_views([sim_worlds.named_scene(scene, layout=layout)], config)
+    views = sim_scan.render_views([scene_registry.named_scene(scene, layout=layout)], config)
     res, _ = pipeline.run_scan_clouds(views.depth, views.poses, ZmsParams.voxel_size, radius, config)
     n = int(res.count[0])
     return viewer.Source(
@@ -765,15 +750,16 @@ def _trial_scene_and_cloud(scan_dir: Path | None, scene: str, object: Path | Non
     scan's defaults."""
     import json
 
-    from jaxzms import grasp_trials, io
+    from jaxzms import io
     from jaxzms.io.folders import check_complete
+    from jaxzms.sim import scene_registry
 
     if scan_dir is not None:
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
-        return grasp_trials.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
+        return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir)
     from jaxzms.sim import scan as sim_scan
 
-    sc = _scan_scenes(scene, object, object_scale, 1, 0, layout)[0]
+    sc = scene_registry.cli_scenes(scene, object, object_scale, 1, 0, layout)[0]
     views, cloud = sim_scan.scan_cloud(sc)
     _warn_blind(views)
     return sc, cloud, f"scanned {sc.name}"
@@ -966,7 +952,9 @@ def clear(
 
     t0 = time.perf_counter()
     capacity("--max-failures", max_failures)
-    sc = _scan_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
+    from jaxzms.sim import scene_registry
+
+    sc = scene_registry.cli_scenes(scene, None, 1.0, 1, seed, layout, clutter_objects)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=friction)
     config = clearing.ClearingConfig(max_failures=max_failures).with_gripper(gripper, physics)
     run = clearing.clear_bench(sc, config, progress=True)

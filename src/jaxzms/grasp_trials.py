@@ -28,28 +28,6 @@ REPLAY_RATE_HZ = 20.0
 """Trajectory samples kept per second in trajectories.npz."""
 
 
-def scene_of_scan(summary: dict) -> Scene:
-    """The scene a `jaxzms scan` summary.json describes (its objects in the 6-DoF poses they
-    were scanned in, settled clutter included): library meshes by name, a user mesh from the
-    scan's `object` / `object_scale` parameters."""
-    from jaxzms.sim import scene as scn
-
-    objects, params = summary.get("objects"), summary.get("parameters", {})
-    if not objects:
-        raise ValueError("this scan's summary.json lists no objects (is it a `jaxzms scan` folder? "
-                         "`jaxzms cloud` captures have no ground-truth scene to grasp in)")
-    mesh = None
-    if params.get("object"):
-        mesh = scn.user_object(params["object"], scale=float(params.get("object_scale", 1.0)))
-    placed = []
-    for o in objects:
-        path = mesh if mesh is not None else scn.object_dir() / f"{o['name']}.obj"
-        if not Path(path).is_file():
-            raise ValueError(f"object {o['name']!r} of the scan: no mesh {path}")
-        placed.append(scn.PlacedObject.from_json(o, Path(path)))
-    return Scene(summary["scene"], tuple(placed))
-
-
 def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), *, top_k: int | None = None,
                      backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                      pad_friction=None) -> TrialResults:

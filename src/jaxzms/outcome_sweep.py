@@ -43,7 +43,7 @@ class TrialGroup:
 
 def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[TrialGroup]:
     """All groups, scene slowest; 'clutter' becomes 'clutter_<layout>'."""
-    from jaxzms.sim.worlds import scene_label
+    from jaxzms.sim.scene_registry import scene_label
 
     return [TrialGroup(scene_label(s, layout), float(v), float(r))
             for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
@@ -52,9 +52,9 @@ def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[Tr
 def scan_scene(name: str):
     """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import worlds
+    from jaxzms.sim import scene_registry
 
-    sc = worlds.named_scene(name)
+    sc = scene_registry.named_scene(name)
     return sc, sim_scan.scan_cloud(sc)[1]
 
 
@@ -124,7 +124,7 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     sweep --ray`), the groups run as Ray tasks split by scene across the workers, retried where a
     worker dies; the files are the same. Returns {"computed", "skipped", "rows"}.
     """
-    from jaxzms.sim.worlds import scene_names
+    from jaxzms.sim.scene_registry import scene_names
 
     unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:

@@ -5,7 +5,7 @@
       -> assemble the V views -> pass-through x in [0.09, 1.5] -> voxel grid (leaf)
       -> ZMS at rho
 
-`scan_cloud` is pure and jits/vmaps over worlds (a leading axis on depth and poses) and over
+`views_to_cloud` is pure and jits/vmaps over worlds (a leading axis on depth and poses) and over
 the traced leaf and rho; capacities are static arguments chosen on the host (`run_scan`),
 and every stage reports overflow instead of truncating silently.
 """
@@ -86,7 +86,7 @@ class ZmsParams:
 
 
 class ScanCloud(NamedTuple):
-    """Result of `scan_cloud` for one world (leading world axes when vmapped).
+    """Result of `views_to_cloud` for one world (leading world axes when vmapped).
 
     Attributes:
       points: (P, 3) float32, base_link, metres: the assembled, voxelised cloud; zeros past count.
@@ -116,7 +116,7 @@ def stereo_noise(key, depth: jax.Array, config: CloudConfig) -> jax.Array:
     return depth + sigma * jax.random.normal(key, depth.shape, depth.dtype)
 
 
-def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int,
+def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int,
                cell_capacity: int) -> ScanCloud:
     """Views of one world -> assembled, voxelised cloud in base_link, and its ZMS.
 
@@ -146,12 +146,12 @@ def scan_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfi
 def assemble_views(
     points, valid, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int, cell_capacity: int
 ) -> ScanCloud:
-    """Views already in base_link -> the same stages as `scan_cloud` after the transform.
+    """Views already in base_link -> the same stages as `views_to_cloud` after the transform.
 
     Args:
       points: (V, P, 3) base_link, metres (a view's points; padded rows masked).
       valid: (V, P) bool.
-      voxel_size, radius, config, max_points, cell_capacity: as `scan_cloud` (`key` unused: no
+      voxel_size, radius, config, max_points, cell_capacity: as `views_to_cloud` (`key` unused: no
         depth to add noise to).
     """
     pts = jnp.asarray(points, jnp.float32)
@@ -187,7 +187,7 @@ def assemble_views(
 
 
 @functools.cache
-def _batched(config: CloudConfig, max_points: int, cell_capacity: int, stage=scan_cloud):
+def _batched(config: CloudConfig, max_points: int, cell_capacity: int, stage=views_to_cloud):
     fn = functools.partial(stage, config=config, max_points=max_points, cell_capacity=cell_capacity)
     return jax.jit(jax.vmap(fn, in_axes=(0, 0, None, None, 0)))
 
@@ -195,7 +195,7 @@ def _batched(config: CloudConfig, max_points: int, cell_capacity: int, stage=sca
 _COMPILED: dict = {}
 
 
-def compiled_pipeline(config, max_points, cell_capacity, args, stage=scan_cloud):
+def compiled_pipeline(config, max_points, cell_capacity, args, stage=views_to_cloud):
     """(AOT-compiled batched `stage` for these capacities and the shapes of `args`, compile
     seconds: 0 when it was compiled before)."""
     key = (config, max_points, cell_capacity, stage) + tuple(
@@ -212,7 +212,7 @@ def default_cell_capacity(voxel_size: float, radius: float) -> int:
 def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: CloudConfig, *,
                     max_points: int = 1 << 15, cell_capacity: int | None = None, seed: int = 0,
                     max_attempts: int = 6, to_host: bool = True):
-    """Host driver: batched `scan_cloud` over worlds, growing capacities until nothing overflows.
+    """Host driver: batched `views_to_cloud` over worlds, growing capacities until nothing overflows.
 
     Args:
       depth: (B, V, H, W) metres; poses: (B, V, 4, 4).
@@ -228,7 +228,7 @@ def run_scan_clouds(depth, poses, voxel_size: float, radius: float, config: Clou
     """
     args = (np.asarray(depth, np.float32), np.asarray(poses, np.float32), np.float32(voxel_size),
             np.float32(radius), jax.random.split(jax.random.PRNGKey(seed), np.shape(depth)[0]))
-    return _run(scan_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts,
+    return _run(views_to_cloud, args, voxel_size, radius, config, max_points, cell_capacity, max_attempts,
                 to_host)
 
 
@@ -242,7 +242,7 @@ def compile_scan_clouds(config: CloudConfig, max_points: int, cell_capacity: int
             jax.ShapeDtypeStruct((worlds, views, 4, 4), f32),
             jax.ShapeDtypeStruct((), f32), jax.ShapeDtypeStruct((), f32),
             jax.eval_shape(lambda: jax.random.split(jax.random.PRNGKey(0), worlds)))
-    return compiled_pipeline(config, max_points, cell_capacity, args, scan_cloud)[1]
+    return compiled_pipeline(config, max_points, cell_capacity, args, views_to_cloud)[1]
 
 
 def run_point_views(points, valid, voxel_size: float, radius: float, config: CloudConfig, *,

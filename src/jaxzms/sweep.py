@@ -74,7 +74,7 @@ class Group:
 def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0, *,
            layout: str = "drop") -> list[Group]:
     """All groups, in a fixed order (scene slowest); 'clutter' becomes 'clutter_<layout>'."""
-    from jaxzms.sim.worlds import scene_label
+    from jaxzms.sim.scene_registry import scene_label
 
     return [
         Group(scene_label(s, layout), float(v), float(n), float(z), seed)
@@ -229,13 +229,13 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     each scene's share of the whole call, building the scenes (meshes, MjModels) included."""
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import worlds
+    from jaxzms.sim import scene_registry
 
     if not keys:
         return {}
     t0 = time.perf_counter()
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
-    scenes = [worlds.named_scene(name, seed=seed) for name, seed in keys]
+    scenes = [scene_registry.named_scene(name, seed=seed) for name, seed in keys]
     views = sim_scan.render_views(scenes, config, trajectory)
     share = (time.perf_counter() - t0) / len(keys)
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
@@ -370,7 +370,7 @@ overflow; the scene's later groups start from the largest it took)."""
 
 def check_sweep(todo: list[Group], radii, resolution) -> None:
     """Refuse unknown scenes and bad values before anything is written or compiled."""
-    from jaxzms.sim.worlds import scene_names
+    from jaxzms.sim.scene_registry import scene_names
 
     unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:

@@ -1,38 +1,87 @@
-"""Rotation conversions on the host (NumPy), in ROS's quaternion order (x, y, z, w)."""
+"""Every rotation conversion of jaxzms, on the host (NumPy), in one convention: quaternions are
+scalar-first (w, x, y, z), as MuJoCo and viser store them, and act on column vectors.
+
+ROS's (x, y, z, w) order appears only at the edges (grasps.json, tf messages, pose files), by
+`wxyz_of_xyzw` / `xyzw_of_wxyz` around these functions. Matrix -> quaternion and axis-angle are
+MuJoCo's own functions (`mju_mat2Quat`, `mju_axisAngle2Quat`, `mju_quat2Mat`), so a pose handed
+to the physics is the one MuJoCo would compute itself.
+"""
 
 from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 
-def quat_xyzw_to_matrix(q) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) (normalised here) -> (3, 3) rotation matrix."""
-    x, y, z, w = (float(v) for v in q)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
+def quat_to_matrix(quat) -> np.ndarray:
+    """(3, 3) rotation of a quaternion (w, x, y, z), normalised here (ValueError if zero)."""
+    n = float(np.linalg.norm(np.asarray(quat, float)))
     if not n > 0:
         raise ValueError("zero quaternion")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    w, x, y, z = np.asarray(quat, float) / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
 
 
-def matrix_to_quat_xyzw(r: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> unit quaternion (x, y, z, w), Shepperd's method."""
-    t = np.trace(r)
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
-        q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
-        q[i] = s / 4
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-    q = np.asarray(q)
-    q = q / np.linalg.norm(q)
-    return q if q[3] >= 0 else -q
+def matrix_to_quat(rotation) -> np.ndarray:
+    """(4,) unit quaternion (w, x, y, z) of a (3, 3) rotation (MuJoCo's `mju_mat2Quat`)."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rotation, float).ravel())
+    return q
+
+
+def axis_angle_to_matrix(axis, angle: float) -> np.ndarray:
+    """(3, 3) rotation by `angle` radians about the unit `axis` (MuJoCo's conversions)."""
+    q, r = np.zeros(4), np.zeros(9)
+    mujoco.mju_axisAngle2Quat(q, np.asarray(axis, float), float(angle))
+    mujoco.mju_quat2Mat(r, q)
+    return r.reshape(3, 3)
+
+
+def rpy_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF rpy (R = Rz(yaw) Ry(pitch) Rx(roll)) -> quaternion (w, x, y, z)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def random_quat(rng: np.random.Generator) -> np.ndarray:
+    """(4,) a uniformly random unit quaternion (w, x, y, z)."""
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+def wxyz_of_xyzw(q) -> np.ndarray:
+    """ROS order (x, y, z, w) -> (w, x, y, z)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([w, x, y, z])
+
+
+def xyzw_of_wxyz(q) -> np.ndarray:
+    """(w, x, y, z) -> ROS order (x, y, z, w), with w >= 0 (one sign for each rotation)."""
+    w, x, y, z = (float(v) for v in q)
+    out = np.array([x, y, z, w])
+    return out if w >= 0 else -out
+
+
+def quat_xyzw_to_matrix(q) -> np.ndarray:
+    """(3, 3) rotation of a ROS-order quaternion (x, y, z, w)."""
+    return quat_to_matrix(wxyz_of_xyzw(q))
+
+
+def matrix_to_quat_xyzw(rotation) -> np.ndarray:
+    """ROS-order unit quaternion (x, y, z, w), w >= 0, of a (3, 3) rotation."""
+    return xyzw_of_wxyz(matrix_to_quat(rotation))

@@ -29,7 +29,9 @@ import numpy as np
 from jaxzms.capacity import cell_capacity_for
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
-from jaxzms.transforms import matrix_to_quat_xyzw
+from jaxzms.sim import meshes
+from jaxzms.sim import scene as scn
+from jaxzms.transforms import matrix_to_quat
 from jaxzms.util import next_pow2
 
 # viridis at 9 stops (matplotlib's), so the viewer needs no matplotlib
@@ -109,11 +111,6 @@ def load_source(path: Path) -> Source:
                     src.intrinsics = (w, h)
         return src
     return Source(io.read_cloud(path), name=path.stem)
-
-
-def _wxyz(rot: np.ndarray) -> np.ndarray:
-    x, y, z, w = matrix_to_quat_xyzw(rot)
-    return np.array([w, x, y, z])
 
 
 class ViewerApp:
@@ -249,8 +246,8 @@ class ViewerApp:
         src = self.source
         handles = {"/workcell": scene.add_frame("/workcell", show_axes=False)}
         scene.add_frame("/base_link", axes_length=0.1, axes_radius=0.003)
-        scene.add_box("/workcell/bench", color=(150, 120, 90), dimensions=(2.0, 1.0, 1.0),
-                      position=(0.5, 0.0, -0.5), opacity=0.35)
+        scene.add_box("/workcell/bench", color=(150, 120, 90), dimensions=tuple(2 * scn.BENCH_HALF),
+                      position=tuple(scn.BENCH_CENTRE - scn.BASE_IN_WORLD), opacity=0.35)
         if src.camera_poses is not None:
             w, h = src.intrinsics or (640, 480)
             from jaxzms.kernels.camera import Intrinsics
@@ -264,7 +261,7 @@ class ViewerApp:
                     aspect=w / h,
                     scale=0.06,
                     thickness=0.003,
-                    wxyz=_wxyz(pose[:3, :3]),
+                    wxyz=matrix_to_quat(pose[:3, :3]),
                     position=pose[:3, 3],
                     color=(40, 90, 200),
                 )
@@ -288,7 +285,7 @@ class ViewerApp:
                         color=colour,
                         dimensions=tuple(size),
                         position=g.rotation[i] @ centre + g.position[i],
-                        wxyz=_wxyz(g.rotation[i]),
+                        wxyz=matrix_to_quat(g.rotation[i]),
                         opacity=0.5 if i else 0.8,
                     )
         self._handles.update(handles)
@@ -360,7 +357,6 @@ def _arm_points(q) -> np.ndarray:
     """(8, 3) base_link positions along the UR5 at joint angles q: base, each link, tool0, camera."""
     import mujoco
 
-    from jaxzms.sim import scene as scn
 
     model = _arm_model()
     data = mujoco.MjData(model)
@@ -377,7 +373,6 @@ def _arm_points(q) -> np.ndarray:
 
 @functools.cache
 def _arm_model():
-    from jaxzms.sim import scene as scn
 
     return scn.Scene("ur5", ()).model()
 
@@ -452,7 +447,7 @@ def geom_poses(model, qpos) -> tuple[np.ndarray, np.ndarray]:
     mujoco.mj_kinematics(model, data)
     quat = np.zeros((model.ngeom, 4))
     for g in range(model.ngeom):
-        mujoco.mju_mat2Quat(quat[g], data.geom_xmat[g])
+        quat[g] = matrix_to_quat(data.geom_xmat[g].reshape(3, 3))
     return data.geom_xpos.copy(), quat
 
 
@@ -479,13 +474,12 @@ def replay_model(gripper, physics, objects) -> object:
     import mujoco
 
     from jaxzms.sim import gripper_model as gm
-    from jaxzms.sim import physics_objects as po
 
     spec = gm.gripper_spec(gripper, physics)
-    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.0, 0.5, 0.5],
-                            pos=[0.5, 0.0, 0.5], rgba=[0.55, 0.45, 0.35, 0.5])
+    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=scn.BENCH_HALF.tolist(),
+                            pos=scn.BENCH_CENTRE.tolist(), rgba=[0.55, 0.45, 0.35, 0.5])
     for k, (_, mesh_file) in enumerate(objects):
-        v, f = po.load_mesh(mesh_file)
+        v, f = meshes.load_mesh(mesh_file)
         mesh = spec.add_mesh(name=f"object_{k}")
         mesh.uservert = np.asarray(v, np.float64).ravel().tolist()
         mesh.userface = np.asarray(f, np.int32).ravel().tolist()
@@ -577,7 +571,6 @@ def trial_gripper(parameters: dict):
 
 
 def _object_meshes(meta: dict) -> list[tuple[str, Path]]:
-    from jaxzms.sim import scene as scn
 
     out = []
     for o in meta.get("objects", []):

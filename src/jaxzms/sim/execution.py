@@ -40,6 +40,7 @@ from jaxzms.sim import gripper_model as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
+from jaxzms.transforms import axis_angle_to_matrix, matrix_to_quat
 
 FAILURES = ("none", "collision", "empty", "slip", "drop")
 """Outcome strings; "none" is success."""
@@ -197,8 +198,9 @@ def objects_spec(scene: scn.Scene, config: TrialConfig) -> tuple[mujoco.MjSpec, 
     o.impratio = config.impratio
     o.iterations = config.solver_iterations
     o.ls_iterations = config.ls_iterations
-    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=[1.0, 0.5, 0.5],
-                            pos=[0.5, 0.0, 0.5], contype=gm.WORLD_CONTYPE, conaffinity=gm.WORLD_CONAFFINITY,
+    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=scn.BENCH_HALF.tolist(),
+                            pos=scn.BENCH_CENTRE.tolist(), contype=gm.WORLD_CONTYPE,
+                            conaffinity=gm.WORLD_CONAFFINITY,
                             friction=[config.objects.bench_friction, 0.005, 0.0001],
                             solimp=list(config.objects.solimp), group=0,
                             rgba=[0.55, 0.45, 0.35, 1])
@@ -231,7 +233,7 @@ SURFACE_SAMPLES = 4096
 
 def surface_points(mesh_file) -> np.ndarray:
     """(V + SURFACE_SAMPLES, 3) the mesh's vertices and points spread over its faces (seeded)."""
-    v, f = po.load_mesh(mesh_file)
+    v, f = meshes.load_mesh(mesh_file)
     return np.concatenate([v, meshes.sample_surface((v, f), SURFACE_SAMPLES, 0)])
 
 
@@ -320,13 +322,6 @@ def schedule(config: TrialConfig) -> Schedule:
     return Schedule(phases, t, t * config.steps_per_sample)
 
 
-def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation -> MuJoCo quaternion (w, x, y, z)."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, float).ravel())
-    return q
-
-
 def trajectory(position, rotation, config: TrialConfig, sched: Schedule | None = None):
     """Commanded gripper pose and finger command at every step of one trial.
 
@@ -362,7 +357,7 @@ def trajectory(position, rotation, config: TrialConfig, sched: Schedule | None =
             legs = [(first, 1, a), (first + 1, 2, -2 * a), (first + 3, 1, a)]  # (leg index, legs, delta)
             for start, n, delta in legs:
                 out[:, axis] += delta * seg("shake", start * leg, n * leg)
-    quat = np.repeat(_quat_from_matrix(rot)[None], sched.nstep, 0)
+    quat = np.repeat(matrix_to_quat(rot)[None], sched.nstep, 0)
     g, p = config.gripper, config.physics
     t_close = ph["close"][0]
     ctrl = np.clip((t - t_close) * p.close_speed / 2, 0.0, g.stroke / 2)
@@ -392,11 +387,8 @@ def perturb(position, rotation, trials: int, config: TrialConfig, seed: int):
     rots = np.empty((k, trials, 3, 3))
     for i in range(k):
         for j in range(trials):
-            r = np.zeros(9)
-            q = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(q, axis[i, j], angle[i, j])
-            mujoco.mju_quat2Mat(r, q)
-            rots[i, j] = r.reshape(3, 3) @ rotation[i]  # a small turn about the grasp centre
+            # a small turn about the grasp centre
+            rots[i, j] = axis_angle_to_matrix(axis[i, j], angle[i, j]) @ rotation[i]
     return pos.reshape(-1, 3), rots.reshape(-1, 3, 3)
 
 
@@ -410,7 +402,7 @@ def initial_qpos(tm: TrialModel, position, rotation, config: TrialConfig) -> np.
         pre = position[i] - config.pregrasp_distance * rotation[i][:, 2]
         a = tm.gripper_qpos
         q[i, a: a + 3] = pre
-        q[i, a + 3: a + 7] = _quat_from_matrix(rotation[i])
+        q[i, a + 3: a + 7] = matrix_to_quat(rotation[i])
         q[i, tm.finger_qpos] = 0.0
     return q
 

@@ -185,6 +185,15 @@ OBJECTS = {
 """Generators of the thesis's test objects, by name."""
 
 
+def load_mesh(path) -> Mesh:
+    """Vertices (V, 3) float and faces (F, 3) int of an OBJ / STL / PLY file, duplicate
+    vertices merged (trimesh, processed): the one mesh loader of jaxzms."""
+    import trimesh
+
+    mesh = trimesh.load(Path(path), force="mesh", process=True)
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
+
+
 def write_obj(path, mesh: Mesh) -> Path:
     """Write a mesh as Wavefront OBJ (atomically)."""
     v, f = mesh

@@ -25,6 +25,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from jaxzms.sim import meshes
 from jaxzms.sim.gripper_model import WORLD_CONAFFINITY, WORLD_CONTYPE
 
 DENSITY = {
@@ -141,14 +142,6 @@ def mass_properties(vertices, faces, density: float) -> MassProperties:
     return MassProperties(volume=float(vol), mass=float(mass), com=com, inertia=inertia)
 
 
-def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) and faces (F, 3) of a mesh file, duplicate vertices merged (trimesh)."""
-    import trimesh
-
-    mesh = trimesh.load(Path(path), force="mesh", process=True)
-    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
-
-
 def components(vertices, faces) -> list[tuple[np.ndarray, np.ndarray]]:
     """Connected components (faces sharing vertices), each re-indexed."""
     from scipy.sparse import coo_matrix
@@ -232,7 +225,7 @@ def convex_parts(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> list[np
     if cache.is_file():
         with np.load(cache) as z:
             return [z[f"part_{k}"] for k in range(int(z["count"]))]
-    v, f = load_mesh(path)
+    v, f = meshes.load_mesh(path)
     if method == "hull":
         parts = [v]
     else:
@@ -268,7 +261,7 @@ def add_object(spec: mujoco.MjSpec, name: str, mesh_file, pos, quat, *, density:
     Returns:
       the object's mass properties in its mesh frame.
     """
-    v, f = load_mesh(mesh_file)
+    v, f = meshes.load_mesh(mesh_file)
     props = mass_properties(v, f, density)
     body = spec.worldbody.add_body(name=name, pos=list(pos), quat=list(quat))
     body.add_freejoint(name=f"{name}_free")

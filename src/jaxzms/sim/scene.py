@@ -28,6 +28,7 @@ import numpy as np
 
 from jaxzms.io.folders import process_alive
 from jaxzms.sim import meshes
+from jaxzms.transforms import quat_to_matrix, rpy_to_quat
 
 # UR5 (not UR5e) standard DH parameters, metres / radians (Universal Robots' published DH table).
 UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
@@ -56,30 +57,20 @@ CAMERA_MOUNT_XYZ = (0.0, -0.07, 0.01)
 CAMERA_MOUNT_RPY = (0.0, -1.55, -1.55)
 OPTICAL_RPY = (-math.pi / 2, 0.0, -math.pi / 2)
 
-BENCH_TOP_Z = 1.0
+BENCH_CENTRE = np.array([0.5, 0.0, 0.5])
+"""World centre of the bench box, metres: the one definition of the bench (every model, the
+viewer and the pools' parking place read it)."""
+BENCH_HALF = np.array([1.0, 0.5, 0.5])
+"""Half extents of the bench box, metres."""
+BENCH_TOP_Z = float(BENCH_CENTRE[2] + BENCH_HALF[2])
 """World height of the bench top, metres."""
 SINGLE_OBJECT_XY = (0.4, 0.0)  # world
 CLUTTER_REGION = ((0.3, 0.8), (-0.4, 0.4))  # world x, y
-BENCH_XY = ((-0.5, 1.5), (-0.5, 0.5))
+BENCH_XY = tuple((float(c - h), float(c + h)) for c, h in zip(BENCH_CENTRE[:2], BENCH_HALF[:2]))
 """World x and y extent of the bench top (the box of `mjcf`), metres."""
 
 SCENE_GROUPS = (1, 1, 1, 0, 0, 0)
 """Geom groups that rays see: bench, robot, objects (not the camera's own housing)."""
-
-
-def rpy_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF rpy (R = Rz(yaw) Ry(pitch) Rx(roll)) -> MuJoCo quaternion (w, x, y, z)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
-    )
 
 
 def _fmt(values) -> str:
@@ -96,16 +87,6 @@ def _attr(value) -> str:
     """A value as the text of a double-quoted XML attribute (quotes, &, < and > escaped): a
     user's file name or object label may hold any of them."""
     return escape(str(value), {'"': "&quot;"})
-
-
-def quat_to_matrix(quat) -> np.ndarray:
-    """(3, 3) rotation of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -268,7 +249,7 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None, *, free: 
   </asset>
   <worldbody>
     <light pos="0.5 0 3" dir="0 0 -1"/>
-    {_geom("bench", "box", 0, "bench", size="1 0.5 0.5", pos="0.5 0 0.5")}
+    {_geom("bench", "box", 0, "bench", size=_fmt(BENCH_HALF), pos=_fmt(BENCH_CENTRE))}
     <body name="base_link" pos="{_fmt(BASE_IN_WORLD)}">
       <site name="base_link" size="0.01"/>
       {_geom("base_link_geom", "capsule", 1, "robot", size="0.06", fromto="0 0 0.005 0 0 0.06")}
@@ -344,7 +325,7 @@ class Scene:
         """Points sampled on every object's true surface, in base_link (for accuracy checks)."""
         out = []
         for o in self.objects:
-            pts = meshes.sample_surface(load_mesh(o.mesh_file), n_per_object, seed)
+            pts = meshes.sample_surface(meshes.load_mesh(o.mesh_file), n_per_object, seed)
             out.append(o.world_vertices(pts) - BASE_IN_WORLD)
         return np.concatenate(out) if out else np.zeros((0, 3))
 
@@ -363,16 +344,8 @@ def object_dir() -> Path:
     return target
 
 
-def load_mesh(path: Path) -> meshes.Mesh:
-    """Vertices and faces of an OBJ / STL / PLY file (trimesh)."""
-    import trimesh
-
-    mesh = trimesh.load(path, force="mesh")
-    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
-
-
 def footprint_radius(path: Path) -> float:
-    v, _ = load_mesh(path)
+    v, _ = meshes.load_mesh(path)
     return float(np.max(np.linalg.norm(v[:, :2], axis=1)))
 
 
@@ -472,11 +445,3 @@ def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_t
     if len(placed) < n:
         raise ValueError(f"could not place {n} objects without overlap in the region (placed {len(placed)})")
     return Scene(f"clutter{n}_seed{seed}", tuple(placed))
-
-
-def named(name: str, *, seed: int = 0) -> Scene:
-    """A scene by name: an object name (single object) or 'clutter' (15 objects, upright and
-    apart: the grid layout; `worlds.named_scene` gives settled clutter too)."""
-    if name == "clutter":
-        return clutter(15, seed)
-    return single(name)

@@ -34,11 +34,10 @@ from jaxzms.kernels.camera import Intrinsics
 from jaxzms.sim import meshes, render
 from jaxzms.sim import scene as scn
 from jaxzms.sim.execution import TrialConfig, objects_spec
+from jaxzms.transforms import quat_to_matrix, random_quat
 
-BENCH_CENTRE = np.array([0.5, 0.0, 0.5])
-"""World centre of the bench box (`scene.mjcf`'s); a pool parks unused copies inside it."""
-BENCH_HALF = np.array([1.0, 0.5, 0.5])
-"""Half extents of the bench box, m."""
+BENCH_CENTRE, BENCH_HALF = scn.BENCH_CENTRE, scn.BENCH_HALF
+"""The bench box (`scene`'s); a pool parks unused copies inside it."""
 
 LAYOUTS = ("drop", "grid")
 """Clutter layouts: 'drop' (settled, `drop_clutter`), 'grid' (upright, apart: `scene.clutter`)."""
@@ -124,7 +123,7 @@ class SettleConfig:
 @functools.cache
 def mesh_vertices(path: Path) -> np.ndarray:
     """(V, 3) vertices of a mesh file in its own frame, metres (cached by path)."""
-    return scn.load_mesh(Path(path))[0]
+    return meshes.load_mesh(Path(path))[0]
 
 
 def library_files(names=None) -> dict[str, Path]:
@@ -145,12 +144,6 @@ def composition(n: int, seed: int, names: list[str]) -> list[str]:
     return [names[i] for i in rng.integers(len(names), size=n)]
 
 
-def random_quat(rng: np.random.Generator) -> np.ndarray:
-    """(4,) a uniformly random unit quaternion (w, x, y, z)."""
-    q = rng.normal(size=4)
-    return q / np.linalg.norm(q)
-
-
 def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generator,
                config: SettleConfig = SettleConfig()) -> tuple[scn.PlacedObject, ...]:
     """Start poses of a drop: each object turned at random, its bounding circle inside the
@@ -160,7 +153,7 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
         q = random_quat(rng)
-        v = mesh_vertices(files[name]) @ scn.quat_to_matrix(q).T
+        v = mesh_vertices(files[name]) @ quat_to_matrix(q).T
         lo, hi = v.min(0), v.max(0)
         mid = (lo[:2] + hi[:2]) / 2
         r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
@@ -173,7 +166,7 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
                 break
         bottom = max([scn.BENCH_TOP_Z] + [col[3] for col in under]) + config.drop_gap
         columns.append((c[0], c[1], r, bottom + hi[2] - lo[2]))
-        rot = scn.quat_to_matrix(q)
+        rot = quat_to_matrix(q)
         placed.append(scn.PlacedObject(
             name, files[name], (float(c[0] - mid[0]), float(c[1] - mid[1])),
             yaw=math.atan2(rot[1, 0], rot[0, 0]), footprint=float(np.linalg.norm(v[:, :2], axis=1).max()),
@@ -185,7 +178,7 @@ def settled_object(obj: scn.PlacedObject, qpos7) -> scn.PlacedObject:
     """`obj` moved to a free joint's (position, quaternion w x y z), world frame."""
     p, q = np.asarray(qpos7[:3], float), np.asarray(qpos7[3:7], float)
     q = q / np.linalg.norm(q)
-    rot = scn.quat_to_matrix(q)
+    rot = quat_to_matrix(q)
     return dataclasses.replace(obj, xy=(float(p[0]), float(p[1])), z=float(p[2] - scn.BENCH_TOP_Z),
                                yaw=math.atan2(rot[1, 0], rot[0, 0]), quat=tuple(float(x) for x in q))
 
@@ -398,16 +391,6 @@ def drop_clutters_mjx(n: int, seeds, *, names=None, files=None, config: SettleCo
     missing = [s for s in seeds if s not in done]
     raise ValueError(f"clutter of {n} objects, seeds {missing}: no drop came to rest in "
                      f"{config.max_attempts} attempts (MJX)")
-
-
-def clutter_scenes(layout: str, n: int, seeds, *, config: SettleConfig = SettleConfig()) -> list[scn.Scene]:
-    """Clutter worlds of every seed: 'drop' (settled, `drop_clutters`) or 'grid'
-    (`scene.clutter`: upright, apart)."""
-    if layout == "drop":
-        return drop_clutters(n, seeds, config=config)
-    if layout == "grid":
-        return [scn.clutter(n, s) for s in seeds]
-    raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -699,36 +682,3 @@ def render_pool(pool: Pool, scenes, arm, intrinsics: Intrinsics, *, renderer: st
     else:
         raise ValueError(f"renderer must be 'mujoco' or 'warp', got {renderer!r}")
     return depth.reshape(len(scenes), nview, intrinsics.height, intrinsics.width)
-
-
-# --------------------------------------------------------------------------------------------
-# Scenes by name
-
-
-CLUTTER_OBJECTS = 15
-"""Objects in a named clutter scene."""
-
-
-def scene_label(name: str, layout: str = "drop") -> str:
-    """A scene name with its clutter layout made explicit: 'clutter' -> 'clutter_drop' or
-    'clutter_grid'; any other name unchanged (sweeps key their groups by it)."""
-    if layout not in LAYOUTS:
-        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    return f"clutter_{layout}" if name == "clutter" else name
-
-
-def scene_names() -> list[str]:
-    """Every name `named_scene` knows: the library objects, 'clutter', 'clutter_drop', 'clutter_grid'."""
-    return sorted(meshes.OBJECTS) + ["clutter"] + [f"clutter_{k}" for k in LAYOUTS]
-
-
-def named_scene(name: str, *, seed: int = 0, layout: str = "drop") -> scn.Scene:
-    """A scene by name: an object name (one object at the thesis's place), 'clutter'
-    (`CLUTTER_OBJECTS` objects in `layout`, from `seed`), or 'clutter_drop' / 'clutter_grid'
-    (that layout, whatever `layout` says)."""
-    label = scene_label(name, layout)
-    if label.startswith("clutter_") and label[len("clutter_"):] in LAYOUTS:
-        return clutter_scenes(label[len("clutter_"):], CLUTTER_OBJECTS, [seed])[0]
-    if name not in meshes.OBJECTS:
-        raise ValueError(f"unknown scene {name!r}; choose from {scene_names()}")
-    return scn.single(name)

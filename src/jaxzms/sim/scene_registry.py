@@ -1,0 +1,104 @@
+"""Scenes by name: the one path from a name (or a mesh file, or a scan's summary.json) to a
+`Scene`, for the CLI, the experiments and the sweeps.
+
+Names: a library object (`meshes.OBJECTS`: one object at the thesis's place), "clutter"
+(`clutter_objects` objects in a layout: "drop", dropped and settled in the trials' physics,
+or "grid", upright and apart), or "clutter_drop" / "clutter_grid" (that layout, whatever
+`layout` says). A mesh file becomes a one-object scene (`user_scene`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from jaxzms.kernels.checks import at_least, capacity
+from jaxzms.sim import meshes
+from jaxzms.sim import scene as scn
+from jaxzms.sim import worlds as sim_worlds
+
+LAYOUTS = sim_worlds.LAYOUTS
+CLUTTER_OBJECTS = 15
+"""Objects in a named clutter scene."""
+
+
+def scene_label(name: str, layout: str = "drop") -> str:
+    """A scene name with its clutter layout made explicit: 'clutter' -> 'clutter_drop' or
+    'clutter_grid'; any other name unchanged (sweeps key their groups by it)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    return f"clutter_{layout}" if name == "clutter" else name
+
+
+def scene_names() -> list[str]:
+    """Every name `named_scene` knows: the library objects, 'clutter', 'clutter_drop', 'clutter_grid'."""
+    return sorted(meshes.OBJECTS) + ["clutter"] + [f"clutter_{k}" for k in LAYOUTS]
+
+
+def clutter(n: int, seeds, layout: str = "drop", *, names=None, config=None) -> list[scn.Scene]:
+    """Clutter worlds of every seed: 'drop' (settled, `worlds.drop_clutters`, batched) or
+    'grid' (`scene.clutter`: upright, apart); `names`: the objects drawn from (default all)."""
+    config = config or sim_worlds.SettleConfig()
+    if layout == "drop":
+        return sim_worlds.drop_clutters(n, seeds, names=names, config=config)
+    if layout == "grid":
+        return [scn.clutter(n, s, names=names) for s in seeds]
+    raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+
+
+def named_scene(name: str, *, seed: int = 0, layout: str = "drop",
+                clutter_objects: int = CLUTTER_OBJECTS) -> scn.Scene:
+    """A scene by name (see the module docstring)."""
+    return named_scenes(name, worlds=1, seed=seed, layout=layout, clutter_objects=clutter_objects)[0]
+
+
+def named_scenes(name: str, *, worlds: int = 1, seed: int = 0, layout: str = "drop",
+                 clutter_objects: int = CLUTTER_OBJECTS) -> list[scn.Scene]:
+    """`worlds` scenes of a name: clutter from seeds seed, seed + 1, ... (settled in one batch);
+    an object scene repeated."""
+    label = scene_label(name, layout)
+    if label.startswith("clutter_") and label[len("clutter_"):] in LAYOUTS:
+        return clutter(clutter_objects, range(seed, seed + worlds), label[len("clutter_"):])
+    if name not in meshes.OBJECTS:
+        raise ValueError(f"unknown scene {name!r}; choose from {scene_names()}")
+    return [scn.single(name)] * worlds
+
+
+def user_scene(path, *, scale: float = 1.0, name: str | None = None) -> scn.Scene:
+    """One user mesh (.obj, .stl, .ply; metres times `scale`) at the single object's place."""
+    at_least("object scale", scale, strict=True)
+    path = Path(path)
+    return scn.single(name or path.stem, mesh_file=scn.user_object(path, scale=scale))
+
+
+def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0, worlds: int = 1,
+               seed: int = 0, layout: str = "drop",
+               clutter_objects: int = CLUTTER_OBJECTS) -> list[scn.Scene]:
+    """The scenes of the CLI's --scene / --object / --worlds / --seed / --layout /
+    --clutter-objects, checked (errors name the flags)."""
+    capacity("--worlds", worlds)
+    capacity("--clutter-objects", clutter_objects)
+    at_least("--object-scale", object_scale, strict=True)
+    at_least("--seed", seed)
+    if object is not None:
+        return [user_scene(object, scale=object_scale)] * worlds
+    return named_scenes(scene, worlds=worlds, seed=seed, layout=layout, clutter_objects=clutter_objects)
+
+
+def scene_of_scan(summary: dict) -> scn.Scene:
+    """The scene a `jaxzms scan` summary.json describes (its objects in the 6-DoF poses they
+    were scanned in, settled clutter included): library meshes by name, a user mesh from the
+    scan's `object` / `object_scale` parameters."""
+    objects, params = summary.get("objects"), summary.get("parameters", {})
+    if not objects:
+        raise ValueError("this scan's summary.json lists no objects (is it a `jaxzms scan` folder? "
+                         "`jaxzms cloud` captures have no ground-truth scene to grasp in)")
+    mesh = None
+    if params.get("object"):
+        mesh = scn.user_object(params["object"], scale=float(params.get("object_scale", 1.0)))
+    placed = []
+    for o in objects:
+        path = mesh if mesh is not None else scn.object_dir() / f"{o['name']}.obj"
+        if not Path(path).is_file():
+            raise ValueError(f"object {o['name']!r} of the scan: no mesh {path}")
+        placed.append(scn.PlacedObject.from_json(o, Path(path)))
+    return scn.Scene(summary["scene"], tuple(placed))
