@@ -159,7 +159,7 @@ def test_unseen_mesh_by_object_flag(rng, tmp_path):
               "--voxel-size", "0.002", "--out", str(tmp_path / "out")])
     pts = io.read_pcd(tmp_path / "out" / "cloud.pcd")
     placed = scene.user_object(tmp_path / "unseen.stl", workdir=tmp_path)
-    truth = meshes.sample_surface(scene.load_mesh(placed), 200_000) + [0.4, 0.0, 0.0]
+    truth = meshes.sample_surface(meshes.load_mesh(placed), 200_000) + [0.4, 0.0, 0.0]
     dist, _ = cKDTree(truth).query(pts)
     assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
     visible = truth[truth[:, 2] > truth[:, 2].max() - 0.01]  # the top is seen by every view
