@@ -12,7 +12,7 @@ import pytest
 from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_model as gm
-from jaxzms.sim import meshes
+from jaxzms.sim import meshes, rollouts
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
 
@@ -132,7 +132,7 @@ def test_grip_force_is_the_servo_limit(box_scene):
         d.ctrl[:] = ctrl[i]
         d.mocap_pos[0], d.mocap_quat[0] = mp[i], mq[i]
         mujoco.mj_step(m, d)
-    pads = tr.pad_geoms(tm)
+    pads = rollouts.pad_geoms(tm)
     normal = np.zeros(2)
     f = np.zeros(6)
     for c_id in range(d.ncon):

@@ -10,25 +10,26 @@ import numpy as np
 
 from jaxzms.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing, timed_call, usable_rows
 from jaxzms.kernels.checks import positive
+from jaxzms.kernels.neighbours import walk_backend
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
-from jaxzms.kernels.voxel import voxel_down_sample
+from jaxzms.kernels.voxel import voxel_backend, voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
 
 
 @functools.cache
 def _jitted_zms():
-    return jax.jit(zero_moment_shift, static_argnames=("cell_capacity",))
+    return jax.jit(zero_moment_shift, static_argnames=("cell_capacity", "impl"))
 
 
 @functools.cache
 def _jitted_normals():
-    return jax.jit(estimate_normals, static_argnames=("cell_capacity",))
+    return jax.jit(estimate_normals, static_argnames=("cell_capacity", "impl"))
 
 
 @functools.cache
 def _jitted_voxel():
-    return jax.jit(voxel_down_sample, static_argnames=("max_voxels",))
+    return jax.jit(voxel_down_sample, static_argnames=("max_voxels", "impl"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +66,7 @@ class ZmsReport:
         return self.cell_capacity
 
 
-def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsReport:
+def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str = "auto") -> ZmsReport:
     """Exact Zero Moment Shift of a cloud, in one kernel run.
 
     The kernel is exact wherever no grid cell holds more than `cell_capacity` points (cells are
@@ -79,6 +80,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
       radius: rho, metres, > 0.
       valid: optional (N,) bool mask.
       cell_capacity: smallest capacity used.
+      impl: the ball walk (`neighbours.WALK_IMPLS`), resolved here, before the jitted call
+        (`JAXZMS_WALK` overrides it).
 
     Returns:
       ZmsReport (NumPy arrays).
@@ -86,7 +89,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64) -> ZmsRep
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("radius", radius)
-    res, info = _exact_ball_run(_jitted_zms(), pts, radius, valid, cell_capacity, "zms")
+    res, info = _exact_ball_run(_jitted_zms(), pts, radius, valid, cell_capacity, "zms",
+                                impl=walk_backend(len(pts), impl))
     return ZmsReport(res.shift, res.moment, res.count, usable_rows(pts, valid), float(radius),
                      info.capacities.cell_capacity, info.attempts)
 
@@ -109,7 +113,8 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
 
 
-def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64):
+def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64,
+            impl: str = "auto"):
     """Exact PCA normals over the closed radius ball, in one run (capacity as `zms`): NumPy
     `Normals`.
 
@@ -119,22 +124,26 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
       valid: optional (N,) bool mask.
       viewpoint: optional (3,) point to orient the normals towards.
       cell_capacity: smallest capacity used.
+      impl: the ball walk, as `zms`'s.
     """
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("radius", radius)
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
-    return _exact_ball_run(_jitted_normals(), pts, radius, valid, cell_capacity, "normals", viewpoint=vp)[0]
+    return _exact_ball_run(_jitted_normals(), pts, radius, valid, cell_capacity, "normals", viewpoint=vp,
+                           impl=walk_backend(len(pts), impl))[0]
 
 
-def voxel(points, voxel_size: float, *, valid=None) -> np.ndarray:
-    """Voxel-grid downsample on the host: (M, 3) float32 centroids (NumPy)."""
+def voxel(points, voxel_size: float, *, valid=None, impl: str = "auto") -> np.ndarray:
+    """Voxel-grid downsample on the host: (M, 3) float32 centroids (NumPy); `impl`: the grouping
+    (`voxel.VOXEL_IMPLS`), resolved here before the jitted call (`JAXZMS_VOXEL` overrides it)."""
     pts = np.asarray(points)
     _check_cloud(pts, valid)
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
+    choice = voxel_backend(impl)
 
     def attempt(caps: Capacities) -> RunOutcome:
-        out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid))
+        out = jax.device_get(_jitted_voxel()(pts, float(voxel_size), valid=valid, impl=choice))
         return RunOutcome(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")

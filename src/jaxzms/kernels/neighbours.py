@@ -139,11 +139,17 @@ def ball_sums(
     return acc, cnt, truncated
 
 
+WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp")
+"""The ball walks, chosen by the `impl=` argument of `ball_walk` and the kernels above it:
+`xla` (`ball_sums`, per query), `blocked` (the cell-blocked walk of `jaxzms.kernels.fused_walk`
+under `lax.map`), `fused` (the same as one Pallas kernel; GPU, else interpreted), `warp` (one
+Warp kernel, `jaxzms.kernels.warp_walk`; GPU or Warp's CPU backend) or `auto` (see
+`walk_backend`)."""
+
 WALK_ENV = "JAXZMS_WALK"
-"""Environment variable choosing the ball walk: `xla` (`ball_sums`, per query), `blocked` (the
-cell-blocked walk of `jaxzms.kernels.fused_walk` under `lax.map`), `fused` (the same as one
-Pallas kernel; GPU, else interpreted), `warp` (one Warp kernel, `jaxzms.kernels.warp_walk`; GPU or
-Warp's CPU backend) or `auto` (default, see `walk_backend`)."""
+"""Environment variable overriding every `impl=` of the ball walk (one of `WALK_IMPLS`): for
+benchmarks. It is read when a kernel is traced, so set it before the first call (an explicit
+`impl=` is part of a jitted function's cache key; the variable is not)."""
 
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
@@ -151,16 +157,18 @@ and slot table, ~1 MB) then stays in the core's cache, and it beats the per-quer
 it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implementations")."""
 
 
-def walk_backend(num_points: int = 0) -> str:
-    """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk` runs here for a cloud
-    of `num_points` rows (see `WALK_ENV`); `auto` means on GPU warp where warp-lang imports
-    (fastest there: BENCHMARKS.md), else fused where Pallas's Triton backend imports, else xla;
-    on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
-    choice = os.environ.get(WALK_ENV, "auto").lower()
-    if choice not in ("auto", "xla", "blocked", "fused", "warp"):
-        raise ValueError(f"{WALK_ENV}={choice!r}: expected auto, xla, blocked, fused or warp")
+def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
+    """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
+    for a cloud of `num_points` rows (`WALK_ENV`, if set, overrides `impl`); `auto` means on GPU
+    warp where warp-lang imports (the project's choice: no GPU measurement of the Warp walk
+    against the fused Pallas walk exists yet, BENCHMARKS.md), else fused where Pallas's Triton
+    backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
+    choice = (os.environ.get(WALK_ENV) or impl).lower()
+    if choice not in WALK_IMPLS:
+        raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
     if choice == "warp" and not warp_walk.available():
-        raise ValueError(f"{WALK_ENV}=warp needs warp-lang: pip install 'jaxzms[warp]'")
+        raise ValueError(f"the warp ball walk (impl= or {WALK_ENV}) needs warp-lang: "
+                         "pip install 'jaxzms[warp]'")
     if choice != "auto":
         return choice
     if jax.default_backend() == "gpu":
@@ -181,13 +189,15 @@ def _pallas_triton_available() -> bool:
     return hasattr(triton, "CompilerParams")  # what fused_walk uses of it
 
 
-def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False):
+def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False,
+              impl: str = "auto"):
     """`ball_sums` of every point over its own closed ball, back in input order.
 
     On GPU this runs as one Warp kernel (`jaxzms.kernels.warp_walk`, where warp-lang is
     installed) or one fused Pallas kernel of the cell-blocked walk (`jaxzms.kernels.fused_walk`);
     on CPU as the blocked walk under `lax.map` for small clouds and as `ball_sums` (per query)
-    for large ones. Same results; `walk_backend` says which.
+    for large ones. Same results; `impl` picks one (`WALK_IMPLS`; `walk_backend` says which
+    `auto` takes).
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
@@ -196,7 +206,7 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, 
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_sums`;
       rows where `use` is False hold anything.
     """
-    backend = walk_backend(points.shape[0])
+    backend = walk_backend(points.shape[0], impl)
     if backend == "blocked":
         return fused_walk.blocked_ball_walk(points, use, radius, cell_capacity, second=second)
     if backend == "warp":

@@ -94,7 +94,7 @@ def sym3_eig_smallest(cov):
 
 
 def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
-                     max_nn: int | None = None) -> Normals:
+                     max_nn: int | None = None, impl: str = "auto") -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
 
     Args:
@@ -106,15 +106,18 @@ def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, vie
         neighbour cap: the ball itself may hold more).
       viewpoint: optional (3,) point; normals are flipped so that n . (viewpoint - X) >= 0.
       max_nn: the old name of `cell_capacity` (deprecated).
+      impl: the ball walk (`neighbours.WALK_IMPLS`, static).
 
     Returns:
       Normals.
     """
     cell_capacity = renamed_capacity(cell_capacity, max_nn)
-    return ball_features(points, radius, valid=valid, cell_capacity=cell_capacity, viewpoint=viewpoint)[1]
+    return ball_features(points, radius, valid=valid, cell_capacity=cell_capacity, viewpoint=viewpoint,
+                         impl=impl)[1]
 
 
-def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None):
+def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
+                  impl: str = "auto"):
     """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.
 
     Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals
@@ -126,7 +129,8 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
         empty, none = jnp.zeros((0, 3)), jnp.zeros((0,), jnp.int32)
         return (ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none),
                 Normals(empty, jnp.zeros((0,)), none, jnp.zeros((0,), bool), none))
-    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, cell_capacity, second=True)
+    s1, count, truncated, s2 = neighbours.ball_walk(points, use, radius, cell_capacity, second=True,
+                                                    impl=impl)
     shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)

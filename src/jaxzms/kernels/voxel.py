@@ -76,19 +76,25 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
     return scaled.astype(jnp.int32), fits
 
 
-VOXEL_ENV = "JAXZMS_VOXEL"
-"""Environment variable choosing the voxel grid's grouping: `xla` (`xla_voxel_groups`), `warp`
-(`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (default: warp on GPU where
+VOXEL_IMPLS = ("auto", "xla", "warp")
+"""The voxel grid's groupings, chosen by `voxel_down_sample(impl=)`: `xla` (`xla_voxel_groups`),
+`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (warp on GPU where
 warp-lang imports, else xla)."""
 
+VOXEL_ENV = "JAXZMS_VOXEL"
+"""Environment variable overriding every `impl=` of the voxel grid (one of `VOXEL_IMPLS`), for
+benchmarks; read when the kernel is traced."""
 
-def voxel_backend() -> str:
-    """`xla` or `warp`: the grouping that `voxel_down_sample` runs here (see `VOXEL_ENV`)."""
-    choice = os.environ.get(VOXEL_ENV, "auto").lower()
+
+def voxel_backend(impl: str = "auto") -> str:
+    """`xla` or `warp`: the grouping that `voxel_down_sample(impl=impl)` runs here (`VOXEL_ENV`,
+    if set, overrides `impl`)."""
+    choice = (os.environ.get(VOXEL_ENV) or impl).lower()
     if choice not in ("auto", "xla", "warp"):
-        raise ValueError(f"{VOXEL_ENV}={choice!r}: expected auto, xla or warp")
+        raise ValueError(f"voxel grouping {choice!r} (impl= or {VOXEL_ENV}): expected one of {VOXEL_IMPLS}")
     if choice == "warp" and not warp_walk.available():
-        raise ValueError(f"{VOXEL_ENV}=warp needs warp-lang: pip install 'jaxzms[warp]'")
+        raise ValueError(f"the warp voxel grid (impl= or {VOXEL_ENV}) needs warp-lang: "
+                         "pip install 'jaxzms[warp]'")
     if choice == "auto":
         return "warp" if jax.default_backend() == "gpu" and warp_walk.available() else "xla"
     return choice
@@ -120,7 +126,8 @@ def xla_voxel_groups(points, keys, use, max_voxels: int):
     return jnp.maximum(first_of, 0), sums, counts, count
 
 
-def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None) -> VoxelGrid:
+def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
+                      impl: str = "auto") -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
     PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is
@@ -139,6 +146,7 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
         concrete one raises ValueError).
       valid: optional (N,) bool mask of points to use.
       max_voxels: static output capacity M; default N (always enough).
+      impl: the grouping (`VOXEL_IMPLS`, static).
 
     Returns:
       VoxelGrid.
@@ -158,7 +166,7 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
     use = use & fits
-    if voxel_backend() == "warp":
+    if voxel_backend(impl) == "warp":
         first_of, sums, counts, count = warp_voxel.voxel_groups(points, keys, use, m)
     else:
         first_of, sums, counts, count = xla_voxel_groups(points, keys, use, m)

@@ -53,7 +53,7 @@ def nan_where(invalid, *arrays):
 
 
 def zero_moment_shift(
-    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None
+    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None, impl: str = "auto"
 ) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 
@@ -74,6 +74,7 @@ def zero_moment_shift(
         are exact wherever no cell around the point holds more (`flags` has CELL_CUT where one
         did); `jaxzms.capacity.cell_capacity_for` gives one that suffices for a whole cloud.
       max_nn: the old name of `cell_capacity` (deprecated).
+      impl: the ball walk (`neighbours.WALK_IMPLS`; static: "auto" picks by device and size).
 
     Returns:
       ZeroMomentShift.
@@ -85,7 +86,7 @@ def zero_moment_shift(
         empty = jnp.zeros((0, 3), jnp.float32)
         none = jnp.zeros((0,), jnp.int32)
         return ZeroMomentShift(empty, empty, none, jnp.zeros((0,), bool), none)
-    total, count, truncated = neighbours.ball_walk(points, use, radius, cell_capacity)
+    total, count, truncated = neighbours.ball_walk(points, use, radius, cell_capacity, impl=impl)
     shift = jnp.where(use[:, None], total / jnp.maximum(count, 1)[:, None], 0.0)
     moment = jnp.where(use[:, None], points + shift, 0.0)
     shift, moment = nan_where(invalid, shift, moment)

@@ -5,6 +5,9 @@
       -> physics: C MuJoCo `mujoco.rollout` across cores, or one jitted, vmapped MJX function
       -> sampled states -> contacts (C collision on each sample) -> outcome
 
+Modules: `trial_world` (TrialConfig, the compiled model), `rollouts` (the physics backends),
+this one (the scripted trajectory, contacts, outcomes and `run_trials`).
+
 The protocol (`TrialConfig`, every number a field): the gripper waits open at the pre-grasp pose
 `pregrasp_distance` back along the approach while the objects settle; moves along the approach
 onto the grasp pose; closes with the force limit and squeezes; lifts `lift_height` straight up;
@@ -26,245 +29,29 @@ pose; trials 1.. add seeded uniform noise of +-`position_noise` per axis and a r
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import os
 import time
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from jaxzms.gripper import ROBOTIQ_2F85, Gripper
-from jaxzms.sim import gripper_model as gm
-from jaxzms.sim import meshes
-from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
+from jaxzms.sim.rollouts import BACKENDS, geom_friction, simulate
+from jaxzms.sim.trial_world import (
+    PART_BENCH,
+    PART_FINGER1,
+    PART_FINGER2,
+    PART_OBJECT,
+    PART_PALM,
+    TrialConfig,
+    TrialModel,
+    build,
+)
 from jaxzms.transforms import axis_angle_to_matrix, matrix_to_quat
 
 FAILURES = ("none", "collision", "empty", "slip", "drop")
 """Outcome strings; "none" is success."""
-
-
-@dataclasses.dataclass(frozen=True)
-class TrialConfig:
-    """The grasp-trial protocol and its physics (SI units: m, s, rad unless named _deg).
-
-    Attributes:
-      gripper: the gripper geometry (a `jaxzms.gripper` preset).
-      physics: gripper masses, force, servo and pad contact.
-      objects: object density, friction and convex decomposition.
-      timestep: physics step, s.
-      integrator: 'implicitfast' (stable with the stiff servos and welds) or 'euler'.
-      cone: friction cone, 'elliptic' or 'pyramidal'. Elliptic (the true Coulomb cone): MJX's
-        float32 pyramidal cone went NaN while squeezing with pad friction <= 0.01, and both
-        cones hold the seed objects in C MuJoCo. (A colleague saw a 0.05 kg finger sink through
-        a cylinder with elliptic cones at impratio 10; 0.15 kg fingers, pad solref 0.004 and
-        impratio 1 hold: tests/test_execution.py checks the pad force and the opening.)
-      impratio: ratio of frictional to normal constraint impedance (1: MuJoCo's default; higher
-        values made light fingers sink into objects).
-      solver_iterations, ls_iterations: constraint solver (Newton) iteration caps.
-      settle_time: objects settle while the open gripper waits at the pre-grasp pose, s.
-      pregrasp_distance: pre-grasp pose, this far back along the approach (-z of the grasp).
-      approach_speed: mean speed of the approach, m/s.
-      squeeze_time: after the fingers are commanded shut, time to settle the squeeze, s.
-      lift_height: straight up (world z), m; lift_speed: its mean speed, m/s.
-      lift_hold: pause after the lift, s.
-      shake_amplitude: +- along world x, then y, m; shake_speed: peak speed of each stroke, m/s.
-      final_hold: pause at the end, s.
-      sample_dt: states are sampled (contacts judged, trajectories recorded) every this many s.
-      push_tolerance: the target moving more than this during the approach is a push (recorded;
-        a failed trial that was pushed is a collision), m.
-      hold_tolerance: a pad within this distance of the target touches it, m.
-      empty_opening: fingers closed to less than this opening hold nothing (the pads passed the
-        object, whatever they graze), m.
-      min_lift: success needs the target at least this far above its resting height, m.
-      position_noise: +- per axis on the grasp position for trials 1.., m.
-      rotation_noise_deg: largest rotation of the grasp for trials 1.., degrees.
-    """
-
-    gripper: Gripper = ROBOTIQ_2F85
-    physics: gm.GripperPhysics = gm.GripperPhysics()
-    objects: po.ObjectPhysics = po.ObjectPhysics()
-    timestep: float = 0.002
-    integrator: str = "implicitfast"
-    cone: str = "elliptic"
-    impratio: float = 1.0
-    solver_iterations: int = 50
-    ls_iterations: int = 20
-    settle_time: float = 0.2
-    pregrasp_distance: float = 0.10
-    approach_speed: float = 0.2
-    squeeze_time: float = 0.25
-    lift_height: float = 0.20
-    lift_speed: float = 0.2
-    lift_hold: float = 0.2
-    shake_amplitude: float = 0.05
-    shake_speed: float = 0.5
-    final_hold: float = 0.3
-    sample_dt: float = 0.02
-    push_tolerance: float = 0.01
-    hold_tolerance: float = 0.001
-    empty_opening: float = 0.001
-    min_lift: float = 0.10
-    position_noise: float = 0.002
-    rotation_noise_deg: float = 2.0
-
-    def __post_init__(self):
-        for f in ("timestep", "pregrasp_distance", "approach_speed", "lift_speed", "shake_speed",
-                  "sample_dt", "push_tolerance", "hold_tolerance", "empty_opening"):
-            v = getattr(self, f)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"TrialConfig.{f} must be finite and > 0, got {v!r}")
-        for f in ("settle_time", "squeeze_time", "lift_height", "lift_hold", "shake_amplitude",
-                  "final_hold", "min_lift", "position_noise", "rotation_noise_deg"):
-            v = getattr(self, f)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"TrialConfig.{f} must be finite and >= 0, got {v!r}")
-        if self.integrator not in ("implicitfast", "euler"):
-            raise ValueError(f"integrator must be 'implicitfast' or 'euler', got {self.integrator!r}")
-        if self.cone not in ("pyramidal", "elliptic"):
-            raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
-        if self.sample_dt < self.timestep:
-            raise ValueError("sample_dt must be at least one timestep")
-        if self.min_lift > self.lift_height:
-            raise ValueError("min_lift cannot exceed lift_height")
-
-    @property
-    def steps_per_sample(self) -> int:
-        return max(1, round(self.sample_dt / self.timestep))
-
-
-# --------------------------------------------------------------------------------------------
-# The model
-
-
-@dataclasses.dataclass(frozen=True)
-class TrialModel:
-    """A compiled trial world and the indices the runners and the classifier need.
-
-    Attributes:
-      model: the MjModel simulated (no collision margins: MJX meshes allow none).
-      probe: the same model with the gripper's geom margin = hold_tolerance, used only to list
-        the contacts of sampled states (distances within the tolerance are reported).
-      scene: the scene it was built from.
-      gripper_qpos: qpos address of the gripper's free joint (7 values: pos, quat w x y z).
-      finger_qpos: (2,) qpos addresses of the finger slides.
-      object_qpos: (n_objects,) qpos addresses of the objects' free joints.
-      object_body: (n_objects,) body ids.
-      geom_part: (ngeom,) int: 0 other, 1 palm, 2 finger 1, 3 finger 2, 4 bench, 5 + k object k.
-      object_mass: (n_objects,) kg.
-      object_vertices: list of (V, 3) points on each object's surface in its body frame: the
-        mesh vertices and `SURFACE_SAMPLES` points spread over its faces (a box's 8 corners
-        alone put a grasp on its face nearer another object's dense vertices).
-    """
-
-    model: mujoco.MjModel
-    probe: mujoco.MjModel
-    scene: scn.Scene
-    gripper_qpos: int
-    finger_qpos: np.ndarray
-    object_qpos: np.ndarray
-    object_body: np.ndarray
-    geom_part: np.ndarray
-    object_mass: np.ndarray
-    object_vertices: list
-
-    @property
-    def n_objects(self) -> int:
-        return len(self.object_body)
-
-
-PART_PALM, PART_FINGER1, PART_FINGER2, PART_BENCH, PART_OBJECT = 1, 2, 3, 4, 5
-
-_CONE = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
-_INTEGRATOR = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-               "euler": mujoco.mjtIntegrator.mjINT_EULER}
-
-
-def objects_spec(scene: scn.Scene, config: TrialConfig) -> tuple[mujoco.MjSpec, list]:
-    """The MjSpec of the trials' physics without a gripper: `config`'s options, the bench box
-    and the scene's objects as free bodies `object_K` at their poses (settling uses it too, so a
-    settled world rests in the trials' physics).
-
-    Returns:
-      (spec, mass properties of each object).
-    """
-    spec = mujoco.MjSpec()
-    spec.modelname = f"trial_{scene.name}"
-    o = spec.option
-    o.timestep = config.timestep
-    o.integrator = _INTEGRATOR[config.integrator]
-    o.cone = _CONE[config.cone]
-    o.impratio = config.impratio
-    o.iterations = config.solver_iterations
-    o.ls_iterations = config.ls_iterations
-    spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=scn.BENCH_HALF.tolist(),
-                            pos=scn.BENCH_CENTRE.tolist(), contype=gm.WORLD_CONTYPE,
-                            conaffinity=gm.WORLD_CONAFFINITY,
-                            friction=[config.objects.bench_friction, 0.005, 0.0001],
-                            solimp=list(config.objects.solimp), group=0,
-                            rgba=[0.55, 0.45, 0.35, 1])
-    spec.worldbody.add_light(pos=[0.5, 0, 3], dir=[0, 0, -1])
-    props = []
-    for k, obj in enumerate(scene.objects):
-        props.append(po.add_object(spec, f"object_{k}", obj.mesh_file, obj.position, obj.orientation,
-                                   density=config.objects.density_of(obj.name), physics=config.objects))
-    return spec, props
-
-
-def trial_spec(scene: scn.Scene, config: TrialConfig, *, margin: float = 0.0) -> tuple[mujoco.MjSpec, list]:
-    """The MjSpec of a trial world: bench box, the scene's objects as free bodies, the gripper.
-
-    Returns:
-      (spec, mass properties of each object).
-    """
-    spec, props = objects_spec(scene, config)
-    gm.add_gripper(spec, config.gripper, config.physics)
-    if margin > 0:
-        for g in spec.geoms:
-            if g.contype == gm.GRIPPER_CONTYPE:
-                g.margin = margin
-    return spec, props
-
-
-SURFACE_SAMPLES = 4096
-"""Points sampled on each object's faces for `nearest_object` (spacing ~2 mm on a can)."""
-
-
-def surface_points(mesh_file) -> np.ndarray:
-    """(V + SURFACE_SAMPLES, 3) the mesh's vertices and points spread over its faces (seeded)."""
-    v, f = meshes.load_mesh(mesh_file)
-    return np.concatenate([v, meshes.sample_surface((v, f), SURFACE_SAMPLES, 0)])
-
-
-def build(scene: scn.Scene, config: TrialConfig) -> TrialModel:
-    """Compile the trial world of `scene` (see `trial_spec`) and index it."""
-    spec, props = trial_spec(scene, config)
-    model = spec.compile()
-    probe = trial_spec(scene, config, margin=config.hold_tolerance)[0].compile()
-    n = gm.NAMES
-    jid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)  # noqa: E731
-    bid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
-    part = np.zeros(model.ngeom, int)
-    gid = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
-    part[gid("bench")] = PART_BENCH
-    part[gid(n.palm_geom)] = PART_PALM
-    for k in range(2):
-        part[gid(n.pad_geoms[k])] = PART_FINGER1 + k
-        part[gid(n.shank_geoms[k])] = PART_FINGER1 + k
-    obj_body = np.array([bid(f"object_{k}") for k in range(len(scene.objects))], int)
-    for k, b in enumerate(obj_body):
-        part[model.geom_bodyid == b] = PART_OBJECT + k
-    verts = [surface_points(o.mesh_file) for o in scene.objects]
-    return TrialModel(
-        model=model, probe=probe, scene=scene,
-        gripper_qpos=int(model.jnt_qposadr[jid("gripper_free")]),
-        finger_qpos=np.array([model.jnt_qposadr[jid(j)] for j in n.joints], int),
-        object_qpos=np.array([model.jnt_qposadr[jid(f"object_{k}_free")]
-                              for k in range(len(scene.objects))], int),
-        object_body=obj_body, geom_part=part,
-        object_mass=np.array([p.mass for p in props]), object_vertices=verts)
 
 
 # --------------------------------------------------------------------------------------------
@@ -406,161 +193,6 @@ def initial_qpos(tm: TrialModel, position, rotation, config: TrialConfig) -> np.
         q[i, a + 3: a + 7] = matrix_to_quat(rotation[i])
         q[i, tm.finger_qpos] = 0.0
     return q
-
-
-# --------------------------------------------------------------------------------------------
-# Physics backends: both return qpos at every sample, (T, nsample, nq)
-
-
-def pad_geoms(tm: TrialModel) -> np.ndarray:
-    """(2,) geom ids of the two pads."""
-    return np.array([mujoco.mj_name2id(tm.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in gm.NAMES.pad_geoms])
-
-
-def geom_friction(tm: TrialModel, pad_friction) -> np.ndarray:
-    """(T, ngeom, 3) the model's geom friction with each trial's pad sliding friction."""
-    mu = np.asarray([gm.pad_friction(v) for v in np.ravel(pad_friction)], float)
-    out = np.repeat(tm.model.geom_friction[None], len(mu), 0)
-    out[:, pad_geoms(tm), 0] = mu[:, None]
-    return out
-
-
-def simulate_mujoco(tm: TrialModel, qpos0, mocap_pos, mocap_quat, ctrl, config: TrialConfig, *,
-                    friction=None, nthread: int | None = None, batch: int = 32) -> np.ndarray:
-    """C MuJoCo: `mujoco.rollout` over the trials on `nthread` threads (default: every core).
-
-    Args:
-      qpos0: (T, nq); mocap_pos (T, nstep, 3); mocap_quat (T, nstep, 4); ctrl (T, nstep, nu).
-      friction: (T, ngeom, 3) per-trial geom friction (None: the model's).
-      batch: trials per rollout call (bounds the memory of the full state record).
-
-    Returns:
-      (T, nsample, nq) qpos at the end of every sample.
-    """
-    import copy
-
-    from mujoco import rollout
-
-    m = tm.model
-    nthread = nthread or os.cpu_count() or 1
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    cspec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
-             | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
-    qoff = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
-    nstate = mujoco.mj_stateSize(m, full)
-    sps = config.steps_per_sample
-    ntrial, nstep = mocap_pos.shape[:2]
-    out = np.empty((ntrial, nstep // sps, m.nq))
-    models = {}  # one model per distinct friction table
-    if friction is not None:
-        for i in range(ntrial):
-            k = friction[i].tobytes()
-            if k not in models:
-                mi = copy.copy(m)
-                mi.geom_friction[:] = friction[i]
-                models[k] = mi
-    d = datas[0]
-    with rollout.Rollout(nthread=nthread) as runner:
-        for lo in range(0, ntrial, batch):
-            hi = min(ntrial, lo + batch)
-            init = np.empty((hi - lo, nstate))
-            for i in range(lo, hi):
-                mujoco.mj_resetData(m, d)
-                d.qpos[:] = qpos0[i]
-                mujoco.mj_getState(m, d, init[i - lo], full)
-            control = np.concatenate([ctrl[lo:hi], mocap_pos[lo:hi], mocap_quat[lo:hi]], axis=-1)
-            ms = m if friction is None else [models[friction[i].tobytes()] for i in range(lo, hi)]
-            state, _ = runner.rollout(ms, datas, init, control, control_spec=cspec)
-            out[lo:hi] = state[:, sps - 1:: sps, qoff: qoff + m.nq]
-    return out
-
-
-def model_key(m: mujoco.MjModel) -> str:
-    """SHA-256 of a model's binary (MJB): equal for models compiled from the same spec."""
-    import hashlib
-
-    buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
-    mujoco.mj_saveModel(m, None, buf)
-    return hashlib.sha256(buf.tobytes()).hexdigest()
-
-
-_MJX_CACHE: dict = {}
-"""Jitted MJX rollouts by (model_key, steps_per_sample): a rebuilt scene does not recompile."""
-
-
-MJX_CONTACTS_PER_WORLD = 128
-"""Contacts MJX impl "warp" allocates per trial world (and 4x as many constraint rows): the
-pads, fingers and palm against the object's convex parts and the bench, with room to spare (48,
-the default, overflowed and changed outcomes)."""
-
-
-def mjx_rollout_fn(m: mujoco.MjModel, steps_per_sample: int, impl: str = "jax", nworld: int = 1,
-                   per_world_friction: bool = True):
-    """The jitted, vmapped MJX trial rollout of model `m`, cached.
-
-    fn(geom_friction (T, ngeom, 3), qpos0 (T, nq), ctrl (T, nstep, nu), mocap_pos (T, nstep, 3),
-    mocap_quat (T, nstep, 4)) -> (T, nstep / steps_per_sample, nq) qpos at every sample, float32.
-    Each trial is one world of the batch: its own start state, trajectory and (with
-    `per_world_friction`) pad friction. impl "warp" (MuJoCo Warp: GPU, or Warp's CPU backend)
-    allocates `MJX_CONTACTS_PER_WORLD` contacts for each of `nworld` worlds.
-    """
-    key = (model_key(m), steps_per_sample, impl, nworld if impl == "warp" else 0, per_world_friction)
-    if key in _MJX_CACHE:
-        return _MJX_CACHE[key]
-    import jax
-
-    from jaxzms.sim.render import quiet_mjx
-
-    mjx = quiet_mjx()
-    mx = mjx.put_model(m, impl=impl)
-    ncon = MJX_CONTACTS_PER_WORLD
-    sizes = {"naconmax": nworld * ncon, "njmax": 4 * ncon} if impl == "warp" else {}
-
-    def one(friction, qpos0, ctrl, mocap_pos, mocap_quat):
-        mw = mx.replace(geom_friction=friction) if per_world_friction else mx
-        d = mjx.make_data(m, impl=impl, **sizes).replace(qpos=qpos0)
-
-        def step(d, u):
-            c, mp, mq = u
-            d = d.replace(ctrl=c, mocap_pos=mp[None], mocap_quat=mq[None])
-            return mjx.step(mw, d), None
-
-        def sample(d, us):
-            d, _ = jax.lax.scan(step, d, us)
-            return d, d.qpos
-
-        us = jax.tree.map(lambda a: a.reshape(-1, steps_per_sample, *a.shape[1:]),
-                          (ctrl, mocap_pos, mocap_quat))
-        _, qs = jax.lax.scan(sample, d, us)
-        return qs
-
-    fn = jax.jit(jax.vmap(one))
-    _MJX_CACHE[key] = fn
-    return fn
-
-
-def simulate_mjx(tm: TrialModel, qpos0, mocap_pos, mocap_quat, ctrl, config: TrialConfig, *,
-                 friction=None, batch: int | None = None, impl: str = "jax") -> np.ndarray:
-    """MJX: one jitted function runs all trials at once (vmap over trials).
-
-    Args and returns as `simulate_mujoco`; `batch` splits very many trials into calls of this
-    size (the last padded by repeating its last trial, so it compiles once); impl "jax" or
-    "warp" (MuJoCo Warp). float32 physics.
-    """
-    ntrial = len(qpos0)
-    batch = batch or ntrial
-    fn = mjx_rollout_fn(tm.model, config.steps_per_sample, impl, nworld=batch,
-                        per_world_friction=friction is not None)
-    if friction is None:
-        friction = np.repeat(tm.model.geom_friction[None], ntrial, 0)
-    outs = []
-    f32 = np.float32
-    for lo in range(0, ntrial, batch):
-        idx = np.minimum(np.arange(lo, lo + batch), ntrial - 1)
-        q = fn(*(np.asarray(a[idx], f32) for a in (friction, qpos0, ctrl, mocap_pos, mocap_quat)))
-        outs.append(np.asarray(q, float)[: min(batch, ntrial - lo)])
-    return np.concatenate(outs)
 
 
 # --------------------------------------------------------------------------------------------
@@ -792,8 +424,6 @@ def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
     return best
 
 
-BACKENDS = ("mujoco", "mjx", "mjx-warp")
-"""Trial backends: C MuJoCo's rollout on every core, MJX impl "jax", MJX impl "warp"."""
 
 
 def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialConfig = TrialConfig(), *,
@@ -846,12 +476,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
         mu = np.broadcast_to(np.asarray(pad_friction, float), (len(position),))
         friction = geom_friction(tm, np.repeat(mu, trials_per_grasp))
     t0 = time.perf_counter()
-    if backend == "mujoco":
-        qpos = simulate_mujoco(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction,
-                               nthread=nthread, batch=batch or 32)
-    else:
-        qpos = simulate_mjx(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, friction=friction, batch=batch,
-                            impl="warp" if backend == "mjx-warp" else "jax")
+    qpos = simulate(tm, qpos0, mocap_pos, mocap_quat, ctrl, config, backend=backend, friction=friction,
+                    nthread=nthread, batch=batch)
     wall = time.perf_counter() - t0
     t1 = time.perf_counter()
     target = nearest_object(tm, pos_w)

@@ -33,7 +33,8 @@ import numpy as np
 from jaxzms.kernels.camera import Intrinsics
 from jaxzms.sim import meshes, render
 from jaxzms.sim import scene as scn
-from jaxzms.sim.execution import TrialConfig, objects_spec
+from jaxzms.sim.contact_buffers import Buffers, run_with_buffers, warp_counts
+from jaxzms.sim.trial_world import TrialConfig, objects_spec
 from jaxzms.transforms import quat_to_matrix, random_quat
 
 BENCH_CENTRE, BENCH_HALF = scn.BENCH_CENTRE, scn.BENCH_HALF
@@ -438,46 +439,55 @@ CONTACTS_PER_OBJECT = 40
 had ~285 contacts in C MuJoCo: ~19 per object)."""
 
 
+def settle_buffers(objects: int) -> Buffers:
+    """The first Warp buffers of a settle of up to `objects` active bodies per world."""
+    ncon = CONTACTS_PER_OBJECT * objects + 32
+    return Buffers(ncon, 4 * ncon)
+
+
 def mjx_settle_fn(model: mujoco.MjModel, radius, config: SettleConfig, impl: str, *, nworld: int = 1,
-                  objects: int = 1):
+                  objects: int = 1, buffers: Buffers | None = None):
     """Jitted, vmapped MJX settling of `model` (free bodies only, e.g. `settle_model`), cached.
 
-    fn(qpos0 (W, nq), active (W, S)) -> (qpos (W, C, nq), speed (W, C), com (W, C, S, 3)) at
-    each of the C checks: positions, the fastest active body over the steps since the check
-    before (bound |v| + |w| r, r = `radius` (S,)), centres of mass. Inactive bodies are held at
-    their start pose with zero velocity after every step. impl "warp" allocates contacts and
-    constraint rows for `nworld` worlds of up to `objects` active bodies.
+    fn(qpos0 (W, nq), active (W, S)) -> (qpos (W, C, nq), speed (W, C), com (W, C, S, 3),
+    counts (W, C, 2)) at each of the C checks: positions, the fastest active body over the
+    steps since the check before (bound |v| + |w| r, r = `radius` (S,)), centres of mass, the
+    most Warp contacts and constraint rows of those steps (`contact_buffers.warp_counts`).
+    Inactive bodies are held at their start pose with zero velocity after every step. impl
+    "warp" allocates `buffers` (default `settle_buffers(objects)`) for `nworld` worlds.
     """
     import jax
     import jax.numpy as jnp
 
-    from jaxzms.sim.execution import model_key
+    from jaxzms.sim.rollouts import model_key
 
-    key = (model_key(model), config, impl, np.asarray(radius).tobytes(), nworld, objects)
+    buffers = buffers or settle_buffers(objects)
+    key = (model_key(model), config, impl, np.asarray(radius).tobytes(), nworld, buffers)
     if key in _MJX_SETTLE:
         return _MJX_SETTLE[key]
     mjx = render.quiet_mjx()
     mx = mjx.put_model(model, impl=impl)
     r = jnp.asarray(radius, jnp.float32)
 
-    ncon = CONTACTS_PER_OBJECT * objects + 32
-    sizes = {"naconmax": nworld * ncon, "njmax": 4 * ncon} if impl == "warp" else {}
+    sizes = buffers.sizes(nworld) if impl == "warp" else {}
 
     def one(qpos0, active):
         d = mjx.make_data(model, impl=impl, **sizes).replace(qpos=qpos0)
         aq, av = jnp.repeat(active, 7), jnp.repeat(active, 6)
 
         def step(carry, _):
-            d, top = carry
+            d, top, counts = carry
             d = mjx.step(mx, d)
+            counts = jnp.maximum(counts, warp_counts(d))
             d = d.replace(qpos=jnp.where(aq, d.qpos, qpos0), qvel=jnp.where(av, d.qvel, 0.0))
             v = d.qvel.reshape(-1, 6)
             speed = jnp.linalg.norm(v[:, :3], axis=1) + jnp.linalg.norm(v[:, 3:], axis=1) * r
-            return (d, jnp.maximum(top, jnp.max(jnp.where(active, speed, 0.0)))), None
+            return (d, jnp.maximum(top, jnp.max(jnp.where(active, speed, 0.0))), counts), None
 
         def check(d, _):
-            (d, top), _ = jax.lax.scan(step, (d, jnp.float32(0.0)), None, length=config.steps_per_check)
-            return d, (d.qpos, top, d.xipos[1:])
+            zero = (jnp.float32(0.0), jnp.zeros(2, jnp.int32))
+            (d, top, counts), _ = jax.lax.scan(step, (d, *zero), None, length=config.steps_per_check)
+            return d, (d.qpos, top, d.xipos[1:], counts)
 
         return jax.lax.scan(check, d, None, length=config.checks)[1]
 
@@ -518,10 +528,16 @@ def settle_mjx(drops, config: SettleConfig = SettleConfig(), *, impl: str | None
               for (f, n), p in zip(slots, start[0])]
     model = settle_model(parked, config)
     radius = reach(parked)
-    fn = mjx_settle_fn(model, radius, config, impl, nworld=len(drops),
-                       objects=max((len(d) for d in drops), default=1))
-    qpos, speed, com = (np.asarray(a, float) for a in fn(start.reshape(len(drops), -1).astype(np.float32),
-                                                           active))
+    objects = max((len(d) for d in drops), default=1)
+    qpos0 = start.reshape(len(drops), -1).astype(np.float32)
+
+    def call(buffers):  # the contact counts checked after the call: grown and rerun on overflow
+        *out, counts = mjx_settle_fn(model, radius, config, impl, nworld=len(drops), objects=objects,
+                                     buffers=buffers)(qpos0, active)
+        return out, counts
+
+    out, _ = run_with_buffers(call, settle_buffers(objects), len(drops), what="MJX-Warp settling")
+    qpos, speed, com = (np.asarray(a, float) for a in out)
     times = (np.arange(config.checks) + 1) * config.steps_per_check * config.trial.timestep
     return [read_world(drop, assign[w], qpos[w], speed[w], com[w], times, config, f"mjx-{impl}")
             for w, drop in enumerate(drops)]
