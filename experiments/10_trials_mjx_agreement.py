@@ -20,6 +20,7 @@ from _common import named_cloud, save_results  # noqa: E402
 from jaxzms import grasp  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
+from jaxzms.transforms import axis_angle_to_matrix  # noqa: E402
 
 if __name__ == "__main__":
     cfg = tr.TrialConfig()
@@ -31,10 +32,8 @@ if __name__ == "__main__":
     rng = np.random.default_rng(1)
     for k in range(7):
         axis = rng.normal(size=3)
-        q, m9 = np.zeros(4), np.zeros(9)
-        mujoco.mju_axisAngle2Quat(q, axis / np.linalg.norm(axis), np.radians(rng.uniform(-15, 15)))
-        mujoco.mju_quat2Mat(m9, q)
-        cases.append((f"random turn {k}", p0 + rng.uniform(-0.01, 0.01, 3), m9.reshape(3, 3) @ r0,
+        turn = axis_angle_to_matrix(axis / np.linalg.norm(axis), np.radians(rng.uniform(-15, 15)))
+        cases.append((f"random turn {k}", p0 + rng.uniform(-0.01, 0.01, 3), turn @ r0,
                       float(rng.choice([0.05, 0.2, 1.0]))))
     sc = scene_registry.named_scene("soda_can")
     tm = tr.build(sc, cfg)

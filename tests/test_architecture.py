@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import re
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,8 @@ LAYERS = {
     "io": 1, "capacity": 1, "shapes": 1,
     "host": 2, "gripper": 3, "pipeline": 3,
     "sim": 4, "grasp": 4, "grasping": 4, "outputs": 4,
-    "sweep": 5, "viewer": 5, "grasp_trials": 5, "outcome_sweep": 5, "distributed": 5, "clearing": 5,
+    "sweep": 5, "viewer": 5, "replay": 5, "jobs": 5, "grasp_trials": 5, "outcome_sweep": 5, "distributed": 5,
+    "clearing": 5,
     "cli": 6,
 }
 """Each top-level module or package of jaxzms and its layer: a module imports only its own
@@ -176,7 +178,7 @@ def test_cli_defaults_are_the_config_classes_defaults():
     for cls in (CloudConfig, ZmsParams, GraspConfig):
         parsed = tyro.cli(cls, args=[], config=(tyro.conf.OmitArgPrefixes,))
         assert _fields(parsed) == _fields(cls), cls.__name__
-    parsed = tyro.cli(GraspConfig, args=["--gripper", "2f140", "--friction", "0.5", "--top-k", "3"],
+    parsed = tyro.cli(GraspConfig, args=["--gripper", "2f140", "--friction-cone", "0.5", "--top-k", "3"],
                       config=(tyro.conf.OmitArgPrefixes,))
     assert parsed.gripper.name == "robotiq-2f140" and parsed.friction == 0.5 and parsed.top_k == 3
 
@@ -190,7 +192,8 @@ def test_trial_defaults_follow_the_grasp_and_gripper_configs():
     assert params["top_k"].default == GraspConfig().top_k
     assert params["gripper"].default == GraspConfig().gripper
     assert params["grip_force"].default == GripperPhysics().grip_force
-    assert params["friction"].default == GripperPhysics().pad_friction
+    assert params["pad_friction"].default == GripperPhysics().pad_friction
+    assert params["voxel_size"].default == GraspConfig().voxel_size and params["radius"].default == 0.016
 
 
 def test_sweep_defaults_follow_the_cloud_config():
@@ -200,3 +203,84 @@ def test_sweep_defaults_follow_the_cloud_config():
     params = inspect.signature(cli.sweep).parameters
     assert params["near"].default == (CloudConfig().depth_min,)
     assert params["noise_px"].default == (CloudConfig().noise_px,)
+
+
+MAX_MODULE_LINES = 700
+MAX_CLI_LINES = 600
+CLI_MODULES = ("cli.py",)
+"""The command line's modules (parsing and printing only): every job is in the library."""
+
+
+def test_no_module_is_longer_than_the_cap():
+    long = [f"{p.relative_to(ROOT)}: {n} lines" for p in _sources(SRC)
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]
+    assert not long, "\n".join(long)
+
+
+def test_the_cli_only_parses_and_prints():
+    """Under MAX_CLI_LINES in all, and no computation: no NumPy, no jax.numpy, no kernels but
+    the argument checks (the jobs are library functions: `jaxzms.jobs` and the rest)."""
+    paths = [SRC / m for m in CLI_MODULES]
+    assert sum(len(p.read_text().splitlines()) for p in paths) < MAX_CLI_LINES
+    wrong = []
+    for path in paths:
+        for target, _, line in _imports(ast.parse(path.read_text()), "jaxzms.cli"):
+            computes = target.split(".")[0] in ("numpy", "scipy") or target.startswith("jax.numpy")
+            if computes or (target.startswith("jaxzms.kernels") and target != "jaxzms.kernels.checks"):
+                wrong.append(f"{path.name}:{line} imports {target}")
+    assert not wrong, "\n".join(wrong)
+
+
+ROTATION_NAME = re.compile(r"(^|_)(quat|rpy|slerp)(_|$)|axis_angle")
+ROTATION_CALLS = ("mju_mat2Quat", "mju_quat2Mat", "mju_axisAngle2Quat", "mju_euler2Quat", "mju_mulQuat")
+
+
+def test_rotation_conversions_live_in_one_module():
+    wrong = []
+    for folder in ("src", "experiments", "scenes"):
+        for path in _sources(ROOT / folder):
+            if path == SRC / "transforms.py":
+                continue
+            tree = ast.parse(path.read_text())
+            for node in ast.walk(tree):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and ROTATION_NAME.search(
+                        node.name):
+                    wrong.append(f"{path.relative_to(ROOT)}:{node.lineno} defines {node.name}")
+                if isinstance(node, ast.Attribute) and node.attr in ROTATION_CALLS:
+                    wrong.append(f"{path.relative_to(ROOT)}:{node.lineno} calls {node.attr}")
+            for target, _, line in _imports(tree, path.stem):
+                if target.startswith("scipy.spatial.transform"):
+                    wrong.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert not wrong, "\n".join(wrong)
+
+
+SCENE_MAKERS = {"single", "clutter", "drop_clutter", "drop_clutters", "drop_clutters_mjx", "user_object",
+                "named", "named_scene", "clutter_scenes"}
+SCENE_MODULES = ("jaxzms.sim.scene", "jaxzms.sim.worlds")
+SCENE_HOMES = ("src/jaxzms/sim/scene.py", "src/jaxzms/sim/worlds.py", "src/jaxzms/sim/scene_registry.py")
+SCENE_EXEMPT = {"experiments/bench_worlds.py": "times the settling functions themselves"}
+
+
+def test_the_scene_registry_is_the_only_path_to_a_scene():
+    """Outside the scene modules, src, experiments and scenes/ get scenes from
+    `jaxzms.sim.scene_registry`, never from scene.single / clutter / worlds.drop_clutter ..."""
+    wrong = []
+    for folder in ("src", "experiments", "scenes"):
+        for path in _sources(ROOT / folder):
+            where = str(path.relative_to(ROOT))
+            if where in SCENE_HOMES or where in SCENE_EXEMPT:
+                continue
+            tree = ast.parse(path.read_text())
+            aliases = set()
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.module == "jaxzms.sim":
+                    aliases |= {a.asname or a.name for a in node.names if a.name in ("scene", "worlds")}
+                elif isinstance(node, ast.ImportFrom) and node.module in SCENE_MODULES:
+                    wrong += [f"{where}:{node.lineno} imports {a.name}" for a in node.names
+                              if a.name in SCENE_MAKERS]
+            for node in ast.walk(tree):
+                f = node.func if isinstance(node, ast.Call) else None
+                if (isinstance(f, ast.Attribute) and f.attr in SCENE_MAKERS and isinstance(f.value, ast.Name)
+                        and f.value.id in aliases):
+                    wrong.append(f"{where}:{node.lineno} calls {f.value.id}.{f.attr}")
+    assert not wrong, "\n".join(wrong)

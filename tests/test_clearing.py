@@ -59,8 +59,9 @@ def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
     first, second = (np.array([a.grasp_x_m, a.grasp_y_m, a.grasp_z_m]) for a in run.attempts)
     assert np.linalg.norm(first - second) > clearing.AVOID_RADIUS  # not the grasp that slipped
     assert [o.name for o in run.remaining.objects] == ["soda_can"]
-    out = clearing.write_clearing(tmp_path / "none", run, scene)
-    text = (out / "summary.json").read_text()
+    doc = clearing.write_clearing(tmp_path / "none", run, scene)
+    text = (tmp_path / "none" / "summary.json").read_text()
+    assert json.loads(text) == json.loads(json.dumps(doc))
     assert "NaN" not in text and json.loads(text)["attempts_per_cleared"] is None  # strict JSON
 
 

@@ -70,8 +70,8 @@ def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
 def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, tmp_path):
     from jaxzms import io
     from jaxzms.grasp_trials import trials_table
+    from jaxzms.replay import Replay
     from jaxzms.sim import scene as scn
-    from jaxzms.viewer import Replay
 
     box = shapes.box(20000, (0.05, 0.05, 0.08), center=(0.4, 0.0, 0.04), seed=3)
     gs = rank_grasps(box, CFG, grasp_type=toy)

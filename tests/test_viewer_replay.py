@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxzms import cli, grasp_trials, viewer
+from jaxzms import cli, grasp_trials, replay, viewer
 from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_model as gm
@@ -75,7 +75,7 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def app(folder):
-    a = viewer.ReplayApp(viewer.load_replay(folder), port=_free_port())
+    a = viewer.ReplayApp(replay.load_replay(folder), port=_free_port())
     yield a
     a.stop()
 
@@ -87,8 +87,8 @@ def _show(app, t, s):
 
 
 def test_trial_folder_is_recognised_and_loaded(folder, tmp_path):
-    assert viewer.is_trial_folder(folder) and not viewer.is_trial_folder(tmp_path)
-    rep = viewer.load_replay(folder)
+    assert replay.is_trial_folder(folder) and not replay.is_trial_folder(tmp_path)
+    rep = replay.load_replay(folder)
     with np.load(folder / "trajectories.npz") as z:
         assert rep.gripper_pose.shape == z["gripper_pose"].shape and rep.object_pose.shape[2] == 1
     with open(folder / "trials.csv", newline="") as f:
@@ -125,7 +125,7 @@ def test_colours_follow_trials_csv_and_the_controls_change_the_drawing(app, fold
     n = len(app.replay.time)
     for t in (0, 1, 0):
         _show(app, t, n - 1)
-        want = viewer.SUCCESS_RGB if success[t] else viewer.FAILURE_RGB
+        want = replay.SUCCESS_RGB if success[t] else replay.FAILURE_RGB
         assert tuple(app.handles["palm"].color) == want and tuple(app.handles["finger_1_shank"].color) == want
         assert ("success" if success[t] else "failure: empty") in app.gui_status.content
     _show(app, 0, 0)
@@ -179,7 +179,7 @@ def test_geom_meshes_of_primitives_span_their_sizes():
         <geom name="pill" type="capsule" size="0.01 0.04"/>
         <geom name="can" type="cylinder" size="0.03 0.05"/></body></worldbody></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)
-    got = {m.name: m for m in viewer.geom_meshes(model, model.qpos0)}
+    got = {m.name: m for m in replay.geom_meshes(model, model.qpos0)}
     assert set(got) == {"box", "ball", "pill", "can"}
     ext = {k: np.ptp(m.vertices, axis=0) for k, m in got.items()}
     np.testing.assert_allclose(ext["box"], [0.02, 0.04, 0.06], atol=1e-9)

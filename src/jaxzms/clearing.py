@@ -15,7 +15,6 @@ import dataclasses
 import math
 import time
 import warnings
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -285,8 +284,9 @@ def plot(run: Clearing, initial: scn.Scene, path) -> None:
     plt.close(fig)
 
 
-def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | None = None) -> Path:
-    """attempts.csv, clearing.png and summary.json (the completion marker) as one staged folder."""
+def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | None = None) -> dict:
+    """attempts.csv, clearing.png and summary.json (the completion marker) as one staged folder;
+    returns summary.json's document."""
     import csv
 
     with staged_folder(out_dir) as stage:
@@ -296,5 +296,6 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
             w.writerow(ATTEMPT_COLUMNS)
             for a in run.attempts:
                 w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in a])
-        write_json(stage / "summary.json", {**summarize(run, initial), **(extra or {})})
-    return Path(out_dir)
+        summary = {**summarize(run, initial), **(extra or {})}
+        write_json(stage / "summary.json", summary)
+    return summary

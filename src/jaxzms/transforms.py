@@ -64,6 +64,21 @@ def random_quat(rng: np.random.Generator) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def slerp(q0, q1, a: float) -> np.ndarray:
+    """Spherical interpolation from q0 (a = 0) to q1 (a = 1) along the shorter arc (normalised
+    inputs; a near-parallel pair is interpolated linearly). Either quaternion order works, the
+    same for both arguments."""
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    d = float(q0 @ q1)
+    if d < 0:
+        q1, d = -q1, -d
+    if d > 0.9995:
+        q = q0 + a * (q1 - q0)
+        return q / np.linalg.norm(q)
+    th = math.acos(d)
+    return (math.sin((1 - a) * th) * q0 + math.sin(a * th) * q1) / math.sin(th)
+
+
 def wxyz_of_xyzw(q) -> np.ndarray:
     """ROS order (x, y, z, w) -> (w, x, y, z)."""
     x, y, z, w = (float(v) for v in q)

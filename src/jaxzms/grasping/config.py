@@ -26,7 +26,8 @@ class GraspConfig(locomo.LocomoParams):
         partners).
       partners: partner points kept per anchor.
       rotations: approach directions per point pair, spread over +-max_tilt_deg.
-      friction: friction coefficient of the antipodal test (cone half angle atan(mu)).
+      friction: friction coefficient of the antipodal test (cone half angle atan(mu));
+        `--friction-cone` on the command line.
       max_tilt_deg: largest approach angle from straight down, degrees.
       contact_depth: an object point is under a pad within this distance in front of it, metres.
       clearance: free space the fingers, palm and bench keep from the cloud, metres.
@@ -51,6 +52,8 @@ class GraspConfig(locomo.LocomoParams):
 
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = ROBOTIQ_2F85
     num_anchors: Annotated[int, tyro.conf.arg(aliases=("--anchors",))] = 256
+    # The friction cone's mu is --friction-cone on the command line (pads' friction is --pad-friction).
+    friction: Annotated[float, tyro.conf.arg(name="friction_cone")] = 0.3
     # Chosen by the host per run, not by users:
     contact_capacity: Annotated[int, tyro.conf.Suppress] = 256
     collisions: Annotated[bool, tyro.conf.Suppress] = True

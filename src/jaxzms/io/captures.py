@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxzms.kernels.camera import Intrinsics
-from jaxzms.transforms import quat_xyzw_to_matrix
+from jaxzms.transforms import quat_xyzw_to_matrix, slerp
 
 
 @dataclasses.dataclass
@@ -287,6 +287,22 @@ def read_joints(path) -> np.ndarray:
     return q
 
 
+JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+"""The UR5's joints, in the columns of joints.csv (`write_joints`, `read_joints`)."""
+
+
+def write_joints(path, joints) -> Path:
+    """(V, 6) UR5 joint angles (radians) per view as joints.csv (what `read_joints` reads),
+    atomically, every digit kept."""
+    from jaxzms.io.atomic import atomic_open
+
+    with atomic_open(path, "w") as f:
+        f.write(",".join(JOINT_NAMES) + "\n")
+        for q in np.asarray(joints, float).reshape(-1, 6):
+            f.write(",".join(f"{x:.17g}" for x in q) + "\n")
+    return Path(path)
+
+
 def write_poses(path, poses: np.ndarray) -> Path:
     """Write (V, 4, 4) poses as the JSON `read_poses` reads."""
     from jaxzms.io.atomic import write_json
@@ -430,7 +446,7 @@ class TfBuffer:
         elif 0 < i < len(stamps):
             (s0, t0, q0), (s1, t1, q1) = samples[i - 1], samples[i]
             a = (stamp - s0) / (s1 - s0)
-            t, q = (1 - a) * t0 + a * t1, _slerp(q0, q1, a)
+            t, q = (1 - a) * t0 + a * t1, slerp(q0, q1, a)
         else:
             span = f"[{stamps[0]}, {stamps[-1]}]" if stamps else "none"
             raise ValueError(f"no transform {parent} <- {child} at stamp {stamp} ns (have {span})")
@@ -458,18 +474,6 @@ class TfBuffer:
             known = sorted(set(self.static) | set(self.dynamic))
             raise ValueError(f"no tf path from {source!r} to {target!r} (frames with a parent: {known})")
         return np.linalg.inv(tgt_to_root) @ src_to_root
-
-
-def _slerp(q0, q1, a):
-    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
-    d = float(q0 @ q1)
-    if d < 0:
-        q1, d = -q1, -d
-    if d > 0.9995:
-        q = q0 + a * (q1 - q0)
-        return q / np.linalg.norm(q)
-    th = math.acos(d)
-    return (math.sin((1 - a) * th) * q0 + math.sin(a * th) * q1) / math.sin(th)
 
 
 def _stamp(msg) -> int:

@@ -142,6 +142,12 @@ def render_views(
     )
 
 
+def blind_views(views: ScanViews) -> list[tuple[int, int, int]]:
+    """(world, view, object pixels) of every view that sees fewer than MIN_OBJECT_PIXELS."""
+    return [(int(w), int(v), int(views.object_pixels[w, v]))
+            for w, v in zip(*np.nonzero(views.object_pixels < MIN_OBJECT_PIXELS))]
+
+
 def camera_poses_from_joints(joints) -> np.ndarray:
     """(V, 4, 4) camera_depth_optical_frame -> base_link poses of the workcell's UR5 + D435 at
     (V, 6) joint angles (radians): the kinematics `jaxzms.io.captures.read_depth_views` takes

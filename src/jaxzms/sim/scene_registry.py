@@ -9,7 +9,9 @@ or "grid", upright and apart), or "clutter_drop" / "clutter_grid" (that layout, 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import Literal
 
 from jaxzms.kernels.checks import at_least, capacity
 from jaxzms.sim import meshes
@@ -68,6 +70,41 @@ def user_scene(path, *, scale: float = 1.0, name: str | None = None) -> scn.Scen
     at_least("object scale", scale, strict=True)
     path = Path(path)
     return scn.single(name or path.stem, mesh_file=scn.user_object(path, scale=scale))
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneChoice:
+    """Which scene a command scans (the CLI's scene options; one meaning in every command).
+
+    Attributes:
+      scene: an object name (soda_can, bowl, cube, two_cubes, mug, door_handle, gear, disk,
+        drill) for one object at world (0.4, 0, 1), or "clutter" for --clutter-objects objects.
+      object: a mesh file (.obj, .stl, .ply, metres) to scan instead of a named object.
+      object_scale: scale applied to --object (0.001 for a mesh in millimetres).
+      layout: clutter only: "drop" drops the objects in random orientations and simulates them
+        (MuJoCo) until at rest, piles and leaning objects included (summary.json's "settle"
+        says how they came to rest); "grid" stands them upright and apart.
+      clutter_objects: objects per clutter world.
+    """
+
+    scene: str = "soda_can"
+    object: Path | None = None
+    object_scale: float = 1.0
+    layout: Literal["drop", "grid"] = "drop"
+    clutter_objects: int = CLUTTER_OBJECTS
+
+    def scenes(self, worlds: int = 1, seed: int = 0) -> list[scn.Scene]:
+        """`worlds` scenes (clutter: seeds seed, seed + 1, ...), checked (errors name flags)."""
+        return cli_scenes(self.scene, self.object, self.object_scale, worlds, seed, self.layout,
+                          self.clutter_objects)
+
+    def parameters(self) -> dict:
+        """What a scan's summary.json records of the choice."""
+        out = {"object": None if self.object is None else str(Path(self.object).resolve()),
+               "object_scale": self.object_scale}
+        if self.scene == "clutter" and self.object is None:
+            out.update(layout=self.layout, clutter_objects=self.clutter_objects)
+        return out
 
 
 def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0, worlds: int = 1,
