@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import Intrinsics, pipeline  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
+from jaxzms.sim import pool as sim_pool  # noqa: E402
 from jaxzms.sim import render, trajectory, worlds  # noqa: E402
 
 
@@ -75,10 +76,10 @@ def render_fn(args, pool, scenes, arm, k):
     if renderer == "auto":
         renderer = "warp" if render.warp_available() and jax.default_backend() == "gpu" else "mujoco"
     if renderer == "warp":
-        rows = worlds.pool_rows(pool, scenes, arm)
+        rows = sim_pool.pool_rows(pool, scenes, arm)
         fn = render.warp_depth_fn(pool.model, k, len(rows))
         return (lambda: fn(rows)), renderer
-    return (lambda: worlds.render_pool(pool, scenes, arm, k).reshape(-1, k.height, k.width)), renderer
+    return (lambda: sim_pool.render_pool(pool, scenes, arm, k).reshape(-1, k.height, k.width)), renderer
 
 
 def run(args) -> tuple[list[dict], dict]:
@@ -90,8 +91,8 @@ def run(args) -> tuple[list[dict], dict]:
     scenes, settle_s, settle_backend = settle(args, config)
     arm = trajectory.THESIS_VIEWS
     t0 = time.perf_counter()
-    pool = worlds.pool_model(scenes)
-    rows = worlds.pool_rows(pool, scenes, arm)
+    pool = sim_pool.pool_model(scenes)
+    rows = sim_pool.pool_rows(pool, scenes, arm)
     pool_s = time.perf_counter() - t0
     t1 = time.perf_counter()
     draw, renderer = render_fn(args, pool, scenes, arm, k)  # Warp: its model and render context

@@ -13,7 +13,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
-from jaxzms.sim import render, scene, trajectory, trials, worlds
+from jaxzms.sim import meshes, render, scene, trajectory, trial_world, worlds
+from jaxzms.sim import pool as sim_pool
 from jaxzms.sim.scene_registry import scene_of_scan
 from tolerances import (
     FLOAT64_ATOL,
@@ -67,10 +68,10 @@ def test_a_settled_world_rests_on_the_bench_without_interpenetration(rng):
         fastest = max(fastest, worlds.object_speeds(data.qvel, radius).max())
     assert fastest < REST_SPEED_M_S
     # And in the grasp trials' physics (box bench, no damping, no no-slip) it stays put.
-    tm = trials.objects_spec(sc, trials.TrialConfig())[0].compile()
+    tm = trial_world.objects_spec(sc, trial_world.TrialConfig())[0].compile()
     td = mujoco.MjData(tm)
     start = td.qpos.reshape(-1, 7)[:, :3].copy()
-    mujoco.mj_step(tm, td, nstep=round(trials.TrialConfig().settle_time / tm.opt.timestep))
+    mujoco.mj_step(tm, td, nstep=round(trial_world.TrialConfig().settle_time / tm.opt.timestep))
     assert np.linalg.norm(td.qpos.reshape(-1, 7)[:, :3] - start, axis=1).max() < SCAN_TO_TRIAL_DRIFT_M
 
 
@@ -95,7 +96,7 @@ def test_drops_start_clear_of_each_other_over_the_region(rng):
     assert data.ncon == 0, "a drop starts touching the bench or another object"
     (x0, x1), (y0, y1) = scene.CLUTTER_REGION
     for o in drop:
-        v = o.world_vertices(worlds.mesh_vertices(o.mesh_file))
+        v = o.world_vertices(meshes.mesh_vertices(o.mesh_file))
         assert v[:, 0].min() >= x0 and v[:, 0].max() <= x1 and v[:, 1].min() >= y0 and v[:, 1].max() <= y1
         assert v[:, 2].min() >= scene.BENCH_TOP_Z + config.drop_gap - 1e-9
         assert abs(np.linalg.norm(o.orientation) - 1) < 1e-12
@@ -127,27 +128,27 @@ def test_depth_of_world_k_in_the_pool_equals_its_own_model(rng):
     seeds = [_seed(rng) for _ in range(3)]
     scenes = [worlds.drop_clutter(4, seeds[0]), worlds.drop_clutter(3, seeds[1]), scene.clutter(5, seeds[2]),
               scene.single("mug"), scene.Scene("empty", ())]
-    pool = worlds.pool_model(scenes)
+    pool = sim_pool.pool_model(scenes)
     assert len(pool.slots) > max(len(s.objects) for s in scenes)  # every world parks some copies
     arm = trajectory.THESIS_VIEWS[[0, 2, 4]] + rng.normal(0, 0.02, (3, 6))
-    depth = worlds.render_pool(pool, scenes, arm, SMALL)
+    depth = sim_pool.render_pool(pool, scenes, arm, SMALL)
     for w, sc in enumerate(scenes):
         ref, geom = render.depth_mujoco(sc.model(), arm, SMALL, with_geom=True)
         np.testing.assert_array_equal(depth[w], ref)  # the same float64 rays, the same hits
         if sc.objects:
             assert np.isin(geom, np.flatnonzero(sc.model().geom_group == 2)).sum() > 50
     with pytest.raises(ValueError, match="copies"):
-        worlds.world_qpos(worlds.pool_model(scenes[3:4]), scene.clutter(3, 1, names=["mug"]))
+        sim_pool.world_qpos(sim_pool.pool_model(scenes[3:4]), scene.clutter(3, 1, names=["mug"]))
 
 
 @pytest.mark.skipif(not render.warp_available(),
                     reason="warp-lang not installed (pip install 'jaxzms[warp]')")
 def test_one_warp_call_renders_every_world_of_the_pool(rng):
     scenes = [worlds.drop_clutter(3, _seed(rng)), scene.clutter(4, _seed(rng))]
-    pool = worlds.pool_model(scenes)
+    pool = sim_pool.pool_model(scenes)
     k = Intrinsics.d435(424, 240)
     arm = trajectory.THESIS_VIEWS[:2]
-    ours = worlds.render_pool(pool, scenes, arm, k, renderer="warp")
+    ours = sim_pool.render_pool(pool, scenes, arm, k, renderer="warp")
     for w, sc in enumerate(scenes):
         ref = render.depth_mujoco(sc.model(), arm, k)
         both = (ours[w] > 0) & (ref > 0)

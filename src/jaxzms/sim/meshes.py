@@ -6,6 +6,7 @@ OBJ files written by `write_obj`; rays hit the real triangles (concave shapes in
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +193,12 @@ def load_mesh(path) -> Mesh:
 
     mesh = trimesh.load(Path(path), force="mesh", process=True)
     return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
+
+
+@functools.cache
+def mesh_vertices(path: Path) -> np.ndarray:
+    """(V, 3) vertices of a mesh file in its own frame, metres (cached by path)."""
+    return load_mesh(Path(path))[0]
 
 
 def write_obj(path, mesh: Mesh) -> Path:

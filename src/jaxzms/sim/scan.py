@@ -72,7 +72,7 @@ def render_views(
     progress: bool = False,
 ) -> ScanViews:
     """Render every scene's views: C MuJoCo rays (CPU), or the MJX Warp batch renderer (every
-    world x view in one call of one pool model, `worlds.render_pool`).
+    world x view in one call of one pool model, `pool.render_pool`).
 
     The object-pixel check (does each view see the objects?) always uses C MuJoCo rays on a
     coarse 80 x 60 grid of the same camera, so it costs little whatever renders the depth.
@@ -133,10 +133,10 @@ def render_views(
     models, qposes, depth, obj, poses = (list(column) for column in zip(*done))
     if renderer == "warp":
         # Every world x view in one Warp call: the worlds' objects are copies in one pool model.
-        from jaxzms.sim import worlds
+        from jaxzms.sim import pool as sim_pool
 
-        pool = worlds.pool_model(scenes)
-        depth = list(worlds.render_pool(pool, scenes, np.stack(qposes), k, renderer="warp"))
+        pool = sim_pool.pool_model(scenes)
+        depth = list(sim_pool.render_pool(pool, scenes, np.stack(qposes), k, renderer="warp"))
     return ScanViews(
         np.stack(depth), np.stack(poses), np.stack(qposes), np.stack(obj), time.perf_counter() - t0
     )
