@@ -23,7 +23,7 @@ from jaxzms import pipeline
 from jaxzms.grasping import registry
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.ranking import rank_grasps
-from jaxzms.io.atomic import write_json
+from jaxzms.io.atomic import write_csv, write_json
 from jaxzms.io.folders import staged_folder
 from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import scan as sim_scan
@@ -287,15 +287,11 @@ def plot(run: Clearing, initial: scn.Scene, path) -> None:
 def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | None = None) -> dict:
     """attempts.csv, clearing.png and summary.json (the completion marker) as one staged folder;
     returns summary.json's document."""
-    import csv
-
     with staged_folder(out_dir) as stage:
         plot(run, initial, stage / "clearing.png")
-        with open(stage / "attempts.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(ATTEMPT_COLUMNS)
-            for a in run.attempts:
-                w.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in a])
+        write_csv(stage / "attempts.csv", [{k: f"{v:.6g}" if isinstance(v, float) else v
+                                            for k, v in a._asdict().items()} for a in run.attempts],
+                  ATTEMPT_COLUMNS)
         summary = {**summarize(run, initial), **(extra or {})}
         write_json(stage / "summary.json", summary)
     return summary

@@ -10,7 +10,6 @@ or the whole new one.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import io
 import json
@@ -19,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io.atomic import atomic_open
+from jaxzms.io.atomic import atomic_open, write_csv
 from jaxzms.sim import execution as sim_trials
 from jaxzms.sim.execution import FAILURES, TrialConfig, TrialResults
 from jaxzms.sim.scene import BASE_IN_WORLD, Scene
@@ -198,13 +197,7 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(results, k=k, config=config)
     summary.update(summary_extra or {})
-    rows = trials_table(results, grasps)
-    text = io.StringIO()
-    w = csv.DictWriter(text, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    with atomic_open(out / "trials.csv", "w") as f:
-        f.write(text.getvalue())
+    write_csv(out / "trials.csv", trials_table(results, grasps), CSV_COLUMNS, lineterminator="\n")
     with atomic_open(out / "summary.json", "w") as f:
         f.write(json.dumps(summary, indent=1, default=_json_value) + "\n")
     fig = _plot(results, summary)

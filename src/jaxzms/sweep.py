@@ -21,7 +21,6 @@ import csv
 import dataclasses
 import functools
 import hashlib
-import io as _io
 import itertools
 import time
 from pathlib import Path
@@ -32,7 +31,7 @@ import numpy as np
 
 from jaxzms import pipeline
 from jaxzms.capacity import Capacities, RunOutcome, run_growing
-from jaxzms.io.atomic import atomic_open
+from jaxzms.io.atomic import write_csv
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
@@ -330,13 +329,8 @@ def run_group(
 
 
 def write_rows(path: Path, rows: list[dict], columns=COLUMNS) -> None:
-    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically."""
-    buf = _io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns)
-    writer.writeheader()
-    writer.writerows(rows)
-    with atomic_open(path, "w") as f:
-        f.write(buf.getvalue())
+    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically (`io.atomic.write_csv`)."""
+    write_csv(path, rows, columns)
 
 
 def read_rows(path: Path) -> list[dict]:

@@ -58,3 +58,19 @@ def write_json(path, data: dict) -> Path:
         json.dump(data, f, indent=2, sort_keys=True, default=float)
         f.write("\n")
     return Path(path)
+
+
+def write_csv(path, rows, columns, *, lineterminator: str = "\r\n") -> Path:
+    """Write `rows` (dicts keyed by `columns`) as a CSV with a header, atomically: the one CSV
+    writer of jaxzms's tables (trials.csv, attempts.csv, sweep results). `lineterminator` is
+    the csv module's (its default, CRLF) unless a file has always used another."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator=lineterminator)
+    writer.writeheader()
+    writer.writerows(rows)
+    with atomic_open(path, "w") as f:
+        f.write(buf.getvalue())
+    return Path(path)
