@@ -21,7 +21,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from jaxzms.grasping import GraspConfig
+from jaxzms.grasp import GraspConfig
 from jaxzms.gripper import GRIPPER_BY_NAME, Gripper
 from jaxzms.pipeline import CloudConfig, ZmsParams
 from jaxzms.sim.gripper_model import GripperPhysics

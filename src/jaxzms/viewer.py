@@ -26,7 +26,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxzms.capacity import cell_capacity_for
+from jaxzms.capacity import CapacityError, cell_capacity_for
+from jaxzms.kernels.overflow import Overflow, reduce_flags
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.replay import FAILURE_RGB, SUCCESS_RGB, GeomMesh, Replay, geom_meshes, geom_poses
@@ -163,6 +164,8 @@ class ViewerApp:
         valid = np.arange(n) < len(raw)
         if voxel_size > 0:
             v = jax.device_get(vox_fn(pad, np.float32(voxel_size), valid=valid, max_voxels=n))
+            if int(v.flags):  # max_voxels = n always suffices: only a leaf the grid cannot index
+                raise CapacityError(f"voxel grid at {voxel_size:g} m: {Overflow(int(v.flags))!r}")
             cloud = v.points[: int(v.count)]
         else:
             cloud = raw
@@ -172,6 +175,9 @@ class ViewerApp:
         cvalid = np.arange(m) < len(cloud)
         cap = cell_capacity_for(cpad, radius, valid=cvalid)  # >= fullest cell: exact
         z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, cell_capacity=cap))
+        while int(reduce_flags(z.flags)) & Overflow.CELL_CUT:  # as host.zms: never a cut ball
+            cap *= 2
+            z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, cell_capacity=cap))
         return cloud, z.shift[: len(cloud)], z.count[: len(cloud)], time.perf_counter() - t0
 
     def recompute(self, *_):
