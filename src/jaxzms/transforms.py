@@ -29,7 +29,9 @@ def quat_to_matrix(quat) -> np.ndarray:
 
 
 def matrix_to_quat(rotation) -> np.ndarray:
-    """(4,) unit quaternion (w, x, y, z) of a (3, 3) rotation (MuJoCo's `mju_mat2Quat`)."""
+    """(4,) unit quaternion (w, x, y, z) of a (3, 3) rotation (MuJoCo's `mju_mat2Quat`, which the
+    trials have always handed the physics; for a float32 rotation that is orthonormal only to
+    ~1e-7 it differs from Shepperd's formula by up to ~1e-7 in each component)."""
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(rotation, float).ravel())
     return q
