@@ -23,7 +23,7 @@ LAYERS = {
     "host": 2, "gripper": 3, "pipeline": 3,
     "sim": 4, "grasp": 4, "grasping": 4, "outputs": 4,
     "sweep": 5, "viewer": 5, "replay": 5, "jobs": 5, "grasp_trials": 5, "outcome_sweep": 5, "distributed": 5,
-    "clearing": 5,
+    "clearing": 5, "verified": 5,
     "cli": 6,
 }
 """Each top-level module or package of jaxzms and its layer: a module imports only its own
@@ -255,7 +255,7 @@ def test_rotation_conversions_live_in_one_module():
 
 
 SCENE_MAKERS = {"single", "clutter", "drop_clutter", "drop_clutters", "drop_clutters_mjx", "user_object",
-                "named", "named_scene", "clutter_scenes"}
+                "named", "named_scene", "clutter_scenes", "resting_object", "rest_single"}
 SCENE_MODULES = ("jaxzms.sim.scene", "jaxzms.sim.worlds")
 SCENE_HOMES = ("src/jaxzms/sim/scene.py", "src/jaxzms/sim/worlds.py", "src/jaxzms/sim/scene_registry.py")
 SCENE_EXEMPT = {"experiments/bench_worlds.py": "times the settling functions themselves"}

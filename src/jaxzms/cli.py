@@ -391,7 +391,8 @@ def trial(
     seed: int = 0,
     backend: Backend = "mujoco",
     type: str = "antipodal",
-    ranker: str = "locomo",
+    ranker: Literal["verified", "locomo", "random"] = "verified",
+    occlusion: bool = True,
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -399,10 +400,11 @@ def trial(
     The grasps are planned on the sensed cloud and executed on the true objects of the same
     scene: open at a pre-grasp pose 10 cm back along the approach, move in, close with the
     force limit, lift 20 cm, shake +-5 cm along x and y; success = the object still between
-    the pads and >= 10 cm up. Failures: collision (on the approach), empty (nothing between the
-    pads), slip (lost in the lift), drop (lost in the shake). Writes OUT/trials.csv (one row
-    per trial), summary.json (success@1, success@k, failures), trials.png, trajectories.npz (for
-    replay) and grasps.json.
+    the pads and >= 10 cm up after the lift and the shake (as VGN / GIGA judge); a touch or
+    push on the approach is recorded (approach_contact, push_m, first_contact) for the clean
+    rate. Failures: collision (touched or pushed on the approach, not held), empty, slip (lost
+    in the lift), drop (in the shake). Writes OUT/trials.csv, summary.json (success@1,
+    success@k, clean rates, failures, resting pose), trials.png, trajectories.npz, grasps.json.
 
     Args:
       scan_dir: a `jaxzms scan` output folder (its scene is read from summary.json); without
@@ -416,26 +418,30 @@ def trial(
       pad_friction: Coulomb friction of the pads (silicone on dry objects: 0.8-1.2).
       trials_per_grasp: trials per grasp; trial 0 at the planned pose, the rest with seeded
         +-2 mm / 2 degree pose noise.
-      seed: seed of the pose noise.
+      seed: seed of the pose noise and of --pose drop's orientation.
       backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
         MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
       type: the grasp type (`jaxzms grasp --types` lists them).
-      ranker: the ranker of the feasible candidates (locomo, random, ...).
+      ranker: "verified" (the best 10 tried first in simulation on a model of the sensed cloud
+        and unknown space, never the true mesh, ranked by simulated success), "locomo"
+        (LoCoMo's R) or "random" (feasible candidates in a seeded random order).
+      occlusion: reject candidates that sweep through space no view saw free (not with SCAN_DIR).
       out: output folder.
     """
     from jaxzms import jobs
     from jaxzms.sim.execution import TrialConfig
+    from jaxzms.sim.scan import blind_views
 
     t0 = time.perf_counter()
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k, voxel_size=voxel_size,
                                        radius=radius)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
-    sc, cloud, source, blind = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes())
-    _warn_blind(blind)
+    sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed))
+    _warn_blind(blind_views(views) if views is not None else [])
     s = jobs.trial_folder(out, sc, cloud, source, grasp_config,
                           TrialConfig(gripper=gripper, physics=physics), backend=backend,
                           trials_per_grasp=trials_per_grasp, seed=seed, grasp_type=type, ranker=ranker,
-                          t_start=t0)
+                          views=views, occlusion=occlusion, t_start=t0)
     _table(f"grasp trials: {s['trials']} trials of {s['grasps']} {type} grasps ({s['backend']}, "
            f"{s['trials_per_min']:,.0f} trials/min)", ("rank", "success rate", "trials"),
            [(r + 1, f"{rate:.2f}", s["trials_per_grasp"]) for r, rate in enumerate(s["per_rank_success"])])

@@ -6,6 +6,7 @@ from jaxzms.grasping import (
     HOST_CHOSEN,
     REASONS,
     SAME_ANGLE_DEG,
+    UNKNOWN_VOXEL,
     GraspConfig,
     GraspSet,
     Reject,
@@ -14,9 +15,10 @@ from jaxzms.grasping import (
     prepare_cloud,
     rank_grasps,
     rank_grasps_batch,
+    unknown_space,
     write_grasp_meshes,
 )
 
 __all__ = ["COLLISION_BATCH", "HOST_CHOSEN", "REASONS", "SAME_ANGLE_DEG", "GraspConfig", "GraspSet", "Reject",
            "gripper_boxes", "load_grasps", "prepare_cloud", "rank_grasps", "rank_grasps_batch",
-           "write_grasp_meshes"]
+           "unknown_space", "UNKNOWN_VOXEL", "write_grasp_meshes"]

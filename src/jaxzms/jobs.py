@@ -239,34 +239,39 @@ def grasp_folder(cloud: Path, out: Path, config: GraspConfig, *, exhaustive: boo
 
 
 def scene_and_cloud(scan_dir: Path | None, scenes: list):
-    """(scene, cloud, its source, blind views): read from a `jaxzms scan` folder, or the first of
-    `scenes` scanned here with the scan's defaults."""
+    """(scene, cloud, its source, views or None): read from a `jaxzms scan` folder, or the first
+    of `scenes` scanned here with the scan's defaults (its views: for the unknown space)."""
     from jaxzms import io
 
     if scan_dir is not None:
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
-        return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), []
+        return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), None
     views, cloud = sim_scan.scan_cloud(scenes[0])
-    return scenes[0], cloud, f"scanned {scenes[0].name}", sim_scan.blind_views(views)
+    return scenes[0], cloud, f"scanned {scenes[0].name}", views
 
 
 def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, trial_config, *,
                  backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
-                 grasp_type: str = "antipodal", ranker: str = "locomo", t_start: float | None = None) -> dict:
-    """Rank grasps on `cloud`, execute them in `sc` and write the trial files and grasps.json
+                 grasp_type: str = "antipodal", ranker: str = "verified", views=None, occlusion: bool = True,
+                 t_start: float | None = None) -> dict:
+    """Plan grasps on `cloud` (`grasp_trials.plan_grasps`: the unknown space of `views` with
+    `occlusion`, then `ranker`), execute them in `sc` and write the trial files and grasps.json
     into `out` (one staged folder); returns the summary."""
     from jaxzms import grasp_trials
 
     t_start = time.perf_counter() if t_start is None else t_start
     capacity("--trials-per-grasp", trials_per_grasp)
-    grasps = rank_grasps(cloud, grasp_config, grasp_type=grasp_type, ranker=ranker)
+    grasps, plan = grasp_trials.plan_grasps(cloud, grasp_config, ranker=ranker, views=views,
+                                            cloud_config=CloudConfig(), occlusion=occlusion,
+                                            trial_config=trial_config, seed=seed, grasp_type=grasp_type)
     if not len(grasps.score):
         raise ValueError(f"{grasp_type} found no feasible grasp on {source} (rejected: {grasps.rejected})")
     results = grasp_trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
                                             trials_per_grasp=trials_per_grasp, seed=seed)
     doc = grasps.to_json(grasp_config)
     extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
-             "seconds": time.perf_counter() - t_start}
+             "objects": [o.to_json() for o in sc.objects], "plan": plan,
+             "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t_start}
     with staged_folder(out) as staging:
         write_json(staging / "grasps.json", doc)
         paths = grasp_trials.write_trials(staging, results, grasps, extra, config=trial_config, scene=sc)

@@ -12,10 +12,10 @@ from jaxzms.grasping.feasibility import COLLISION_BATCH, REASONS, SAME_ANGLE_DEG
 from jaxzms.grasping.files import gripper_boxes, load_grasps, write_grasp_meshes
 from jaxzms.grasping.protocol import Candidates, GraspSet, GraspType, Ranker, SensedScene
 from jaxzms.grasping.ranking import rank_grasps, rank_grasps_batch
-from jaxzms.grasping.sensing import prepare_cloud, sense
+from jaxzms.grasping.sensing import UNKNOWN_VOXEL, prepare_cloud, sense, unknown_space
 
 __all__ = [
     "COLLISION_BATCH", "HOST_CHOSEN", "REASONS", "SAME_ANGLE_DEG", "Candidates", "GraspConfig", "GraspSet",
     "GraspType", "Ranker", "Reject", "SensedScene", "gripper_boxes", "load_grasps", "prepare_cloud",
-    "rank_grasps", "rank_grasps_batch", "sense", "write_grasp_meshes",
+    "rank_grasps", "rank_grasps_batch", "sense", "write_grasp_meshes", "UNKNOWN_VOXEL", "unknown_space",
 ]

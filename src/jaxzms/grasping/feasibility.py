@@ -18,6 +18,7 @@ import numpy as np
 from jaxzms.grasping.protocol import Candidates, GraspSet
 from jaxzms.kernels import locomo
 from jaxzms.kernels.locomo import Reject
+from jaxzms.util import next_pow2
 
 REASONS = tuple(r.label for r in Reject if r != Reject.OK)
 """Reject reasons by name, in `Reject` order: no_pair, tilt, bench, collision, few_contacts."""
@@ -61,16 +62,28 @@ def _jitted_collisions(params: locomo.LocomoParams):
     return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
 
 
-def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams):
-    """`collide(indices) -> (len,) bool` for candidates of `c` (flat indices), in fixed batches
-    of COLLISION_BATCH (indices repeated to fill one), so it compiles once."""
+def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles=None):
+    """`collide(indices) -> (len,) int` reject reason (0 none, COLLISION with the cloud,
+    UNKNOWN_SPACE: with `obstacles` (K, 3) only, the unknown space no view saw free) for
+    candidates of `c` (flat indices), in fixed batches of COLLISION_BATCH (indices repeated to
+    fill one), so it compiles once per shape."""
     fn = _jitted_collisions(params)
     cen = np.asarray(c.centre, np.float32)
     rot, wid = np.asarray(c.rotation, np.float32), np.asarray(c.width, np.float32)
+    if obstacles is not None:
+        n_obs = next_pow2(max(len(obstacles), 1))
+        obs = np.zeros((n_obs, 3), np.float32)
+        obs[: len(obstacles)] = obstacles
+        obs_valid = np.arange(n_obs) < len(obstacles)
 
     def collide(idx):
         sel = np.resize(idx, COLLISION_BATCH)
-        return np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+        hit = np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+        code = np.where(hit, int(Reject.COLLISION), 0)
+        if obstacles is not None:
+            unseen = np.asarray(fn(obs, obs_valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
+            code = np.where(~hit & unseen, int(Reject.UNKNOWN_SPACE), code)
+        return code
 
     return collide
 
@@ -88,9 +101,9 @@ def is_duplicate(picked, i, centre, rot, min_separation) -> bool:
 
 def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict,
            collide=None, *, type_name: str = "antipodal", ranker: str = "locomo") -> GraspSet:
-    """Top-k by `priority` (a ranker's). `collide(indices) -> bool array` tests candidates that
-    `g` did not test for collision, best first, in batches, until top_k are found (lazy: the
-    same top-k as testing all, for a fraction of the work)."""
+    """Top-k by `priority` (a ranker's). `collide(indices) -> reason codes` (`collider`) tests
+    candidates that `g` did not test for collision, best first, in batches, until top_k are
+    found (lazy: the same top-k as testing all, for a fraction of the work)."""
     score = np.asarray(g.score).reshape(-1)
     valid = np.asarray(g.valid).reshape(-1).copy()
     reason = np.asarray(g.reason).reshape(-1).copy()
@@ -103,10 +116,11 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
     for start in range(0, len(order), step):
         batch = order[start: start + step]
         if collide is not None:
-            hit = collide(batch)
+            code = np.asarray(collide(batch))
+            hit = code > 0
             checked += len(batch)
             valid[batch[hit]] = False
-            reason[batch[hit]] = Reject.COLLISION
+            reason[batch[hit]] = code[hit]
         for i in batch:
             if len(picked) >= top_k:
                 break
@@ -128,4 +142,5 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
         contact=np.asarray(g.contact).reshape(-1, 2)[picked],
         contacts=np.asarray(g.contacts).reshape(-1, 2)[picked],
         candidates=int(score.size), feasible=feasible, rejected=rejected, cloud=cloud,
-        timings=timings, type=np.full(len(picked), type_name, dtype=object), ranker=ranker)
+        timings=timings, type=np.full(len(picked), type_name, dtype=object), ranker=ranker,
+        tip_shift=None if g.tip_shift is None else np.asarray(g.tip_shift).reshape(-1)[picked])

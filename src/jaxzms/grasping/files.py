@@ -67,6 +67,7 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
             score=np.array([r["score"] for r in rows], float),
             contact=np.array([r["contact_scores"] for r in rows], float).reshape(-1, 2),
             contacts=np.array([r["contact_points"] for r in rows], int).reshape(-1, 2),
+            tip_shift=np.array([r.get("tip_shift", 0.0) for r in rows], float),
             candidates=int(doc["candidates"]), feasible=int(doc["feasible"]), rejected=doc["rejected"],
             cloud=np.zeros((0, 3), np.float32), timings=doc.get("timings_s", {}),
             type=np.array([r.get("type", "antipodal") for r in rows], dtype=object),

@@ -58,6 +58,8 @@ class Candidates(NamedTuple):
       collision_tested: swept-volume collisions already tested (else tested lazily, best first).
       rank_s: seconds the generator took (compile apart where it measured so).
       extra: what the generator keeps for the shared tests (e.g. its compiled kernel parameters).
+      tip_shift: (M,) how far each candidate is drawn back from its contacts along the approach,
+        m (> 0 for LoCoMo's fingertip grasps); None: all 0.
     """
 
     centre: np.ndarray
@@ -72,6 +74,7 @@ class Candidates(NamedTuple):
     collision_tested: bool = False
     rank_s: float = 0.0
     extra: object = None
+    tip_shift: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,6 +121,8 @@ class GraspSet:
       timings: seconds (prepare, rank, compile apart where measured).
       type: (K,) str, each grasp's grasp type (registry name).
       ranker: the ranker that ordered them.
+      tip_shift: (K,) how far each grasp is drawn back from its contacts along the approach,
+        m: > 0 for a fingertip grasp (`LocomoParams.fingertip`); None: all 0.
     """
 
     position: np.ndarray
@@ -133,6 +138,7 @@ class GraspSet:
     timings: dict
     type: np.ndarray | None = None
     ranker: str = "locomo"
+    tip_shift: np.ndarray | None = None
 
     def __post_init__(self):
         if self.type is None:
@@ -157,6 +163,7 @@ class GraspSet:
                 "closing_axis": rot[:, 0].tolist(), "approach": rot[:, 2].tolist(),
                 "width": float(self.width[i]), "contact_scores": self.contact[i].tolist(),
                 "contact_points": self.contacts[i].tolist(),
+                "tip_shift": float(self.tip_shift[i]) if self.tip_shift is not None else 0.0,
             })
         g = dataclasses.asdict(config.gripper)
         cfg = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_CHOSEN}

@@ -27,7 +27,8 @@ from jaxzms.util import next_pow2
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
                 min_separation: float | None = None, exhaustive: bool = False,
-                grasp_type: str = registry.DEFAULT_TYPE, ranker: str = registry.DEFAULT_RANKER) -> GraspSet:
+                grasp_type: str = registry.DEFAULT_TYPE, ranker: str = registry.DEFAULT_RANKER,
+                obstacles=None) -> GraspSet:
     """Rank grasps of one type on one cloud.
 
     Args:
@@ -42,6 +43,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
         top_k pass: the same grasps, with `feasible` counting only tested candidates and
         `rejected["collision_untested"]` the rest.
       grasp_type, ranker: registry names (`jaxzms.grasping.registry`).
+      obstacles: (K, 3) more points the fingers and the palm must not sweep through, beside
+        the cloud: the unknown space of `sensing.unknown_space` (no view saw it free). A
+        candidate that meets only these is rejected as `unknown_space`. They are tested on the
+        best-ranked candidates lazily, whatever `exhaustive` says.
 
     Returns:
       GraspSet, best first.
@@ -56,13 +61,17 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
     params = cands.extra if cands.extra is not None else config.params(config.contact_capacity)
     cands = feasibility.pose_tests(cands, params)
     if exhaustive and not cands.collision_tested and len(cands.score):
-        hit = feasibility.collider(cands, scene.cloud, scene.valid, params)(np.arange(len(cands.score)))
+        hit = feasibility.collider(cands, scene.cloud, scene.valid, params)(np.arange(len(cands.score))) > 0
         reason = np.where(cands.valid & hit, int(feasibility.Reject.COLLISION), cands.reason)
         cands = cands._replace(valid=cands.valid & ~hit, collision_tested=True, reason=reason)
     t2 = time.perf_counter()
     timings = {"features_s": t1 - t0, "rank_s": cands.rank_s or t2 - t1}
-    collide = (None if cands.collision_tested
-               else feasibility.collider(cands, scene.cloud, scene.valid, params))
+    if obstacles is not None and len(obstacles):
+        obstacles = np.asarray(obstacles, np.float32).reshape(-1, 3)
+        collide = feasibility.collider(cands, scene.cloud, scene.valid, params, obstacles)
+    else:
+        collide = (None if cands.collision_tested
+                   else feasibility.collider(cands, scene.cloud, scene.valid, params))
     result = feasibility.select(cands, order.priority(cands, config), scene.cloud, top_k, min_separation,
                                 timings, collide, type_name=kind.name, ranker=order.name)
     timings["select_s"] = time.perf_counter() - t2

@@ -12,9 +12,11 @@ from jaxzms import host
 from jaxzms.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import SensedScene
+from jaxzms.kernels import occupancy
 from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
+from jaxzms.util import next_pow2
 
 
 @functools.cache
@@ -69,3 +71,44 @@ def sense(points, config: GraspConfig) -> SensedScene:
     valid = np.ones(len(cloud), bool)
     shift, normal = features(cloud, valid, config, batched=False)
     return SensedScene(cloud, valid, np.asarray(shift), np.asarray(normal))
+
+
+UNKNOWN_VOXEL = 0.004
+"""Voxel edge of the free / unknown space map of `unknown_space`, m."""
+
+
+@functools.cache
+def _jitted_space(grid_shape: tuple, intrinsics, depth_min: float, depth_max: float):
+    def run(points, valid, depth, poses, origin, voxel):
+        grid = occupancy.Grid(origin, voxel, grid_shape)
+        return occupancy.space_map(points, valid, depth, poses, intrinsics, grid, depth_min=depth_min,
+                                   depth_max=depth_max, band=UNKNOWN_VOXEL)
+
+    return jax.jit(run)
+
+
+def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspConfig(), *,
+                  depth_min: float = 0.2, depth_max: float = 10.0,
+                  voxel: float = UNKNOWN_VOXEL) -> np.ndarray:
+    """(K, 3) centres of the voxels near `cloud` that no view saw free and no cloud point
+    occupies: what a grasp must not sweep through (`rank_grasps(..., obstacles=)`).
+
+    The grid covers the cloud's bounding box grown by the gripper's open reach in x and y, from
+    the bench top to the palm's height above the cloud (`kernels.occupancy`).
+
+    Args:
+      cloud: (N, 3) the sensed cloud, base_link; depth: (V, H, W) the views' z-depth, m;
+        poses: (V, 4, 4) optical -> base_link; intrinsics: the views' `Intrinsics`.
+    """
+    g = config.gripper
+    reach = g.stroke / 2 + g.finger_thickness + config.open_margin
+    height = g.pad_height + g.finger_length + g.palm_size[2]
+    cloud = np.asarray(cloud, np.float32)
+    grid = occupancy.grid_around(cloud, voxel=voxel, margin_xy=reach, height=height, bench_z=config.bench_z)
+    n = next_pow2(len(cloud))
+    pts = np.zeros((n, 3), np.float32)
+    pts[: len(cloud)] = cloud
+    fn = _jitted_space(grid.shape, intrinsics, float(depth_min), float(depth_max))
+    sm = fn(pts, np.arange(n) < len(cloud), np.asarray(depth, np.float32), np.asarray(poses, np.float32),
+            grid.origin, np.float32(grid.voxel))
+    return np.asarray(sm.centre)[np.asarray(sm.unknown)]

@@ -85,6 +85,8 @@ class SceneChoice:
         (MuJoCo) until at rest, piles and leaning objects included (summary.json's "settle"
         says how they came to rest); "grid" stands them upright and apart.
       clutter_objects: objects per clutter world.
+      pose: one object "drop"ped from a seeded random orientation and settled, "settle"d from
+        its file's orientation, or "as-is"; auto: drop for --object, as-is for library objects.
     """
 
     scene: str = "soda_can"
@@ -92,11 +94,12 @@ class SceneChoice:
     object_scale: float = 1.0
     layout: Literal["drop", "grid"] = "drop"
     clutter_objects: int = CLUTTER_OBJECTS
+    pose: Literal["auto", "drop", "settle", "as-is"] = "auto"
 
     def scenes(self, worlds: int = 1, seed: int = 0) -> list[scn.Scene]:
         """`worlds` scenes (clutter: seeds seed, seed + 1, ...), checked (errors name flags)."""
         return cli_scenes(self.scene, self.object, self.object_scale, worlds, seed, self.layout,
-                          self.clutter_objects)
+                          self.clutter_objects, self.pose)
 
     def parameters(self) -> dict:
         """What a scan's summary.json records of the choice."""
@@ -108,17 +111,23 @@ class SceneChoice:
 
 
 def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0, worlds: int = 1,
-               seed: int = 0, layout: str = "drop",
-               clutter_objects: int = CLUTTER_OBJECTS) -> list[scn.Scene]:
+               seed: int = 0, layout: str = "drop", clutter_objects: int = CLUTTER_OBJECTS,
+               pose: str = "auto") -> list[scn.Scene]:
     """The scenes of the CLI's --scene / --object / --worlds / --seed / --layout /
-    --clutter-objects, checked (errors name the flags)."""
+    --clutter-objects / --pose, checked (errors name the flags). A single object rests as
+    `pose` says (`worlds.resting_object`: auto = drop for --object, as-is for library objects)."""
     capacity("--worlds", worlds)
     capacity("--clutter-objects", clutter_objects)
     at_least("--object-scale", object_scale, strict=True)
     at_least("--seed", seed)
-    if object is not None:
-        return [user_scene(object, scale=object_scale)] * worlds
-    return named_scenes(scene, worlds=worlds, seed=seed, layout=layout, clutter_objects=clutter_objects)
+    if scene == "clutter" and object is None:
+        return named_scenes(scene, worlds=worlds, seed=seed, layout=layout, clutter_objects=clutter_objects)
+    if pose == "as-is" or (pose == "auto" and object is None):
+        if object is not None:
+            return [user_scene(object, scale=object_scale)] * worlds
+        return named_scenes(scene, worlds=worlds, seed=seed, layout=layout, clutter_objects=clutter_objects)
+    return [sim_worlds.resting_object(scene, mesh_file=object, scale=object_scale, pose=pose, seed=s)
+            for s in range(seed, seed + worlds)]
 
 
 def scene_of_scan(summary: dict) -> scn.Scene:

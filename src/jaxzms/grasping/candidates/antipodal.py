@@ -68,7 +68,8 @@ def flat(g: locomo.Grasps, **kw) -> Candidates:
     return Candidates(
         centre=g.centre.reshape(-1, 3), rotation=g.rotation.reshape(-1, 3, 3), width=g.width.reshape(-1),
         score=g.score.reshape(-1), valid=g.valid.reshape(-1), reason=g.reason.reshape(-1),
-        contact=g.contact.reshape(-1, 2), contacts=g.contacts.reshape(-1, 2), pose_tested=True, **kw)
+        contact=g.contact.reshape(-1, 2), contacts=g.contacts.reshape(-1, 2), pose_tested=True,
+        tip_shift=g.tip_shift.reshape(-1), **kw)
 
 
 def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) -> Candidates:
