@@ -55,8 +55,8 @@ def test_registry_names_types_and_rankers_and_refuses_unknown_ones():
 def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
     from jaxzms.grasp import REASONS
 
-    assert [int(r) for r in Reject] == [0, 1, 2, 3, 4, 5]
-    assert REASONS == ("no_pair", "tilt", "bench", "collision", "few_contacts")
+    assert [int(r) for r in Reject] == [0, 1, 2, 3, 4, 5, 6]
+    assert REASONS == ("no_pair", "tilt", "bench", "collision", "few_contacts", "unknown_space")
     box = shapes.box(20000, (0.05, 0.05, 0.08), center=(0.4, 0.0, 0.04), seed=2)
     best = rank_grasps(box, CFG, top_k=50, min_separation=0, exhaustive=True)
     rand = rank_grasps(box, CFG, top_k=5, min_separation=0, exhaustive=True, ranker="random")
