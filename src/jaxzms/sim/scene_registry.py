@@ -110,6 +110,13 @@ class SceneChoice:
         return out
 
 
+def resting_scene(name: str | None = None, *, mesh_file=None, scale: float = 1.0, pose: str = "auto",
+                  seed: int = 0) -> scn.Scene:
+    """One object (a library name, or a user mesh) at the thesis's place, at rest as `pose` says
+    (`worlds.resting_object`: auto = drop for a mesh, as-is for a library object)."""
+    return sim_worlds.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
+
+
 def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0, worlds: int = 1,
                seed: int = 0, layout: str = "drop", clutter_objects: int = CLUTTER_OBJECTS,
                pose: str = "auto") -> list[scn.Scene]:
@@ -126,7 +133,7 @@ def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0
         if object is not None:
             return [user_scene(object, scale=object_scale)] * worlds
         return named_scenes(scene, worlds=worlds, seed=seed, layout=layout, clutter_objects=clutter_objects)
-    return [sim_worlds.resting_object(scene, mesh_file=object, scale=object_scale, pose=pose, seed=s)
+    return [resting_scene(scene, mesh_file=object, scale=object_scale, pose=pose, seed=s)
             for s in range(seed, seed + worlds)]
 
 
