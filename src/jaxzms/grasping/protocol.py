@@ -30,8 +30,10 @@ class SensedScene(NamedTuple):
       cloud: (N, 3) float32 the cloud after the type's voxel grid, metres, z up.
       valid: (N,) bool.
       shift: (N, 3) its ZMS n_rho at the type's rho; normals: (N, 3) PCA normals (sign-free).
-      free, unknown: free and unknown space fields of the views' depth, when they exist (None
-        for now: no generator may rely on them yet).
+      free: the space the views saw free (None for now).
+      unknown: (K, 3) centres of the voxels no view saw free and no point occupies
+        (`sensing.unknown_space`), when the ranking was given them (`rank_grasps(obstacles=)`;
+        the shared collision test already keeps every grasp out of them), else None.
     """
 
     cloud: np.ndarray

@@ -56,6 +56,8 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
     top_k, min_separation = selection(config, top_k, min_separation)
     t0 = time.perf_counter()
     scene = sense(points, config)
+    if obstacles is not None and len(obstacles):  # what no view saw free: generators may read it
+        scene = scene._replace(unknown=np.asarray(obstacles, np.float32).reshape(-1, 3))
     t1 = time.perf_counter()
     cands = kind.generate(scene, config, exhaustive)
     params = cands.extra if cands.extra is not None else config.params(config.contact_capacity)
