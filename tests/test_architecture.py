@@ -255,9 +255,11 @@ def test_rotation_conversions_live_in_one_module():
 
 
 SCENE_MAKERS = {"single", "clutter", "drop_clutter", "drop_clutters", "drop_clutters_mjx", "user_object",
-                "named", "named_scene", "clutter_scenes", "resting_object", "rest_single"}
+                "named", "named_scene", "clutter_scenes", "resting_object", "rest_single", "benchmark_scene",
+                "pile_scene", "packed_scene"}
 SCENE_MODULES = ("jaxzms.sim.scene", "jaxzms.sim.worlds")
-SCENE_HOMES = ("src/jaxzms/sim/scene.py", "src/jaxzms/sim/worlds.py", "src/jaxzms/sim/scene_registry.py")
+SCENE_HOMES = ("src/jaxzms/sim/scene.py", "src/jaxzms/sim/worlds.py", "src/jaxzms/sim/scene_registry.py",
+               "src/jaxzms/sim/layouts.py")
 SCENE_EXEMPT = {"experiments/bench_worlds.py": "times the settling functions themselves"}
 
 

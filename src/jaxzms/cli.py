@@ -488,6 +488,7 @@ def trial_sweep(scenes: tuple[str, ...] = ("soda_can", "cube", "mug"),
 
 def clear(
     choice: SceneChoice = SceneChoice(scene="clutter", clutter_objects=8),
+    objects: tuple[Path, ...] = (),
     seed: int = 0,
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
     voxel_size: float = GraspConfig.voxel_size,
@@ -504,13 +505,17 @@ def clear(
     Every attempt is one grasp trial (the `jaxzms trial` protocol, C MuJoCo) in the world that
     was scanned, with every object free: a grasp may push or topple its neighbours, and the
     next scan sees the world the physics left, settled again. Stops when the bench is empty,
-    after --max-failures failed attempts in a row, or when no feasible grasp is found. Writes
-    OUT/attempts.csv (one row per attempt), clearing.png and summary.json (objects cleared,
-    attempts per cleared object, failures by mode).
+    after --max-failures failed attempts in a row (the benchmark protocol uses 2), or when no
+    feasible grasp is found. Writes OUT/attempts.csv (one row per attempt), clearing.png and
+    summary.json (objects, cleared, attempts, success_rate = held / grasps attempted,
+    percent_cleared, stop_reason, failures by mode).
 
     Args:
-      choice: the scene ("clutter": a pile of --clutter-objects, or an object name).
-      seed: the clutter's seed.
+      choice: the scene ("clutter": a pile of --clutter-objects, or an object name); --layout
+        "pile" (dropped into a 20 cm box, settled, the box removed) and "packed" (each in its
+        resting pose, side by side), the VGN / GIGA benchmark's, place the meshes of --objects.
+      objects: mesh files (.obj, .stl, .ply; --object-scale applies) to clear instead, each once.
+      seed: the layout's seed.
       gripper: Robotiq preset (the ranking and the physics use the same one).
       voxel_size: the ranking's voxel leaf, metres (the `rim` type sets its own).
       radius: the ranking's ZMS radius rho, metres (the `rim` type sets its own).
@@ -523,9 +528,15 @@ def clear(
     """
     from jaxzms import clearing, jobs
     from jaxzms.kernels.checks import capacity
+    from jaxzms.sim.scene_registry import user_bench
 
     capacity("--max-failures", max_failures)
-    sc = choice.scenes(1, seed)[0]
+    if objects:
+        sc = user_bench(objects, choice.layout, seed, scale=choice.object_scale)
+    elif choice.layout in ("pile", "packed"):
+        raise ValueError(f"--layout {choice.layout} places the meshes of --objects; give some")
+    else:
+        sc = choice.scenes(1, seed)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
     grasps = dataclasses.replace(GraspConfig(), voxel_size=voxel_size, radius=radius)
     config = clearing.ClearingConfig(max_failures=max_failures, grasps=grasps, types=tuple(types),
@@ -536,9 +547,11 @@ def clear(
             for a in s["attempt_rows"]]
     _table(f"clearing {s['scene']}: {s['cleared']} of {s['objects']} objects cleared in {s['attempts']} "
            "attempts", ("attempt", "objects", "target", "outcome", "cleared", "lost"), rows, justify="left")
-    per, share = s["attempts_per_cleared"], s["cleared_fraction"] or 0.0
-    _console().print(f"cleared {share:.0%} of the objects, {'-' if per is None else f'{per:.2f}'} attempts "
-                     f"per cleared object; wrote {out}/: attempts.csv clearing.png summary.json")
+    per, share, rate = s["attempts_per_cleared"], s["cleared_fraction"] or 0.0, s["success_rate"]
+    rate = "-" if rate is None else f"{rate:.2f}"
+    _console().print(f"cleared {share:.0%} of the objects, success rate {rate}, "
+                     f"{'-' if per is None else f'{per:.2f}'} attempts per cleared object (stopped: "
+                     f"{s['stop_reason']}); wrote {out}/: attempts.csv clearing.png summary.json")
 
 
 SUBCOMMANDS = {"scan": scan, "cloud": cloud, "sweep": sweep, "grasp": grasp, "trial": trial,

@@ -45,6 +45,13 @@ def axis_angle_to_matrix(axis, angle: float) -> np.ndarray:
     return r.reshape(3, 3)
 
 
+def quat_mul(a, b) -> np.ndarray:
+    """Hamilton product a * b of (w, x, y, z) quaternions (MuJoCo's mju_mulQuat)."""
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
 def rpy_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """URDF rpy (R = Rz(yaw) Ry(pitch) Rx(roll)) -> quaternion (w, x, y, z)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)

@@ -83,7 +83,8 @@ class SceneChoice:
       object_scale: scale applied to --object (0.001 for a mesh in millimetres).
       layout: clutter only: "drop" drops the objects in random orientations and simulates them
         (MuJoCo) until at rest, piles and leaning objects included (summary.json's "settle"
-        says how they came to rest); "grid" stands them upright and apart.
+        says how they came to rest); "grid" stands them upright and apart ("pile" and
+        "packed": `jaxzms clear --objects` only).
       clutter_objects: objects per clutter world.
       pose: one object "drop"ped from a seeded random orientation and settled, "settle"d from
         its file's orientation, or "as-is"; auto: drop for --object, as-is for library objects.
@@ -92,7 +93,7 @@ class SceneChoice:
     scene: str = "soda_can"
     object: Path | None = None
     object_scale: float = 1.0
-    layout: Literal["drop", "grid"] = "drop"
+    layout: Literal["drop", "grid", "pile", "packed"] = "drop"
     clutter_objects: int = CLUTTER_OBJECTS
     pose: Literal["auto", "drop", "settle", "as-is"] = "auto"
 
@@ -115,6 +116,22 @@ def resting_scene(name: str | None = None, *, mesh_file=None, scale: float = 1.0
     """One object (a library name, or a user mesh) at the thesis's place, at rest as `pose` says
     (`worlds.resting_object`: auto = drop for a mesh, as-is for a library object)."""
     return sim_worlds.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
+
+
+def user_bench(meshes, layout: str, seed: int = 0, *, scale: float = 1.0, config=None) -> scn.Scene:
+    """A bench of the user's meshes, each once, in `layout` (`layouts.benchmark_scene`: 'pile',
+    'packed', 'drop' or 'grid'): labels are the file stems, numbered where a stem repeats."""
+    from jaxzms.sim import layouts
+
+    files: dict = {}
+    for path in meshes:
+        label, k = Path(path).stem, 1
+        while label in files:
+            label, k = f"{Path(path).stem}_{k}", k + 1
+        files[label] = scn.user_object(path, scale=scale)
+    if not files:
+        raise ValueError("no meshes to clear")
+    return layouts.benchmark_scene(layout, files, seed, config=config or sim_worlds.SettleConfig())
 
 
 def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0, worlds: int = 1,

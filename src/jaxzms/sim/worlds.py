@@ -141,11 +141,12 @@ def composition(n: int, seed: int, names: list[str]) -> list[str]:
 
 
 def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generator,
-               config: SettleConfig = SettleConfig()) -> tuple[scn.PlacedObject, ...]:
+               config: SettleConfig = SettleConfig(), *,
+               region=scn.CLUTTER_REGION) -> tuple[scn.PlacedObject, ...]:
     """Start poses of a drop: each object turned at random, its bounding circle inside the
     clutter region, at a spot clear of the objects before it if one is found in
     `placement_tries`, its lowest point `drop_gap` above the bench or the objects under it."""
-    (x0, x1), (y0, y1) = scn.CLUTTER_REGION
+    (x0, x1), (y0, y1) = region
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
         q = random_quat(rng)
@@ -192,7 +193,7 @@ def apply_damping(model: mujoco.MjModel, rate: float) -> None:
         model.dof_damping[adr + 3: adr + 6] = rate * model.body_inertia[b].mean()
 
 
-def settle_model(objects, config: SettleConfig = SettleConfig()) -> mujoco.MjModel:
+def settle_model(objects, config: SettleConfig = SettleConfig(), *, walls=None) -> mujoco.MjModel:
     """The settling world of `objects` (at their start poses): the trials' physics and free
     objects (bodies 1..n, qpos and qvel in object order) with `config`'s damping and no-slip
     passes, and the bench as the plane of its top. (On the box, MJX's float32 box-mesh
@@ -205,6 +206,16 @@ def settle_model(objects, config: SettleConfig = SettleConfig()) -> mujoco.MjMod
     bench.type = mujoco.mjtGeom.mjGEOM_PLANE
     bench.pos = [BENCH_CENTRE[0], BENCH_CENTRE[1], scn.BENCH_TOP_Z]
     bench.size = [BENCH_HALF[0], BENCH_HALF[1], 0.01]
+    if walls is not None:  # a box round ((x0, x1), (y0, y1)) for the objects to pile in
+        (x0, x1), (y0, y1) = walls
+        t, h = 0.01, 0.3
+        for k, (cx, cy, hx, hy) in enumerate((((x0 + x1) / 2, y0 - t, (x1 - x0) / 2 + 2 * t, t),
+                                              ((x0 + x1) / 2, y1 + t, (x1 - x0) / 2 + 2 * t, t),
+                                              (x0 - t, (y0 + y1) / 2, t, (y1 - y0) / 2),
+                                              (x1 + t, (y0 + y1) / 2, t, (y1 - y0) / 2))):
+            spec.worldbody.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, h],
+                                    pos=[cx, cy, scn.BENCH_TOP_Z + h], contype=bench.contype,
+                                    conaffinity=bench.conaffinity, friction=bench.friction)
     model = spec.compile()
     apply_damping(model, config.damping)
     return model
@@ -278,11 +289,12 @@ def window_speed(speeds, index: int, config: SettleConfig) -> float:
     return float(np.max(speeds[max(0, index - config.rest_checks + 1): index + 1]))
 
 
-def settle_mujoco(objects, config: SettleConfig = SettleConfig(), *, region=scn.CLUTTER_REGION) -> Settled:
+def settle_mujoco(objects, config: SettleConfig = SettleConfig(), *, region=scn.CLUTTER_REGION,
+                  walls=None) -> Settled:
     """Drop `objects` from their poses and simulate (C MuJoCo) until at rest, an object leaves
     `region` ((x0, x1), (y0, y1), world, grown by `config.region_margin`; default the clutter
-    region), or `max_time`."""
-    model = settle_model(objects, config)
+    region), or `max_time`; `walls`: a box round that rectangle holds them (a pile's)."""
+    model = settle_model(objects, config, walls=walls)
     data = mujoco.MjData(model)
     radius = reach(objects)
     speeds, times, lost = [], [], False
