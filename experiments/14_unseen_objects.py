@@ -34,15 +34,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import grasp as gr  # noqa: E402
-from jaxzms import trial as tr  # noqa: E402
+from jaxzms import grasp_trials as tr  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.pipeline import CloudConfig  # noqa: E402
-from jaxzms.sim import (
-    meshes,  # noqa: E402
-    worlds,  # noqa: E402
-)
+from jaxzms.sim import execution as sim_trials  # noqa: E402
+from jaxzms.sim import meshes, scene_registry  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
-from jaxzms.sim import trials as sim_trials  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RANKERS = {"locomo": ("locomo", False), "locomo+occl": ("locomo", True), "verified": ("verified", True),
@@ -54,7 +51,7 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
     """Every ranker's outcomes on one object (dropped with `seed`)."""
     t0 = time.perf_counter()
     pose = "drop"
-    sc = worlds.resting_object(name, mesh_file=mesh, pose=pose, seed=seed)
+    sc = scene_registry.resting_scene(name, mesh_file=mesh, pose=pose, seed=seed)
     views, cloud = sim_scan.scan_cloud(sc)
     tc = sim_trials.TrialConfig()
     cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)

@@ -22,9 +22,9 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxzms.grasp import GraspSet
+from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as sim_trials
 
 __all__ = ["VerifyConfig", "Verified", "sensed_parts", "sensed_scene", "verify_grasps", "random_order"]
 
@@ -158,7 +158,8 @@ def take(grasps: GraspSet, order) -> GraspSet:
     return dataclasses.replace(
         grasps, position=grasps.position[order], rotation=grasps.rotation[order], width=grasps.width[order],
         score=grasps.score[order], contact=grasps.contact[order], contacts=grasps.contacts[order],
-        tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order])
+        tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order],
+        type=np.asarray(grasps.type)[order])
 
 
 def random_order(grasps: GraspSet, seed: int = 0) -> GraspSet:

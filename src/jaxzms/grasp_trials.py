@@ -1,6 +1,6 @@
-"""Grasp trials on the host: a scene and its ranked grasps in, a trials table and summary out.
+"""Grasp trials of a GraspSet on the host: run them (`jaxzms.sim.execution`) and write their files.
 
-    Scene + GraspSet (base_link, best first) -> jaxzms.sim.trials.run_trials -> TrialResults
+    Scene + GraspSet (base_link, best first) -> jaxzms.sim.execution.run_trials -> TrialResults
       -> trials.csv (one row per trial), summary.json (success@1, success@k, failure counts,
          parameters), trials.png (success and failures by rank), trajectories.npz (replay)
 
@@ -10,7 +10,6 @@ or the whole new one.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import io
 import json
@@ -19,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.io.atomic import atomic_open
-from jaxzms.sim import trials as sim_trials
+from jaxzms.io.atomic import atomic_open, write_csv
+from jaxzms.sim import execution as sim_trials
+from jaxzms.sim.execution import FAILURES, TrialConfig, TrialResults
 from jaxzms.sim.scene import BASE_IN_WORLD, Scene
-from jaxzms.sim.trials import FAILURES, TrialConfig, TrialResults
 
 RANKERS = ("locomo", "verified", "random")
 """Grasp rankings `plan_grasps` offers: LoCoMo's R, LoCoMo's best re-ranked by physics on the
@@ -38,7 +37,7 @@ with grasps)."""
 
 def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_config=None,
                 occlusion: bool = True, trial_config: TrialConfig = TrialConfig(), verify=None,
-                seed: int = 0):
+                seed: int = 0, grasp_type: str = "antipodal"):
     """Rank grasps on a sensed cloud: LoCoMo candidates, rejected where the fingers or the palm
     would sweep the cloud or (with `occlusion` and the views) space no view saw free, then
     ordered by `ranker` (settings `FINE` are tried where `config` finds none feasible). Nothing
@@ -50,6 +49,7 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
       views: the scan's `ScanViews` (depth and poses of world 0) for the unknown-space test.
       cloud_config: the scan's `CloudConfig` (intrinsics, near and far limits).
       verify: a `jaxzms.verified.VerifyConfig` (ranker 'verified').
+      grasp_type: the candidates' grasp type (`jaxzms.grasping.registry`).
 
     Returns:
       (GraspSet best first, info dict: unknown_voxels, the ranker, predicted success rates and
@@ -71,9 +71,11 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
     wide = max(config.top_k, verify.candidates) if ranker == "verified" else config.top_k
     if ranker == "random":
         wide = max(4 * config.top_k, 20)
-    grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide), obstacles=unknown)
+    grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide), obstacles=unknown,
+                            grasp_type=grasp_type)
     if not len(grasps.score) and FINE is not None:  # a small or thin part: finer leaf and balls
-        grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide, **FINE), obstacles=unknown)
+        grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide, **FINE), obstacles=unknown,
+                                grasp_type=grasp_type)
         info["fine"] = True
     if ranker == "random" and len(grasps.score):
         grasps = vf.random_order(grasps, seed)
@@ -83,6 +85,7 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
         grasps = vf.take(grasps, np.concatenate([v.order, rest]))
         info.update(predicted_success=v.predicted.tolist(), verify_s=v.seconds,
                     verify=dataclasses.asdict(verify))
+    grasps = dataclasses.replace(grasps, ranker=ranker)
     return vf.take(grasps, np.arange(min(config.top_k, len(grasps.score)))), info
 
 
@@ -90,34 +93,12 @@ REPLAY_RATE_HZ = 20.0
 """Trajectory samples kept per second in trajectories.npz."""
 
 
-def scene_of_scan(summary: dict) -> Scene:
-    """The scene a `jaxzms scan` summary.json describes (its objects in the 6-DoF poses they
-    were scanned in, settled clutter included): library meshes by name, a user mesh from the
-    scan's `object` / `object_scale` parameters."""
-    from jaxzms.sim import scene as scn
-
-    objects, params = summary.get("objects"), summary.get("parameters", {})
-    if not objects:
-        raise ValueError("this scan's summary.json lists no objects (is it a `jaxzms scan` folder? "
-                         "`jaxzms cloud` captures have no ground-truth scene to grasp in)")
-    mesh = None
-    if params.get("object"):
-        mesh = scn.user_object(params["object"], scale=float(params.get("object_scale", 1.0)))
-    placed = []
-    for o in objects:
-        path = mesh if mesh is not None else scn.object_dir() / f"{o['name']}.obj"
-        if not Path(path).is_file():
-            raise ValueError(f"object {o['name']!r} of the scan: no mesh {path}")
-        placed.append(scn.PlacedObject.from_json(o, Path(path)))
-    return Scene(summary["scene"], tuple(placed))
-
-
 def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), *, top_k: int | None = None,
                      backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                      pad_friction=None) -> TrialResults:
     """Execute the best `top_k` grasps of a `jaxzms.grasp.GraspSet` (all if None) in `scene`.
 
-    See `jaxzms.sim.trials.run_trials` for the protocol, backends and outcomes.
+    See `jaxzms.sim.execution.run_trials` for the protocol, backends and outcomes.
     """
     k = len(grasps.score) if top_k is None else min(int(top_k), len(grasps.score))
     if k < 1:
@@ -181,11 +162,12 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
 
 CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
                "opening_m", "target", "x", "y", "z", "approach_contact", "clean_success", "first_contact",
-               "first_contact_s")
+               "first_contact_s", "type")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
-    """One row per trial (CSV_COLUMNS): rank from 1, score and width from `grasps` if given."""
+    """One row per trial (CSV_COLUMNS): rank from 1; score, width and grasp type from `grasps` if
+    given."""
     rows = []
     for i in range(len(results.success)):
         g = int(results.grasp[i])
@@ -201,6 +183,7 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "approach_contact": int(results.approach_contact[i]), "clean_success": int(results.clean[i]),
             "first_contact": str(results.first_contact[i]),
             "first_contact_s": float(results.first_contact_s[i]),
+            "type": str(grasps.type[g]) if grasps is not None else "",
         })
     return rows
 
@@ -280,13 +263,7 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(results, k=k, config=config)
     summary.update(summary_extra or {})
-    rows = trials_table(results, grasps)
-    text = io.StringIO()
-    w = csv.DictWriter(text, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    with atomic_open(out / "trials.csv", "w") as f:
-        f.write(text.getvalue())
+    write_csv(out / "trials.csv", trials_table(results, grasps), CSV_COLUMNS, lineterminator="\n")
     with atomic_open(out / "summary.json", "w") as f:
         f.write(json.dumps(summary, indent=1, default=_json_value) + "\n")
     fig = _plot(results, summary)
