@@ -146,6 +146,11 @@ def test_soda_can_scan_geometry(can_scene):
 
 
 def test_unseen_mesh_by_object_flag(rng, tmp_path):
+    """A user mesh in an arbitrary (unstable) orientation is dropped, settles, and is scanned
+    in its resting pose: the cloud lies on the mesh in the pose summary.json records, which
+    rests on the bench."""
+    import json
+
     import trimesh
 
     # A torus-knot-ish shape the project has never seen: a random rotated box plus a sphere.
@@ -159,7 +164,10 @@ def test_unseen_mesh_by_object_flag(rng, tmp_path):
               "--voxel-size", "0.002", "--out", str(tmp_path / "out")])
     pts = io.read_pcd(tmp_path / "out" / "cloud.pcd")
     placed = scene.user_object(tmp_path / "unseen.stl", workdir=tmp_path)
-    truth = meshes.sample_surface(meshes.load_mesh(placed), 200_000) + [0.4, 0.0, 0.0]
+    pose = json.loads((tmp_path / "out" / "summary.json").read_text())["objects"][0]
+    rest = scene.PlacedObject.from_json(pose, placed)
+    truth = rest.world_vertices(meshes.sample_surface(meshes.load_mesh(placed), 200_000)) - scene.BASE_IN_WORLD
+    assert abs(truth[:, 2].min()) < 0.001  # at rest on the bench top
     dist, _ = cKDTree(truth).query(pts)
     assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
     visible = truth[truth[:, 2] > truth[:, 2].max() - 0.01]  # the top is seen by every view
