@@ -25,7 +25,8 @@ from jaxzms.sim.scene import BASE_IN_WORLD, Scene
 
 RANKERS = ("locomo", "verified", "random")
 """Grasp rankings `plan_grasps` offers: LoCoMo's R, LoCoMo's best re-ranked by physics on the
-sensed model (`jaxzms.verified`), a seeded random order of LoCoMo's feasible candidates."""
+sensed model (`jaxzms.verified`), and the registry's `random` (a seeded uniform order of the
+feasible candidates, experiment 11's baseline)."""
 
 
 FINE = {"voxel_size": 0.002, "radius": 0.008, "normal_radius": 0.006, "num_anchors": 1024}
@@ -69,17 +70,15 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
                                    depth_min=cc.depth_min, depth_max=cc.depth_max)
         info["unknown_voxels"] = int(len(unknown))
     wide = max(config.top_k, verify.candidates) if ranker == "verified" else config.top_k
-    if ranker == "random":
-        wide = max(4 * config.top_k, 20)
-    grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide), obstacles=unknown,
-                            grasp_type=grasp_type)
+    order = "random" if ranker == "random" else "locomo"  # the registry's: uniform over feasible
+    seeded = dataclasses.replace(config, top_k=wide, seed=seed) if ranker == "random" else \
+        dataclasses.replace(config, top_k=wide)
+    grasps = gr.rank_grasps(cloud, seeded, obstacles=unknown, grasp_type=grasp_type, ranker=order)
     if not len(grasps.score) and FINE is not None:  # a small or thin part: finer leaf and balls
-        grasps = gr.rank_grasps(cloud, dataclasses.replace(config, top_k=wide, **FINE), obstacles=unknown,
-                                grasp_type=grasp_type)
+        grasps = gr.rank_grasps(cloud, dataclasses.replace(seeded, **FINE), obstacles=unknown,
+                                grasp_type=grasp_type, ranker=order)
         info["fine"] = True
-    if ranker == "random" and len(grasps.score):
-        grasps = vf.random_order(grasps, seed)
-    elif ranker == "verified" and len(grasps.score):
+    if ranker == "verified" and len(grasps.score):
         v = vf.verify_grasps(grasps, cloud, unknown, trial_config, verify)
         rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)
         grasps = vf.take(grasps, np.concatenate([v.order, rest]))

@@ -26,7 +26,7 @@ from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
 
-__all__ = ["VerifyConfig", "Verified", "sensed_parts", "sensed_scene", "verify_grasps", "random_order"]
+__all__ = ["VerifyConfig", "Verified", "sensed_parts", "sensed_scene", "verify_grasps", "take"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,8 +160,3 @@ def take(grasps: GraspSet, order) -> GraspSet:
         score=grasps.score[order], contact=grasps.contact[order], contacts=grasps.contacts[order],
         tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order],
         type=np.asarray(grasps.type)[order])
-
-
-def random_order(grasps: GraspSet, seed: int = 0) -> GraspSet:
-    """The feasible grasps in a seeded random order (the random-feasible baseline)."""
-    return take(grasps, np.random.default_rng(seed).permutation(len(grasps.score)))
