@@ -166,7 +166,8 @@ def test_unseen_mesh_by_object_flag(rng, tmp_path):
     placed = scene.user_object(tmp_path / "unseen.stl", workdir=tmp_path)
     pose = json.loads((tmp_path / "out" / "summary.json").read_text())["objects"][0]
     rest = scene.PlacedObject.from_json(pose, placed)
-    truth = rest.world_vertices(meshes.sample_surface(meshes.load_mesh(placed), 200_000)) - scene.BASE_IN_WORLD
+    truth = rest.world_vertices(meshes.sample_surface(meshes.load_mesh(placed), 200_000))
+    truth = truth - scene.BASE_IN_WORLD
     assert abs(truth[:, 2].min()) < 0.001  # at rest on the bench top
     dist, _ = cKDTree(truth).query(pts)
     assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
