@@ -9,9 +9,9 @@ import pytest
 
 from jaxzms import grasp, shapes
 from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms.sim import execution as tr
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 FLAT = (0.05, 0.12, 0.02)
 """A flat bar lying on the bench: 20 mm tall, lower than the 2F-85's 38 mm pads."""

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from jaxzms import grasp, shapes, verified
+from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
-from jaxzms.sim import trials as tr
 
 AGREEMENT_MIN = 0.8
 """Fraction of grasps whose simulated outcome on the sensed model equals the true one."""

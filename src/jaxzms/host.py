@@ -9,8 +9,8 @@ import jax
 import numpy as np
 
 from jaxzms.capacity import (
-    Attempt,
     Capacities,
+    RunOutcome,
     cell_capacity_for,
     pad_to_bucket,
     run_growing,
@@ -18,26 +18,27 @@ from jaxzms.capacity import (
 )
 from jaxzms.io.pcd import pack_rgb, unpack_rgb
 from jaxzms.kernels.checks import positive
+from jaxzms.kernels.neighbours import walk_backend
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
-from jaxzms.kernels.voxel import voxel_down_sample
+from jaxzms.kernels.voxel import voxel_backend, voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
 from jaxzms.util import warn_implausible
 
 
 @functools.cache
 def _jitted_zms():
-    return jax.jit(zero_moment_shift, static_argnames=("cell_capacity",))
+    return jax.jit(zero_moment_shift, static_argnames=("cell_capacity", "impl"))
 
 
 @functools.cache
 def _jitted_normals():
-    return jax.jit(estimate_normals, static_argnames=("cell_capacity",))
+    return jax.jit(estimate_normals, static_argnames=("cell_capacity", "impl"))
 
 
 @functools.cache
 def _jitted_voxel():
-    return jax.jit(voxel_down_sample, static_argnames=("max_voxels",))
+    return jax.jit(voxel_down_sample, static_argnames=("max_voxels", "impl"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +85,8 @@ class ZmsReport:
         return self.cell_capacity
 
 
-def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, check_units: bool = True) -> ZmsReport:
+def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str = "auto",
+        check_units: bool = True) -> ZmsReport:
     """Exact Zero Moment Shift of a cloud, in one kernel run.
 
     The kernel is exact wherever no grid cell holds more than `cell_capacity` points (cells are
@@ -100,6 +102,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, check_uni
       radius: rho, metres, > 0.
       valid: optional (N,) bool mask.
       cell_capacity: smallest capacity used.
+      impl: the ball walk (`neighbours.WALK_IMPLS`), resolved here, before the jitted call
+        (`JAXZMS_WALK` overrides it).
       check_units: warn (`jaxzms.util.UnitsWarning`) where the cloud or radius looks like
         millimetres (`jaxzms.util.implausible`).
 
@@ -112,7 +116,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, check_uni
     if check_units:
         warn_implausible(pts, valid=valid, radius=radius)
     padded, use = pad_to_bucket(pts, valid=valid)
-    res, info = _exact_ball_run(_jitted_zms(), padded, radius, use, cell_capacity, "zms")
+    res, info = _exact_ball_run(_jitted_zms(), padded, radius, use, cell_capacity, "zms",
+                                impl=walk_backend(len(padded), impl))
     n = len(pts)
     return ZmsReport(res.shift[:n], res.moment[:n], res.count[:n], use[:n], float(radius),
                      info.capacities.cell_capacity, info.attempts)
@@ -120,10 +125,10 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, check_uni
 
 def _exact_ball_run(jitted, pts, radius, valid, smallest: int, what: str, **kwargs):
     """A ball kernel run with a cell capacity from the pre-pass, grown if a cell is cut."""
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         out, run_s = timed_call(functools.partial(jitted, valid=valid, cell_capacity=caps.cell_capacity,
                                                   **kwargs), pts, float(radius))
-        return Attempt(jax.device_get(out), int(reduce_flags(out.flags)), {}, 0.0, run_s)
+        return RunOutcome(jax.device_get(out), int(reduce_flags(out.flags)), {}, 0.0, run_s)
 
     first = max(int(smallest), cell_capacity_for(pts, radius, valid=valid))
     return run_growing(attempt, Capacities(cell_capacity=first), what=what)
@@ -137,7 +142,7 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
 
 
 def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64,
-            check_units: bool = True):
+            impl: str = "auto", check_units: bool = True):
     """Exact PCA normals over the closed radius ball, in one run (capacity as `zms`): NumPy
     `Normals`.
 
@@ -147,6 +152,7 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
       valid: optional (N,) bool mask.
       viewpoint: optional (3,) point to orient the normals towards.
       cell_capacity: smallest capacity used.
+      impl: the ball walk, as `zms`'s.
       check_units: warn where the cloud or radius looks like millimetres, as `zms`.
     """
     pts = np.asarray(points)
@@ -156,12 +162,13 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
         warn_implausible(pts, valid=valid, radius=radius)
     vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
     padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
-    res = _exact_ball_run(_jitted_normals(), padded, radius, use, cell_capacity, "normals", viewpoint=vp)[0]
+    res = _exact_ball_run(_jitted_normals(), padded, radius, use, cell_capacity, "normals", viewpoint=vp,
+                          impl=walk_backend(len(padded), impl))[0]
     return type(res)(*(a[: len(pts)] for a in res))
 
 
 def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False,
-          check_units: bool = True):
+          impl: str = "auto", check_units: bool = True):
     """Voxel-grid downsample on the host (NumPy), PCL VoxelGrid semantics.
 
     Args:
@@ -171,6 +178,8 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
       features: optional (N, F) per-point attributes, averaged per voxel (as PCL averages every
         field; unpack a packed rgb float first).
       return_index: also return the inverse map.
+      impl: the grouping (`voxel.VOXEL_IMPLS`), resolved here before the jitted call
+        (`JAXZMS_VOXEL` overrides it).
       check_units: warn where the cloud or voxel size looks like millimetres, as `zms`.
 
     Returns:
@@ -191,9 +200,12 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
             raise ValueError(f"features must have shape ({n}, F), got {features.shape}")
         features = np.concatenate([features, np.zeros((len(padded) - n, features.shape[1]), np.float32)])
 
-    def attempt(caps: Capacities) -> Attempt:
-        out = jax.device_get(_jitted_voxel()(padded, float(voxel_size), valid=use, features=features))
-        return Attempt(out, int(out.flags), {})
+    choice = voxel_backend(impl)
+
+    def attempt(caps: Capacities) -> RunOutcome:
+        out = jax.device_get(_jitted_voxel()(padded, float(voxel_size), valid=use, features=features,
+                                             impl=choice))
+        return RunOutcome(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")
     m = int(res.count)

@@ -21,7 +21,6 @@ import csv
 import dataclasses
 import functools
 import hashlib
-import io as _io
 import itertools
 import time
 from pathlib import Path
@@ -31,8 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms import pipeline
-from jaxzms.capacity import Attempt, Capacities, run_growing
-from jaxzms.io.atomic import atomic_open
+from jaxzms.capacity import Capacities, RunOutcome, run_growing
+from jaxzms.io.atomic import write_csv
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
@@ -74,7 +73,7 @@ class Group:
 def groups(scenes, voxel_sizes, nears=(0.2,), noises=(0.0,), seed: int = 0, *,
            layout: str = "drop") -> list[Group]:
     """All groups, in a fixed order (scene slowest); 'clutter' becomes 'clutter_<layout>'."""
-    from jaxzms.sim.worlds import scene_label
+    from jaxzms.sim.scene_registry import scene_label
 
     return [
         Group(scene_label(s, layout), float(v), float(n), float(z), seed)
@@ -191,11 +190,12 @@ def zms_rows(
     sharding = _radii_sharding(radii)
     r_dev = jax.device_put(radii, sharding) if sharding is not None else jnp.asarray(radii)
 
-    def attempt(caps: Capacities) -> Attempt:
+    def attempt(caps: Capacities) -> RunOutcome:
         fn, compile_s = _zms_compiled(caps.cell_capacity, size, r_dev, sharding is not None)
         t0 = time.perf_counter()
         res = jax.device_get(jax.block_until_ready(fn(pts, valid, r_dev)))
-        return Attempt(res, int(np.bitwise_or.reduce(res["flags"])), {}, compile_s, time.perf_counter() - t0)
+        flags = int(np.bitwise_or.reduce(res["flags"]))
+        return RunOutcome(res, flags, {}, compile_s, time.perf_counter() - t0)
 
     # By default the capacity is the padded size: no cell can hold more, so one run is exact.
     res, info = run_growing(
@@ -228,13 +228,13 @@ def render_scenes(keys: list[tuple[str, int]], resolution=(640, 480), trajectory
     each scene's share of the whole call, building the scenes (meshes, MjModels) included."""
     from jaxzms.kernels.camera import Intrinsics
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import worlds
+    from jaxzms.sim import scene_registry
 
     if not keys:
         return {}
     t0 = time.perf_counter()
     config = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
-    scenes = [worlds.named_scene(name, seed=seed) for name, seed in keys]
+    scenes = [scene_registry.named_scene(name, seed=seed) for name, seed in keys]
     views = sim_scan.render_views(scenes, config, trajectory)
     share = (time.perf_counter() - t0) / len(keys)
     return {k: (views.depth[i], views.poses[i], share) for i, k in enumerate(keys)}
@@ -329,13 +329,8 @@ def run_group(
 
 
 def write_rows(path: Path, rows: list[dict], columns=COLUMNS) -> None:
-    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically."""
-    buf = _io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns)
-    writer.writeheader()
-    writer.writerows(rows)
-    with atomic_open(path, "w") as f:
-        f.write(buf.getvalue())
+    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically (`io.atomic.write_csv`)."""
+    write_csv(path, rows, columns)
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -369,7 +364,7 @@ overflow; the scene's later groups start from the largest it took)."""
 
 def check_sweep(todo: list[Group], radii, resolution) -> None:
     """Refuse unknown scenes and bad values before anything is written or compiled."""
-    from jaxzms.sim.worlds import scene_names
+    from jaxzms.sim.scene_registry import scene_names
 
     unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:

@@ -94,7 +94,7 @@ def xla_value_sums(points, use, radius, cell_capacity: int, values, term, n_out:
     return acc.reshape(n + pad, -1)[:n][inverse_permutation(order)]
 
 
-def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int):
+def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, impl: str = "auto"):
     """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
 
     The same grid, cells, cuts and float32 membership test as the forward walks, by the walk
@@ -108,11 +108,12 @@ def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int
       values: (N, F) float32 per-point values v_i.
       term: static function of (v: F arrays, d: 3 arrays) -> `n_out` arrays, elementwise
         (broadcasting) over the candidate arrays.
+      impl: the forward's ball walk (`neighbours.WALK_IMPLS`); the derivative walk follows it.
 
     Returns:
       (N, n_out) float32 sums, input order (rows where `use` is False hold anything).
     """
-    backend = neighbours.walk_backend(points.shape[0])
+    backend = neighbours.walk_backend(points.shape[0], impl)
     if backend == "blocked":
         return fused_walk.blocked_value_walk(points, use, radius, cell_capacity, values, term=term,
                                              n_out=n_out)
@@ -163,12 +164,12 @@ def transpose_term(v, d):
     return tuple(v[i] - f[i] for i in range(3))
 
 
-def _tangent(cell_capacity: int, second: bool, res, dx):
+def _tangent(cell_capacity: int, second: bool, impl: str, res, dx):
     """The tangents (ds1[, ds2]) of the ball sums for point tangents dx (N, 3)."""
     points, use, radius, count, s1 = res
     dx = jnp.where(use[:, None], dx, 0.0)
     walk = value_sums(points, use, radius, cell_capacity, dx, tangent_term if second else first_term,
-                      9 if second else 3)
+                      9 if second else 3, impl)
     ds1 = walk[:, :3] - count[:, None].astype(jnp.float32) * dx
     if not second:
         return (jnp.where(use[:, None], ds1, 0.0),)
@@ -176,23 +177,23 @@ def _tangent(cell_capacity: int, second: bool, res, dx):
     return jnp.where(use[:, None], ds1, 0.0), jnp.where(use[:, None], ds2, 0.0)
 
 
-def _transpose(cell_capacity: int, second: bool, res, cts):
+def _transpose(cell_capacity: int, second: bool, impl: str, res, cts):
     """The cotangent of the points (N, 3) for cotangents (G1[, G2]) of the ball sums."""
     points, use, radius, count, s1 = res
     g1 = jnp.where(use[:, None], jnp.asarray(cts[0], jnp.float32), 0.0)
     if second:
         g2 = jnp.where(use[:, None], jnp.asarray(cts[1], jnp.float32), 0.0)
         g = jnp.concatenate([g1, g2], -1)
-        walk = value_sums(points, use, radius, cell_capacity, g, transpose_term, 3)
+        walk = value_sums(points, use, radius, cell_capacity, g, transpose_term, 3, impl)
         gx = walk - count[:, None].astype(jnp.float32) * g1 - form_times(g2, s1)
     else:
-        walk = value_sums(points, use, radius, cell_capacity, g1, first_term, 3)
+        walk = value_sums(points, use, radius, cell_capacity, g1, first_term, 3, impl)
         gx = walk - count[:, None].astype(jnp.float32) * g1
     return jnp.where(use[:, None], gx, 0.0)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4))
-def ball_moments(points, use, radius, cell_capacity: int, second: bool = False):
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4, 5))
+def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, impl: str = "auto"):
     """`neighbours.ball_walk`, differentiable (forward and reverse mode) in `points`.
 
     Args:
@@ -200,14 +201,15 @@ def ball_moments(points, use, radius, cell_capacity: int, second: bool = False):
       radius: metres (may be traced; gets no derivative).
       cell_capacity: most points scanned per cell (static).
       second: also the six second-moment sums (static).
+      impl: the ball walk (`neighbours.WALK_IMPLS`, static); the derivative walks follow it.
 
     Returns:
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_walk`.
     """
-    return neighbours.ball_walk(points, use, radius, cell_capacity, second=second)
+    return neighbours.ball_walk(points, use, radius, cell_capacity, second=second, impl=impl)
 
 
-def _linear_map(cell_capacity: int, second: bool, res, dpoints):
+def _linear_map(cell_capacity: int, second: bool, impl: str, res, dpoints):
     """The tangent map dx -> (ds1[, ds2]) as a primitive that JAX can transpose and batch.
 
     `lax.custom_linear_solve` is the public primitive that carries a linear map together with
@@ -218,11 +220,11 @@ def _linear_map(cell_capacity: int, second: bool, res, dpoints):
     k = 9 if second else 3
 
     def tangent(_, z):
-        return jnp.concatenate(_tangent(cell_capacity, second, res, z[:, :3]), -1)
+        return jnp.concatenate(_tangent(cell_capacity, second, impl, res, z[:, :3]), -1)
 
     def transpose(_, ct):
         cts = (ct[:, :3], ct[:, 3:]) if second else (ct,)
-        return jnp.pad(_transpose(cell_capacity, second, res, cts), ((0, 0), (0, k - 3)))
+        return jnp.pad(_transpose(cell_capacity, second, impl, res, cts), ((0, 0), (0, k - 3)))
 
     z = jnp.pad(dpoints, ((0, 0), (0, k - 3)))
     out = jax.lax.custom_linear_solve(lambda v: v, z, solve=tangent, transpose_solve=transpose)
@@ -247,13 +249,13 @@ def _first_order_only_jvp(primals, tangents):
 
 
 @ball_moments.defjvp
-def _ball_moments_jvp(cell_capacity, second, primals, tangents):
+def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
     points, use, radius = primals
-    out = ball_moments(points, use, radius, cell_capacity, second)
+    out = ball_moments(points, use, radius, cell_capacity, second, impl)
     res = (points, use, radius, out[1], out[0])
     if second:  # the tangent map reads the points and s1 as numbers, not only as balls
         res = (first_order_only(points), use, radius, out[1], first_order_only(out[0]))
-    lin = _linear_map(cell_capacity, second, res, jnp.asarray(tangents[0], jnp.float32))
+    lin = _linear_map(cell_capacity, second, impl, res, jnp.asarray(tangents[0], jnp.float32))
     zero_int = np.zeros(out[1].shape, jax.dtypes.float0)
     zero_bool = np.zeros(out[2].shape, jax.dtypes.float0)
     if second:

@@ -92,19 +92,25 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
     return scaled.astype(jnp.int32), fits
 
 
-VOXEL_ENV = "JAXZMS_VOXEL"
-"""Environment variable choosing the voxel grid's grouping: `xla` (`xla_voxel_groups`), `warp`
-(`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (default: warp on GPU where
+VOXEL_IMPLS = ("auto", "xla", "warp")
+"""The voxel grid's groupings, chosen by `voxel_down_sample(impl=)`: `xla` (`xla_voxel_groups`),
+`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (warp on GPU where
 warp-lang imports, else xla)."""
 
+VOXEL_ENV = "JAXZMS_VOXEL"
+"""Environment variable overriding every `impl=` of the voxel grid (one of `VOXEL_IMPLS`), for
+benchmarks; read when the kernel is traced."""
 
-def voxel_backend() -> str:
-    """`xla` or `warp`: the grouping that `voxel_down_sample` runs here (see `VOXEL_ENV`)."""
-    choice = os.environ.get(VOXEL_ENV, "auto").lower()
+
+def voxel_backend(impl: str = "auto") -> str:
+    """`xla` or `warp`: the grouping that `voxel_down_sample(impl=impl)` runs here (`VOXEL_ENV`,
+    if set, overrides `impl`)."""
+    choice = (os.environ.get(VOXEL_ENV) or impl).lower()
     if choice not in ("auto", "xla", "warp"):
-        raise ValueError(f"{VOXEL_ENV}={choice!r}: expected auto, xla or warp")
+        raise ValueError(f"voxel grouping {choice!r} (impl= or {VOXEL_ENV}): expected one of {VOXEL_IMPLS}")
     if choice == "warp" and not warp_walk.available():
-        raise ValueError(f"{VOXEL_ENV}=warp needs warp-lang: pip install 'jaxzms[warp]'")
+        raise ValueError(f"the warp voxel grid (impl= or {VOXEL_ENV}) needs warp-lang: "
+                         "pip install 'jaxzms[warp]'")
     if choice == "auto":
         return "warp" if jax.default_backend() == "gpu" and warp_walk.available() else "xla"
     return choice
@@ -147,7 +153,7 @@ def voxel_features(features, index, counts, m: int) -> jax.Array:
 
 
 def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
-                      features=None) -> VoxelGrid:
+                      features=None, impl: str = "auto") -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
     PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is
@@ -170,6 +176,7 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
         separate columns, normals, labels as one-hot), averaged per voxel into
         `VoxelGrid.features` (a packed PCL rgb float must be unpacked first: its bits are not a
         number to average).
+      impl: the grouping (`VOXEL_IMPLS`, static).
 
     Returns:
       VoxelGrid, with `index` (the inverse map) and `features` (None unless given).
@@ -196,7 +203,7 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     keys, fits = voxel_indices(jnp.where(use[:, None], points, 0.0), voxel_size)
     far = jnp.any(use & ~fits)
     use = use & fits
-    if voxel_backend() == "warp":
+    if voxel_backend(impl) == "warp":
         first_of, sums, counts, count, voxel = warp_voxel.voxel_groups(points, keys, use, m)
     else:
         first_of, sums, counts, count, voxel = xla_voxel_groups(points, keys, use, m)

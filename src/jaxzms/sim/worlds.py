@@ -30,15 +30,16 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from jaxzms.kernels.camera import Intrinsics
 from jaxzms.sim import meshes, render
 from jaxzms.sim import scene as scn
-from jaxzms.sim.trials import TrialConfig, objects_spec
+from jaxzms.sim.contact_buffers import Buffers, run_with_buffers, warp_counts
+from jaxzms.sim.meshes import mesh_vertices
+from jaxzms.sim.pool import Pool, slot_files, world_slots
+from jaxzms.sim.trial_world import TrialConfig, objects_spec
+from jaxzms.transforms import quat_to_matrix, random_quat
 
-BENCH_CENTRE = np.array([0.5, 0.0, 0.5])
-"""World centre of the bench box (`scene.mjcf`'s); a pool parks unused copies inside it."""
-BENCH_HALF = np.array([1.0, 0.5, 0.5])
-"""Half extents of the bench box, m."""
+BENCH_CENTRE, BENCH_HALF = scn.BENCH_CENTRE, scn.BENCH_HALF
+"""The bench box (`scene`'s); a pool parks unused copies inside it."""
 
 LAYOUTS = ("drop", "grid")
 """Clutter layouts: 'drop' (settled, `drop_clutter`), 'grid' (upright, apart: `scene.clutter`)."""
@@ -121,12 +122,6 @@ class SettleConfig:
 # Drop poses
 
 
-@functools.cache
-def mesh_vertices(path: Path) -> np.ndarray:
-    """(V, 3) vertices of a mesh file in its own frame, metres (cached by path)."""
-    return scn.load_mesh(Path(path))[0]
-
-
 def library_files(names=None) -> dict[str, Path]:
     """{name: mesh file} of library objects (default: the clutter's, all but two_cubes)."""
     names = list(names) if names else [k for k in meshes.OBJECTS if k != "two_cubes"]
@@ -145,12 +140,6 @@ def composition(n: int, seed: int, names: list[str]) -> list[str]:
     return [names[i] for i in rng.integers(len(names), size=n)]
 
 
-def random_quat(rng: np.random.Generator) -> np.ndarray:
-    """(4,) a uniformly random unit quaternion (w, x, y, z)."""
-    q = rng.normal(size=4)
-    return q / np.linalg.norm(q)
-
-
 def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generator,
                config: SettleConfig = SettleConfig(), *,
                region=scn.CLUTTER_REGION) -> tuple[scn.PlacedObject, ...]:
@@ -161,7 +150,7 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
         q = random_quat(rng)
-        v = mesh_vertices(files[name]) @ scn.quat_to_matrix(q).T
+        v = mesh_vertices(files[name]) @ quat_to_matrix(q).T
         lo, hi = v.min(0), v.max(0)
         mid = (lo[:2] + hi[:2]) / 2
         r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
@@ -174,7 +163,7 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
                 break
         bottom = max([scn.BENCH_TOP_Z] + [col[3] for col in under]) + config.drop_gap
         columns.append((c[0], c[1], r, bottom + hi[2] - lo[2]))
-        rot = scn.quat_to_matrix(q)
+        rot = quat_to_matrix(q)
         placed.append(scn.PlacedObject(
             name, files[name], (float(c[0] - mid[0]), float(c[1] - mid[1])),
             yaw=math.atan2(rot[1, 0], rot[0, 0]), footprint=float(np.linalg.norm(v[:, :2], axis=1).max()),
@@ -186,7 +175,7 @@ def settled_object(obj: scn.PlacedObject, qpos7) -> scn.PlacedObject:
     """`obj` moved to a free joint's (position, quaternion w x y z), world frame."""
     p, q = np.asarray(qpos7[:3], float), np.asarray(qpos7[3:7], float)
     q = q / np.linalg.norm(q)
-    rot = scn.quat_to_matrix(q)
+    rot = quat_to_matrix(q)
     return dataclasses.replace(obj, xy=(float(p[0]), float(p[1])), z=float(p[2] - scn.BENCH_TOP_Z),
                                yaw=math.atan2(rot[1, 0], rot[0, 0]), quat=tuple(float(x) for x in q))
 
@@ -412,16 +401,6 @@ def drop_clutters_mjx(n: int, seeds, *, names=None, files=None, config: SettleCo
                      f"{config.max_attempts} attempts (MJX)")
 
 
-def clutter_scenes(layout: str, n: int, seeds, *, config: SettleConfig = SettleConfig()) -> list[scn.Scene]:
-    """Clutter worlds of every seed: 'drop' (settled, `drop_clutters`) or 'grid'
-    (`scene.clutter`: upright, apart)."""
-    if layout == "drop":
-        return drop_clutters(n, seeds, config=config)
-    if layout == "grid":
-        return [scn.clutter(n, s) for s in seeds]
-    raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-
-
 # --------------------------------------------------------------------------------------------
 # Settling many worlds at once in MJX
 
@@ -467,46 +446,55 @@ CONTACTS_PER_OBJECT = 40
 had ~285 contacts in C MuJoCo: ~19 per object)."""
 
 
+def settle_buffers(objects: int) -> Buffers:
+    """The first Warp buffers of a settle of up to `objects` active bodies per world."""
+    ncon = CONTACTS_PER_OBJECT * objects + 32
+    return Buffers(ncon, 4 * ncon)
+
+
 def mjx_settle_fn(model: mujoco.MjModel, radius, config: SettleConfig, impl: str, *, nworld: int = 1,
-                  objects: int = 1):
+                  objects: int = 1, buffers: Buffers | None = None):
     """Jitted, vmapped MJX settling of `model` (free bodies only, e.g. `settle_model`), cached.
 
-    fn(qpos0 (W, nq), active (W, S)) -> (qpos (W, C, nq), speed (W, C), com (W, C, S, 3)) at
-    each of the C checks: positions, the fastest active body over the steps since the check
-    before (bound |v| + |w| r, r = `radius` (S,)), centres of mass. Inactive bodies are held at
-    their start pose with zero velocity after every step. impl "warp" allocates contacts and
-    constraint rows for `nworld` worlds of up to `objects` active bodies.
+    fn(qpos0 (W, nq), active (W, S)) -> (qpos (W, C, nq), speed (W, C), com (W, C, S, 3),
+    counts (W, C, 2)) at each of the C checks: positions, the fastest active body over the
+    steps since the check before (bound |v| + |w| r, r = `radius` (S,)), centres of mass, the
+    most Warp contacts and constraint rows of those steps (`contact_buffers.warp_counts`).
+    Inactive bodies are held at their start pose with zero velocity after every step. impl
+    "warp" allocates `buffers` (default `settle_buffers(objects)`) for `nworld` worlds.
     """
     import jax
     import jax.numpy as jnp
 
-    from jaxzms.sim.trials import model_key
+    from jaxzms.sim.rollouts import model_key
 
-    key = (model_key(model), config, impl, np.asarray(radius).tobytes(), nworld, objects)
+    buffers = buffers or settle_buffers(objects)
+    key = (model_key(model), config, impl, np.asarray(radius).tobytes(), nworld, buffers)
     if key in _MJX_SETTLE:
         return _MJX_SETTLE[key]
     mjx = render.quiet_mjx()
     mx = mjx.put_model(model, impl=impl)
     r = jnp.asarray(radius, jnp.float32)
 
-    ncon = CONTACTS_PER_OBJECT * objects + 32
-    sizes = {"naconmax": nworld * ncon, "njmax": 4 * ncon} if impl == "warp" else {}
+    sizes = buffers.sizes(nworld) if impl == "warp" else {}
 
     def one(qpos0, active):
         d = mjx.make_data(model, impl=impl, **sizes).replace(qpos=qpos0)
         aq, av = jnp.repeat(active, 7), jnp.repeat(active, 6)
 
         def step(carry, _):
-            d, top = carry
+            d, top, counts = carry
             d = mjx.step(mx, d)
+            counts = jnp.maximum(counts, warp_counts(d))
             d = d.replace(qpos=jnp.where(aq, d.qpos, qpos0), qvel=jnp.where(av, d.qvel, 0.0))
             v = d.qvel.reshape(-1, 6)
             speed = jnp.linalg.norm(v[:, :3], axis=1) + jnp.linalg.norm(v[:, 3:], axis=1) * r
-            return (d, jnp.maximum(top, jnp.max(jnp.where(active, speed, 0.0)))), None
+            return (d, jnp.maximum(top, jnp.max(jnp.where(active, speed, 0.0))), counts), None
 
         def check(d, _):
-            (d, top), _ = jax.lax.scan(step, (d, jnp.float32(0.0)), None, length=config.steps_per_check)
-            return d, (d.qpos, top, d.xipos[1:])
+            zero = (jnp.float32(0.0), jnp.zeros(2, jnp.int32))
+            (d, top, counts), _ = jax.lax.scan(step, (d, *zero), None, length=config.steps_per_check)
+            return d, (d.qpos, top, d.xipos[1:], counts)
 
         return jax.lax.scan(check, d, None, length=config.checks)[1]
 
@@ -547,10 +535,16 @@ def settle_mjx(drops, config: SettleConfig = SettleConfig(), *, impl: str | None
               for (f, n), p in zip(slots, start[0])]
     model = settle_model(parked, config)
     radius = reach(parked)
-    fn = mjx_settle_fn(model, radius, config, impl, nworld=len(drops),
-                       objects=max((len(d) for d in drops), default=1))
-    qpos, speed, com = (np.asarray(a, float) for a in fn(start.reshape(len(drops), -1).astype(np.float32),
-                                                           active))
+    objects = max((len(d) for d in drops), default=1)
+    qpos0 = start.reshape(len(drops), -1).astype(np.float32)
+
+    def call(buffers):  # the contact counts checked after the call: grown and rerun on overflow
+        *out, counts = mjx_settle_fn(model, radius, config, impl, nworld=len(drops), objects=objects,
+                                     buffers=buffers)(qpos0, active)
+        return out, counts
+
+    out, _ = run_with_buffers(call, settle_buffers(objects), len(drops), what="MJX-Warp settling")
+    qpos, speed, com = (np.asarray(a, float) for a in out)
     times = (np.arange(config.checks) + 1) * config.steps_per_check * config.trial.timestep
     return [read_world(drop, assign[w], qpos[w], speed[w], com[w], times, config, f"mjx-{impl}")
             for w, drop in enumerate(drops)]
@@ -571,149 +565,6 @@ def read_world(drop, slot, qpos, speed, com, times, config: SettleConfig, backen
 
 
 # --------------------------------------------------------------------------------------------
-# The pool: one model for a batch of worlds
-
-
-@dataclasses.dataclass(frozen=True)
-class Pool:
-    """One MjModel for a batch of worlds: the workcell and free-jointed copies of every mesh.
-
-    Attributes:
-      model: the workcell's MjModel (`scene.mjcf`, no contacts) with one free body per slot;
-        qpos = the arm's six joints, then each slot's (position, quaternion w x y z).
-      slots: (S,) mesh file of each slot (the copies of one file are consecutive).
-      names: (S,) object name of each slot.
-      qpos_adr: (S,) qpos address of each slot's free joint.
-      park: (S, 7) each slot's parked pose: inside the bench box, out of every ray's reach.
-    """
-
-    model: object
-    slots: tuple
-    names: tuple
-    qpos_adr: np.ndarray
-    park: np.ndarray
-
-    @property
-    def nq(self) -> int:
-        return int(self.model.nq)
-
-
-def slot_files(scenes) -> list[tuple[Path, str]]:
-    """(mesh file, name) of each slot a batch needs: every mesh file as many times as the
-    world with the most objects of that file has them, in first-seen order."""
-    need: dict[Path, int] = {}
-    label: dict[Path, str] = {}
-    for sc in scenes:
-        count: dict[Path, int] = {}
-        for o in sc.objects:
-            key = Path(o.mesh_file).resolve()
-            count[key] = count.get(key, 0) + 1
-            label.setdefault(key, o.name)
-        for key, c in count.items():
-            need[key] = max(need.get(key, 0), c)
-    return [(key, label[key]) for key, c in need.items() for _ in range(c)]
-
-
-def park_pose(mesh_file: Path) -> np.ndarray:
-    """(7,) a pose that puts the mesh's bounding box at the bench box's centre (identity turn).
-
-    Raises:
-      ValueError: the mesh does not fit strictly inside the bench box.
-    """
-    v = mesh_vertices(Path(mesh_file))
-    lo, hi = v.min(0), v.max(0)
-    if np.any((hi - lo) / 2 >= BENCH_HALF - 1e-3):
-        raise ValueError(f"{mesh_file}: {np.round(hi - lo, 3)} m across does not fit inside the bench box "
-                         "(where a pool parks the copies a world does not use)")
-    return np.concatenate([BENCH_CENTRE - (lo + hi) / 2, [1.0, 0.0, 0.0, 0.0]])
-
-
-def pool_model(scenes) -> Pool:
-    """The pool of a batch of scenes: the workcell with enough free copies of each mesh file
-    for every scene's objects (`slot_files`), all parked (qpos0)."""
-    slots = slot_files(scenes)
-    park = np.array([park_pose(f) for f, _ in slots]).reshape(-1, 7)
-    placed = [scn.PlacedObject(name, f, (float(p[0]), float(p[1])), z=float(p[2] - scn.BENCH_TOP_Z),
-                               quat=tuple(float(x) for x in p[3:]))
-              for (f, name), p in zip(slots, park)]
-    model = mujoco.MjModel.from_xml_string(scn.mjcf(placed, free=True))
-    adr = np.array([model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"object_{k}_free")]
-                    for k in range(len(slots))], int)
-    return Pool(model, tuple(f for f, _ in slots), tuple(n for _, n in slots), adr, park)
-
-
-def world_slots(pool: Pool, scene: scn.Scene) -> np.ndarray:
-    """(n,) the slot of each of the scene's objects: the k-th object of a mesh file takes that
-    file's k-th copy.
-
-    Raises:
-      ValueError: the pool has too few copies of a file (it was built for other scenes).
-    """
-    used: dict[Path, int] = {}
-    out = []
-    for o in scene.objects:
-        key = Path(o.mesh_file).resolve()
-        k = used.get(key, 0)
-        used[key] = k + 1
-        copies = [i for i, f in enumerate(pool.slots) if f == key]
-        if k >= len(copies):
-            raise ValueError(f"scene {scene.name!r}: the pool has {len(copies)} copies of {key.name}, "
-                             f"the scene needs {k + 1}")
-        out.append(copies[k])
-    return np.array(out, int)
-
-
-def world_qpos(pool: Pool, scene: scn.Scene, arm=None) -> np.ndarray:
-    """qpos of the pool model for one world: its objects in their poses, every other slot
-    parked; (nq,) with the arm at zero, or (V, nq) for (V, 6) arm joint angles."""
-    q = np.array(pool.model.qpos0, float)
-    for k, a in enumerate(pool.qpos_adr):
-        q[a: a + 7] = pool.park[k]
-    for o, s in zip(scene.objects, world_slots(pool, scene)):
-        a = pool.qpos_adr[s]
-        q[a: a + 3] = o.position
-        q[a + 3: a + 7] = o.orientation
-    if arm is None:
-        return q
-    arm = np.asarray(arm, float).reshape(-1, 6)
-    out = np.repeat(q[None], len(arm), 0)
-    out[:, :6] = arm
-    return out
-
-
-def pool_rows(pool: Pool, scenes, arm) -> np.ndarray:
-    """(W * V, nq) qpos rows of every world x view, world-major; arm: (V, 6) or (W, V, 6)."""
-    arm = np.asarray(arm, float)
-    arm = np.broadcast_to(arm, (len(scenes), *arm.shape[-2:])) if arm.ndim == 2 else arm
-    return np.concatenate([world_qpos(pool, sc, a) for sc, a in zip(scenes, arm)])
-
-
-def render_pool(pool: Pool, scenes, arm, intrinsics: Intrinsics, *, renderer: str = "mujoco",
-                threads: int | None = None) -> np.ndarray:
-    """(W, V, H, W) z-depth of every world x view of the pool model, metres.
-
-    renderer 'warp': all W x V rows in one MJX Warp batch-renderer call (GPU; CPU too);
-    'mujoco': C MuJoCo rays (`render.depth_mujoco`), views side by side on `threads`.
-
-    Args:
-      arm: (V, 6) joint angles of the views, or (W, V, 6) per world.
-    """
-    rows = pool_rows(pool, scenes, arm)
-    nview = len(rows) // max(1, len(scenes))
-    if renderer == "warp":
-        depth = render.depth_warp(pool.model, rows, intrinsics)
-    elif renderer == "mujoco":
-        one = functools.partial(render.depth_mujoco, pool.model, intrinsics=intrinsics)
-        with ThreadPoolExecutor(max(1, threads or os.cpu_count() or 1)) as ex:
-            views = list(ex.map(lambda q: one(q[None]), rows))
-        empty = np.zeros((0, intrinsics.height, intrinsics.width), np.float32)
-        depth = np.concatenate(views) if views else empty
-    else:
-        raise ValueError(f"renderer must be 'mujoco' or 'warp', got {renderer!r}")
-    return depth.reshape(len(scenes), nview, intrinsics.height, intrinsics.width)
-
-
-# --------------------------------------------------------------------------------------------
 # Objects at rest on their own
 
 
@@ -730,7 +581,7 @@ def start_pose(obj: scn.PlacedObject, quat, config: SettleConfig) -> scn.PlacedO
     """`obj` turned to `quat` (w, x, y, z, world), its bounding box centred over its own xy
     and its lowest point `drop_gap` above the bench."""
     q = np.asarray(quat, float) / np.linalg.norm(quat)
-    rot = scn.quat_to_matrix(q)
+    rot = quat_to_matrix(q)
     v = mesh_vertices(obj.mesh_file) @ rot.T
     lo, hi = v.min(0), v.max(0)
     mid = (lo[:2] + hi[:2]) / 2
@@ -806,146 +657,11 @@ def resting_object(name: str | None = None, *, mesh_file=None, scale: float = 1.
     return rest_single(scene, pose=pose, seed=seed, config=config)
 
 
-# --------------------------------------------------------------------------------------------
-# The clutter benchmark's layouts (VGN, CoRL 2020; GIGA, RSS 2021)
-
-
-BENCHMARK_LAYOUTS = ("pile", "packed")
-PILE_BOX = ((0.45, 0.65), (-0.1, 0.1))
-"""The box a pile is dropped into (world x, y), 20 cm square as VGN's 30 cm workspace scaled to
-the 2F-85, m."""
-
-
-def pile_scene(files: dict[str, Path], seed: int = 0, *, config: SettleConfig = SettleConfig(),
-               region=PILE_BOX, walls=PILE_BOX, label: str = "pile") -> scn.Scene:
-    """A pile as VGN / GIGA build one: every object of `files` ({label: prepared mesh}, each
-    once) dropped in a seeded random orientation into a box over `region`, settled, the box
-    removed, settled again (`walls` None: no box, a plain drop onto `region`)."""
-    names = list(files)
-    for attempt in range(config.max_attempts):
-        rng = np.random.default_rng([seed, attempt])
-        drop = drop_poses(names, files, rng, config, region=region)
-        boxed = settle_mujoco(drop, config, region=region, walls=walls)
-        if not boxed.settled:
-            continue
-        res = settle_mujoco(boxed.objects, config, region=scn.BENCH_XY) if walls is not None else boxed
-        if res.settled and res.stats.objects_on_bench == len(names):
-            return scn.Scene(f"{label}{len(names)}_seed{seed}", res.objects,
-                             dataclasses.replace(res.stats, attempts=attempt + 1))
-    raise ValueError(f"{label} of {len(names)} objects, seed {seed}: no drop came to rest in "
-                     f"{config.max_attempts} attempts")
-
-
-def packed_scene(files: dict[str, Path], seed: int = 0, *, gap: float = 0.01,
-                 config: SettleConfig = SettleConfig()) -> scn.Scene:
-    """Packed as VGN / GIGA build it: every object standing in its own resting pose (its file's
-    orientation, settled) at a seeded yaw, side by side in the clutter region with `gap`
-    between footprints, then settled together."""
-    rng = np.random.default_rng(seed)
-    (x0, x1), (y0, y1) = scn.CLUTTER_REGION
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    placed = []
-    for name, path in files.items():
-        obj0 = scn.PlacedObject(name, Path(path), (cx, cy), footprint=scn.footprint_radius(path))
-        single = scn.Scene(name, (obj0,))
-        rest = rest_single(single, pose="settle", seed=seed, config=config).objects[0]
-        yaw = rng.uniform(0, 2 * math.pi)
-        turn = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
-        q = quat_mul(turn, rest.orientation)
-        v = scn.PlacedObject(name, rest.mesh_file, (0.0, 0.0), z=rest.z, quat=tuple(q)).world_vertices(
-            mesh_vertices(rest.mesh_file))
-        mid = (v[:, :2].min(0) + v[:, :2].max(0)) / 2
-        r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
-        for _ in range(2000):  # spots nearest the centre first: side by side, not scattered
-            spread = 0.02 + 0.002 * _
-            c = np.array([cx, cy]) + rng.uniform(-spread, spread, 2)
-            if all(math.dist(c, p[1]) >= r + p[2] + gap for p in placed):
-                break
-        else:
-            raise ValueError(f"packed layout, seed {seed}: no room for {name!r}")
-        obj = scn.PlacedObject(name, rest.mesh_file, (float(c[0] - mid[0]), float(c[1] - mid[1])), yaw=yaw,
-                               footprint=r, z=rest.z + 0.001, quat=tuple(float(x) for x in q))
-        placed.append((obj, c, r))
-    res = settle_mujoco([p[0] for p in placed], config, region=scn.BENCH_XY)
-    if not res.settled:
-        raise ValueError(f"packed layout of {len(placed)} objects, seed {seed}: did not come to rest")
-    return scn.Scene(f"packed{len(placed)}_seed{seed}", res.objects, res.stats)
-
-
-def quat_mul(a, b) -> np.ndarray:
-    """Hamilton product a * b of (w, x, y, z) quaternions (MuJoCo's mju_mulQuat)."""
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
-    return out
-
-
-def benchmark_scene(layout: str, files: dict[str, Path], seed: int = 0, *,
-                    config: SettleConfig = SettleConfig()) -> scn.Scene:
-    """A clearing world of the given objects: 'pile' or 'packed' (`BENCHMARK_LAYOUTS`), 'drop'
-    (dropped onto the clutter region and settled) or 'grid' (their file's pose, apart)."""
-    if layout == "pile":
-        return pile_scene(files, seed, config=config)
-    if layout == "packed":
-        return packed_scene(files, seed, config=config)
-    if layout == "drop":
-        return pile_scene(files, seed, config=config, region=scn.CLUTTER_REGION, walls=None, label="drop")
-    if layout == "grid":
-        rng = np.random.default_rng(seed)
-        (x0, x1), (y0, y1) = scn.CLUTTER_REGION
-        placed = []
-        for name, path in files.items():
-            r = scn.footprint_radius(path)
-            for _ in range(10000):
-                xy = (float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r)))
-                if all(math.dist(xy, p.xy) > r + p.footprint + 0.005 for p in placed):
-                    break
-            placed.append(scn.PlacedObject(name, Path(path), xy, float(rng.uniform(0, 2 * math.pi)), r))
-        return scn.Scene(f"grid{len(files)}_seed{seed}", tuple(placed))
-    raise ValueError(f"layout must be one of {BENCHMARK_LAYOUTS + LAYOUTS}, got {layout!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# Scenes by name
-
-
-CLUTTER_OBJECTS = 15
-"""Objects in a named clutter scene."""
-
-
-def scene_label(name: str, layout: str = "drop") -> str:
-    """A scene name with its clutter layout made explicit: 'clutter' -> 'clutter_drop' or
-    'clutter_grid'; any other name unchanged (sweeps key their groups by it)."""
-    if layout not in LAYOUTS:
-        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-    return f"clutter_{layout}" if name == "clutter" else name
-
-
-def scene_names() -> list[str]:
-    """Every name `named_scene` knows: the library objects, 'clutter', 'clutter_drop', 'clutter_grid'."""
-    return sorted(meshes.OBJECTS) + ["clutter"] + [f"clutter_{k}" for k in LAYOUTS]
-
-
-def named_scene(name: str, *, seed: int = 0, layout: str = "drop") -> scn.Scene:
-    """A scene by name: an object name (one object at the thesis's place), 'clutter'
-    (`CLUTTER_OBJECTS` objects in `layout`, from `seed`), or 'clutter_drop' / 'clutter_grid'
-    (that layout, whatever `layout` says)."""
-    label = scene_label(name, layout)
-    if label.startswith("clutter_") and label[len("clutter_"):] in LAYOUTS:
-        return clutter_scenes(label[len("clutter_"):], CLUTTER_OBJECTS, [seed])[0]
-    if name not in meshes.OBJECTS:
-        raise ValueError(f"unknown scene {name!r}; choose from {scene_names()}")
-    return scn.single(name)
-
-
 __all__ = [
-    "BENCHMARK_LAYOUTS", "BENCH_CENTRE", "BENCH_HALF", "CLUTTER_OBJECTS", "CONTACTS_PER_OBJECT",
-    "LAYOUTS", "PARK_HEIGHT", "PILE_BOX", "POSES", "Pool", "SINGLE_REGION_HALF", "SettleConfig",
-    "Settled", "apply_damping", "benchmark_scene", "clutter_scenes", "composition", "default_impl",
-    "drop_clutter", "drop_clutters", "drop_clutters_mjx", "drop_name", "drop_poses", "inside",
-    "library_files", "mesh_vertices", "mjx_settle_fn", "named_scene", "object_speeds", "outcome",
-    "packed_scene", "park_pose", "penetration", "physics_pool", "pile_scene", "pool_model", "pool_rows",
-    "quat_mul", "random_quat", "reach", "read_world", "recentred", "render_pool", "rest_index",
-    "rest_single", "resting_object", "scene_label", "scene_names", "settle_mjx", "settle_model",
-    "settle_mujoco", "settled_object", "slot_files", "start_pose", "window_speed", "world_qpos",
-    "world_slots"
+    "CONTACTS_PER_OBJECT", "LAYOUTS", "PARK_HEIGHT", "POSES", "SINGLE_REGION_HALF", "SettleConfig",
+    "Settled", "apply_damping", "composition", "default_impl", "drop_clutter", "drop_clutters",
+    "drop_clutters_mjx", "drop_name", "drop_poses", "inside", "library_files", "mjx_settle_fn",
+    "object_speeds", "outcome", "penetration", "physics_pool", "reach", "read_world", "recentred",
+    "rest_index", "rest_single", "resting_object", "settle_buffers", "settle_mjx", "settle_model",
+    "settle_mujoco", "settled_object", "start_pose", "window_speed"
 ]

@@ -2,7 +2,7 @@
 
 For each scene (scanned once, as `jaxzms scan` does) and each (voxel size, rho) of LoCoMo, the
 top-k grasps are ranked on the scan's cloud and executed in physics on the true objects
-(`jaxzms.sim.trials`). A *group* is one (scene, voxel size, rho): its row is written atomically
+(`jaxzms.sim.execution`). A *group* is one (scene, voxel size, rho): its row is written atomically
 to `groups/<key>.csv` as soon as it is done, and a rerun skips groups whose file exists, so a
 sweep killed at any moment (SIGKILL included) loses nothing it finished and computes nothing
 twice. `results.csv` is rebuilt from the group files at the end, in the order asked for.
@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 from jaxzms.grasp import GraspConfig, rank_grasps
+from jaxzms.grasp_trials import summarize
 from jaxzms.io.atomic import write_json
 from jaxzms.kernels.checks import at_least, capacity, positive
-from jaxzms.sim.trials import TrialConfig, build, run_trials
+from jaxzms.sim.execution import TrialConfig, build, run_trials
 from jaxzms.sweep import hashed_key, progress_bar, read_rows, write_rows
-from jaxzms.trial import summarize
 
 COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
            "grasps", "trials", "success_at_1", "success_at_k", "collision", "empty", "slip", "drop",
@@ -43,7 +43,7 @@ class TrialGroup:
 
 def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[TrialGroup]:
     """All groups, scene slowest; 'clutter' becomes 'clutter_<layout>'."""
-    from jaxzms.sim.worlds import scene_label
+    from jaxzms.sim.scene_registry import scene_label
 
     return [TrialGroup(scene_label(s, layout), float(v), float(r))
             for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
@@ -52,9 +52,9 @@ def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[Tr
 def scan_scene(name: str):
     """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
     from jaxzms.sim import scan as sim_scan
-    from jaxzms.sim import worlds
+    from jaxzms.sim import scene_registry
 
-    sc = worlds.named_scene(name)
+    sc = scene_registry.named_scene(name)
     return sc, sim_scan.scan_cloud(sc)[1]
 
 
@@ -124,7 +124,7 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     sweep --ray`), the groups run as Ray tasks split by scene across the workers, retried where a
     worker dies; the files are the same. Returns {"computed", "skipped", "rows"}.
     """
-    from jaxzms.sim.worlds import scene_names
+    from jaxzms.sim.scene_registry import scene_names
 
     unknown = sorted({g.scene for g in todo} - set(scene_names()))
     if unknown:
