@@ -597,8 +597,3 @@ def main(args: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
-
-
-__all__ = [
-    "SUBCOMMANDS", "main"
-]

@@ -5,5 +5,5 @@ Nothing here imports sim, io, viewer or cli.
 
 __all__ = [  # the submodules
     "ball_grad", "camera", "cellgrid", "checks", "fused_walk", "hashing", "locomo", "neighbours",
-    "normals", "overflow", "voxel", "warp_voxel", "warp_walk", "zms"
+    "normals", "occupancy", "overflow", "voxel", "warp_voxel", "warp_walk", "zms"
 ]
