@@ -76,8 +76,18 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
     return row
 
 
+def spannable() -> set:
+    """Names of the generated parts a 2F-85 can span (scenes/unseen/index.json); library
+    objects count as spannable unless wider than the stroke every way (gear, disk, bowl)."""
+    index = ROOT / "scenes" / "unseen" / "index.json"
+    names = {Path(o["file"]).stem for o in json.loads(index.read_text()) if o["spannable_2f85"]} \
+        if index.is_file() else set()
+    return names | {"soda_can", "cube", "mug", "door_handle", "drill"}
+
+
 def summarize(rows: list[dict]) -> list[dict]:
     table = []
+    span = spannable()
     for label in RANKERS:
         rs = [r["rankers"][label] for r in rows]
         n = len(rs)
@@ -85,8 +95,10 @@ def summarize(rows: list[dict]) -> list[dict]:
         any5 = [any(r.get("success", [])) for r in rs]
         clean1 = [bool(r.get("clean", [0])[0]) for r in rs]
         none = [r["feasible"] == 0 for r in rs]
+        none_span = [r["rankers"][label]["feasible"] == 0 for r in rows if r["object"] in span]
         entry = {"ranker": label, "objects": n, "top1": np.mean(top1), "success@5": np.mean(any5),
                  "clean_top1": np.mean(clean1), "no_feasible": np.mean(none),
+                 "no_feasible_spannable": np.mean(none_span) if none_span else float("nan"),
                  "plan_s": np.mean([r["plan_s"] for r in rs])}
         if label == "verified":
             pred = [(p >= 0.5, s) for r in rs for p, s in zip(r.get("predicted", []), r.get("success", []))]
@@ -98,11 +110,13 @@ def summarize(rows: list[dict]) -> list[dict]:
 
 def markdown(table: list[dict], title: str) -> str:
     lines = [f"### {title}", "", "| ranker | objects | top-1 | success@5 | clean top-1 | no feasible "
-             "| plan s/object | verified precision |", "|---|---|---|---|---|---|---|---|"]
+             "| no feasible, 2F-85 spannable | plan s/object | verified precision |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for e in table:
         prec = f"{e['precision']:.2f}" if "precision" in e else "-"
         lines.append(f"| {e['ranker']} | {e['objects']} | {e['top1']:.2f} | {e['success@5']:.2f} | "
-                     f"{e['clean_top1']:.2f} | {e['no_feasible']:.2f} | {e['plan_s']:.1f} | {prec} |")
+                     f"{e['clean_top1']:.2f} | {e['no_feasible']:.2f} | {e['no_feasible_spannable']:.2f} | "
+                     f"{e['plan_s']:.1f} | {prec} |")
     return "\n".join(lines) + "\n"
 
 
@@ -112,6 +126,7 @@ def main(argv=None) -> None:
     ap.add_argument("--count", type=int, default=100)
     ap.add_argument("--library", action="store_true", help="the library objects instead of the unseen set")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--report", action="store_true", help="only tabulate the objects already done")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "unseen")
     args = ap.parse_args(argv)
     if args.library:
@@ -128,6 +143,8 @@ def main(argv=None) -> None:
         path = folder / f"{name}.json"
         if path.is_file():
             rows.append(json.loads(path.read_text()))
+            continue
+        if args.report:
             continue
         try:
             row = one_object(name, mesh, args.seed)

@@ -87,12 +87,15 @@ def main(argv=None) -> None:
     ap.add_argument("--set", default="unseen-test")
     ap.add_argument("--rounds", type=int, default=40)
     ap.add_argument("--layouts", nargs="+", default=["pile", "packed"])
+    ap.add_argument("--report", action="store_true", help="only tabulate the rounds already done")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
     args = ap.parse_args(argv)
     files = object_set(args.set)
     rows = []
     for seed in range(args.rounds):
         for layout in args.layouts:
+            if args.report and not (args.out / args.set / f"{layout}_seed{seed}" / "summary.json").is_file():
+                continue
             row = one_round(files, layout, seed, args.out / args.set)
             row.setdefault("layout", layout)
             row.setdefault("seed", seed)
