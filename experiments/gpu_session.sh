@@ -12,7 +12,7 @@ for w in $what; do
   case $w in
     peers)
       JAXZMS_WALK=fused JAXZMS_VOXEL=xla python3 experiments/bench_gpu_peers.py --out "$out" 2>&1 | tail -20
-      python3 experiments/bench_gpu_peers.py --out "$out" 2>&1 | tail -20 ;;
+      JAXZMS_WALK=warp JAXZMS_VOXEL=warp python3 experiments/bench_gpu_peers.py --out "$out" 2>&1 | tail -20 ;;
     trials)
       python3 experiments/bench_trials.py --grasps 8 --trials-per-grasp 512 --out "$out" 2>&1 | tail -12 ;;
     worlds)

@@ -14,7 +14,7 @@ with its seed, primitives, extent and whether a 2F-85 can span it (its smallest 
 extent below 75 mm).
 
 Usage:
-  python scenes/make_unseen.py                  # 200 objects into scenes/unseen/{tune,test}/
+  pip install -e ".[scenes]" && python scenes/make_unseen.py   # 200 objects, scenes/unseen/{tune,test}/
   python scenes/make_unseen.py --count 20 --out /tmp/unseen
 """
 

@@ -160,9 +160,10 @@ it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implement
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
     for a cloud of `num_points` rows (`WALK_ENV`, if set, overrides `impl`); `auto` means on GPU
-    warp where warp-lang imports (the project's choice: no GPU measurement of the Warp walk
-    against the fused Pallas walk exists yet, BENCHMARKS.md), else fused where Pallas's Triton
-    backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above."""
+    fused where Pallas's Triton backend imports (measured on an H100: 4.4 ms at 1 M points, rho
+    8 mm), else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above. The Warp
+    walk runs only when asked for (`impl="warp"`): it has no GPU measurement yet, and defaults
+    follow measurements (BENCHMARKS.md)."""
     choice = (os.environ.get(WALK_ENV) or impl).lower()
     if choice not in WALK_IMPLS:
         raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
@@ -172,8 +173,6 @@ def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     if choice != "auto":
         return choice
     if jax.default_backend() == "gpu":
-        if warp_walk.available():
-            return "warp"
         return "fused" if pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
