@@ -21,6 +21,11 @@ import pytest
 
 # Tests run on the CPU (CI has no GPU) and must not grab all host memory.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# The CLI's in-process runs would turn JAX's persistent compile cache on for the rest of the
+# session; reading back, in the same process, an executable it wrote there crashed jaxlib's
+# CPU client (a segfault in compilation_cache.get_executable_and_time, test_zms, 2026-12-18).
+# Tests of the cache itself give their own folder, in a subprocess.
+os.environ.setdefault("JAXZMS_COMPILE_CACHE", "off")
 sys.path.insert(0, os.path.dirname(__file__))
 
 SEED_ENV = "JAXZMS_TEST_SEED"
