@@ -47,7 +47,8 @@ def test_trial_of_a_scan_folder_grasps_the_scanned_scene(tmp_path, rng):
     scan = tmp_path / "scan"
     cli.main(["scan", "--object", str(mesh), "--out", str(scan)])
     out = tmp_path / "trial"
-    cli.main(["trial", str(scan), "--top-k", "2", "--trials-per-grasp", "2", "--out", str(out)])
+    cli.main(["trial", str(scan), "--top-k", "2", "--trials-per-grasp", "2", "--ranker", "locomo",
+              "--out", str(out)])
     rows = _rows(out)
     assert len(rows) == 4 and [int(r["trial"]) for r in rows] == [0, 1, 0, 1]
     summary = json.loads((out / "summary.json").read_text())
