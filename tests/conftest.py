@@ -75,3 +75,14 @@ def pytest_runtest_makereport(item, call):
         else:  # --tb=line / native: a report section, as captured output is
             report.sections.append(("rng seed", text))
     return report
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop JAX's in-memory compiled programs after each test module: the whole suite in one
+    process held hundreds of them, and late compiles crashed inside XLA's CPU compiler
+    (a segfault in backend_compile_and_load in test_zms, 2026-12-18)."""
+    yield
+    import jax
+
+    jax.clear_caches()
