@@ -83,6 +83,8 @@ def _release_compiled_programs():
     process held hundreds of them, and late compiles crashed inside XLA's CPU compiler
     (a segfault in backend_compile_and_load in test_zms, 2026-12-18)."""
     yield
+    if os.environ.get("JAXZMS_TEST_KEEP_COMPILED"):
+        return
     import jax
 
     jax.clear_caches()

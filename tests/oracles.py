@@ -359,6 +359,17 @@ def central_differences(fn, x: np.ndarray, step: float, entries=None) -> np.ndar
     return out
 
 
+def smooth_central_differences(fn, x: np.ndarray, step: float, entries) -> np.ndarray:
+    """`central_differences` at `entries`, NaN where the function jumps between x - step and
+    x + step (a point crossing a hard window edge): there the difference grows like 1/step, so
+    it is taken again with step / 4 and kept only where the two agree to 1 %."""
+    coarse = central_differences(fn, x, step, entries)
+    fine = central_differences(fn, x, step / 4, entries)
+    scale = np.nanmax(np.abs(fine)) if np.isfinite(fine).any() else 1.0
+    jump = np.abs(coarse - fine) > 0.01 * np.maximum(np.abs(fine), 1e-3 * scale)
+    return np.where(jump, np.nan, coarse)
+
+
 def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma_inv, gripper, *,
                         contact_depth, clearance, weights):
     """LoCoMo's R = C_1^w1 C_2^w2 of given poses by NumPy loops in float64 (the pad part of
@@ -382,3 +393,16 @@ def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma
             cs.append(c_rho.mean() if under.any() else 0.0)
         out[k] = cs[0] ** weights[0] * cs[1] ** weights[1]
     return out
+
+
+def lowest_finger_point(position, rotation, width, config) -> np.ndarray:
+    """(K,) lowest height of the open fingers' boxes of each grasp (independent of the kernel:
+    the corners of each finger box moved by the grasp frame)."""
+    g = config.gripper
+    out = []
+    for p, r, w in zip(position, rotation, width):
+        outer = min(w / 2 + config.open_margin, g.stroke / 2) + g.finger_thickness
+        corners = np.array([[sx * x, sy * g.pad_width / 2, z] for sx in (-1, 1) for x in (w / 2, outer)
+                            for sy in (-1, 1) for z in (-g.finger_length, g.pad_height / 2)])
+        out.append((corners @ r.T + p)[:, 2].min())
+    return np.array(out)

@@ -15,6 +15,7 @@ from oracles import (
     central_differences,
     fixed_ball_normals,
     pose_contact_scores,
+    smooth_central_differences,
     zms_vjp,
 )
 from tolerances import GRAD_FD_RTOL, GRAD_JVP_RTOL, GRAD_ORACLE_ATOL, NORMAL_GRAD_RTOL
@@ -169,12 +170,16 @@ def test_locomo_pose_score_grad_matches_float64_differences(rng):
     g_pts, g_rot = (np.asarray(a) for a in jax.jit(jax.grad(loss, argnums=(0, 1)))(pts, rot))
     assert oracle(pts, rot) > 0.1, "the test poses should touch the patches"
     some = [tuple(k) for k in np.argwhere(np.ones(pts.shape, bool))[rng.choice(pts.size, 120, replace=False)]]
-    want = central_differences(lambda p: oracle(p, rot), pts, 1e-7, some)
+    # A point within 1e-7 of a pad window's edge makes the score jump there; such entries
+    # have no derivative and are left out (at most a few of the 120).
+    want = smooth_central_differences(lambda p: oracle(p, rot), pts, 1e-7, some)
     known = np.isfinite(want)
-    assert np.abs(want[known]).max() > 0
+    assert known.sum() >= 110 and np.abs(want[known]).max() > 0
     assert np.abs(g_pts[known] - want[known]).max() <= NORMAL_GRAD_RTOL * np.abs(want[known]).max()
-    want = central_differences(lambda r: oracle(pts, r), rot, 1e-7)
-    assert np.abs(g_rot - want).max() <= NORMAL_GRAD_RTOL * np.abs(want).max()
+    want = smooth_central_differences(lambda r: oracle(pts, r), rot, 1e-7, list(np.ndindex(rot.shape)))
+    known = np.isfinite(want)
+    assert known.sum() >= 14
+    assert np.abs(g_rot[known] - want[known]).max() <= NORMAL_GRAD_RTOL * np.abs(want[known]).max()
 
 
 def _rot_x(t):

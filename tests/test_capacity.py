@@ -97,6 +97,7 @@ def _sphere_depth(k, centre, radius):
     return np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), 0.0).astype(np.float32)
 
 
+@pytest.mark.slow
 def test_scan_pipeline_started_at_capacity_one_grows_to_the_exact_zms(rng):
     """A ball sitting on the bench, seen from ~0.4 m above, through `run_scan_clouds` with
     cell_capacity 1: it grows (doubling on CELL_CUT) to the first power of two that holds the

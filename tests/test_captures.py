@@ -150,6 +150,7 @@ def _run_cloud(tmp_path, *args):
     return io.read_cloud(out / "cloud.pcd"), summary
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ros", [1, 2])
 def test_bag_gives_the_scan_cloud(views, tmp_path, ros):
     v, cfg = views
@@ -200,6 +201,7 @@ def test_scan_export_views_round_trip(tmp_path):
     assert got.shape == ref.shape and np.abs(got - ref).max() <= CAPTURE_POINT_ATOL
 
 
+@pytest.mark.slow
 def test_cloud_files_in_a_common_frame(views, tmp_path):
     v, cfg = views
     # Each view's points in base_link, as a PCD file each.

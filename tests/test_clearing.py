@@ -42,7 +42,7 @@ def test_after_trial_splits_lifted_lost_and_survivors(rng):
     assert lifted == [] and lost == [] and len(kept) == 3
 
 
-def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
+def test_one_object_is_cleared(tmp_path):
     out = tmp_path / "clear"
     cli.main(["clear", "--scene", "soda_can", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
@@ -51,6 +51,10 @@ def test_one_object_is_cleared_and_frictionless_pads_stop_the_run(tmp_path):
     rows = (out / "attempts.csv").read_text().splitlines()
     assert rows[0].split(",") == list(clearing.ATTEMPT_COLUMNS) and len(rows) == 2
     assert (out / "clearing.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_frictionless_pads_stop_the_run(tmp_path):
     scene = scn.Scene("can", _objects(("soda_can", scn.SINGLE_OBJECT_XY)))
     # Pads without friction hold nothing (the can slips out in the lift, or squeezes out as
     # they close): the run ends after max_failures failed attempts, the object left.

@@ -97,6 +97,7 @@ def test_object_wider_than_the_stroke_is_not_grasped(box_results):
     assert not box_results.success[3]
 
 
+@pytest.mark.slow
 def test_mjx_agrees_with_c_mujoco(box_scene, box_results):
     r = _run(box_scene, "mjx")
     assert tr.agreement(r, box_results) >= AGREEMENT_MIN

@@ -12,6 +12,7 @@ from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.sim import execution as tr
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
+from oracles import lowest_finger_point
 
 FLAT = (0.05, 0.12, 0.02)
 """A flat bar lying on the bench: 20 mm tall, lower than the 2F-85's 38 mm pads."""
@@ -24,19 +25,6 @@ def _flat_cloud(rng) -> np.ndarray:
     return pts[pts[:, 2] > 1e-4]  # no view sees the face on the bench
 
 
-def _lowest_finger_point(position, rotation, width, config) -> np.ndarray:
-    """(K,) lowest height of the open fingers' boxes of each grasp (independent of the kernel:
-    the corners of each finger box moved by the grasp frame)."""
-    g = config.gripper
-    out = []
-    for p, r, w in zip(position, rotation, width):
-        outer = min(w / 2 + config.open_margin, g.stroke / 2) + g.finger_thickness
-        corners = np.array([[sx * x, sy * g.pad_width / 2, z] for sx in (-1, 1) for x in (w / 2, outer)
-                            for sy in (-1, 1) for z in (-g.finger_length, g.pad_height / 2)])
-        out.append((corners @ r.T + p)[:, 2].min())
-    return np.array(out)
-
-
 def test_a_part_lower_than_the_pads_gets_fingertip_grasps_clear_of_the_bench(rng):
     cloud = _flat_cloud(rng)
     plain = grasp.rank_grasps(cloud, dataclasses.replace(grasp.GraspConfig(), fingertip=False, top_k=5))
@@ -45,7 +33,7 @@ def test_a_part_lower_than_the_pads_gets_fingertip_grasps_clear_of_the_bench(rng
     g = grasp.rank_grasps(cloud, cfg)
     assert len(g.score) == 5
     assert np.all(g.tip_shift > 0)
-    low = _lowest_finger_point(g.position, g.rotation, g.width, cfg)
+    low = lowest_finger_point(g.position, g.rotation, g.width, cfg)
     assert np.all(low >= cfg.bench_z + cfg.tip_clearance - TIP_TOL)
     # The contacts (the pair's midpoint) stay on the pads, at least tip_contact above the tips.
     assert np.all(g.tip_shift <= ROBOTIQ_2F85.pad_height / 2 - cfg.tip_contact + 1e-6)

@@ -98,6 +98,7 @@ def test_fused_walk_equals_xla_walk_with_cut_cells_and_vmap(rng):
         assert np.abs(out[0][:, u] - xla[0][:, u]).max() <= WALK_S1_SAME_ATOL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["fused", "blocked", pytest.param("warp", marks=NEEDS_WARP)])
 def test_walk_backend_choice(rng, monkeypatch, backend):
     monkeypatch.setenv(neighbours.WALK_ENV, backend)

@@ -233,6 +233,7 @@ def test_batch_equals_one_by_one_and_config_checks():
         grasp.rank_grasps(np.full((10, 3), np.nan), CFG)
 
 
+@pytest.mark.slow
 def test_collision_with_a_neighbour_rejects_grasps():
     can = shapes.cylinder(30000, 0.03, 0.12, center=(0.4, 0.0, 0.0), seed=4)
 

@@ -45,13 +45,14 @@ def toy():
 
 
 def test_registry_names_types_and_rankers_and_refuses_unknown_ones():
-    assert {"antipodal", "rim"} <= set(registry.type_names())
+    assert {"antipodal", "rim", "pinch"} <= set(registry.type_names())
     assert {"locomo", "random"} <= set(registry.ranker_names())
     with pytest.raises(ValueError, match="unknown grasp type"):
         registry.grasp_type("nope")
     assert registry.grasp_type("rim").configure(CFG).voxel_size == 0.002
 
 
+@pytest.mark.slow
 def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
     from jaxzms.grasp import REASONS
 

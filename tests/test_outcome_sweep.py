@@ -2,6 +2,8 @@
 
 import csv
 
+import pytest
+
 from jaxzms import cli
 
 
@@ -10,6 +12,7 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_trial_sweep_rows_add_up_and_a_rerun_computes_nothing(tmp_path, rng):
     out = tmp_path / "ts"
     radii = sorted(rng.choice([0.012, 0.016, 0.02], 2, replace=False).tolist())
@@ -32,10 +35,9 @@ def test_trial_sweep_rows_add_up_and_a_rerun_computes_nothing(tmp_path, rng):
     assert _rows(out / "results.csv") == rows
 
 
+@pytest.mark.slow
 def test_trial_sweep_on_ray_equals_a_straight_run(tmp_path):
     """Trials split by scene across two Ray workers: the same rows (timings apart) and files."""
-    import pytest
-
     pytest.importorskip("ray")
     argv = ["trial-sweep", "--scenes", "cube", "soda_can", "--voxel-sizes", "0.004", "--radii", "0.016",
             "--top-k", "2", "--trials-per-grasp", "1"]

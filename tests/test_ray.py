@@ -112,6 +112,7 @@ def test_run_chains_keeps_each_chain_in_order_and_raises_a_task_error():
         assert ("c", 2) not in order
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="finds Ray's workers through /proc")
 def test_ray_sweep_loses_a_worker_and_equals_a_straight_run(tmp_path):
     """`--ray local:2`; once a group is on disk, SIGKILL a worker that is running one. Ray reruns

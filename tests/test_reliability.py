@@ -33,9 +33,6 @@ from tolerances import ZMS_ORACLE_ATOL
 KILL_WAIT_S = 120
 """Longest wait for a killed writer to reach its pause (imports on a busy 2-core machine)."""
 
-LZF_MIN_MB_S = 100
-"""The issue's read speed of binary_compressed PCD with python-neo-lzf (measured ~1,100 MB/s)."""
-
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(Path(__file__).parent)}
 
 
@@ -500,19 +497,26 @@ def _compressed_pcd(path: Path, pts: np.ndarray) -> int:
     return len(soa)
 
 
-def test_binary_compressed_pcd_reads_fast_and_as_the_fallback_does(rng, tmp_path):
+def test_binary_compressed_pcd_reads_by_liblzf_and_as_the_fallback_does(rng, tmp_path, monkeypatch):
     """binary_compressed PCD of a depth-like cloud (an organised grid, NaN where no return, a
-    smooth surface): python-neo-lzf's speed, and the same bytes as the pure-Python reader."""
+    smooth surface): read by python-neo-lzf's liblzf where it is installed (never the slow
+    pure-Python decoder), and the same bytes as the pure-Python reader. (Its speed, ~1,100 MB/s
+    once measured, is no unit test's business.)"""
     pytest.importorskip("lzf")
     h, w = 480, 640
     u, v = np.meshgrid(np.arange(w), np.arange(h))
     z = 0.5 + 0.05 * np.sin(u / 40.0) + rng.normal(0, 1e-4, (h, w))
     pts = np.stack([(u - 320) * z / 600, (v - 240) * z / 600, z], -1).reshape(-1, 3).astype(np.float32)
     pts[rng.random(len(pts)) < 0.15] = np.nan
-    size = _compressed_pcd(tmp_path / "d.pcd", pts)
-    best = min(_timed(io.read_pcd, tmp_path / "d.pcd")[0] for _ in range(3))
-    assert size / best / 1e6 >= LZF_MIN_MB_S, f"{size / best / 1e6:.0f} MB/s"
+    _compressed_pcd(tmp_path / "d.pcd", pts)
+    python_decoder = io.pcd.lzf_decompress_python
+
+    def refuse(*args):
+        raise AssertionError("the pure-Python LZF decoder ran although liblzf is installed")
+
+    monkeypatch.setattr(io.pcd, "lzf_decompress_python", refuse)
     np.testing.assert_array_equal(io.read_pcd(tmp_path / "d.pcd"), pts)
+    monkeypatch.setattr(io.pcd, "lzf_decompress_python", python_decoder)
     _compressed_pcd(tmp_path / "s.pcd", pts[:2000])  # the fallback, on a part (it is slow)
     raw = (tmp_path / "s.pcd").read_bytes()
     start = raw.index(b"binary_compressed\n") + len(b"binary_compressed\n")
@@ -523,12 +527,6 @@ def test_binary_compressed_pcd_reads_fast_and_as_the_fallback_does(rng, tmp_path
         (tmp_path / "b.pcd").write_bytes(raw[:start] + struct.pack("<II", len(broken), usize) + broken)
         with pytest.raises(io.PcdError, match="b.pcd: corrupt binary_compressed data"):
             io.read_pcd(tmp_path / "b.pcd")
-
-
-def _timed(fn, *args):
-    t0 = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - t0, out
 
 
 # ----------------------------------------------------------------------------- scenes and quiet

@@ -189,6 +189,7 @@ def test_bad_object_files(tmp_path):
         cli.main(["scan", "--object", str(tmp_path / "big.obj")])
 
 
+@pytest.mark.slow
 def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
     scenes = [scene.single("cube"), scene.single("bowl")]

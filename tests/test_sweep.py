@@ -59,6 +59,7 @@ def test_bad_scenes_and_values_are_refused_before_anything_is_written(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.slow
 def test_shared_capacity_equals_per_scene_capacities(tmp_path):
     """One capacity for the whole sweep (the views' pixel count, compiled ahead while the
     scenes render) gives the same rows as capacities grown per scene, and the groups use the
@@ -80,6 +81,7 @@ def test_shared_capacity_equals_per_scene_capacities(tmp_path):
             assert abs(float(a[key]) - float(b[key])) <= SWEEP_ROW_RTOL * max(1.0, abs(float(a[key]))), key
 
 
+@pytest.mark.slow
 def test_sweep_is_tidy_and_resumes_after_sigkill(tmp_path):
     ref = tmp_path / "ref"
     _sweep(ref)
@@ -107,6 +109,7 @@ def test_sweep_is_tidy_and_resumes_after_sigkill(tmp_path):
     assert [[r[k] for k in keep] for r in again] == [[r[k] for k in keep] for r in rows]
 
 
+@pytest.mark.slow
 def test_sharded_radii_equal_single_device(tmp_path):
     code = textwrap.dedent("""
         import numpy as np, jax

@@ -176,6 +176,7 @@ def test_load_source_reads_cloud_files_and_scan_folders(rng, tmp_path):
 
 # ----------------------------------------------------------------------------- in a browser
 
+@pytest.mark.slow
 @needs_browser
 def test_cloud_is_drawn_and_the_radius_slider_recomputes(app, browser, tmp_path):
     page = browser.new_page(viewport={"width": 1000, "height": 700})
@@ -202,6 +203,7 @@ def test_cloud_is_drawn_and_the_radius_slider_recomputes(app, browser, tmp_path)
     page.close()
 
 
+@pytest.mark.slow
 @needs_browser
 def test_several_tabs_and_a_reconnecting_tab(app, browser):
     pages = [browser.new_page(viewport={"width": 1000, "height": 700}) for _ in range(2)]

@@ -194,6 +194,7 @@ def test_placed_objects_keep_the_upright_pose_and_take_any_other():
     np.testing.assert_allclose(d.xquat[body], tilted.orientation, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_mjx_settles_simple_drops_as_c_mujoco_does():
     cube = worlds.library_files(["cube"])["cube"]
     tilt = math.radians(25)

@@ -50,7 +50,8 @@ class ClearingConfig:
       types: grasp types (`jaxzms.grasping.registry`) tried in order: the first with an
         untried feasible grasp is executed (default: LoCoMo's antipodal pairs, then the `rim`
         type, experiment 06's bowl-rim settings, which finds the thin rims and edges the
-        default misses). A world where none finds one ends the run: it would be scanned again
+        default misses, then `pinch`, top-down fingertip pinches for parts too thin for
+        normals). A world where none finds one ends the run: it would be scanned again
         unchanged.
       ranker: the ranker (registry name) that orders each type's candidates.
       trial: the grasp trial's protocol and physics.
@@ -62,7 +63,7 @@ class ClearingConfig:
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
     zms: pipeline.ZmsParams = pipeline.ZmsParams()
     grasps: GraspConfig = GraspConfig()
-    types: tuple[str, ...] = ("antipodal", "rim")
+    types: tuple[str, ...] = ("antipodal", "rim", "pinch")
     ranker: str = registry.DEFAULT_RANKER
     trial: sim_trials.TrialConfig = sim_trials.TrialConfig()
     settle: worlds.SettleConfig = worlds.SettleConfig()

@@ -495,7 +495,7 @@ def clear(
     radius: float = GraspConfig.radius,
     grip_force: float = GripperPhysics.grip_force,
     pad_friction: float = GripperPhysics.pad_friction,
-    types: tuple[str, ...] = ("antipodal", "rim"),
+    types: tuple[str, ...] = ("antipodal", "rim", "pinch"),
     ranker: str = "locomo",
     max_failures: int = 3,
     out: Path = Path("out/clear"),

@@ -35,13 +35,18 @@ part at a 4 mm leaf has too few points and its 10 mm normal balls span its faces
 split's nine parts under 5 cm this took one part from 0 feasible grasps to 5 and left the others
 with grasps)."""
 
+PINCH_FALLBACK = True
+"""`plan_grasps` tries the `pinch` type (top-down fingertip pinches, no normals) where the
+antipodal pairs find nothing feasible at `FINE` either: on the tune split's thin bars."""
+
 
 def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_config=None,
                 occlusion: bool = True, trial_config: TrialConfig = TrialConfig(), verify=None,
                 seed: int = 0, grasp_type: str = "antipodal"):
     """Rank grasps on a sensed cloud: LoCoMo candidates, rejected where the fingers or the palm
     would sweep the cloud or (with `occlusion` and the views) space no view saw free, then
-    ordered by `ranker` (settings `FINE` are tried where `config` finds none feasible). Nothing
+    ordered by `ranker` (settings `FINE` are tried where `config` finds none feasible, then
+    the `pinch` type). Nothing
     here reads the true objects.
 
     Args:
@@ -78,6 +83,9 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
         grasps = gr.rank_grasps(cloud, dataclasses.replace(seeded, **FINE), obstacles=unknown,
                                 grasp_type=grasp_type, ranker=order)
         info["fine"] = True
+    if not len(grasps.score) and grasp_type == "antipodal" and PINCH_FALLBACK:  # too thin for normals
+        grasps = gr.rank_grasps(cloud, seeded, obstacles=unknown, grasp_type="pinch", ranker=order)
+        info["pinch"] = True
     if ranker == "verified" and len(grasps.score):
         v = vf.verify_grasps(grasps, cloud, unknown, trial_config, verify)
         rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)

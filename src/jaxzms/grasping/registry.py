@@ -16,6 +16,7 @@ from jaxzms.grasping.protocol import GraspType, Ranker
 GRASP_TYPES: dict[str, str] = {
     "antipodal": "jaxzms.grasping.candidates.antipodal",
     "rim": "jaxzms.grasping.candidates.rim",
+    "pinch": "jaxzms.grasping.candidates.pinch",
 }
 """Grasp type name -> module exposing GRASP_TYPE (or the GraspType itself, registered at run
 time)."""

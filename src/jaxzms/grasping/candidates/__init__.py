@@ -2,5 +2,5 @@
 (`jaxzms.grasping.registry`) names them."""
 
 __all__ = [  # the submodules
-    "antipodal", "rim"
+    "antipodal", "pinch", "rim"
 ]

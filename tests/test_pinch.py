@@ -1,0 +1,87 @@
+"""The `pinch` grasp type (grasping/candidates/pinch.py): top-down fingertip pinches from the
+footprint alone. Known answers on analytic bars: across the short side, as wide as the bar, the
+tips at bench + tip_clearance; none on a plate wider than the stroke both ways; held in physics;
+and `plan_grasps` falls back to it where the antipodal pairs find nothing."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from jaxzms import grasp, shapes
+from jaxzms.sim import execution as tr
+from jaxzms.sim import meshes
+from jaxzms.sim import scene as scn
+from oracles import lowest_finger_point
+
+BAR = (0.012, 0.07, 0.012)
+"""A 12 mm square bar lying along y: lower than the pads, its sides too short for normals."""
+CENTRE = (0.4, 0.0)
+TIP_TOL = 2e-4
+
+
+def _seen(size, rng, side=True) -> np.ndarray:
+    """A box's top (and, with `side`, its -x side), as one oblique view sees a bar on the bench."""
+    pts = shapes.box(8000, size, center=(*CENTRE, size[2] / 2), seed=rng)
+    top = pts[:, 2] > size[2] - 1e-5
+    left = np.abs(pts[:, 0] - (CENTRE[0] - size[0] / 2)) < 1e-5
+    return pts[top | (left & side)]
+
+
+def test_pinch_closes_across_the_bar_as_wide_as_it_with_the_tips_off_the_bench(rng):
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=5, voxel_size=0.002, seed=int(rng.integers(2**31)))
+    g = grasp.rank_grasps(_seen(BAR, rng), cfg, grasp_type="pinch")
+    assert len(g.score) >= 3 and set(g.type) == {"pinch"}
+    closing = g.rotation[:, :, 0]
+    # Across the bar (x), not along it: the best straight across, the rest within 40 degrees,
+    # the best as wide as the bar, each no wider than the bar's section under a slanted pad
+    # (a / cos t + pad_width tan t).
+    assert abs(closing[0, 0]) > np.cos(np.radians(10))
+    assert np.all(np.abs(closing[:, 0]) > np.cos(np.radians(40)))
+    assert np.all(g.rotation[:, 2, 2] < -0.999)  # straight down
+    cos = np.abs(closing[:, 0])
+    slanted = BAR[0] / cos + cfg.gripper.pad_width * np.sqrt(1 - cos**2) / cos
+    assert abs(g.width[0] - BAR[0]) < 0.002
+    assert np.all((g.width > BAR[0] - 0.002) & (g.width < slanted + 0.001))
+    low = lowest_finger_point(g.position, g.rotation, g.width, cfg)
+    assert np.all(low >= cfg.bench_z + cfg.tip_clearance - TIP_TOL)
+    assert np.all(low <= cfg.bench_z + cfg.tip_clearance + 1e-3)
+    # The best is near the middle of the bar (least torque on the lift).
+    assert np.linalg.norm(g.position[0, :2] - CENTRE) < 0.02
+    assert np.all(np.diff(g.score) <= 0) and np.all((g.score > 0) & (g.score <= 1))
+
+
+def test_no_pinch_on_a_plate_wider_than_the_stroke_both_ways(rng):
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=5, seed=int(rng.integers(2**31)))
+    plate = _seen((0.11, 0.11, 0.012), rng, side=False)
+    g = grasp.rank_grasps(plate, cfg, grasp_type="pinch", exhaustive=True)
+    assert len(g.score) == 0 and g.feasible == 0
+    # Too wide, or a finger landing on the plate.
+    assert g.rejected["no_pair"] + g.rejected["few_contacts"] + g.rejected["collision"] == g.candidates
+
+
+@pytest.fixture(scope="module")
+def bar_scene(tmp_path_factory):
+    path = meshes.write_obj(tmp_path_factory.mktemp("bar") / "bar.obj", meshes.box(BAR))
+    return scn.Scene("bar", (scn.PlacedObject("bar", path, CENTRE),))
+
+
+def test_the_best_pinch_holds_the_bar_in_physics(bar_scene, rng):
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=1, voxel_size=0.002, seed=int(rng.integers(2**31)))
+    g = grasp.rank_grasps(_seen(BAR, rng), cfg, grasp_type="pinch")
+    fast = dataclasses.replace(tr.TrialConfig(), settle_time=0.1, lift_hold=0.1, final_hold=0.1)
+    r = tr.run_trials(bar_scene, g.position, g.rotation, g.width, fast)
+    assert r.failure.tolist() == ["none"] and r.success[0]
+    assert "bench" not in r.first_contact[0]
+
+
+def test_plan_grasps_falls_back_to_pinches_where_no_antipodal_pair_exists(rng):
+    """Only the bar's top is seen: every normal points up, no pair is antipodal, and the plan
+    takes pinches instead (the antipodal result is the known answer: nothing feasible)."""
+    from jaxzms import grasp_trials
+
+    cloud = _seen(BAR, rng, side=False)
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=3, seed=int(rng.integers(2**31)))
+    assert len(grasp.rank_grasps(cloud, cfg).score) == 0
+    g, info = grasp_trials.plan_grasps(cloud, cfg, ranker="locomo")
+    assert info.get("pinch") and len(g.score) >= 1 and set(g.type) == {"pinch"}
