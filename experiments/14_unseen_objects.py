@@ -64,7 +64,9 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
                                       occlusion=occl, trial_config=tc, seed=seed)
         plan_s = time.perf_counter() - t1
         out = {"feasible": int(len(grasps.score)), "plan_s": plan_s,
-               "unknown_voxels": info["unknown_voxels"], "rejected": grasps.rejected}
+               "unknown_voxels": info["unknown_voxels"], "rejected": grasps.rejected,
+               "fallback": "pinch" if info.get("pinch") else "fine" if info.get("fine") else "",
+               "types": sorted(set(map(str, grasps.type)))}
         if len(grasps.score):
             res = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
             out.update(success=res.success.astype(int).tolist(), failure=res.failure.tolist(),

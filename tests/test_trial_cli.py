@@ -37,6 +37,12 @@ def test_trial_of_a_user_mesh_writes_one_row_per_trial(tmp_path, rng):
     assert rows[0]["success"] == "1" and float(rows[0]["lift_height_m"]) >= 0.1
     held = [r for r in rows if r["success"] == "1"]
     assert all(r["failure"] == "none" for r in held)
+    # Every first contact is placed on the sensed data (grasp_trials.attribute_first_contacts).
+    from jaxzms.grasp_trials import CONTACT_PLACES
+
+    assert all(r["first_contact_in"] in (*CONTACT_PLACES, "") for r in rows)
+    assert all((r["first_contact_in"] != "") == (r["first_contact"] != "") for r in rows)
+    assert summary["failed_first_contact_in"] is not None
     grasps = json.loads((out / "grasps.json").read_text())
     np.testing.assert_allclose([g["score"] for g in grasps["grasps"][:3]], [float(r["score"]) for r in rows],
                                rtol=1e-6)

@@ -59,7 +59,8 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
 
     Returns:
       (GraspSet best first, info dict: unknown_voxels, the ranker, predicted success rates and
-      seconds of verification where verified).
+      seconds of verification where verified, and "unknown_points": the (K, 3) unknown-space
+      voxel centres, for `attribute_first_contacts`; not JSON: pop it before writing).
     """
     from jaxzms import grasp as gr
     from jaxzms import verified as vf
@@ -93,7 +94,70 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
         info.update(predicted_success=v.predicted.tolist(), verify_s=v.seconds,
                     verify=dataclasses.asdict(verify))
     grasps = dataclasses.replace(grasps, ranker=ranker)
+    info["unknown_points"] = unknown
     return vf.take(grasps, np.arange(min(config.top_k, len(grasps.score)))), info
+
+
+MOVED_M = 0.005
+"""An object that travelled more than this from its scanned pose before the approach began was
+not at rest when scanned (`attribute_first_contacts`)."""
+
+CONTACT_PLACES = ("sensed", "unknown", "unsensed", "moved", "bench")
+"""Where a first contact can lie on the sensed data (`attribute_first_contacts`)."""
+
+
+def attribute_first_contacts(results: TrialResults, cloud, unknown=None, voxel: float = 0.004) -> np.ndarray:
+    """(T,) where each trial's first penetrating gripper contact lay on what was sensed, so a
+    failure names its cause: the unseen side, the model, or an object not at rest.
+
+    The contact point (`first_contact_point`) is carried back, with the touched object, from
+    its pose at that moment to its pose when the trial began (the scanned pose) and compared
+    with the sensed data:
+      'bench': the gripper met the bench;
+      'moved': the object had travelled more than `MOVED_M` before the approach began;
+      'sensed': within `voxel` of a cloud point (the model knew that surface);
+      'unknown': within a voxel of `unknown` (K, 3), space no view saw free;
+      'unsensed': neither (space the views saw free, or beyond them: a model error);
+      '': no contact.
+
+    Args:
+      results: `run_trials`' results; cloud: (N, 3) the ranked cloud, base_link;
+      unknown: (K, 3) unknown-space voxel centres (`jaxzms.grasp.unknown_space`) or None;
+      voxel: the distance that counts as on a point or in a voxel, m.
+    """
+    from scipy.spatial import cKDTree
+
+    from jaxzms.transforms import quat_to_matrix
+
+    cloud = np.asarray(cloud, float).reshape(-1, 3)
+    unknown = np.zeros((0, 3)) if unknown is None else np.asarray(unknown, float).reshape(-1, 3)
+    trees = [cKDTree(a) if len(a) else None for a in (cloud, unknown)]
+    start = results.phases.get("approach", (0, 0))[0]
+    out = np.full(len(results.success), "", dtype=object)
+    points = results.first_contact_point
+    for t, what in enumerate(results.first_contact):
+        if not what or points is None or not np.all(np.isfinite(points[t])):
+            continue
+        touched = what.split(">", 1)[1]
+        if touched == "bench":
+            out[t] = "bench"
+            continue
+        k = int(results.target[t]) if touched == "target" else int(touched.removeprefix("object_"))
+        s = int(np.searchsorted(results.sample_time, results.first_contact_s[t]))
+        s = min(s, len(results.sample_time) - 1)
+        pose = results.object_pose[t, :, k]  # (S, 7) world
+        if np.linalg.norm(pose[min(start, len(pose) - 1), :3] - pose[0, :3]) > MOVED_M:
+            out[t] = "moved"
+            continue
+        r_now, r_0 = quat_to_matrix(pose[s, 3:]), quat_to_matrix(pose[0, 3:])
+        p = r_0 @ r_now.T @ (points[t] + BASE_IN_WORLD - pose[s, :3]) + pose[0, :3] - BASE_IN_WORLD
+        if trees[0] is not None and trees[0].query(p)[0] <= voxel:
+            out[t] = "sensed"
+        elif trees[1] is not None and trees[1].query(p)[0] <= voxel:
+            out[t] = "unknown"
+        else:
+            out[t] = "unsensed"
+    return out.astype(str)
 
 
 REPLAY_RATE_HZ = 20.0
@@ -139,6 +203,8 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
     clean_success_at_1 / clean_success_rate: the same as success_at_1 / success_rate, counting
       only clean successes (no touch on the approach, no push: the stricter rate).
     approach_contacts: trials whose approach touched an object or the bench.
+    failed_first_contact_in: failed trials by where their first contact lay
+      (`attribute_first_contacts`), None when not attributed.
     """
     ranks = int(results.grasp.max()) + 1 if len(results.grasp) else 0
     k = ranks if k is None else min(int(k), ranks)
@@ -158,6 +224,8 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
         "clean_success_rate": float(results.clean.mean()) if len(succ) else math.nan,
         "approach_contacts": int(np.sum(results.approach_contact)),
         "failures": {f: int(np.sum(results.failure == f)) for f in FAILURES},
+        "failed_first_contact_in": None if results.first_contact_in is None else {
+            c: int(np.sum(~results.success & (results.first_contact_in == c))) for c in CONTACT_PLACES},
         "backend": results.backend, "physics_s": results.wall_s, "classify_s": results.classify_s,
         "trials_per_min": 60.0 * len(succ) / results.wall_s if results.wall_s > 0 else math.nan,
         "frame": "base_link",
@@ -169,7 +237,7 @@ def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfi
 
 CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
                "opening_m", "target", "x", "y", "z", "approach_contact", "clean_success", "first_contact",
-               "first_contact_s", "type")
+               "first_contact_s", "first_contact_in", "type")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
@@ -190,6 +258,7 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "approach_contact": int(results.approach_contact[i]), "clean_success": int(results.clean[i]),
             "first_contact": str(results.first_contact[i]),
             "first_contact_s": float(results.first_contact_s[i]),
+            "first_contact_in": "" if results.first_contact_in is None else str(results.first_contact_in[i]),
             "type": str(grasps.type[g]) if grasps is not None else "",
         })
     return rows
@@ -284,6 +353,7 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
 
 
 __all__ = [
-    "CSV_COLUMNS", "FINE", "RANKERS", "REPLAY_RATE_HZ", "config_dict", "plan_grasps",
-    "run_grasp_trials", "save_trajectories", "summarize", "trials_table", "write_trials"
+    "CONTACT_PLACES", "CSV_COLUMNS", "FINE", "MOVED_M", "PINCH_FALLBACK", "RANKERS", "REPLAY_RATE_HZ",
+    "attribute_first_contacts", "config_dict", "plan_grasps", "run_grasp_trials", "save_trajectories",
+    "summarize", "trials_table", "write_trials"
 ]

@@ -268,8 +268,12 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
         raise ValueError(f"{grasp_type} found no feasible grasp on {source} (rejected: {grasps.rejected})")
     results = grasp_trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
                                             trials_per_grasp=trials_per_grasp, seed=seed)
+    unknown = plan.pop("unknown_points", None)
+    results = results._replace(first_contact_in=grasp_trials.attribute_first_contacts(
+        results, grasps.cloud, unknown, voxel=grasp_config.voxel_size or 0.004))
     doc = grasps.to_json(grasp_config)
     extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
+             "grasp_types": sorted(set(map(str, grasps.type))),
              "objects": [o.to_json() for o in sc.objects], "plan": plan,
              "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t_start}
     with staged_folder(out) as staging:

@@ -179,7 +179,11 @@ class Replay:
         r = self.rows[t]
         outcome = "success" if int(r["success"]) else f"failure: {r['failure']}"
         kind = f"{r['type']} " if r.get("type") else ""
-        return f"{kind}rank {r['rank']} / trial {r['trial']} ({outcome})"
+        touch = ""
+        if r.get("first_contact"):  # what touched first, when, and where that was on the sensed data
+            where = f", {r['first_contact_in']}" if r.get("first_contact_in") else ""
+            touch = f"; first {r['first_contact']} at {float(r['first_contact_s']):.2f} s{where}"
+        return f"{kind}rank {r['rank']} / trial {r['trial']} ({outcome}{touch})"
 
 
 def is_trial_folder(path) -> bool:

@@ -210,6 +210,8 @@ class Contacts(NamedTuple):
       first_part: (T, 2) int, the parts (`PART_*`: gripper part, then what it touched: bench or
         5 + object k) of the first gripper contact that penetrates, -1 where none ever does.
       first_sample: (T,) int, the sample of that contact, -1 where none.
+      first_point: (T, 3) world position of that contact (MuJoCo's contact point), NaN where
+        none.
     """
 
     finger: np.ndarray
@@ -217,12 +219,15 @@ class Contacts(NamedTuple):
     opening: np.ndarray
     first_part: np.ndarray
     first_sample: np.ndarray
+    first_point: np.ndarray | None = None
 
 
 def _first_touch(row, pa, pb, hit, ntrial: int, ns: int):
-    """(T, 2) parts and (T,) sample of each trial's first penetrating gripper contact."""
+    """(T, 2) parts, (T,) sample and (T,) contact index (-1: none) of each trial's first
+    penetrating gripper contact."""
     first_part = np.full((ntrial, 2), -1, int)
     first_sample = np.full(ntrial, -1, int)
+    first_index = np.full(ntrial, -1, int)
     idx = np.flatnonzero(hit)
     order = idx[np.argsort(row[idx], kind="stable")]
     trial, sample = row[order] // ns, row[order] % ns
@@ -231,7 +236,8 @@ def _first_touch(row, pa, pb, hit, ntrial: int, ns: int):
         t = trial[i]
         first_part[t] = pa[order[i]], pb[order[i]]
         first_sample[t] = sample[i]
-    return first_part, first_sample
+        first_index[t] = order[i]
+    return first_part, first_sample, first_index
 
 
 def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config: TrialConfig) -> Contacts:
@@ -240,7 +246,7 @@ def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config
     m = tm.probe
     d = mujoco.MjData(m)
     ntrial, ns, _ = qpos.shape
-    rows, geoms, dists = [], [], []
+    rows, geoms, dists, points = [], [], [], []
     for i in range(ntrial):
         for j in range(ns):
             d.qpos[:] = qpos[i, j]
@@ -250,12 +256,15 @@ def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config
                 rows.append(np.full(d.ncon, i * ns + j))
                 geoms.append(d.contact.geom.copy())
                 dists.append(d.contact.dist.copy())
+                points.append(d.contact.pos.copy())
     finger = np.zeros((ntrial * ns, 2), bool)
     touch = np.zeros(ntrial * ns, bool)
     first_part = np.full((ntrial, 2), -1, int)
     first_sample = np.full(ntrial, -1, int)
+    first_point = np.full((ntrial, 3), np.nan)
     if rows:
         row, geom, dist = np.concatenate(rows), np.concatenate(geoms), np.concatenate(dists)
+        pos = np.concatenate(points)
         part = tm.geom_part[geom]  # (C, 2)
         tgt = PART_OBJECT + np.asarray(target)[row // ns]
         for a, b in ((0, 1), (1, 0)):
@@ -263,15 +272,16 @@ def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config
             grip = (pa >= PART_PALM) & (pa <= PART_FINGER2)
             hit = grip & (pb >= PART_BENCH) & (dist < 0)
             np.logical_or.at(touch, row, hit)
-            fp, fs = _first_touch(row, pa, pb, hit, ntrial, ns)
+            fp, fs, fi = _first_touch(row, pa, pb, hit, ntrial, ns)
             earlier = (fs >= 0) & ((first_sample < 0) | (fs < first_sample))
             first_part[earlier], first_sample[earlier] = fp[earlier], fs[earlier]
+            first_point[earlier] = pos[fi[earlier]]
             for k in range(2):
                 np.logical_or.at(finger[:, k], row, (pa == PART_FINGER1 + k) & (pb == tgt))
     finger = finger.reshape(ntrial, ns, 2)
     touch = touch.reshape(ntrial, ns)
     opening = config.gripper.stroke - qpos[..., tm.finger_qpos[0]] - qpos[..., tm.finger_qpos[1]]
-    return Contacts(finger, touch, opening, first_part, first_sample)
+    return Contacts(finger, touch, opening, first_part, first_sample, first_point)
 
 
 PART_NAMES = {PART_PALM: "palm", PART_FINGER1: "finger1", PART_FINGER2: "finger2", PART_BENCH: "bench"}
@@ -377,6 +387,11 @@ class TrialResults(NamedTuple):
       phases: phase name -> (first sample, end sample).
       backend: 'mujoco' or 'mjx'; wall_s: seconds of physics; classify_s: seconds of contact
         listing and classification.
+      first_contact_point: (T, 3) where the first penetrating gripper contact was, base_link,
+        m (NaN if none).
+      first_contact_in: (T,) str, where that point lay on the sensed data
+        (`jaxzms.grasp_trials.attribute_first_contacts`: sensed, unknown, unsensed, moved,
+        bench; "" if none), or None until attributed.
     """
 
     grasp: np.ndarray
@@ -402,6 +417,8 @@ class TrialResults(NamedTuple):
     backend: str
     wall_s: float
     classify_s: float
+    first_contact_point: np.ndarray | None = None
+    first_contact_in: np.ndarray | None = None
 
 
 ROTATION_TOLERANCE = 1e-3
@@ -508,7 +525,8 @@ def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialCo
         grasp_position=pos_b, grasp_rotation=rot_b, final_object_pose=final,
         sample_time=sample_time, gripper_pose=qpos[..., a: a + 7], object_pose=obj_pose,
         held=contacts.finger.all(-1),
-        phases=dict(sched.phases), backend=backend, wall_s=wall, classify_s=classify_s)
+        phases=dict(sched.phases), backend=backend, wall_s=wall, classify_s=classify_s,
+        first_contact_point=contacts.first_point - scn.BASE_IN_WORLD)
 
 
 def agreement(a: TrialResults, b: TrialResults) -> float:
