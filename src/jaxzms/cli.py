@@ -442,9 +442,8 @@ def trial(
                           TrialConfig(gripper=gripper, physics=physics), backend=backend,
                           trials_per_grasp=trials_per_grasp, seed=seed, grasp_type=type, ranker=ranker,
                           views=views, occlusion=occlusion, t_start=t0)
-    kinds = "/".join(s.get("grasp_types") or [type])  # plan_grasps may fall back to another type
-    _table(f"grasp trials: {s['trials']} trials of {s['grasps']} {kinds} grasps ({s['backend']}, "
-           f"{s['trials_per_min']:,.0f} trials/min)", ("rank", "success rate", "trials"),
+    _table(f"grasp trials: {s['trials']} trials of {s['grasps']} {'/'.join(s['grasp_types'])} grasps "
+           f"({s['backend']}, {s['trials_per_min']:,.0f} trials/min)", ("rank", "success rate", "trials"),
            [(r + 1, f"{rate:.2f}", s["trials_per_grasp"]) for r, rate in enumerate(s["per_rank_success"])])
     failures = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if k != "none")
     _console().print(f"success@1 {s['success_at_1']:.2f}, success@{s['k']} {s['success_at_k']:.2f}; "
