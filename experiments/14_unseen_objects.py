@@ -101,7 +101,8 @@ def summarize(rows: list[dict]) -> list[dict]:
         entry = {"ranker": label, "objects": n, "top1": np.mean(top1), "success@5": np.mean(any5),
                  "clean_top1": np.mean(clean1), "no_feasible": np.mean(none),
                  "no_feasible_spannable": np.mean(none_span) if none_span else float("nan"),
-                 "plan_s": np.mean([r["plan_s"] for r in rs])}
+                 "plan_s": np.mean([r["plan_s"] for r in rs]),
+                 "pinch": int(sum(r.get("fallback") == "pinch" for r in rs))}
         if label == "verified":
             pred = [(p >= 0.5, s) for r in rs for p, s in zip(r.get("predicted", []), r.get("success", []))]
             held = [s for p, s in pred if p]
@@ -112,13 +113,13 @@ def summarize(rows: list[dict]) -> list[dict]:
 
 def markdown(table: list[dict], title: str) -> str:
     lines = [f"### {title}", "", "| ranker | objects | top-1 | success@5 | clean top-1 | no feasible "
-             "| no feasible, 2F-85 spannable | plan s/object | verified precision |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| no feasible, 2F-85 spannable | pinch fallback | plan s/object | verified precision |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for e in table:
         prec = f"{e['precision']:.2f}" if "precision" in e else "-"
         lines.append(f"| {e['ranker']} | {e['objects']} | {e['top1']:.2f} | {e['success@5']:.2f} | "
                      f"{e['clean_top1']:.2f} | {e['no_feasible']:.2f} | {e['no_feasible_spannable']:.2f} | "
-                     f"{e['plan_s']:.1f} | {prec} |")
+                     f"{e['pinch']} | {e['plan_s']:.1f} | {prec} |")
     return "\n".join(lines) + "\n"
 
 
