@@ -45,6 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RANKERS = {"locomo": ("locomo", False), "locomo+occl": ("locomo", True), "verified": ("verified", True),
            "random": ("random", True)}
 TOP_K = 5
+CLEAR_EVERY = 20
+"""Objects between releases of JAX's compiled programs (see main)."""
 
 
 def one_object(name: str, mesh: Path | None, seed: int) -> dict:
@@ -156,6 +158,12 @@ def main(argv=None) -> None:
         with atomic_open(path, "w") as f:
             json.dump(row, f, indent=1)
         rows.append(row)
+        if (k + 1) % CLEAR_EVERY == 0:
+            # One process compiling for ~45 objects ran out of mapped memory for the executables
+            # ("LLVM ERROR: Unable to allocate section memory"); releasing them keeps it going.
+            import jax
+
+            jax.clear_caches()
         done = [r for r in rows if "rankers" in r]
         print(f"[{k + 1}/{len(items)}] {name}: " + ", ".join(
             f"{lab} {r.get('success', ['-'])[:1]}" for lab, r in row.get("rankers", {}).items()), flush=True)
