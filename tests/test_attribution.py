@@ -28,8 +28,8 @@ def _trials(home, cases):
         first.append(what)
         if point is not None:
             points[t], at[t] = point, (6 + 1) * 0.1  # sample 6
-        if now is not None:
-            pose[t, 6:, 0] = now
+        if now is not None:  # at the contact's sample only: a sample off by one sees `home`
+            pose[t, 6, 0] = now
         if start is not None:
             pose[t, 4:, 0, :3] = start
     return types.SimpleNamespace(
@@ -40,7 +40,9 @@ def _trials(home, cases):
 
 def test_each_first_contact_is_placed_where_it_lay_on_the_sensed_data(rng):
     cloud_home = rng.normal(0, 0.01, (200, 3))
-    unknown_home = rng.normal(0, 0.01, (50, 3)) + [0.0, 0.0, -0.03]
+    # Unknown space on a 4 mm grid, 8 cm below the cloud (so no cell is within 3 mm of it).
+    cells = np.stack(np.meshgrid(*[np.arange(-3, 4)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    unknown_home = 0.004 * cells[rng.choice(len(cells), 50, replace=False)] + [0.0, 0.0, -0.08]
     free = np.array([0.0, 0.08, 0.0])  # 8 cm from anything sensed or unknown
     angle = rng.uniform(0.5, 2.5)
     turn = axis_angle_to_matrix([0, 0, 1], angle)
@@ -59,10 +61,13 @@ def test_each_first_contact_is_placed_where_it_lay_on_the_sensed_data(rng):
         # The object turned and slid before the touch: the point is carried back with it.
         ("finger2>target", base + shift + turn @ cloud_home[i], turned, None),
         ("finger2>target", base + shift + turn @ unknown_home[j], turned, None),
+        # Inside an unknown cell but off its centre (1.9 mm along each axis: 3.3 mm from it).
+        ("finger1>target", base + unknown_home[j] + 0.0019, None, None),
     ]
     res = _trials(home, cases)
     got = attribute_first_contacts(res, base + cloud_home, base + unknown_home, voxel=0.003)
-    assert got.tolist() == ["sensed", "unknown", "unsensed", "moved", "bench", "", "sensed", "unknown"]
+    want = ["sensed", "unknown", "unsensed", "moved", "bench", "", "sensed", "unknown", "unknown"]
+    assert got.tolist() == want
     assert set(got) - {""} <= set(CONTACT_PLACES)
     # Without the unknown space, the unknown-space touch is a model error.
     assert attribute_first_contacts(res, base + cloud_home, None, voxel=0.003)[1] == "unsensed"

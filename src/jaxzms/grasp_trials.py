@@ -116,14 +116,16 @@ def attribute_first_contacts(results: TrialResults, cloud, unknown=None, voxel: 
       'bench': the gripper met the bench;
       'moved': the object had travelled more than `MOVED_M` before the approach began;
       'sensed': within `voxel` of a cloud point (the model knew that surface);
-      'unknown': within a voxel of `unknown` (K, 3), space no view saw free;
+      'unknown': inside a voxel of `unknown` (K, 3), space no view saw free (the voxels' edge
+        is their grid's spacing, read from the centres: a wide scene's grid is coarser);
       'unsensed': neither (space the views saw free, or beyond them: a model error);
       '': no contact.
 
     Args:
       results: `run_trials`' results; cloud: (N, 3) the ranked cloud, base_link;
       unknown: (K, 3) unknown-space voxel centres (`jaxzms.grasp.unknown_space`) or None;
-      voxel: the distance that counts as on a point or in a voxel, m.
+      voxel: the distance that counts as on a cloud point (and the unknown voxels' edge
+        where fewer than two are given), m.
     """
     from scipy.spatial import cKDTree
 
@@ -132,6 +134,9 @@ def attribute_first_contacts(results: TrialResults, cloud, unknown=None, voxel: 
     cloud = np.asarray(cloud, float).reshape(-1, 3)
     unknown = np.zeros((0, 3)) if unknown is None else np.asarray(unknown, float).reshape(-1, 3)
     trees = [cKDTree(a) if len(a) else None for a in (cloud, unknown)]
+    edge = voxel
+    if len(unknown) >= 2:  # the grid's spacing: the centres' nearest-neighbour distance
+        edge = float(np.median(trees[1].query(unknown, k=2)[0][:, 1]))
     start = results.phases.get("approach", (0, 0))[0]
     out = np.full(len(results.success), "", dtype=object)
     points = results.first_contact_point
@@ -153,7 +158,7 @@ def attribute_first_contacts(results: TrialResults, cloud, unknown=None, voxel: 
         p = r_0 @ r_now.T @ (points[t] + BASE_IN_WORLD - pose[s, :3]) + pose[0, :3] - BASE_IN_WORLD
         if trees[0] is not None and trees[0].query(p)[0] <= voxel:
             out[t] = "sensed"
-        elif trees[1] is not None and trees[1].query(p)[0] <= voxel:
+        elif trees[1] is not None and trees[1].query(p, p=np.inf)[0] <= edge / 2 + 1e-9:  # in the cube
             out[t] = "unknown"
         else:
             out[t] = "unsensed"

@@ -265,7 +265,8 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
                                             cloud_config=CloudConfig(), occlusion=occlusion,
                                             trial_config=trial_config, seed=seed, grasp_type=grasp_type)
     if not len(grasps.score):
-        raise ValueError(f"{grasp_type} found no feasible grasp on {source} (rejected: {grasps.rejected})")
+        tried = f"{grasp_type}, then the FINE settings and pinch" if grasp_type == "antipodal" else grasp_type
+        raise ValueError(f"no feasible grasp on {source} (tried {tried}; rejected: {grasps.rejected})")
     results = grasp_trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
                                             trials_per_grasp=trials_per_grasp, seed=seed)
     unknown = plan.pop("unknown_points", None)

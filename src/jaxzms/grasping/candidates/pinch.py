@@ -18,12 +18,16 @@ cross x, z = straight down):
     gripper's `min_width`, or the contact band (highest footprint point less the tips' height
     plus `tip_contact`) is under `MIN_BAND`; `few_contacts` when fewer than `min_contacts`
     points lie within `contact_depth` of either pad plane.
-  - score in (0, 1]: exp(-d / CENTRE_SCALE) x band / (band + BAND_SCALE) x (1 - width /
+  - score in (0, 1): exp(-d / CENTRE_SCALE) x band / (band + BAND_SCALE) x (1 - width /
     stroke), with d the footprint centre's distance from the cloud's centroid in xy (a pinch
     near the centre of mass lifts with least torque), a taller band held better, and across a
     part's narrow side before along its length.
   Points beyond the footprint window (the object going on under a finger) are left to the
   shared collision test, which rejects such a candidate.
+  Known limits (clutter): d is measured from the whole cloud's centroid, and a footprint is
+  not split at gaps, so one pinch may span two neighbouring parts (physics then judges it).
+  C_1, C_2 are 0 (no contact scores) and the centre of an anchor with no footprint is its own
+  xy (such candidates are invalid, `no_pair`).
 """
 
 from __future__ import annotations
@@ -111,6 +115,7 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
                 few = np.where(ok_count, 0, int(Reject.FEW_CONTACTS))
                 reason[:, k] = np.where(ok_pair, few, int(Reject.NO_PAIR))
                 pad_z = tip_z + g.pad_height / 2  # pad centre: the tips at tip_z
+                c_xy = np.where(np.isfinite(c_xy), c_xy, anchors[:, :2])  # empty footprints
                 centre[:, k] = np.column_stack([c_xy, np.full(m, pad_z)])
                 width[:, k] = np.where(np.isfinite(w), np.maximum(w, g.min_width), 0.0)
                 d = np.linalg.norm(c_xy - centroid, axis=1)
@@ -123,18 +128,19 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
     # The pads' centres sit this far above the middle of the contact band (the part of the
     # footprint the pads can reach: from `low` to the top, or to the pads' upper edge).
     band_mid = (low + np.minimum(tops, tip_z + g.pad_height)) / 2
-    shift = np.where(valid, centre[..., 2] - band_mid, 0.0)
+    shift = np.where(valid, np.maximum(centre[..., 2] - band_mid, 0.0), 0.0)  # 0: contact at mid-pad
     return Candidates(
         centre=centre.reshape(-1, 3), rotation=np.broadcast_to(rots, (m, r, 3, 3)).reshape(-1, 3, 3),
         width=width.reshape(-1), score=score.reshape(-1), valid=valid.reshape(-1),
-        reason=reason.reshape(-1), contact=np.repeat(valid.reshape(-1, 1), 2, axis=1).astype(float),
+        reason=reason.reshape(-1), contact=np.zeros((m * r, 2)),
         contacts=counts.reshape(-1, 2), rank_s=time.perf_counter() - t0, extra=params,
         tip_shift=shift.reshape(-1))
 
 
 GRASP_TYPE = GraspType(
     name="pinch", generate=generate,
-    description="top-down fingertip pinches across the footprint, tips 3 mm above the bench (no normals)")
+    description="top-down fingertip pinches across the footprint, tips tip_clearance + 0.5 mm above the "
+                "bench (no normals)")
 
 
 __all__ = [
