@@ -85,3 +85,38 @@ def test_plan_grasps_falls_back_to_pinches_where_no_antipodal_pair_exists(rng):
     assert len(grasp.rank_grasps(cloud, cfg).score) == 0
     g, info = grasp_trials.plan_grasps(cloud, cfg, ranker="locomo")
     assert info.get("pinch") and len(g.score) >= 1 and set(g.type) == {"pinch"}
+
+
+def test_anchor_run_matches_a_loop_over_sorted_points(rng):
+    """The footprint's run (`pinch.anchor_run`) against a plain loop: sort, walk out from the
+    point nearest 0 while consecutive points are within the gap."""
+    from jaxzms.grasping.candidates.pinch import anchor_run
+
+    xs = rng.uniform(-0.04, 0.04, (64, 40))
+    xs[rng.random(xs.shape) < 0.5] = np.inf  # points outside the footprint
+    xs[0] = np.inf  # a row with none
+    gap = 0.004
+    lo, hi = anchor_run(xs, gap)
+    for row, a, b in zip(xs, lo, hi):
+        pts = np.sort(row[np.isfinite(row)])
+        if not len(pts):
+            assert np.isinf(a) and np.isinf(b)
+            continue
+        i = j = int(np.argmin(np.abs(pts)))
+        while i > 0 and pts[i] - pts[i - 1] <= gap:
+            i -= 1
+        while j < len(pts) - 1 and pts[j + 1] - pts[j] <= gap:
+            j += 1
+        assert (a, b) == (pts[i], pts[j])
+
+
+def test_two_bars_side_by_side_are_pinched_one_at_a_time(rng):
+    """Two 12 mm bars 20 mm apart: without the gap cut a 44 mm pinch across both fits the
+    stroke; every pinch takes one bar."""
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=10, voxel_size=0.002, seed=int(rng.integers(2**31)))
+    left, right = _seen(BAR, rng), _seen(BAR, rng) + np.array([0.032, 0.0, 0.0], np.float32)
+    g = grasp.rank_grasps(np.concatenate([left, right]), cfg, grasp_type="pinch", exhaustive=True)
+    assert len(g.score) >= 2
+    cos = np.abs(g.rotation[:, 0, 0])
+    slanted = BAR[0] / cos + cfg.gripper.pad_width * np.sqrt(1 - cos**2) / cos
+    assert np.all(g.width < slanted + 0.001)

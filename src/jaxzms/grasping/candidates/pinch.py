@@ -24,8 +24,9 @@ cross x, z = straight down):
     part's narrow side before along its length.
   Points beyond the footprint window (the object going on under a finger) are left to the
   shared collision test, which rejects such a candidate.
-  Known limits (clutter): d is measured from the whole cloud's centroid, and a footprint is
-  not split at gaps, so one pinch may span two neighbouring parts (physics then judges it).
+  The footprint is the run of points along the closing axis that holds the anchor, cut at
+  gaps (`anchor_run`), so two neighbouring parts are not pinched as one. Known limit
+  (clutter): d is measured from the whole cloud's centroid.
   C_1, C_2 are 0 (no contact scores) and the centre of an anchor with no footprint is its own
   xy (such candidates are invalid, `no_pair`).
 """
@@ -53,6 +54,12 @@ CENTRE_SCALE = 0.03
 BAND_SCALE = 0.005
 """Contact band height at which the band factor is 1/2, m."""
 
+GAP_LEAVES = 2.5
+MIN_GAP = 0.006
+"""A footprint is cut where consecutive points along the closing axis lie more than
+max(GAP_LEAVES x leaf, MIN_GAP) apart: a neighbouring part beyond such a gap is not pinched
+with the anchor's (the shared collision test then judges the finger in the gap)."""
+
 
 def directions(rotations: int) -> np.ndarray:
     """(R, 3) closing axes about z, evenly over half a turn (the fingers are alike)."""
@@ -64,6 +71,26 @@ def frames(axes: np.ndarray) -> np.ndarray:
     """(R, 3, 3) rotations, columns: closing axis, y = z cross x, approach z straight down."""
     z = np.broadcast_to(np.array([0.0, 0.0, -1.0]), axes.shape)
     return np.stack([axes, np.cross(z, axes), z], axis=2)
+
+
+def anchor_run(xs: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """((M,) lo, (M,) hi): per row of `xs` (M, N) (+inf: no point), the extent of the run of
+    points that holds the one nearest 0 (the anchor), runs cut where consecutive points along
+    the closing axis are more than `gap` apart; +inf where a row has no point."""
+    m, n = xs.shape
+    srt = np.sort(xs, axis=1)
+    with np.errstate(invalid="ignore"):  # inf - inf past the last point: not a gap
+        cut = np.diff(srt, axis=1) > gap  # (M, N-1): a gap after point i
+    cut &= np.isfinite(srt[:, 1:])
+    idx = np.arange(n)
+    begins = np.concatenate([np.ones((m, 1), bool), cut], 1)  # a run begins at point i
+    nxt = np.concatenate([srt[:, 1:], np.full((m, 1), np.inf)], 1)
+    finishes = np.concatenate([cut, np.zeros((m, 1), bool)], 1) | ~np.isfinite(nxt)  # ... ends at i
+    starts = np.maximum.accumulate(np.where(begins, idx, 0), 1)
+    ends = np.minimum.accumulate(np.where(finishes, idx, n - 1)[:, ::-1], 1)[:, ::-1]
+    a = np.argmin(np.abs(srt), axis=1)
+    rows = np.arange(m)
+    return srt[rows, starts[rows, a]], srt[rows, ends[rows, a]]
 
 
 def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) -> Candidates:
@@ -85,6 +112,7 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
     tip_z = config.bench_z + params.tip_clearance + 0.0005  # the tips' height, a hair above the limit
     low = tip_z + params.tip_contact  # footprint points must lie above this
     centroid = pts[:, :2].mean(0) if len(pts) else np.zeros(2)
+    gap = max(GAP_LEAVES * (config.voxel_size or 0.004), MIN_GAP)
     above = pts[pts[:, 2] >= low]
     centre = np.zeros((m, r, 3))
     width = np.zeros((m, r))
@@ -99,8 +127,8 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
                 x = rel @ rot[:2, 0]
                 y = rel @ rot[:2, 1]
                 foot = (np.abs(y) <= g.pad_width / 2) & (np.abs(x) <= g.stroke / 2)
-                lo = np.where(foot, x, np.inf).min(1)
-                hi = np.where(foot, x, -np.inf).max(1)
+                lo, hi = anchor_run(np.where(foot, x, np.inf), gap)
+                foot = foot & (x >= lo[:, None]) & (x <= hi[:, None])  # the anchor's part only
                 top = np.where(foot, above[None, :, 2], -np.inf).max(1)
                 w = hi - lo
                 mid = (hi + lo) / 2
@@ -144,5 +172,6 @@ GRASP_TYPE = GraspType(
 
 
 __all__ = [
-    "BAND_SCALE", "CENTRE_SCALE", "GRASP_TYPE", "MAX_ANCHORS", "MIN_BAND", "directions", "frames", "generate"
+    "BAND_SCALE", "CENTRE_SCALE", "GAP_LEAVES", "GRASP_TYPE", "MAX_ANCHORS", "MIN_BAND", "MIN_GAP",
+    "anchor_run", "directions", "frames", "generate"
 ]
