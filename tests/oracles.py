@@ -216,6 +216,18 @@ def pca_normals(points: np.ndarray, radius: float):
     return normal, count, gap
 
 
+def _under_pad(loc, w, finger: int, hw, hh, ny, nz, clearance, contact_depth):
+    """Points (in the grasp frame, `loc`) under pad `finger` (0 at x = -w/2 facing +x, 1 at
+    x = +w/2), and their (iy, iz) cells of the pad's ny x nz grid."""
+    sign = 1.0 if finger else -1.0
+    depth_in = sign * (sign * w / 2 - loc[:, 0])
+    under = ((np.abs(loc[:, 1]) <= hw) & (np.abs(loc[:, 2]) <= hh)
+             & (depth_in >= -clearance) & (depth_in <= contact_depth))
+    iy = np.clip(np.floor((loc[under, 1] + hw) / (2 * hw) * ny).astype(int), 0, ny - 1)
+    iz = np.clip(np.floor((loc[under, 2] + hh) / (2 * hh) * nz).astype(int), 0, nz - 1)
+    return under, iy, iz
+
+
 def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, max_tilt,
                   contact_depth, clearance, min_contacts, bench_z, weights, sigma, pad_shift,
                   open_margin):
@@ -275,12 +287,8 @@ def locomo_grasps(points, shift, valid, first, second, gripper, *, rotations, ma
             if np.any(finger | palm):
                 continue
             cs, ns = [], []
-            for f, sign in ((0, -1.0), (1, 1.0)):
-                depth_in = sign * (sign * w / 2 - loc[:, 0])
-                under = ((np.abs(loc[:, 1]) <= hw) & (np.abs(loc[:, 2]) <= hh)
-                         & (depth_in >= -clearance) & (depth_in <= contact_depth))
-                iy = np.clip(np.floor((loc[under, 1] + hw) / (2 * hw) * ny).astype(int), 0, ny - 1)
-                iz = np.clip(np.floor((loc[under, 2] + hh) / (2 * hh) * nz).astype(int), 0, nz - 1)
+            for f in (0, 1):
+                under, iy, iz = _under_pad(loc, w, f, hw, hh, ny, nz, clearance, contact_depth)
                 nf = pad_shift[f][iy, iz] @ rot.T
                 eps = sh[use][under] - nf
                 c_rho = np.exp(-0.5 * np.sum(eps * eps, axis=1) / sigma**2)
@@ -382,12 +390,8 @@ def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma
                                         np.asarray(width, np.float64))):
         loc = (pts - c) @ rot
         cs = []
-        for f, sign in ((0, -1.0), (1, 1.0)):
-            depth_in = sign * (sign * w / 2 - loc[:, 0])
-            under = ((np.abs(loc[:, 1]) <= hw) & (np.abs(loc[:, 2]) <= hh)
-                     & (depth_in >= -clearance) & (depth_in <= contact_depth))
-            iy = np.clip(np.floor((loc[under, 1] + hw) / (2 * hw) * ny).astype(int), 0, ny - 1)
-            iz = np.clip(np.floor((loc[under, 2] + hh) / (2 * hh) * nz).astype(int), 0, nz - 1)
+        for f in (0, 1):
+            under, iy, iz = _under_pad(loc, w, f, hw, hh, ny, nz, clearance, contact_depth)
             eps = sh[under] - pad_shift[f][iy, iz] @ rot.T
             c_rho = np.exp(-0.5 * np.einsum("ni,ij,nj->n", eps, sigma_inv, eps))
             cs.append(c_rho.mean() if under.any() else 0.0)

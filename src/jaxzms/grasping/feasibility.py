@@ -65,8 +65,8 @@ def _jitted_collisions(params: locomo.LocomoParams):
 def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles=None):
     """`collide(indices) -> (len,) int` reject reason (0 none, COLLISION with the cloud,
     UNKNOWN_SPACE: with `obstacles` (K, 3) only, the unknown space no view saw free) for
-    candidates of `c` (flat indices), in fixed batches of COLLISION_BATCH (indices repeated to
-    fill one), so it compiles once per shape."""
+    candidates of `c` (flat indices, any number), in fixed batches of COLLISION_BATCH (the last
+    one filled by repeating indices), so it compiles once per shape."""
     fn = _jitted_collisions(params)
     cen = np.asarray(c.centre, np.float32)
     rot, wid = np.asarray(c.rotation, np.float32), np.asarray(c.width, np.float32)
@@ -76,7 +76,7 @@ def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles
         obs[: len(obstacles)] = obstacles
         obs_valid = np.arange(n_obs) < len(obstacles)
 
-    def collide(idx):
+    def batch(idx):
         sel = np.resize(idx, COLLISION_BATCH)
         hit = np.asarray(fn(cloud, valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
         code = np.where(hit, int(Reject.COLLISION), 0)
@@ -84,6 +84,13 @@ def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles
             unseen = np.asarray(fn(obs, obs_valid, cen[sel], rot[sel], wid[sel]))[: len(idx)]
             code = np.where(~hit & unseen, int(Reject.UNKNOWN_SPACE), code)
         return code
+
+    def collide(idx):
+        idx = np.asarray(idx, int)
+        if len(idx) <= COLLISION_BATCH:
+            return batch(idx)
+        step = COLLISION_BATCH
+        return np.concatenate([batch(idx[i: i + step]) for i in range(0, len(idx), step)])
 
     return collide
 

@@ -63,10 +63,7 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
     params = cands.extra if cands.extra is not None else config.params(config.contact_capacity)
     cands = feasibility.pose_tests(cands, params)
     if exhaustive and not cands.collision_tested and len(cands.score):
-        collide = feasibility.collider(cands, scene.cloud, scene.valid, params)
-        step = feasibility.COLLISION_BATCH
-        idx = np.arange(len(cands.score))
-        hit = np.concatenate([collide(idx[i: i + step]) for i in range(0, len(idx), step)]) > 0
+        hit = feasibility.collider(cands, scene.cloud, scene.valid, params)(np.arange(len(cands.score))) > 0
         reason = np.where(cands.valid & hit, int(feasibility.Reject.COLLISION), cands.reason)
         cands = cands._replace(valid=cands.valid & ~hit, collision_tested=True, reason=reason)
     t2 = time.perf_counter()
