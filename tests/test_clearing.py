@@ -42,6 +42,33 @@ def test_after_trial_splits_lifted_lost_and_survivors(rng):
     assert lifted == [] and lost == [] and len(kept) == 3
 
 
+def test_an_object_whose_origin_lies_below_the_bench_is_not_lost(tmp_path, rng):
+    # An unseen part's OBJ need not hold its own origin: this box spans z in [30, 60] mm of
+    # its frame, so resting on the bench (mesh at 1.000-1.030 m) its origin sits 3 cm below the
+    # bench top. Untouched in the trial, it must stay on the bench (it was counted lost, and
+    # dropped from the scene, when the origin's height was tested).
+    from jaxzms.sim.meshes import write_obj
+
+    lo, hi = np.array([-0.02, -0.02, 0.03]), np.array([0.02, 0.02, 0.06])
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    path = write_obj(tmp_path / "offset_box.obj", (corners, faces))
+    xy = (0.5 + rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05))
+    box = scn.PlacedObject("offset_box", path, xy, z=-0.03)
+    scene = scn.Scene("offset", (box,))
+    np.testing.assert_allclose(clearing.mesh_centre(box, [*box.position, *box.orientation]),
+                               [*xy, scn.BENCH_TOP_Z + 0.015], atol=1e-9)
+    res = types.SimpleNamespace(object_pose=np.array([[[[*box.position, 1.0, 0.0, 0.0, 0.0]]]]),
+                                target=np.array([0]), success=np.array([False]))
+    lifted, lost, kept = clearing.after_trial(scene, res, min_lift=0.1)
+    assert lifted == [] and lost == [] and len(kept) == 1
+    # Turned upside down about its own x axis, 20 cm up: the mesh centre rose, so it is lifted.
+    up = [xy[0], xy[1], scn.BENCH_TOP_Z + 0.2, 0.0, 1.0, 0.0, 0.0]
+    res = types.SimpleNamespace(object_pose=np.array([[[up]]]), target=np.array([0]), success=np.array([False]))
+    assert clearing.after_trial(scene, res, min_lift=0.1)[0] == [0]
+
+
 def test_one_object_is_cleared(tmp_path):
     out = tmp_path / "clear"
     cli.main(["clear", "--scene", "soda_can", "--out", str(out)])

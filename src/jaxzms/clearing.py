@@ -30,6 +30,7 @@ from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
 from jaxzms.sim import worlds
+from jaxzms.sim.meshes import mesh_vertices
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
                    "objects_after", "scan_s", "rank_s", "trial_s", "settle_s", "grasp_x_m", "grasp_y_m",
@@ -135,17 +136,27 @@ def on_bench(position) -> bool:
     return x0 <= x <= x1 and y0 <= y <= y1 and z > scn.BENCH_TOP_Z - 0.01
 
 
+def mesh_centre(obj: scn.PlacedObject, qpos7) -> np.ndarray:
+    """(3,) world centre of `obj`'s mesh bounding box at a free joint's pose (position,
+    quaternion w x y z). The mesh origin may lie outside the mesh (an unseen part's OBJ, a bent
+    bracket resting on its side): its height says nothing about where the object is."""
+    v = worlds.settled_object(obj, qpos7).world_vertices(mesh_vertices(obj.mesh_file))
+    return (v.min(0) + v.max(0)) / 2
+
+
 def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: float):
     """Split the scene's objects after trial 0: (lifted indices: the target of a successful
-    trial and any object ending `min_lift` above where it lay; lost indices: off the bench;
-    the survivors at their final poses)."""
+    trial and any object whose mesh centre ends `min_lift` above where it lay; lost indices:
+    mesh centre off the bench; the survivors at their final poses)."""
     final = results.object_pose[0, -1]  # (n, 7) world
     target, success = int(results.target[0]), bool(results.success[0])
     lifted, lost, kept = [], [], []
     for k, obj in enumerate(scene.objects):
-        if (k == target and success) or final[k, 2] - obj.position[2] >= min_lift:
+        start = mesh_centre(obj, [*obj.position, *obj.orientation])
+        end = mesh_centre(obj, final[k])
+        if (k == target and success) or end[2] - start[2] >= min_lift:
             lifted.append(k)
-        elif not on_bench(final[k, :3]):
+        elif not on_bench(end):
             lost.append(k)
         else:
             kept.append(worlds.settled_object(obj, final[k]))
@@ -326,6 +337,6 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
 
 __all__ = [
     "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "PickAttempt", "STOPS",
-    "after_trial", "attempt_once", "best_untried", "clear_bench", "on_bench", "plot", "ranked",
+    "after_trial", "attempt_once", "mesh_centre", "best_untried", "clear_bench", "on_bench", "plot", "ranked",
     "resettle", "summarize", "write_clearing"
 ]
