@@ -157,13 +157,19 @@ and slot table, ~1 MB) then stays in the core's cache, and it beats the per-quer
 it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implementations")."""
 
 
+GPU_WARP_MIN_POINTS = 262144
+"""On GPU `auto` takes the Warp walk (where warp-lang imports) from this many points: on an
+H100 (2026-12-22) it ran 1 M points in 2.4 ms against the fused Pallas walk's 3.6 ms (rho 4 mm;
+3.8 against 4.5 ms at 8 mm) and 256 clouds of 40 k in 29 against 37 ms, while at 36,680 points
+the fused walk was 7-13 % faster. The crossover between them was not measured."""
+
+
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
     for a cloud of `num_points` rows (`WALK_ENV`, if set, overrides `impl`); `auto` means on GPU
-    fused where Pallas's Triton backend imports (measured on an H100: 4.4 ms at 1 M points, rho
-    8 mm), else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above. The Warp
-    walk runs only when asked for (`impl="warp"`): it has no GPU measurement yet, and defaults
-    follow measurements (BENCHMARKS.md)."""
+    warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused where Pallas's
+    Triton backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla
+    above. Defaults follow measurements (BENCHMARKS.md)."""
     choice = (os.environ.get(WALK_ENV) or impl).lower()
     if choice not in WALK_IMPLS:
         raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
@@ -173,6 +179,8 @@ def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     if choice != "auto":
         return choice
     if jax.default_backend() == "gpu":
+        if num_points >= GPU_WARP_MIN_POINTS and warp_walk.available():
+            return "warp"
         return "fused" if pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
@@ -230,5 +238,5 @@ def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int,
 
 __all__ = [
     "CPU_BLOCKED_MAX_POINTS", "SCAN_BLOCK", "WALK_ENV", "ball_sums", "ball_walk", "default_chunk",
-    "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
+    "GPU_WARP_MIN_POINTS", "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
 ]
