@@ -23,6 +23,7 @@ import json
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
@@ -66,8 +67,10 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
 
 def table(rows: list[dict], set_name: str) -> str:
     lines = [f"### Clutter benchmark on `{set_name}` ({OBJECTS_PER_SCENE} objects, --max-failures 2)", "",
-             "| layout | rounds | success rate | percent cleared | attempts | failed rounds | published |",
-             "|---|---|---|---|---|---|---|"]
+             "| layout | rounds | success rate | percent cleared | attempts | attempts per cleared | lost | "
+             "failed rounds | published |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    missed: dict = {}
     for layout in ("pile", "packed"):
         rs = [r for r in rows if r.get("layout", r.get("scene", "")).startswith(layout) and "objects" in r]
         errs = sum(1 for r in rows if r.get("layout") == layout and "error" in r)
@@ -76,10 +79,21 @@ def table(rows: list[dict], set_name: str) -> str:
         grasped = sum(r["grasp_attempts"] for r in rs)
         held = sum(round((r["success_rate"] or 0) * r["grasp_attempts"]) for r in rs)
         cleared = sum(r["cleared"] for r in rs) / sum(r["objects"] for r in rs)
+        n_cleared = sum(r["cleared"] for r in rs)
         lines.append(f"| {layout} | {len(rs)} | {held / max(grasped, 1):.3f} | {100 * cleared:.1f} | "
-                     f"{sum(r['attempts'] for r in rs)} | {errs} | {PUBLISHED[layout]} |")
+                     f"{sum(r['attempts'] for r in rs)} | {sum(r['attempts'] for r in rs) / max(n_cleared, 1):.2f} | "
+                     f"{sum(r['lost'] for r in rs)} | {errs} | {PUBLISHED[layout]} |")
+        for r in rs:  # per object: why it was not cleared (the round's stop, or lost off the bench)
+            for name in r.get("lost_names", []):
+                missed.setdefault(name, []).append(f"{layout} {r['seed']}: lost")
+            for o in r.get("remaining_objects", []):
+                missed.setdefault(o["name"] if isinstance(o, dict) else str(o), []).append(
+                    f"{layout} {r['seed']}: {r['stop_reason']}")
     seeds = sorted({r.get("seed", -1) for r in rows})
-    return "\n".join(lines) + f"\n\nseeds {seeds}\n"
+    errors = [f"- {r['layout']} seed {r['seed']}: {r['error']}" for r in rows if "error" in r]
+    per_object = [f"- {name}: {', '.join(why)}" for name, why in sorted(missed.items())]
+    return ("\n".join(lines) + f"\n\nseeds {seeds}\n\nNot cleared, per object (layout seed: why):\n"
+            + "\n".join(per_object or ["- none"]) + "\n\nRounds not run:\n" + "\n".join(errors or ["- none"]) + "\n")
 
 
 def main(argv=None) -> None:
@@ -103,6 +117,8 @@ def main(argv=None) -> None:
             said = row.get("error") or (f"{row['cleared']}/{row['objects']} cleared, "
                                         f"success {row['success_rate']}")
             print(f"{layout} seed {seed}: {said}", flush=True)
+            if len(rows) % 4 == 0:  # compiled programs pile up in one process until LLVM runs out of room
+                jax.clear_caches()
     text = table(rows, args.set)
     with atomic_open(args.out / f"clutter_benchmark_{args.set}.md", "w") as f:
         f.write(text)
