@@ -13,6 +13,7 @@ pile 69.8 / 51.1; VGN 74.5 / 79.2 and 60.7 / 44.0; multi-view GIGA 88.8 / 69.6 s
 
 Usage:
   python experiments/15_clutter_benchmark.py --set unseen-test --rounds 40
+  for k in 0 1 2 3; do python experiments/15_clutter_benchmark.py --shard $k/4 & done; wait   # 4 processes
   python experiments/15_clutter_benchmark.py --set library --rounds 2 --out /tmp/bench   # smoke
 """
 
@@ -102,23 +103,28 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=40)
     ap.add_argument("--layouts", nargs="+", default=["pile", "packed"])
     ap.add_argument("--report", action="store_true", help="only tabulate the rounds already done")
+    ap.add_argument("--first-seed", type=int, default=0, help="run seeds from this one (the table reads all)")
+    ap.add_argument("--shard", default="0/1", help="K/N: run only the rounds whose index %% N == K "
+                    "(N processes side by side, one folder)")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
     args = ap.parse_args(argv)
     files = object_set(args.set)
     rows = []
-    for seed in range(args.rounds):
-        for layout in args.layouts:
-            if args.report and not (args.out / args.set / f"{layout}_seed{seed}" / "summary.json").is_file():
-                continue
-            row = one_round(files, layout, seed, args.out / args.set)
-            row.setdefault("layout", layout)
-            row.setdefault("seed", seed)
-            rows.append(row)
-            said = row.get("error") or (f"{row['cleared']}/{row['objects']} cleared, "
-                                        f"success {row['success_rate']}")
-            print(f"{layout} seed {seed}: {said}", flush=True)
-            if len(rows) % 4 == 0:  # compiled programs pile up in one process until LLVM runs out of room
-                jax.clear_caches()
+    shard, shards = (int(v) for v in args.shard.split("/"))
+    todo = [(s, lay) for s in range(args.rounds) for lay in args.layouts]
+    for i, (seed, layout) in enumerate(todo):
+        done = (args.out / args.set / f"{layout}_seed{seed}" / "summary.json").is_file()
+        if (args.report or seed < args.first_seed or i % shards != shard) and not done:
+            continue
+        row = one_round(files, layout, seed, args.out / args.set)
+        row.setdefault("layout", layout)
+        row.setdefault("seed", seed)
+        rows.append(row)
+        said = row.get("error") or (f"{row['cleared']}/{row['objects']} cleared, "
+                                    f"success {row['success_rate']}")
+        print(f"{layout} seed {seed}: {said}", flush=True)
+        if not done and len(rows) % 4 == 0:  # compiled programs pile up until LLVM runs out of room
+            jax.clear_caches()
     text = table(rows, args.set)
     with atomic_open(args.out / f"clutter_benchmark_{args.set}.md", "w") as f:
         f.write(text)

@@ -399,6 +399,28 @@ def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma
     return out
 
 
+def soft_pose_contact_scores(points, shift, centre, rotation, width, sigma_inv, gripper, *, contact_depth,
+                             clearance, weights, softness):
+    """LoCoMo's R with soft pad windows for flat pads, float64 loops: each point weighs the
+    product of logistic sigmoids of its distances inside the window's four faces over
+    `softness`, and C_i is the weighted mean of exp(-eps' S eps / 2) (eps: the point's ZMS)."""
+    pts, sh = np.asarray(points, np.float64), np.asarray(shift, np.float64)
+    hw, hh = gripper.pad_width / 2, gripper.pad_height / 2
+    c_rho = np.exp(-0.5 * np.einsum("ni,ij,nj->n", sh, sigma_inv, sh))
+    out = np.zeros(len(centre))
+    for k, (c, rot, w) in enumerate(zip(np.asarray(centre, np.float64), np.asarray(rotation, np.float64),
+                                        np.asarray(width, np.float64))):
+        loc = (pts - c) @ rot
+        cs = []
+        for sign in (-1.0, 1.0):  # finger 0's pad at x = -w/2 faces +x, finger 1's at +w/2 faces -x
+            depth = w / 2 - sign * loc[:, 0]
+            faces = (hw - np.abs(loc[:, 1]), hh - np.abs(loc[:, 2]), depth + clearance, contact_depth - depth)
+            wt = np.prod([1 / (1 + np.exp(-d / softness)) for d in faces], axis=0)
+            cs.append(np.sum(wt * c_rho) / np.sum(wt))
+        out[k] = cs[0] ** weights[0] * cs[1] ** weights[1]
+    return out
+
+
 def lowest_finger_point(position, rotation, width, config) -> np.ndarray:
     """(K,) lowest height of the open fingers' boxes of each grasp (independent of the kernel:
     the corners of each finger box moved by the grasp frame)."""

@@ -443,7 +443,7 @@ def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
 
 def pad_contact_scores(
     q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int, sigma_inv, params: LocomoParams,
-    shift=0.0,
+    shift=0.0, softness: float = 0.0,
 ):
     """C_i of eq. 2.8 for one finger over its gathered neighbourhood.
 
@@ -453,6 +453,9 @@ def pad_contact_scores(
       finger: 0 (pad plane at x = -w/2, facing +x) or 1 (x = +w/2, facing -x).
       pad_shift: (2, ny, nz, 3) the pads' ZMS in the gripper frame.
       shift: (C, R) each candidate's draw-back along its approach (`tip_shift`), m.
+      softness: 0 (eq. 2.8's hard window), or a length in metres: each point then weighs
+        `soft_window` of its signed distances inside the window's four faces, and C_i is the
+        weighted mean (smooth in the pose; the count of points under the pad stays hard).
 
     Returns:
       (C_i (C, R) float32, points under the pad (C, R) int32).
@@ -480,10 +483,25 @@ def pad_contact_scores(
     eps = s_obj[:, None] - nf_world
     c_rho = jnp.exp(-0.5 * jnp.einsum("...i,ij,...j->...", eps, sigma_inv, eps))
     cnt = jnp.sum(under, axis=-1)
+    if softness:
+        inside = (hw - jnp.abs(qy), hh - jnp.abs(qz), depth_in + params.clearance, params.contact_depth - depth_in)
+        w = jnp.where(jnp.isfinite(qx), soft_window(inside, softness), 0.0)
+        return jnp.sum(w * c_rho, -1) / jnp.maximum(jnp.sum(w, -1), 1e-12), cnt.astype(jnp.int32)
     return jnp.sum(jnp.where(under, c_rho, 0.0), -1) / jnp.maximum(cnt, 1), cnt.astype(jnp.int32)
 
 
-def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, params: LocomoParams):
+def soft_window(inside, softness: float):
+    """Product of logistic sigmoids of signed distances inside a window's faces (a tuple of
+    arrays, > 0 inside) over `softness` (m): 1 deep inside, 1/2^k on k faces, -> the hard
+    window's indicator as softness -> 0. NaN-free at infinite distances."""
+    w = 1.0
+    for d in inside:
+        w = w * jax.nn.sigmoid(jnp.where(jnp.isfinite(d), d, -1.0) / softness)
+    return w
+
+
+def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, params: LocomoParams,
+                softness: float = 0.0):
     """LoCoMo's contact score R (eq. 2.9) of K given grasp poses, differentiable.
 
     The scores of `score_grasps` (`pad_contact_scores` for each pad, R = C_1^w1 C_2^w2, times
@@ -495,7 +513,10 @@ def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_
     into the cloud's frame: zero for flat pads) and `centre` (only through the centroid weight).
     With the hard pad windows of eq. 2.8, moving a pose changes the score only by points
     entering or leaving a window, which has no derivative: for flat pads and no centroid weight
-    the gradient with respect to the pose is zero almost everywhere.
+    the gradient with respect to the pose is zero almost everywhere. With `softness` > 0 the
+    windows are soft (`soft_window`): each point weighs how far inside the pad's window it
+    lies, so the score moves smoothly with the pose, and its gradient with respect to
+    `centre` and `rotation` says where the contacts get better (`grasping.refine`).
 
     Args:
       points: (N, 3) cloud, metres; shift: (N, 3) its ZMS; valid: (N,) bool.
@@ -504,6 +525,7 @@ def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_
       pad_shift: (2, ny, nz, 3) the pads' ZMS in the gripper frame; sigma_inv: (3, 3).
       params: static `LocomoParams` (gripper, contact_depth, clearance, weights, min_contacts,
         centroid_sigma).
+      softness: static; 0 for eq. 2.8's hard windows, else the soft windows' length scale, m.
 
     Returns:
       (score (K,) float32, 0 where a pad has fewer than `min_contacts` points under it;
@@ -512,11 +534,12 @@ def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_
     f = PairFrames(centre, rotation[..., 0], width, rotation[..., 2], -rotation[..., 1])
     cos, sin = jnp.ones((1,), jnp.float32), jnp.zeros((1,), jnp.float32)
     yax, zax = rotation[:, None, :, 1], rotation[:, None, :, 2]
-    q = jnp.where(valid[:, None], points, jnp.inf)[None] - centre[:, None]
+    far = 1e3 if softness else jnp.inf  # soft windows: finite, so no NaN reaches a gradient
+    q = jnp.where(valid[:, None], points, far)[None] - centre[:, None]
     s_obj = jnp.broadcast_to(shift[None], q.shape)
     pads = jnp.asarray(pad_shift, jnp.float32)
     c1, n1, c2, n2 = (v for finger in (0, 1) for v in pad_contact_scores(
-        q, s_obj, f, yax, zax, cos, sin, pads, finger, sigma_inv, params))
+        q, s_obj, f, yax, zax, cos, sin, pads, finger, sigma_inv, params, softness=softness))
     contact = jnp.concatenate([c1, c2], -1)  # (K, 2)
     ok = (jnp.minimum(n1, n2)[:, 0] >= params.min_contacts) & jnp.all(contact > 0, -1)
     safe = jnp.where(ok[:, None], contact, 1.0)  # no derivative of x^w at 0
@@ -681,5 +704,6 @@ __all__ = [
     "ANCHOR_CHUNK", "Grasps", "LocomoParams", "PairFrames", "Pairs", "SceneInputs", "anchor_priority",
     "antipodal_pairs", "bench_and_tilt", "candidate_collisions", "contact_neighbourhoods",
     "first_failure", "lowest_point", "pad_contact_scores", "pad_reach", "pose_scores", "rank_scene",
+    "soft_window",
     "score_chunk", "score_grasps", "skipped_chunk", "swept_collisions", "tip_shift"
 ]

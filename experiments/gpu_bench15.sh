@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Experiment 15's rounds on the GPU machine's 16 CPU cores (after gpu_wheels.sh's two calls):
+# N shard processes side by side (JAX on CPU, as on the development machine), each stopped
+# after T seconds; finished rounds are whole folders (staged), so a stopped round is simply
+# not there. The rounds come back as $OUT/bench15.tgz (unpack into experiments/results/
+# clutter_benchmark/ and run the script with --report).
+#   bash experiments/gpu_bench15.sh          FIRST=8 N=14 T=540 by default
+set -uo pipefail
+export PYTHONPATH=/tmp/gpusite:$PWD/src PYTHONUNBUFFERED=1 JAX_PLATFORMS=cpu
+FIRST=${FIRST:-8}; N=${N:-14}; T=${T:-540}; ROUNDS=${ROUNDS:-40}
+out=${OUT:-/tmp/out}; mkdir -p "$out"
+for k in $(seq 0 $((N - 1))); do
+  timeout "$T" python3 experiments/15_clutter_benchmark.py --rounds "$ROUNDS" --first-seed "$FIRST" \
+    --shard "$k/$N" > "/tmp/b15_$k.log" 2>&1 &
+done
+wait
+grep -h "cleared, success\|Error\|error" /tmp/b15_*.log | sort | uniq -c | tail -80
+tar -C experiments/results/clutter_benchmark -czf "$out/bench15.tgz" unseen-test
+nproc; uptime
