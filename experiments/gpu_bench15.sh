@@ -6,6 +6,12 @@
 # clutter_benchmark/ and run the script with --report).
 #   bash experiments/gpu_bench15.sh          FIRST=8 N=14 T=540 by default
 set -uo pipefail
+# CoACD (a default dependency: without it unseen parts collide as one convex hull each, and the
+# rounds are not the benchmark's) and any carried convex decompositions
+for w in .gpu2/extra/*.whl; do [ -f "$w" ] && python3 -c "import zipfile,sys; zipfile.ZipFile(sys.argv[1]).extractall('/tmp/gpusite')" "$w"; done
+mkdir -p /tmp/jaxzms_cache/convex && cp -r .gpu2/extra/convex/. /tmp/jaxzms_cache/convex/ 2>/dev/null
+export JAXZMS_CACHE=/tmp/jaxzms_cache
+PYTHONPATH=/tmp/gpusite python3 -c "import coacd" || { echo "gpu_bench15: coacd does not import"; exit 1; }
 export PYTHONPATH=/tmp/gpusite:$PWD/src PYTHONUNBUFFERED=1 JAX_PLATFORMS=cpu
 FIRST=${FIRST:-8}; N=${N:-14}; T=${T:-540}; ROUNDS=${ROUNDS:-40}
 out=${OUT:-/tmp/out}; mkdir -p "$out"

@@ -18,7 +18,7 @@ plat=(--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platfo
 get() { python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
           "${plat[@]}" -d "$1" "${@:2}" 2>&1 | grep -v '^WARNING' || true; }
 get "$work/big" warp-lang==1.18.0 mujoco==3.17.0 mujoco-mjx==3.17.0
-get "$work/small" tyro docstring-parser typeguard trimesh plyfile absl-py etils
+get "$work/small" tyro docstring-parser typeguard trimesh plyfile absl-py etils coacd
 mkdir -p "$work/warp" "$work/mujoco" "$work/pack/small"
 (cd "$work/warp" && unzip -q "$work"/big/warp_lang-*.whl && rm -rf warp/bin/warp-clang.so warp/examples warp/tests)
 (cd "$work/mujoco" && for w in "$work"/big/mujoco-*.whl "$work"/big/mujoco_mjx-*.whl; do unzip -q -o "$w"; done)

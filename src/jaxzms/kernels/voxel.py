@@ -94,9 +94,11 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
 
 VOXEL_IMPLS = ("auto", "xla", "warp")
 """The voxel grid's groupings, chosen by `voxel_down_sample(impl=)`: `xla` (`xla_voxel_groups`),
-`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (on GPU warp where
-warp-lang imports: on an H100, 2026-12-22, 1.7 ms for 5.5 M points against xla's 3.5 ms and
-PyTorch's torch.unique + index_add_ 2.2 ms; else xla; BENCHMARKS.md)."""
+`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (xla). On an H100
+(2026-12-22) the Warp grouping took 1.7 ms for 5.5 M points against xla's 3.5 ms and PyTorch's
+torch.unique + index_add_ 2.2 ms, but its sums are not differentiable, so `auto` keeps the XLA
+grouping, whose centroids are; ask for `impl="warp"` where speed matters and no gradient
+flows (BENCHMARKS.md)."""
 
 VOXEL_ENV = "JAXZMS_VOXEL"
 """Environment variable overriding every `impl=` of the voxel grid (one of `VOXEL_IMPLS`), for
@@ -113,7 +115,7 @@ def voxel_backend(impl: str = "auto") -> str:
         raise ValueError(f"the warp voxel grid (impl= or {VOXEL_ENV}) needs warp-lang: "
                          "pip install 'jaxzms[warp]'")
     if choice == "auto":
-        return "warp" if jax.default_backend() == "gpu" and warp_walk.available() else "xla"
+        return "xla"
     return choice
 
 
