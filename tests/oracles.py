@@ -400,10 +400,11 @@ def pose_contact_scores(points, shift, centre, rotation, width, pad_shift, sigma
 
 
 def soft_pose_contact_scores(points, shift, centre, rotation, width, sigma_inv, gripper, *, contact_depth,
-                             clearance, weights, softness):
+                             clearance, weights, softness, min_contacts=1):
     """LoCoMo's R with soft pad windows for flat pads, float64 loops: each point weighs the
     product of logistic sigmoids of its distances inside the window's four faces over
-    `softness`, and C_i is the weighted mean of exp(-eps' S eps / 2) (eps: the point's ZMS)."""
+    `softness`, and C_i is the weighted mean of exp(-eps' S eps / 2) (eps: the point's ZMS);
+    0 where a pad's hard window holds fewer than `min_contacts` points."""
     pts, sh = np.asarray(points, np.float64), np.asarray(shift, np.float64)
     hw, hh = gripper.pad_width / 2, gripper.pad_height / 2
     c_rho = np.exp(-0.5 * np.einsum("ni,ij,nj->n", sh, sigma_inv, sh))
@@ -416,7 +417,8 @@ def soft_pose_contact_scores(points, shift, centre, rotation, width, sigma_inv, 
             depth = w / 2 - sign * loc[:, 0]
             faces = (hw - np.abs(loc[:, 1]), hh - np.abs(loc[:, 2]), depth + clearance, contact_depth - depth)
             wt = np.prod([1 / (1 + np.exp(-d / softness)) for d in faces], axis=0)
-            cs.append(np.sum(wt * c_rho) / np.sum(wt))
+            hard = np.all(np.array(faces) >= 0, axis=0).sum()
+            cs.append(np.sum(wt * c_rho) / np.sum(wt) if hard >= min_contacts else 0.0)
         out[k] = cs[0] ** weights[0] * cs[1] ** weights[1]
     return out
 

@@ -35,7 +35,10 @@ def _patches(rng, n=600):
 def _poses(rng, k=3):
     t = rng.uniform(-0.15, 0.15, k)
     rot = np.stack([[[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]] for a in t])
-    return rng.uniform(-0.003, 0.003, (k, 3)), rot, np.full(k, 0.04)
+    # x within 1 mm: the hard windows reach 2 mm (clearance) behind the pads, so every pad holds
+    # points and no score is 0 for lack of contacts
+    centre = rng.uniform([-0.001, -0.003, -0.003], [0.001, 0.003, 0.003], (k, 3))
+    return centre, rot, np.full(k, 0.04)
 
 
 def _score(pts, shift, centre, rot, width, softness):
@@ -115,10 +118,19 @@ def test_refinement_moves_an_overhanging_grasp_onto_the_face(box_grasps):
                                np.zeros((2, ny, nz, 3)), np.eye(3) / cfg.sigma_m**2, cfg.gripper,
                                contact_depth=cfg.contact_depth, clearance=cfg.clearance, weights=cfg.weights)
     np.testing.assert_allclose(refined.score, want, atol=2e-3)
-    # Grasps already on the flat faces barely move, and never score lower.
-    same, same_info = refine_grasps(g, cfg, RefineConfig())
-    assert np.all(same_info.score_after >= same_info.score_before)
-    assert np.all(same_info.moved_m[~same_info.refined] == 0)
+    # Unknown space 1 mm + clearance below the lowest finger point of the start poses: no pose
+    # whose fingers come nearer may be taken; the grasps it holds back stop higher, and those
+    # kept as they were say which test their best gain failed.
+    low = lowest_finger_point(start.position, start.rotation, start.width, cfg).min() - cfg.clearance - 0.001
+    xs = np.arange(0.30, 0.50, 0.002)
+    ys = np.arange(-0.10, 0.10, 0.002)
+    slab = np.array([(x, y, low) for x in xs for y in ys], np.float32)
+    blocked, why = refine_grasps(start, cfg, RefineConfig(), obstacles=slab)
+    assert lowest_finger_point(blocked.position, blocked.rotation, blocked.width, cfg).min() >= low + cfg.clearance - 2e-4
+    assert np.any(blocked.position[:, 2] > refined.position[:, 2] + 5e-4)  # the slab held some back
+    assert set(why.rejected[~why.refined]) <= {"collision", "unknown_space", "bench", "tilt", "no_gain"}
+    assert np.all(why.rejected[why.refined] == "")
+    assert np.array_equal(blocked.position[~why.refined], start.position[~why.refined])
 
 
 def test_refine_config_checks():

@@ -64,10 +64,10 @@ class Refinement(NamedTuple):
     Attributes:
       score_before, score_after: hard LoCoMo R at the input and the returned pose.
       moved_m: centre displacement; turned_rad: rotation angle between the two poses.
-      refined: True where the returned pose is a refined one (False: the original was kept,
-        because no feasible pose on the path scored better).
-      rejected: the path's last pose's first failed feasibility test by name ('' where none, or
-        where it was not tested because it scored no better than the start).
+      refined: True where the returned pose is a refined one (False: the original was kept).
+      rejected: why the original was kept: '' (refined), 'no_gain' (no pose on the path beat
+        the start by `MIN_GAIN`), 'not_refinable' (a pinch or a fingertip grasp), or the failed
+        feasibility test (`Reject` label) of the best-scoring path pose that did beat it.
     """
 
     score_before: np.ndarray
@@ -92,6 +92,14 @@ def _rodrigues(w):
     return jnp.eye(3) + a * k + b * (k @ k)
 
 
+GRAD_FLOOR = 1e-6
+"""A gradient norm (score per metre or per radian) below this is no direction: no step."""
+MIN_GAIN = 1e-4
+"""A refined pose must beat the start's hard R by this much (not float noise)."""
+REFINABLE_TYPES = ("antipodal", "rim")
+"""Grasp types scored by LoCoMo's R of the pads' contacts (pinches are not)."""
+
+
 @functools.cache
 def _ascent(params: locomo.LocomoParams, cfg: RefineConfig):
     def score(points, shift, valid, centre, rotation, width, pads, sigma_inv, softness):
@@ -114,8 +122,8 @@ def _ascent(params: locomo.LocomoParams, cfg: RefineConfig):
             gd, gw = grad((d, w), points, shift, valid, c0, r0, width, pads, sigma_inv)
             nd = jnp.linalg.norm(gd, axis=-1, keepdims=True)
             nw = jnp.linalg.norm(gw, axis=-1, keepdims=True)
-            d = d + cfg.step_m * gd / jnp.maximum(nd, 1e-20) * (nd > 0)
-            w = w + cfg.step_rad * gw / jnp.maximum(nw, 1e-20) * (nw > 0)
+            d = d + cfg.step_m * gd / jnp.maximum(nd, 1e-20) * (nd > GRAD_FLOOR)
+            w = w + cfg.step_rad * gw / jnp.maximum(nw, 1e-20) * (nw > GRAD_FLOOR)
             dn = jnp.linalg.norm(d, axis=-1, keepdims=True)
             d = d * jnp.minimum(1.0, cfg.max_shift / jnp.maximum(dn, 1e-20))
             wn = jnp.linalg.norm(w, axis=-1, keepdims=True)
@@ -145,7 +153,9 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine:
 
     Returns:
       (the grasps at their refined poses where refinement helped and the pose passed every
-      test, in the input's order, `score` the hard R there; `Refinement`, per grasp).
+      test, `score`, `contact` and `contacts` LoCoMo's hard R and its terms there (unchanged
+      elsewhere), in the input's order: no longer sorted by score; `Refinement`, per grasp).
+      Only pad-contact grasps without fingertip draw-back are moved (`REFINABLE_TYPES`).
     """
     k = len(grasps.score)
     cloud = np.asarray(grasps.cloud, np.float32)
@@ -162,8 +172,9 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine:
     width = np.asarray(grasps.width, np.float32)
     before, path_c, path_r, path_score = (np.asarray(a) for a in _ascent(params, refine)(
         cloud, shift, valid, c0, r0, width, pads, sigma_inv))
+    before = before.astype(np.float32)
     s_steps = path_score.shape[0]
-    flat_c, flat_r = path_c.reshape(-1, 3), path_r.reshape(-1, 3, 3)
+    flat_c, flat_r = path_c.reshape(-1, 3), path_r.reshape(-1, 3, 3)  # row s * K + k: step s, grasp k
     flat_w = np.tile(width, s_steps)
     n = len(flat_c)
     cand = Candidates(centre=flat_c, rotation=flat_r, width=flat_w, score=path_score.reshape(-1),
@@ -171,26 +182,55 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine:
                       contacts=np.zeros((n, 2), np.int32), pose_tested=False)
     cand = feasibility.pose_tests(cand, params)
     reason = np.asarray(cand.reason).copy()
-    ok = reason == Reject.OK
-    if ok.any():  # only the steps that could win are swept through the cloud
-        better = ok & (path_score.reshape(-1) > np.tile(before, s_steps))
-        if better.any():
-            reason[better] = feasibility.collider(cand, cloud, valid, params, obstacles)(np.flatnonzero(better))
+    movable = _refinable(grasps)
+    gain = path_score > (before + MIN_GAIN)[None] if s_steps else np.zeros((0, k), bool)  # (S, K)
+    gain &= movable[None]
+    test = (reason == Reject.OK) & gain.reshape(-1)
+    if test.any():  # only the steps that could win are swept through the cloud
+        reason[test] = feasibility.collider(cand, cloud, valid, params, obstacles)(np.flatnonzero(test))
     reason = reason.reshape(s_steps, k)
-    feasible_score = np.where(reason == Reject.OK, path_score, -np.inf)
-    pick = np.argmax(feasible_score, axis=0) if s_steps else np.zeros(k, int)
+    feasible_score = np.where((reason == Reject.OK) & gain, path_score, -np.inf)
     cols = np.arange(k)
-    use = (feasible_score[pick, cols] > before) if s_steps else np.zeros(k, bool)
-    pos = np.where(use[:, None], path_c[pick, cols], c0) if s_steps else c0
-    rot = np.where(use[:, None, None], path_r[pick, cols], r0) if s_steps else r0
+    pick = np.argmax(feasible_score, axis=0) if s_steps else np.zeros(k, int)
+    use = np.isfinite(feasible_score[pick, cols]) if s_steps else np.zeros(k, bool)
+    pos, rot = c0.copy(), r0.copy()
+    if use.any():
+        pos[use], rot[use] = path_c[pick, cols][use], path_r[pick, cols][use]
     after = np.where(use, path_score[pick, cols], before) if s_steps else before
+    why = np.full(k, "no_gain", object)
+    why[~movable] = "not_refinable"
+    why[use] = ""
+    if s_steps:  # the best-scoring gain that failed a test says why it was not taken
+        failed = np.where(gain & (reason != Reject.OK), path_score, -np.inf)
+        best_failed = np.argmax(failed, axis=0)
+        for j in np.flatnonzero(~use & np.isfinite(failed[best_failed, cols])):
+            why[j] = Reject(int(reason[best_failed[j], j])).label
     turned = np.arccos(np.clip((np.einsum("kij,kij->k", rot, r0) - 1) / 2, -1, 1))
-    last = reason[-1] if s_steps else np.zeros(k, int)
-    names = np.array(["" if r == Reject.OK else Reject(int(r)).label for r in last], object)
-    out = dataclasses.replace(grasps, position=pos, rotation=rot, score=after)
-    return out, Refinement(before, after, np.linalg.norm(pos - c0, axis=1), turned, use, names)
+    score = np.where(use, after, np.asarray(grasps.score))
+    contact, contacts = np.asarray(grasps.contact).copy(), np.asarray(grasps.contacts).copy()
+    if use.any():
+        _, c_new, n_new = (np.asarray(a) for a in _scores(params)(
+            cloud, shift, valid, pos[use], rot[use], width[use], pads, sigma_inv))
+        contact[use], contacts[use] = c_new, n_new
+    out = dataclasses.replace(grasps, position=pos, rotation=rot, score=score, contact=contact, contacts=contacts)
+    return out, Refinement(before, after, np.linalg.norm(pos - c0, axis=1), turned, use, why)
+
+
+def _refinable(grasps: GraspSet) -> np.ndarray:
+    """(K,) grasps whose score is LoCoMo's R of the pose alone: pad-contact types (not pinches,
+    whose score is not R) with no fingertip draw-back (whose ranking score carries a factor R
+    of the pose does not)."""
+    k = len(grasps.score)
+    kinds = np.asarray(grasps.type if grasps.type is not None else ["antipodal"] * k, str)
+    shift = np.zeros(k) if grasps.tip_shift is None else np.asarray(grasps.tip_shift, float)
+    return np.isin(kinds, REFINABLE_TYPES) & (shift == 0)
+
+
+@functools.cache
+def _scores(params: locomo.LocomoParams):
+    return jax.jit(functools.partial(locomo.pose_scores, params=params))
 
 
 __all__ = [
-    "RefineConfig", "Refinement", "refine_grasps"
+    "GRAD_FLOOR", "MIN_GAIN", "REFINABLE_TYPES", "RefineConfig", "Refinement", "refine_grasps"
 ]

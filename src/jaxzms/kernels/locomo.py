@@ -493,7 +493,9 @@ def pad_contact_scores(
 def soft_window(inside, softness: float):
     """Product of logistic sigmoids of signed distances inside a window's faces (a tuple of
     arrays, > 0 inside) over `softness` (m): 1 deep inside, 1/2^k on k faces, -> the hard
-    window's indicator as softness -> 0. NaN-free at infinite distances."""
+    window's indicator as softness -> 0. Infinite distances give weight 0 without NaN in the
+    value, but a gradient through them is NaN: give far rows a large finite offset instead, as
+    `pose_scores` does."""
     w = 1.0
     for d in inside:
         w = w * jax.nn.sigmoid(jnp.where(jnp.isfinite(d), d, -1.0) / softness)
