@@ -14,6 +14,7 @@ pile 69.8 / 51.1; VGN 74.5 / 79.2 and 60.7 / 44.0; multi-view GIGA 88.8 / 69.6 s
 Usage:
   python experiments/15_clutter_benchmark.py --set unseen-test --rounds 40
   for k in 0 1 2 3; do python experiments/15_clutter_benchmark.py --shard $k/4 & done; wait   # 4 processes
+  python experiments/15_clutter_benchmark.py --report      # then the table of every round on disk
   python experiments/15_clutter_benchmark.py --set library --rounds 2 --out /tmp/bench   # smoke
 """
 
@@ -62,7 +63,10 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
             cli.main(["clear", "--objects", *pick, "--layout", layout, "--max-failures", "2",
                       "--seed", str(seed), "--out", str(folder)])
         except SystemExit as err:  # a layout that does not settle: recorded, not hidden
-            return {"layout": layout, "seed": seed, "error": str(err)}
+            row = {"layout": layout, "seed": seed, "error": str(err)}
+            with atomic_open(out / f"{layout}_seed{seed}.error.json", "w") as f:
+                json.dump(row, f)
+            return row
     return json.loads((folder / "summary.json").read_text())
 
 
@@ -110,11 +114,18 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     files = object_set(args.set)
     rows = []
-    shard, shards = (int(v) for v in args.shard.split("/"))
+    try:
+        shard, shards = (int(v) for v in args.shard.split("/"))
+        assert 0 <= shard < shards
+    except (ValueError, AssertionError):
+        raise SystemExit(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}") from None
     todo = [(s, lay) for s in range(args.rounds) for lay in args.layouts]
     for i, (seed, layout) in enumerate(todo):
         done = (args.out / args.set / f"{layout}_seed{seed}" / "summary.json").is_file()
+        refused = args.out / args.set / f"{layout}_seed{seed}.error.json"
         if (args.report or seed < args.first_seed or i % shards != shard) and not done:
+            if refused.is_file():  # a round the layout refused: counted, not run again here
+                rows.append(json.loads(refused.read_text()))
             continue
         row = one_round(files, layout, seed, args.out / args.set)
         row.setdefault("layout", layout)

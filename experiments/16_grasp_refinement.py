@@ -125,6 +125,8 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "refinement")
     args = ap.parse_args(argv)
+    if args.trials < 2:
+        raise SystemExit("--trials must be >= 2 (trial 0 is the nominal pose, the rest are noisy)")
     files = sorted((ROOT / "scenes" / "unseen" / args.split).glob("*.obj"))[: args.count]
     folder = args.out / f"objects_{args.split}"
     folder.mkdir(parents=True, exist_ok=True)
