@@ -102,6 +102,24 @@ def test_drops_start_clear_of_each_other_over_the_region(rng):
         assert abs(np.linalg.norm(o.orientation) - 1) < 1e-12
 
 
+def test_an_object_wider_than_the_region_in_some_turns_is_turned_again(rng, tmp_path):
+    # A 12 x 13 x 14 cm box in a 20 cm square: its bounding circle fits some random turns and
+    # not others. Every drop must place it inside the region (it used to raise whenever the
+    # first turn did not fit), and one that fits in no turn still raises.
+    from jaxzms.sim.layouts import PILE_BOX
+
+    box = meshes.write_obj(tmp_path / "big.obj", meshes.box((0.12, 0.13, 0.14)))
+    (x0, x1), (y0, y1) = PILE_BOX
+    for _ in range(5):
+        drop = worlds.drop_poses(["big"], {"big": box}, np.random.default_rng(_seed(rng)), region=PILE_BOX)
+        v = drop[0].world_vertices(meshes.mesh_vertices(box))
+        assert v[:, 0].min() >= x0 - 1e-9 and v[:, 0].max() <= x1 + 1e-9
+        assert v[:, 1].min() >= y0 - 1e-9 and v[:, 1].max() <= y1 + 1e-9
+    huge = meshes.write_obj(tmp_path / "huge.obj", meshes.box((0.2, 0.2, 0.2)))
+    with pytest.raises(ValueError, match="does not fit the clutter region"):
+        worlds.drop_poses(["huge"], {"huge": huge}, np.random.default_rng(0), region=PILE_BOX)
+
+
 def test_a_drop_that_leaves_the_region_or_does_not_rest_is_resampled():
     cube = worlds.library_files(["cube"])["cube"]
     over_the_edge = scene.PlacedObject("cube", cube, (scene.CLUTTER_REGION[0][1] + 0.2, 0.0), z=0.05,

@@ -140,22 +140,32 @@ def composition(n: int, seed: int, names: list[str]) -> list[str]:
     return [names[i] for i in rng.integers(len(names), size=n)]
 
 
+ORIENTATION_TRIES = 100
+"""Random orientations `drop_poses` draws for an object before it gives up on fitting it into the
+region (a 14 cm part fits a pile's 20 cm box in ~80 % of them; the draws after the first change
+nothing for an object that fits at once, so layouts that always fitted are as they were)."""
+
+
 def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generator,
                config: SettleConfig = SettleConfig(), *,
                region=scn.CLUTTER_REGION) -> tuple[scn.PlacedObject, ...]:
-    """Start poses of a drop: each object turned at random, its bounding circle inside the
-    clutter region, at a spot clear of the objects before it if one is found in
+    """Start poses of a drop: each object turned at random (again, where its bounding circle is
+    wider than the region), its bounding circle inside the clutter region, at a spot clear of the objects before it if one is found in
     `placement_tries`, its lowest point `drop_gap` above the bench or the objects under it."""
     (x0, x1), (y0, y1) = region
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
-        q = random_quat(rng)
-        v = mesh_vertices(files[name]) @ quat_to_matrix(q).T
-        lo, hi = v.min(0), v.max(0)
-        mid = (lo[:2] + hi[:2]) / 2
-        r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
-        if 2 * r >= min(x1 - x0, y1 - y0):
-            raise ValueError(f"object {name!r} ({2 * r:.3f} m across) does not fit the clutter region")
+        for _ in range(ORIENTATION_TRIES):  # an object wider than the region in this turn: turn again
+            q = random_quat(rng)
+            v = mesh_vertices(files[name]) @ quat_to_matrix(q).T
+            lo, hi = v.min(0), v.max(0)
+            mid = (lo[:2] + hi[:2]) / 2
+            r = float(np.linalg.norm(v[:, :2] - mid, axis=1).max())
+            if 2 * r < min(x1 - x0, y1 - y0):
+                break
+        else:
+            raise ValueError(f"object {name!r} ({2 * r:.3f} m across) does not fit the clutter region "
+                             f"in {ORIENTATION_TRIES} random orientations")
         for _ in range(config.placement_tries):
             c = rng.uniform([x0 + r, y0 + r], [x1 - r, y1 - r])
             under = [col for col in columns if math.dist(c, col[:2]) < r + col[2]]
