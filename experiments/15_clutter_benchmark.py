@@ -86,7 +86,8 @@ def table(rows: list[dict], set_name: str) -> str:
         cleared = sum(r["cleared"] for r in rs) / sum(r["objects"] for r in rs)
         n_cleared = sum(r["cleared"] for r in rs)
         lines.append(f"| {layout} | {len(rs)} | {held / max(grasped, 1):.3f} | {100 * cleared:.1f} | "
-                     f"{sum(r['attempts'] for r in rs)} | {sum(r['attempts'] for r in rs) / max(n_cleared, 1):.2f} | "
+                     f"{sum(r['attempts'] for r in rs)} | "
+                     f"{sum(r['attempts'] for r in rs) / max(n_cleared, 1):.2f} | "
                      f"{sum(r['lost'] for r in rs)} | {errs} | {PUBLISHED[layout]} |")
         for r in rs:  # per object: why it was not cleared (the round's stop, or lost off the bench)
             for name in r.get("lost_names", []):
@@ -98,7 +99,8 @@ def table(rows: list[dict], set_name: str) -> str:
     errors = [f"- {r['layout']} seed {r['seed']}: {r['error']}" for r in rows if "error" in r]
     per_object = [f"- {name}: {', '.join(why)}" for name, why in sorted(missed.items())]
     return ("\n".join(lines) + f"\n\nseeds {seeds}\n\nNot cleared, per object (layout seed: why):\n"
-            + "\n".join(per_object or ["- none"]) + "\n\nRounds not run:\n" + "\n".join(errors or ["- none"]) + "\n")
+            + "\n".join(per_object or ["- none"]) + "\n\nRounds not run:\n"
+            + "\n".join(errors or ["- none"]) + "\n")
 
 
 def main(argv=None) -> None:

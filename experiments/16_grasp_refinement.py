@@ -9,8 +9,8 @@ refinement moves pad contacts at the ranking's own leaf). Every grasp, original 
 tried `--trials` times: trial 0 at the nominal pose, the rest with pose noise (`--noise-mm`,
 `--noise-deg`: 5 mm and 5 degrees, wider than the trial protocol's 2 mm / 2 degrees, under which
 LoCoMo's top grasps on the tune parts all held), so "held under noise" measures how robust a
-pose is, not only whether it holds once. Per part results go to OUT/objects_SPLIT/NAME.json (rerunning skips them); the table
-to OUT/grasp_refinement_SPLIT.md.
+pose is, not only whether it holds once. Per part results go to OUT/objects_SPLIT/NAME.json
+(rerunning skips them); the table to OUT/grasp_refinement_SPLIT.md.
 
 Usage:
   python experiments/16_grasp_refinement.py --split test --count 30
@@ -35,8 +35,8 @@ from jaxzms.grasping.refine import RefineConfig, refine_grasps  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.pipeline import CloudConfig  # noqa: E402
 from jaxzms.sim import execution as sim_trials  # noqa: E402
-from jaxzms.sim import scene_registry  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
+from jaxzms.sim import scene_registry  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP_K = 5
@@ -91,15 +91,18 @@ def table(rows: list[dict], title: str) -> str:
     sel = [(r, np.asarray(r["changed"], bool)) for r in done]
     lines += ["| measure | original | refined | refined - original (95 % interval over parts) |",
               "|---|---|---|---|"]
-    for key, label in (("nominal", "held, nominal pose (all grasps)"), ("noisy", "held under pose noise (all grasps)")):
+    for key, label in (("nominal", "held, nominal pose (all grasps)"),
+                       ("noisy", "held under pose noise (all grasps)")):
         per_part = np.array([[np.mean(r["original"][key]), np.mean(r["refined"][key])] for r in done])
         lo, hi = paired_interval(per_part[:, 1] - per_part[:, 0])
         lines.append(f"| {label} | {per_part[:, 0].mean():.3f} | {per_part[:, 1].mean():.3f} | "
                      f"{per_part[:, 1].mean() - per_part[:, 0].mean():+.3f} ({lo:+.3f}, {hi:+.3f}) |")
-    moved = [(np.asarray(r["original"]["noisy"])[m], np.asarray(r["refined"]["noisy"])[m]) for r, m in sel if m.any()]
+    moved = [(np.asarray(r["original"]["noisy"])[m], np.asarray(r["refined"]["noisy"])[m])
+             for r, m in sel if m.any()]
     o = np.concatenate([a for a, _ in moved]) if moved else np.zeros(0)
     f = np.concatenate([b for _, b in moved]) if moved else np.zeros(0)
-    lines.append(f"| held under pose noise (the {len(o)} grasps refinement moved) | {o.mean() if len(o) else float('nan'):.3f} | "
+    lines.append(f"| held under pose noise (the {len(o)} grasps refinement moved) | "
+                 f"{o.mean() if len(o) else float('nan'):.3f} | "
                  f"{f.mean() if len(f) else float('nan'):.3f} | - |")
     top1 = np.array([[r["original"]["nominal"][0], r["refined"]["nominal"][0]] for r in done])
     lines.append(f"| rank 1 held, nominal | {top1[:, 0].mean():.3f} | {top1[:, 1].mean():.3f} | - |")
@@ -108,7 +111,8 @@ def table(rows: list[dict], title: str) -> str:
     refined = np.concatenate([r["changed"] for r in done]).astype(bool)
     moved_mm = np.concatenate([r["moved_mm"] for r in done])[refined]
     turned = np.concatenate([r["turned_deg"] for r in done])[refined]
-    lines += ["", f"LoCoMo R: mean {before.mean():.3f} -> {after.mean():.3f}; {refined.mean():.0%} of grasps moved "
+    lines += ["", f"LoCoMo R: mean {before.mean():.3f} -> {after.mean():.3f}; "
+              f"{refined.mean():.0%} of grasps moved "
               f"(median {np.median(moved_mm) if len(moved_mm) else 0:.1f} mm, "
               f"{np.median(turned) if len(turned) else 0:.1f} deg); refinement "
               f"{np.mean([r['refine_s'] for r in done]):.1f} s per part (5 grasps, compile included)."]
@@ -149,7 +153,8 @@ def main(argv=None) -> None:
             jax.clear_caches()
         print(f"[{k + 1}/{len(files)}] {f.stem}: " + (row.get("skipped") or
               f"R {np.mean(row['score_before']):.3f} -> {np.mean(row['score_after']):.3f}, noisy held "
-              f"{np.mean(row['original']['noisy']):.2f} -> {np.mean(row['refined']['noisy']):.2f}"), flush=True)
+              f"{np.mean(row['original']['noisy']):.2f} -> {np.mean(row['refined']['noisy']):.2f}"),
+              flush=True)
     text = table(rows, f"Gradient refinement on `{args.split}` parts ({len(rows)}), drop seed {args.seed}, "
                        f"{args.trials} trials per grasp, noise {args.noise_mm:g} mm / {args.noise_deg:g} deg")
     with atomic_open(args.out / f"grasp_refinement_{args.split}.md", "w") as fh:

@@ -65,7 +65,8 @@ def test_an_object_whose_origin_lies_below_the_bench_is_not_lost(tmp_path, rng):
     assert lifted == [] and lost == [] and len(kept) == 1
     # Turned upside down about its own x axis, 20 cm up: the mesh centre rose, so it is lifted.
     up = [xy[0], xy[1], scn.BENCH_TOP_Z + 0.2, 0.0, 1.0, 0.0, 0.0]
-    res = types.SimpleNamespace(object_pose=np.array([[[up]]]), target=np.array([0]), success=np.array([False]))
+    res = types.SimpleNamespace(object_pose=np.array([[[up]]]), target=np.array([0]),
+                                success=np.array([False]))
     assert clearing.after_trial(scene, res, min_lift=0.1)[0] == [0]
 
 

@@ -12,11 +12,16 @@ import numpy as np
 import pytest
 
 from jaxzms import grasp, shapes
-from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.grasping.refine import RefineConfig, refine_grasps
+from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.kernels.locomo import LocomoParams, pose_scores
-from oracles import (ball_zms, central_differences, lowest_finger_point, pose_contact_scores,
-                     soft_pose_contact_scores)
+from oracles import (
+    ball_zms,
+    central_differences,
+    lowest_finger_point,
+    pose_contact_scores,
+    soft_pose_contact_scores,
+)
 
 SOFT = 5e-4
 SIGMA = 1e-3
@@ -46,7 +51,8 @@ def _score(pts, shift, centre, rot, width, softness):
     ny, nz = ROBOTIQ_2F85.pad_grid()
     pads = np.zeros((2, ny, nz, 3), np.float32)
     sigma_inv = (np.eye(3) / SIGMA**2).astype(np.float32)
-    return pose_scores(jnp.asarray(pts), jnp.asarray(shift), jnp.ones(len(pts), bool), centre, rot, width, pads,
+    return pose_scores(jnp.asarray(pts), jnp.asarray(shift), jnp.ones(len(pts), bool), centre, rot, width,
+                       pads,
                        sigma_inv, params, softness=softness)[0], params
 
 
@@ -111,7 +117,8 @@ def test_refinement_moves_an_overhanging_grasp_onto_the_face(box_grasps):
     assert np.all(info.moved_m <= RefineConfig().max_shift + 1e-6)
     assert np.all(info.turned_rad <= RefineConfig().max_turn + 1e-5)
     # Refined poses keep the feasibility tests: above the bench, and the score is the hard R there.
-    assert lowest_finger_point(refined.position, refined.rotation, refined.width, cfg).min() > cfg.clearance - 1e-4
+    lowest = lowest_finger_point(refined.position, refined.rotation, refined.width, cfg)
+    assert lowest.min() > cfg.clearance - 1e-4
     shift, _ = ball_zms(refined.cloud, cfg.radius)
     ny, nz = cfg.gripper.pad_grid()
     want = pose_contact_scores(refined.cloud, shift, refined.position, refined.rotation, refined.width,
@@ -126,7 +133,8 @@ def test_refinement_moves_an_overhanging_grasp_onto_the_face(box_grasps):
     ys = np.arange(-0.10, 0.10, 0.002)
     slab = np.array([(x, y, low) for x in xs for y in ys], np.float32)
     blocked, why = refine_grasps(start, cfg, RefineConfig(), obstacles=slab)
-    assert lowest_finger_point(blocked.position, blocked.rotation, blocked.width, cfg).min() >= low + cfg.clearance - 2e-4
+    lowest = lowest_finger_point(blocked.position, blocked.rotation, blocked.width, cfg)
+    assert lowest.min() >= low + cfg.clearance - 2e-4
     assert np.any(blocked.position[:, 2] > refined.position[:, 2] + 5e-4)  # the slab held some back
     assert set(why.rejected[~why.refined]) <= {"collision", "unknown_space", "bench", "tilt", "no_gain"}
     assert np.all(why.rejected[why.refined] == "")

@@ -8,7 +8,6 @@ import numpy as np
 
 from jaxzms import grasp
 from jaxzms.sim import execution as tr
-from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
 
 RADIUS, HEIGHT, WALL = 0.08, 0.06, 0.005  # meshes.bowl's defaults

@@ -138,8 +138,8 @@ def _ascent(params: locomo.LocomoParams, cfg: RefineConfig):
     return jax.jit(run)
 
 
-def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine: RefineConfig = RefineConfig(),
-                  *, obstacles=None) -> tuple[GraspSet, Refinement]:
+def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
+                  refine: RefineConfig = RefineConfig(), *, obstacles=None) -> tuple[GraspSet, Refinement]:
     """Move each grasp of `grasps` up LoCoMo's soft-window score on the cloud it was ranked on
     (`grasps.cloud`, with the ZMS at `config.radius`), then test the moved poses.
 
@@ -178,8 +178,9 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine:
     flat_w = np.tile(width, s_steps)
     n = len(flat_c)
     cand = Candidates(centre=flat_c, rotation=flat_r, width=flat_w, score=path_score.reshape(-1),
-                      valid=np.ones(n, bool), reason=np.zeros(n, np.int32), contact=np.zeros((n, 2), np.float32),
-                      contacts=np.zeros((n, 2), np.int32), pose_tested=False)
+                      valid=np.ones(n, bool), reason=np.zeros(n, np.int32),
+                      contact=np.zeros((n, 2), np.float32), contacts=np.zeros((n, 2), np.int32),
+                      pose_tested=False)
     cand = feasibility.pose_tests(cand, params)
     reason = np.asarray(cand.reason).copy()
     movable = _refinable(grasps)
@@ -212,7 +213,8 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(), refine:
         _, c_new, n_new = (np.asarray(a) for a in _scores(params)(
             cloud, shift, valid, pos[use], rot[use], width[use], pads, sigma_inv))
         contact[use], contacts[use] = c_new, n_new
-    out = dataclasses.replace(grasps, position=pos, rotation=rot, score=score, contact=contact, contacts=contacts)
+    out = dataclasses.replace(grasps, position=pos, rotation=rot, score=score, contact=contact,
+                              contacts=contacts)
     return out, Refinement(before, after, np.linalg.norm(pos - c0, axis=1), turned, use, why)
 
 

@@ -150,8 +150,9 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
                config: SettleConfig = SettleConfig(), *,
                region=scn.CLUTTER_REGION) -> tuple[scn.PlacedObject, ...]:
     """Start poses of a drop: each object turned at random (again, where its bounding circle is
-    wider than the region), its bounding circle inside the clutter region, at a spot clear of the objects before it if one is found in
-    `placement_tries`, its lowest point `drop_gap` above the bench or the objects under it."""
+    wider than the region), its bounding circle inside the clutter region, at a spot clear of
+    the objects before it if one is found in `placement_tries`, its lowest point `drop_gap` above
+    the bench or the objects under it."""
     (x0, x1), (y0, y1) = region
     placed, columns = [], []  # columns: (x, y, radius, top z) of the objects so far
     for name in names:
