@@ -120,6 +120,17 @@ def test_an_object_wider_than_the_region_in_some_turns_is_turned_again(rng, tmp_
         worlds.drop_poses(["huge"], {"huge": huge}, np.random.default_rng(0), region=PILE_BOX)
 
 
+def test_a_pile_of_a_plate_wider_than_its_box_in_every_turn_gets_a_wider_box(tmp_path):
+    from jaxzms.sim import layouts
+
+    plate = meshes.write_obj(tmp_path / "plate.obj", meshes.box((0.21, 0.21, 0.02)))
+    with pytest.warns(UserWarning, match="box is widened"):
+        sc = layouts.pile_scene({"plate": plate}, seed=3)
+    assert sc.settle.objects_on_bench == 1 and sc.settle.max_speed_m_s < worlds.SettleConfig().rest_speed
+    v = sc.objects[0].world_vertices(meshes.mesh_vertices(plate))
+    assert v[:, 2].min() > scene.BENCH_TOP_Z - 0.002 and v[:, 2].max() < scene.BENCH_TOP_Z + 0.05  # lying flat
+
+
 def test_a_drop_that_leaves_the_region_or_does_not_rest_is_resampled():
     cube = worlds.library_files(["cube"])["cube"]
     over_the_edge = scene.PlacedObject("cube", cube, (scene.CLUTTER_REGION[0][1] + 0.2, 0.0), z=0.05,

@@ -26,11 +26,19 @@ def pile_scene(files: dict[str, Path], seed: int = 0, *, config: SettleConfig = 
                region=PILE_BOX, walls=PILE_BOX, label: str = "pile") -> scn.Scene:
     """A pile as VGN / GIGA build one: every object of `files` ({label: prepared mesh}, each
     once) dropped in a seeded random orientation into a box over `region`, settled, the box
-    removed, settled again (`walls` None: no box, a plain drop onto `region`)."""
+    removed, settled again (`walls` None: no box, a plain drop onto `region`). Where an object
+    fits the box in none of `ORIENTATION_TRIES` turns, the box grows to hold it (`_box_for`,
+    with a warning); every other pile is as before."""
     names = list(files)
     for attempt in range(config.max_attempts):
         rng = np.random.default_rng([seed, attempt])
-        drop = drop_poses(names, files, rng, config, region=region)
+        try:
+            drop = drop_poses(names, files, rng, config, region=region)
+        except ValueError as err:  # wider than the box in every turn tried: a wider box
+            if walls is None or "does not fit" not in str(err):
+                raise
+            region = walls = _box_for(files, region)
+            drop = drop_poses(names, files, np.random.default_rng([seed, attempt]), config, region=region)
         boxed = settle_mujoco(drop, config, region=region, walls=walls)
         if not boxed.settled:
             continue
@@ -40,6 +48,24 @@ def pile_scene(files: dict[str, Path], seed: int = 0, *, config: SettleConfig = 
                              dataclasses.replace(res.stats, attempts=attempt + 1))
     raise ValueError(f"{label} of {len(names)} objects, seed {seed}: no drop came to rest in "
                      f"{config.max_attempts} attempts")
+
+
+def _box_for(files: dict[str, Path], box):
+    """A square about `box`'s centre ((x0, x1), (y0, y1)) wide enough for the widest object in
+    any orientation (its bounding sphere's diameter + 1 cm), with a warning: VGN's piles drop
+    every object into one box, and one wider than the box in every turn could not be dropped."""
+    import warnings
+
+    (x0, x1), (y0, y1) = box
+    need = 0.0
+    for path in files.values():
+        v = mesh_vertices(path)
+        need = max(need, 2 * float(np.linalg.norm(v - (v.min(0) + v.max(0)) / 2, axis=1).max()) + 0.01)
+    side = min(x1 - x0, y1 - y0)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    warnings.warn(f"the pile's {100 * side:.0f} cm box is widened to {100 * need:.1f} cm for its widest "
+                  f"object (a box the objects fit in any orientation)", stacklevel=3)
+    return (cx - need / 2, cx + need / 2), (cy - need / 2, cy + need / 2)
 
 
 def packed_scene(files: dict[str, Path], seed: int = 0, *, gap: float = 0.01,
