@@ -128,7 +128,7 @@ def test_a_pile_of_a_plate_wider_than_its_box_in_every_turn_gets_a_wider_box(tmp
         sc = layouts.pile_scene({"plate": plate}, seed=3)
     assert sc.settle.objects_on_bench == 1 and sc.settle.max_speed_m_s < worlds.SettleConfig().rest_speed
     v = sc.objects[0].world_vertices(meshes.mesh_vertices(plate))
-    assert v[:, 2].min() > scene.BENCH_TOP_Z - 0.002 and v[:, 2].max() < scene.BENCH_TOP_Z + 0.05  # lying flat
+    assert v[:, 2].min() > scene.BENCH_TOP_Z - 0.002 and v[:, 2].max() < scene.BENCH_TOP_Z + 0.05  # flat
 
 
 def test_a_drop_that_leaves_the_region_or_does_not_rest_is_resampled():
