@@ -176,6 +176,11 @@ def resettle(objects, config: worlds.SettleConfig) -> tuple:
     return res.objects
 
 
+MIN_CLOUD_POINTS = 10
+"""A scan with fewer cloud points than this has nothing to rank (the objects left lie outside
+every view, or where the cloud's crops drop them, beside the robot's base): the attempt is
+`no_grasp`, and the run stops."""
+
 AVOID_RADIUS = 0.01
 """A grasp whose centre lies within this of a grasp that failed since the last clearing is
 passed over (the world barely moved, so the ranking would pick it again), m."""
@@ -215,9 +220,14 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     t0 = time.perf_counter()
     views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
     t1 = time.perf_counter()
+    n = len(scene.objects)
+    if len(cloud) < MIN_CLOUD_POINTS:  # what is left lies outside the views or the crops
+        warnings.warn(f"the scan kept {len(cloud)} points of the {n} objects left (outside every view "
+                      "or the cloud's crops): stopping as no_grasp", stacklevel=2)
+        return PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, 0.0, 0.0, 0.0), \
+            scene, [], [], None
     grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
-    n = len(scene.objects)
     if pick is None:
         row = PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
         return row, scene, [], [], None
@@ -336,7 +346,8 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
 
 
 __all__ = [
-    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "PickAttempt", "STOPS",
+    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "MIN_CLOUD_POINTS", "PickAttempt",
+    "STOPS",
     "after_trial", "attempt_once", "mesh_centre", "best_untried", "clear_bench", "on_bench", "plot", "ranked",
     "resettle", "summarize", "write_clearing"
 ]
