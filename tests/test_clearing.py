@@ -73,7 +73,8 @@ def test_an_object_whose_origin_lies_below_the_bench_is_not_lost(tmp_path, rng):
 def test_objects_out_of_every_view_stop_the_run_as_no_grasp():
     # A cube on the bench beside the robot's base, where the cloud's x crop (which drops the
     # base) removes every point of it. The run stops (no_grasp, the cube left), where it used
-    # to raise on the empty cloud (seen once in experiment 15, a part pushed off the crop).
+    # to raise on the empty cloud (experiment 15, pile 7: a part that slipped came to rest
+    # behind the base).
     scene = scn.Scene("beside_the_base", _objects(("cube", (0.0, 0.35))))
     with pytest.warns(UserWarning, match="outside every view or the cloud.s crops"):
         run = clearing.clear_bench(scene)
