@@ -70,16 +70,26 @@ def test_an_object_whose_origin_lies_below_the_bench_is_not_lost(tmp_path, rng):
     assert clearing.after_trial(scene, res, min_lift=0.1)[0] == [0]
 
 
-def test_objects_out_of_every_view_stop_the_run_as_no_grasp():
-    # A cube on the bench beside the robot's base, where the cloud's x crop (which drops the
-    # base) removes every point of it. The run stops (no_grasp, the cube left), where it used
-    # to raise on the empty cloud (experiment 15, pile 7: a part that slipped came to rest
-    # behind the base).
+def test_objects_out_of_every_view_stop_the_run_as_no_grasp(monkeypatch):
+    # What the scan keeps of a cube beside the robot's base, inside the cloud's x crop that drops
+    # the base: no points (as `scan_cloud` returns for it; experiment 15, pile 7: a part that
+    # slipped came to rest behind the base). The run stops (no_grasp, the cube left) instead of
+    # raising on the empty cloud.
     scene = scn.Scene("beside_the_base", _objects(("cube", (0.0, 0.35))))
+    monkeypatch.setattr(clearing.sim_scan, "scan_cloud", lambda *a, **k: (None, np.zeros((0, 3), np.float32)))
     with pytest.warns(UserWarning, match="outside every view or the cloud.s crops"):
         run = clearing.clear_bench(scene)
     assert run.stop == "no_grasp" and [a.failure for a in run.attempts] == ["no_grasp"]
     assert [o.name for o in run.remaining.objects] == ["cube"] and run.cleared == [] and run.lost == []
+
+
+@pytest.mark.slow
+def test_a_cube_beside_the_base_leaves_no_cloud_points():
+    from jaxzms.sim import scan as sim_scan
+
+    scene = scn.Scene("beside_the_base", _objects(("cube", (0.0, 0.35))))
+    cfg = clearing.ClearingConfig()
+    assert len(sim_scan.scan_cloud(scene, cfg.cloud, cfg.zms)[1]) == 0
 
 
 def test_one_object_is_cleared(tmp_path):

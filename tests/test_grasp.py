@@ -217,7 +217,8 @@ def test_poses_are_proper_rotations_and_quaternions_match_them():
     assert np.all(np.diff(gs.score) <= 0)
 
 
-def test_batch_equals_one_by_one_and_config_checks():
+@pytest.mark.slow
+def test_batch_equals_one_by_one():
     clouds = [shapes.cylinder(20000, 0.03, 0.12, center=(0.4, 0, 0), seed=2),
               shapes.box(20000, (0.05, 0.05, 0.05), center=(0.45, 0.05, 0.025), seed=3)]
     batch = grasp.rank_grasps_batch(clouds, CFG, top_k=5)
@@ -227,6 +228,9 @@ def test_batch_equals_one_by_one_and_config_checks():
         # follows the padded table size), so near-equal scores may swap places.
         assert (b.candidates, b.feasible, b.rejected) == (one.candidates, one.feasible, one.rejected)
         np.testing.assert_allclose(b.score, one.score, rtol=BATCH_SCORE_RTOL)
+
+
+def test_config_checks():
     with pytest.raises(ValueError, match="weights"):
         grasp.GraspConfig(weights=(0.7, 0.7))
     with pytest.raises(ValueError, match="finite"):

@@ -135,7 +135,7 @@ def test_atomic_write_leaves_old_file_on_failure(rng, tmp_path):
 
 
 def test_files_open_in_open3d(rng, tmp_path):
-    o3d = pytest.importorskip("open3d")
+    o3d = pytest.importorskip("open3d", exc_type=ImportError)
     pts, rgb = _cloud(rng)
     for binary in (True, False):
         io.write_pcd(tmp_path / f"c{binary}.pcd", pts, rgb=rgb, binary=binary)

@@ -98,11 +98,26 @@ def test_soft_score_pose_gradient_matches_central_differences(rng):
 
 @pytest.fixture(scope="module")
 def box_grasps():
+    """A 40 x 60 x 50 mm box's sensed cloud (no bottom face: the bench hides it), voxelised as
+    ranking does, and four grasps across its 40 mm: from straight above at three places along
+    y, and one turned 20 degrees about the closing axis, centred 25 mm up its sides."""
+    from jaxzms import host
+    from jaxzms.grasping.protocol import GraspSet
+
     size = (0.04, 0.06, 0.05)
     pts = shapes.box(30000, size, center=(0.4, 0.0, size[2] / 2), seed=3)
-    pts = pts[pts[:, 2] > 1e-4]  # no bottom face: the bench hides it
     cfg = grasp.GraspConfig()
-    return grasp.rank_grasps(pts, cfg, top_k=5), cfg, size
+    cloud = host.voxel(pts[pts[:, 2] > 1e-4], cfg.voxel_size, check_units=False)
+    down = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # columns: closing x, y, approach -z
+    a = np.radians(20)
+    turn = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    rot = np.stack([down, down, down, turn @ down])
+    pos = np.array([[0.4, -0.012, 0.025], [0.4, 0.0, 0.025], [0.4, 0.012, 0.025], [0.4, 0.0, 0.025]])
+    k = len(pos)
+    g = GraspSet(position=pos, rotation=rot, width=np.full(k, size[0]), score=np.zeros(k),
+                 contact=np.zeros((k, 2)), contacts=np.zeros((k, 2), int), candidates=k, feasible=k,
+                 rejected={}, cloud=cloud, timings={})
+    return g, cfg, size
 
 
 def test_refinement_moves_an_overhanging_grasp_onto_the_face(box_grasps):
