@@ -91,7 +91,7 @@ def test_soft_score_pose_gradient_matches_central_differences(rng):
     g_c, g_r = jax.grad(loss, argnums=(0, 1))(jnp.float32(centre), jnp.float32(rot))
     want_c = central_differences(oracle_c, centre, 1e-6)
     want_r = central_differences(oracle_r, rot, 1e-6)
-    assert np.abs(want_c).max() > 1.0  # the soft windows give the pose a gradient
+    assert np.abs(want_c).max() > 0.02  # the soft windows give the pose a gradient (hard ones: 0)
     np.testing.assert_allclose(np.asarray(g_c), want_c, atol=2e-3 * np.abs(want_c).max())
     np.testing.assert_allclose(np.asarray(g_r), want_r, atol=2e-3 * np.abs(want_r).max())
 

@@ -244,6 +244,7 @@ def test_scan_cli_multi_world_outputs(tmp_path):
         assert len(cloud) == stages["voxel"] == len(io.read_zms_array(d / "zms_array.txt"))
 
 
+@pytest.mark.slow  # ~30 s of Warp kernel compiles on a CPU: the GPU renderer's own tier
 @pytest.mark.skipif(not render.warp_available(),
                     reason="warp-lang not installed (pip install 'jaxzms[warp]')")
 def test_warp_renderer_matches_c_mujoco(rng, can_scene):

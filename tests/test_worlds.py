@@ -170,6 +170,7 @@ def test_depth_of_world_k_in_the_pool_equals_its_own_model(rng):
         sim_pool.world_qpos(sim_pool.pool_model(scenes[3:4]), scene.clutter(3, 1, names=["mug"]))
 
 
+@pytest.mark.slow  # ~30 s of Warp kernel compiles on a CPU: the GPU renderer's own tier
 @pytest.mark.skipif(not render.warp_available(),
                     reason="warp-lang not installed (pip install 'jaxzms[warp]')")
 def test_one_warp_call_renders_every_world_of_the_pool(rng):
