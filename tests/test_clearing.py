@@ -57,7 +57,7 @@ def test_an_object_whose_origin_lies_below_the_bench_is_not_lost(tmp_path, rng):
     xy = (0.5 + rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05))
     box = scn.PlacedObject("offset_box", path, xy, z=-0.03)
     scene = scn.Scene("offset", (box,))
-    np.testing.assert_allclose(clearing.mesh_centre(box, [*box.position, *box.orientation]),
+    np.testing.assert_allclose(clearing.mesh_centre(box),
                                [*xy, scn.BENCH_TOP_Z + 0.015], atol=1e-9)
     res = types.SimpleNamespace(object_pose=np.array([[[[*box.position, 1.0, 0.0, 0.0, 0.0]]]]),
                                 target=np.array([0]), success=np.array([False]))

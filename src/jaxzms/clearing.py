@@ -136,11 +136,11 @@ def on_bench(position) -> bool:
     return x0 <= x <= x1 and y0 <= y <= y1 and z > scn.BENCH_TOP_Z - 0.01
 
 
-def mesh_centre(obj: scn.PlacedObject, qpos7) -> np.ndarray:
-    """(3,) world centre of `obj`'s mesh bounding box at a free joint's pose (position,
-    quaternion w x y z). The mesh origin may lie outside the mesh (an unseen part's OBJ, a bent
-    bracket resting on its side): its height says nothing about where the object is."""
-    v = worlds.settled_object(obj, qpos7).world_vertices(mesh_vertices(obj.mesh_file))
+def mesh_centre(obj: scn.PlacedObject) -> np.ndarray:
+    """(3,) world centre of `obj`'s mesh bounding box at its pose. The mesh origin may lie
+    outside the mesh (an unseen part's OBJ, a bent bracket resting on its side): its height says
+    nothing about where the object is."""
+    v = obj.world_vertices(mesh_vertices(obj.mesh_file))
     return (v.min(0) + v.max(0)) / 2
 
 
@@ -152,14 +152,14 @@ def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: fl
     target, success = int(results.target[0]), bool(results.success[0])
     lifted, lost, kept = [], [], []
     for k, obj in enumerate(scene.objects):
-        start = mesh_centre(obj, [*obj.position, *obj.orientation])
-        end = mesh_centre(obj, final[k])
-        if (k == target and success) or end[2] - start[2] >= min_lift:
+        moved = worlds.settled_object(obj, final[k])
+        end = mesh_centre(moved)
+        if (k == target and success) or end[2] - mesh_centre(obj)[2] >= min_lift:
             lifted.append(k)
         elif not on_bench(end):
             lost.append(k)
         else:
-            kept.append(worlds.settled_object(obj, final[k]))
+            kept.append(moved)
     return lifted, lost, kept
 
 
@@ -224,9 +224,9 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     if len(cloud) < MIN_CLOUD_POINTS:  # what is left lies outside the views or the crops
         warnings.warn(f"the scan kept {len(cloud)} points of the {n} objects left (outside every view "
                       "or the cloud's crops): stopping as no_grasp", stacklevel=2)
-        return PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, 0.0, 0.0, 0.0), \
-            scene, [], [], None
-    grasps, pick = ranked(cloud, config, avoid, views)
+        pick = None
+    else:
+        grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
     if pick is None:
         row = PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
