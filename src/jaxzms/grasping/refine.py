@@ -102,20 +102,21 @@ REFINABLE_TYPES = ("antipodal", "rim")
 
 @functools.cache
 def _ascent(params: locomo.LocomoParams, cfg: RefineConfig):
-    def score(points, shift, valid, centre, rotation, width, pads, sigma_inv, softness):
+    def scores(points, shift, valid, centre, rotation, width, pads, sigma_inv, softness):
+        """(R (K,), C_1 C_2 (K, 2), points under each pad (K, 2))."""
         return locomo.pose_scores(points, shift, valid, centre, rotation, width, pads, sigma_inv, params,
-                                  softness=softness)[0]
+                                  softness=softness)
 
     def soft_total(dw, points, shift, valid, c0, r0, width, pads, sigma_inv):
         d, w = dw
-        return jnp.sum(score(points, shift, valid, c0 + d, r0 @ _rodrigues(w), width, pads, sigma_inv,
-                             cfg.softness))
+        return jnp.sum(scores(points, shift, valid, c0 + d, r0 @ _rodrigues(w), width, pads, sigma_inv,
+                              cfg.softness)[0])
 
     grad = jax.grad(soft_total)
 
     def run(points, shift, valid, c0, r0, width, pads, sigma_inv):
         k = c0.shape[0]
-        hard0 = score(points, shift, valid, c0, r0, width, pads, sigma_inv, 0.0)
+        hard0 = scores(points, shift, valid, c0, r0, width, pads, sigma_inv, 0.0)[0]
 
         def step(carry, _):
             d, w = carry
@@ -129,11 +130,11 @@ def _ascent(params: locomo.LocomoParams, cfg: RefineConfig):
             wn = jnp.linalg.norm(w, axis=-1, keepdims=True)
             w = w * jnp.minimum(1.0, cfg.max_turn / jnp.maximum(wn, 1e-20))
             c, r = c0 + d, r0 @ _rodrigues(w)
-            return (d, w), (c, r, score(points, shift, valid, c, r, width, pads, sigma_inv, 0.0))
+            return (d, w), (c, r, *scores(points, shift, valid, c, r, width, pads, sigma_inv, 0.0))
 
         zeros = jnp.zeros((k, 3), jnp.float32)
-        _, (c, r, hard) = jax.lax.scan(step, (zeros, zeros), None, length=cfg.steps)
-        return hard0, c, r, hard  # (K,), (S, K, 3), (S, K, 3, 3), (S, K)
+        _, path = jax.lax.scan(step, (zeros, zeros), None, length=cfg.steps)
+        return hard0, *path  # (K,); per step (S, K, ...): centre, rotation, R, C_1 C_2, contacts
 
     return jax.jit(run)
 
@@ -170,8 +171,8 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
     c0 = np.asarray(grasps.position, np.float32)
     r0 = np.asarray(grasps.rotation, np.float32)
     width = np.asarray(grasps.width, np.float32)
-    before, path_c, path_r, path_score = (np.asarray(a) for a in _ascent(params, refine)(
-        cloud, shift, valid, c0, r0, width, pads, sigma_inv))
+    before, path_c, path_r, path_score, path_contact, path_contacts = (
+        np.asarray(a) for a in _ascent(params, refine)(cloud, shift, valid, c0, r0, width, pads, sigma_inv))
     before = before.astype(np.float32)
     s_steps = path_score.shape[0]
     flat_c, flat_r = path_c.reshape(-1, 3), path_r.reshape(-1, 3, 3)  # row s * K + k: step s, grasp k
@@ -210,9 +211,7 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
     score = np.where(use, after, np.asarray(grasps.score))
     contact, contacts = np.asarray(grasps.contact).copy(), np.asarray(grasps.contacts).copy()
     if use.any():
-        _, c_new, n_new = (np.asarray(a) for a in _scores(params)(
-            cloud, shift, valid, pos[use], rot[use], width[use], pads, sigma_inv))
-        contact[use], contacts[use] = c_new, n_new
+        contact[use], contacts[use] = path_contact[pick, cols][use], path_contacts[pick, cols][use]
     out = dataclasses.replace(grasps, position=pos, rotation=rot, score=score, contact=contact,
                               contacts=contacts)
     return out, Refinement(before, after, np.linalg.norm(pos - c0, axis=1), turned, use, why)
@@ -226,11 +225,6 @@ def _refinable(grasps: GraspSet) -> np.ndarray:
     kinds = np.asarray(grasps.type if grasps.type is not None else ["antipodal"] * k, str)
     shift = np.zeros(k) if grasps.tip_shift is None else np.asarray(grasps.tip_shift, float)
     return np.isin(kinds, REFINABLE_TYPES) & (shift == 0)
-
-
-@functools.cache
-def _scores(params: locomo.LocomoParams):
-    return jax.jit(functools.partial(locomo.pose_scores, params=params))
 
 
 __all__ = [
