@@ -13,7 +13,7 @@ import numpy as np
 
 from jaxzms.sim import scene as scn
 from jaxzms.sim.meshes import mesh_vertices
-from jaxzms.sim.worlds import LAYOUTS, SettleConfig, drop_poses, rest_single, settle_mujoco
+from jaxzms.sim.worlds import LAYOUTS, DoesNotFit, SettleConfig, drop_poses, rest_single, settle_mujoco
 from jaxzms.transforms import quat_mul
 
 BENCHMARK_LAYOUTS = ("pile", "packed")
@@ -34,8 +34,8 @@ def pile_scene(files: dict[str, Path], seed: int = 0, *, config: SettleConfig = 
         rng = np.random.default_rng([seed, attempt])
         try:
             drop = drop_poses(names, files, rng, config, region=region)
-        except ValueError as err:  # wider than the box in every turn tried: a wider box
-            if walls is None or "does not fit" not in str(err):
+        except DoesNotFit:  # wider than the box in every turn tried: a wider box
+            if walls is None:
                 raise
             region = walls = _box_for(files, region)
             drop = drop_poses(names, files, np.random.default_rng([seed, attempt]), config, region=region)

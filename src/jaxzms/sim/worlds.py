@@ -140,6 +140,10 @@ def composition(n: int, seed: int, names: list[str]) -> list[str]:
     return [names[i] for i in rng.integers(len(names), size=n)]
 
 
+class DoesNotFit(ValueError):
+    """An object whose bounding circle is wider than the drop region in every turn tried."""
+
+
 ORIENTATION_TRIES = 100
 """Random orientations `drop_poses` draws for an object before it gives up on fitting it into the
 region (a 14 cm part fits a pile's 20 cm box in ~80 % of them; the draws after the first change
@@ -165,7 +169,7 @@ def drop_poses(names: list[str], files: dict[str, Path], rng: np.random.Generato
             if 2 * r < min(x1 - x0, y1 - y0):
                 break
         else:
-            raise ValueError(f"object {name!r} ({2 * r:.3f} m across) does not fit the clutter region "
+            raise DoesNotFit(f"object {name!r} ({2 * r:.3f} m across) does not fit the clutter region "
                              f"in {ORIENTATION_TRIES} random orientations")
         for _ in range(config.placement_tries):
             c = rng.uniform([x0 + r, y0 + r], [x1 - r, y1 - r])
@@ -669,7 +673,8 @@ def resting_object(name: str | None = None, *, mesh_file=None, scale: float = 1.
 
 
 __all__ = [
-    "CONTACTS_PER_OBJECT", "LAYOUTS", "PARK_HEIGHT", "POSES", "SINGLE_REGION_HALF", "SettleConfig",
+    "CONTACTS_PER_OBJECT", "DoesNotFit", "LAYOUTS", "PARK_HEIGHT", "POSES", "SINGLE_REGION_HALF",
+    "SettleConfig",
     "Settled", "apply_damping", "composition", "default_impl", "drop_clutter", "drop_clutters",
     "drop_clutters_mjx", "drop_name", "drop_poses", "inside", "library_files", "mjx_settle_fn",
     "object_speeds", "outcome", "penetration", "physics_pool", "reach", "read_world", "recentred",
