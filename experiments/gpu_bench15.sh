@@ -4,7 +4,7 @@
 # after T seconds; finished rounds are whole folders (staged), so a stopped round is simply
 # not there. The rounds come back as $OUT/bench15.tgz (unpack into experiments/results/
 # clutter_benchmark/ and run the script with --report).
-#   bash experiments/gpu_bench15.sh          FIRST=8 N=14 T=540 by default
+#   bash experiments/gpu_bench15.sh          SET=unseen-test FIRST=8 N=14 T=540 by default
 set -uo pipefail
 # CoACD (a default dependency: without it unseen parts collide as one convex hull each, and the
 # rounds are not the benchmark's) and any carried convex decompositions
@@ -13,13 +13,13 @@ mkdir -p /tmp/jaxzms_cache/convex && cp -r .gpu2/extra/convex/. /tmp/jaxzms_cach
 export JAXZMS_CACHE=/tmp/jaxzms_cache
 PYTHONPATH=/tmp/gpusite python3 -c "import coacd" || { echo "gpu_bench15: coacd does not import"; exit 1; }
 export PYTHONPATH=/tmp/gpusite:$PWD/src PYTHONUNBUFFERED=1 JAX_PLATFORMS=cpu
-FIRST=${FIRST:-8}; N=${N:-14}; T=${T:-540}; ROUNDS=${ROUNDS:-40}
+SET=${SET:-unseen-test}; FIRST=${FIRST:-8}; N=${N:-14}; T=${T:-540}; ROUNDS=${ROUNDS:-40}
 out=${OUT:-/tmp/out}; mkdir -p "$out"
 for k in $(seq 0 $((N - 1))); do
-  timeout "$T" python3 experiments/15_clutter_benchmark.py --rounds "$ROUNDS" --first-seed "$FIRST" \
+  timeout "$T" python3 experiments/15_clutter_benchmark.py --set "$SET" --rounds "$ROUNDS" --first-seed "$FIRST" \
     --shard "$k/$N" > "/tmp/b15_$k.log" 2>&1 &
 done
 wait
 grep -h "cleared, success\|Error\|error" /tmp/b15_*.log | sort | uniq -c | tail -80
-tar -C experiments/results/clutter_benchmark -czf "$out/bench15.tgz" unseen-test
+tar -C experiments/results/clutter_benchmark -czf "$out/bench15.tgz" "$SET"
 nproc; uptime

@@ -7,6 +7,13 @@ world that is scanned next is the one the physics left. An object lifted with th
 least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off the bench is lost.
 The survivors are settled again (`worlds.settle_mujoco`) before the next scan, so every scan sees
 a world at rest.
+
+Where no grasp type finds a feasible grasp, the run pushes (`ClearingConfig.push`): a part no
+grasp takes where it lies is slid to the bench's side edge (`grasping.push`, planned on the
+sensed cloud; `sim.pushing`, executed by the same gripper in the same world) and the next scan
+finds the overhang, which the `edge` type grasps. A push is an attempt (counted in `attempts`
+and attempts per cleared object) but not a grasp attempt (not in the success rate) and not a
+failure (it does not end the run by `max_failures`); at most `max_pushes` in a row.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxzms import pipeline
+from jaxzms.grasping import push as push_plan
 from jaxzms.grasping import registry
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.ranking import rank_grasps
@@ -27,9 +35,9 @@ from jaxzms.grasping.sensing import unknown_space
 from jaxzms.io.atomic import write_csv, write_json
 from jaxzms.io.folders import staged_folder
 from jaxzms.sim import execution as sim_trials
+from jaxzms.sim import pushing, worlds
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
-from jaxzms.sim import worlds
 from jaxzms.sim.meshes import mesh_vertices
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
@@ -52,11 +60,15 @@ class ClearingConfig:
         untried feasible grasp is executed (default: LoCoMo's antipodal pairs, then the `rim`
         type, experiment 06's bowl-rim settings, which finds the thin rims and edges the
         default misses, then `pinch`, top-down fingertip pinches for parts too thin for
-        normals). A world where none finds one ends the run: it would be scanned again
-        unchanged.
+        normals, then `edge`, across a flat part's thickness where it overhangs the bench's
+        edge, as a push leaves it). A world where none finds one is pushed, or ends the run:
+        it would be scanned again unchanged.
       ranker: the ranker (registry name) that orders each type's candidates.
       trial: the grasp trial's protocol and physics.
       settle: how the survivors come to rest between attempts.
+      push: push a part to the bench's edge where no type finds a grasp (`grasping.push`).
+      max_pushes: pushes in a row (with no grasp between) before the run stops as no_grasp.
+      pushing: the push's script (`sim.pushing.PushConfig`).
     """
 
     max_failures: int = 3
@@ -64,14 +76,17 @@ class ClearingConfig:
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
     zms: pipeline.ZmsParams = pipeline.ZmsParams()
     grasps: GraspConfig = GraspConfig()
-    types: tuple[str, ...] = ("antipodal", "rim", "pinch")
+    types: tuple[str, ...] = ("antipodal", "rim", "pinch", "edge")
     ranker: str = registry.DEFAULT_RANKER
     trial: sim_trials.TrialConfig = sim_trials.TrialConfig()
     settle: worlds.SettleConfig = worlds.SettleConfig()
+    push: bool = True
+    max_pushes: int = 2
+    pushing: pushing.PushConfig = pushing.PushConfig()
 
     def __post_init__(self):
-        if self.max_failures < 1 or self.max_attempts < 0:
-            raise ValueError("ClearingConfig needs max_failures >= 1 and max_attempts >= 0")
+        if self.max_failures < 1 or self.max_attempts < 0 or self.max_pushes < 0:
+            raise ValueError("ClearingConfig needs max_failures >= 1, max_attempts >= 0 and max_pushes >= 0")
         if not self.types:
             raise ValueError("ClearingConfig needs at least one grasp type")
         for name in self.types:
@@ -123,6 +138,9 @@ class Clearing(NamedTuple):
     remaining: scn.Scene
     stop: str = ""
 
+
+PUSH = "push"
+"""The `failure` and `type` of an attempt that pushed instead of grasping."""
 
 STOPS = ("emptied", "failures", "no_grasp", "max_attempts")
 """Why a clearing run stopped: the bench is empty, max_failures failed attempts in a row, no
@@ -213,10 +231,42 @@ def ranked(cloud, config: ClearingConfig, avoid, views=None):
     return grasps, None
 
 
-def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
-                 avoid=()) -> tuple[PickAttempt, scn.Scene, list, list, np.ndarray | None]:
-    """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`,
-    and return (the attempt, the next scene, names cleared, names lost, the grasp centre)."""
+def split_after(scene: scn.Scene, final_pose: np.ndarray) -> tuple[list, list]:
+    """(indices lost: mesh centre off the bench; the others moved to `final_pose` (n, 7))."""
+    lost, kept = [], []
+    for k, obj in enumerate(scene.objects):
+        moved = worlds.settled_object(obj, final_pose[k])
+        (kept.append(moved) if on_bench(mesh_centre(moved)) else lost.append(k))
+    return lost, kept
+
+
+def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_scan: float, t_rank: float):
+    """Plan a push on the scan's `cloud` and execute it; (the attempt, the next scene, names
+    lost, the push's start) or None when no push is feasible."""
+    plan = push_plan.plan_push(cloud, config.grasps)
+    if plan is None:
+        return None
+    t2 = time.perf_counter()
+    tm = sim_trials.build(scene, config.trial)
+    target = int(sim_trials.nearest_object(tm, (np.asarray(cloud)[plan.cluster].mean(0)
+                                                 + scn.BASE_IN_WORLD)[None])[0])
+    res = pushing.run_push(scene, plan, config.trial, config.pushing, model=tm)
+    t3 = time.perf_counter()
+    lost, kept = split_after(scene, res.object_pose)
+    survivors = resettle(kept, config.settle)
+    t4 = time.perf_counter()
+    names = [o.name for o in scene.objects]
+    row = PickAttempt(index, len(scene.objects), False, PUSH, names[target], math.nan, "",
+                      " ".join(names[k] for k in lost), len(survivors), t_scan, t_rank, t3 - t2, t4 - t3,
+                      *map(float, plan.start), PUSH)
+    return row, scn.Scene(scene.name, survivors), [names[k] for k in lost], plan.start
+
+
+def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
+                 allow_push: bool = False) -> tuple[PickAttempt, scn.Scene, list, list, np.ndarray | None]:
+    """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`
+    (or, with none and `allow_push`, a push to the edge), and return (the attempt, the next
+    scene, names cleared, names lost, the grasp centre or the push's start)."""
     t0 = time.perf_counter()
     views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
     t1 = time.perf_counter()
@@ -228,6 +278,11 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig,
     else:
         grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
+    if pick is None and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
+        pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1)
+        if pushed is not None:
+            row, nxt, gone, start = pushed
+            return row, nxt, [], gone, start
     if pick is None:
         row = PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
         return row, scene, [], [], None
@@ -256,19 +311,25 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
     from rich.progress import Progress
 
     attempts, cleared, lost, avoid = [], [], [], []
-    failures, stop = 0, "max_attempts"
+    failures, pushes, stop = 0, 0, "max_attempts"
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("clearing", total=len(scene.objects))
         for index in range(config.attempts_for(len(scene.objects))):
             if not scene.objects or failures >= config.max_failures:
                 stop = "emptied" if not scene.objects else "failures"
                 break
-            row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)))
+            may_push = config.push and pushes < config.max_pushes
+            row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)),
+                                                         allow_push=may_push)
             attempts.append(row)
             cleared += got
             lost += gone
-            failures = 0 if got else failures + 1
-            avoid = [] if got else [*avoid, *([] if centre is None else [centre])]
+            if row.failure == PUSH:  # the world changed; not a grasp, not a failure
+                pushes, avoid = pushes + 1, []
+            else:
+                pushes = 0
+                failures = 0 if got else failures + 1
+                avoid = [] if got else [*avoid, *([] if centre is None else [centre])]
             bar.update(task, completed=len(cleared) + len(lost))
             if row.failure == "no_grasp":
                 stop = "no_grasp"
@@ -283,20 +344,20 @@ def summarize(run: Clearing, initial: scn.Scene) -> dict:
     """summary.json's numbers: objects cleared (share of the initial, and percent_cleared as
     VGN / GIGA report it), success_rate (held / grasps attempted: trials judged successful over
     attempts that executed a grasp), stop_reason, attempts per cleared object (null where none
-    was cleared), failed attempts (those that cleared nothing) by mode,
+    was cleared), pushes (attempts too), failed grasp attempts (those that cleared nothing) by mode,
     every trial judged failed by mode (`trial_failures`: a trial that touched on the approach
     may still lift its object), and every attempt's row."""
     n = len(initial.objects)
     fails: dict[str, int] = {}  # attempts that cleared nothing, by the trial's outcome
     judged: dict[str, int] = {}  # every trial the protocol judged failed (some still lifted)
     for a in run.attempts:
-        if not a.success:
+        if not a.success and a.failure != PUSH:
             judged[a.failure] = judged.get(a.failure, 0) + 1
             if not a.cleared:
                 fails[a.failure] = fails.get(a.failure, 0) + 1
-    grasped = [a for a in run.attempts if a.failure != "no_grasp"]  # attempts that executed a grasp
+    grasped = [a for a in run.attempts if a.failure not in ("no_grasp", PUSH)]  # executed a grasp
     return {"scene": initial.name, "objects": n, "attempts": len(run.attempts), "cleared": len(run.cleared),
-            "grasp_attempts": len(grasped),
+            "grasp_attempts": len(grasped), "pushes": sum(a.failure == PUSH for a in run.attempts),
             "success_rate": sum(a.success for a in grasped) / len(grasped) if grasped else None,
             "percent_cleared": 100.0 * len(run.cleared) / n if n else None, "stop_reason": run.stop,
             "lost": len(run.lost), "remaining": len(run.remaining.objects),
@@ -346,8 +407,8 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
 
 
 __all__ = [
-    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "MIN_CLOUD_POINTS", "PickAttempt",
-    "STOPS",
+    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "MIN_CLOUD_POINTS", "PUSH",
+    "PickAttempt", "STOPS", "push_once", "split_after",
     "after_trial", "attempt_once", "mesh_centre", "best_untried", "clear_bench", "on_bench", "plot", "ranked",
     "resettle", "summarize", "write_clearing"
 ]

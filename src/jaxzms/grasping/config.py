@@ -51,6 +51,8 @@ class GraspConfig(locomo.LocomoParams):
       min_separation: drop a grasp whose centre lies closer than this to a better one with
         nearly the same closing axis and approach (`SAME_ANGLE_DEG`), metres; 0 keeps the exact
         ranking.
+      bench_y: the bench's side edges (y) in the cloud's frame, metres (jaxzms's bench in
+        base_link): where the `edge` type grasps what overhangs and `grasping.push` pushes to.
     """
 
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = ROBOTIQ_2F85
@@ -68,6 +70,7 @@ class GraspConfig(locomo.LocomoParams):
     seed: int = 0
     top_k: int = 10
     min_separation: float = 0.01
+    bench_y: tuple[float, float] = (-0.5, 0.5)
 
     def __post_init__(self):
         for f in ("radius", "contact_depth"):
@@ -82,6 +85,8 @@ class GraspConfig(locomo.LocomoParams):
         for f in ("num_anchors", "partners", "rotations", "top_k"):
             capacity(f, getattr(self, f))
         at_least("min_separation", self.min_separation)
+        if len(self.bench_y) != 2 or not self.bench_y[0] < self.bench_y[1]:
+            raise ValueError(f"bench_y must be (low, high) with low < high, got {self.bench_y!r}")
         if len(self.weights) != 2 or min(self.weights) < 0 or abs(sum(self.weights) - 1) > 1e-6:
             raise ValueError(f"weights must be two numbers >= 0 summing to 1, got {self.weights!r}")
 

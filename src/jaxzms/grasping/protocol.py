@@ -57,7 +57,10 @@ class Candidates(NamedTuple):
       contact: (M, 2) per-pad contact scores (C_1, C_2; 0 for a type without them);
         contacts: (M, 2) int points under each pad (0 for a type without them).
       pose_tested: tilt and bench already tested by the generator (else `feasibility` does).
-      collision_tested: swept-volume collisions already tested (else tested lazily, best first).
+      collision_tested: swept-volume collisions with the cloud already tested (else tested
+        lazily, best first).
+      obstacles_tested: the unknown space (`SensedScene.unknown`) already tested too, as the
+        type's own variant (else the ranking tests it lazily whenever it was given).
       rank_s: seconds the generator took (compile apart where it measured so).
       extra: what the generator keeps for the shared tests (e.g. its compiled kernel parameters).
       tip_shift: (M,) how far each candidate is drawn back from its contacts along the approach,
@@ -74,6 +77,7 @@ class Candidates(NamedTuple):
     contacts: np.ndarray
     pose_tested: bool = False
     collision_tested: bool = False
+    obstacles_tested: bool = False
     rank_s: float = 0.0
     extra: object = None
     tip_shift: np.ndarray | None = None

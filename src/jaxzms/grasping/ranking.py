@@ -68,7 +68,7 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
         cands = cands._replace(valid=cands.valid & ~hit, collision_tested=True, reason=reason)
     t2 = time.perf_counter()
     timings = {"features_s": t1 - t0, "rank_s": cands.rank_s or t2 - t1}
-    if obstacles is not None and len(obstacles):
+    if obstacles is not None and len(obstacles) and not cands.obstacles_tested:
         obstacles = np.asarray(obstacles, np.float32).reshape(-1, 3)
         collide = feasibility.collider(cands, scene.cloud, scene.valid, params, obstacles)
     else:

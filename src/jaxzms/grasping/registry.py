@@ -17,6 +17,7 @@ GRASP_TYPES: dict[str, str] = {
     "antipodal": "jaxzms.grasping.candidates.antipodal",
     "rim": "jaxzms.grasping.candidates.rim",
     "pinch": "jaxzms.grasping.candidates.pinch",
+    "edge": "jaxzms.grasping.candidates.edge",
 }
 """Grasp type name -> module exposing GRASP_TYPE (or the GraspType itself, registered at run
 time)."""

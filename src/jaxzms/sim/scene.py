@@ -64,6 +64,10 @@ BENCH_HALF = np.array([1.0, 0.5, 0.5])
 """Half extents of the bench box, metres."""
 BENCH_TOP_Z = float(BENCH_CENTRE[2] + BENCH_HALF[2])
 """World height of the bench top, metres."""
+FLOOR_HALF = 4.0
+"""Half size of the floor plane at world z = 0 under the bench, metres: the views' rays past
+the bench's edges return it, so the space beyond an edge is seen free (as a room's floor lets
+a real camera see it); the clouds' z crop drops its points."""
 SINGLE_OBJECT_XY = (0.4, 0.0)  # world
 CLUTTER_REGION = ((0.3, 0.8), (-0.4, 0.4))  # world x, y
 BENCH_XY = tuple((float(c - h), float(c + h)) for c, h in zip(BENCH_CENTRE[:2], BENCH_HALF[:2]))
@@ -249,6 +253,7 @@ def mjcf(objects: list[PlacedObject], relative_to: Path | None = None, *, free: 
   </asset>
   <worldbody>
     <light pos="0.5 0 3" dir="0 0 -1"/>
+    {_geom("floor", "plane", 0, "bench", size=f"{FLOOR_HALF:g} {FLOOR_HALF:g} 0.1")}
     {_geom("bench", "box", 0, "bench", size=_fmt(BENCH_HALF), pos=_fmt(BENCH_CENTRE))}
     <body name="base_link" pos="{_fmt(BASE_IN_WORLD)}">
       <site name="base_link" size="0.01"/>
@@ -449,7 +454,8 @@ def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_t
 
 __all__ = [
     "BASE_IN_WORLD", "BENCH_CENTRE", "BENCH_HALF", "BENCH_TOP_Z", "BENCH_XY", "CAMERA_MOUNT_RPY",
-    "CAMERA_MOUNT_XYZ", "CLUTTER_REGION", "LINK_RADIUS", "OPTICAL_RPY", "PlacedObject", "SCENE_GROUPS",
+    "CAMERA_MOUNT_XYZ", "CLUTTER_REGION", "FLOOR_HALF", "LINK_RADIUS", "OPTICAL_RPY", "PlacedObject",
+    "SCENE_GROUPS",
     "SINGLE_OBJECT_XY", "Scene", "SettleStats", "UR5_A", "UR5_ALPHA", "UR5_D", "UR5_JOINTS",
     "UR5_LINKS", "clutter", "footprint_radius", "mesh_workdir", "mjcf", "object_dir", "single",
     "user_object"

@@ -1,0 +1,176 @@
+"""Edge grasps: close across the thickness of a flat part where it overhangs the bench's side
+edge (`GraspConfig.bench_y`), one finger above it, one below, approaching horizontally from
+outside the bench. Push to the edge (`jaxzms.grasping.push`) makes such overhangs of parts no
+other type can take where they lie (a disk or a plate wider than the stroke).
+
+A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
+  - window: the cloud points beyond the edge within pad_width / 2 of x_a along it and within
+    the pads' reach beyond the tips, which stop `EDGE_GAP` outside the edge (the lower finger
+    must clear the bench's side face);
+  - the part's underside there is taken to be the bench plane: a part pushed flat along the
+    bench slid on it (the views see only its top). Width = the window's top - bench_z; the
+    window must be flat (top - lowest point <= `FLAT_TOLERANCE`, else what hangs below is not
+    known) and one cluster (`push.clusters`);
+  - rejected `no_pair` with fewer than `min_contacts` points under the upper pad, a bite
+    (overhang under the pads) under `MIN_BITE`, a width outside [min_width, stroke - 2
+    open_margin], or a centre beyond `push.REACH`;
+  - pose: closing axis straight up (finger 1 below), approach -n (horizontal), centre halfway
+    up the part, pads from `EDGE_GAP` outside the edge outward;
+  - score in (0, 1): exp(-|x_a - x_c| / CENTRE_SCALE) x bite / (bite + BITE_SCALE), x_c the
+    part's centroid along the edge (least torque about the grasp) and a deeper bite held
+    better.
+Tilt does not apply (the approach is horizontal by design); the bench test is this type's own
+(every gripper box that reaches below the bench top, fingers open to the stroke, lies at least
+`clearance` outside the edge). Collisions are the shared swept-volume test against the cloud
+and the unknown space, less two kinds of unknown voxel:
+  - beyond the bench's side edges and under no sensed point: the workcell is known to be free
+    beside the bench (as its bench is known), so an unseen part there could only overhang from
+    the bench, under a sensed top; the views, aimed at the bench, leave most of that space
+    outside their frusta;
+  - in the grasped part's own shadow (under its sensed top: the part itself, on the bench
+    plane). C_1, C_2 are 0; contacts are (points under the upper
+pad, 0: the lower pad's are not seen).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from jaxzms.grasping import push
+from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.feasibility import collider
+from jaxzms.grasping.files import gripper_boxes
+from jaxzms.grasping.protocol import Candidates, GraspType, SensedScene
+from jaxzms.kernels.locomo import Reject
+
+EDGE_GAP = 0.005
+"""The finger tips stop this far outside the bench's edge, m."""
+
+MIN_BITE = 0.008
+"""Least overhang under the pads, m."""
+
+FLAT_TOLERANCE = 0.004
+"""Largest spread of heights in a window for the part there to count as flat, m."""
+
+CENTRE_SCALE = 0.03
+BITE_SCALE = 0.01
+"""Score length scales (see the module docstring), m."""
+
+
+def edge_frame(side: int) -> np.ndarray:
+    """(3, 3) columns: closing axis up, y = approach x closing axis, approach toward the bench
+    (-side along y)."""
+    x = np.array([0.0, 0.0, 1.0])
+    z = np.array([0.0, -float(side), 0.0])
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def clears_bench(centre, rotation, config: GraspConfig, side: int) -> bool:
+    """Every gripper box (fingers open to the stroke, palm) that reaches below the bench top
+    plus clearance lies at least `clearance` outside the side edge."""
+    edge = config.bench_y[1] if side > 0 else config.bench_y[0]
+    signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
+    for c, size in gripper_boxes(config.gripper, config.gripper.stroke):
+        corners = (c + signs * size) @ np.asarray(rotation).T + centre
+        if corners[:, 2].min() < config.bench_z + config.clearance and (
+                (side * (corners[:, 1] - edge)).min() < config.clearance):
+            return False
+    return True
+
+
+def own_shadow(unknown: np.ndarray, part: np.ndarray, voxel: float) -> np.ndarray:
+    """(K,) bool: unknown voxel centres that lie under the sensed top of `part` ((N, 3) points:
+    within `voxel` in xy of one of them, and not above the highest such)."""
+    from scipy.spatial import cKDTree
+
+    if not len(unknown) or not len(part):
+        return np.zeros(len(unknown), bool)
+    near = cKDTree(part[:, :2]).query_ball_point(unknown[:, :2], voxel)
+    top = np.array([part[i, 2].max() if i else -np.inf for i in near])
+    return unknown[:, 2] <= top + voxel / 2
+
+
+def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) -> Candidates:
+    """Edge candidates of one sensed scene, pose-, collision- and unknown-space tested."""
+    t0 = time.perf_counter()
+    g = config.gripper
+    params = config.params(config.contact_capacity)
+    pts = np.asarray(scene.cloud, np.float64)[np.asarray(scene.valid, bool)]
+    label = push.clusters(pts) if len(pts) else np.zeros(0, int)
+    rows = []  # (centre, rotation, width, score, reason, count, side, cluster)
+    for side, edge in ((+1, config.bench_y[1]), (-1, config.bench_y[0])):
+        s = side * (pts[:, 1] - edge) if len(pts) else np.zeros(0)
+        over = (s > 0) & (label >= 0)
+        if over.sum() < params.min_contacts:
+            continue
+        rot = edge_frame(side)
+        xs = pts[over, 0]
+        for xa in np.arange(xs.min(), xs.max() + 1e-9, g.pad_width / 2):
+            win = over & (np.abs(pts[:, 0] - xa) <= g.pad_width / 2) & (s >= EDGE_GAP) & (
+                s <= EDGE_GAP + g.pad_height)
+            count = int(win.sum())
+            reason = int(Reject.NO_PAIR)
+            top = pts[win, 2].max() if count else config.bench_z
+            width = top - config.bench_z
+            bite = (min(s[win].max(), EDGE_GAP + g.pad_height) - EDGE_GAP) if count else 0.0
+            centre = np.array([xa, edge + side * (EDGE_GAP + g.pad_height / 2), config.bench_z + width / 2])
+            cluster = int(np.bincount(label[win]).argmax()) if count else -1
+            if (count >= params.min_contacts and len(np.unique(label[win])) == 1
+                    and top - pts[win, 2].min() <= FLAT_TOLERANCE and bite >= MIN_BITE
+                    and g.min_width <= width <= g.stroke - 2 * config.open_margin
+                    and np.hypot(*centre[:2]) <= push.REACH):
+                reason = 0 if clears_bench(centre, rot, config, side) else int(Reject.BENCH)
+            xc = pts[label == cluster, 0].mean() if cluster >= 0 else xa
+            score = np.exp(-abs(xa - xc) / CENTRE_SCALE) * bite / (bite + BITE_SCALE)
+            rows.append((centre, rot, max(width, 0.0), score if reason == 0 else 0.0, reason, count, cluster))
+    m = len(rows)
+    centre = np.array([r[0] for r in rows]).reshape(m, 3)
+    rotation = np.array([r[1] for r in rows]).reshape(m, 3, 3)
+    width = np.array([r[2] for r in rows], float)
+    score = np.array([r[3] for r in rows], float)
+    reason = np.array([r[4] for r in rows], np.int32)
+    contacts = np.stack([np.array([r[5] for r in rows], np.int64), np.zeros(m, np.int64)], 1)
+    cands = Candidates(centre=centre, rotation=rotation, width=width, score=score, valid=reason == 0,
+                       reason=reason, contact=np.zeros((m, 2)), contacts=contacts, pose_tested=True,
+                       extra=params)
+    ok = np.flatnonzero(reason == 0)
+    if len(ok):
+        unknown = None
+        if scene.unknown is not None and len(scene.unknown):
+            unknown = np.asarray(scene.unknown, np.float64)
+            spacing = _spacing(unknown)
+            beyond = (unknown[:, 1] > config.bench_y[1]) | (unknown[:, 1] < config.bench_y[0])
+            unknown = unknown[~beyond | own_shadow(unknown, pts, spacing)]  # the workcell's free space
+            for k in {rows[i][6] for i in ok}:  # each grasped part's own shadow is the part
+                unknown = unknown[~own_shadow(unknown, pts[label == k], spacing)]
+        cloud = np.asarray(scene.cloud, np.float32)
+        code = collider(cands, cloud, np.asarray(scene.valid, bool), params,
+                        None if unknown is None or not len(unknown) else unknown.astype(np.float32))(ok)
+        reason[ok] = np.where(code > 0, code, 0)
+        score = np.where(reason == 0, score, 0.0)
+    return cands._replace(valid=reason == 0, reason=reason, score=score, collision_tested=True,
+                          obstacles_tested=True, rank_s=time.perf_counter() - t0)
+
+
+def _spacing(centres: np.ndarray) -> float:
+    """The voxel edge of a set of voxel centres (their nearest-neighbour distance)."""
+    from scipy.spatial import cKDTree
+
+    if len(centres) < 2:
+        return 0.004
+    d, _ = cKDTree(centres).query(centres[: min(len(centres), 256)], k=2)
+    return float(np.median(d[:, 1]))
+
+
+GRASP_TYPE = GraspType(
+    name="edge", generate=generate,
+    description="across a flat part's thickness where it overhangs the bench's side edge, approaching "
+                "horizontally (after a push to the edge)")
+
+
+__all__ = [
+    "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "clears_bench",
+    "edge_frame", "generate", "own_shadow"
+]

@@ -1,0 +1,207 @@
+"""Push to the edge, planned from the sensed cloud: for an object no grasp takes where it lies
+(a plate or a disk wider than the stroke, too thin for a pinch), slide it along the bench until
+part of it overhangs the bench's side edge, where the `edge` grasp type closes across its
+thickness (`candidates/edge.py`). Nothing here reads the true meshes.
+
+The cloud is cut into objects (`clusters`: points linked within `LINK`). A cluster can be
+pushed when its height above the bench lies between `MIN_HEIGHT` (the fingers must find a face
+to push, tips `TIP_HEIGHT` above the bench) and the stroke less two open margins (the `edge`
+grasp must span it). For each such cluster and each direction (`DIRECTIONS`, turns off the
+perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
+
+  - the gripper comes straight down, open, its closing axis across the push, behind the
+    cluster (the fingers `START_GAP` behind the rearmost point they will meet), so the two open
+    fingers cradle it as a fork (two contacts either side of its centre line: a round object
+    does not slip off a fork as it does off one finger); an object narrower than the fork is
+    pushed by the closed fingers (`fork_contact`);
+  - it moves along the direction until the cluster's outermost point is `overhang` past the
+    edge: `OVERHANG`, or less where the cluster's centre would come within `KEEP_ON` of the
+    edge (so it does not tip off), and no plan where that is under `MIN_OVERHANG`;
+  - a direction is refused when another cluster's points lie where the fingers come down or
+    in the corridor the fingers and the palm sweep, or the push or the grasp at the edge
+    after it would leave the gripper's reach (`REACH`, from the base's axis; the grasp types
+    that stay inside the clutter region do not test it).
+
+Among the feasible plans the shortest push wins. The physics of the push is
+`jaxzms.sim.pushing.run_push`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxzms.grasping.config import GraspConfig
+
+LINK = 0.01
+"""Cloud points closer than this belong to one object, m."""
+
+MIN_POINTS = 20
+"""Clusters with fewer points are noise, not objects."""
+
+MIN_HEIGHT = 0.006
+"""Lowest object top above the bench that the fingers can push (tips `TIP_HEIGHT` up), m."""
+
+TIP_HEIGHT = 0.003
+"""The finger tips' height above the bench during the push, m."""
+
+START_GAP = 0.02
+"""The fingers come down this far behind the cluster's rearmost point, m."""
+
+OVERHANG = 0.05
+"""How far the cluster's outermost point is pushed past the edge, m."""
+
+MIN_OVERHANG = 0.02
+"""A push that cannot leave this much overhanging (the `edge` grasp's bite) is not planned, m."""
+
+KEEP_ON = 0.03
+"""The cluster's centroid stays at least this far inside the edge, m."""
+
+CORRIDOR_MARGIN = 0.01
+"""Other objects' points this close to the swept fingers or palm refuse the direction, m."""
+
+REACH = 0.85
+"""Largest horizontal distance of the gripper from the base's axis (the UR5's reach), m."""
+
+DIRECTIONS = (0.0, math.radians(30.0), -math.radians(30.0))
+"""Push directions: these turns off each side edge's outward normal, rad."""
+
+
+class PushPlan(NamedTuple):
+    """A push, base_link (the cloud's frame).
+
+    Attributes:
+      start: (3,) gripper centre (between the pads) where the push begins, at push height.
+      direction: (3,) unit, horizontal.
+      distance: the push's length, m.
+      rotation: (3, 3) gripper frame (columns: closing axis across the push, y, approach down).
+      edge: +1 or -1, the side edge it pushes toward (y = bench_y[1] or bench_y[0]).
+      overhang: how far the cluster's outermost point should end past the edge, m.
+      cluster: (N,) bool, the cloud points of the object pushed.
+      closed: the fingers push closed (the object is narrower than the open fork), else open.
+    """
+
+    start: np.ndarray
+    direction: np.ndarray
+    distance: float
+    rotation: np.ndarray
+    edge: int
+    overhang: float
+    cluster: np.ndarray
+    closed: bool = False
+
+
+def fork_contact(rel: np.ndarray, d: np.ndarray, gripper) -> tuple[float, bool] | None:
+    """(the rearmost point along `d` that the fingers meet, closed): `rel` (N, 3) the object's
+    points about its centroid. The open fingers (inner faces stroke / 2 either side of the
+    push line) meet the points in their bands; an object that would pass between them is
+    pushed by the closed fingers (|lateral| <= finger_thickness). None: neither meets it."""
+    lat = np.abs(rel @ np.array([-d[1], d[0], 0.0]))
+    s = rel @ d
+    g = gripper
+    band = (lat >= g.stroke / 2) & (lat <= g.stroke / 2 + g.finger_thickness)
+    if band.any():
+        return float(s[band].min()), False
+    band = lat <= g.finger_thickness
+    return (float(s[band].min()), True) if band.any() else None
+
+
+def clusters(cloud: np.ndarray, link: float = LINK) -> np.ndarray:
+    """(N,) int label of each point's connected cluster (points linked within `link`), -1 for
+    clusters of fewer than `MIN_POINTS` points."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(cloud, np.float64).reshape(-1, 3)
+    if not len(pts):
+        return np.zeros(0, int)
+    pairs = cKDTree(pts).query_pairs(link, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
+    _, label = connected_components(graph, directed=False)
+    sizes = np.bincount(label)
+    return np.where(sizes[label] >= MIN_POINTS, label, -1)
+
+
+def push_frame(direction: np.ndarray) -> np.ndarray:
+    """(3, 3) gripper frame for a push along `direction` (horizontal): closing axis across it,
+    approach straight down."""
+    d = np.asarray(direction, float)
+    x = np.array([-d[1], d[0], 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def _corridor_clear(others: np.ndarray, start: np.ndarray, d: np.ndarray, distance: float,
+                    config: GraspConfig) -> bool:
+    """No point of `others` where the open fingers come down at `start` or in the corridor the
+    fingers and the palm sweep along `d` for `distance`."""
+    if not len(others):
+        return True
+    g = config.gripper
+    lat = np.array([-d[1], d[0], 0.0])
+    rel = others - start
+    s = rel @ d  # along the push
+    t = rel @ lat
+    half_fingers = g.stroke / 2 + g.finger_thickness + CORRIDOR_MARGIN
+    half_palm = g.palm_size[0] / 2 + CORRIDOR_MARGIN
+    palm_z = config.bench_z + TIP_HEIGHT + g.pad_height + g.finger_length - CORRIDOR_MARGIN
+    span = (s >= -g.pad_width / 2 - CORRIDOR_MARGIN) & (s <= distance + g.pad_width / 2 + CORRIDOR_MARGIN)
+    under_palm = np.abs(t) <= half_palm
+    fingers = np.abs(t) <= half_fingers
+    return not np.any(span & (fingers | (under_palm & (others[:, 2] >= palm_z))))
+
+
+def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
+    """The shortest feasible push of a cluster of `cloud` ((N, 3), base_link) to a side edge,
+    or None (see the module docstring)."""
+    pts = np.asarray(cloud, np.float64).reshape(-1, 3)
+    if not len(pts) or not np.all(np.isfinite(pts)):
+        return None
+    g = config.gripper
+    label = clusters(pts)
+    top_limit = config.bench_z + g.stroke - 2 * config.open_margin
+    best = None
+    for k in np.unique(label[label >= 0]):
+        mine = label == k
+        obj, others = pts[mine], pts[~mine]
+        height = obj[:, 2].max() - config.bench_z
+        if not MIN_HEIGHT <= height <= top_limit - config.bench_z:
+            continue
+        centroid = obj.mean(0)
+        for side, edge_y in ((+1, config.bench_y[1]), (-1, config.bench_y[0])):
+            n = np.array([0.0, side, 0.0])
+            for turn in DIRECTIONS:
+                d = np.array([-side * math.sin(turn), side * math.cos(turn), 0.0])
+                front = (obj - centroid) @ n  # along the edge's normal
+                room = side * (edge_y - centroid[1]) - KEEP_ON  # the centroid's travel along n
+                overhang = min(OVERHANG, front.max() - KEEP_ON)
+                need = side * (edge_y - centroid[1]) - front.max() + overhang  # outermost point's
+                if overhang < MIN_OVERHANG or need <= 0 or need > room + 1e-9:
+                    continue
+                contact = fork_contact(obj - centroid, d, g)
+                if contact is None:
+                    continue
+                rear, closed = contact
+                distance = need / float(d @ n) + START_GAP
+                start = centroid + (rear - START_GAP - g.pad_width / 2) * d
+                start[2] = config.bench_z + TIP_HEIGHT + g.pad_height / 2
+                end = start + distance * d
+                grasp_at = np.array([(centroid + distance * d)[0], edge_y])  # where `edge` will grasp
+                if max(np.hypot(*start[:2]), np.hypot(*end[:2]), np.hypot(*grasp_at)) > REACH:
+                    continue
+                if not _corridor_clear(others, start, d, distance, config):
+                    continue
+                if best is None or distance < best.distance:
+                    best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine,
+                                    closed)
+    return best
+
+
+__all__ = [
+    "CORRIDOR_MARGIN", "DIRECTIONS", "KEEP_ON", "LINK", "MIN_HEIGHT", "MIN_OVERHANG", "MIN_POINTS",
+    "OVERHANG",
+    "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
+]
