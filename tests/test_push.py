@@ -1,0 +1,187 @@
+"""Push to the edge (grasping/push.py, sim/pushing.py) and the edge grasp type
+(grasping/candidates/edge.py): plans against a brute-force reading of synthetic clouds, and the
+known answer in physics: a disk that nothing grasps lying flat is pushed until it overhangs
+the bench's edge, and the edge grasp then holds it."""
+
+import math
+
+import numpy as np
+
+from jaxzms import clearing
+from jaxzms.grasping import push
+from jaxzms.grasping.candidates import edge
+from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.protocol import SensedScene
+from jaxzms.sim import scene as scn
+
+CFG = GraspConfig()
+G = CFG.gripper
+
+
+def _disk_top(rng, centre_xy, radius, height, n=3000):
+    """Points on a flat disk's top face (what views from above see of a disk on the bench)."""
+    r = radius * np.sqrt(rng.uniform(0, 1, n))
+    t = rng.uniform(0, 2 * math.pi, n)
+    return np.column_stack([centre_xy[0] + r * np.cos(t), centre_xy[1] + r * np.sin(t), np.full(n, height)])
+
+
+def _box(rng, centre, size, n=1500):
+    return np.asarray(centre) + rng.uniform(-0.5, 0.5, (n, 3)) * np.asarray(size)
+
+
+def test_clusters_split_separated_parts(rng):
+    a = _box(rng, (0.5, 0.0, 0.02), (0.04, 0.04, 0.04))
+    b = _box(rng, (0.5, 0.1, 0.02), (0.04, 0.04, 0.04))
+    stray = _box(rng, (0.2, -0.3, 0.05), (0.001, 0.001, 0.001), n=5)
+    label = push.clusters(np.vstack([a, b, stray]))
+    la, lb, ls = label[: len(a)], label[len(a): len(a) + len(b)], label[len(a) + len(b):]
+    assert len(set(la)) == 1 and len(set(lb)) == 1 and la[0] != lb[0] and la[0] >= 0
+    assert (ls == -1).all()  # fewer than MIN_POINTS: noise
+
+
+def test_a_disk_is_pushed_straight_to_the_nearer_edge(rng):
+    radius, height = rng.uniform(0.07, 0.11), rng.uniform(0.008, 0.02)
+    side = int(rng.choice([-1, 1]))
+    c = np.array([rng.uniform(0.45, 0.6), side * rng.uniform(0.02, 0.15)])
+    cloud = _disk_top(rng, c, radius, height)
+    plan = push.plan_push(cloud, CFG)
+    assert plan is not None and plan.edge == side and not plan.closed
+    np.testing.assert_allclose(plan.direction, [0, side, 0], atol=1e-12)
+    # Brute force: the outermost point must travel to the edge plus the overhang, after the
+    # START_GAP the fingers travel before they meet the disk.
+    centroid = cloud.mean(0)
+    front = (side * (cloud[:, 1] - centroid[1])).max()
+    overhang = min(push.OVERHANG, front - push.KEEP_ON)
+    edge_y = CFG.bench_y[1] if side > 0 else CFG.bench_y[0]
+    travel = side * (edge_y - centroid[1]) - front + overhang
+    assert math.isclose(plan.overhang, overhang, abs_tol=1e-9)
+    assert math.isclose(plan.distance, travel + push.START_GAP, abs_tol=1e-9)
+    # The fingers come down behind the disk: the fork's fingers (inner faces stroke/2 either
+    # side of the line) clear every point by START_GAP.
+    lat = np.abs(cloud[:, 0] - plan.start[0])
+    band = (lat >= G.stroke / 2) & (lat <= G.stroke / 2 + G.finger_thickness)
+    finger_front = side * plan.start[1] + G.pad_width / 2
+    assert math.isclose((side * cloud[band, 1]).min() - finger_front, push.START_GAP, abs_tol=1e-9)
+    assert math.isclose(plan.start[2], push.TIP_HEIGHT + G.pad_height / 2)
+    r = plan.rotation
+    np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
+    assert np.linalg.det(r) > 0 and r[2, 2] == -1.0  # approach straight down
+
+
+def test_a_part_in_the_way_turns_the_push(rng):
+    c = np.array([0.55, 0.1])
+    disk = _disk_top(rng, c, 0.1, 0.01)
+    free = push.plan_push(disk, CFG)
+    assert free.edge == 1 and free.direction[1] == 1.0
+    block = _box(rng, (0.55, 0.33, 0.03), (0.04, 0.04, 0.06))  # in the straight corridor to +y
+    plan = push.plan_push(np.vstack([disk, block]), CFG)
+    assert plan is not None and not np.allclose(plan.direction, free.direction)
+    assert plan.cluster[: len(disk)].all() and not plan.cluster[len(disk):].any()
+
+
+def test_parts_too_tall_or_too_low_are_not_pushed(rng):
+    tall = _box(rng, (0.5, 0.1, 0.05), (0.25, 0.25, 0.1))  # taller than the stroke can span
+    low = _disk_top(rng, (0.5, 0.1), 0.1, 0.004)  # lower than the fingers can push
+    assert push.plan_push(tall, CFG) is None
+    assert push.plan_push(low, CFG) is None
+    assert push.plan_push(np.zeros((0, 3)), CFG) is None
+
+
+def _scene(cloud):
+    n = len(cloud)
+    return SensedScene(cloud.astype(np.float32), np.ones(n, bool), np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+def test_edge_candidates_close_across_an_overhang(rng):
+    overhang, thick = rng.uniform(0.03, 0.06), rng.uniform(0.008, 0.02)
+    side = int(rng.choice([-1, 1]))
+    radius = 0.1
+    c = (rng.uniform(0.45, 0.6), side * (0.5 + overhang - radius))
+    cloud = _disk_top(rng, c, radius, thick, n=6000)
+    cand = edge.generate(_scene(cloud), CFG)
+    ok = np.flatnonzero(cand.valid)
+    assert len(ok)
+    edge_y = 0.5 * side
+    for i in ok:
+        p, r = cand.centre[i], cand.rotation[i]
+        # Brute force: the points under the upper pad and their top.
+        rel = side * (cloud[:, 1] - edge_y)
+        win = (np.abs(cloud[:, 0] - p[0]) <= G.pad_width / 2) & (rel >= edge.EDGE_GAP) & (
+            rel <= edge.EDGE_GAP + G.pad_height)
+        assert math.isclose(cand.width[i], cloud[win, 2].max(), abs_tol=1e-6)
+        assert cand.contacts[i, 0] == win.sum()
+        assert math.isclose(p[1], edge_y + side * (edge.EDGE_GAP + G.pad_height / 2), abs_tol=1e-9)
+        assert math.isclose(p[2], cand.width[i] / 2, abs_tol=1e-6)
+        np.testing.assert_allclose(r[:, 0], [0, 0, 1])  # closing straight up: finger 1 below
+        np.testing.assert_allclose(r[:, 2], [0, -side, 0])  # approaching the bench
+        assert np.linalg.det(r) > 0 and edge.clears_bench(p, r, CFG, side)
+    best = ok[np.argmax(cand.score[ok])]
+    assert abs(cand.centre[best, 0] - cloud[:, 0].mean()) < G.pad_width  # across from the centroid
+
+
+def test_no_edge_grasp_on_a_short_or_uneven_overhang(rng):
+    short = _disk_top(rng, (0.5, 0.5 + 0.008 - 0.1), 0.1, 0.01)  # 8 mm out: under the tips' gap + bite
+    assert not edge.generate(_scene(short), CFG).valid.any()
+    ramp = _disk_top(rng, (0.5, 0.5 + 0.05 - 0.1), 0.1, 0.01)
+    ramp[:, 2] += np.maximum(ramp[:, 1] - 0.5, 0)  # bent up 45 degrees past the edge: not flat
+    assert not edge.generate(_scene(ramp), CFG).valid.any()
+
+
+def test_the_bench_test_refuses_tips_inside_the_edge():
+    r = edge.edge_frame(1)
+    outside = np.array([0.5, 0.5 + edge.EDGE_GAP + G.pad_height / 2, 0.005])
+    assert edge.clears_bench(outside, r, CFG, 1)
+    assert not edge.clears_bench(outside - [0, 0.01, 0], r, CFG, 1)  # lower finger into the bench
+    assert edge.clears_bench(outside + [0, 0, 0.2], r, CFG, 1)  # all above the bench top
+
+
+def test_own_shadow_is_under_the_part_only():
+    part = np.array([[0.5, 0.52, 0.01], [0.51, 0.52, 0.01]])
+    vox = np.array([[0.5, 0.52, 0.004], [0.5, 0.52, 0.03], [0.6, 0.52, 0.004]])
+    np.testing.assert_array_equal(edge.own_shadow(vox, part, 0.004), [True, False, False])
+
+
+def test_a_push_is_an_attempt_but_not_a_grasp_attempt():
+    d = scn.object_dir()
+    scene = scn.Scene("one", (scn.PlacedObject("disk", d / "disk.obj", (0.5, 0.0), footprint=0.1),))
+    row = dict(objects_before=1, score=math.nan, lost="", objects_after=1, scan_s=1.0, rank_s=1.0,
+               trial_s=1.0, settle_s=0.0)
+    attempts = [clearing.PickAttempt(0, success=False, failure=clearing.PUSH, target="disk", cleared="",
+                                     type=clearing.PUSH, **row),
+                clearing.PickAttempt(1, success=True, failure="none", target="disk", cleared="disk",
+                                     type="edge", **row)]
+    s = clearing.summarize(clearing.Clearing(attempts, ["disk"], [], scn.Scene("one", ()), "emptied"), scene)
+    assert s["attempts"] == 2 and s["grasp_attempts"] == 1 and s["pushes"] == 1
+    assert s["success_rate"] == 1.0 and s["failures"] == {} and s["attempts_per_cleared"] == 2.0
+
+
+def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
+    from jaxzms.grasping.ranking import rank_grasps
+    from jaxzms.grasping.sensing import unknown_space
+    from jaxzms.sim import execution as tr
+    from jaxzms.sim import pushing, worlds
+    from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim.meshes import mesh_vertices
+
+    path = scn.object_dir() / "disk.obj"  # 200 mm x 10 mm: wider than the stroke, too thin to pinch
+    xy = (rng.uniform(0.45, 0.6), rng.uniform(-0.1, 0.1))
+    disk = scn.PlacedObject("disk", path, xy, yaw=rng.uniform(0, 2 * math.pi), footprint=0.1)
+    cc = clearing.ClearingConfig()
+    _, cloud = sim_scan.scan_cloud(scn.Scene("disk", (disk,)), cc.cloud, cc.zms)
+    plan = push.plan_push(np.asarray(cloud), cc.grasps)
+    assert plan is not None
+    res = pushing.run_push(scn.Scene("disk", (disk,)), plan, cc.trial, cc.pushing)
+    moved = worlds.settled_object(disk, res.object_pose[0])
+    v = moved.world_vertices(mesh_vertices(path))
+    past = (plan.edge * v[:, 1]).max() - 0.5  # how far the disk overhangs the edge
+    assert plan.overhang - 0.015 < past < plan.overhang + 0.01, (past, plan.overhang)
+    assert clearing.on_bench(clearing.mesh_centre(moved)) and abs(v[:, 2].min() - 1.0) < 0.002  # flat
+    scene = scn.Scene("disk", (moved,))
+    views, cloud = sim_scan.scan_cloud(scene, cc.cloud, cc.zms)
+    c = cc.cloud
+    unknown = unknown_space(cloud, views.depth[0], views.poses[0], c.intrinsics, cc.grasps,
+                            depth_min=c.depth_min, depth_max=c.depth_max)
+    g = rank_grasps(np.asarray(cloud), cc.grasps, grasp_type="edge", obstacles=unknown, top_k=1)
+    assert len(g.score) == 1 and math.isclose(g.width[0], 0.01, abs_tol=0.002)
+    trial = tr.run_trials(scene, g.position, g.rotation, g.width, cc.trial)
+    assert trial.failure.tolist() == ["none"], trial.first_contact
