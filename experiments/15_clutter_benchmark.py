@@ -72,9 +72,9 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
 
 def table(rows: list[dict], set_name: str) -> str:
     lines = [f"### Clutter benchmark on `{set_name}` ({OBJECTS_PER_SCENE} objects, --max-failures 2)", "",
-             "| layout | rounds | success rate | percent cleared | attempts | attempts per cleared | lost | "
-             "failed rounds | published |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| layout | rounds | success rate | percent cleared | attempts | pushes | "
+             "attempts per cleared | lost | failed rounds | published |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     missed: dict = {}
     for layout in ("pile", "packed"):
         rs = [r for r in rows if r.get("layout", r.get("scene", "")).startswith(layout) and "objects" in r]
@@ -86,7 +86,7 @@ def table(rows: list[dict], set_name: str) -> str:
         cleared = sum(r["cleared"] for r in rs) / sum(r["objects"] for r in rs)
         n_cleared = sum(r["cleared"] for r in rs)
         lines.append(f"| {layout} | {len(rs)} | {held / max(grasped, 1):.3f} | {100 * cleared:.1f} | "
-                     f"{sum(r['attempts'] for r in rs)} | "
+                     f"{sum(r['attempts'] for r in rs)} | {sum(r.get('pushes', 0) for r in rs)} | "
                      f"{sum(r['attempts'] for r in rs) / max(n_cleared, 1):.2f} | "
                      f"{sum(r['lost'] for r in rs)} | {errs} | {PUBLISHED[layout]} |")
         for r in rs:  # per object: why it was not cleared (the round's stop, or lost off the bench)
@@ -95,10 +95,18 @@ def table(rows: list[dict], set_name: str) -> str:
             for o in r.get("remaining_objects", []):
                 missed.setdefault(o["name"] if isinstance(o, dict) else str(o), []).append(
                     f"{layout} {r['seed']}: {r['stop_reason']}")
+    by_type: dict = {}  # objects held, per layout and grasp type
+    for r in rows:
+        for a in r.get("attempt_rows", []):
+            if a.get("success"):
+                key = (r.get("layout", ""), a.get("type") or "antipodal")
+                by_type[key] = by_type.get(key, 0) + 1
+    held_by = ", ".join(f"{lay} {t} {n}" for (lay, t), n in sorted(by_type.items())) or "none"
     seeds = sorted({r.get("seed", -1) for r in rows})
     errors = [f"- {r['layout']} seed {r['seed']}: {r['error']}" for r in rows if "error" in r]
     per_object = [f"- {name}: {', '.join(why)}" for name, why in sorted(missed.items())]
-    return ("\n".join(lines) + f"\n\nseeds {seeds}\n\nNot cleared, per object (layout seed: why):\n"
+    return ("\n".join(lines) + f"\n\nHeld, by grasp type: {held_by}\n\nseeds {seeds}\n\n"
+            "Not cleared, per object (layout seed: why):\n"
             + "\n".join(per_object or ["- none"]) + "\n\nRounds not run:\n"
             + "\n".join(errors or ["- none"]) + "\n")
 

@@ -491,13 +491,10 @@ def clear(
     objects: tuple[Path, ...] = (),
     seed: int = 0,
     gripper: Annotated[Gripper, GRIPPER_BY_NAME] = GraspConfig.gripper,
-    voxel_size: float = GraspConfig.voxel_size,
-    radius: float = GraspConfig.radius,
-    grip_force: float = GripperPhysics.grip_force,
-    pad_friction: float = GripperPhysics.pad_friction,
-    types: tuple[str, ...] = ("antipodal", "rim", "pinch"),
-    ranker: str = "locomo",
-    max_failures: int = 3,
+    voxel_size: float = GraspConfig.voxel_size, radius: float = GraspConfig.radius,
+    grip_force: float = GripperPhysics.grip_force, pad_friction: float = GripperPhysics.pad_friction,
+    types: tuple[str, ...] = ("antipodal", "rim", "pinch", "edge"), ranker: str = "locomo",
+    max_failures: int = 3, push: bool = True,
     out: Path = Path("out/clear"),
 ) -> None:
     """Clear a bench: scan, execute the best LoCoMo grasp, take away what was lifted, rescan.
@@ -506,8 +503,9 @@ def clear(
     was scanned, with every object free: a grasp may push or topple its neighbours, and the
     next scan sees the world the physics left, settled again. Stops when the bench is empty,
     after --max-failures failed attempts in a row (the benchmark protocol uses 2), or when no
-    feasible grasp is found. Writes OUT/attempts.csv (one row per attempt), clearing.png and
-    summary.json (objects, cleared, attempts, success_rate = held / grasps attempted,
+    feasible grasp is found (where none is, a flat part is first pushed to the bench's edge for
+    the `edge` type: an attempt, not a grasp attempt). Writes OUT/attempts.csv, clearing.png and
+    summary.json (objects, cleared, attempts, pushes, success_rate = held / grasps attempted,
     percent_cleared, stop_reason, failures by mode).
 
     Args:
@@ -523,7 +521,8 @@ def clear(
       pad_friction: Coulomb friction of the pads.
       types: grasp types tried in order at each attempt (`jaxzms grasp --types`).
       ranker: the ranker of each type's feasible candidates.
-      max_failures: failed attempts in a row that end the run.
+      max_failures: failed grasp attempts in a row that end the run.
+      push: push a part to the bench's edge where no type finds a grasp (--no-push: stop).
       out: output folder.
     """
     from jaxzms import clearing, jobs
@@ -540,13 +539,13 @@ def clear(
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
     grasps = dataclasses.replace(GraspConfig(), voxel_size=voxel_size, radius=radius)
     config = clearing.ClearingConfig(max_failures=max_failures, grasps=grasps, types=tuple(types),
-                                     ranker=ranker).with_gripper(gripper, physics)
+                                     ranker=ranker, push=push).with_gripper(gripper, physics)
     s = jobs.clear_folder(out, sc, config)
-    rows = [(a["attempt"] + 1, a["objects_before"], a["target"] or "-",
-             "held" if a["success"] else a["failure"], a["cleared"] or "-", a["lost"] or "-")
-            for a in s["attempt_rows"]]
+    cols = ("attempt", "objects", "target", "outcome", "type", "cleared", "lost")
+    rows = [(a["attempt"] + 1, a["objects_before"], a["target"] or "-", a["failure"] if not a["success"]
+             else "held", a["type"] or "-", a["cleared"] or "-", a["lost"] or "-") for a in s["attempt_rows"]]
     _table(f"clearing {s['scene']}: {s['cleared']} of {s['objects']} objects cleared in {s['attempts']} "
-           "attempts", ("attempt", "objects", "target", "outcome", "cleared", "lost"), rows, justify="left")
+           "attempts", cols, rows, justify="left")
     per, share, rate = s["attempts_per_cleared"], s["cleared_fraction"] or 0.0, s["success_rate"]
     rate = "-" if rate is None else f"{rate:.2f}"
     _console().print(f"cleared {share:.0%} of the objects, success rate {rate}, "
