@@ -109,6 +109,7 @@ def test_a_fingertip_grasp_holds_a_20mm_ring_between_bore_and_edge(tmp_path, rng
     assert "bench" not in r.first_contact[0]
 
 
+@pytest.mark.slow  # 13 s on 2 cores; the ring above is the default suite's fingertip answer
 def test_a_2f140_fingertip_grasp_holds_the_gear_across_its_rim(rng):
     """2F-140: the library gear (100 mm across its teeth, 20 mm thick, no bore) closed across
     its outer rim, the tips clear of the bench; held in C MuJoCo."""
