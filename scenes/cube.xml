@@ -11,6 +11,7 @@
   </asset>
   <worldbody>
     <light pos="0.5 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" group="0" material="bench" contype="0" conaffinity="0" size="4 4 0.1"/>
     <geom name="bench" type="box" group="0" material="bench" contype="0" conaffinity="0" size="1 0.5 0.5" pos="0.5 0 0.5"/>
     <body name="base_link" pos="0 0 1">
       <site name="base_link" size="0.01"/>
@@ -50,6 +51,6 @@
 </body>
       </body>
     </body>
-    <body name="object_0" pos="0.4 0 1" quat="1 0 0 0"><geom name="object_0_cube" type="mesh" group="2" material="object" contype="0" conaffinity="0" mesh="mesh_0"/></body>
+    <body name="object_0" pos="0.4 0.0 1.0" quat="1.0 0.0 0.0 0.0"><geom name="object_0_cube" type="mesh" group="2" material="object" contype="0" conaffinity="0" mesh="mesh_0"/></body>
   </worldbody>
 </mujoco>

@@ -6,12 +6,14 @@ the bench's edge, and the edge grasp then holds it."""
 import math
 
 import numpy as np
+import pytest
 
 from jaxzms import clearing
 from jaxzms.grasping import push
 from jaxzms.grasping.candidates import edge
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import SensedScene
+from jaxzms.kernels.locomo import Reject
 from jaxzms.sim import scene as scn
 
 CFG = GraspConfig()
@@ -185,3 +187,77 @@ def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
     assert len(g.score) == 1 and math.isclose(g.width[0], 0.01, abs_tol=0.002)
     trial = tr.run_trials(scene, g.position, g.rotation, g.width, cc.trial)
     assert trial.failure.tolist() == ["none"], trial.first_contact
+
+
+def test_a_neighbour_in_the_pushed_parts_path_refuses_that_push(rng):
+    disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
+    assert np.allclose(push.plan_push(disk, CFG).direction, [0, 1, 0])
+    # Beside the gripper's corridor (8 cm off the push line, the fingers and palm reach 6.5 and
+    # 7.5 cm) but in the disk's own path: a straight push would shove it to the edge.
+    block = _box(rng, (0.63, 0.33, 0.015), (0.03, 0.03, 0.03))
+    cloud = np.vstack([disk, block])
+    plan = push.plan_push(cloud, CFG)
+    assert plan is not None
+    # Brute force: the disk's points swept along the plan stay clear of the block.
+    path = np.linspace(0, plan.distance, 60)
+    swept = (disk[None, :, :2] + path[:, None, None] * plan.direction[:2]).reshape(-1, 2)
+    from scipy.spatial import cKDTree
+    assert cKDTree(swept).query(block[:, :2])[0].min() > 0.005
+
+
+def test_plan_push_drops_non_finite_rows_and_refuses_bad_shapes(rng):
+    disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
+    with_nan = np.vstack([disk, [[np.nan, 0.0, 0.0]]])
+    a, b = push.plan_push(disk, CFG), push.plan_push(with_nan, CFG)
+    assert b is not None and np.allclose(a.start, b.start) and a.distance == b.distance
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        push.plan_push(disk[:, :2], CFG)
+
+
+def test_unknown_space_under_another_sensed_part_refuses_an_edge_grasp(rng):
+    cloud = _disk_top(rng, (0.5, 0.5 + 0.05 - 0.1), 0.1, 0.01, n=6000)
+    # Another part hanging over the palm's place (beyond the pads' window, above the palm):
+    # the space under it is unseen, and the workcell's free space beside the bench ends there.
+    shelf = _box(rng, (0.5, 0.61, 0.1), (0.2, 0.04, 0.004), n=3000)
+    both = np.vstack([cloud, shelf])
+    free = edge.generate(_scene(both), CFG)
+    assert free.valid.any()  # the cloud test passes: the shelf is above the palm
+    g = np.mgrid[0.40:0.60:0.004, 0.502:0.64:0.004, 0.002:0.096:0.004].reshape(3, -1).T
+    under_disk = g[(g[:, 2] < 0.01) & (np.hypot(g[:, 0] - 0.5, g[:, 1] - 0.45) < 0.1)]
+    assert edge.generate(_scene(both)._replace(unknown=under_disk), CFG).valid.sum() == free.valid.sum()
+    blocked = edge.generate(_scene(both)._replace(unknown=g), CFG)  # unseen space under the shelf
+    assert not blocked.valid.any()
+    assert (blocked.reason[free.valid] == int(Reject.UNKNOWN_SPACE)).all()
+
+
+def test_pushes_are_not_failures_and_stop_after_max_pushes(monkeypatch):
+    d = scn.object_dir()
+    scene = scn.Scene("one", (scn.PlacedObject("disk", d / "disk.obj", (0.5, 0.0), footprint=0.1),))
+    calls = []
+
+    def fake(outcomes):
+        def attempt(sc, index, config, avoid=(), allow_push=False):
+            calls.append(allow_push)
+            failure = outcomes[min(index, len(outcomes) - 1)]
+            if failure == clearing.PUSH and not allow_push:
+                failure = "no_grasp"
+            row = clearing.PickAttempt(index, 1, False, failure, "disk", math.nan, "", "", 1, 0.0, 0.0, 0.0,
+                                       0.0, type=failure if failure == clearing.PUSH else "")
+            return row, sc, [], [], np.zeros(3)
+        return attempt
+
+    cfg = clearing.ClearingConfig(max_failures=2)
+    monkeypatch.setattr(clearing, "attempt_once", fake([clearing.PUSH] * 5))
+    run = clearing.clear_bench(scene, cfg)
+    assert [a.failure for a in run.attempts] == [clearing.PUSH, clearing.PUSH, "no_grasp"]
+    assert calls == [True, True, False] and run.stop == "no_grasp"
+    calls.clear()
+    outcomes = [clearing.PUSH, "slip", clearing.PUSH, "drop", "drop"]
+    monkeypatch.setattr(clearing, "attempt_once", fake(outcomes))
+    run = clearing.clear_bench(scene, cfg)  # a push between two failed grasps does not reset the streak
+    assert [a.failure for a in run.attempts] == [clearing.PUSH, "slip", clearing.PUSH, "drop"]
+    assert run.stop == "failures"
+    calls.clear()
+    no_edge = clearing.ClearingConfig(max_failures=2, types=("antipodal", "pinch"))
+    monkeypatch.setattr(clearing, "attempt_once", fake([clearing.PUSH]))
+    assert clearing.clear_bench(scene, no_edge).stop == "no_grasp" and calls == [False]

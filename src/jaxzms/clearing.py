@@ -8,12 +8,13 @@ least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off t
 The survivors are settled again (`worlds.settle_mujoco`) before the next scan, so every scan sees
 a world at rest.
 
-Where no grasp type finds a feasible grasp, the run pushes (`ClearingConfig.push`): a part no
-grasp takes where it lies is slid to the bench's side edge (`grasping.push`, planned on the
-sensed cloud; `sim.pushing`, executed by the same gripper in the same world) and the next scan
-finds the overhang, which the `edge` type grasps. A push is an attempt (counted in `attempts`
-and attempts per cleared object) but not a grasp attempt (not in the success rate) and not a
-failure (it does not end the run by `max_failures`); at most `max_pushes` in a row.
+Where no grasp type finds a feasible grasp, the run pushes (`ClearingConfig.push`, with the
+`edge` type among `types`): a part no grasp takes where it lies is slid to the bench's side
+edge (`grasping.push`, planned on the sensed cloud; `sim.pushing`, executed by the same gripper
+in the same world) and the next scan finds the overhang, which the `edge` type grasps. A push
+is an attempt (counted in `attempts` and attempts per cleared object) but not a grasp attempt
+(not in the success rate) and not a failure (it does not end the run by `max_failures`); at
+most `max_pushes` in a row.
 """
 
 from __future__ import annotations
@@ -51,8 +52,8 @@ class ClearingConfig:
     """When a clearing run stops, and what each attempt runs.
 
     Attributes:
-      max_failures: consecutive failed attempts (attempts that cleared nothing) that end the
-        run (the issue's 3).
+      max_failures: consecutive failed grasp attempts (grasps that cleared nothing; pushes do
+        not count) that end the run (the issue's 3).
       max_attempts: attempts at most; 0: twice the objects plus max_failures.
       cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
       grasps: the ranking's settings (the best-ranked grasp is executed).
@@ -66,7 +67,9 @@ class ClearingConfig:
       ranker: the ranker (registry name) that orders each type's candidates.
       trial: the grasp trial's protocol and physics.
       settle: how the survivors come to rest between attempts.
-      push: push a part to the bench's edge where no type finds a grasp (`grasping.push`).
+      push: push a part to the bench's edge where no type finds a feasible grasp
+        (`grasping.push`); only with `edge` among the types, which grasps what a push leaves
+        overhanging.
       max_pushes: pushes in a row (with no grasp between) before the run stops as no_grasp.
       pushing: the push's script (`sim.pushing.PushConfig`).
     """
@@ -107,7 +110,8 @@ class ClearingConfig:
 
 class PickAttempt(NamedTuple):
     """One pick attempt of a clearing run: a row of attempts.csv (see `ATTEMPT_COLUMNS`; the
-    grasp centre executed, base_link, NaN where none was found; its grasp type)."""
+    grasp centre executed, base_link, NaN where none was found, or for a push, failure and
+    type `PUSH`, the gripper's centre where the push began; its grasp type)."""
 
     attempt: int
     objects_before: int
@@ -214,21 +218,24 @@ def best_untried(grasps, avoid) -> int | None:
 
 
 def ranked(cloud, config: ClearingConfig, avoid, views=None):
-    """(grasps, index of the one to execute or None): the best untried grasp of the first grasp
-    type (`config.types`, in order) that has one; with the scan's `views`, candidates sweeping
-    space no view saw free are rejected (`grasping.unknown_space`)."""
+    """(grasps, index of the one to execute or None, whether any type found a feasible grasp
+    at all): the best untried grasp of the first grasp type (`config.types`, in order) that has
+    one; with the scan's `views`, candidates sweeping space no view saw free are rejected
+    (`grasping.unknown_space`)."""
     unknown = None
     if views is not None:
         cc = config.cloud
         unknown = unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config.grasps,
                                 depth_min=cc.depth_min, depth_max=cc.depth_max)
+    found = False
     for name in config.types:
         grasps = rank_grasps(np.asarray(cloud), config.grasps, grasp_type=name, ranker=config.ranker,
                              obstacles=unknown)
+        found |= bool(len(grasps.score))
         pick = best_untried(grasps, avoid) if len(grasps.score) else None
         if pick is not None:
-            return grasps, pick
-    return grasps, None
+            return grasps, pick, True
+    return grasps, None, found
 
 
 def split_after(scene: scn.Scene, final_pose: np.ndarray) -> tuple[list, list]:
@@ -274,11 +281,12 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
     if len(cloud) < MIN_CLOUD_POINTS:  # what is left lies outside the views or the crops
         warnings.warn(f"the scan kept {len(cloud)} points of the {n} objects left (outside every view "
                       "or the cloud's crops): stopping as no_grasp", stacklevel=2)
-        pick = None
+        pick, found = None, False
     else:
-        grasps, pick = ranked(cloud, config, avoid, views)
+        grasps, pick, found = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
-    if pick is None and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
+    # A push only where no type has a feasible grasp (not where those it has all failed).
+    if pick is None and not found and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
         pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1)
         if pushed is not None:
             row, nxt, gone, start = pushed
@@ -318,7 +326,7 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
             if not scene.objects or failures >= config.max_failures:
                 stop = "emptied" if not scene.objects else "failures"
                 break
-            may_push = config.push and pushes < config.max_pushes
+            may_push = config.push and "edge" in config.types and pushes < config.max_pushes
             row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)),
                                                          allow_push=may_push)
             attempts.append(row)

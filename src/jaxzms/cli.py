@@ -497,7 +497,7 @@ def clear(
     max_failures: int = 3, push: bool = True,
     out: Path = Path("out/clear"),
 ) -> None:
-    """Clear a bench: scan, execute the best LoCoMo grasp, take away what was lifted, rescan.
+    """Clear a bench: scan, execute the best grasp (or push), take away what was lifted, rescan.
 
     Every attempt is one grasp trial (the `jaxzms trial` protocol, C MuJoCo) in the world that
     was scanned, with every object free: a grasp may push or topple its neighbours, and the

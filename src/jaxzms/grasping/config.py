@@ -85,8 +85,13 @@ class GraspConfig(locomo.LocomoParams):
         for f in ("num_anchors", "partners", "rotations", "top_k"):
             capacity(f, getattr(self, f))
         at_least("min_separation", self.min_separation)
-        if len(self.bench_y) != 2 or not self.bench_y[0] < self.bench_y[1]:
+        try:
+            low, high = (float(v) for v in self.bench_y)
+        except (TypeError, ValueError):
+            raise ValueError(f"bench_y must be two numbers (low, high), got {self.bench_y!r}") from None
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
             raise ValueError(f"bench_y must be (low, high) with low < high, got {self.bench_y!r}")
+        object.__setattr__(self, "bench_y", (low, high))  # hashable: the kernels' static argument
         if len(self.weights) != 2 or min(self.weights) < 0 or abs(sum(self.weights) - 1) > 1e-6:
             raise ValueError(f"weights must be two numbers >= 0 summing to 1, got {self.weights!r}")
 

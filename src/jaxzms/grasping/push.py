@@ -17,10 +17,10 @@ perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
   - it moves along the direction until the cluster's outermost point is `overhang` past the
     edge: `OVERHANG`, or less where the cluster's centre would come within `KEEP_ON` of the
     edge (so it does not tip off), and no plan where that is under `MIN_OVERHANG`;
-  - a direction is refused when another cluster's points lie where the fingers come down or
-    in the corridor the fingers and the palm sweep, or the push or the grasp at the edge
-    after it would leave the gripper's reach (`REACH`, from the base's axis; the grasp types
-    that stay inside the clutter region do not test it).
+  - a direction is refused when another cluster's points lie where the fingers come down, in
+    the corridor the fingers and the palm sweep, or in the pushed part's own footprint swept
+    as far (a neighbour would be shoved ahead, maybe off the bench), or the push or the edge
+    grasp after it would leave the gripper's reach (`REACH`).
 
 Among the feasible plans the shortest push wins. The physics of the push is
 `jaxzms.sim.pushing.run_push`.
@@ -63,7 +63,13 @@ CORRIDOR_MARGIN = 0.01
 """Other objects' points this close to the swept fingers or palm refuse the direction, m."""
 
 REACH = 0.85
-"""Largest horizontal distance of the gripper from the base's axis (the UR5's reach), m."""
+"""Largest horizontal distance of a push's path and of the edge grasp's centre from the base's
+axis (the UR5's reach), m. Only these two test it, at the gripper's centre (a horizontal edge
+grasp puts the wrist some 0.15 m further out); the trials' gripper floats, and no grasp type
+checks the arm's kinematics (the clutter region's far corners are beyond a UR5's reach too)."""
+
+EDGE_GAP = 0.005
+"""The `edge` grasp's finger tips stop this far outside the bench's edge, m."""
 
 DIRECTIONS = (0.0, math.radians(30.0), -math.radians(30.0))
 """Push directions: these turns off each side edge's outward normal, rad."""
@@ -134,10 +140,12 @@ def push_frame(direction: np.ndarray) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-def _corridor_clear(others: np.ndarray, start: np.ndarray, d: np.ndarray, distance: float,
-                    config: GraspConfig) -> bool:
-    """No point of `others` where the open fingers come down at `start` or in the corridor the
-    fingers and the palm sweep along `d` for `distance`."""
+def _corridor_clear(others: np.ndarray, obj: np.ndarray, start: np.ndarray, d: np.ndarray,
+                    distance: float, config: GraspConfig) -> bool:
+    """No point of `others` where the open fingers come down at `start`, in the corridor the
+    fingers and the palm sweep along `d` for `distance`, or in the footprint of the pushed
+    part `obj` swept along `d` as far (it would shove a neighbour ahead of it, maybe off the
+    bench)."""
     if not len(others):
         return True
     g = config.gripper
@@ -145,20 +153,38 @@ def _corridor_clear(others: np.ndarray, start: np.ndarray, d: np.ndarray, distan
     rel = others - start
     s = rel @ d  # along the push
     t = rel @ lat
-    half_fingers = g.stroke / 2 + g.finger_thickness + CORRIDOR_MARGIN
-    half_palm = g.palm_size[0] / 2 + CORRIDOR_MARGIN
-    palm_z = config.bench_z + TIP_HEIGHT + g.pad_height + g.finger_length - CORRIDOR_MARGIN
-    span = (s >= -g.pad_width / 2 - CORRIDOR_MARGIN) & (s <= distance + g.pad_width / 2 + CORRIDOR_MARGIN)
-    under_palm = np.abs(t) <= half_palm
-    fingers = np.abs(t) <= half_fingers
-    return not np.any(span & (fingers | (under_palm & (others[:, 2] >= palm_z))))
+    m = CORRIDOR_MARGIN
+    half_fingers = g.stroke / 2 + g.finger_thickness + m
+    palm_z = config.bench_z + TIP_HEIGHT + g.pad_height / 2 + g.finger_length - m  # the palm's underside
+    fingers = ((s >= -g.pad_width / 2 - m) & (s <= distance + g.pad_width / 2 + m)
+               & (np.abs(t) <= half_fingers))
+    palm = ((s >= -g.palm_size[1] / 2 - m) & (s <= distance + g.palm_size[1] / 2 + m)
+            & (np.abs(t) <= g.palm_size[0] / 2 + m) & (others[:, 2] >= palm_z))
+    po, to = (obj - start) @ d, (obj - start) @ lat  # the part's own swept footprint
+    part = ((s >= po.min() - m) & (s <= po.max() + distance + m) & (t >= to.min() - m) & (t <= to.max() + m))
+    return not np.any(fingers | palm | part)
+
+
+def edge_grasp_centre(x: float, side: int, config: GraspConfig) -> np.ndarray:
+    """(2,) xy of the `edge` type's grasp centre at x along the side edge `side` (+1: bench_y[1]):
+    the pads from `EDGE_GAP` outside the edge outward."""
+    edge_y = config.bench_y[1] if side > 0 else config.bench_y[0]
+    return np.array([x, edge_y + side * (EDGE_GAP + config.gripper.pad_height / 2)])
+
+
+def within_reach(*xy) -> bool:
+    """Every (2,) point within `REACH` of the base's axis."""
+    return all(np.hypot(*np.asarray(p, float)[:2]) <= REACH for p in xy)
 
 
 def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
     """The shortest feasible push of a cluster of `cloud` ((N, 3), base_link) to a side edge,
     or None (see the module docstring)."""
-    pts = np.asarray(cloud, np.float64).reshape(-1, 3)
-    if not len(pts) or not np.all(np.isfinite(pts)):
+    pts = np.asarray(cloud, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"plan_push needs an (N, 3) cloud, got shape {pts.shape}")
+    pts = pts[np.all(np.isfinite(pts), axis=1)]  # as the ranking does: non-finite rows dropped
+    if not len(pts):
         return None
     g = config.gripper
     label = clusters(pts)
@@ -189,10 +215,10 @@ def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
                 start = centroid + (rear - START_GAP - g.pad_width / 2) * d
                 start[2] = config.bench_z + TIP_HEIGHT + g.pad_height / 2
                 end = start + distance * d
-                grasp_at = np.array([(centroid + distance * d)[0], edge_y])  # where `edge` will grasp
-                if max(np.hypot(*start[:2]), np.hypot(*end[:2]), np.hypot(*grasp_at)) > REACH:
+                grasp_at = edge_grasp_centre((centroid + (distance - START_GAP) * d)[0], side, config)
+                if not within_reach(start, end, grasp_at):
                     continue
-                if not _corridor_clear(others, start, d, distance, config):
+                if not _corridor_clear(others, obj, start, d, distance, config):
                     continue
                 if best is None or distance < best.distance:
                     best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine,
@@ -202,6 +228,6 @@ def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
 
 __all__ = [
     "CORRIDOR_MARGIN", "DIRECTIONS", "KEEP_ON", "LINK", "MIN_HEIGHT", "MIN_OVERHANG", "MIN_POINTS",
-    "OVERHANG",
+    "OVERHANG", "EDGE_GAP", "edge_grasp_centre", "within_reach",
     "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
 ]

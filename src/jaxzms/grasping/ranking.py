@@ -46,7 +46,8 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
       obstacles: (K, 3) more points the fingers and the palm must not sweep through, beside
         the cloud: the unknown space of `sensing.unknown_space` (no view saw it free). A
         candidate that meets only these is rejected as `unknown_space`. They are tested on the
-        best-ranked candidates lazily, whatever `exhaustive` says.
+        best-ranked candidates lazily, whatever `exhaustive` says (unless the type tested
+        them itself: `Candidates.obstacles_tested`, as `edge` does).
 
     Returns:
       GraspSet, best first.

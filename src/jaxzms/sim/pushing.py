@@ -41,8 +41,8 @@ class PushConfig:
 
     def __post_init__(self):
         for f in ("rise", "descend_speed", "speed", "hold"):
-            if not getattr(self, f) > 0:
-                raise ValueError(f"PushConfig.{f} must be > 0, got {getattr(self, f)!r}")
+            if not (math.isfinite(getattr(self, f)) and getattr(self, f) > 0):
+                raise ValueError(f"PushConfig.{f} must be finite and > 0, got {getattr(self, f)!r}")
 
 
 class PushResult(NamedTuple):

@@ -66,8 +66,8 @@ BENCH_TOP_Z = float(BENCH_CENTRE[2] + BENCH_HALF[2])
 """World height of the bench top, metres."""
 FLOOR_HALF = 4.0
 """Half size of the floor plane at world z = 0 under the bench, metres: the views' rays past
-the bench's edges return it, so the space beyond an edge is seen free (as a room's floor lets
-a real camera see it); the clouds' z crop drops its points."""
+the bench's edges return it, so the space beyond an edge is seen free where it lies in a view's
+frustum (as a room's floor lets a real camera see it); the clouds' z crop drops its points."""
 SINGLE_OBJECT_XY = (0.4, 0.0)  # world
 CLUTTER_REGION = ((0.3, 0.8), (-0.4, 0.4))  # world x, y
 BENCH_XY = tuple((float(c - h), float(c + h)) for c, h in zip(BENCH_CENTRE[:2], BENCH_HALF[:2]))

@@ -25,8 +25,8 @@ Tilt does not apply (the approach is horizontal by design); the bench test is th
 and the unknown space, less two kinds of unknown voxel:
   - beyond the bench's side edges and under no sensed point: the workcell is known to be free
     beside the bench (as its bench is known), so an unseen part there could only overhang from
-    the bench, under a sensed top; the views, aimed at the bench, leave most of that space
-    outside their frusta;
+    the bench, under a sensed top. (The floor lets the views see that space free where it
+    lies in their frusta; aimed at the bench, they leave much of it outside them.)
   - in the grasped part's own shadow (under its sensed top: the part itself, on the bench
     plane). C_1, C_2 are 0; contacts are (points under the upper
 pad, 0: the lower pad's are not seen).
@@ -45,8 +45,8 @@ from jaxzms.grasping.files import gripper_boxes
 from jaxzms.grasping.protocol import Candidates, GraspType, SensedScene
 from jaxzms.kernels.locomo import Reject
 
-EDGE_GAP = 0.005
-"""The finger tips stop this far outside the bench's edge, m."""
+EDGE_GAP = push.EDGE_GAP
+"""The finger tips stop this far outside the bench's edge, m (`push.EDGE_GAP`)."""
 
 MIN_BITE = 0.008
 """Least overhang under the pads, m."""
@@ -115,12 +115,12 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
             top = pts[win, 2].max() if count else config.bench_z
             width = top - config.bench_z
             bite = (min(s[win].max(), EDGE_GAP + g.pad_height) - EDGE_GAP) if count else 0.0
-            centre = np.array([xa, edge + side * (EDGE_GAP + g.pad_height / 2), config.bench_z + width / 2])
+            centre = np.array([*push.edge_grasp_centre(xa, side, config), config.bench_z + width / 2])
             cluster = int(np.bincount(label[win]).argmax()) if count else -1
             if (count >= params.min_contacts and len(np.unique(label[win])) == 1
                     and top - pts[win, 2].min() <= FLAT_TOLERANCE and bite >= MIN_BITE
                     and g.min_width <= width <= g.stroke - 2 * config.open_margin
-                    and np.hypot(*centre[:2]) <= push.REACH):
+                    and push.within_reach(centre)):
                 reason = 0 if clears_bench(centre, rot, config, side) else int(Reject.BENCH)
             xc = pts[label == cluster, 0].mean() if cluster >= 0 else xa
             score = np.exp(-abs(xa - xc) / CENTRE_SCALE) * bite / (bite + BITE_SCALE)
@@ -136,20 +136,20 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
                        reason=reason, contact=np.zeros((m, 2)), contacts=contacts, pose_tested=True,
                        extra=params)
     ok = np.flatnonzero(reason == 0)
-    if len(ok):
-        unknown = None
-        if scene.unknown is not None and len(scene.unknown):
-            unknown = np.asarray(scene.unknown, np.float64)
-            spacing = _spacing(unknown)
-            beyond = (unknown[:, 1] > config.bench_y[1]) | (unknown[:, 1] < config.bench_y[0])
-            unknown = unknown[~beyond | own_shadow(unknown, pts, spacing)]  # the workcell's free space
-            for k in {rows[i][6] for i in ok}:  # each grasped part's own shadow is the part
-                unknown = unknown[~own_shadow(unknown, pts[label == k], spacing)]
-        cloud = np.asarray(scene.cloud, np.float32)
+    cloud = np.asarray(scene.cloud, np.float32)
+    unknown = None
+    if len(ok) and scene.unknown is not None and len(scene.unknown):
+        unknown = np.asarray(scene.unknown, np.float64)
+        spacing = _spacing(unknown)
+        beyond = (unknown[:, 1] > config.bench_y[1]) | (unknown[:, 1] < config.bench_y[0])
+        unknown = unknown[~beyond | own_shadow(unknown, pts, spacing)]  # the workcell's free space
+    for k in {rows[i][6] for i in ok}:  # each part's candidates, less that part's own shadow
+        mine = ok[[rows[i][6] == k for i in ok]]
+        obs = None if unknown is None else unknown[~own_shadow(unknown, pts[label == k], spacing)]
         code = collider(cands, cloud, np.asarray(scene.valid, bool), params,
-                        None if unknown is None or not len(unknown) else unknown.astype(np.float32))(ok)
-        reason[ok] = np.where(code > 0, code, 0)
-        score = np.where(reason == 0, score, 0.0)
+                        None if obs is None or not len(obs) else obs.astype(np.float32))(mine)
+        reason[mine] = np.where(code > 0, code, 0)
+    score = np.where(reason == 0, score, 0.0)
     return cands._replace(valid=reason == 0, reason=reason, score=score, collision_tested=True,
                           obstacles_tested=True, rank_s=time.perf_counter() - t0)
 
