@@ -285,3 +285,17 @@ def test_a_brush_on_the_approach_that_still_holds_is_a_success():
     lift_end = tr.schedule(FAST).end("lift")
     assert _verdict(touch_at=s_app - 2, push=0.015, held_until=lift_end - 3).failure.tolist() == ["collision"]
     assert _verdict(touch_at=None, push=0.0, held_until=lift_end - 3).failure.tolist() == ["slip"]
+
+
+def test_the_library_decompositions_are_shipped_and_match_the_meshes():
+    """scenes/convex holds each library mesh's decomposition under its current name (a mesh
+    changed without `python scenes/make_objects.py` fails here), so a fresh clone reads them
+    instead of running CoACD for minutes."""
+    from jaxzms.sim import meshes, physics_objects
+
+    for name in meshes.OBJECTS:
+        path = scn.object_dir() / f"{name}.obj"
+        shipped = physics_objects.SHIPPED_DIR / physics_objects.cache_name(path)
+        assert shipped.is_file(), f"{name}: run python scenes/make_objects.py"
+        with np.load(shipped) as z:
+            assert int(z["count"]) >= 1 and all(z[f"part_{k}"].shape[1] == 3 for k in range(int(z["count"])))

@@ -190,6 +190,12 @@ def coacd_available() -> bool:
     return True
 
 
+SHIPPED_DIR = Path(__file__).resolve().parents[3] / "scenes" / "convex"
+"""Decompositions of the repository's own meshes (scenes/objects) at the default settings,
+shipped so that a fresh clone does not spend minutes in CoACD (the bowl alone takes 75 s on 2
+cores); read after the cache folder, never written but by `scenes/make_objects.py`."""
+
+
 def _cache_dir(physics: ObjectPhysics) -> Path:
     if physics.cache_dir is not None:
         return Path(physics.cache_dir)
@@ -207,24 +213,34 @@ def _coacd(vertices, faces, physics: ObjectPhysics) -> list[np.ndarray]:
     return [np.asarray(p[0], float) for p in parts]
 
 
+def cache_name(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> str:
+    """The file name of a mesh's decomposition in a cache folder: its bytes' SHA-256 and the
+    settings."""
+    method = physics.decomposition
+    use_coacd = method == "coacd" or (method == "auto" and coacd_available())
+    settings = {"method": method if method == "hull" else ("coacd" if use_coacd else "hull-fallback"),
+                "threshold": physics.coacd_threshold, "max_parts": physics.max_parts, "version": 1}
+    data = Path(mesh_file).read_bytes()
+    return hashlib.sha256(data + json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24] + ".npz"
+
+
 def convex_parts(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> list[np.ndarray]:
     """Convex collision parts of a mesh: a list of (Vk, 3) vertex arrays (each used as its hull).
 
-    Cached in `physics`' cache folder under the file's SHA-256 and the settings.
+    Cached in `physics`' cache folder under `cache_name` (and read from `SHIPPED_DIR` when it
+    holds them).
     """
     path = Path(mesh_file)
-    data = path.read_bytes()
     method = physics.decomposition
     if method == "coacd" and not coacd_available():
         raise ImportError("decomposition='coacd' needs coacd: pip install 'jaxzms[coacd]'")
     use_coacd = method == "coacd" or (method == "auto" and coacd_available())
-    settings = {"method": method if method == "hull" else ("coacd" if use_coacd else "hull-fallback"),
-                "threshold": physics.coacd_threshold, "max_parts": physics.max_parts, "version": 1}
-    key = hashlib.sha256(data + json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24]
-    cache = _cache_dir(physics) / f"{key}.npz"
-    if cache.is_file():
-        with np.load(cache) as z:
-            return [z[f"part_{k}"] for k in range(int(z["count"]))]
+    key = cache_name(path, physics)
+    cache = _cache_dir(physics) / key
+    for found in (cache, SHIPPED_DIR / key):
+        if found.is_file():
+            with np.load(found) as z:
+                return [z[f"part_{k}"] for k in range(int(z["count"]))]
     v, f = meshes.load_mesh(path)
     if method == "hull":
         parts = [v]
@@ -283,5 +299,5 @@ def add_object(spec: mujoco.MjSpec, name: str, mesh_file, pos, quat, *, density:
 
 __all__ = [
     "CONVEX_RATIO", "DEFAULT_DENSITY", "DENSITY", "MassProperties", "ObjectPhysics", "add_object",
-    "coacd_available", "components", "convex_parts", "mass_properties"
+    "SHIPPED_DIR", "cache_name", "coacd_available", "components", "convex_parts", "mass_properties"
 ]
