@@ -123,7 +123,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
     args = ap.parse_args(argv)
     files = object_set(args.set)
-    rows = []
+    rows, fresh = [], 0  # fresh: rounds run by this process
     try:
         shard, shards = (int(v) for v in args.shard.split("/"))
         assert 0 <= shard < shards
@@ -144,7 +144,8 @@ def main(argv=None) -> None:
         said = row.get("error") or (f"{row['cleared']}/{row['objects']} cleared, "
                                     f"success {row['success_rate']}")
         print(f"{layout} seed {seed}: {said}", flush=True)
-        if not done and len(rows) % 4 == 0:  # compiled programs pile up until LLVM runs out of room
+        fresh += not done
+        if not done and fresh % 3 == 0:  # compiled programs pile up until LLVM runs out of room
             jax.clear_caches()
     text = table(rows, args.set)
     with atomic_open(args.out / f"clutter_benchmark_{args.set}.md", "w") as f:
