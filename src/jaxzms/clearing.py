@@ -8,7 +8,7 @@ least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off t
 The survivors are settled again (`worlds.settle_mujoco`) before the next scan, so every scan sees
 a world at rest.
 
-Where no grasp type finds a feasible grasp, the run pushes (`ClearingConfig.push`, with the
+Where no grasp type has a feasible grasp left untried, the run pushes (`ClearingConfig.push`, with the
 `edge` type among `types`): a part no grasp takes where it lies is slid to the bench's side
 edge (`grasping.push`, planned on the sensed cloud; `sim.pushing`, executed by the same gripper
 in the same world) and the next scan finds the overhang, which the `edge` type grasps. A push
@@ -67,9 +67,9 @@ class ClearingConfig:
       ranker: the ranker (registry name) that orders each type's candidates.
       trial: the grasp trial's protocol and physics.
       settle: how the survivors come to rest between attempts.
-      push: push a part to the bench's edge where no type finds a feasible grasp
-        (`grasping.push`); only with `edge` among the types, which grasps what a push leaves
-        overhanging.
+      push: push a part to the bench's edge where no type has a feasible grasp left untried
+        (`grasping.push`; the grasps that failed are not tried again after it); only with
+        `edge` among the types, which grasps what a push leaves overhanging.
       max_pushes: pushes in a row (with no grasp between) before the run stops as no_grasp.
       pushing: the push's script (`sim.pushing.PushConfig`).
     """
@@ -218,24 +218,21 @@ def best_untried(grasps, avoid) -> int | None:
 
 
 def ranked(cloud, config: ClearingConfig, avoid, views=None):
-    """(grasps, index of the one to execute or None, whether any type found a feasible grasp
-    at all): the best untried grasp of the first grasp type (`config.types`, in order) that has
-    one; with the scan's `views`, candidates sweeping space no view saw free are rejected
-    (`grasping.unknown_space`)."""
+    """(grasps, index of the one to execute or None): the best untried grasp of the first grasp
+    type (`config.types`, in order) that has one; with the scan's `views`, candidates sweeping
+    space no view saw free are rejected (`grasping.unknown_space`)."""
     unknown = None
     if views is not None:
         cc = config.cloud
         unknown = unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config.grasps,
                                 depth_min=cc.depth_min, depth_max=cc.depth_max)
-    found = False
     for name in config.types:
         grasps = rank_grasps(np.asarray(cloud), config.grasps, grasp_type=name, ranker=config.ranker,
                              obstacles=unknown)
-        found |= bool(len(grasps.score))
         pick = best_untried(grasps, avoid) if len(grasps.score) else None
         if pick is not None:
-            return grasps, pick, True
-    return grasps, None, found
+            return grasps, pick
+    return grasps, None
 
 
 def split_after(scene: scn.Scene, final_pose: np.ndarray) -> tuple[list, list]:
@@ -281,12 +278,11 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
     if len(cloud) < MIN_CLOUD_POINTS:  # what is left lies outside the views or the crops
         warnings.warn(f"the scan kept {len(cloud)} points of the {n} objects left (outside every view "
                       "or the cloud's crops): stopping as no_grasp", stacklevel=2)
-        pick, found = None, False
+        pick = None
     else:
-        grasps, pick, found = ranked(cloud, config, avoid, views)
+        grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
-    # A push only where no type has a feasible grasp (not where those it has all failed).
-    if pick is None and not found and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
+    if pick is None and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
         pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1)
         if pushed is not None:
             row, nxt, gone, start = pushed
@@ -332,8 +328,8 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
             attempts.append(row)
             cleared += got
             lost += gone
-            if row.failure == PUSH:  # the world changed; not a grasp, not a failure
-                pushes, avoid = pushes + 1, []
+            if row.failure == PUSH:  # not a grasp, not a failure; the grasps that failed still stand
+                pushes += 1
             else:
                 pushes = 0
                 failures = 0 if got else failures + 1
