@@ -79,8 +79,9 @@ def _samples(seconds: float, config: TrialConfig) -> int:
     return max(1, math.ceil(seconds / config.sample_dt - 1e-9))
 
 
-def _minjerk(s):
-    """Minimum-jerk profile 0 -> 1 over s in [0, 1] (peak speed 1.875 x the mean)."""
+def minjerk(s):
+    """Minimum-jerk profile 0 -> 1 over s in [0, 1] (peak speed 1.875 x the mean): the trials' and
+    the pushes' moves."""
     s = np.clip(s, 0.0, 1.0)
     return s ** 3 * (10 - 15 * s + 6 * s * s)
 
@@ -132,7 +133,7 @@ def trajectory(position, rotation, config: TrialConfig, sched: Schedule | None =
 
     def seg(phase, start, dur):
         t0 = ph[phase][0] + start
-        return _minjerk((t - t0) / dur) if dur > 0 else (t >= t0).astype(float)
+        return minjerk((t - t0) / dur) if dur > 0 else (t >= t0).astype(float)
 
     s = seg("approach", 0.0, config.pregrasp_distance / config.approach_speed)
     out += s[:, None] * (pos - pre)[None]
@@ -538,6 +539,6 @@ def agreement(a: TrialResults, b: TrialResults) -> float:
 
 __all__ = [
     "Contacts", "FAILURES", "MINJERK_PEAK", "Outcome", "PART_NAMES", "ROTATION_TOLERANCE", "Schedule",
-    "TrialResults", "agreement", "check_rotations", "classify", "first_contacts", "initial_qpos",
+    "TrialResults", "agreement", "check_rotations", "classify", "first_contacts", "initial_qpos", "minjerk",
     "nearest_object", "part_name", "perturb", "run_trials", "sample_contacts", "schedule", "trajectory"
 ]

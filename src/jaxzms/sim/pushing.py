@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxzms.sim import scene as scn
+from jaxzms.sim.execution import minjerk
 from jaxzms.sim.rollouts import simulate
 from jaxzms.sim.trial_world import TrialConfig, TrialModel, build
 from jaxzms.transforms import matrix_to_quat
@@ -62,11 +63,6 @@ class PushResult(NamedTuple):
     wall_s: float
 
 
-def _minjerk(s):
-    s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s * s)
-
-
 def push_trajectory(start, direction, distance: float, config: TrialConfig, push: PushConfig = PushConfig()):
     """Mocap positions (nstep, 3) of the push (see the module docstring), world, and the step
     count of each phase (settle, down, push, up, hold)."""
@@ -80,7 +76,7 @@ def push_trajectory(start, direction, distance: float, config: TrialConfig, push
     begin = ends - np.asarray(steps)
 
     def seg(k):
-        return _minjerk((t - begin[k]) / steps[k])[:, None]
+        return minjerk((t - begin[k]) / steps[k])[:, None]
 
     start = np.asarray(start, float)
     up = np.array([0.0, 0.0, push.rise])
