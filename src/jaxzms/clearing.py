@@ -172,16 +172,10 @@ def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: fl
     mesh centre off the bench; the survivors at their final poses)."""
     final = results.object_pose[0, -1]  # (n, 7) world
     target, success = int(results.target[0]), bool(results.success[0])
-    lifted, lost, kept = [], [], []
-    for k, obj in enumerate(scene.objects):
-        moved = worlds.settled_object(obj, final[k])
-        end = mesh_centre(moved)
-        if (k == target and success) or end[2] - mesh_centre(obj)[2] >= min_lift:
-            lifted.append(k)
-        elif not on_bench(end):
-            lost.append(k)
-        else:
-            kept.append(moved)
+    lifted = [k for k, obj in enumerate(scene.objects)
+              if (k == target and success)
+              or mesh_centre(worlds.settled_object(obj, final[k]))[2] - mesh_centre(obj)[2] >= min_lift]
+    lost, kept = split_after(scene, final, skip=lifted)
     return lifted, lost, kept
 
 
@@ -235,10 +229,13 @@ def ranked(cloud, config: ClearingConfig, avoid, views=None):
     return grasps, None
 
 
-def split_after(scene: scn.Scene, final_pose: np.ndarray) -> tuple[list, list]:
-    """(indices lost: mesh centre off the bench; the others moved to `final_pose` (n, 7))."""
+def split_after(scene: scn.Scene, final_pose: np.ndarray, skip=()) -> tuple[list, list]:
+    """(indices lost: mesh centre off the bench; the others moved to `final_pose` (n, 7)),
+    objects whose index is in `skip` (those lifted) left out of both."""
     lost, kept = [], []
     for k, obj in enumerate(scene.objects):
+        if k in skip:
+            continue
         moved = worlds.settled_object(obj, final_pose[k])
         (kept.append(moved) if on_bench(mesh_centre(moved)) else lost.append(k))
     return lost, kept
@@ -275,14 +272,15 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
     views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
     t1 = time.perf_counter()
     n = len(scene.objects)
-    if len(cloud) < MIN_CLOUD_POINTS:  # what is left lies outside the views or the crops
+    empty = len(cloud) < MIN_CLOUD_POINTS
+    if empty:  # what is left lies outside the views or the crops
         warnings.warn(f"the scan kept {len(cloud)} points of the {n} objects left (outside every view "
                       "or the cloud's crops): stopping as no_grasp", stacklevel=2)
         pick = None
     else:
         grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
-    if pick is None and allow_push and len(cloud) >= MIN_CLOUD_POINTS:
+    if pick is None and allow_push and not empty:
         pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1)
         if pushed is not None:
             row, nxt, gone, start = pushed

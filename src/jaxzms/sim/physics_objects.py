@@ -213,12 +213,17 @@ def _coacd(vertices, faces, physics: ObjectPhysics) -> list[np.ndarray]:
     return [np.asarray(p[0], float) for p in parts]
 
 
+def _uses_coacd(physics: ObjectPhysics) -> bool:
+    return physics.decomposition == "coacd" or (physics.decomposition == "auto" and coacd_available())
+
+
 def cache_name(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> str:
     """The file name of a mesh's decomposition in a cache folder: its bytes' SHA-256 and the
     settings."""
     method = physics.decomposition
-    use_coacd = method == "coacd" or (method == "auto" and coacd_available())
-    settings = {"method": method if method == "hull" else ("coacd" if use_coacd else "hull-fallback"),
+    if method != "hull":
+        method = "coacd" if _uses_coacd(physics) else "hull-fallback"
+    settings = {"method": method,
                 "threshold": physics.coacd_threshold, "max_parts": physics.max_parts, "version": 1}
     data = Path(mesh_file).read_bytes()
     return hashlib.sha256(data + json.dumps(settings, sort_keys=True).encode()).hexdigest()[:24] + ".npz"
@@ -234,7 +239,7 @@ def convex_parts(mesh_file, physics: ObjectPhysics = ObjectPhysics()) -> list[np
     method = physics.decomposition
     if method == "coacd" and not coacd_available():
         raise ImportError("decomposition='coacd' needs coacd: pip install 'jaxzms[coacd]'")
-    use_coacd = method == "coacd" or (method == "auto" and coacd_available())
+    use_coacd = _uses_coacd(physics)
     key = cache_name(path, physics)
     cache = _cache_dir(physics) / key
     for found in (cache, SHIPPED_DIR / key):

@@ -64,8 +64,7 @@ class PushResult(NamedTuple):
 
 
 def push_trajectory(start, direction, distance: float, config: TrialConfig, push: PushConfig = PushConfig()):
-    """Mocap positions (nstep, 3) of the push (see the module docstring), world, and the step
-    count of each phase (settle, down, push, up, hold)."""
+    """Mocap positions (nstep, 3) of the push (see the module docstring), world."""
     dt, sps = config.timestep, config.steps_per_sample
     phases = [config.settle_time, push.rise / push.descend_speed, distance / push.speed,
               push.rise / push.descend_speed, push.hold]
@@ -81,8 +80,7 @@ def push_trajectory(start, direction, distance: float, config: TrialConfig, push
     start = np.asarray(start, float)
     up = np.array([0.0, 0.0, push.rise])
     d = np.asarray(direction, float) * distance
-    pos = start + up - seg(1) * up + seg(2) * d + seg(3) * up
-    return pos, steps
+    return start + up - seg(1) * up + seg(2) * d + seg(3) * up
 
 
 def run_push(scene: scn.Scene, plan, config: TrialConfig = TrialConfig(), push: PushConfig = PushConfig(),
@@ -91,9 +89,9 @@ def run_push(scene: scn.Scene, plan, config: TrialConfig = TrialConfig(), push: 
     tm = model or build(scene, config)
     m = tm.model
     start_w = np.asarray(plan.start, float) + scn.BASE_IN_WORLD
-    pos, _ = push_trajectory(start_w, plan.direction, plan.distance, config, push)
+    pos = push_trajectory(start_w, plan.direction, plan.distance, config, push)
     quat = np.repeat(matrix_to_quat(np.asarray(plan.rotation, float))[None], len(pos), 0)
-    travel = config.gripper.stroke / 2 if getattr(plan, "closed", False) else 0.0
+    travel = config.gripper.stroke / 2 if plan.closed else 0.0
     ctrl = np.full((len(pos), m.nu), travel)  # the fork (0: open) or closed fingers
     q0 = m.qpos0.copy()
     a = tm.gripper_qpos
