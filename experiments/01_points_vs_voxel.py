@@ -18,7 +18,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms import Intrinsics, pipeline  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms.cloud import pipeline
 from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 LEAVES_MM = [0.5, 1, 2, 4, 5, 7]

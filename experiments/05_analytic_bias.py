@@ -15,7 +15,7 @@ import numpy as np
 from _common import RESULTS
 
 import jaxzms
-from jaxzms import shapes
+from jaxzms.cloud import shapes
 
 LEAVES = [0.0005, 0.001, 0.002, 0.004, 0.007]
 RADII = [0.002, 0.004, 0.008, 0.016, 0.032]

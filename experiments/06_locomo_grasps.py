@@ -1,7 +1,7 @@
 """LoCoMo grasp ranking on scanned scenes (the step the thesis left for later): time and top grasps.
 
 Each scene is scanned (thesis poses, 640 x 480, 1 mm assembly voxel, as `jaxzms scan`), then
-`jaxzms.grasp.rank_grasps` voxelises it to 4 mm, computes ZMS (rho 16 mm) and normals, and ranks
+`jaxzms.grasping.rank_grasps` voxelises it to 4 mm, computes ZMS (rho 16 mm) and normals, and ranks
 antipodal candidates for a Robotiq 2F-85. Time: the first call (compile included) and the median
 of warm calls of the whole ranking (voxel grid, ZMS, normals, candidates, scores, top-k).
 
@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import RESULTS, named_cloud, save_results  # noqa: E402
 
-from jaxzms import grasp  # noqa: E402
+from jaxzms import grasping as grasp  # noqa: E402
 
 
 def draw_boxes(ax, gs, gripper, k, colour):

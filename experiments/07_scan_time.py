@@ -17,7 +17,8 @@ import time
 import jax
 from _common import save_results
 
-from jaxzms import Intrinsics, pipeline
+from jaxzms import Intrinsics
+from jaxzms.cloud import pipeline
 from jaxzms.sim import scan, scene_registry
 
 LEAVES_MM = [1, 2, 4, 5, 7]

@@ -20,7 +20,8 @@ import numpy as np  # noqa: E402
 from _common import save_results  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from jaxzms import Intrinsics, pipeline  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms.cloud import pipeline
 from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 NOISE = [0.0, 0.04, 0.08, 0.16]

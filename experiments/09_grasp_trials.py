@@ -1,7 +1,7 @@
 """Grasp trials: LoCoMo's top grasps executed in MuJoCo (C rollout), success by rank; MJX check.
 
 Each scene is scanned (thesis poses, 640 x 480, 1 mm assembly voxel), ranked by LoCoMo for a
-Robotiq 2F-85 (`jaxzms.grasp.rank_grasps`, top-k with 1 cm separation; the big bowl with its
+Robotiq 2F-85 (`jaxzms.grasping.rank_grasps`, top-k with 1 cm separation; the big bowl with its
 rim settings), and each of the top-k grasps is tried `--trials` times with the default
 `TrialConfig` protocol (trial 0 nominal, the others with +-2 mm / 2 degree pose noise).
 Throughput: trials per minute of the C rollout (physics wall time) on every core and on one
@@ -24,9 +24,10 @@ import jax
 import numpy as np
 from _common import RESULTS, named_cloud, save_results  # noqa: E402
 
-from jaxzms import grasp, grasp_trials  # noqa: E402
+from jaxzms import grasping as grasp  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
+from jaxzms.tasks import trials as grasp_trials
 
 PER_SCENE = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06)."""

@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 from _common import named_cloud, save_results  # noqa: E402
 
-from jaxzms import grasp  # noqa: E402
+from jaxzms import grasping as grasp  # noqa: E402
+from jaxzms.common.rotations import axis_angle_to_matrix  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
-from jaxzms.transforms import axis_angle_to_matrix  # noqa: E402
 
 if __name__ == "__main__":
     cfg = tr.TrialConfig()

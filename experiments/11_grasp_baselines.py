@@ -50,7 +50,9 @@ import jax
 import numpy as np
 from _common import RESULTS, save_results  # noqa: E402
 
-from jaxzms import Intrinsics, grasp, pipeline  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms import grasping as grasp
+from jaxzms.cloud import pipeline
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402

@@ -17,9 +17,12 @@ import itertools
 
 from _common import save_results  # noqa: E402
 
-from jaxzms import Intrinsics, grasp, grasp_trials, pipeline  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms import grasping as grasp
+from jaxzms.cloud import pipeline
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan, scene_registry  # noqa: E402
+from jaxzms.tasks import trials as grasp_trials
 
 
 def cloud_of(name: str, near: float, noise_px: float, seed: int = 0):

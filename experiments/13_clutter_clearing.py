@@ -2,7 +2,7 @@
 
 Each world is a settled drop of --objects library objects (`scene_registry.clutter`, seed s). An
 attempt scans it (thesis poses, 640 x 480), ranks LoCoMo grasps on the assembled cloud and
-executes the best one in C MuJoCo with every object free (`jaxzms.clearing`); what was lifted
+executes the best one in C MuJoCo with every object free (`jaxzms.tasks.clearing`); what was lifted
 is taken away, the rest settle again, and the bench is scanned anew, until it is empty or three
 attempts in a row fail. Goal (issue 16): >= 90 % of objects cleared at <= 1.2 attempts each.
 
@@ -21,9 +21,9 @@ import time
 
 from _common import RESULTS, save_results
 
-from jaxzms import clearing
-from jaxzms.gripper import PRESETS
 from jaxzms.sim import scene_registry
+from jaxzms.sim.gripper_specs import PRESETS
+from jaxzms.tasks import clearing
 
 SETS = {"fits-2f85": ["soda_can", "cube", "mug", "drill", "door_handle"], "library": None}
 """Object sets: what a 2F-85 can hold in any resting pose (no flat gear or disk, which lie wider

@@ -29,14 +29,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms import grasp as gr  # noqa: E402
-from jaxzms import grasp_trials as tr  # noqa: E402
-from jaxzms.grasping.refine import RefineConfig, refine_grasps  # noqa: E402
+from jaxzms import grasping as gr  # noqa: E402
+from jaxzms.cloud.pipeline import CloudConfig  # noqa: E402
+from jaxzms.grasping.rerankers.refine import RefineConfig, refine_grasps  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
-from jaxzms.pipeline import CloudConfig  # noqa: E402
 from jaxzms.sim import execution as sim_trials  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
+from jaxzms.tasks import trials as tr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP_K = 5

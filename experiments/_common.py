@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms import Intrinsics, pipeline  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms.cloud import pipeline
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import scan, scene_registry  # noqa: E402
 

@@ -30,9 +30,9 @@ import gpu_peers  # noqa: E402
 from bench_kernels import markdown_table, surface_cloud, timed  # noqa: E402
 
 import jaxzms  # noqa: E402
-from jaxzms import capacity  # noqa: E402
+from jaxzms.cloud import capacity  # noqa: E402
+from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.kernels import cellgrid, neighbours, voxel  # noqa: E402
-from jaxzms.outputs import environment  # noqa: E402
 
 
 def scene_cloud(n: int, seed: int = 0) -> np.ndarray:

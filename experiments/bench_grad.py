@@ -29,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 import jaxzms  # noqa: E402
-from jaxzms import shapes  # noqa: E402
+from jaxzms.cloud import shapes  # noqa: E402
 from jaxzms.kernels import neighbours  # noqa: E402
 
 
@@ -58,7 +58,7 @@ def grad_rows(sizes, radius: float, repeats: int) -> list[dict]:
     for n in sizes:
         pts = surface_cloud(n)
         w = np.random.default_rng(0).normal(size=pts.shape).astype(np.float32)
-        cap = jaxzms.capacity.cell_capacity_for(pts, radius)
+        cap = jaxzms.cloud.capacity.cell_capacity_for(pts, radius)
 
         def zms_loss(p):
             return jnp.sum(jaxzms.zero_moment_shift(p, radius, cell_capacity=cap).shift * w)
@@ -85,11 +85,11 @@ t0 = time.perf_counter()
 import jaxzms
 t1 = time.perf_counter()
 {cache}
-pts = jaxzms.shapes.sphere(5000, 0.05, seed=0)
+pts = jaxzms.cloud.shapes.sphere(5000, 0.05, seed=0)
 t2 = time.perf_counter()
 jaxzms.zms(pts, 0.008)
 t3 = time.perf_counter()
-jaxzms.zms(jaxzms.shapes.sphere(5100, 0.05, seed=1), 0.008)
+jaxzms.zms(jaxzms.cloud.shapes.sphere(5100, 0.05, seed=1), 0.008)
 t4 = time.perf_counter()
 print(t1 - t0, t3 - t2, t4 - t3)
 """

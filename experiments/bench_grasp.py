@@ -13,7 +13,7 @@ import jax
 import numpy as np
 from _common import named_cloud
 
-from jaxzms import grasp
+from jaxzms import grasping as grasp
 
 cfg = grasp.GraspConfig()
 t0 = time.perf_counter()

@@ -26,8 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 import jaxzms  # noqa: E402
-from jaxzms import shapes  # noqa: E402
-from jaxzms.outputs import environment  # noqa: E402
+from jaxzms.cloud import shapes  # noqa: E402
+from jaxzms.cloud.outputs import environment  # noqa: E402
 
 
 def surface_cloud(n: int, seed: int = 0) -> np.ndarray:

@@ -23,8 +23,9 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms import Intrinsics, pipeline  # noqa: E402
-from jaxzms.outputs import environment  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms.cloud import pipeline
+from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.sim import scan, scene_registry  # noqa: E402
 
 

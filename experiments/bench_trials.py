@@ -21,8 +21,8 @@ import mujoco
 from _common import named_cloud
 from bench_kernels import markdown_table
 
-from jaxzms import grasp
-from jaxzms.outputs import environment
+from jaxzms import grasping as grasp
+from jaxzms.cloud.outputs import environment
 from jaxzms.sim import execution as tr
 from jaxzms.sim import scene_registry
 

@@ -27,10 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_kernels import markdown_table, surface_cloud, timed  # noqa: E402
 
-from jaxzms import capacity  # noqa: E402
+from jaxzms.cloud import capacity  # noqa: E402
+from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.kernels import cellgrid, neighbours  # noqa: E402
 from jaxzms.kernels.fused_walk import blocked_ball_walk, fused_ball_walk  # noqa: E402
-from jaxzms.outputs import environment  # noqa: E402
 
 
 def main() -> None:

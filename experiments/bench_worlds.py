@@ -30,10 +30,12 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from jaxzms import Intrinsics, pipeline  # noqa: E402
-from jaxzms.outputs import environment  # noqa: E402
+from jaxzms import Intrinsics  # noqa: E402
+from jaxzms.cloud import pipeline
+from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.sim import pool as sim_pool  # noqa: E402
-from jaxzms.sim import render, trajectory, worlds  # noqa: E402
+from jaxzms.sim import render, worlds
+from jaxzms.sim import scan_poses as trajectory
 
 
 def table(caption: str, cols: list[str], rows: list[dict]) -> str:

@@ -18,15 +18,15 @@ ROOT = SRC.parent.parent
 MAX_FUNCTION_LINES = 80
 
 LAYERS = {
-    "kernels": 0, "util": 0, "transforms": 0,
-    "io": 1, "capacity": 1, "shapes": 1,
-    "host": 2, "gripper": 3, "pipeline": 3,
-    "sim": 4, "grasp": 4, "grasping": 4, "outputs": 4,
-    "sweep": 5, "viewer": 5, "replay": 5, "jobs": 5, "grasp_trials": 5, "outcome_sweep": 5, "distributed": 5,
-    "clearing": 5, "verified": 5,
+    "kernels": 0, "common": 0,
+    "io": 1,
+    "cloud": 2,
+    "sim": 3,
+    "grasping": 4,
+    "tasks": 5, "sweeps": 5, "viewer": 5,
     "cli": 6,
 }
-"""Each top-level module or package of jaxzms and its layer: a module imports only its own
+"""Each folder of jaxzms (and the CLI) and its layer: a module imports only its own
 layer or lower ones (the package's __init__ re-exports, so it is exempt)."""
 
 
@@ -163,8 +163,8 @@ def test_cli_defaults_are_the_config_classes_defaults():
     import tyro
 
     from jaxzms import cli
-    from jaxzms.grasp import GraspConfig
-    from jaxzms.pipeline import CloudConfig, ZmsParams
+    from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
+    from jaxzms.grasping import GraspConfig
 
     seen = set()
     for name, fn in cli.SUBCOMMANDS.items():
@@ -185,8 +185,8 @@ def test_cli_defaults_are_the_config_classes_defaults():
 
 def test_trial_defaults_follow_the_grasp_and_gripper_configs():
     from jaxzms import cli
-    from jaxzms.grasp import GraspConfig
-    from jaxzms.sim.gripper_model import GripperPhysics
+    from jaxzms.grasping import GraspConfig
+    from jaxzms.sim.gripper_physics import GripperPhysics
 
     params = inspect.signature(cli.trial).parameters
     assert params["top_k"].default == GraspConfig().top_k
@@ -198,7 +198,7 @@ def test_trial_defaults_follow_the_grasp_and_gripper_configs():
 
 def test_sweep_defaults_follow_the_cloud_config():
     from jaxzms import cli
-    from jaxzms.pipeline import CloudConfig
+    from jaxzms.cloud.pipeline import CloudConfig
 
     params = inspect.signature(cli.sweep).parameters
     assert params["near"].default == (CloudConfig().depth_min,)
@@ -219,7 +219,7 @@ def test_no_module_is_longer_than_the_cap():
 
 def test_the_cli_only_parses_and_prints():
     """Under MAX_CLI_LINES in all, and no computation: no NumPy, no jax.numpy, no kernels but
-    the argument checks (the jobs are library functions: `jaxzms.jobs` and the rest)."""
+    the argument checks (the jobs are library functions: `jaxzms.tasks.jobs` and the rest)."""
     paths = [SRC / m for m in CLI_MODULES]
     assert sum(len(p.read_text().splitlines()) for p in paths) < MAX_CLI_LINES
     wrong = []

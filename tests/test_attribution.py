@@ -7,9 +7,9 @@ import types
 
 import numpy as np
 
-from jaxzms.grasp_trials import CONTACT_PLACES, attribute_first_contacts
+from jaxzms.common.rotations import axis_angle_to_matrix, matrix_to_quat
 from jaxzms.sim.scene import BASE_IN_WORLD
-from jaxzms.transforms import axis_angle_to_matrix, matrix_to_quat
+from jaxzms.tasks.trials import CONTACT_PLACES, attribute_first_contacts
 
 S = 10
 """Samples per trial; the approach starts at sample 4, the contacts come at sample 6."""

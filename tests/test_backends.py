@@ -4,8 +4,9 @@ contact buffers checked after every call: an overflow grows the buffer and rerun
 import numpy as np
 import pytest
 
-from jaxzms import host, shapes
-from jaxzms.capacity import CapacityError
+from jaxzms.cloud import drivers as host
+from jaxzms.cloud import shapes
+from jaxzms.cloud.capacity import CapacityError
 from jaxzms.kernels import neighbours, voxel
 from jaxzms.sim import contact_buffers as cb
 

@@ -116,7 +116,7 @@ def test_normals_grad_matches_float64_differences_of_fixed_balls(rng):
 def test_grad_at_100k_points_runs_in_linear_memory(rng):
     """100 k points (a sphere at rho 4 mm, ~40 per ball): the backward is one more walk of the
     grid, no (N, K) neighbour matrix; it compiles and runs in seconds on 2 CPU cores."""
-    pts = jaxzms.shapes.sphere(100_000, 0.1, seed=rng)
+    pts = jaxzms.cloud.shapes.sphere(100_000, 0.1, seed=rng)
     w = rng.normal(size=pts.shape).astype(np.float32)
 
     def loss(p):  # the normals' backward is the same walk with nine values instead of three
@@ -135,8 +135,8 @@ def test_grad_at_100k_points_runs_in_linear_memory(rng):
 def test_locomo_pose_score_grad_matches_float64_differences(rng):
     """d R / d points through the cloud's ZMS (balls and pad windows held fixed) and d R / d
     rotation through curved pads' ZMS, against float64 central differences of the NumPy score."""
-    from jaxzms.gripper import ROBOTIQ_2F85
     from jaxzms.kernels.locomo import LocomoParams, pose_scores
+    from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
 
     radius, margin = 0.008, 0.0001
     yz = rng.uniform([-0.013, -0.021], [0.013, 0.021], (400, 2))

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import jaxzms
-from jaxzms import capacity, pipeline
-from jaxzms.capacity import Capacities, CapacityError, RunOutcome
+from jaxzms.cloud import capacity, pipeline
+from jaxzms.cloud.capacity import Capacities, CapacityError, RunOutcome
+from jaxzms.common.compile import next_pow2
 from jaxzms.kernels.overflow import Overflow
-from jaxzms.util import next_pow2
 from oracles import ambiguous_balls, brute_zms, neighbour_fullest
 from tolerances import ZMS_ORACLE_ATOL
 

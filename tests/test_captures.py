@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxzms import Intrinsics, cli, io, pipeline
+from jaxzms import Intrinsics, cli, io
+from jaxzms.cloud import pipeline
 from jaxzms.io import captures
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn

@@ -7,9 +7,10 @@ import types
 import numpy as np
 import pytest
 
-from jaxzms import clearing, cli
+from jaxzms import cli
 from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
+from jaxzms.tasks import clearing
 
 
 def _objects(*names_xy):

@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from jaxzms import cli, io, shapes
+from jaxzms import cli, io
+from jaxzms.cloud import shapes
 from oracles import ambiguous_balls, ball_zms
 from tolerances import ZMS_ORACLE_ATOL
 

@@ -9,12 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxzms.gripper import ROBOTIQ_2F85
 from jaxzms.sim import execution as tr
-from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim import meshes, rollouts
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
+from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
 
 WIDTH_TOL = 0.002
 """Pad opening on a held box vs the box's width, m (contact softness and weld sag)."""
@@ -215,7 +215,7 @@ def test_left_handed_rotation_is_refused(box_scene):
 
 
 def test_write_trials(box_results, box_scene, tmp_path):
-    from jaxzms import grasp_trials
+    from jaxzms.tasks import trials as grasp_trials
 
     paths = grasp_trials.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
                                scene=box_scene)
@@ -233,8 +233,8 @@ def test_write_trials(box_results, box_scene, tmp_path):
 
 def test_soda_can_scanned_ranked_and_held():
     """End to end: scan the can, rank by LoCoMo, execute the best grasp with the default protocol."""
-    from jaxzms import pipeline
-    from jaxzms.grasp import GraspConfig, rank_grasps
+    from jaxzms.cloud import pipeline
+    from jaxzms.grasping import GraspConfig, rank_grasps
     from jaxzms.sim import scan as sim_scan
 
     cfg = pipeline.CloudConfig()

@@ -7,11 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from jaxzms import grasp, shapes
-from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms import grasping as grasp
+from jaxzms.cloud import shapes
 from jaxzms.sim import execution as tr
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
+from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
 from oracles import lowest_finger_point
 
 FLAT = (0.05, 0.12, 0.02)
@@ -113,7 +114,7 @@ def test_a_fingertip_grasp_holds_a_20mm_ring_between_bore_and_edge(tmp_path, rng
 def test_a_2f140_fingertip_grasp_holds_the_gear_across_its_rim(rng):
     """2F-140: the library gear (100 mm across its teeth, 20 mm thick, no bore) closed across
     its outer rim, the tips clear of the bench; held in C MuJoCo."""
-    from jaxzms.gripper import ROBOTIQ_2F140
+    from jaxzms.sim.gripper_specs import ROBOTIQ_2F140
 
     path = scn.object_dir() / "gear.obj"
     scene = scn.Scene("gear", (scn.PlacedObject("gear", path, (0.45, 0.0), footprint=0.05),))

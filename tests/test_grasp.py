@@ -10,9 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxzms
-from jaxzms import grasp, shapes
-from jaxzms.gripper import PRESETS, ROBOTIQ_2F85, ROBOTIQ_2F140, Gripper, pad_zms
+from jaxzms import grasping as grasp
+from jaxzms.cloud import shapes
 from jaxzms.kernels import locomo
+from jaxzms.sim.gripper_specs import PRESETS, ROBOTIQ_2F85, ROBOTIQ_2F140, Gripper, pad_zms
 from oracles import locomo_grasps, pca_normals
 from tolerances import (
     ANTIPODAL_ATOL,

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from jaxzms import cli, shapes
+from jaxzms import cli
+from jaxzms.cloud import shapes
 from jaxzms.grasping import GraspConfig, GraspType, Reject, rank_grasps, registry
 from jaxzms.grasping.protocol import Candidates
 
@@ -54,7 +55,7 @@ def test_registry_names_types_and_rankers_and_refuses_unknown_ones():
 
 @pytest.mark.slow
 def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
-    from jaxzms.grasp import REASONS
+    from jaxzms.grasping import REASONS
 
     assert [int(r) for r in Reject] == [0, 1, 2, 3, 4, 5, 6]
     assert REASONS == ("no_pair", "tilt", "bench", "collision", "few_contacts", "unknown_space")
@@ -70,9 +71,9 @@ def test_random_ranker_picks_feasible_grasps_and_reasons_are_named():
 
 def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, tmp_path):
     from jaxzms import io
-    from jaxzms.grasp_trials import trials_table
-    from jaxzms.replay import Replay
     from jaxzms.sim import scene as scn
+    from jaxzms.tasks.trials import trials_table
+    from jaxzms.viewer.replay import Replay
 
     box = shapes.box(20000, (0.05, 0.05, 0.08), center=(0.4, 0.0, 0.04), seed=3)
     gs = rank_grasps(box, CFG, grasp_type=toy)
@@ -88,7 +89,7 @@ def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, 
     doc = json.loads((tmp_path / "g" / "grasps.json").read_text())
     assert {g["type"] for g in doc["grasps"]} == {toy}
     # Executed in physics (the trial runs any candidate): trials.csv and the replay name it.
-    from jaxzms.grasp_trials import run_grasp_trials, write_trials
+    from jaxzms.tasks.trials import run_grasp_trials, write_trials
 
     sc = scn.single("cube")
     res = run_grasp_trials(sc, gs, top_k=1)

@@ -5,7 +5,7 @@ cannot see."""
 import numpy as np
 import pytest
 
-from jaxzms import grasp
+from jaxzms import grasping as grasp
 from jaxzms.kernels import locomo, occupancy
 from jaxzms.kernels.camera import Intrinsics
 

@@ -8,7 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from jaxzms import grasp, shapes
+from jaxzms import grasping as grasp
+from jaxzms.cloud import shapes
 from jaxzms.sim import execution as tr
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
@@ -78,7 +79,7 @@ def test_the_best_pinch_holds_the_bar_in_physics(bar_scene, rng):
 def test_plan_grasps_falls_back_to_pinches_where_no_antipodal_pair_exists(rng):
     """Only the bar's top is seen: every normal points up, no pair is antipodal, and the plan
     takes pinches instead (the antipodal result is the known answer: nothing feasible)."""
-    from jaxzms import grasp_trials
+    from jaxzms.tasks import trials as grasp_trials
 
     cloud = _seen(BAR, rng, side=False)
     cfg = dataclasses.replace(grasp.GraspConfig(), top_k=3, seed=int(rng.integers(2**31)))

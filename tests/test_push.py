@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from jaxzms import clearing
 from jaxzms.grasping import push
 from jaxzms.grasping.candidates import edge
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import SensedScene
 from jaxzms.kernels.locomo import Reject
 from jaxzms.sim import scene as scn
+from jaxzms.tasks import clearing
 
 CFG = GraspConfig()
 G = CFG.gripper

@@ -13,7 +13,7 @@ import pytest
 
 pytest.importorskip("ray")
 
-from jaxzms import distributed  # noqa: E402
+from jaxzms.sweeps import ray_cluster as distributed  # noqa: E402
 
 ARGS = ["--scenes", "cube", "soda_can", "two_cubes", "--voxel-sizes", "0.003", "0.005", "--radii", "0.006",
         "0.012", "--resolution", "424x240"]

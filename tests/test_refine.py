@@ -11,10 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxzms import grasp, shapes
-from jaxzms.grasping.refine import RefineConfig, refine_grasps
-from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms import grasping as grasp
+from jaxzms.cloud import shapes
+from jaxzms.grasping.rerankers.refine import RefineConfig, refine_grasps
 from jaxzms.kernels.locomo import LocomoParams, pose_scores
+from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
 from oracles import (
     ball_zms,
     central_differences,
@@ -101,7 +102,7 @@ def box_grasps():
     """A 40 x 60 x 50 mm box's sensed cloud (no bottom face: the bench hides it), voxelised as
     ranking does, and four grasps across its 40 mm: from straight above at three places along
     y, and one turned 20 degrees about the closing axis, centred 25 mm up its sides."""
-    from jaxzms import host
+    from jaxzms.cloud import drivers as host
     from jaxzms.grasping.protocol import GraspSet
 
     size = (0.04, 0.06, 0.05)

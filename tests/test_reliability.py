@@ -21,12 +21,14 @@ import numpy as np
 import pytest
 
 import jaxzms
-from jaxzms import cli, io, outputs, shapes, viewer
-from jaxzms.capacity import FATAL
-from jaxzms.host import ZmsReport
+from jaxzms import cli, io
+from jaxzms.cloud import outputs, shapes
+from jaxzms.cloud.capacity import FATAL
+from jaxzms.cloud.drivers import ZmsReport
 from jaxzms.io import captures, folders
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import INEXACT, Overflow
+from jaxzms.viewer.app import app as viewer
 from oracles import ambiguous_balls, ball_zms
 from tolerances import ZMS_ORACLE_ATOL
 
@@ -73,7 +75,8 @@ WRITER = textwrap.dedent(r'''
             return out
         setattr(module, name, patched)
 
-    from jaxzms import io, outputs
+    from jaxzms import io
+    from jaxzms.cloud import outputs
     if where.startswith("in_place"):  # a folder that cannot be swapped, as a mount point
         real_ismount = os.path.ismount
         os.path.ismount = lambda p: Path(p) == target or real_ismount(p)
@@ -93,7 +96,7 @@ WRITER = textwrap.dedent(r'''
         from jaxzms import cli
         cli.main(["zms", sys.argv[5], "--out", str(target), "--radius", "0.02"])
     else:
-        from jaxzms.host import ZmsReport
+        from jaxzms.cloud.drivers import ZmsReport
         p = np.load(points)
         s = np.full(p.shape, 1e-4, np.float32)
         report = ZmsReport(s, p + s, np.ones(len(p), np.int32), np.ones(len(p), bool), 0.01, 16, 1)
@@ -392,13 +395,13 @@ def test_malformed_poses_and_grasps_json_name_the_file_and_line(rng, tmp_path):
     grasps = tmp_path / "grasps.json"
     grasps.write_text('{\n "gripper": {}\n "grasps": []}')
     with pytest.raises(ValueError, match=r"grasps.json: line 3 column 2: not valid JSON"):
-        jaxzms.grasp.load_grasps(grasps)
+        jaxzms.grasping.load_grasps(grasps)
     cloud = io.write_pcd(tmp_path / "c.pcd", rng.normal(0, 0.1, (30, 3)))
     with pytest.raises(SystemExit, match=r"grasps.json: line 3 column 2"):
         cli.main(["view", str(cloud), "--grasps", str(grasps)])
     grasps.write_text('{"grasps": []}')
     with pytest.raises(ValueError, match="grasps.json: not a jaxzms grasps.json: no 'gripper' field"):
-        jaxzms.grasp.load_grasps(grasps)
+        jaxzms.grasping.load_grasps(grasps)
     joints = tmp_path / "joints.csv"
     joints.write_text("a,b,c,d,e,f\n0,0,0,0,0,0\n0,0,x,0,0,0\n")
     with pytest.raises(ValueError, match="joints.csv line 3: joint angles must be numbers"):
@@ -533,7 +536,8 @@ def test_binary_compressed_pcd_reads_by_liblzf_and_as_the_fallback_does(rng, tmp
 
 def test_an_object_path_with_quotes_builds_a_scene(tmp_path):
     """`--object` path containing `"` (and < & >): the MJCF escapes it; the object is seen."""
-    from jaxzms.sim import meshes, render, trajectory
+    from jaxzms.sim import meshes, render
+    from jaxzms.sim import scan_poses as trajectory
     from jaxzms.sim import scene as scn
 
     folder = tmp_path / 'odd "dir" <&>'

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxzms import grasp
+from jaxzms import grasping as grasp
 from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
 

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from jaxzms import Intrinsics, cli, io, pipeline
-from jaxzms.sim import meshes, render, scan, scene, trajectory
+from jaxzms import Intrinsics, cli, io
+from jaxzms.cloud import pipeline
+from jaxzms.sim import meshes, render, scan, scene
+from jaxzms.sim import scan_poses as trajectory
 from oracles import ur5_dh_fk
 from tolerances import (
     BENCH_SIDE_BAND_M,

@@ -11,7 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from jaxzms import shapes, sweep
+from jaxzms.cloud import shapes
+from jaxzms.sweeps import zms_sweep as sweep
 from oracles import ambiguous_balls, ball_zms
 from tolerances import SWEEP_PERCENTILE_ATOL, SWEEP_ROW_RTOL, ZMS_ORACLE_ATOL
 
@@ -113,7 +114,8 @@ def test_sweep_is_tidy_and_resumes_after_sigkill(tmp_path):
 def test_sharded_radii_equal_single_device(tmp_path):
     code = textwrap.dedent("""
         import numpy as np, jax
-        from jaxzms import shapes, sweep
+        from jaxzms.cloud import shapes
+        from jaxzms.sweeps import zms_sweep as sweep
         pts = shapes.sphere(3000, 0.05, seed=5)
         rows, *_ = sweep.zms_rows(pts, [0.004, 0.008, 0.012, 0.016])
         print(jax.device_count(), repr([r["zms_norm_mean_m"] for r in rows]),

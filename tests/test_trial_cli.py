@@ -38,7 +38,7 @@ def test_trial_of_a_user_mesh_writes_one_row_per_trial(tmp_path, rng):
     held = [r for r in rows if r["success"] == "1"]
     assert all(r["failure"] == "none" for r in held)
     # Every first contact is placed on the sensed data (grasp_trials.attribute_first_contacts).
-    from jaxzms.grasp_trials import CONTACT_PLACES
+    from jaxzms.tasks.trials import CONTACT_PLACES
 
     assert all(r["first_contact_in"] in (*CONTACT_PLACES, "") for r in rows)
     assert all((r["first_contact_in"] != "") == (r["first_contact"] != "") for r in rows)

@@ -1,4 +1,4 @@
-"""Unit and frame warnings (jaxzms.util.implausible): a cloud in millimetres, a radius or voxel
+"""Unit and frame warnings (jaxzms.common.units.implausible): a cloud in millimetres, a radius or voxel
 larger than the cloud, a cloud below the bench; and none for a plausible cloud."""
 
 import warnings
@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import jaxzms
-from jaxzms import grasp
-from jaxzms.util import UnitsWarning, implausible
+from jaxzms import grasping as grasp
+from jaxzms.common.units import UnitsWarning, implausible
 
 
 def test_a_cloud_in_millimetres_warns_and_one_in_metres_does_not(rng):
-    metres = jaxzms.shapes.sphere(2000, 0.05, seed=rng)
+    metres = jaxzms.cloud.shapes.sphere(2000, 0.05, seed=rng)
     with pytest.warns(UnitsWarning, match="millimetres"):
         mm = jaxzms.zms(metres * 1000, 8.0)
     with warnings.catch_warnings():
@@ -31,7 +31,7 @@ def test_a_radius_or_voxel_larger_than_the_cloud_warns(rng):
 
 
 def test_a_cloud_below_the_bench_warns_before_grasping(rng):
-    can = jaxzms.shapes.cylinder(2000, seed=rng)  # standing on z = 0
+    can = jaxzms.cloud.shapes.cylinder(2000, seed=rng)  # standing on z = 0
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnitsWarning)
         grasp.prepare_cloud(can + [0.4, 0.0, 0.0], grasp.GraspConfig())

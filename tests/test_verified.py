@@ -6,7 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from jaxzms import grasp, shapes, verified
+from jaxzms import grasping as grasp
+from jaxzms.cloud import shapes
+from jaxzms.grasping.rerankers import verified
 from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
 

@@ -11,7 +11,9 @@ import time
 import numpy as np
 import pytest
 
-from jaxzms import io, shapes, viewer
+from jaxzms import io
+from jaxzms.cloud import shapes
+from jaxzms.viewer.app import app as viewer
 from oracles import ambiguous_balls, ball_zms, brute_zms, voxel_grid_dict
 from tolerances import CENTROID_ATOL, ZMS_ARRAY_TEXT_ATOL, ZMS_ORACLE_ATOL
 

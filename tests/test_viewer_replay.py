@@ -1,5 +1,5 @@
 """The trial replay of the viewer (`jaxzms view OUT` on a `jaxzms trial` folder), headless: a tiny
-real trial (a box held, a grasp beside it), written by `jaxzms.grasp_trials.write_trials`, drawn where
+real trial (a box held, a grasp beside it), written by `jaxzms.tasks.trials.write_trials`, drawn where
 trajectories.npz says, in the colours trials.csv says."""
 
 import csv
@@ -13,12 +13,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxzms import cli, grasp_trials, replay, viewer
-from jaxzms.gripper import ROBOTIQ_2F85
+from jaxzms import cli
 from jaxzms.sim import execution as tr
-from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
+from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
+from jaxzms.tasks import trials as grasp_trials
+from jaxzms.viewer.app import app as viewer
+from jaxzms.viewer.app import replay
 
 POSE_ATOL = 2e-5
 """Drawn vs recorded world vertices, m (trajectories.npz stores float32 poses)."""

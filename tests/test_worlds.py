@@ -13,8 +13,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
-from jaxzms.sim import layouts, meshes, render, scene, trajectory, trial_world, worlds
+from jaxzms.sim import layouts, meshes, render, scene, trial_world, worlds
 from jaxzms.sim import pool as sim_pool
+from jaxzms.sim import scan_poses as trajectory
 from jaxzms.sim.scene_registry import scene_of_scan
 from tolerances import (
     FLOAT64_ATOL,

@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxzms
-from jaxzms import capacity, shapes
+from jaxzms.cloud import capacity, shapes
+from jaxzms.common.compile import next_pow2
 from jaxzms.kernels.overflow import Overflow
-from jaxzms.util import next_pow2
 from oracles import ambiguous_balls, ball_zms, brute_zms, neighbour_fullest
 from tolerances import (
     FLOAT32_ULP_ATOL,
@@ -171,7 +171,7 @@ def test_host_zms_sizes_the_capacity_by_the_fullest_cell_and_is_exact(rng, monke
     check(rep)
     # Without the pre-pass the run starts too small: run_growing doubles the capacity on each
     # CELL_CUT until no slot is cut, that is up to the first power of two >= the fullest slot.
-    monkeypatch.setattr(jaxzms.host, "cell_capacity_for", lambda *args, **kwargs: 1)
+    monkeypatch.setattr(jaxzms.cloud.drivers, "cell_capacity_for", lambda *args, **kwargs: 1)
     first = max(1, next_pow2(fullest) // 4)
     expect, attempts = first, 1
     while expect < fullest:

@@ -1,6 +1,6 @@
 """The `jaxzms` command line: one subcommand per job (`jaxzms --help` lists them).
 
-Parsing and printing only: every job is a library function (`jaxzms.jobs`, `sweep`,
+Parsing and printing only: every job is a library function (`jaxzms.tasks.jobs`, `sweep`,
 `outcome_sweep`, `viewer`) that the experiments call too. A subcommand's options are the
 library's own config dataclasses where it has them (`CloudConfig`, `ZmsParams`, `GraspConfig`,
 `scene_registry.SceneChoice`): tyro reads their fields, defaults and attribute docstrings, so a
@@ -21,10 +21,10 @@ from typing import Annotated, Literal
 
 import tyro
 
-from jaxzms.grasp import GraspConfig
-from jaxzms.gripper import GRIPPER_BY_NAME, Gripper
-from jaxzms.pipeline import CloudConfig, ZmsParams
-from jaxzms.sim.gripper_model import GripperPhysics
+from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
+from jaxzms.grasping import GraspConfig
+from jaxzms.sim.gripper_physics import GripperPhysics
+from jaxzms.sim.gripper_specs import GRIPPER_BY_NAME, Gripper
 from jaxzms.sim.scene_registry import SceneChoice
 
 Resolution = Literal["1280x720", "848x480", "640x480", "424x240"]
@@ -64,7 +64,7 @@ def _print_zms(out: Path, result: dict, timings: dict) -> None:
 
 
 def _zms_job(cloud, out: Path, voxel_size: float, radius: float, params: dict, demo_index, timings):
-    from jaxzms import jobs
+    from jaxzms.tasks import jobs
 
     result = jobs.zms_folder(cloud, voxel_size, radius, out, params, demo_index, timings)
     if result["dropped"]:
@@ -87,7 +87,7 @@ def demo(out: Path = Path("out/demo"), voxel_size: float = 0.001, radius: float 
       seed: random seed of the generated cloud.
       demo_index: point whose ball goes to zms_demo.pcd (the thesis used 7); None to skip.
     """
-    from jaxzms.shapes import demo_scene
+    from jaxzms.cloud.shapes import demo_scene
 
     t0 = time.perf_counter()
     cloud = demo_scene(seed=seed)
@@ -124,7 +124,7 @@ def voxel(cloud: Annotated[Path, tyro.conf.Positional], out: Path, voxel_size: f
       out: output file, .pcd or .ply.
       voxel_size: leaf size, metres.
     """
-    from jaxzms import jobs
+    from jaxzms.tasks import jobs
 
     r = jobs.voxel_file(cloud, out, voxel_size)
     if r["finite"] < r["input"]:
@@ -167,8 +167,8 @@ def scan(choice: SceneChoice = SceneChoice(), worlds: int = 1, seed: int = 0,
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from --resolution).
     """
-    from jaxzms import jobs
     from jaxzms.sim.scan import blind_views
+    from jaxzms.tasks import jobs
 
     t0 = time.perf_counter()
     jobs.check_separate(export_views, out)
@@ -220,8 +220,8 @@ def sweep(
         cluster of N workers (default one per core), an address (host:port, auto) joins a
         running one; this process still writes every file, and a lost worker's group reruns.
     """
-    from jaxzms import jobs
-    from jaxzms import sweep as sw
+    from jaxzms.sweeps import zms_sweep as sw
+    from jaxzms.tasks import jobs
 
     t0 = time.perf_counter()
     todo = sw.groups(scenes, voxel_sizes, near, noise_px, seed, layout=layout)
@@ -264,7 +264,7 @@ def grasp(cloud: Annotated[Path | None, tyro.conf.Positional] = None, out: Path 
       types: list the registered grasp types and rankers, and stop.
       config: LoCoMo's settings.
     """
-    from jaxzms import jobs
+    from jaxzms.tasks import jobs
 
     if types:
         return _types_table()
@@ -317,7 +317,7 @@ def cloud(depth: tuple[Path, ...] = (), intrinsics: Path | None = None, poses: P
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from the capture).
     """
-    from jaxzms import jobs
+    from jaxzms.tasks import jobs
 
     r = jobs.cloud_folder(out, params=params, config=config, depth=depth, intrinsics=intrinsics,
                           poses=poses, joints=joints, bag=bag, depth_topic=depth_topic, info_topic=info_topic,
@@ -352,7 +352,9 @@ def view(cloud: Annotated[Path | None, tyro.conf.Positional] = None, scene: str 
       port: port to try first.
       export_dir: where the export button writes.
     """
-    from jaxzms import jobs, replay, viewer
+    from jaxzms.tasks import jobs
+    from jaxzms.viewer.app import app as viewer
+    from jaxzms.viewer.app import replay
 
     if (cloud is None) == (scene is None):
         raise ValueError("give a cloud file / scan folder, or --scene NAME")
@@ -428,9 +430,9 @@ def trial(
       occlusion: reject candidates that sweep through space no view saw free (not with SCAN_DIR).
       out: output folder.
     """
-    from jaxzms import jobs
     from jaxzms.sim.execution import TrialConfig
     from jaxzms.sim.scan import blind_views
+    from jaxzms.tasks import jobs
 
     t0 = time.perf_counter()
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k, voxel_size=voxel_size,
@@ -477,7 +479,7 @@ def trial_sweep(scenes: tuple[str, ...] = ("soda_can", "cube", "mug"),
         local[:N] starts a local cluster of N workers, or a running cluster's address (host:port,
         or auto), as `jaxzms sweep --ray`.
     """
-    from jaxzms import outcome_sweep as ts
+    from jaxzms.sweeps import outcome as ts
 
     t0 = time.perf_counter()
     stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii, layout=layout), top_k=top_k,
@@ -525,9 +527,9 @@ def clear(
       push: push a part to the bench's edge where no type finds a grasp (--no-push: stop).
       out: output folder.
     """
-    from jaxzms import clearing, jobs
     from jaxzms.kernels.checks import capacity
     from jaxzms.sim.scene_registry import user_bench
+    from jaxzms.tasks import clearing, jobs
 
     capacity("--max-failures", max_failures)
     if objects:
@@ -578,7 +580,7 @@ def _compile_cache() -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of the `jaxzms` command: errors of the library become one line and exit 1."""
-    from jaxzms.capacity import CapacityError
+    from jaxzms.cloud.capacity import CapacityError
 
     argv = sys.argv[1:] if args is None else list(args)
     name = next((a for a in argv if a in SUBCOMMANDS), "")

@@ -9,9 +9,9 @@ from typing import Annotated
 
 import tyro
 
-from jaxzms.gripper import GRIPPER_BY_NAME, ROBOTIQ_2F85, Gripper
 from jaxzms.kernels import locomo
 from jaxzms.kernels.checks import at_least, capacity, positive
+from jaxzms.sim.gripper_specs import GRIPPER_BY_NAME, ROBOTIQ_2F85, Gripper
 
 
 @dataclasses.dataclass(frozen=True)

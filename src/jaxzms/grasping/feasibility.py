@@ -15,10 +15,10 @@ import math
 import jax
 import numpy as np
 
+from jaxzms.common.compile import next_pow2
 from jaxzms.grasping.protocol import Candidates, GraspSet
 from jaxzms.kernels import locomo
 from jaxzms.kernels.locomo import Reject
-from jaxzms.util import next_pow2
 
 REASONS = tuple(r.label for r in Reject if r != Reject.OK)
 """Reject reasons by name, in `Reject` order: no_pair, tilt, bench, collision, few_contacts."""

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxzms.common.rotations import quat_xyzw_to_matrix
 from jaxzms.grasping.protocol import GraspSet
-from jaxzms.gripper import Gripper
-from jaxzms.transforms import quat_xyzw_to_matrix
+from jaxzms.sim.gripper_specs import Gripper
 
 
 def gripper_boxes(gripper: Gripper, width: float) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -5,7 +5,7 @@ feasibility tests, rankers and the trials.
       -> GraspType.generate -> Candidates (one named type, fixed shapes, a valid mask, a reason)
       -> feasibility (tilt, bench, swept-volume collisions: shared by every type)
       -> Ranker.priority -> the feasible candidates in order -> GraspSet (best first)
-      -> trials (`jaxzms.grasp_trials`) execute any of them: a pose and an opening
+      -> trials (`jaxzms.tasks.trials`) execute any of them: a pose and an opening
 
 A grasp type is a module exposing `GRASP_TYPE` (a `GraspType`), a ranker one exposing `RANKER`
 (a `Ranker`); `jaxzms.grasping.registry` names them. Nothing here may read the true meshes:
@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms.transforms import matrix_to_quat_xyzw
+from jaxzms.common.rotations import matrix_to_quat_xyzw
 
 
 class SensedScene(NamedTuple):

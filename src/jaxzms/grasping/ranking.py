@@ -18,11 +18,11 @@ import numpy as np
 
 import jaxzms.grasping.feasibility as feasibility
 import jaxzms.grasping.registry as registry
+from jaxzms.common.compile import next_pow2
 from jaxzms.grasping.candidates import antipodal
 from jaxzms.grasping.config import GraspConfig, selection
 from jaxzms.grasping.protocol import GraspSet
 from jaxzms.grasping.sensing import features, prepare_cloud, sense
-from jaxzms.util import next_pow2
 
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,

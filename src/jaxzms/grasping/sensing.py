@@ -8,15 +8,16 @@ import functools
 import jax
 import numpy as np
 
-from jaxzms import host
-from jaxzms.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing
+from jaxzms.cloud import drivers as host
+from jaxzms.cloud.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing
+from jaxzms.common.compile import next_pow2
+from jaxzms.common.units import warn_implausible
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import SensedScene
 from jaxzms.kernels import occupancy
 from jaxzms.kernels.normals import ball_features, estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
-from jaxzms.util import next_pow2, warn_implausible
 
 
 @functools.cache

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxzms.common.rotations import quat_xyzw_to_matrix, slerp
 from jaxzms.kernels.camera import Intrinsics
-from jaxzms.transforms import quat_xyzw_to_matrix, slerp
 
 
 @dataclasses.dataclass
@@ -384,7 +384,7 @@ def read_point_views(files) -> list[np.ndarray]:
 
 def pad_views(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(V, P, 3) points and (V, P) mask, P a power of two >= the largest view."""
-    from jaxzms.util import next_pow2
+    from jaxzms.common.compile import next_pow2
 
     p = next_pow2(max(16, max(len(v) for v in views)))
     pts = np.zeros((len(views), p, 3), np.float32)

@@ -17,7 +17,7 @@ rejected where a finger (the volume it sweeps from the pre-grasp opening, contac
 to the contact), the palm or the bench meets it, where it approaches more than max_tilt from
 straight down, or where a pad has fewer than `min_contacts` object points under it.
 
-The gripper is any object with the attributes of `jaxzms.gripper.Gripper` (static: it is part
+The gripper is any object with the attributes of `jaxzms.sim.gripper_specs.Gripper` (static: it is part
 of the compiled function); the pads' ZMS is an array input. Everything has fixed shapes with
 masks, so one scene's ranking jits and vmaps over scenes.
 """
@@ -64,7 +64,7 @@ class LocomoParams:
     """Static parameters of candidate generation and scoring (lengths in metres, angles in rad).
 
     Attributes:
-      gripper: a `jaxzms.gripper.Gripper`.
+      gripper: a `jaxzms.sim.gripper_specs.Gripper`.
       num_anchors: anchor points drawn per scene.
       partners: partner points kept per anchor (the most antipodal).
       rotations: approach directions per point pair.
@@ -516,7 +516,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
       points: (N, 3) cloud; shift: (N, 3) its ZMS n_rho; valid: (N,) bool.
       collision: (Nc, 3) points the gripper must not meet (usually the cloud), with
         collision_valid (Nc,).
-      pad_shift: (2, ny, nz, 3) each pad's ZMS in the gripper frame (`jaxzms.gripper.pad_zms`).
+      pad_shift: (2, ny, nz, 3) each pad's ZMS in the gripper frame (`jaxzms.sim.gripper_specs.pad_zms`).
       pairs: from `antipodal_pairs`.
       sigma_inv: (3, 3) inverse covariance Sigma^-1 of eq. 2.5.
     """

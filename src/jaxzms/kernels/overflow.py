@@ -2,7 +2,7 @@
 
 As jax-md's neighbour lists do (`jax_md/partition.py`): capacities are static, chosen outside
 jit; a kernel that meets more than its capacity holds sets a bit of an int32 `flags` code instead
-of truncating silently, and the host (`jaxzms.capacity.run_growing`) grows the capacity that the
+of truncating silently, and the host (`jaxzms.cloud.capacity.run_growing`) grows the capacity that the
 bit names and runs again. Codes of several results combine with `|`.
 """
 

@@ -84,7 +84,7 @@ def zero_moment_shift(
       cell_capacity: the most points scanned per grid cell (cells have a side of ~ radius; not
         a neighbour cap as Open3D's `max_nn`: a ball may hold up to 27 cells' worth). The sums
         are exact wherever no cell around the point holds more (`flags` has CELL_CUT where one
-        did); `jaxzms.capacity.cell_capacity_for` gives one that suffices for a whole cloud.
+        did); `jaxzms.cloud.capacity.cell_capacity_for` gives one that suffices for a whole cloud.
       max_nn: the old name of `cell_capacity` (deprecated).
       impl: the ball walk (`neighbours.WALK_IMPLS`; static: "auto" picks by device and size).
 

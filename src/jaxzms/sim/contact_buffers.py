@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms.capacity import CapacityError
+from jaxzms.cloud.capacity import CapacityError
 
 MAX_GROWTHS = 6
 """Buffer doublings tried before giving up (64x the first size)."""

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from jaxzms.common.rotations import axis_angle_to_matrix, matrix_to_quat
 from jaxzms.sim import scene as scn
 from jaxzms.sim.rollouts import BACKENDS, geom_friction, simulate
 from jaxzms.sim.trial_world import (
@@ -48,7 +49,6 @@ from jaxzms.sim.trial_world import (
     TrialModel,
     build,
 )
-from jaxzms.transforms import axis_angle_to_matrix, matrix_to_quat
 
 FAILURES = ("none", "collision", "empty", "slip", "drop")
 """Outcome strings; "none" is success."""
@@ -391,7 +391,7 @@ class TrialResults(NamedTuple):
       first_contact_point: (T, 3) where the first penetrating gripper contact was, base_link,
         m (NaN if none).
       first_contact_in: (T,) str, where that point lay on the sensed data
-        (`jaxzms.grasp_trials.attribute_first_contacts`: sensed, unknown, unsensed, moved,
+        (`jaxzms.tasks.trials.attribute_first_contacts`: sensed, unknown, unsensed, moved,
         bench; "" if none), or None until attributed.
     """
 

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxzms.common.rotations import quat_mul
 from jaxzms.sim import scene as scn
 from jaxzms.sim.meshes import mesh_vertices
 from jaxzms.sim.worlds import LAYOUTS, DoesNotFit, SettleConfig, drop_poses, rest_single, settle_mujoco
-from jaxzms.transforms import quat_mul
 
 BENCHMARK_LAYOUTS = ("pile", "packed")
 PILE_BOX = ((0.45, 0.65), (-0.1, 0.1))

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from jaxzms.sim import meshes
-from jaxzms.sim.gripper_model import WORLD_CONAFFINITY, WORLD_CONTYPE
+from jaxzms.sim.gripper_physics import WORLD_CONAFFINITY, WORLD_CONTYPE
 
 DENSITY = {
     "soda_can": 900.0,     # a full 355 ml can: 0.37 kg over its 0.41 l outline

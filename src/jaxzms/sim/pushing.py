@@ -5,7 +5,7 @@ contacts as a grasp trial), fingers held open as a fork (or closed, `PushPlan.cl
 The script, every move minimum-jerk: the objects settle while the gripper waits `rise` above the
 push's start; it comes straight down to the start; it moves `distance` along the push at a mean
 `speed`; it rises `rise` straight up; everything settles for `hold`. The objects' final poses
-are what the push did: `jaxzms.clearing` judges what was lost off the bench and rescans.
+are what the push did: `jaxzms.tasks.clearing` judges what was lost off the bench and rescans.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxzms.common.rotations import matrix_to_quat
 from jaxzms.sim import scene as scn
 from jaxzms.sim.execution import minjerk
 from jaxzms.sim.rollouts import simulate
 from jaxzms.sim.trial_world import TrialConfig, TrialModel, build
-from jaxzms.transforms import matrix_to_quat
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ import os
 import mujoco
 import numpy as np
 
-from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim.contact_buffers import Buffers, run_with_buffers, warp_counts
 from jaxzms.sim.trial_world import TrialConfig, TrialModel
 

@@ -9,8 +9,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from jaxzms import pipeline
-from jaxzms.sim import render, trajectory
+from jaxzms.cloud import pipeline
+from jaxzms.sim import render
+from jaxzms.sim import scan_poses as trajectory
 from jaxzms.sim import scene as scn
 
 MIN_OBJECT_PIXELS = 200

@@ -26,9 +26,9 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from jaxzms.common.rotations import quat_to_matrix, rpy_to_quat
 from jaxzms.io.folders import process_alive
 from jaxzms.sim import meshes
-from jaxzms.transforms import quat_to_matrix, rpy_to_quat
 
 # UR5 (not UR5e) standard DH parameters, metres / radians (Universal Robots' published DH table).
 UR5_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)

@@ -13,11 +13,11 @@ import math
 import mujoco
 import numpy as np
 
-from jaxzms.gripper import ROBOTIQ_2F85, Gripper
-from jaxzms.sim import gripper_model as gm
+from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
+from jaxzms.sim.gripper_specs import ROBOTIQ_2F85, Gripper
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +25,7 @@ class TrialConfig:
     """The grasp-trial protocol and its physics (SI units: m, s, rad unless named _deg).
 
     Attributes:
-      gripper: the gripper geometry (a `jaxzms.gripper` preset).
+      gripper: the gripper geometry (a `jaxzms.sim.gripper_specs` preset).
       physics: gripper masses, force, servo and pad contact.
       objects: object density, friction and convex decomposition.
       timestep: physics step, s.

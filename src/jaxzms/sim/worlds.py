@@ -30,13 +30,13 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from jaxzms.common.rotations import quat_to_matrix, random_quat
 from jaxzms.sim import meshes, render
 from jaxzms.sim import scene as scn
 from jaxzms.sim.contact_buffers import Buffers, run_with_buffers, warp_counts
 from jaxzms.sim.meshes import mesh_vertices
 from jaxzms.sim.pool import Pool, slot_files, world_slots
 from jaxzms.sim.trial_world import TrialConfig, objects_spec
-from jaxzms.transforms import quat_to_matrix, random_quat
 
 BENCH_CENTRE, BENCH_HALF = scn.BENCH_CENTRE, scn.BENCH_HALF
 """The bench box (`scene`'s); a pool parks unused copies inside it."""

@@ -15,12 +15,12 @@ import time
 import jax
 import numpy as np
 
-from jaxzms.capacity import Capacities, RunOutcome, run_growing
+from jaxzms.cloud.capacity import Capacities, RunOutcome, run_growing
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import Candidates, GraspType, SensedScene
-from jaxzms.gripper import pad_zms
 from jaxzms.kernels import locomo
 from jaxzms.kernels.overflow import reduce_flags
+from jaxzms.sim.gripper_specs import pad_zms
 
 
 @functools.cache

@@ -8,7 +8,7 @@ import functools
 import jax
 import numpy as np
 
-from jaxzms.capacity import (
+from jaxzms.cloud.capacity import (
     Capacities,
     RunOutcome,
     cell_capacity_for,
@@ -16,6 +16,7 @@ from jaxzms.capacity import (
     run_growing,
     timed_call,
 )
+from jaxzms.common.units import warn_implausible
 from jaxzms.io.pcd import pack_rgb, unpack_rgb
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.neighbours import walk_backend
@@ -23,7 +24,6 @@ from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.voxel import voxel_backend, voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
-from jaxzms.util import warn_implausible
 
 
 @functools.cache
@@ -57,7 +57,7 @@ class ZmsReport:
       exact: (property) (N,) bool, all True (exact by construction).
 
     NumPy out, so not differentiable: for gradients call `jaxzms.zero_moment_shift` with a
-    `cell_capacity` chosen outside (`jaxzms.capacity.cell_capacity_for`), under `jax.grad`.
+    `cell_capacity` chosen outside (`jaxzms.cloud.capacity.cell_capacity_for`), under `jax.grad`.
     """
 
     shift: np.ndarray
@@ -91,10 +91,10 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str
 
     The kernel is exact wherever no grid cell holds more than `cell_capacity` points (cells are
     what it scans; a ball's size alone cuts nothing). A sort-free pre-pass counts the fullest
-    cell (`jaxzms.capacity.cell_capacity_for`), so the run uses a capacity at least that large;
-    a run that still flags a cut cell is grown and repeated (`jaxzms.capacity.run_growing`).
+    cell (`jaxzms.cloud.capacity.cell_capacity_for`), so the run uses a capacity at least that large;
+    a run that still flags a cut cell is grown and repeated (`jaxzms.cloud.capacity.run_growing`).
     Capacities are powers of two and the cloud is padded to its size class
-    (`jaxzms.capacity.pad_to_bucket`: N = 4097..6144 all run at 6144 rows), so clouds of
+    (`jaxzms.cloud.capacity.pad_to_bucket`: N = 4097..6144 all run at 6144 rows), so clouds of
     nearby sizes share one compile.
 
     Args:
@@ -104,8 +104,8 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str
       cell_capacity: smallest capacity used.
       impl: the ball walk (`neighbours.WALK_IMPLS`), resolved here, before the jitted call
         (`JAXZMS_WALK` overrides it).
-      check_units: warn (`jaxzms.util.UnitsWarning`) where the cloud or radius looks like
-        millimetres (`jaxzms.util.implausible`).
+      check_units: warn (`jaxzms.common.units.UnitsWarning`) where the cloud or radius looks like
+        millimetres (`jaxzms.common.units.implausible`).
 
     Returns:
       ZmsReport (NumPy arrays).

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from jaxzms import io
-from jaxzms.host import ZmsReport
+from jaxzms.cloud.drivers import ZmsReport
 from jaxzms.io import folders
 from jaxzms.io.atomic import write_json
 

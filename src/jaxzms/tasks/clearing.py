@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms import pipeline
+from jaxzms.cloud import pipeline
 from jaxzms.grasping import push as push_plan
 from jaxzms.grasping import registry
 from jaxzms.grasping.config import GraspConfig

@@ -15,12 +15,12 @@ import itertools
 import time
 from pathlib import Path
 
-from jaxzms.grasp import GraspConfig, rank_grasps
-from jaxzms.grasp_trials import summarize
-from jaxzms.io.atomic import write_json
+from jaxzms.grasping import GraspConfig, rank_grasps
 from jaxzms.kernels.checks import at_least, capacity, positive
 from jaxzms.sim.execution import TrialConfig, build, run_trials
-from jaxzms.sweep import hashed_key, progress_bar, read_rows, write_rows
+from jaxzms.sweeps import store
+from jaxzms.sweeps.store import hashed_key, progress_bar
+from jaxzms.tasks.trials import summarize
 
 COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
            "grasps", "trials", "success_at_1", "success_at_k", "collision", "empty", "slip", "drop",
@@ -100,7 +100,7 @@ def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, tria
 def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tuple, bar, task) -> None:
     """The pending groups as Ray tasks, chained by scene (a worker scans a scene once for its
     groups; scenes run side by side); the driver writes each group's file as it returns."""
-    from jaxzms import distributed
+    from jaxzms.sweeps import ray_cluster as distributed
 
     distributed.driver_on_cpu()
     with distributed.connected(spec) as rt:
@@ -108,7 +108,7 @@ def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tup
         chains = {name: [g for g in pending if g.scene == name] for name in names}
 
         def done(_, group, row):
-            write_rows(gdir / f"{group.key}.csv", [row], COLUMNS)
+            store.write_group(gdir, group, [row], COLUMNS)
             bar.advance(task)
 
         distributed.run_chains(rt, rt.remote(compute_trial_group), chains, lambda _, g: (g, *task_args), done,
@@ -135,11 +135,9 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     capacity("trials_per_grasp", trials_per_grasp)
     at_least("seed", seed)
     out = Path(out)
-    gdir = out / "groups"
-    gdir.mkdir(parents=True, exist_ok=True)
-    write_json(out / "metadata.json", {"groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo],
-                                       "top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed})
-    pending = [g for g in todo if not (gdir / f"{g.key}.csv").exists()]
+    gdir = store.groups_folder(out)
+    store.write_metadata(out, todo, {"top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed})
+    pending = [g for g in todo if not store.is_done(gdir, g)]
     task_args = (config, top_k, trials_per_grasp, seed)
     with progress_bar(progress) as bar:
         task = bar.add_task("trial groups", total=len(todo), completed=len(todo) - len(pending))
@@ -149,11 +147,10 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
         for g in pending if ray is None else ():
             bar.update(task, description=f"{g.scene} voxel {g.voxel_size * 1e3:g} mm rho "
                                          f"{g.radius * 1e3:g} mm")
-            write_rows(gdir / f"{g.key}.csv", [compute_trial_group(g, *task_args)], COLUMNS)
+            store.write_group(gdir, g, [compute_trial_group(g, *task_args)], COLUMNS)
             bar.advance(task)
-    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
-    write_rows(out / "results.csv", rows, COLUMNS)
-    return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": len(rows)}
+    rows = store.write_results(out, todo, COLUMNS)
+    return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": rows}
 
 
 __all__ = [

@@ -17,10 +17,8 @@ padded size as its capacity, so that a sweep compiles a few kernels rather than 
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
-import hashlib
 import itertools
 import time
 from pathlib import Path
@@ -29,13 +27,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms import pipeline
-from jaxzms.capacity import Capacities, RunOutcome, run_growing
-from jaxzms.io.atomic import write_csv
+from jaxzms.cloud import pipeline
+from jaxzms.cloud.capacity import Capacities, RunOutcome, run_growing
+from jaxzms.common.compile import compiled_once, next_pow2
 from jaxzms.kernels.checks import positive
 from jaxzms.kernels.overflow import reduce_flags
 from jaxzms.kernels.zms import zero_moment_shift
-from jaxzms.util import compiled_once, next_pow2
+from jaxzms.sweeps import store
+from jaxzms.sweeps.store import hashed_key, is_done, progress_bar, write_metadata
 
 COLUMNS = (
     "scene", "voxel_size_m", "radius_m", "near_m", "noise_px", "seed", "points", "ball_mean", "ball_max",
@@ -47,12 +46,6 @@ MIN_CELL_CAPACITY = 256
 """Smallest ZMS capacity of the cloud pipeline's own ZMS in a sweep (at the smallest radius).
 The walks' work tracks the points actually in each cell, not the capacity, so one floor lets
 groups of different leaves share one compiled pipeline (a compile costs ~1 s)."""
-
-
-def hashed_key(label: str, *fields: str) -> str:
-    """A group file's name: a readable label, then 8 hex digits of the SHA-1 of its exact
-    fields (joined by "|"), so labels that round alike never collide."""
-    return f"{label}_" + hashlib.sha1("|".join(fields).encode()).hexdigest()[:8]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,7 +156,7 @@ def zms_rows(
     is scanned whole and one run is exact. The walks' work tracks the points actually in each
     cell, not the capacity, so this costs nothing and spares a pre-pass per radius; and clouds
     padded to one size share one compiled kernel whatever their cells. If `cell_capacity` is
-    given, that capacity is grown until no cell is cut (`jaxzms.capacity.run_growing`). The
+    given, that capacity is grown until no cell is cut (`jaxzms.cloud.capacity.run_growing`). The
     statistics are computed on the device; only they come back.
 
     Args:
@@ -245,7 +238,7 @@ def _pipeline_cell_capacity(group: Group, radii) -> int:
 
 
 def _views_per_scan(trajectory: str) -> int:
-    from jaxzms.sim import trajectory as traj
+    from jaxzms.sim import scan_poses as traj
 
     return len(traj.THESIS_VIEWS) if trajectory == "thesis" else traj.LOOK_AT_VIEWS
 
@@ -328,22 +321,6 @@ def run_group(
     return [{**base, **r} for r in rows]
 
 
-def write_rows(path: Path, rows: list[dict], columns=COLUMNS) -> None:
-    """Write `rows` as a CSV of `columns` (default: a sweep's), atomically (`io.atomic.write_csv`)."""
-    write_csv(path, rows, columns)
-
-
-def read_rows(path: Path) -> list[dict]:
-    """Rows of a group or results CSV (a group file of before the `max_nn` -> `cell_capacity`
-    rename reads as the new column)."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    for row in rows:
-        if "max_nn" in row:
-            row["cell_capacity"] = row.pop("max_nn")
-    return rows
-
-
 def _in_scan_order(pending: list[Group]) -> list[Group]:
     """Groups of one scene together (scenes in first-seen order), finest leaf first: the finest
     leaf needs the largest capacity, which the scene's coarser leaves then reuse instead of
@@ -379,56 +356,35 @@ def prepare_sweep(out: Path, todo: list[Group], radii, resolution, trajectory: s
                   metadata: dict | None) -> Path:
     """Check everything a sweep will use (`check_sweep`), then write metadata.json; returns the
     groups folder."""
-    from jaxzms.outputs import environment, write_json
+    from jaxzms.cloud.outputs import environment
 
     check_sweep(todo, radii, resolution)
-    gdir = Path(out) / "groups"
-    gdir.mkdir(parents=True, exist_ok=True)
-    meta = {"radii_m": [float(r) for r in radii],
-            "groups": [dataclasses.asdict(g) | {"key": g.key} for g in todo], "resolution": list(resolution),
-            "trajectory": trajectory, "environment": environment(), **(metadata or {})}
-    write_json(Path(out) / "metadata.json", meta)
+    gdir = store.groups_folder(out)
+    write_metadata(out, todo, {"radii_m": [float(r) for r in radii], "resolution": list(resolution),
+                               "trajectory": trajectory, "environment": environment(), **(metadata or {})})
     return gdir
 
 
 def pending_groups(gdir: Path, todo: list[Group]) -> list[Group]:
     """The groups whose file is not in `gdir` yet, in the order a sweep computes them (a scene's
     groups together, finest leaf first)."""
-    return _in_scan_order([g for g in todo if not (gdir / f"{g.key}.csv").exists()])
+    return _in_scan_order([g for g in todo if not is_done(gdir, g)])
 
 
 def write_group(gdir: Path, group: Group, rows: list[dict]) -> None:
     """Write a finished group's rows to `gdir/<key>.csv`, atomically: a rerun skips it."""
-    write_rows(gdir / f"{group.key}.csv", rows)
+    store.write_group(gdir, group, rows, COLUMNS)
 
 
 def write_results(out: Path, todo: list[Group]) -> int:
     """Rebuild OUT/results.csv from the group files, in the order asked for; returns its rows."""
-    gdir = Path(out) / "groups"
-    rows = [r for g in todo if (gdir / f"{g.key}.csv").exists() for r in read_rows(gdir / f"{g.key}.csv")]
-    write_rows(Path(out) / "results.csv", rows)
-    return len(rows)
+    return store.write_results(out, todo, COLUMNS)
 
 
 def shared_cloud_capacity(resolution, trajectory: str) -> int:
     """The one cloud capacity of a sweep with a shared capacity: no cloud has more points than
     its views have pixels."""
     return next_pow2(_views_per_scan(trajectory) * resolution[0] * resolution[1])
-
-
-def progress_bar(progress: bool = True):
-    """The sweep's progress bar (rich): description, bar, groups done / all, elapsed, left."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not progress,
-        transient=False,
-    )
 
 
 def group_label(group: Group) -> str:
@@ -446,7 +402,7 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
     work between them included), "write_s" (group files, atomically, fsynced), and with a
     shared capacity "compile_ahead_s" (the background compile: the rows' compile times exclude
     it) and "compile_wait_s" (how long the sweep waited for it after the first render).
-    (`jaxzms.distributed.run_sweep` runs the same groups as Ray tasks, with the same files.)
+    (`jaxzms.sweeps.ray_cluster.run_sweep` runs the same groups as Ray tasks, with the same files.)
 
     Args:
       shared_capacity: one cloud capacity for all groups, the views' pixel count (an upper
@@ -503,7 +459,7 @@ def run_sweep(out: Path, todo: list[Group], radii, *, resolution=(640, 480), tra
 
 __all__ = [
     "COLUMNS", "FIRST_CAPACITY", "Group", "MIN_CELL_CAPACITY", "RENDER_AHEAD", "check_sweep",
-    "group_label", "groups", "hashed_key", "pending_groups", "prepare_sweep", "progress_bar",
-    "read_rows", "render_scenes", "run_group", "run_sweep", "shared_cloud_capacity", "write_group",
-    "write_results", "write_rows", "zms_rows"
+    "group_label", "groups", "pending_groups", "prepare_sweep",
+    "render_scenes", "run_group", "run_sweep", "shared_cloud_capacity", "write_group",
+    "write_results", "zms_rows"
 ]

@@ -22,13 +22,13 @@ import jax.numpy as jnp
 import numpy as np
 import tyro
 
-from jaxzms.capacity import Capacities, RunOutcome, run_growing
+from jaxzms.cloud.capacity import Capacities, RunOutcome, run_growing
+from jaxzms.common.compile import compiled_once, next_pow2
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.checks import at_least, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
-from jaxzms.util import compiled_once, next_pow2
 
 _INF = float("inf")
 

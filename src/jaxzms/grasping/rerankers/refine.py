@@ -25,9 +25,9 @@ from jaxzms.grasping import feasibility
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.protocol import Candidates, GraspSet
 from jaxzms.grasping.sensing import features
-from jaxzms.gripper import pad_zms
 from jaxzms.kernels import locomo
 from jaxzms.kernels.locomo import Reject
+from jaxzms.sim.gripper_specs import pad_zms
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,10 +1,10 @@
-"""Sweeps on a Ray cluster: the groups of `jaxzms.sweep` as Ray tasks, tolerant of lost workers.
+"""Sweeps on a Ray cluster: the groups of `jaxzms.sweeps.zms_sweep` as Ray tasks, tolerant of lost workers.
 
 The driver (the process that calls `run_sweep`) owns every file: it submits groups as tasks,
-writes each group's rows to OUT/groups/<key>.csv (atomically, `jaxzms.sweep.write_group`) as
+writes each group's rows to OUT/groups/<key>.csv (atomically, `jaxzms.sweeps.zms_sweep.write_group`) as
 its task returns, and rebuilds results.csv as a one-process sweep does. Workers only compute
 and return rows, so they need not see the driver's disk, and the files, the resumability and
-the rows are those of `jaxzms.sweep.run_sweep`.
+the rows are those of `jaxzms.sweeps.zms_sweep.run_sweep`.
 
 A task is one group: its cloud and the ZMS of every radius. A scene's groups form a *chain*,
 run in the order a one-process sweep runs them (finest leaf first), each submitted when the one
@@ -37,7 +37,8 @@ import warnings
 from collections.abc import Callable, Hashable
 from pathlib import Path
 
-from jaxzms import sweep
+from jaxzms.sweeps import store
+from jaxzms.sweeps import zms_sweep as sweep
 
 MAX_RETRIES = 3
 """Times Ray reruns a task whose worker died, before the sweep gives up (groups done are kept)."""
@@ -200,7 +201,7 @@ _VIEWS: dict = {}
 
 def compute_group(group: sweep.Group, radii, resolution, trajectory: str, max_points: int,
                   cache: tuple[str, float] | None = None) -> list[dict]:
-    """A task: one group's rows (`jaxzms.sweep.run_group`), on a worker. The scene is rendered
+    """A task: one group's rows (`jaxzms.sweeps.zms_sweep.run_group`), on a worker. The scene is rendered
     unless this process rendered it for an earlier group (the rows' `render_s` is then that
     render's seconds again, as the rows of a scene's groups repeat it in a straight sweep).
 
@@ -277,14 +278,14 @@ def _scene_chains(ray, gdir: Path, pending: list[sweep.Group], radii, resolution
 def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", resolution=(640, 480),
               trajectory: str = "thesis", progress: bool = True, metadata: dict | None = None,
               shared_capacity: bool | None = None, max_retries: int = MAX_RETRIES) -> dict:
-    """`jaxzms.sweep.run_sweep` with the groups as Ray tasks (one GPU each where the cluster has
+    """`jaxzms.sweeps.zms_sweep.run_sweep` with the groups as Ray tasks (one GPU each where the cluster has
     GPUs, else one CPU): the same files, resumability and rows. The driver connects to Ray only
     if a group is missing.
 
     Args:
       ray: `local` (a local cluster of one worker per core), `local:N` (N workers) or the
         address of a running cluster (host:port, or `auto` for the one on this host).
-      shared_capacity: as `jaxzms.sweep.run_sweep`'s; default: shared where tasks get GPUs.
+      shared_capacity: as `jaxzms.sweeps.zms_sweep.run_sweep`'s; default: shared where tasks get GPUs.
       max_retries: reruns of a task whose worker died.
 
     Returns {"computed", "skipped", "rows"} and, if anything was computed, "cluster_s" (starting
@@ -297,7 +298,7 @@ def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", 
     pending = sweep.pending_groups(gdir, todo)
     parse_address(ray)  # a bad --ray fails before a cluster starts
     timing: dict = {}
-    with sweep.progress_bar(progress) as bar:
+    with store.progress_bar(progress) as bar:
         task = bar.add_task("starting Ray", total=len(todo), completed=len(todo) - len(pending))
         if pending:
             t0 = time.perf_counter()

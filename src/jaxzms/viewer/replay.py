@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxzms.common.rotations import matrix_to_quat
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
-from jaxzms.transforms import matrix_to_quat
 
 TRIAL_FILES = ("trajectories.npz", "trials.csv", "summary.json")
 """A folder holding these is a `jaxzms trial` output, replayed instead of shown as a cloud."""
@@ -108,7 +108,7 @@ def replay_model(gripper, physics, objects) -> object:
     whose frame is the mesh file's (the whole mesh, not the trial's convex parts), the gripper."""
     import mujoco
 
-    from jaxzms.sim import gripper_model as gm
+    from jaxzms.sim import gripper_physics as gm
 
     spec = gm.gripper_spec(gripper, physics)
     spec.worldbody.add_geom(name="bench", type=mujoco.mjtGeom.mjGEOM_BOX, size=scn.BENCH_HALF.tolist(),
@@ -137,7 +137,7 @@ class Replay:
       rows: trials.csv's rows (rank, trial, success, failure, opening_m, ...), one per trial.
       time: (S,) s; gripper_pose: (T, S, 7) and object_pose: (T, S, n, 7), world, pos + wxyz.
       phases: phase -> [first, end) in samples of trajectories.npz.
-      gripper: its `jaxzms.gripper.Gripper`; close_speed: the fingers' closing rate, m/s.
+      gripper: its `jaxzms.sim.gripper_specs.Gripper`; close_speed: the fingers' closing rate, m/s.
       model: the MjModel drawn (`replay_model`); gripper_qpos, finger_qpos, object_qpos: its
         qpos addresses.
     """
@@ -195,8 +195,8 @@ def is_trial_folder(path) -> bool:
 def trial_gripper(parameters: dict):
     """(Gripper, GripperPhysics) of a trial summary's parameters: a preset matched by name, else
     the stored geometry; physics defaults where absent."""
-    from jaxzms.gripper import PRESETS, Gripper
-    from jaxzms.sim.gripper_model import GripperPhysics
+    from jaxzms.sim.gripper_physics import GripperPhysics
+    from jaxzms.sim.gripper_specs import PRESETS, Gripper
 
     def kwargs(cls, d):
         names = {f.name for f in dataclasses.fields(cls)}
@@ -246,7 +246,7 @@ def load_replay(folder) -> Replay:
     objects = _object_meshes(meta)
     model = replay_model(gripper, physics, objects)
     adr = lambda name: int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])  # noqa: E731
-    from jaxzms.sim.gripper_model import NAMES
+    from jaxzms.sim.gripper_physics import NAMES
 
     return Replay(
         name=folder.name, rows=rows, time=arrays["time"], gripper_pose=arrays["gripper_pose"],

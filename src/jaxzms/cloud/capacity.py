@@ -20,9 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxzms.common.compile import next_pow2
 from jaxzms.kernels import cellgrid
 from jaxzms.kernels.overflow import Overflow, names
-from jaxzms.util import next_pow2
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,14 +26,14 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxzms.capacity import CapacityError, cell_capacity_for
+from jaxzms.cloud.capacity import CapacityError, cell_capacity_for
+from jaxzms.common.compile import next_pow2
+from jaxzms.common.rotations import matrix_to_quat
 from jaxzms.kernels.overflow import Overflow, reduce_flags
 from jaxzms.kernels.voxel import voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
-from jaxzms.replay import FAILURE_RGB, SUCCESS_RGB, GeomMesh, Replay, geom_meshes, geom_poses
 from jaxzms.sim import scene as scn
-from jaxzms.transforms import matrix_to_quat
-from jaxzms.util import next_pow2
+from jaxzms.viewer.replay import FAILURE_RGB, SUCCESS_RGB, GeomMesh, Replay, geom_meshes, geom_poses
 
 # viridis at 9 stops (matplotlib's), so the viewer needs no matplotlib
 _VIRIDIS = np.array([[68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
@@ -74,7 +74,7 @@ class Source:
       camera_poses: optional (V, 4, 4) optical -> base_link of the scan views.
       qpos: optional (V, 6) UR5 joint angles of the views.
       intrinsics: optional (width, height) of the depth images, for the frustums' aspect.
-      grasps: optional `jaxzms.grasp.GraspSet` and its gripper, drawn as boxes.
+      grasps: optional `jaxzms.grasping.GraspSet` and its gripper, drawn as boxes.
     """
 
     points: np.ndarray
@@ -279,7 +279,7 @@ class ViewerApp:
                     f"/workcell/robot_{i + 1}", seg, (230, 120, 30), thickness=4.0, thickness_units="screen"
                 )
         if src.grasps is not None:
-            from jaxzms.grasp import gripper_boxes
+            from jaxzms.grasping import gripper_boxes
 
             g = src.grasps
             handles["/grasps"] = scene.add_frame("/grasps", show_axes=False)

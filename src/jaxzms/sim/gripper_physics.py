@@ -1,7 +1,7 @@
 """The physical parallel-jaw gripper of the grasp trials, built with `mujoco.MjSpec`.
 
-One `Gripper` preset (jaxzms.gripper) gives the geometry; `GripperPhysics` the masses, the grip
-force, the servo and the pad contact. The model, in the gripper frame of jaxzms.gripper (origin
+One `Gripper` preset (jaxzms.sim.gripper_specs) gives the geometry; `GripperPhysics` the masses, the grip
+force, the servo and the pad contact. The model, in the gripper frame of jaxzms.sim.gripper_specs (origin
 midway between the pad centres, x the closing axis, z the approach, palm at negative z):
 
     gripper_target (mocap body)  --weld-->  gripper (free body: palm box)
@@ -30,7 +30,7 @@ import math
 import mujoco
 import numpy as np
 
-from jaxzms.gripper import Gripper
+from jaxzms.sim.gripper_specs import Gripper
 
 MIN_PAD_FRICTION = 1e-3
 """Smallest pad friction simulated. MuJoCo's friction cones degenerate as mu -> 0: at

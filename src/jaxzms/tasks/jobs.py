@@ -20,13 +20,20 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms import host, pipeline
-from jaxzms.capacity import CapacityError
+from jaxzms.cloud import drivers as host
+from jaxzms.cloud import pipeline
+from jaxzms.cloud.capacity import CapacityError
+from jaxzms.cloud.outputs import (
+    environment,
+    write_json,
+    write_scan_world,
+    write_worlds_summary,
+    write_zms_outputs,
+)
+from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
 from jaxzms.grasping import GraspConfig, rank_grasps, write_grasp_meshes
 from jaxzms.io.folders import check_complete, staged_folder
 from jaxzms.kernels.checks import at_least, capacity
-from jaxzms.outputs import environment, write_json, write_scan_world, write_worlds_summary, write_zms_outputs
-from jaxzms.pipeline import CloudConfig, ZmsParams
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene_registry
 
@@ -257,7 +264,7 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
     """Plan grasps on `cloud` (`grasp_trials.plan_grasps`: the unknown space of `views` with
     `occlusion`, then `ranker`), execute them in `sc` and write the trial files and grasps.json
     into `out` (one staged folder); returns the summary."""
-    from jaxzms import grasp_trials
+    from jaxzms.tasks import trials as grasp_trials
 
     t_start = time.perf_counter() if t_start is None else t_start
     capacity("--trials-per-grasp", trials_per_grasp)
@@ -286,7 +293,7 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
 def clear_folder(out: Path, sc, config) -> dict:
     """Clear `sc`'s bench (`clearing.clear_bench`, with a progress bar) and write its folder;
     returns summary.json's document."""
-    from jaxzms import clearing
+    from jaxzms.tasks import clearing
 
     t0 = time.perf_counter()
     run = clearing.clear_bench(sc, config, progress=True)
@@ -323,12 +330,12 @@ def scan_rows(scenes, cloud, most: int = 8) -> list[dict]:
 
 def sweep_folder(out: Path, todo, radii, *, resolution: str, trajectory: str, ray: str | None) -> dict:
     """`sweep.run_sweep` of the groups, or `distributed.run_sweep` on Ray when `ray` is given."""
-    from jaxzms import sweep as sw
+    from jaxzms.sweeps import zms_sweep as sw
 
     size = tuple(map(int, resolution.split("x")))
     if ray is None:
         return sw.run_sweep(out, todo, radii, resolution=size, trajectory=trajectory)
-    from jaxzms import distributed
+    from jaxzms.sweeps import ray_cluster as distributed
 
     distributed.driver_on_cpu()
     return distributed.run_sweep(out, todo, radii, ray=ray, resolution=size, trajectory=trajectory)
@@ -336,7 +343,7 @@ def sweep_folder(out: Path, todo, radii, *, resolution: str, trajectory: str, ra
 
 def scan_source(scene: str, radius: float, layout: str = "drop"):
     """A viewer source from a fresh scan of `scene` (1 mm leaf)."""
-    from jaxzms import viewer
+    from jaxzms.viewer.app import app as viewer
 
     config = CloudConfig()
     views = sim_scan.render_views([scene_registry.named_scene(scene, layout=layout)], config)

@@ -120,7 +120,7 @@ def pad_zms(gripper: Gripper, radius: float) -> np.ndarray:
     every side. A flat pad gives zeros (to float32 rounding). Finger 2's pad faces -x, so its
     x component is mirrored.
     """
-    from jaxzms.host import zms  # the host helper picks capacities (host imports no gripper)
+    from jaxzms.cloud.drivers import zms  # the host helper picks capacities (host imports no gripper)
 
     pts, inner = gripper.pad_points(margin=radius)
     shift = zms(pts, radius).shift[inner].reshape(*gripper.pad_grid(), 3)

@@ -25,7 +25,7 @@ from jaxzms.sim.scene import BASE_IN_WORLD, Scene
 
 RANKERS = ("locomo", "verified", "random")
 """Grasp rankings `plan_grasps` offers: LoCoMo's R, LoCoMo's best re-ranked by physics on the
-sensed model (`jaxzms.verified`), and the registry's `random` (a seeded uniform order of the
+sensed model (`jaxzms.grasping.rerankers.verified`), and the registry's `random` (a seeded uniform order of the
 feasible candidates, experiment 11's baseline)."""
 
 
@@ -54,7 +54,7 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
       ranker: one of `RANKERS`.
       views: the scan's `ScanViews` (depth and poses of world 0) for the unknown-space test.
       cloud_config: the scan's `CloudConfig` (intrinsics, near and far limits).
-      verify: a `jaxzms.verified.VerifyConfig` (ranker 'verified').
+      verify: a `jaxzms.grasping.rerankers.verified.VerifyConfig` (ranker 'verified').
       grasp_type: the candidates' grasp type (`jaxzms.grasping.registry`).
 
     Returns:
@@ -62,8 +62,8 @@ def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_co
       seconds of verification where verified, and "unknown_points": the (K, 3) unknown-space
       voxel centres, for `attribute_first_contacts`; not JSON: pop it before writing).
     """
-    from jaxzms import grasp as gr
-    from jaxzms import verified as vf
+    from jaxzms import grasping as gr
+    from jaxzms.grasping.rerankers import verified as vf
 
     if ranker not in RANKERS:
         raise ValueError(f"ranker must be one of {RANKERS}, got {ranker!r}")
@@ -123,13 +123,13 @@ def attribute_first_contacts(results: TrialResults, cloud, unknown=None, voxel: 
 
     Args:
       results: `run_trials`' results; cloud: (N, 3) the ranked cloud, base_link;
-      unknown: (K, 3) unknown-space voxel centres (`jaxzms.grasp.unknown_space`) or None;
+      unknown: (K, 3) unknown-space voxel centres (`jaxzms.grasping.unknown_space`) or None;
       voxel: the distance that counts as on a cloud point (and the unknown voxels' edge
         where fewer than two are given), m.
     """
     from scipy.spatial import cKDTree
 
-    from jaxzms.transforms import quat_to_matrix
+    from jaxzms.common.rotations import quat_to_matrix
 
     cloud = np.asarray(cloud, float).reshape(-1, 3)
     unknown = np.zeros((0, 3)) if unknown is None else np.asarray(unknown, float).reshape(-1, 3)
@@ -172,7 +172,7 @@ REPLAY_RATE_HZ = 20.0
 def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), *, top_k: int | None = None,
                      backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                      pad_friction=None) -> TrialResults:
-    """Execute the best `top_k` grasps of a `jaxzms.grasp.GraspSet` (all if None) in `scene`.
+    """Execute the best `top_k` grasps of a `jaxzms.grasping.GraspSet` (all if None) in `scene`.
 
     See `jaxzms.sim.execution.run_trials` for the protocol, backends and outcomes.
     """

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms.grasp import GraspSet
+from jaxzms.grasping import GraspSet
 from jaxzms.sim import execution as sim_trials
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn

@@ -1,0 +1,9 @@
+"""The jobs behind the CLI, as library functions: grasp trials and their files, clutter
+clearing, and the folder-writing jobs of every subcommand.
+
+    trials      the planner's grasps executed in physics; trials.csv, summary.json, replay
+    clearing    scan -> plan -> execute -> rescan until the bench is empty (VGN / GIGA protocol)
+    jobs        one function per subcommand: inputs in, output folder written, rows to print
+"""
+
+__all__ = ["clearing", "jobs", "trials"]  # the submodules

@@ -1,0 +1,7 @@
+"""The browser viewer (viser): clouds, ZM shifts, grasps, and trial replay.
+
+    app         `jaxzms view`: the cloud, its ZM points and shifts, sliders that recompute
+    replay      `jaxzms view TRIAL_DIR`: the trial world's meshes moved through the samples
+"""
+
+__all__ = ["app", "replay"]  # the submodules
