@@ -35,15 +35,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import grasping as gr  # noqa: E402
 from jaxzms.cloud.pipeline import CloudConfig  # noqa: E402
+from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import execution as sim_trials  # noqa: E402
 from jaxzms.sim import meshes, scene_registry  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
-from jaxzms.tasks import trials as tr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-RANKERS = {"locomo": ("locomo", False), "locomo+occl": ("locomo", True), "verified": ("verified", True),
-           "random": ("random", True)}
+RANKERS = {"locomo": PlannerConfig(occlusion=False), "locomo+occl": PlannerConfig(),
+           "verified": PlannerConfig(rerank=("verified",)), "random": PlannerConfig(ranker="random")}
+"""Each label's planner (the planner's own chain: antipodal, its finer retry, then pinch)."""
 TOP_K = 5
 CLEAR_EVERY = 20
 """Objects between releases of JAX's compiled programs (see main)."""
@@ -60,20 +61,20 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
     model = sim_trials.build(sc, tc)
     row = {"object": name, "seed": seed, "points": int(len(cloud)), "scan_s": time.perf_counter() - t0,
            "resting_quat_wxyz": sc.objects[0].orientation.tolist(), "rankers": {}}
-    for label, (ranker, occl) in RANKERS.items():
+    for label, planner in RANKERS.items():
         t1 = time.perf_counter()
-        grasps, info = tr.plan_grasps(cloud, cfg, ranker=ranker, views=views, cloud_config=CloudConfig(),
-                                      occlusion=occl, trial_config=tc, seed=seed)
+        grasps, info = plan(cloud, cfg, planner, views=views, cloud_config=CloudConfig(),
+                            context=PlanContext(trial=tc, seed=seed))
         plan_s = time.perf_counter() - t1
         out = {"feasible": int(len(grasps.score)), "plan_s": plan_s,
                "unknown_voxels": info["unknown_voxels"], "rejected": grasps.rejected,
-               "fallback": "pinch" if info.get("pinch") else "fine" if info.get("fine") else "",
+               "fallback": "" if info["stage"] in ("antipodal", "") else info["stage"].split(":")[-1],
                "types": sorted(set(map(str, grasps.type)))}
         if len(grasps.score):
             res = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
             out.update(success=res.success.astype(int).tolist(), failure=res.failure.tolist(),
                        clean=res.clean.astype(int).tolist(), position=grasps.position.round(4).tolist())
-            if ranker == "verified":
+            if "verified" in planner.rerank:
                 out["predicted"] = info["predicted_success"][: len(grasps.score)]
         row["rankers"][label] = out
     row["seconds"] = time.perf_counter() - t0

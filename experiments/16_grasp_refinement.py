@@ -3,7 +3,7 @@ before and after `grasping.refine.refine_grasps` (gradient ascent of the soft-wi
 score on the sensed cloud), each executed in C MuJoCo on the true mesh.
 
 Each part is dropped from a seeded orientation and settled, scanned with the thesis's six views
-and ranked by LoCoMo with the unknown space (`plan_grasps`, ranker locomo). Its top 5 antipodal
+and ranked by LoCoMo with the unknown space (`planner.plan`, ranker locomo). Its top 5 antipodal
 grasps are refined (parts whose plan fell back to the FINE leaf or to pinches are skipped: the
 refinement moves pad contacts at the ranking's own leaf). Every grasp, original and refined, is
 tried `--trials` times: trial 0 at the nominal pose, the rest with pose noise (`--noise-mm`,
@@ -31,12 +31,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from jaxzms import grasping as gr  # noqa: E402
 from jaxzms.cloud.pipeline import CloudConfig  # noqa: E402
+from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan  # noqa: E402
 from jaxzms.grasping.rerankers.refine import RefineConfig, refine_grasps  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
 from jaxzms.sim import execution as sim_trials  # noqa: E402
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
-from jaxzms.tasks import trials as tr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP_K = 5
@@ -50,11 +50,11 @@ def one_object(name: str, mesh: Path, seed: int, trials: int, noise_mm: float, n
     tc = sim_trials.TrialConfig()
     cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)
     noisy = dataclasses.replace(tc, position_noise=noise_mm / 1e3, rotation_noise_deg=noise_deg)
-    grasps, info = tr.plan_grasps(cloud, cfg, ranker="locomo", views=views, cloud_config=CloudConfig(),
-                                  occlusion=True, trial_config=tc, seed=seed)
+    grasps, info = plan(cloud, cfg, PlannerConfig(), views=views, cloud_config=CloudConfig(),
+                        context=PlanContext(trial=tc, seed=seed))
     row = {"object": name, "seed": seed, "feasible": int(len(grasps.score))}
-    if not len(grasps.score) or info.get("pinch") or info.get("fine"):
-        row["skipped"] = "pinch" if info.get("pinch") else "fine" if info.get("fine") else "no grasp"
+    if info["stage"] != "antipodal":  # no grasp, or the finer retry, or pinches
+        row["skipped"] = {"pinch": "pinch", "antipodal:fine": "fine"}.get(info["stage"], "no grasp")
         return row
     t1 = time.perf_counter()
     refined, how = refine_grasps(grasps, cfg, RefineConfig(), obstacles=info.get("unknown_points"))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxzms import cli
+from jaxzms.grasping import planner
 from jaxzms.sim import execution as tr
 from jaxzms.sim import scene as scn
 from jaxzms.tasks import clearing
@@ -114,7 +115,7 @@ def test_frictionless_pads_stop_the_run(tmp_path):
     assert len(run.attempts) == 2 and run.cleared == [] and run.stop == "failures"
     assert all(a.failure in ("slip", "empty") for a in run.attempts)
     first, second = (np.array([a.grasp_x_m, a.grasp_y_m, a.grasp_z_m]) for a in run.attempts)
-    assert np.linalg.norm(first - second) > clearing.AVOID_RADIUS  # not the grasp that slipped
+    assert np.linalg.norm(first - second) > planner.AVOID_RADIUS  # not the grasp that slipped
     assert [o.name for o in run.remaining.objects] == ["soda_can"]
     doc = clearing.write_clearing(tmp_path / "none", run, scene)
     text = (tmp_path / "none" / "summary.json").read_text()
@@ -125,10 +126,10 @@ def test_frictionless_pads_stop_the_run(tmp_path):
 def test_a_failed_grasp_is_not_tried_again(rng):
     centres = rng.uniform(-0.1, 0.1, (5, 3))
     grasps = types.SimpleNamespace(position=centres)
-    assert clearing.best_untried(grasps, np.zeros((0, 3))) == 0
-    near = centres[0] + 0.5 * clearing.AVOID_RADIUS * np.array([1.0, 0, 0])
-    assert clearing.best_untried(grasps, np.array([near])) == 1  # the best one was just tried
-    assert clearing.best_untried(grasps, centres) is None
+    assert planner.not_avoided(grasps, np.zeros((0, 3))).all()
+    near = centres[0] + 0.5 * planner.AVOID_RADIUS * np.array([1.0, 0, 0])
+    assert np.flatnonzero(planner.not_avoided(grasps, np.array([near])))[0] == 1  # the best was just tried
+    assert not planner.not_avoided(grasps, centres).any()
 
 
 def test_bad_config_raises():

@@ -40,14 +40,16 @@ TOY = GraspType(name="top-down-pinch", description="toy: straight down onto the 
 
 @pytest.fixture
 def toy():
-    name = registry.register_type(TOY)
+    name = registry.register(TOY)
     yield name
     registry.GRASP_TYPES.pop(name)
 
 
 def test_registry_names_types_and_rankers_and_refuses_unknown_ones():
-    assert {"antipodal", "rim", "pinch"} <= set(registry.type_names())
-    assert {"locomo", "random"} <= set(registry.ranker_names())
+    assert {"antipodal", "rim", "pinch", "edge"} <= set(registry.GRASP_TYPES)
+    assert {"locomo", "random"} <= set(registry.RANKERS) and {"verified", "refine"} <= set(registry.RERANKERS)
+    with pytest.raises(ValueError, match="is a reranker: --rerank verified"):
+        registry.ranker("verified")
     with pytest.raises(ValueError, match="unknown grasp type"):
         registry.grasp_type("nope")
     assert registry.grasp_type("rim").configure(CFG).voxel_size == 0.002
@@ -81,8 +83,8 @@ def test_a_toy_grasp_type_registered_at_run_time_goes_through_the_pipeline(toy, 
     # The shared tests apply to it: a pinch below the bench top is rejected by the bench test.
     low = rank_grasps(box - np.array([0, 0, 0.075]), CFG, grasp_type=toy)
     assert len(low.score) == 0 and low.rejected["bench"] == 8
-    # `jaxzms grasp --types` lists it; `--type` ranks by it; grasps.json names it.
-    cli.main(["grasp", "--types"])
+    # `jaxzms grasp --list` lists it; `--type` ranks by it; grasps.json names it.
+    cli.main(["grasp", "--list"])
     io.write_pcd(tmp_path / "box.pcd", box)
     cli.main(["grasp", str(tmp_path / "box.pcd"), "--type", toy, "--out", str(tmp_path / "g"),
               "--voxel-size", "0.003", "--radius", "0.012"])

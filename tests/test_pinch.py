@@ -1,7 +1,8 @@
 """The `pinch` grasp type (grasping/candidates/pinch.py): top-down fingertip pinches from the
 footprint alone. Known answers on analytic bars: across the short side, as wide as the bar, the
 tips at bench + tip_clearance; none on a plate wider than the stroke both ways; held in physics;
-and `plan_grasps` falls back to it where the antipodal pairs find nothing."""
+and the planner falls back to it where the antipodal pairs find nothing (the antipodal type
+declares it)."""
 
 import dataclasses
 
@@ -76,16 +77,19 @@ def test_the_best_pinch_holds_the_bar_in_physics(bar_scene, rng):
     assert "bench" not in r.first_contact[0]
 
 
-def test_plan_grasps_falls_back_to_pinches_where_no_antipodal_pair_exists(rng):
+def test_the_planner_falls_back_to_pinches_where_no_antipodal_pair_exists(rng):
     """Only the bar's top is seen: every normal points up, no pair is antipodal, and the plan
     takes pinches instead (the antipodal result is the known answer: nothing feasible)."""
-    from jaxzms.tasks import trials as grasp_trials
+    from jaxzms.grasping.planner import PlannerConfig, plan
 
     cloud = _seen(BAR, rng, side=False)
     cfg = dataclasses.replace(grasp.GraspConfig(), top_k=3, seed=int(rng.integers(2**31)))
     assert len(grasp.rank_grasps(cloud, cfg).score) == 0
-    g, info = grasp_trials.plan_grasps(cloud, cfg, ranker="locomo")
-    assert info.get("pinch") and len(g.score) >= 1 and set(g.type) == {"pinch"}
+    g, info = plan(cloud, cfg, PlannerConfig())
+    assert info["tried"] == ["antipodal", "antipodal:fine", "pinch"] and info["stage"] == "pinch"
+    assert len(g.score) >= 1 and set(g.type) == {"pinch"}
+    g, info = plan(cloud, cfg, PlannerConfig(fallbacks=False))  # the listed type only
+    assert info["tried"] == ["antipodal"] and info["stage"] == "" and len(g.score) == 0
 
 
 def test_anchor_run_matches_a_loop_over_sorted_points(rng):

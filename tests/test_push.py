@@ -152,7 +152,8 @@ def test_a_push_is_an_attempt_but_not_a_grasp_attempt():
                                      type=clearing.PUSH, **row),
                 clearing.PickAttempt(1, success=True, failure="none", target="disk", cleared="disk",
                                      type="edge", **row)]
-    s = clearing.summarize(clearing.Clearing(attempts, ["disk"], [], scn.Scene("one", ()), "emptied"), scene)
+    run = clearing.Clearing(attempts, ["disk"], [], scn.Scene("one", ()), "emptied")
+    s = clearing.summarize_clearing(run, scene)
     assert s["attempts"] == 2 and s["grasp_attempts"] == 1 and s["pushes"] == 1
     assert s["success_rate"] == 1.0 and s["failures"] == {} and s["attempts_per_cleared"] == 2.0
 

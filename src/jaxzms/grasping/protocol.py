@@ -5,11 +5,13 @@ feasibility tests, rankers and the trials.
       -> GraspType.generate -> Candidates (one named type, fixed shapes, a valid mask, a reason)
       -> feasibility (tilt, bench, swept-volume collisions: shared by every type)
       -> Ranker.priority -> the feasible candidates in order -> GraspSet (best first)
+      -> Reranker.rerank (sees the sensed scene) -> GraspSet
       -> trials (`jaxzms.tasks.trials`) execute any of them: a pose and an opening
 
-A grasp type is a module exposing `GRASP_TYPE` (a `GraspType`), a ranker one exposing `RANKER`
-(a `Ranker`); `jaxzms.grasping.registry` names them. Nothing here may read the true meshes:
-only what was sensed.
+`jaxzms.grasping.planner.plan` runs this line for every command. A grasp type is a module
+exposing `GRASP_TYPE` (a `GraspType`), a ranker one exposing `RANKER` (a `Ranker`), a reranker
+one exposing `RERANKER` (a `Reranker`); `jaxzms.grasping.registry` names them. Nothing here may
+read the true meshes: only what was sensed.
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ class SensedScene(NamedTuple):
       cloud: (N, 3) float32 the cloud after the type's voxel grid, metres, z up.
       valid: (N,) bool.
       shift: (N, 3) its ZMS n_rho at the type's rho; normals: (N, 3) PCA normals (sign-free).
-      free: the space the views saw free (None for now).
       unknown: (K, 3) centres of the voxels no view saw free and no point occupies
         (`sensing.unknown_space`), when the ranking was given them (`rank_grasps(obstacles=)`;
         the shared collision test already keeps every grasp out of them), else None.
@@ -40,7 +41,6 @@ class SensedScene(NamedTuple):
     valid: np.ndarray
     shift: np.ndarray
     normals: np.ndarray
-    free: object = None
     unknown: object = None
 
 
@@ -89,26 +89,60 @@ class GraspType:
 
     Attributes:
       name: the registry's name (also the `type` column of grasps.json and trials.csv).
-      description: one line for `jaxzms grasp --types`.
+      description: one line for `jaxzms grasp --list`.
       generate: (SensedScene, GraspConfig, exhaustive) -> Candidates.
       configure: GraspConfig -> the GraspConfig this type runs at (e.g. a finer leaf); identity
         by default.
+      retries: (label, GraspConfig overrides) the planner tries, in order, where this type finds
+        no grasp at the given settings (antipodal: a finer leaf for thin parts).
+      fallbacks: grasp types the planner tries next where this type and its retries find none.
+      refinable: its score is LoCoMo's R of the pads' contacts at the pose, so gradient
+        refinement (`rerankers.refine`) may move it.
+      takes_pushed: it grasps what a push to the bench's edge leaves overhanging, so clearing
+        may push where no type finds a grasp.
     """
 
     name: str
     description: str
     generate: Callable
     configure: Callable = lambda config: config
+    retries: tuple = ()
+    fallbacks: tuple[str, ...] = ()
+    refinable: bool = False
+    takes_pushed: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
 class Ranker:
     """A named ranker: (Candidates, GraspConfig) -> (M,) priority, higher first (only valid
-    candidates are ever picked; ties keep candidate order)."""
+    candidates are ever picked; ties keep candidate order).
+
+    Attributes:
+      seeded: its order depends on `GraspConfig.seed`, which the planner then sets from its
+        context's seed (the random baseline).
+    """
 
     name: str
     description: str
     priority: Callable
+    seeded: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Reranker:
+    """A named reranker: it reorders (or moves) a ranked set, seeing the sensed scene.
+
+    Attributes:
+      rerank: (GraspSet, planner.PlanScene, GraspConfig) -> (GraspSet best first, info dict of
+        JSON values for summary.json).
+      candidates: PlanContext -> how many ranked grasps it wants to see (the planner ranks at
+        least that many).
+    """
+
+    name: str
+    description: str
+    rerank: Callable
+    candidates: Callable = lambda context: 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,6 +213,16 @@ class GraspSet:
                 "rejected": self.rejected, "timings_s": self.timings, "grasps": rows}
 
 
+def take(grasps: GraspSet, order) -> GraspSet:
+    """The grasps at `order` (indices into the set), in that order."""
+    order = np.asarray(order, int)
+    return dataclasses.replace(
+        grasps, position=grasps.position[order], rotation=grasps.rotation[order], width=grasps.width[order],
+        score=grasps.score[order], contact=grasps.contact[order], contacts=grasps.contacts[order],
+        tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order],
+        type=np.asarray(grasps.type)[order])
+
+
 __all__ = [
-    "Candidates", "GraspSet", "GraspType", "Ranker", "SensedScene"
+    "Candidates", "GraspSet", "GraspType", "Ranker", "Reranker", "SensedScene", "take"
 ]

@@ -5,7 +5,7 @@
           -> top-k, separated -> GraspSet
 
 `rank_grasps` handles one cloud; `rank_grasps_batch` pads several clouds to one shape and ranks
-them in one vmapped call (the GPU path; antipodal types). Capacities (ball sizes, contact
+them in one vmapped call (the GPU path; the antipodal-pair types). Capacities (ball sizes, contact
 neighbourhoods) are chosen and grown outside jit, so no result is silently truncated.
 """
 
@@ -27,7 +27,7 @@ from jaxzms.grasping.sensing import features, prepare_cloud, sense
 
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
                 min_separation: float | None = None, exhaustive: bool = False,
-                grasp_type: str = registry.DEFAULT_TYPE, ranker: str = registry.DEFAULT_RANKER,
+                grasp_type: str = registry.DEFAULT_TYPES[0], ranker: str = registry.DEFAULT_RANKER,
                 obstacles=None) -> GraspSet:
     """Rank grasps of one type on one cloud.
 
@@ -83,12 +83,16 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
 
 
 def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
-                      min_separation: float | None = None,
+                      min_separation: float | None = None, grasp_type: str = registry.DEFAULT_TYPES[0],
                       ranker: str = registry.DEFAULT_RANKER) -> list[GraspSet]:
-    """Rank several clouds by antipodal pairs in one vmapped call (padded to the largest,
-    masked); arguments as `rank_grasps`."""
+    """Rank several clouds in one vmapped call (padded to the largest, masked); arguments as
+    `rank_grasps`. The grasp type must generate by LoCoMo's antipodal pairs (`antipodal`, `rim`):
+    theirs is the batched kernel."""
+    kind, order = registry.grasp_type(grasp_type), registry.ranker(ranker)
+    if kind.generate is not antipodal.generate:
+        raise ValueError(f"grasp type {grasp_type!r} has no batched generator (antipodal pairs only)")
+    config = kind.configure(config)
     top_k, min_separation = selection(config, top_k, min_separation)
-    order = registry.ranker(ranker)
     if not len(clouds):
         raise ValueError("no clouds to rank")
     prepared = [prepare_cloud(c, config) for c in clouds]
@@ -107,7 +111,7 @@ def rank_grasps_batch(clouds: list, config: GraspConfig = GraspConfig(), *, top_
     for b in range(len(prepared)):
         cands = antipodal.flat(jax.tree.map(lambda a, b=b: a[b], g), collision_tested=True)
         out.append(feasibility.select(cands, order.priority(cands, config), prepared[b], top_k,
-                                      min_separation, timings, ranker=order.name))
+                                      min_separation, timings, type_name=kind.name, ranker=order.name))
     return out
 
 

@@ -1,19 +1,22 @@
-"""The names of grasp types and rankers, and the modules that hold them.
+"""The names of grasp types, rankers and rerankers, the modules that hold them, and the
+planner's defaults per command.
 
 Adding a grasp type is one module exposing `GRASP_TYPE` (a `protocol.GraspType`: see
 `candidates/rim.py` for the smallest) plus one line in `GRASP_TYPES`; a ranker is one module
-exposing `RANKER` plus one line in `RANKERS`. `jaxzms grasp --types` lists both; `--type` and
-`--ranker` of `grasp`, `trial` and `clear` pick among them, and the type's name is the `type`
-column of grasps.json and trials.csv. Modules are imported on first use.
+exposing `RANKER` plus one line in `RANKERS`; a reranker one exposing `RERANKER` plus one line in
+`RERANKERS` (or `register(entry)` at run time, for any of them). `jaxzms grasp --list` lists
+them; `--types`, `--ranker` and `--rerank` of `grasp`, `trial`, `trial-sweep` and `clear` pick
+among them, and a type's name is the `type` column of grasps.json and trials.csv. Modules are
+imported on first use.
 """
 
 from __future__ import annotations
 
 import importlib
 
-from jaxzms.grasping.protocol import GraspType, Ranker
+from jaxzms.grasping.protocol import GraspType, Ranker, Reranker
 
-GRASP_TYPES: dict[str, str] = {
+GRASP_TYPES: dict[str, str | GraspType] = {
     "antipodal": "jaxzms.grasping.candidates.antipodal",
     "rim": "jaxzms.grasping.candidates.rim",
     "pinch": "jaxzms.grasping.candidates.pinch",
@@ -22,67 +25,78 @@ GRASP_TYPES: dict[str, str] = {
 """Grasp type name -> module exposing GRASP_TYPE (or the GraspType itself, registered at run
 time)."""
 
-RANKERS: dict[str, str] = {
+RANKERS: dict[str, str | Ranker] = {
     "locomo": "jaxzms.grasping.rankers.locomo",
     "random": "jaxzms.grasping.rankers.random_feasible",
 }
 """Ranker name -> module exposing RANKER (or the Ranker itself)."""
 
-DEFAULT_TYPE = "antipodal"
+RERANKERS: dict[str, str | Reranker] = {
+    "verified": "jaxzms.grasping.rerankers.verified",
+    "refine": "jaxzms.grasping.rerankers.refine",
+}
+"""Reranker name -> module exposing RERANKER (or the Reranker itself)."""
+
+DEFAULT_TYPES = ("antipodal",)
 DEFAULT_RANKER = "locomo"
 
+PLANNER_DEFAULTS: dict[str, dict] = {
+    "grasp": {},
+    "trial": {"rerank": ("verified",)},
+    "trial-sweep": {},
+    "clear": {"types": ("antipodal", "rim", "pinch", "edge")},
+}
+"""Each command's planner (`planner.PlannerConfig` fields beyond its defaults): `trial`
+verifies the best candidates in physics on the sensed model first; `clear` tries every type."""
 
-def _resolve(table: dict, name: str, attr: str, what: str):
+_KINDS = {GraspType: (GRASP_TYPES, "GRASP_TYPE", "grasp type"), Ranker: (RANKERS, "RANKER", "ranker"),
+          Reranker: (RERANKERS, "RERANKER", "reranker")}
+
+
+def _resolve(cls, name: str):
+    table, attr, what = _KINDS[cls]
     if name not in table:
-        raise ValueError(f"unknown {what} {name!r}; choose from {sorted(table)}")
+        hint = ""
+        if cls is Ranker and name in RERANKERS:
+            hint = f" ({name!r} is a reranker: --rerank {name})"
+        raise ValueError(f"unknown {what} {name!r}{hint}; choose from {sorted(table)}")
     entry = table[name]
     return getattr(importlib.import_module(entry), attr) if isinstance(entry, str) else entry
 
 
 def grasp_type(name: str) -> GraspType:
     """The registered grasp type `name`."""
-    return _resolve(GRASP_TYPES, name, "GRASP_TYPE", "grasp type")
+    return _resolve(GraspType, name)
 
 
 def ranker(name: str) -> Ranker:
     """The registered ranker `name`."""
-    return _resolve(RANKERS, name, "RANKER", "ranker")
+    return _resolve(Ranker, name)
 
 
-def register_type(entry: GraspType | str, name: str | None = None) -> str:
-    """Register a grasp type at run time (a GraspType, or a module path exposing GRASP_TYPE);
-    returns its name."""
-    name = name or (entry.name if isinstance(entry, GraspType) else grasp_type_of_module(entry).name)
-    GRASP_TYPES[name] = entry
-    return name
+def reranker(name: str) -> Reranker:
+    """The registered reranker `name`."""
+    return _resolve(Reranker, name)
 
 
-def register_ranker(entry: Ranker | str, name: str | None = None) -> str:
-    """Register a ranker at run time (a Ranker or a module path exposing RANKER)."""
-    name = name or (entry.name if isinstance(entry, Ranker) else importlib.import_module(entry).RANKER.name)
-    RANKERS[name] = entry
-    return name
-
-
-def grasp_type_of_module(path: str) -> GraspType:
-    return importlib.import_module(path).GRASP_TYPE
-
-
-def type_names() -> list[str]:
-    return list(GRASP_TYPES)
-
-
-def ranker_names() -> list[str]:
-    return list(RANKERS)
+def register(entry: GraspType | Ranker | Reranker) -> str:
+    """Register a grasp type, ranker or reranker at run time under its own name; returns it.
+    Every command's `--types` / `--ranker` / `--rerank` then takes it."""
+    for cls, (table, _, _) in _KINDS.items():
+        if isinstance(entry, cls):
+            table[entry.name] = entry
+            return entry.name
+    raise TypeError(f"expected a GraspType, Ranker or Reranker, got {type(entry).__name__}")
 
 
 def describe() -> list[tuple[str, str, str]]:
-    """(kind, name, description) of every registered grasp type and ranker."""
+    """(kind, name, description) of every registered grasp type, ranker and reranker."""
     return ([("type", n, grasp_type(n).description) for n in GRASP_TYPES]
-            + [("ranker", n, ranker(n).description) for n in RANKERS])
+            + [("ranker", n, ranker(n).description) for n in RANKERS]
+            + [("reranker", n, reranker(n).description) for n in RERANKERS])
 
 
 __all__ = [
-    "DEFAULT_RANKER", "DEFAULT_TYPE", "GRASP_TYPES", "RANKERS", "describe", "grasp_type",
-    "grasp_type_of_module", "ranker", "ranker_names", "register_ranker", "register_type", "type_names"
+    "DEFAULT_RANKER", "DEFAULT_TYPES", "GRASP_TYPES", "PLANNER_DEFAULTS", "RANKERS", "RERANKERS", "describe",
+    "grasp_type", "ranker", "register", "reranker"
 ]

@@ -15,12 +15,13 @@ import itertools
 import time
 from pathlib import Path
 
-from jaxzms.grasping import GraspConfig, rank_grasps
+from jaxzms.grasping import GraspConfig
+from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan
 from jaxzms.kernels.checks import at_least, capacity, positive
 from jaxzms.sim.execution import TrialConfig, build, run_trials
 from jaxzms.sweeps import store
 from jaxzms.sweeps.store import hashed_key, progress_bar
-from jaxzms.tasks.trials import summarize
+from jaxzms.tasks.trials import summarize_trials
 
 COLUMNS = ("scene", "voxel_size_m", "radius_m", "top_k", "trials_per_grasp", "seed", "points", "feasible",
            "grasps", "trials", "success_at_1", "success_at_k", "collision", "empty", "slip", "drop",
@@ -59,12 +60,13 @@ def scan_scene(name: str):
 
 
 def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *, top_k: int,
-                    trials_per_grasp: int, seed: int) -> dict:
-    """One group's row: LoCoMo at the group's (voxel size, rho), then its top-k in physics."""
+                    trials_per_grasp: int, seed: int,
+                    planner: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> dict:
+    """One group's row: the planner at the group's (voxel size, rho), then its top-k in physics."""
     t0 = time.perf_counter()
     gcfg = dataclasses.replace(GraspConfig(), gripper=config.gripper, voxel_size=group.voxel_size,
                                radius=group.radius, top_k=top_k)
-    grasps = rank_grasps(cloud, gcfg)
+    grasps, _ = plan(cloud, gcfg, planner, context=PlanContext(trial=config, seed=seed))
     rank_s = time.perf_counter() - t0
     row = {"scene": group.scene, "voxel_size_m": group.voxel_size, "radius_m": group.radius, "top_k": top_k,
            "trials_per_grasp": trials_per_grasp, "seed": seed, "points": len(grasps.cloud),
@@ -73,7 +75,7 @@ def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *,
         return {**row, "trials": 0, "success_at_1": 0.0, "success_at_k": 0.0}
     res = run_trials(sc, grasps.position, grasps.rotation, grasps.width, config, model=model,
                      trials_per_grasp=trials_per_grasp, seed=seed)
-    s = summarize(res)
+    s = summarize_trials(res)
     return {**row, "trials": s["trials"], "success_at_1": s["success_at_1"],
             "success_at_k": s["success_at_k"],
             **{f: s["failures"][f] for f in ("collision", "empty", "slip", "drop")},
@@ -85,7 +87,7 @@ _SCENE: dict = {}
 
 
 def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, trials_per_grasp: int,
-                        seed: int) -> dict:
+                        seed: int, planner: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> dict:
     """One group's row, scanning its scene (and building its trial model) only if this process
     did not for the group before: a Ray task, and the straight sweep's step."""
     if group.scene not in _SCENE:
@@ -94,7 +96,7 @@ def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, tria
         _SCENE[group.scene] = (sc, cloud, build(sc, config))
     sc, cloud, model = _SCENE[group.scene]
     return run_trial_group(group, sc, cloud, model, config, top_k=top_k, trials_per_grasp=trials_per_grasp,
-                           seed=seed)
+                           seed=seed, planner=planner)
 
 
 def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tuple, bar, task) -> None:
@@ -116,7 +118,8 @@ def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tup
 
 
 def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_grasp: int = 2, seed: int = 0,
-                 config: TrialConfig = TrialConfig(), progress: bool = True, ray: str | None = None) -> dict:
+                 config: TrialConfig = TrialConfig(), progress: bool = True, ray: str | None = None,
+                 planner: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> dict:
     """Run every group not yet done (each scene scanned once), then rebuild results.csv.
 
     A group without any feasible grasp gets a row of 0 trials and success 0 (LoCoMo's failure
@@ -136,9 +139,10 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     at_least("seed", seed)
     out = Path(out)
     gdir = store.groups_folder(out)
-    store.write_metadata(out, todo, {"top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed})
+    store.write_metadata(out, todo, {"top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed,
+                                     "planner": dataclasses.asdict(planner)})
     pending = [g for g in todo if not store.is_done(gdir, g)]
-    task_args = (config, top_k, trials_per_grasp, seed)
+    task_args = (config, top_k, trials_per_grasp, seed, planner)
     with progress_bar(progress) as bar:
         task = bar.add_task("trial groups", total=len(todo), completed=len(todo) - len(pending))
         if ray is not None and pending:

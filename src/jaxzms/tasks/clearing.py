@@ -8,10 +8,13 @@ least `TrialConfig.min_lift` above where it lay) is cleared; one that ends off t
 The survivors are settled again (`worlds.settle_mujoco`) before the next scan, so every scan sees
 a world at rest.
 
-Where no grasp type has a feasible grasp left untried, the run pushes (`ClearingConfig.push`, with the
-`edge` type among `types`): a part no grasp takes where it lies is slid to the bench's side
-edge (`grasping.push`, planned on the sensed cloud; `sim.pushing`, executed by the same gripper
-in the same world) and the next scan finds the overhang, which the `edge` type grasps. A push
+Each attempt plans through the one planner (`jaxzms.grasping.planner.plan`, every type of
+`planner.types` in order, the grasps that failed since the world last changed passed over).
+Where it finds no grasp left untried, the run pushes (`ClearingConfig.push`, with a type that
+`takes_pushed`, `edge`, among the planner's types): a part no grasp takes where it lies is slid
+to the bench's side edge (`grasping.push`, planned on the sensed cloud; `sim.pushing`, executed
+by the same gripper in the same world) and the next scan finds the overhang, which the `edge`
+type grasps. A push
 is an attempt (counted in `attempts` and attempts per cleared object) but not a grasp attempt
 (not in the success rate) and not a failure (it does not end the run by `max_failures`); at
 most `max_pushes` in a row.
@@ -31,12 +34,10 @@ from jaxzms.cloud import pipeline
 from jaxzms.grasping import push as push_plan
 from jaxzms.grasping import registry
 from jaxzms.grasping.config import GraspConfig
-from jaxzms.grasping.ranking import rank_grasps
-from jaxzms.grasping.sensing import unknown_space
+from jaxzms.grasping.planner import PlannerConfig, plan
 from jaxzms.io.atomic import write_csv, write_json
 from jaxzms.io.folders import staged_folder
-from jaxzms.sim import execution as sim_trials
-from jaxzms.sim import pushing, worlds
+from jaxzms.sim import execution, pushing, worlds
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
 from jaxzms.sim.meshes import mesh_vertices
@@ -56,20 +57,18 @@ class ClearingConfig:
         not count) that end the run (the issue's 3).
       max_attempts: attempts at most; 0: twice the objects plus max_failures.
       cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
-      grasps: the ranking's settings (the best-ranked grasp is executed).
-      types: grasp types (`jaxzms.grasping.registry`) tried in order: the first with an
-        untried feasible grasp is executed (default: LoCoMo's antipodal pairs, then the `rim`
-        type, experiment 06's bowl-rim settings, which finds the thin rims and edges the
-        default misses, then `pinch`, top-down fingertip pinches for parts too thin for
-        normals, then `edge`, across a flat part's thickness where it overhangs the bench's
-        edge, as a push leaves it). A world where none finds one is pushed, or ends the run:
-        it would be scanned again unchanged.
-      ranker: the ranker (registry name) that orders each type's candidates.
+      grasps: the ranking's settings (the best-planned grasp is executed).
+      planner: the planner (`registry.PLANNER_DEFAULTS["clear"]`: LoCoMo's antipodal pairs,
+        then the `rim` type, experiment 06's bowl-rim settings, which finds the thin rims and
+        edges the default misses, then `pinch`, top-down fingertip pinches for parts too thin
+        for normals, then `edge`, across a flat part's thickness where it overhangs the bench's
+        edge, as a push leaves it; then the retries those declare). A world where it finds
+        none is pushed, or ends the run: it would be scanned again unchanged.
       trial: the grasp trial's protocol and physics.
       settle: how the survivors come to rest between attempts.
       push: push a part to the bench's edge where no type has a feasible grasp left untried
-        (`grasping.push`; the grasps that failed are not tried again after it); only with
-        `edge` among the types, which grasps what a push leaves overhanging.
+        (`grasping.push`; the grasps that failed are not tried again after it); only with a
+        type among the planner's that grasps what a push leaves overhanging (`takes_pushed`).
       max_pushes: pushes in a row (with no grasp between) before the run stops as no_grasp.
       pushing: the push's script (`sim.pushing.PushConfig`).
     """
@@ -79,9 +78,8 @@ class ClearingConfig:
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
     zms: pipeline.ZmsParams = pipeline.ZmsParams()
     grasps: GraspConfig = GraspConfig()
-    types: tuple[str, ...] = ("antipodal", "rim", "pinch", "edge")
-    ranker: str = registry.DEFAULT_RANKER
-    trial: sim_trials.TrialConfig = sim_trials.TrialConfig()
+    planner: PlannerConfig = PlannerConfig.for_command("clear")
+    trial: execution.TrialConfig = execution.TrialConfig()
     settle: worlds.SettleConfig = worlds.SettleConfig()
     push: bool = True
     max_pushes: int = 2
@@ -90,11 +88,11 @@ class ClearingConfig:
     def __post_init__(self):
         if self.max_failures < 1 or self.max_attempts < 0 or self.max_pushes < 0:
             raise ValueError("ClearingConfig needs max_failures >= 1, max_attempts >= 0 and max_pushes >= 0")
-        if not self.types:
-            raise ValueError("ClearingConfig needs at least one grasp type")
-        for name in self.types:
-            registry.grasp_type(name)
-        registry.ranker(self.ranker)
+
+    @property
+    def can_push(self) -> bool:
+        """Pushing is on and a planned type grasps what a push leaves overhanging."""
+        return self.push and any(registry.grasp_type(t).takes_pushed for t in self.planner.types)
 
     def attempts_for(self, objects: int) -> int:
         return self.max_attempts or 2 * objects + self.max_failures
@@ -166,7 +164,7 @@ def mesh_centre(obj: scn.PlacedObject) -> np.ndarray:
     return (v.min(0) + v.max(0)) / 2
 
 
-def after_trial(scene: scn.Scene, results: sim_trials.TrialResults, min_lift: float):
+def after_trial(scene: scn.Scene, results: execution.TrialResults, min_lift: float):
     """Split the scene's objects after trial 0: (lifted indices: the target of a successful
     trial and any object whose mesh centre ends `min_lift` above where it lay; lost indices:
     mesh centre off the bench; the survivors at their final poses)."""
@@ -197,36 +195,12 @@ MIN_CLOUD_POINTS = 10
 every view, or where the cloud's crops drop them, beside the robot's base): the attempt is
 `no_grasp`, and the run stops."""
 
-AVOID_RADIUS = 0.01
-"""A grasp whose centre lies within this of a grasp that failed since the last clearing is
-passed over (the world barely moved, so the ranking would pick it again), m."""
-
-
-def best_untried(grasps, avoid) -> int | None:
-    """Index of the best grasp whose centre is farther than `AVOID_RADIUS` from every centre
-    in `avoid` ((K, 3) base_link), or None."""
-    for i, p in enumerate(np.asarray(grasps.position).reshape(-1, 3)):
-        if not len(avoid) or np.min(np.linalg.norm(np.asarray(avoid) - p, axis=1)) > AVOID_RADIUS:
-            return i
-    return None
-
-
 def ranked(cloud, config: ClearingConfig, avoid, views=None):
-    """(grasps, index of the one to execute or None): the best untried grasp of the first grasp
-    type (`config.types`, in order) that has one; with the scan's `views`, candidates sweeping
-    space no view saw free are rejected (`grasping.unknown_space`)."""
-    unknown = None
-    if views is not None:
-        cc = config.cloud
-        unknown = unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config.grasps,
-                                depth_min=cc.depth_min, depth_max=cc.depth_max)
-    for name in config.types:
-        grasps = rank_grasps(np.asarray(cloud), config.grasps, grasp_type=name, ranker=config.ranker,
-                             obstacles=unknown)
-        pick = best_untried(grasps, avoid) if len(grasps.score) else None
-        if pick is not None:
-            return grasps, pick
-    return grasps, None
+    """(grasps, 0 or None): the planner's grasps on the scan (`planner.plan`, passing over the
+    centres in `avoid`), and the index of the one to execute, None where there is none."""
+    grasps, _ = plan(np.asarray(cloud), config.grasps, config.planner, views=views, cloud_config=config.cloud,
+                     avoid=avoid)
+    return grasps, 0 if len(grasps.score) else None
 
 
 def split_after(scene: scn.Scene, final_pose: np.ndarray, skip=()) -> tuple[list, list]:
@@ -248,8 +222,8 @@ def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_sca
     if plan is None:
         return None
     t2 = time.perf_counter()
-    tm = sim_trials.build(scene, config.trial)
-    target = int(sim_trials.nearest_object(tm, (np.asarray(cloud)[plan.cluster].mean(0)
+    tm = execution.build(scene, config.trial)
+    target = int(execution.nearest_object(tm, (np.asarray(cloud)[plan.cluster].mean(0)
                                                  + scn.BASE_IN_WORLD)[None])[0])
     res = pushing.run_push(scene, plan, config.trial, config.pushing, model=tm)
     t3 = time.perf_counter()
@@ -265,7 +239,7 @@ def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_sca
 
 def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
                  allow_push: bool = False) -> tuple[PickAttempt, scn.Scene, list, list, np.ndarray | None]:
-    """Scan `scene`, execute its best grasp not within `AVOID_RADIUS` of a centre in `avoid`
+    """Scan `scene`, execute its best grasp not within `planner.AVOID_RADIUS` of a centre in `avoid`
     (or, with none and `allow_push`, a push to the edge), and return (the attempt, the next
     scene, names cleared, names lost, the grasp centre or the push's start)."""
     t0 = time.perf_counter()
@@ -289,7 +263,7 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
         row = PickAttempt(index, n, False, "no_grasp", "", math.nan, "", "", n, t1 - t0, t2 - t1, 0.0, 0.0)
         return row, scene, [], [], None
     best = slice(pick, pick + 1)
-    res = sim_trials.run_trials(scene, grasps.position[best], grasps.rotation[best], grasps.width[best],
+    res = execution.run_trials(scene, grasps.position[best], grasps.rotation[best], grasps.width[best],
                                 config.trial)
     t3 = time.perf_counter()
     lifted, lost, kept = after_trial(scene, res, config.trial.min_lift)
@@ -320,7 +294,7 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
             if not scene.objects or failures >= config.max_failures:
                 stop = "emptied" if not scene.objects else "failures"
                 break
-            may_push = config.push and "edge" in config.types and pushes < config.max_pushes
+            may_push = config.can_push and pushes < config.max_pushes
             row, scene, got, gone, centre = attempt_once(scene, index, config, np.reshape(avoid, (-1, 3)),
                                                          allow_push=may_push)
             attempts.append(row)
@@ -342,7 +316,7 @@ def clear_bench(scene: scn.Scene, config: ClearingConfig = ClearingConfig(), *,
     return Clearing(attempts, cleared, lost, scene, stop)
 
 
-def summarize(run: Clearing, initial: scn.Scene) -> dict:
+def summarize_clearing(run: Clearing, initial: scn.Scene) -> dict:
     """summary.json's numbers: objects cleared (share of the initial, and percent_cleared as
     VGN / GIGA report it), success_rate (held / grasps attempted: trials judged successful over
     attempts that executed a grasp), stop_reason, attempts per cleared object (null where none
@@ -403,14 +377,14 @@ def write_clearing(out_dir, run: Clearing, initial: scn.Scene, extra: dict | Non
         write_csv(stage / "attempts.csv", [{k: f"{v:.6g}" if isinstance(v, float) else v
                                             for k, v in a._asdict().items()} for a in run.attempts],
                   ATTEMPT_COLUMNS)
-        summary = {**summarize(run, initial), **(extra or {})}
+        summary = {**summarize_clearing(run, initial), **(extra or {})}
         write_json(stage / "summary.json", summary)
     return summary
 
 
 __all__ = [
-    "ATTEMPT_COLUMNS", "AVOID_RADIUS", "Clearing", "ClearingConfig", "MIN_CLOUD_POINTS", "PUSH",
+    "ATTEMPT_COLUMNS", "Clearing", "ClearingConfig", "MIN_CLOUD_POINTS", "PUSH",
     "PickAttempt", "STOPS", "push_once", "split_after",
-    "after_trial", "attempt_once", "mesh_centre", "best_untried", "clear_bench", "on_bench", "plot", "ranked",
-    "resettle", "summarize", "write_clearing"
+    "after_trial", "attempt_once", "mesh_centre", "clear_bench", "on_bench", "plot", "ranked",
+    "resettle", "summarize_clearing", "write_clearing"
 ]

@@ -5,8 +5,8 @@ prints (the CLI only parses arguments and prints tables).
     zms_folder      a cloud -> voxel grid -> exact ZMS -> zms outputs (`demo`, `zms`)
     scan_folder     scenes -> rendered views -> cloud + ZMS -> scan outputs (`scan`)
     cloud_folder    real captures (depth images, bags, clouds) -> the same outputs (`cloud`)
-    grasp_folder    a cloud -> ranked grasps -> grasps.json, grasps.ply (`grasp`)
-    trial_folder    a scan or scene -> ranked grasps -> trials in physics -> trial files (`trial`)
+    grasp_folder    a cloud -> planned grasps -> grasps.json, grasps.ply (`grasp`)
+    trial_folder    a scan or scene -> planned grasps -> trials in physics -> trial files (`trial`)
     clear_folder    a scene -> clutter clearing -> attempts.csv, summary.json (`clear`)
 """
 
@@ -31,7 +31,8 @@ from jaxzms.cloud.outputs import (
     write_zms_outputs,
 )
 from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
-from jaxzms.grasping import GraspConfig, rank_grasps, write_grasp_meshes
+from jaxzms.grasping import GraspConfig, write_grasp_meshes
+from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan
 from jaxzms.io.folders import check_complete, staged_folder
 from jaxzms.kernels.checks import at_least, capacity
 from jaxzms.sim import scan as sim_scan
@@ -229,17 +230,17 @@ def cloud_folder(out: Path, *, params: ZmsParams, config: CloudConfig, **sources
 
 
 def grasp_folder(cloud: Path, out: Path, config: GraspConfig, *, exhaustive: bool = False,
-                 grasp_type: str = "antipodal", ranker: str = "locomo"):
-    """Rank grasps on a cloud file or scan folder; write grasps.json and grasps.ply into `out`.
-    Returns the GraspSet."""
+                 planner: PlannerConfig = PlannerConfig.for_command("grasp")):
+    """Plan grasps on a cloud file or scan folder (`planner.plan`; a scan folder's views are not
+    read, so no unknown space); write grasps.json and grasps.ply into `out`. Returns the GraspSet."""
     from jaxzms import io
 
     path = cloud / "cloud.pcd" if cloud.is_dir() else cloud
-    result = rank_grasps(io.read_cloud(path), config, exhaustive=exhaustive, grasp_type=grasp_type,
-                         ranker=ranker)
+    result, info = plan(io.read_cloud(path), config, planner, exhaustive=exhaustive)
+    info.pop("unknown_points")
     out.mkdir(parents=True, exist_ok=True)
     doc = result.to_json(config)
-    doc.update(source=str(path), environment=environment())
+    doc.update(source=str(path), environment=environment(), plan=info)
     write_json(out / "grasps.json", doc)
     write_grasp_meshes(out / "grasps.ply", result, config.gripper)
     return result
@@ -259,30 +260,29 @@ def scene_and_cloud(scan_dir: Path | None, scenes: list):
 
 def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, trial_config, *,
                  backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
-                 grasp_type: str = "antipodal", ranker: str = "verified", views=None, occlusion: bool = True,
+                 planner: PlannerConfig = PlannerConfig.for_command("trial"), views=None,
                  t_start: float | None = None) -> dict:
-    """Plan grasps on `cloud` (`grasp_trials.plan_grasps`: the unknown space of `views` with
-    `occlusion`, then `ranker`), execute them in `sc` and write the trial files and grasps.json
-    into `out` (one staged folder); returns the summary."""
+    """Plan grasps on `cloud` (`planner.plan`: the unknown space of `views` with the planner's
+    occlusion, its types, ranker and rerankers), execute them in `sc` and write the trial files
+    and grasps.json into `out` (one staged folder); returns the summary."""
     from jaxzms.tasks import trials as grasp_trials
 
     t_start = time.perf_counter() if t_start is None else t_start
     capacity("--trials-per-grasp", trials_per_grasp)
-    grasps, plan = grasp_trials.plan_grasps(cloud, grasp_config, ranker=ranker, views=views,
-                                            cloud_config=CloudConfig(), occlusion=occlusion,
-                                            trial_config=trial_config, seed=seed, grasp_type=grasp_type)
+    grasps, info = plan(cloud, grasp_config, planner, views=views, cloud_config=CloudConfig(),
+                        context=PlanContext(trial=trial_config, seed=seed))
     if not len(grasps.score):
-        tried = f"{grasp_type}, then the FINE settings and pinch" if grasp_type == "antipodal" else grasp_type
-        raise ValueError(f"no feasible grasp on {source} (tried {tried}; rejected: {grasps.rejected})")
+        raise ValueError(f"no feasible grasp on {source} (tried {', '.join(info['tried'])}; rejected by "
+                         f"the first: {grasps.rejected})")
     results = grasp_trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
                                             trials_per_grasp=trials_per_grasp, seed=seed)
-    unknown = plan.pop("unknown_points", None)
+    unknown = info.pop("unknown_points", None)
     results = results._replace(first_contact_in=grasp_trials.attribute_first_contacts(
         results, grasps.cloud, unknown, voxel=grasp_config.voxel_size or 0.004))
     doc = grasps.to_json(grasp_config)
     extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
              "grasp_types": sorted(set(map(str, grasps.type))),
-             "objects": [o.to_json() for o in sc.objects], "plan": plan,
+             "objects": [o.to_json() for o in sc.objects], "plan": info,
              "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t_start}
     with staged_folder(out) as staging:
         write_json(staging / "grasps.json", doc)

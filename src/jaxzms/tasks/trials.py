@@ -19,84 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from jaxzms.io.atomic import atomic_open, write_csv
-from jaxzms.sim import execution as sim_trials
+from jaxzms.sim import execution
 from jaxzms.sim.execution import FAILURES, TrialConfig, TrialResults
 from jaxzms.sim.scene import BASE_IN_WORLD, Scene
-
-RANKERS = ("locomo", "verified", "random")
-"""Grasp rankings `plan_grasps` offers: LoCoMo's R, LoCoMo's best re-ranked by physics on the
-sensed model (`jaxzms.grasping.rerankers.verified`), and the registry's `random` (a seeded uniform order of the
-feasible candidates, experiment 11's baseline)."""
-
-
-FINE = {"voxel_size": 0.002, "radius": 0.008, "normal_radius": 0.006, "num_anchors": 1024}
-"""LoCoMo settings `plan_grasps` tries when the given ones find no feasible grasp: a 10 mm thin
-part at a 4 mm leaf has too few points and its 10 mm normal balls span its faces (on the tune
-split's nine parts under 5 cm this took one part from 0 feasible grasps to 5 and left the others
-with grasps)."""
-
-PINCH_FALLBACK = True
-"""`plan_grasps` tries the `pinch` type (top-down fingertip pinches, no normals) where the
-antipodal pairs find nothing feasible at `FINE` either: on the tune split's thin bars."""
-
-
-def plan_grasps(cloud, config, *, ranker: str = "verified", views=None, cloud_config=None,
-                occlusion: bool = True, trial_config: TrialConfig = TrialConfig(), verify=None,
-                seed: int = 0, grasp_type: str = "antipodal"):
-    """Rank grasps on a sensed cloud: LoCoMo candidates, rejected where the fingers or the palm
-    would sweep the cloud or (with `occlusion` and the views) space no view saw free, then
-    ordered by `ranker` (settings `FINE` are tried where `config` finds none feasible, then
-    the `pinch` type). Nothing
-    here reads the true objects.
-
-    Args:
-      cloud: (N, 3) base_link; config: a `GraspConfig` (its top_k: grasps returned).
-      ranker: one of `RANKERS`.
-      views: the scan's `ScanViews` (depth and poses of world 0) for the unknown-space test.
-      cloud_config: the scan's `CloudConfig` (intrinsics, near and far limits).
-      verify: a `jaxzms.grasping.rerankers.verified.VerifyConfig` (ranker 'verified').
-      grasp_type: the candidates' grasp type (`jaxzms.grasping.registry`).
-
-    Returns:
-      (GraspSet best first, info dict: unknown_voxels, the ranker, predicted success rates and
-      seconds of verification where verified, and "unknown_points": the (K, 3) unknown-space
-      voxel centres, for `attribute_first_contacts`; not JSON: pop it before writing).
-    """
-    from jaxzms import grasping as gr
-    from jaxzms.grasping.rerankers import verified as vf
-
-    if ranker not in RANKERS:
-        raise ValueError(f"ranker must be one of {RANKERS}, got {ranker!r}")
-    verify = verify or vf.VerifyConfig(seed=seed)
-    info = {"ranker": ranker, "unknown_voxels": 0}
-    unknown = np.zeros((0, 3), np.float32)
-    if occlusion and views is not None:
-        cc = cloud_config
-        unknown = gr.unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config,
-                                   depth_min=cc.depth_min, depth_max=cc.depth_max)
-        info["unknown_voxels"] = int(len(unknown))
-    wide = max(config.top_k, verify.candidates) if ranker == "verified" else config.top_k
-    order = "random" if ranker == "random" else "locomo"  # the registry's: uniform over feasible
-    seeded = dataclasses.replace(config, top_k=wide, seed=seed) if ranker == "random" else \
-        dataclasses.replace(config, top_k=wide)
-    grasps = gr.rank_grasps(cloud, seeded, obstacles=unknown, grasp_type=grasp_type, ranker=order)
-    if not len(grasps.score) and FINE is not None:  # a small or thin part: finer leaf and balls
-        grasps = gr.rank_grasps(cloud, dataclasses.replace(seeded, **FINE), obstacles=unknown,
-                                grasp_type=grasp_type, ranker=order)
-        info["fine"] = True
-    if not len(grasps.score) and grasp_type == "antipodal" and PINCH_FALLBACK:  # too thin for normals
-        grasps = gr.rank_grasps(cloud, seeded, obstacles=unknown, grasp_type="pinch", ranker=order)
-        info["pinch"] = True
-    if ranker == "verified" and len(grasps.score):
-        v = vf.verify_grasps(grasps, cloud, unknown, trial_config, verify)
-        rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)
-        grasps = vf.take(grasps, np.concatenate([v.order, rest]))
-        info.update(predicted_success=v.predicted.tolist(), verify_s=v.seconds,
-                    verify=dataclasses.asdict(verify))
-    grasps = dataclasses.replace(grasps, ranker=ranker)
-    info["unknown_points"] = unknown
-    return vf.take(grasps, np.arange(min(config.top_k, len(grasps.score)))), info
-
 
 MOVED_M = 0.005
 """An object that travelled more than this from its scanned pose before the approach began was
@@ -179,7 +104,7 @@ def run_grasp_trials(scene: Scene, grasps, config: TrialConfig = TrialConfig(), 
     k = len(grasps.score) if top_k is None else min(int(top_k), len(grasps.score))
     if k < 1:
         raise ValueError("the grasp set has no grasps to try")
-    return sim_trials.run_trials(scene, grasps.position[:k], grasps.rotation[:k], grasps.width[:k], config,
+    return execution.run_trials(scene, grasps.position[:k], grasps.rotation[:k], grasps.width[:k], config,
                                  backend=backend, trials_per_grasp=trials_per_grasp, seed=seed,
                                  pad_friction=pad_friction)
 
@@ -197,7 +122,8 @@ def config_dict(config: TrialConfig) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config), default=_json_value))
 
 
-def summarize(results: TrialResults, *, k: int | None = None, config: TrialConfig | None = None) -> dict:
+def summarize_trials(results: TrialResults, *, k: int | None = None,
+                     config: TrialConfig | None = None) -> dict:
     """Success rates and failure counts.
 
     success_at_1: mean success over the trials of the best grasp (rank 1).
@@ -342,7 +268,7 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize(results, k=k, config=config)
+    summary = summarize_trials(results, k=k, config=config)
     summary.update(summary_extra or {})
     write_csv(out / "trials.csv", trials_table(results, grasps), CSV_COLUMNS, lineterminator="\n")
     with atomic_open(out / "summary.json", "w") as f:
@@ -358,7 +284,6 @@ def write_trials(out_dir, results: TrialResults, grasps=None, summary_extra: dic
 
 
 __all__ = [
-    "CONTACT_PLACES", "CSV_COLUMNS", "FINE", "MOVED_M", "PINCH_FALLBACK", "RANKERS", "REPLAY_RATE_HZ",
-    "attribute_first_contacts", "config_dict", "plan_grasps", "run_grasp_trials", "save_trajectories",
-    "summarize", "trials_table", "write_trials"
+    "CONTACT_PLACES", "CSV_COLUMNS", "MOVED_M", "REPLAY_RATE_HZ", "attribute_first_contacts", "config_dict",
+    "run_grasp_trials", "save_trajectories", "summarize_trials", "trials_table", "write_trials"
 ]

@@ -2,5 +2,5 @@
 (`jaxzms.grasping.registry`) names them."""
 
 __all__ = [  # the submodules
-    "antipodal", "pinch", "rim"
+    "antipodal", "edge", "pinch", "rim"
 ]

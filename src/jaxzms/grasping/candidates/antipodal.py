@@ -80,9 +80,16 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
     return flat(g, collision_tested=exhaustive, rank_s=rank_s, extra=params)
 
 
+FINE = {"voxel_size": 0.002, "radius": 0.008, "normal_radius": 0.006, "num_anchors": 1024}
+"""The settings the planner retries where the given ones find no feasible grasp: a 10 mm thin
+part at a 4 mm leaf has too few points and its 10 mm normal balls span its faces (on the tune
+split's nine parts under 5 cm this took one part from 0 feasible grasps to 5 and left the others
+with grasps)."""
+
 GRASP_TYPE = GraspType(
-    name="antipodal", generate=generate,
-    description="LoCoMo antipodal pad pairs within the friction cone (thesis 2.5-2.6), scored by R")
+    name="antipodal", generate=generate, retries=(("fine", FINE),), fallbacks=("pinch",), refinable=True,
+    description="LoCoMo antipodal pad pairs within the friction cone (thesis 2.5-2.6), scored by R; "
+                "retried at a finer leaf, then pinches, where none is feasible")
 
 
 __all__ = [

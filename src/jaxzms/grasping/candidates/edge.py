@@ -165,7 +165,7 @@ def _spacing(centres: np.ndarray) -> float:
 
 
 GRASP_TYPE = GraspType(
-    name="edge", generate=generate,
+    name="edge", generate=generate, takes_pushed=True,
     description="across a flat part's thickness where it overhangs the bench's side edge, approaching "
                 "horizontally (after a push to the edge)")
 

@@ -26,7 +26,7 @@ def configure(config: GraspConfig) -> GraspConfig:
 
 
 GRASP_TYPE = GraspType(
-    name="rim", generate=antipodal.generate, configure=configure,
+    name="rim", generate=antipodal.generate, configure=configure, refinable=True,
     description="antipodal pairs on rims and edges: 2 mm leaf, rho 8 mm, 1024 anchors")
 
 

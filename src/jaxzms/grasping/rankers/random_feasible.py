@@ -12,7 +12,7 @@ def priority(candidates, config) -> np.ndarray:
     return np.random.default_rng(config.seed).random(len(candidates.score))
 
 
-RANKER = Ranker(name="random", priority=priority,
+RANKER = Ranker(name="random", priority=priority, seeded=True,
                 description="a seeded uniform order of the feasible candidates (the score ignored)")
 
 

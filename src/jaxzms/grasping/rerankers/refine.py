@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.grasping import feasibility
+from jaxzms.grasping import feasibility, registry
 from jaxzms.grasping.config import GraspConfig
-from jaxzms.grasping.protocol import Candidates, GraspSet
+from jaxzms.grasping.protocol import Candidates, GraspSet, Reranker, take
 from jaxzms.grasping.sensing import features
 from jaxzms.kernels import locomo
 from jaxzms.kernels.locomo import Reject
@@ -96,8 +96,6 @@ GRAD_FLOOR = 1e-6
 """A gradient norm (score per metre or per radian) below this is no direction: no step."""
 MIN_GAIN = 1e-4
 """A refined pose must beat the start's hard R by this much (not float noise)."""
-REFINABLE_TYPES = ("antipodal", "rim")
-"""Grasp types scored by LoCoMo's R of the pads' contacts (pinches are not)."""
 
 
 @functools.cache
@@ -156,7 +154,7 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
       (the grasps at their refined poses where refinement helped and the pose passed every
       test, `score`, `contact` and `contacts` LoCoMo's hard R and its terms there (unchanged
       elsewhere), in the input's order: no longer sorted by score; `Refinement`, per grasp).
-      Only pad-contact grasps without fingertip draw-back are moved (`REFINABLE_TYPES`).
+      Only pad-contact grasps without fingertip draw-back are moved (`GraspType.refinable`).
     """
     k = len(grasps.score)
     cloud = np.asarray(grasps.cloud, np.float32)
@@ -224,9 +222,27 @@ def _refinable(grasps: GraspSet) -> np.ndarray:
     k = len(grasps.score)
     kinds = np.asarray(grasps.type if grasps.type is not None else ["antipodal"] * k, str)
     shift = np.zeros(k) if grasps.tip_shift is None else np.asarray(grasps.tip_shift, float)
-    return np.isin(kinds, REFINABLE_TYPES) & (shift == 0)
+    refinable = [n for n in set(kinds) if registry.grasp_type(n).refinable]
+    return np.isin(kinds, refinable) & (shift == 0)
+
+
+def rerank(grasps: GraspSet, scene, config: GraspConfig) -> tuple[GraspSet, dict]:
+    """The reranker: every grasp refined (`refine_grasps`, clear of the unknown space), then
+    ordered by its refined score (ties keep the order before); info: grasps moved, mean gain."""
+    refine = scene.context.refine or RefineConfig()
+    kind = registry.grasp_type(str(grasps.type[0])) if len(grasps.score) else None
+    cfg = kind.configure(config) if kind is not None else config
+    moved, rep = refine_grasps(grasps, cfg, refine, obstacles=scene.unknown if len(scene.unknown) else None)
+    order = np.argsort(-np.asarray(moved.score), kind="stable")
+    gain = float(np.mean(rep.score_after - rep.score_before)) if len(order) else 0.0
+    return take(moved, order), {"refined": int(rep.refined.sum()), "refine_gain": gain}
+
+
+RERANKER = Reranker(name="refine", rerank=rerank,
+                    description="each grasp moved up LoCoMo's soft-window score by gradient ascent (balls "
+                                "held fixed), retested, then ordered by its refined score")
 
 
 __all__ = [
-    "GRAD_FLOOR", "MIN_GAIN", "REFINABLE_TYPES", "RefineConfig", "Refinement", "refine_grasps"
+    "GRAD_FLOOR", "MIN_GAIN", "RERANKER", "RefineConfig", "Refinement", "refine_grasps", "rerank"
 ]

@@ -21,12 +21,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxzms.grasping import GraspSet
-from jaxzms.sim import execution as sim_trials
-from jaxzms.sim import meshes
+from jaxzms.grasping.protocol import GraspSet, Reranker, take
+from jaxzms.sim import execution, meshes
 from jaxzms.sim import scene as scn
 
-__all__ = ["VerifyConfig", "Verified", "sensed_parts", "sensed_scene", "verify_grasps", "take"]
+__all__ = ["RERANKER", "VerifyConfig", "Verified", "rerank", "sensed_parts", "sensed_scene", "verify_grasps"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,7 +133,7 @@ def sensed_scene(cloud, unknown, config: VerifyConfig = VerifyConfig(), *,
     return scn.Scene("sensed", (obj,))
 
 
-def verify_grasps(grasps: GraspSet, cloud, unknown, trial_config: sim_trials.TrialConfig,
+def verify_grasps(grasps: GraspSet, cloud, unknown, trial_config: execution.TrialConfig,
                   config: VerifyConfig = VerifyConfig(), *, backend: str = "mujoco") -> Verified:
     """Re-rank the best `config.candidates` grasps by their success in simulated trials on the
     sensed model (never the true object); LoCoMo's order breaks ties."""
@@ -143,7 +142,7 @@ def verify_grasps(grasps: GraspSet, cloud, unknown, trial_config: sim_trials.Tri
     if k < 1:
         raise ValueError("no grasps to verify")
     scene = sensed_scene(cloud, unknown, config)
-    res = sim_trials.run_trials(scene, grasps.position[:k], grasps.rotation[:k], grasps.width[:k],
+    res = execution.run_trials(scene, grasps.position[:k], grasps.rotation[:k], grasps.width[:k],
                                 trial_config, backend=backend, trials_per_grasp=config.trials,
                                 seed=config.seed)
     rate = res.success.reshape(k, config.trials).mean(1)
@@ -152,11 +151,23 @@ def verify_grasps(grasps: GraspSet, cloud, unknown, trial_config: sim_trials.Tri
                     time.perf_counter() - t0)
 
 
-def take(grasps: GraspSet, order) -> GraspSet:
-    """The grasps at `order` (indices into the set), in that order."""
-    order = np.asarray(order, int)
-    return dataclasses.replace(
-        grasps, position=grasps.position[order], rotation=grasps.rotation[order], width=grasps.width[order],
-        score=grasps.score[order], contact=grasps.contact[order], contacts=grasps.contacts[order],
-        tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order],
-        type=np.asarray(grasps.type)[order])
+def rerank(grasps: GraspSet, scene, config) -> tuple[GraspSet, dict]:
+    """The reranker: the verified candidates first, by simulated success, then the rest in
+    LoCoMo's order; info: predicted success rates, seconds, the VerifyConfig."""
+    ctx = scene.context
+    verify = ctx.verify or VerifyConfig(seed=ctx.seed)
+    trial = ctx.trial or execution.TrialConfig(gripper=config.gripper)
+    v = verify_grasps(grasps, scene.cloud, scene.unknown, trial, verify)
+    rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)
+    info = {"predicted_success": v.predicted.tolist(), "verify_s": v.seconds,
+            "verify": dataclasses.asdict(verify)}
+    return take(grasps, np.concatenate([v.order, rest])), info
+
+
+def _candidates(context) -> int:
+    return (context.verify or VerifyConfig()).candidates
+
+
+RERANKER = Reranker(name="verified", rerank=rerank, candidates=_candidates,
+                    description="the best 10 tried first in simulated trials on a model of the sensed cloud "
+                                "and unknown space (never the true mesh), ranked by simulated success")

@@ -1,0 +1,198 @@
+"""The one grasp planner every command calls: VGN's seam, `plan(sensed) -> grasps, info`.
+
+    sensed cloud (+ the views' depth: the space no view saw free)
+      -> the grasp types in the configured order, then the retries they declare (`GraspType.
+         retries`: other settings of the same type, e.g. antipodal's finer leaf) and the types they
+         declare as fallbacks (`GraspType.fallbacks`: antipodal -> pinch); the first entry that
+         leaves a grasp (feasible, not within `AVOID_RADIUS` of a grasp that failed) gives the set
+      -> the ranker orders its feasible candidates (`rank_grasps`)
+      -> the rerankers, in order, reorder the set seeing the sensed scene (`rerankers/`: verified
+         physics on a model of the sensed data, gradient refinement)
+      -> the best `config.top_k`
+
+`jaxzms grasp`, `trial`, `trial-sweep` and `clear` all plan through `plan` with a `PlannerConfig`
+(`--types`, `--ranker`, `--rerank`, `--fallbacks`, `--occlusion`); their defaults are the
+registry's (`registry.PLANNER_DEFAULTS`). Nothing here reads the true objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Annotated, NamedTuple
+
+import numpy as np
+import tyro
+
+import jaxzms.grasping.registry as registry
+from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.protocol import GraspSet, take
+from jaxzms.grasping.ranking import rank_grasps
+from jaxzms.grasping.sensing import unknown_space
+
+AVOID_RADIUS = 0.01
+"""A grasp whose centre lies within this of a centre in `plan(avoid=)` (a grasp that failed
+since the world last changed) is passed over: the ranking would pick it again, m."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """How grasps are planned (the same flags on `grasp`, `trial`, `trial-sweep` and `clear`).
+
+    Attributes:
+      types: grasp types tried in this order (`jaxzms grasp --list` names them; --type is the same).
+      ranker: the ranker ordering each type's feasible candidates.
+      rerank: rerankers applied in order to the ranked set (`verified`, `refine`).
+      fallbacks: after the listed types, try the retries and fallback types they declare.
+      occlusion: reject candidates that sweep space no view saw free (needs the views).
+    """
+
+    types: Annotated[tuple[str, ...], tyro.conf.arg(aliases=("--type",))] = registry.DEFAULT_TYPES
+    ranker: str = registry.DEFAULT_RANKER
+    rerank: tuple[str, ...] = ()
+    fallbacks: bool = True
+    occlusion: bool = True
+
+    def __post_init__(self):
+        object.__setattr__(self, "types", tuple(self.types))
+        object.__setattr__(self, "rerank", tuple(self.rerank))
+        if not self.types:
+            raise ValueError("the planner needs at least one grasp type")
+        for name in self.types:
+            registry.grasp_type(name)
+        registry.ranker(self.ranker)
+        for name in self.rerank:
+            registry.reranker(name)
+
+    @classmethod
+    def for_command(cls, command: str) -> PlannerConfig:
+        """The planner a command runs by default (`registry.PLANNER_DEFAULTS`)."""
+        return cls(**registry.PLANNER_DEFAULTS[command])
+
+
+class Entry(NamedTuple):
+    """One step of the planner's chain: a grasp type at some settings."""
+
+    type: str
+    label: str
+    overrides: dict
+
+
+def chain(config: PlannerConfig) -> list[Entry]:
+    """The planner's steps: the listed types, then (with `fallbacks`) each one's declared
+    retries, then its declared fallback types not listed (each once, in order)."""
+    steps = [Entry(t, t, {}) for t in config.types]
+    if config.fallbacks:
+        kinds = [registry.grasp_type(t) for t in config.types]
+        steps += [Entry(k.name, f"{k.name}:{label}", dict(over)) for k in kinds for label, over in k.retries]
+        seen = set(config.types)
+        for k in kinds:
+            for f in k.fallbacks:
+                if f not in seen:
+                    seen.add(f)
+                    steps.append(Entry(f, f, {}))
+    return steps
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanScene:
+    """What the rerankers may read: the sensed cloud and the unknown space, never the true
+    objects.
+
+    Attributes:
+      cloud: (N, 3) the sensed cloud, base_link; unknown: (K, 3) centres of the voxels no view
+        saw free (empty without views or occlusion).
+      context: `PlanContext` (physics and reranker settings).
+    """
+
+    cloud: np.ndarray
+    unknown: np.ndarray
+    context: object
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanContext:
+    """Settings the rerankers take (each reads its own; None: its defaults).
+
+    Attributes:
+      trial: the `jaxzms.sim.execution.TrialConfig` a physics reranker simulates with.
+      verify: the `verified` reranker's `VerifyConfig`; refine: `refine`'s `RefineConfig`.
+      seed: seeds what is seeded (a seeded ranker's order, the verification's pose noise).
+    """
+
+    trial: object = None
+    verify: object = None
+    refine: object = None
+    seed: int = 0
+
+
+def not_avoided(grasps: GraspSet, avoid) -> np.ndarray:
+    """(K,) bool: grasp centres farther than `AVOID_RADIUS` from every centre in `avoid` (M, 3)."""
+    pos = np.asarray(grasps.position).reshape(-1, 3)
+    avoid = np.asarray(avoid, float).reshape(-1, 3)
+    if not len(avoid) or not len(pos):
+        return np.ones(len(pos), bool)
+    return np.min(np.linalg.norm(pos[:, None] - avoid[None], axis=2), axis=1) > AVOID_RADIUS
+
+
+def sensed_unknown(cloud, config: GraspConfig, planner: PlannerConfig, views=None, cloud_config=None):
+    """(K, 3) the unknown space of world 0's views (`sensing.unknown_space`), or (0, 3)."""
+    if not planner.occlusion or views is None:
+        return np.zeros((0, 3), np.float32)
+    from jaxzms.cloud.pipeline import CloudConfig
+
+    cc = cloud_config or CloudConfig()
+    return unknown_space(cloud, views.depth[0], views.poses[0], cc.intrinsics, config,
+                         depth_min=cc.depth_min, depth_max=cc.depth_max)
+
+
+def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = PlannerConfig(), *,
+         views=None, cloud_config=None, avoid=(), context: PlanContext = PlanContext(),
+         exhaustive: bool = False) -> tuple[GraspSet, dict]:
+    """Plan grasps on a sensed cloud (see the module docstring).
+
+    Args:
+      cloud: (N, 3) base_link (z up, bench top at config.bench_z).
+      config: the ranking's `GraspConfig` (its top_k: grasps returned).
+      planner: types, ranker, rerankers, fallbacks, occlusion.
+      views: the scan's `ScanViews` (depth and poses; world 0) for the unknown space.
+      cloud_config: the scan's `CloudConfig` (intrinsics, near and far limits).
+      avoid: (M, 3) centres of grasps that failed since the world last changed: passed over.
+      context: what the rerankers take (`PlanContext`).
+      exhaustive: test every candidate for collision (`rank_grasps`).
+
+    Returns:
+      (GraspSet best first, at most top_k; info: "stage" (the chain entry that gave the set, ""
+      if none did), "tried" (the entries tried), "ranker", "rerank", "unknown_voxels", each
+      reranker's own keys, and "unknown_points": the (K, 3) unknown space, not JSON: pop it
+      before writing).
+    """
+    t0 = time.perf_counter()
+    unknown = sensed_unknown(cloud, config, planner, views, cloud_config)
+    scene = PlanScene(np.asarray(cloud, np.float32).reshape(-1, 3), unknown, context)
+    order = registry.ranker(planner.ranker)
+    rerankers = [registry.reranker(name) for name in planner.rerank]
+    wide = max([config.top_k, *(r.candidates(context) for r in rerankers)])
+    base = dataclasses.replace(config, top_k=wide, **({"seed": context.seed} if order.seeded else {}))
+    info = {"ranker": order.name, "rerank": list(planner.rerank), "unknown_voxels": int(len(unknown)),
+            "stage": "", "tried": []}
+    grasps = None
+    for step in chain(planner):
+        info["tried"].append(step.label)
+        got = rank_grasps(scene.cloud, dataclasses.replace(base, **step.overrides), grasp_type=step.type,
+                          ranker=order.name, obstacles=unknown, exhaustive=exhaustive)
+        got = take(got, np.flatnonzero(not_avoided(got, avoid)))
+        grasps = got if grasps is None else grasps
+        if len(got.score):
+            grasps, info["stage"] = got, step.label
+            break
+    for r in rerankers if len(grasps.score) else ():
+        grasps, extra = r.rerank(grasps, scene, config)
+        info.update(extra)
+    info["plan_s"] = time.perf_counter() - t0
+    info["unknown_points"] = unknown
+    return take(grasps, np.arange(min(config.top_k, len(grasps.score)))), info
+
+
+__all__ = ["AVOID_RADIUS", "Entry", "PlanContext", "PlanScene", "PlannerConfig", "chain", "not_avoided",
+           "plan", "sensed_unknown"]

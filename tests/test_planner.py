@@ -1,0 +1,147 @@
+"""The one planner: its chain of types, retries and fallbacks, passing over failed grasps, the
+rerankers, the same outputs as before it existed (ae4509b's grasps, trials and sweep rows on
+fixed seeds), and a reranker registered at run time followed through every grasping command."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxzms import cli
+from jaxzms.cloud import shapes
+from jaxzms.grasping import GraspConfig, rank_grasps, registry
+from jaxzms.grasping.planner import PlanContext, PlannerConfig, chain, plan
+from jaxzms.grasping.protocol import Reranker, take
+
+GOLDEN = Path(__file__).parent / "data" / "golden_ae4509b.json"
+"""Outputs of the code before the planner (commit ae4509b, /tmp/golden_old.py of that session):
+`rank_grasps` of every type and ranker, `grasp_trials.plan_grasps` (locomo, random, verified), a
+trial and a trial-sweep row on the soda can, pinch and edge on the gear."""
+
+CFG = GraspConfig(voxel_size=0.003, radius=0.012, top_k=3)
+"""test_grasp.py's settings: the kernels compiled once serve both files."""
+
+
+def _gset(g) -> dict:
+    return {"position": np.round(g.position, 6).tolist(), "width": np.round(g.width, 6).tolist(),
+            "score": np.round(g.score, 6).tolist(), "type": [str(t) for t in g.type],
+            "feasible": int(g.feasible), "candidates": int(g.candidates), "ranker": g.ranker}
+
+
+def test_the_chain_is_the_listed_types_then_their_declared_retries_and_fallbacks():
+    assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch"]
+    clear = PlannerConfig.for_command("clear")
+    assert [s.label for s in chain(clear)] == ["antipodal", "rim", "pinch", "edge", "antipodal:fine"]
+    assert [s.label for s in chain(dataclasses.replace(clear, fallbacks=False))] == list(clear.types)
+    assert chain(PlannerConfig())[1].overrides["voxel_size"] == 0.002
+    for bad in ({"types": ()}, {"types": ("nope",)}, {"ranker": "nope"}, {"rerank": ("nope",)}):
+        with pytest.raises(ValueError):
+            PlannerConfig(**bad)
+
+
+def test_outputs_are_those_of_the_code_before_the_planner():
+    """Grasps, trials and a trial-sweep row equal ae4509b's on the same seeds (the verified
+    set's `ranker` was 'verified'; verification is a reranker now: ranker locomo, rerank
+    verified)."""
+    from jaxzms.cloud.pipeline import CloudConfig
+    from jaxzms.grasping.rerankers.verified import VerifyConfig
+    from jaxzms.sim import scan as sim_scan
+    from jaxzms.sim import scene_registry
+    from jaxzms.sim.execution import TrialConfig, build
+    from jaxzms.sweeps import outcome
+    from jaxzms.tasks.trials import run_grasp_trials
+
+    want = json.loads(GOLDEN.read_text())
+    got = {}
+    sc = scene_registry.named_scene("soda_can")
+    views, cloud = sim_scan.scan_cloud(sc)
+    cfg = GraspConfig(top_k=5)
+    for t in ("antipodal", "rim", "pinch"):
+        for r in ("locomo", "random"):
+            got[f"rank/{t}/{r}"] = _gset(rank_grasps(cloud, cfg, grasp_type=t, ranker=r))
+    for r in ("locomo", "random"):
+        g, _ = plan(cloud, cfg, PlannerConfig(ranker=r), views=views, cloud_config=CloudConfig(),
+                    context=PlanContext(seed=3))
+        got[f"plan/{r}"] = _gset(g)
+    res = run_grasp_trials(sc, g, TrialConfig(), top_k=2)
+    got["trial/random"] = {"success": res.success.tolist(), "failure": [str(f) for f in res.failure],
+                           "lift": np.round(res.lift_height_m, 4).tolist()}
+    group = outcome.TrialGroup("soda_can", 0.004, 0.016)
+    row = outcome.run_trial_group(group, sc, cloud, build(sc, TrialConfig()), TrialConfig(), top_k=2,
+                                  trials_per_grasp=1, seed=0)
+    got["trial_sweep"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()
+                          if not k.endswith("_s")}
+    g, info = plan(cloud, cfg, PlannerConfig(rerank=("verified",)), views=views, cloud_config=CloudConfig(),
+                   context=PlanContext(seed=1, verify=VerifyConfig(candidates=4, trials=1, seed=1)))
+    got["plan/verified"] = {**_gset(g), "ranker": "verified", "predicted": info["predicted_success"]}
+    assert g.ranker == "locomo" and info["rerank"] == ["verified"]
+    gear = np.asarray(sim_scan.scan_cloud(scene_registry.named_scene("gear"))[1])
+    got["rank/gear/pinch"] = _gset(rank_grasps(gear, cfg, grasp_type="pinch"))
+    got["rank/gear/edge"] = _gset(rank_grasps(gear, cfg, grasp_type="edge"))
+    assert set(got) == set(want)
+    for key in want:
+        assert got[key] == want[key], key
+
+
+CALLS: list = []
+
+
+def _reverse(grasps, scene, config):
+    """A toy reranker: the ranked set reversed; it records that it ran and what it saw."""
+    CALLS.append((len(grasps.score), len(scene.cloud), scene.context.seed))
+    return take(grasps, np.arange(len(grasps.score))[::-1]), {"toy_reversed": len(grasps.score)}
+
+
+TOY = Reranker(name="toy-reverse", description="toy: the ranked set reversed", rerank=_reverse,
+               candidates=lambda context: 4)
+
+
+@pytest.fixture
+def toy():
+    name = registry.register(TOY)
+    CALLS.clear()
+    yield name
+    registry.RERANKERS.pop(name)
+
+
+def test_a_reranker_registered_at_run_time_reaches_the_planner_and_every_command(toy, tmp_path, monkeypatch):
+    from jaxzms import io
+    from jaxzms.sweeps import outcome
+    from jaxzms.tasks import jobs
+
+    box = shapes.box(20000, (0.05, 0.05, 0.08), center=(0.4, 0.0, 0.04), seed=3)
+    plain, _ = plan(box, CFG, PlannerConfig())
+    turned, info = plan(box, CFG, PlannerConfig(rerank=(toy,)))
+    assert CALLS and CALLS[-1][0] == 4  # it asked to see 4 and was given 4 (top_k is 3)
+    assert info["toy_reversed"] == 4 and len(turned.score) == 3
+    assert turned.score[0] <= plain.score[-1]  # the worst of the four is first now
+    # `jaxzms grasp --rerank toy-reverse` writes the toy's order and names it.
+    io.write_pcd(tmp_path / "box.pcd", box)
+    cli.main(["grasp", str(tmp_path / "box.pcd"), "--rerank", toy, "--out", str(tmp_path / "g"),
+              "--voxel-size", "0.003", "--radius", "0.012", "--top-k", "3"])
+    doc = json.loads((tmp_path / "g" / "grasps.json").read_text())
+    assert doc["plan"]["rerank"] == [toy] and doc["plan"]["toy_reversed"] == 4
+    assert np.allclose([g["score"] for g in doc["grasps"]], turned.score, atol=1e-6)
+    # trial, trial-sweep and clear hand the same planner to their jobs.
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def catch(name):
+        def job(*args, **kwargs):
+            seen[name] = kwargs.get("planner") or kwargs["config"].planner
+            raise Stop
+        return job
+
+    monkeypatch.setattr(jobs, "scene_and_cloud", lambda *a: (None, box, "box", None))
+    monkeypatch.setattr(jobs, "trial_folder", catch("trial"))
+    monkeypatch.setattr(jobs, "clear_folder", lambda out, sc, config: catch("clear")(config=config))
+    monkeypatch.setattr(outcome, "sweep_trials", catch("trial-sweep"))
+    for command in ("trial", "trial-sweep", "clear"):
+        with pytest.raises(Stop):
+            cli.main([command, "--rerank", toy, "--type", "rim", "--ranker", "random", "--no-fallbacks"])
+        p = seen[command]
+        assert (p.types, p.ranker, p.rerank, p.fallbacks) == (("rim",), "random", (toy,), False), command
