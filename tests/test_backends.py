@@ -20,7 +20,13 @@ def test_the_ball_walk_and_voxel_grid_take_impl_and_the_environment_overrides(mo
     with pytest.raises(ValueError, match="JAXZMS_WALK"):
         neighbours.walk_backend(100, "nope")
     monkeypatch.setenv(neighbours.WALK_ENV, "xla")
-    assert neighbours.walk_backend(100, "blocked") == "xla"
+    assert neighbours.walk_backend(100, "blocked") == "blocked"  # the explicit argument wins
+    assert neighbours.walk_backend(100, "auto") == "xla"  # the variable chooses under auto
+    monkeypatch.setenv(voxel.VOXEL_ENV, "nope")
+    assert voxel.voxel_backend("xla") == "xla"
+    with pytest.raises(ValueError, match="JAXZMS_VOXEL"):
+        voxel.voxel_backend("auto")
+    monkeypatch.delenv(voxel.VOXEL_ENV)
     monkeypatch.delenv(neighbours.WALK_ENV)
     pts = shapes.sphere(3000, 0.05, seed=1)
     a, b = host.zms(pts, 0.01, impl="xla"), host.zms(pts, 0.01, impl="blocked")

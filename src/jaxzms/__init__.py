@@ -3,9 +3,16 @@
 The kernels are pure functions of fixed-shape arrays with `valid` masks: they jit and vmap over
 leading batch axes, and their entry points do not jit themselves (jit them yourself, as MJX's
 callers do; only the ball walks inside them are jitted sub-functions with static tile sizes).
-`zms`, `normals` and `voxel` are host helpers (NumPy in and out) that pick capacities
-(`jaxzms.cloud.capacity`) and jit for you.
+`zms`, `normals` and `voxel` are host helpers (NumPy in and out, `jaxzms.cloud.drivers`) that
+pick capacities (`jaxzms.cloud.capacity`) and jit for you.
+
+The layers, each a folder importing only those below it: `kernels` and `common` (0), `io` (1),
+`cloud` (2), `sim` (3), `grasping` (4), `tasks`, `sweeps`, `viewer` (5), `cli` (6). The grasp
+planner every command uses is `jaxzms.grasping.planner.plan`.
 """
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 from jaxzms.cloud import shapes
 from jaxzms.cloud.capacity import bucket_size, pad_to_bucket
@@ -17,9 +24,13 @@ from jaxzms.kernels.overflow import Overflow
 from jaxzms.kernels.voxel import VoxelGrid, crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 
-__version__ = "0.1.0"
+try:
+    __version__ = _version("jaxzms")
+except PackageNotFoundError:  # a source tree on sys.path, not installed
+    __version__ = "0+unknown"
 
 __all__ = [
+    "__version__",
     "Intrinsics",
     "Normals",
     "Overflow",

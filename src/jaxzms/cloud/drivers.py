@@ -103,7 +103,7 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str
       valid: optional (N,) bool mask.
       cell_capacity: smallest capacity used.
       impl: the ball walk (`neighbours.WALK_IMPLS`), resolved here, before the jitted call
-        (`JAXZMS_WALK` overrides it).
+        (`JAXZMS_WALK` chooses under "auto").
       check_units: warn (`jaxzms.common.units.UnitsWarning`) where the cloud or radius looks like
         millimetres (`jaxzms.common.units.implausible`).
 
@@ -179,7 +179,7 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
         field; unpack a packed rgb float first).
       return_index: also return the inverse map.
       impl: the grouping (`voxel.VOXEL_IMPLS`), resolved here before the jitted call
-        (`JAXZMS_VOXEL` overrides it).
+        (`JAXZMS_VOXEL` chooses under "auto").
       check_units: warn where the cloud or voxel size looks like millimetres, as `zms`.
 
     Returns:

@@ -147,9 +147,9 @@ Warp kernel, `jaxzms.kernels.warp_walk`; GPU or Warp's CPU backend) or `auto` (s
 `walk_backend`)."""
 
 WALK_ENV = "JAXZMS_WALK"
-"""Environment variable overriding every `impl=` of the ball walk (one of `WALK_IMPLS`): for
-benchmarks. It is read when a kernel is traced, so set it before the first call (an explicit
-`impl=` is part of a jitted function's cache key; the variable is not)."""
+"""Environment variable choosing the ball walk where `impl="auto"` (one of `WALK_IMPLS`), for
+benchmarks; an explicit `impl=` wins over it. It is read when a kernel is traced, so set it
+before the first call (`impl=` is part of a jitted function's cache key; the variable is not)."""
 
 CPU_BLOCKED_MAX_POINTS = 65536
 """On CPU `auto` takes the blocked walk up to this many points: its working set (sorted cloud
@@ -166,11 +166,13 @@ the fused walk was 7-13 % faster. The crossover between them was not measured.""
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
-    for a cloud of `num_points` rows (`WALK_ENV`, if set, overrides `impl`); `auto` means on GPU
-    warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused where Pallas's
+    for a cloud of `num_points` rows (an explicit `impl` wins; under `auto`, `WALK_ENV` if
+    set); `auto` means on GPU warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused where Pallas's
     Triton backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla
     above. Defaults follow measurements (BENCHMARKS.md)."""
-    choice = (os.environ.get(WALK_ENV) or impl).lower()
+    choice = impl.lower()
+    if choice == "auto":
+        choice = (os.environ.get(WALK_ENV) or "auto").lower()
     if choice not in WALK_IMPLS:
         raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
     if choice == "warp" and not warp_walk.available():

@@ -101,14 +101,16 @@ grouping, whose centroids are; ask for `impl="warp"` where speed matters and no 
 flows (BENCHMARKS.md)."""
 
 VOXEL_ENV = "JAXZMS_VOXEL"
-"""Environment variable overriding every `impl=` of the voxel grid (one of `VOXEL_IMPLS`), for
-benchmarks; read when the kernel is traced."""
+"""Environment variable choosing the voxel grouping where `impl="auto"` (one of `VOXEL_IMPLS`),
+for benchmarks; an explicit `impl=` wins over it. Read when the kernel is traced."""
 
 
 def voxel_backend(impl: str = "auto") -> str:
-    """`xla` or `warp`: the grouping that `voxel_down_sample(impl=impl)` runs here (`VOXEL_ENV`,
-    if set, overrides `impl`)."""
-    choice = (os.environ.get(VOXEL_ENV) or impl).lower()
+    """`xla` or `warp`: the grouping that `voxel_down_sample(impl=impl)` runs here (an explicit
+    `impl` wins; under `auto`, `VOXEL_ENV` if set)."""
+    choice = impl.lower()
+    if choice == "auto":
+        choice = (os.environ.get(VOXEL_ENV) or "auto").lower()
     if choice not in ("auto", "xla", "warp"):
         raise ValueError(f"voxel grouping {choice!r} (impl= or {VOXEL_ENV}): expected one of {VOXEL_IMPLS}")
     if choice == "warp" and not warp_walk.available():
