@@ -166,10 +166,10 @@ the fused walk was 7-13 % faster. The crossover between them was not measured.""
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
-    for a cloud of `num_points` rows (an explicit `impl` wins; under `auto`, `WALK_ENV` if
-    set); `auto` means on GPU warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused where Pallas's
-    Triton backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla
-    above. Defaults follow measurements (BENCHMARKS.md)."""
+    for a cloud of `num_points` rows (an explicit `impl` wins; under `auto`, `WALK_ENV` if set).
+    `auto` means on GPU warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused
+    where Pallas's Triton backend imports, else xla; on CPU blocked up to
+    `CPU_BLOCKED_MAX_POINTS` points, xla above. Defaults follow measurements (BENCHMARKS.md)."""
     choice = impl.lower()
     if choice == "auto":
         choice = (os.environ.get(WALK_ENV) or "auto").lower()
