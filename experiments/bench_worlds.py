@@ -34,7 +34,7 @@ from jaxzms import Intrinsics  # noqa: E402
 from jaxzms.cloud import pipeline
 from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.sim import pool as sim_pool  # noqa: E402
-from jaxzms.sim import render, worlds
+from jaxzms.sim import render, settle_mjx, worlds
 from jaxzms.sim import scan_poses as trajectory
 
 
@@ -62,8 +62,8 @@ def settle(args, config: worlds.SettleConfig):
     t0 = time.perf_counter()
     if backend == "mjx":
         try:
-            scenes = worlds.drop_clutters_mjx(args.objects, seeds, config=config)
-            return scenes, time.perf_counter() - t0, f"mjx-{worlds.default_impl()}"
+            scenes = settle_mjx.drop_clutters_mjx(args.objects, seeds, config=config)
+            return scenes, time.perf_counter() - t0, f"mjx-{settle_mjx.default_impl()}"
         except Exception as err:  # report it, then time the rest on C-settled worlds
             print(f"MJX settling failed ({type(err).__name__}: {err}); settling in C MuJoCo instead",
                   flush=True)

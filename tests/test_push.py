@@ -11,6 +11,7 @@ import pytest
 from jaxzms.grasping import push
 from jaxzms.grasping.candidates import edge
 from jaxzms.grasping.config import GraspConfig
+from jaxzms.grasping.planner import PlannerConfig
 from jaxzms.grasping.protocol import SensedScene
 from jaxzms.kernels.locomo import Reject
 from jaxzms.sim import scene as scn
@@ -161,8 +162,8 @@ def test_a_push_is_an_attempt_but_not_a_grasp_attempt():
 def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
     from jaxzms.grasping.ranking import rank_grasps
     from jaxzms.grasping.sensing import unknown_space
+    from jaxzms.sim import drops, pushing
     from jaxzms.sim import execution as tr
-    from jaxzms.sim import pushing, worlds
     from jaxzms.sim import scan as sim_scan
     from jaxzms.sim.meshes import mesh_vertices
 
@@ -174,7 +175,7 @@ def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
     plan = push.plan_push(np.asarray(cloud), cc.grasps)
     assert plan is not None
     res = pushing.run_push(scn.Scene("disk", (disk,)), plan, cc.trial, cc.pushing)
-    moved = worlds.settled_object(disk, res.object_pose[0])
+    moved = drops.settled_object(disk, res.object_pose[0])
     v = moved.world_vertices(mesh_vertices(path))
     past = (plan.edge * v[:, 1]).max() - 0.5  # how far the disk overhangs the edge
     assert plan.overhang - 0.015 < past < plan.overhang + 0.01, (past, plan.overhang)
@@ -259,6 +260,6 @@ def test_pushes_are_not_failures_and_stop_after_max_pushes(monkeypatch):
     assert [a.failure for a in run.attempts] == [clearing.PUSH, "slip", clearing.PUSH, "drop"]
     assert run.stop == "failures"
     calls.clear()
-    no_edge = clearing.ClearingConfig(max_failures=2, types=("antipodal", "pinch"))
+    no_edge = clearing.ClearingConfig(max_failures=2, planner=PlannerConfig(types=("antipodal", "pinch")))
     monkeypatch.setattr(clearing, "attempt_once", fake([clearing.PUSH]))
     assert clearing.clear_bench(scene, no_edge).stop == "no_grasp" and calls == [False]

@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
-from jaxzms.sim import layouts, meshes, render, scene, trial_world, worlds
+from jaxzms.sim import drops, layouts, meshes, render, scene, settle_mjx, trial_world, worlds
 from jaxzms.sim import pool as sim_pool
 from jaxzms.sim import scan_poses as trajectory
 from jaxzms.sim.scene_registry import scene_of_scan
@@ -83,14 +83,14 @@ def test_a_seed_gives_the_same_world_twice(rng):
     c = worlds.drop_clutter(3, seed + 1)
     assert c != a
     assert worlds.drop_clutters(3, [seed, seed + 1], threads=2) == [a, c]  # threads change nothing
-    assert [o.name for o in a.objects] == worlds.composition(3, seed, sorted(worlds.library_files()))
+    assert [o.name for o in a.objects] == drops.composition(3, seed, sorted(drops.library_files()))
 
 
 def test_drops_start_clear_of_each_other_over_the_region(rng):
-    files = worlds.library_files()
-    names = worlds.composition(8, _seed(rng), sorted(files))
+    files = drops.library_files()
+    names = drops.composition(8, _seed(rng), sorted(files))
     config = worlds.SettleConfig()
-    drop = worlds.drop_poses(names, files, rng, config)
+    drop = drops.drop_poses(names, files, rng, config)
     model = worlds.settle_model(drop)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -112,13 +112,13 @@ def test_an_object_wider_than_the_region_in_some_turns_is_turned_again(rng, tmp_
     box = meshes.write_obj(tmp_path / "big.obj", meshes.box((0.12, 0.13, 0.14)))
     (x0, x1), (y0, y1) = PILE_BOX
     for _ in range(5):
-        drop = worlds.drop_poses(["big"], {"big": box}, np.random.default_rng(_seed(rng)), region=PILE_BOX)
+        drop = drops.drop_poses(["big"], {"big": box}, np.random.default_rng(_seed(rng)), region=PILE_BOX)
         v = drop[0].world_vertices(meshes.mesh_vertices(box))
         assert v[:, 0].min() >= x0 - 1e-9 and v[:, 0].max() <= x1 + 1e-9
         assert v[:, 1].min() >= y0 - 1e-9 and v[:, 1].max() <= y1 + 1e-9
     huge = meshes.write_obj(tmp_path / "huge.obj", meshes.box((0.2, 0.2, 0.2)))
     with pytest.raises(ValueError, match="does not fit the clutter region"):
-        worlds.drop_poses(["huge"], {"huge": huge}, np.random.default_rng(0), region=PILE_BOX)
+        drops.drop_poses(["huge"], {"huge": huge}, np.random.default_rng(0), region=PILE_BOX)
 
 
 def test_a_pile_of_a_plate_wider_than_its_box_in_every_turn_gets_a_wider_box(tmp_path):
@@ -133,7 +133,7 @@ def test_a_pile_of_a_plate_wider_than_its_box_in_every_turn_gets_a_wider_box(tmp
 
 
 def test_a_drop_that_leaves_the_region_or_does_not_rest_is_resampled():
-    cube = worlds.library_files(["cube"])["cube"]
+    cube = drops.library_files(["cube"])["cube"]
     over_the_edge = scene.PlacedObject("cube", cube, (scene.CLUTTER_REGION[0][1] + 0.2, 0.0), z=0.05,
                                        quat=(0.9, 0.3, 0.2, 0.1))
     res = worlds.settle_mujoco((over_the_edge,))
@@ -208,7 +208,7 @@ def test_scan_cli_drops_clutter_and_records_how_it_settled(tmp_path):
 
 
 def test_placed_objects_keep_the_upright_pose_and_take_any_other():
-    path = worlds.library_files(["cube"])["cube"]
+    path = drops.library_files(["cube"])["cube"]
     upright = scene.PlacedObject("cube", path, (0.5, 0.1), yaw=0.3)
     np.testing.assert_allclose(upright.orientation, [math.cos(0.15), 0, 0, math.sin(0.15)])
     np.testing.assert_allclose(upright.position, [0.5, 0.1, scene.BENCH_TOP_Z])
@@ -227,14 +227,14 @@ def test_placed_objects_keep_the_upright_pose_and_take_any_other():
 
 @pytest.mark.slow
 def test_mjx_settles_simple_drops_as_c_mujoco_does():
-    cube = worlds.library_files(["cube"])["cube"]
+    cube = drops.library_files(["cube"])["cube"]
     tilt = math.radians(25)
     tilted = (math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0)
-    drops = [(scene.PlacedObject("cube", cube, (0.5, 0.0), z=0.02),),
+    batch = [(scene.PlacedObject("cube", cube, (0.5, 0.0), z=0.02),),
              (scene.PlacedObject("cube", cube, (0.6, 0.1), z=0.04, quat=tilted),)]
     config = worlds.SettleConfig(max_time=2.0)
-    ours = worlds.settle_mjx(drops, config, impl="jax")
-    for drop, res in zip(drops, ours):
+    ours = settle_mjx.settle_mjx(batch, config, impl="jax")
+    for drop, res in zip(batch, ours):
         ref = worlds.settle_mujoco(drop, config)
         assert res.settled and ref.settled
         assert res.stats.max_penetration_m <= SETTLE_PENETRATION_M

@@ -2,7 +2,7 @@
 
     sensed scene -> candidate generators (`candidates/`, one module per grasp type)
       -> shared feasibility tests (`feasibility`) -> rankers (`rankers/`) -> GraspSet
-      -> trials on the true objects (`jaxzms.tasks.trials`, `jaxzms.sim.execute`)
+      -> trials on the true objects (`jaxzms.tasks.trials`, `jaxzms.sim.execution`)
 
 `registry` names the types and rankers; `protocol` holds the types that flow between them.
 """

@@ -85,6 +85,4 @@ def run_with_buffers(call: Callable[[Buffers], tuple], first: Buffers, nworld: i
                         f"{MAX_GROWTHS} growths")
 
 
-__all__ = [
-    "Buffers", "MAX_GROWTHS", "grown", "needs", "run_with_buffers", "warp_counts"
-]
+__all__ = ["Buffers", "MAX_GROWTHS", "grown", "needs", "run_with_buffers", "warp_counts"]

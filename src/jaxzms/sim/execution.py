@@ -539,6 +539,7 @@ def agreement(a: TrialResults, b: TrialResults) -> float:
 
 __all__ = [
     "Contacts", "FAILURES", "MINJERK_PEAK", "Outcome", "PART_NAMES", "ROTATION_TOLERANCE", "Schedule",
-    "TrialResults", "agreement", "check_rotations", "classify", "first_contacts", "initial_qpos", "minjerk",
-    "nearest_object", "part_name", "perturb", "run_trials", "sample_contacts", "schedule", "trajectory"
+    "TrialResults", "agreement", "check_rotations", "classify", "first_contacts", "initial_qpos",
+    "minjerk", "nearest_object", "part_name", "perturb", "run_trials", "sample_contacts", "schedule",
+    "trajectory"
 ]

@@ -130,6 +130,4 @@ def pad_zms(gripper: Gripper, radius: float) -> np.ndarray:
     return out
 
 
-__all__ = [
-    "GRIPPER_BY_NAME", "Gripper", "PRESETS", "ROBOTIQ_2F140", "ROBOTIQ_2F85", "pad_zms", "preset_name"
-]
+__all__ = ["GRIPPER_BY_NAME", "Gripper", "PRESETS", "ROBOTIQ_2F140", "ROBOTIQ_2F85", "pad_zms", "preset_name"]

@@ -13,8 +13,11 @@ import numpy as np
 
 from jaxzms.common.rotations import quat_mul
 from jaxzms.sim import scene as scn
+from jaxzms.sim.drops import DoesNotFit, drop_poses
 from jaxzms.sim.meshes import mesh_vertices
-from jaxzms.sim.worlds import LAYOUTS, DoesNotFit, SettleConfig, drop_poses, rest_single, settle_mujoco
+from jaxzms.sim.rest import rest_single
+from jaxzms.sim.settle_config import SettleConfig
+from jaxzms.sim.worlds import LAYOUTS, settle_mujoco
 
 BENCHMARK_LAYOUTS = ("pile", "packed")
 PILE_BOX = ((0.45, 0.65), (-0.1, 0.1))
@@ -129,6 +132,4 @@ def benchmark_scene(layout: str, files: dict[str, Path], seed: int = 0, *,
     raise ValueError(f"layout must be one of {BENCHMARK_LAYOUTS + LAYOUTS}, got {layout!r}")
 
 
-__all__ = [
-    "BENCHMARK_LAYOUTS", "PILE_BOX", "benchmark_scene", "packed_scene", "pile_scene"
-]
+__all__ = ["BENCHMARK_LAYOUTS", "PILE_BOX", "benchmark_scene", "packed_scene", "pile_scene"]

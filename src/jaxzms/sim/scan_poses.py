@@ -99,6 +99,4 @@ def look_at_views(
     return np.asarray(out)
 
 
-__all__ = [
-    "HOME", "LOOK_AT_VIEWS", "THESIS_VIEWS", "look_at_views"
-]
+__all__ = ["HOME", "LOOK_AT_VIEWS", "THESIS_VIEWS", "look_at_views"]

@@ -455,8 +455,7 @@ def clutter(n: int = 15, seed: int = 0, *, names: list[str] | None = None, max_t
 __all__ = [
     "BASE_IN_WORLD", "BENCH_CENTRE", "BENCH_HALF", "BENCH_TOP_Z", "BENCH_XY", "CAMERA_MOUNT_RPY",
     "CAMERA_MOUNT_XYZ", "CLUTTER_REGION", "FLOOR_HALF", "LINK_RADIUS", "OPTICAL_RPY", "PlacedObject",
-    "SCENE_GROUPS",
-    "SINGLE_OBJECT_XY", "Scene", "SettleStats", "UR5_A", "UR5_ALPHA", "UR5_D", "UR5_JOINTS",
-    "UR5_LINKS", "clutter", "footprint_radius", "mesh_workdir", "mjcf", "object_dir", "single",
-    "user_object"
+    "SCENE_GROUPS", "SINGLE_OBJECT_XY", "Scene", "SettleStats", "UR5_A", "UR5_ALPHA", "UR5_D",
+    "UR5_JOINTS", "UR5_LINKS", "clutter", "footprint_radius", "mesh_workdir", "mjcf", "object_dir",
+    "single", "user_object"
 ]

@@ -114,7 +114,7 @@ class SceneChoice:
 def resting_scene(name: str | None = None, *, mesh_file=None, scale: float = 1.0, pose: str = "auto",
                   seed: int = 0) -> scn.Scene:
     """One object (a library name, or a user mesh) at the thesis's place, at rest as `pose` says
-    (`worlds.resting_object`: auto = drop for a mesh, as-is for a library object)."""
+    (`rest.resting_object`: auto = drop for a mesh, as-is for a library object)."""
     return sim_worlds.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
 
 
@@ -139,7 +139,7 @@ def cli_scenes(scene: str, object: Path | None = None, object_scale: float = 1.0
                pose: str = "auto") -> list[scn.Scene]:
     """The scenes of the CLI's --scene / --object / --worlds / --seed / --layout /
     --clutter-objects / --pose, checked (errors name the flags). A single object rests as
-    `pose` says (`worlds.resting_object`: auto = drop for --object, as-is for library objects)."""
+    `pose` says (`rest.resting_object`: auto = drop for --object, as-is for library objects)."""
     capacity("--worlds", worlds)
     capacity("--clutter-objects", clutter_objects)
     at_least("--object-scale", object_scale, strict=True)

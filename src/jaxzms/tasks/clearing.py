@@ -37,7 +37,7 @@ from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.planner import PlannerConfig, plan
 from jaxzms.io.atomic import write_csv, write_json
 from jaxzms.io.folders import staged_folder
-from jaxzms.sim import execution, pushing, worlds
+from jaxzms.sim import drops, execution, pushing, worlds
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
 from jaxzms.sim.meshes import mesh_vertices
@@ -172,7 +172,7 @@ def after_trial(scene: scn.Scene, results: execution.TrialResults, min_lift: flo
     target, success = int(results.target[0]), bool(results.success[0])
     lifted = [k for k, obj in enumerate(scene.objects)
               if (k == target and success)
-              or mesh_centre(worlds.settled_object(obj, final[k]))[2] - mesh_centre(obj)[2] >= min_lift]
+              or mesh_centre(drops.settled_object(obj, final[k]))[2] - mesh_centre(obj)[2] >= min_lift]
     lost, kept = split_after(scene, final, skip=lifted)
     return lifted, lost, kept
 
@@ -210,7 +210,7 @@ def split_after(scene: scn.Scene, final_pose: np.ndarray, skip=()) -> tuple[list
     for k, obj in enumerate(scene.objects):
         if k in skip:
             continue
-        moved = worlds.settled_object(obj, final_pose[k])
+        moved = drops.settled_object(obj, final_pose[k])
         (kept.append(moved) if on_bench(mesh_centre(moved)) else lost.append(k))
     return lost, kept
 
