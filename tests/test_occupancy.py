@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxzms import grasping as grasp
-from jaxzms.kernels import locomo, occupancy
+from jaxzms.kernels import gripper_sweep, occupancy
 from jaxzms.kernels.camera import Intrinsics
 
 K = Intrinsics(fx=100.0, fy=100.0, cx=80.0, cy=60.0, width=160, height=120)
@@ -114,9 +114,9 @@ def test_a_finger_through_space_no_view_saw_is_rejected(views):
     down_x = np.column_stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]]).astype(np.float32)[None]
     width = np.array([0.05], np.float32)
     params = cfg.params(256)
-    hits_cloud = bool(locomo.candidate_collisions(cloud, np.ones(len(cloud), bool), centre, down_x, width,
-                                                  params)[0])
-    hits_unknown = bool(locomo.candidate_collisions(unknown, np.ones(len(unknown), bool), centre, down_x,
-                                                    width, params)[0]) if len(unknown) else False
+    collide = gripper_sweep.candidate_collisions
+    hits_cloud = bool(collide(cloud, np.ones(len(cloud), bool), centre, down_x, width, params)[0])
+    hits_unknown = bool(collide(unknown, np.ones(len(unknown), bool), centre, down_x, width,
+                                params)[0]) if len(unknown) else False
     assert not hits_cloud  # the visible cloud alone never rejects it
     assert hits_unknown == (views == "front")

@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxzms.common.compile import next_pow2
 from jaxzms.grasping.protocol import Candidates, GraspSet
-from jaxzms.kernels import locomo
+from jaxzms.kernels import gripper_sweep, locomo
 from jaxzms.kernels.locomo import Reject
 
 REASONS = tuple(r.label for r in Reject if r != Reject.OK)
@@ -35,7 +35,8 @@ COLLISION_BATCH = 256
 def _jitted_pose_tests(params: locomo.LocomoParams):
     def run(centre, rotation, width):
         f = locomo.PairFrames(centre, rotation[:, :, 0], width, rotation[:, :, 2], rotation[:, :, 1])
-        bench, tilt = locomo.bench_and_tilt(f, rotation[:, None, :, 1], rotation[:, None, :, 2], params)
+        yax, zax = rotation[:, None, :, 1], rotation[:, None, :, 2]
+        bench, tilt = gripper_sweep.bench_and_tilt(f, yax, zax, params)
         return bench[:, 0], tilt[:, 0]
 
     return jax.jit(run)
@@ -59,7 +60,7 @@ def pose_tests(c: Candidates, params: locomo.LocomoParams) -> Candidates:
 
 @functools.cache
 def _jitted_collisions(params: locomo.LocomoParams):
-    return jax.jit(functools.partial(locomo.candidate_collisions, params=params))
+    return jax.jit(functools.partial(gripper_sweep.candidate_collisions, params=params))
 
 
 def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles=None):

@@ -181,9 +181,10 @@ def read_views(depth=(), intrinsics=None, poses=None, joints=None, bag=None, dep
                                          depth_scale=depth_scale,
                                          pose_from_joints=sim_scan.camera_poses_from_joints)
     if bag is not None:
-        return captures.read_bag(bag, depth_topic=depth_topic, info_topic=info_topic, cloud_topic=cloud_topic,
-                                 base_frame=base_frame,
-                                 depth_scale=0.001 if depth_scale is None else depth_scale)
+        from jaxzms.io import bags
+
+        return bags.read_bag(bag, depth_topic=depth_topic, info_topic=info_topic, cloud_topic=cloud_topic,
+                             base_frame=base_frame, depth_scale=0.001 if depth_scale is None else depth_scale)
     return captures.read_point_views(clouds)
 
 
