@@ -200,14 +200,15 @@ def test_sweep_defaults_follow_the_cloud_config():
     from jaxzms import cli
     from jaxzms.cloud.pipeline import CloudConfig
 
-    params = inspect.signature(cli.sweep).parameters
+    params = inspect.signature(cli.SUBCOMMANDS["sweep"]).parameters
     assert params["near"].default == (CloudConfig().depth_min,)
     assert params["noise_px"].default == (CloudConfig().noise_px,)
 
 
-MAX_MODULE_LINES = 700
-MAX_CLI_LINES = 600
-CLI_MODULES = ("cli.py",)
+MAX_MODULE_LINES = 500
+"""Every module of jaxzms, the CLI's included: one concern a module."""
+MAX_CLI_LINES = 650
+CLI_MODULES = tuple(sorted(str(p.relative_to(SRC)) for p in (SRC / "cli").glob("*.py")))
 """The command line's modules (parsing and printing only): every job is in the library."""
 
 
@@ -239,7 +240,7 @@ def test_rotation_conversions_live_in_one_module():
     wrong = []
     for folder in ("src", "experiments", "scenes"):
         for path in _sources(ROOT / folder):
-            if path == SRC / "transforms.py":
+            if path == SRC / "common" / "rotations.py":
                 continue
             tree = ast.parse(path.read_text())
             for node in ast.walk(tree):
@@ -257,9 +258,9 @@ def test_rotation_conversions_live_in_one_module():
 SCENE_MAKERS = {"single", "clutter", "drop_clutter", "drop_clutters", "drop_clutters_mjx", "user_object",
                 "named", "named_scene", "clutter_scenes", "resting_object", "rest_single", "benchmark_scene",
                 "pile_scene", "packed_scene"}
-SCENE_MODULES = ("jaxzms.sim.scene", "jaxzms.sim.worlds")
+SCENE_MODULES = ("jaxzms.sim.scene", "jaxzms.sim.worlds", "jaxzms.sim.settle_mjx", "jaxzms.sim.rest")
 SCENE_HOMES = ("src/jaxzms/sim/scene.py", "src/jaxzms/sim/worlds.py", "src/jaxzms/sim/scene_registry.py",
-               "src/jaxzms/sim/layouts.py")
+               "src/jaxzms/sim/layouts.py", "src/jaxzms/sim/settle_mjx.py", "src/jaxzms/sim/rest.py")
 SCENE_EXEMPT = {"experiments/bench_worlds.py": "times the settling functions themselves"}
 
 
@@ -276,7 +277,8 @@ def test_the_scene_registry_is_the_only_path_to_a_scene():
             aliases = set()
             for node in ast.walk(tree):
                 if isinstance(node, ast.ImportFrom) and node.module == "jaxzms.sim":
-                    aliases |= {a.asname or a.name for a in node.names if a.name in ("scene", "worlds")}
+                    aliases |= {a.asname or a.name for a in node.names
+                                if a.name in ("scene", "worlds", "settle_mjx", "rest")}
                 elif isinstance(node, ast.ImportFrom) and node.module in SCENE_MODULES:
                     wrong += [f"{where}:{node.lineno} imports {a.name}" for a in node.names
                               if a.name in SCENE_MAKERS]

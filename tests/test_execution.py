@@ -11,7 +11,7 @@ import pytest
 
 from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_physics as gm
-from jaxzms.sim import meshes, rollouts
+from jaxzms.sim import meshes, motion, outcomes, rollouts
 from jaxzms.sim import physics_objects as po
 from jaxzms.sim import scene as scn
 from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
@@ -127,9 +127,9 @@ def test_grip_force_is_the_servo_limit(box_scene):
     tm = tr.build(box_scene, cfg)
     m, d = tm.model, mujoco.MjData(tm.model)
     pos = np.array([0.4, 0.0, 1.0 + BOX[2] / 2 + 0.005])
-    mp, mq, ctrl = tr.trajectory(pos, DOWN_X, cfg)
-    d.qpos[:] = tr.initial_qpos(tm, pos[None], DOWN_X[None], cfg)[0]
-    for i in range((tr.schedule(cfg).end("close") + 1) * cfg.steps_per_sample):
+    mp, mq, ctrl = motion.trajectory(pos, DOWN_X, cfg)
+    d.qpos[:] = motion.initial_qpos(tm, pos[None], DOWN_X[None], cfg)[0]
+    for i in range((motion.schedule(cfg).end("close") + 1) * cfg.steps_per_sample):
         d.ctrl[:] = ctrl[i]
         d.mocap_pos[0], d.mocap_quat[0] = mp[i], mq[i]
         mujoco.mj_step(m, d)
@@ -252,7 +252,7 @@ def _verdict(touch_at: int | None, push: float, held_until: int | None):
     """classify on one synthetic trial: the target rests, then rises with the lift; the gripper
     touches something at sample `touch_at` of the approach; the pads hold it from the close
     until sample `held_until` (None: to the end)."""
-    sched = tr.schedule(FAST)
+    sched = motion.schedule(FAST)
     ns = sched.nsample
     qpos = np.zeros((1, ns, 7))
     qpos[0, :, 3] = 1.0
@@ -266,15 +266,15 @@ def _verdict(touch_at: int | None, push: float, held_until: int | None):
         touch[0, touch_at] = True
     finger = np.zeros((1, ns, 2), bool)
     finger[0, s_close: held_until] = True
-    contacts = tr.Contacts(finger, touch, np.full((1, ns), 0.05), np.full((1, 2), -1), np.full(1, -1))
+    contacts = outcomes.Contacts(finger, touch, np.full((1, ns), 0.05), np.full((1, 2), -1), np.full(1, -1))
     tm = type("TM", (), {"object_qpos": np.array([0])})()
-    return tr.classify(tm, qpos, contacts, np.array([0]), FAST, sched)
+    return outcomes.classify(tm, qpos, contacts, np.array([0]), FAST, sched)
 
 
 def test_a_brush_on_the_approach_that_still_holds_is_a_success():
     """As VGN / GIGA judge: held after the lift and the shake is a success, whatever touched on
     the way in; the touch and the push are recorded and only the clean rate counts them."""
-    s_app = tr.schedule(FAST).end("approach")
+    s_app = motion.schedule(FAST).end("approach")
     v = _verdict(touch_at=s_app - 2, push=0.015, held_until=None)
     assert v.failure.tolist() == ["none"]
     assert v.approach_contact.tolist() == [True] and not v.clean[0]
@@ -282,7 +282,7 @@ def test_a_brush_on_the_approach_that_still_holds_is_a_success():
     clean = _verdict(touch_at=None, push=0.0, held_until=None)
     assert clean.failure.tolist() == ["none"] and clean.clean.tolist() == [True]
     # The same touch on a trial that then loses the object: the approach knocked it.
-    lift_end = tr.schedule(FAST).end("lift")
+    lift_end = motion.schedule(FAST).end("lift")
     assert _verdict(touch_at=s_app - 2, push=0.015, held_until=lift_end - 3).failure.tolist() == ["collision"]
     assert _verdict(touch_at=None, push=0.0, held_until=lift_end - 3).failure.tolist() == ["slip"]
 

@@ -1,10 +1,9 @@
 """The gripper against the sensed points: the volume its fingers sweep from the pre-grasp opening
 to the contact, the palm, the bench and the approach's tilt, for LoCoMo's candidates and every
-grasp type's shared feasibility test (fixed shapes, chunked maps, jit and vmap)."""
+grasp type's shared feasibility test (fixed shapes, chunked maps, jit and vmap). Every `params`
+is a `jaxzms.kernels.locomo.LocomoParams` (static)."""
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -12,11 +11,8 @@ import jax.numpy as jnp
 from jaxzms.kernels.cellgrid import inverse_permutation
 from jaxzms.kernels.pad_scores import PairFrames, local_offsets
 
-if TYPE_CHECKING:  # annotations only: locomo imports this module
-    from jaxzms.kernels.locomo import LocomoParams
 
-
-def pad_reach(params: LocomoParams) -> float:
+def pad_reach(params) -> float:
     """Farthest a point under a pad can lie from the pad centre."""
     g = params.gripper
     return float(
@@ -33,7 +29,7 @@ def _box_min_z(cz, kx, ky, kz, lo, hi):
     return out
 
 
-def _hits(x, ly, lz, w, outer, params: LocomoParams):
+def _hits(x, ly, lz, w, outer, params):
     """Collision points in a finger's swept box or the palm, given |local x|, local y, z."""
     g = params.gripper
     hw, hh, clr = g.pad_width / 2, g.pad_height / 2, params.clearance
@@ -49,13 +45,13 @@ def _hits(x, ly, lz, w, outer, params: LocomoParams):
     return finger | palm
 
 
-def _outer(w, params: LocomoParams):
+def _outer(w, params):
     """Outer face of a finger's swept box: the pre-grasp opening plus the finger."""
     g = params.gripper
     return jnp.minimum(w / 2 + params.open_margin, g.stroke / 2) + g.finger_thickness
 
 
-def candidate_collisions(collision, collision_valid, centre, rotation, width, params: LocomoParams):
+def candidate_collisions(collision, collision_valid, centre, rotation, width, params):
     """(K,) bool: the fingers' swept boxes or the palm of each candidate meet a collision point.
 
     The same test `score_grasps` applies, for any K candidates (e.g. only the best-scored, when
@@ -105,7 +101,7 @@ def map_valid_first(fn, skip, args, ok, chunk: int):
     return tuple(o[inverse] for o in outs)
 
 
-def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams, shift=0.0):
+def swept_collisions(col, f: PairFrames, cos, sin, params, shift=0.0):
     """(C, R) bool: a finger's swept box or the palm meets a point of `col` (Nc, 3; +inf rows are
     no points), each candidate drawn back by `shift` (C, R) along its approach."""
     x, ly, lz = local_offsets(f, cos, sin, col[None] - f.centre[:, None])
@@ -115,7 +111,7 @@ def swept_collisions(col, f: PairFrames, cos, sin, params: LocomoParams, shift=0
     return jnp.any(hits, axis=-1)
 
 
-def lowest_point(f: PairFrames, yax, zax, params: LocomoParams):
+def lowest_point(f: PairFrames, yax, zax, params):
     """(C, R) lowest height of the open fingers' boxes and the palm of each candidate."""
     g = params.gripper
     hw, hh = g.pad_width / 2, g.pad_height / 2
@@ -128,7 +124,7 @@ def lowest_point(f: PairFrames, yax, zax, params: LocomoParams):
     return jnp.minimum(fmin, pmin)
 
 
-def tip_shift(lowest, zax, params: LocomoParams):
+def tip_shift(lowest, zax, params):
     """((C, R) the draw-back along the approach that lifts a candidate's lowest point to
     `tip_clearance` above the bench (0 where it clears the bench already, or `fingertip` is
     off), (C, R) whether that shift keeps the contact on the pads)."""
@@ -143,7 +139,7 @@ def tip_shift(lowest, zax, params: LocomoParams):
     return jnp.where(ok, need, 0.0), ok
 
 
-def bench_and_tilt(f: PairFrames, yax, zax, params: LocomoParams):
+def bench_and_tilt(f: PairFrames, yax, zax, params):
     """((C, R) the fingers or the palm reach below the bench top plus clearance, (C, R) the
     approach is more than max_tilt from straight down)."""
     bench = lowest_point(f, yax, zax, params) < params.bench_z + params.clearance

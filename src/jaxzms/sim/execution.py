@@ -5,8 +5,9 @@
       -> physics: C MuJoCo `mujoco.rollout` across cores, or one jitted, vmapped MJX function
       -> sampled states -> contacts (C collision on each sample) -> outcome
 
-Modules: `trial_world` (TrialConfig, the compiled model), `rollouts` (the physics backends),
-this one (the scripted trajectory, contacts, outcomes and `run_trials`).
+Modules: `trial_world` (TrialConfig, the compiled model), `motion` (the scripted trajectory),
+`rollouts` (the physics backends), `outcomes` (contacts and the judgement), this one
+(`run_trials`).
 
 The protocol (`TrialConfig`, every number a field): the gripper waits open at the pre-grasp pose
 `pregrasp_distance` back along the approach while the objects settle; moves along the approach
@@ -29,22 +30,16 @@ pose; trials 1.. add seeded uniform noise of +-`position_noise` per axis and a r
 
 from __future__ import annotations
 
-import math
 import time
 from typing import NamedTuple
 
-import mujoco
 import numpy as np
 
-from jaxzms.common.rotations import axis_angle_to_matrix, matrix_to_quat
 from jaxzms.sim import scene as scn
+from jaxzms.sim.motion import initial_qpos, perturb, schedule, trajectory
+from jaxzms.sim.outcomes import classify, first_contacts, sample_contacts
 from jaxzms.sim.rollouts import BACKENDS, geom_friction, simulate
 from jaxzms.sim.trial_world import (
-    PART_BENCH,
-    PART_FINGER1,
-    PART_FINGER2,
-    PART_OBJECT,
-    PART_PALM,
     TrialConfig,
     TrialModel,
     build,
@@ -52,313 +47,6 @@ from jaxzms.sim.trial_world import (
 
 FAILURES = ("none", "collision", "empty", "slip", "drop")
 """Outcome strings; "none" is success."""
-
-
-# --------------------------------------------------------------------------------------------
-# The scripted trajectory
-
-
-class Schedule(NamedTuple):
-    """Phase boundaries of a trial, in samples (a sample = `steps_per_sample` steps).
-
-    Attributes:
-      phases: name -> (first sample, end sample) half-open, in order.
-      nsample: samples in a trial; nstep: physics steps.
-    """
-
-    phases: dict
-    nsample: int
-    nstep: int
-
-    def end(self, phase: str) -> int:
-        """Index of the last sample of `phase`."""
-        return self.phases[phase][1] - 1
-
-
-def _samples(seconds: float, config: TrialConfig) -> int:
-    return max(1, math.ceil(seconds / config.sample_dt - 1e-9))
-
-
-def minjerk(s):
-    """Minimum-jerk profile 0 -> 1 over s in [0, 1] (peak speed 1.875 x the mean): the trials' and
-    the pushes' moves."""
-    s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s * s)
-
-
-MINJERK_PEAK = 1.875
-"""Peak / mean speed of a minimum-jerk move."""
-
-
-def schedule(config: TrialConfig) -> Schedule:
-    """The phase boundaries of `config`'s protocol."""
-    g, p = config.gripper, config.physics
-    a = config.shake_amplitude
-    shake_leg = MINJERK_PEAK * a / config.shake_speed if a > 0 else 0.0  # a 0 -> A leg
-    durations = [
-        ("settle", config.settle_time),
-        ("approach", config.pregrasp_distance / config.approach_speed),
-        ("close", g.stroke / p.close_speed + config.squeeze_time),
-        ("lift", config.lift_height / config.lift_speed + config.lift_hold),
-        ("shake", 8 * shake_leg),  # x: 0 -> +A -> -A -> 0 (4 legs of A), then y
-        ("hold", config.final_hold),
-    ]
-    phases, t = {}, 0
-    for name, seconds in durations:
-        n = _samples(seconds, config) if seconds > 0 else 1
-        phases[name] = (t, t + n)
-        t += n
-    return Schedule(phases, t, t * config.steps_per_sample)
-
-
-def trajectory(position, rotation, config: TrialConfig, sched: Schedule | None = None):
-    """Commanded gripper pose and finger command at every step of one trial.
-
-    Args:
-      position: (3,) grasp centre, world, m; rotation: (3, 3) grasp frame (columns: closing
-        axis, y, approach) in world.
-
-    Returns:
-      mocap_pos (nstep, 3), mocap_quat (nstep, 4) w x y z, ctrl (nstep, 2) finger travel, m.
-    """
-    sched = sched or schedule(config)
-    sps, dt = config.steps_per_sample, config.timestep
-    t = (np.arange(sched.nstep) + 1) * dt  # state after step i is at time (i + 1) dt
-    ph = {k: (a * sps * dt, b * sps * dt) for k, (a, b) in sched.phases.items()}
-    pos = np.asarray(position, float)
-    rot = np.asarray(rotation, float)
-    approach = rot[:, 2]
-    pre = pos - config.pregrasp_distance * approach
-    out = np.repeat(pre[None], sched.nstep, 0)
-
-    def seg(phase, start, dur):
-        t0 = ph[phase][0] + start
-        return minjerk((t - t0) / dur) if dur > 0 else (t >= t0).astype(float)
-
-    s = seg("approach", 0.0, config.pregrasp_distance / config.approach_speed)
-    out += s[:, None] * (pos - pre)[None]
-    up = seg("lift", 0.0, config.lift_height / config.lift_speed)
-    out[:, 2] += config.lift_height * up
-    a = config.shake_amplitude
-    if a > 0:
-        leg = MINJERK_PEAK * a / config.shake_speed
-        for axis, first in ((0, 0), (1, 4)):
-            legs = [(first, 1, a), (first + 1, 2, -2 * a), (first + 3, 1, a)]  # (leg index, legs, delta)
-            for start, n, delta in legs:
-                out[:, axis] += delta * seg("shake", start * leg, n * leg)
-    quat = np.repeat(matrix_to_quat(rot)[None], sched.nstep, 0)
-    g, p = config.gripper, config.physics
-    t_close = ph["close"][0]
-    ctrl = np.clip((t - t_close) * p.close_speed / 2, 0.0, g.stroke / 2)
-    return out, quat, np.repeat(ctrl[:, None], 2, 1)
-
-
-def perturb(position, rotation, trials: int, config: TrialConfig, seed: int):
-    """Poses of `trials` trials of each grasp: trial 0 nominal, the others with seeded noise.
-
-    Args:
-      position: (K, 3); rotation: (K, 3, 3).
-
-    Returns:
-      (K * trials, 3), (K * trials, 3, 3), grasp-major (trial t of grasp k at k * trials + t).
-    """
-    position = np.asarray(position, float).reshape(-1, 3)
-    rotation = np.asarray(rotation, float).reshape(-1, 3, 3)
-    k = len(position)
-    rng = np.random.default_rng(seed)
-    dp = rng.uniform(-config.position_noise, config.position_noise, (k, trials, 3))
-    axis = rng.normal(size=(k, trials, 3))
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    angle = np.radians(rng.uniform(-config.rotation_noise_deg, config.rotation_noise_deg, (k, trials)))
-    dp[:, 0] = 0.0
-    angle[:, 0] = 0.0
-    pos = position[:, None] + dp
-    rots = np.empty((k, trials, 3, 3))
-    for i in range(k):
-        for j in range(trials):
-            # a small turn about the grasp centre
-            rots[i, j] = axis_angle_to_matrix(axis[i, j], angle[i, j]) @ rotation[i]
-    return pos.reshape(-1, 3), rots.reshape(-1, 3, 3)
-
-
-def initial_qpos(tm: TrialModel, position, rotation, config: TrialConfig) -> np.ndarray:
-    """(T, nq) start states: objects where the scene puts them, gripper open at the pre-grasp."""
-    m = tm.model
-    position = np.asarray(position, float).reshape(-1, 3)
-    rotation = np.asarray(rotation, float).reshape(-1, 3, 3)
-    q = np.repeat(m.qpos0[None], len(position), 0)
-    for i in range(len(position)):
-        pre = position[i] - config.pregrasp_distance * rotation[i][:, 2]
-        a = tm.gripper_qpos
-        q[i, a: a + 3] = pre
-        q[i, a + 3: a + 7] = matrix_to_quat(rotation[i])
-        q[i, tm.finger_qpos] = 0.0
-    return q
-
-
-# --------------------------------------------------------------------------------------------
-# Contacts and outcomes
-
-
-class Contacts(NamedTuple):
-    """Contacts of sampled states (T, S).
-
-    Attributes:
-      finger: (T, S, 2) bool, finger 1 / 2 within hold_tolerance of the trial's target object
-        (held: both, with the opening above empty_opening).
-      gripper_touch: (T, S) bool, any gripper geom penetrating any object or the bench.
-      opening: (T, S) pad-to-pad opening, m.
-      first_part: (T, 2) int, the parts (`PART_*`: gripper part, then what it touched: bench or
-        5 + object k) of the first gripper contact that penetrates, -1 where none ever does.
-      first_sample: (T,) int, the sample of that contact, -1 where none.
-      first_point: (T, 3) world position of that contact (MuJoCo's contact point), NaN where
-        none.
-    """
-
-    finger: np.ndarray
-    gripper_touch: np.ndarray
-    opening: np.ndarray
-    first_part: np.ndarray
-    first_sample: np.ndarray
-    first_point: np.ndarray | None = None
-
-
-def _first_touch(row, pa, pb, hit, ntrial: int, ns: int):
-    """(T, 2) parts, (T,) sample and (T,) contact index (-1: none) of each trial's first
-    penetrating gripper contact."""
-    first_part = np.full((ntrial, 2), -1, int)
-    first_sample = np.full(ntrial, -1, int)
-    first_index = np.full(ntrial, -1, int)
-    idx = np.flatnonzero(hit)
-    order = idx[np.argsort(row[idx], kind="stable")]
-    trial, sample = row[order] // ns, row[order] % ns
-    _, first = np.unique(trial, return_index=True)
-    for i in first:
-        t = trial[i]
-        first_part[t] = pa[order[i]], pb[order[i]]
-        first_sample[t] = sample[i]
-        first_index[t] = order[i]
-    return first_part, first_sample, first_index
-
-
-def sample_contacts(tm: TrialModel, qpos: np.ndarray, target: np.ndarray, config: TrialConfig) -> Contacts:
-    """Contacts of every sampled state, listed by C MuJoCo's collision detection (the probe
-    model, whose gripper margin reports pads within hold_tolerance)."""
-    m = tm.probe
-    d = mujoco.MjData(m)
-    ntrial, ns, _ = qpos.shape
-    rows, geoms, dists, points = [], [], [], []
-    for i in range(ntrial):
-        for j in range(ns):
-            d.qpos[:] = qpos[i, j]
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_collision(m, d)
-            if d.ncon:
-                rows.append(np.full(d.ncon, i * ns + j))
-                geoms.append(d.contact.geom.copy())
-                dists.append(d.contact.dist.copy())
-                points.append(d.contact.pos.copy())
-    finger = np.zeros((ntrial * ns, 2), bool)
-    touch = np.zeros(ntrial * ns, bool)
-    first_part = np.full((ntrial, 2), -1, int)
-    first_sample = np.full(ntrial, -1, int)
-    first_point = np.full((ntrial, 3), np.nan)
-    if rows:
-        row, geom, dist = np.concatenate(rows), np.concatenate(geoms), np.concatenate(dists)
-        pos = np.concatenate(points)
-        part = tm.geom_part[geom]  # (C, 2)
-        tgt = PART_OBJECT + np.asarray(target)[row // ns]
-        for a, b in ((0, 1), (1, 0)):
-            pa, pb = part[:, a], part[:, b]
-            grip = (pa >= PART_PALM) & (pa <= PART_FINGER2)
-            hit = grip & (pb >= PART_BENCH) & (dist < 0)
-            np.logical_or.at(touch, row, hit)
-            fp, fs, fi = _first_touch(row, pa, pb, hit, ntrial, ns)
-            earlier = (fs >= 0) & ((first_sample < 0) | (fs < first_sample))
-            first_part[earlier], first_sample[earlier] = fp[earlier], fs[earlier]
-            first_point[earlier] = pos[fi[earlier]]
-            for k in range(2):
-                np.logical_or.at(finger[:, k], row, (pa == PART_FINGER1 + k) & (pb == tgt))
-    finger = finger.reshape(ntrial, ns, 2)
-    touch = touch.reshape(ntrial, ns)
-    opening = config.gripper.stroke - qpos[..., tm.finger_qpos[0]] - qpos[..., tm.finger_qpos[1]]
-    return Contacts(finger, touch, opening, first_part, first_sample, first_point)
-
-
-PART_NAMES = {PART_PALM: "palm", PART_FINGER1: "finger1", PART_FINGER2: "finger2", PART_BENCH: "bench"}
-
-
-def part_name(part: int, target: int | None = None) -> str:
-    """A `geom_part` value as a word: palm, finger1, finger2, bench, target (the trial's target
-    object) or object_K; "" for -1 (none)."""
-    if part < 0:
-        return ""
-    if part >= PART_OBJECT:
-        k = part - PART_OBJECT
-        return "target" if target is not None and k == target else f"object_{k}"
-    return PART_NAMES.get(int(part), "other")
-
-
-def first_contacts(contacts: Contacts, target, sample_time):
-    """((T,) "gripper part>what it touched" of each trial's first penetrating gripper contact,
-    "" if none; (T,) its time, s, NaN if none)."""
-    first = np.array([f"{part_name(a)}>{part_name(b, target[i])}" if a >= 0 else ""
-                      for i, (a, b) in enumerate(contacts.first_part)], dtype=str)
-    at = np.where(contacts.first_sample >= 0, sample_time[np.maximum(contacts.first_sample, 0)], np.nan)
-    return first, at
-
-
-class Outcome(NamedTuple):
-    """`classify`'s verdict per trial (T,).
-
-    Attributes:
-      failure: str, one of `FAILURES` ("none": held after the lift and the shake).
-      lift_height: target's final height above its resting height, m.
-      push: the target's travel during the settle + approach, m.
-      approach_contact: a gripper geom penetrated an object or the bench during the approach.
-      clean: success with no approach contact and push <= push_tolerance (the strict rate).
-    """
-
-    failure: np.ndarray
-    lift_height: np.ndarray
-    push: np.ndarray
-    approach_contact: np.ndarray
-    clean: np.ndarray
-
-
-def classify(tm: TrialModel, qpos: np.ndarray, contacts: Contacts, target: np.ndarray,
-             config: TrialConfig, sched: Schedule) -> Outcome:
-    """Outcome of each trial from its sampled states and contacts, as the field judges it
-    (VGN, GIGA, GraspDataGen): success = the target still between both pads and at least
-    `min_lift` up at the end of the lift and at the end (after the shake). A touch or a push on
-    the approach does not fail a trial that holds; it is recorded (`approach_contact`, `push`)
-    and makes the stricter `clean` rate. A failed trial is `collision` when the approach
-    touched something or pushed the target more than `push_tolerance` (the approach knocked
-    it, so it was not held), else empty (nothing between the pads after the close), slip
-    (lost in the lift) or drop (lost in the shake).
-    """
-    ntrial = len(qpos)
-    adr = tm.object_qpos[target]
-    obj = np.stack([qpos[i, :, adr[i]: adr[i] + 3] for i in range(ntrial)])  # (T, S, 3)
-    s_rest = sched.end("settle")
-    s_app = sched.end("approach")
-    s_close = sched.end("close")
-    s_lift = sched.end("lift")
-    rest = obj[:, s_rest]
-    push = np.linalg.norm(obj[:, s_app] - rest, axis=-1)
-    rise = obj[:, :, 2] - rest[:, None, 2]
-    held = contacts.finger.all(-1) & (contacts.opening > config.empty_opening)
-    touched = contacts.gripper_touch[:, : s_app + 1].any(-1)
-    knocked = touched | (push > config.push_tolerance)
-    failure = np.full(ntrial, "none", dtype=object)
-    lost_end = ~held[:, -1] | (rise[:, -1] < config.min_lift)
-    failure[lost_end] = "drop"
-    lost_lift = ~held[:, s_lift] | (rise[:, s_lift] < config.min_lift)
-    failure[lost_lift] = "slip"
-    failure[~held[:, s_close]] = "empty"
-    failed = failure != "none"
-    failure[failed & knocked] = "collision"
-    return Outcome(failure.astype(str), rise[:, -1], push, touched, ~failed & ~knocked)
 
 
 # --------------------------------------------------------------------------------------------
@@ -451,8 +139,6 @@ def nearest_object(tm: TrialModel, position_world: np.ndarray) -> np.ndarray:
     return best
 
 
-
-
 def run_trials(scene: scn.Scene, position, rotation, width=None, config: TrialConfig = TrialConfig(), *,
                backend: str = "mujoco", trials_per_grasp: int = 1, seed: int = 0,
                pad_friction=None, model: TrialModel | None = None, nthread: int | None = None,
@@ -538,8 +224,6 @@ def agreement(a: TrialResults, b: TrialResults) -> float:
 
 
 __all__ = [
-    "Contacts", "FAILURES", "MINJERK_PEAK", "Outcome", "PART_NAMES", "ROTATION_TOLERANCE", "Schedule",
-    "TrialResults", "agreement", "check_rotations", "classify", "first_contacts", "initial_qpos",
-    "minjerk", "nearest_object", "part_name", "perturb", "run_trials", "sample_contacts", "schedule",
-    "trajectory"
+    "FAILURES", "ROTATION_TOLERANCE", "TrialResults", "agreement", "check_rotations", "nearest_object",
+    "run_trials"
 ]

@@ -19,7 +19,7 @@ import numpy as np
 
 from jaxzms.common.rotations import matrix_to_quat
 from jaxzms.sim import scene as scn
-from jaxzms.sim.execution import minjerk
+from jaxzms.sim.motion import minjerk
 from jaxzms.sim.rollouts import simulate
 from jaxzms.sim.trial_world import TrialConfig, TrialModel, build
 
