@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.kernels import fused_walk, neighbours
+from jaxzms.kernels import fused_walk, neighbours, warp_sorted_walk
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
 
 
@@ -99,7 +99,8 @@ def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int
 
     The same grid, cells, cuts and float32 membership test as the forward walks, by the walk
     `neighbours.walk_backend` picks for the forward (the blocked walk on CPU up to 65,536
-    points, the fused Pallas kernel on GPU where the forward takes it or Warp; else per query).
+    points, the fused Pallas kernel on GPU where the forward takes it or Warp; else per query;
+    `warp_sorted`: its own value kernel, `WARP_SORTED_TERMS`, no cell capacity).
 
     Args:
       points: (N, 3) float32 with unused rows set to anything finite; use: (N,) bool.
@@ -114,6 +115,8 @@ def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int
       (N, n_out) float32 sums, input order (rows where `use` is False hold anything).
     """
     backend = neighbours.walk_backend(points.shape[0], impl)
+    if backend == "warp_sorted" and term in WARP_SORTED_TERMS:  # the forward's own grid and balls
+        return warp_sorted_walk.sorted_value_walk(points, use, radius, values, term=WARP_SORTED_TERMS[term])
     if backend == "blocked":
         return fused_walk.blocked_value_walk(points, use, radius, cell_capacity, values, term=term,
                                              n_out=n_out)
@@ -162,6 +165,12 @@ def transpose_term(v, d):
     """The walk term of the transpose of (ds1, ds2): G1 - M d, v = (G1, G2)."""
     f = _form(v[3:], d)
     return tuple(v[i] - f[i] for i in range(3))
+
+
+WARP_SORTED_TERMS = {first_term: "first", tangent_term: "tangent", transpose_term: "transpose"}
+"""The terms `warp_sorted_walk.sorted_value_walk` computes in its own kernel (by name): with
+`impl="warp_sorted"` the derivative walks run over the forward's grid and float32 balls, with no
+cell capacity (exact); any other term takes the walks of the other backends."""
 
 
 def _tangent(cell_capacity: int, second: bool, impl: str, res, dx):
@@ -264,6 +273,6 @@ def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
 
 
 __all__ = [
-    "ball_moments", "first_order_only", "first_term", "form_times", "pair_products", "tangent_term",
-    "transpose_term", "value_sums", "xla_value_sums"
+    "WARP_SORTED_TERMS", "ball_moments", "first_order_only", "first_term", "form_times", "pair_products",
+    "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
 ]

@@ -67,8 +67,9 @@ def slot_of(i, j, k, table_size: int) -> jax.Array:
     return low | (high << 6)
 
 
-def _cells(points: jax.Array, valid: jax.Array, radius, table_size: int):
-    """(cell (N, 3) int32, slot (N,) int32 with table_size where invalid, origin, cell_size)."""
+def grid_frame(points: jax.Array, valid: jax.Array, radius) -> tuple[jax.Array, jax.Array]:
+    """(origin (3,) float32, cell_size () float32) of the cell grid of the valid points: the
+    origin is their minimum (0 where none is valid), the cell side a little above `radius`."""
     big = jnp.float32(jnp.finfo(jnp.float32).max)
     origin = jnp.min(jnp.where(valid[:, None], points, big), axis=0)
     origin = jnp.where(jnp.any(valid), origin, 0.0)
@@ -76,7 +77,12 @@ def _cells(points: jax.Array, valid: jax.Array, radius, table_size: int):
     radius = jnp.asarray(radius, jnp.float32)
     # Rounding error of floor((p - o) / cell) grows with span / cell: widen cells to match.
     margin = _BASE_MARGIN + 8.0 * _EPS32 * span / radius
-    cell_size = radius * (1.0 + margin)
+    return origin, radius * (1.0 + margin)
+
+
+def _cells(points: jax.Array, valid: jax.Array, radius, table_size: int):
+    """(cell (N, 3) int32, slot (N,) int32 with table_size where invalid, origin, cell_size)."""
+    origin, cell_size = grid_frame(points, valid, radius)
     rel = jnp.where(valid[:, None], points - origin, 0.0)
     cell = jnp.floor(rel / cell_size).astype(jnp.int32)
     slot = jnp.where(valid, cell_slots(cell, table_size), table_size)
@@ -132,5 +138,5 @@ def inverse_permutation(order: jax.Array) -> jax.Array:
 
 __all__ = [
     "CellGrid", "OFFSETS", "SECOND_MOMENT_PAIRS", "build_cell_grid", "cell_slots", "fullest_cell",
-    "inverse_permutation", "neighbour_cells", "slot_of"
+    "grid_frame", "inverse_permutation", "neighbour_cells", "slot_of"
 ]

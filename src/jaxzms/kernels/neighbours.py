@@ -16,7 +16,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels import fused_walk, warp_walk
+from jaxzms.kernels import fused_walk, warp_sorted_walk, warp_walk
 from jaxzms.kernels.cellgrid import (
     SECOND_MOMENT_PAIRS,
     CellGrid,
@@ -139,12 +139,13 @@ def ball_sums(
     return acc, cnt, truncated
 
 
-WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp")
+WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp", "warp_sorted")
 """The ball walks, chosen by the `impl=` argument of `ball_walk` and the kernels above it:
 `xla` (`ball_sums`, per query), `blocked` (the cell-blocked walk of `jaxzms.kernels.fused_walk`
 under `lax.map`), `fused` (the same as one Pallas kernel; GPU, else interpreted), `warp` (one
-Warp kernel, `jaxzms.kernels.warp_walk`; GPU or Warp's CPU backend) or `auto` (see
-`walk_backend`)."""
+Warp kernel, `jaxzms.kernels.warp_walk`; GPU or Warp's CPU backend), `warp_sorted` (Warp
+kernels over a counting-sorted grid with no cell capacity, `jaxzms.kernels.warp_sorted_walk`:
+exact at any `cell_capacity`; only when asked for) or `auto` (see `walk_backend`)."""
 
 WALK_ENV = "JAXZMS_WALK"
 """Environment variable overriding every `impl=` of the ball walk (one of `WALK_IMPLS`): for
@@ -165,7 +166,7 @@ the fused walk was 7-13 % faster. The crossover between them was not measured.""
 
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
-    """`xla`, `blocked`, `fused` or `warp`: the ball walk that `ball_walk(impl=impl)` runs here
+    """`xla`, `blocked`, `fused`, `warp` or `warp_sorted`: the ball walk that `ball_walk(impl=impl)` runs here
     for a cloud of `num_points` rows (`WALK_ENV`, if set, overrides `impl`); `auto` means on GPU
     warp from `GPU_WARP_MIN_POINTS` rows where warp-lang imports, else fused where Pallas's
     Triton backend imports, else xla; on CPU blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla
@@ -173,7 +174,7 @@ def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     choice = (os.environ.get(WALK_ENV) or impl).lower()
     if choice not in WALK_IMPLS:
         raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
-    if choice == "warp" and not warp_walk.available():
+    if choice in ("warp", "warp_sorted") and not warp_walk.available():
         raise ValueError(f"the warp ball walk (impl= or {WALK_ENV}) needs warp-lang: "
                          "pip install 'jaxzms[warp]'")
     if choice != "auto":
@@ -219,6 +220,8 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, 
         return fused_walk.blocked_ball_walk(points, use, radius, cell_capacity, second=second)
     if backend == "warp":
         return warp_walk.warp_ball_walk(points, use, radius, cell_capacity, second=second)
+    if backend == "warp_sorted":  # no cell capacity: truncated is all False
+        return warp_sorted_walk.sorted_ball_walk(points, use, radius, second=second)
     if backend == "fused":
         return fused_walk.fused_ball_walk(
             points, use, radius, cell_capacity, second=second, interpret=jax.default_backend() != "gpu"

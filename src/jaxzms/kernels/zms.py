@@ -86,7 +86,9 @@ def zero_moment_shift(
         are exact wherever no cell around the point holds more (`flags` has CELL_CUT where one
         did); `jaxzms.capacity.cell_capacity_for` gives one that suffices for a whole cloud.
       max_nn: the old name of `cell_capacity` (deprecated).
-      impl: the ball walk (`neighbours.WALK_IMPLS`; static: "auto" picks by device and size).
+      impl: the ball walk (`neighbours.WALK_IMPLS`; static: "auto" picks by device and size;
+        "warp_sorted" scans whole cells, so its rows are exact whatever `cell_capacity`, which
+        then only sets BALL_OVER).
 
     Returns:
       ZeroMomentShift.
