@@ -6,11 +6,19 @@ against ours (counts exact away from ball boundaries, shifts and centroids to fl
 rounding). Clouds: a sphere surface, a scene-like cloud (bench plane, two spheres, a cylinder, a
 wavy sheet; about 1 point per mm^2, so balls of 100-500 points at rho 4-8 mm), and a batch of
 256 small scene clouds (the scan pipeline's shape: ours vmapped in one call, Warp over the
-clouds concatenated far apart in one grid). Our time is split into the cell-grid build and the
-walk. Times are medians of warm runs, device-synchronised.
+clouds concatenated far apart in one grid).
+
+Every ball walk of `--impls` runs side by side in this one process on each cloud (the whole
+jitted `zero_moment_shift`, `impl=` each; JAXZMS_WALK is ignored here, since it would override
+them), with the builds alone beside them: `cell_grid_ms` (the fixed-slot grid of the fused and
+warp walks), `sorted_build_ms` (warp_sorted's counting sort) and `stable_build_ms` (its
+argsort variant, `sort="stable"`). Times are medians of `--repeats` warm runs, each
+synchronised (block_until_ready, wp.synchronize_device) after one warm-up call; each row is
+printed as soon as it is measured, so a run cut short keeps what it had.
 
 Usage:
-  python experiments/bench_gpu_peers.py                        # the issue-18 set (GPU)
+  python experiments/bench_gpu_peers.py                        # the issue-18/34 set (GPU)
+  python experiments/bench_gpu_peers.py --impls warp_sorted --parts zms,batch   # the key rows first
   python experiments/bench_gpu_peers.py --quick                # small sizes (CPU smoke run)
 """
 
@@ -18,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import sys
 from pathlib import Path
 
@@ -31,8 +40,10 @@ from bench_kernels import markdown_table, surface_cloud, timed  # noqa: E402
 
 import jaxzms  # noqa: E402
 from jaxzms import capacity  # noqa: E402
-from jaxzms.kernels import cellgrid, neighbours, voxel  # noqa: E402
+from jaxzms.kernels import cellgrid, neighbours, voxel, warp_sorted_walk  # noqa: E402
 from jaxzms.outputs import environment  # noqa: E402
+
+PARTS = ("zms", "batch", "voxel")
 
 
 def scene_cloud(n: int, seed: int = 0) -> np.ndarray:
@@ -61,53 +72,95 @@ def warp_sync_timed(fn, repeats: int):
     return timed(lambda: fn().sync(), repeats)
 
 
-def zms_rows(name: str, pts: np.ndarray, radius: float, repeats: int, zms_fn, grid_fn, device: str):
-    """Our ZMS (whole, and its cell-grid build alone) and Warp's on one cloud, checked."""
+def zms_fns(impls):
+    """One jitted `zero_moment_shift` per walk, and the builds timed beside them."""
+    def zms(impl):
+        return jax.jit(lambda p, r, cap: jaxzms.zero_moment_shift(p, r, cell_capacity=cap, impl=impl),
+                       static_argnums=2)
+
+    fns = {impl: zms(impl) for impl in impls}
+    builds = {"cell_grid_ms": jax.jit(cellgrid.build_cell_grid)}
+    if warp_sorted_walk.available():
+        builds["sorted_build_ms"] = jax.jit(lambda p, u, r: warp_sorted_walk.build_sorted_cells(p, u, r))
+        builds["stable_build_ms"] = jax.jit(
+            lambda p, u, r: warp_sorted_walk.build_sorted_cells(p, u, r, sort="stable"))
+    return fns, builds
+
+
+def checked(row, impls, results, shift, count, same=None):
+    """The row with each walk's count mismatches against the peer's (count, shift) and the
+    largest shift difference where counts agree."""
+    diff = 0.0
+    for impl in impls:
+        res = results[impl]
+        ok = count == res.count
+        row[f"{impl}_mismatch"] = int((~ok).sum())
+        if ok.any():
+            diff = max(diff, float(np.abs(shift - res.shift)[ok].max()))
+    row["max_shift_diff_m"] = diff
+    return row
+
+
+def say(text: str) -> None:
+    print(text, flush=True)
+
+
+def zms_rows(name: str, pts: np.ndarray, radius: float, repeats: int, fns, builds, device: str):
+    """Every walk's ZMS, each build alone, and Warp's HashGrid on one cloud, checked."""
     dev = jax.device_put(pts)
     use = jnp.ones(len(pts), bool)
     cap = capacity.cell_capacity_for(pts, radius)
-    _, ours = timed(lambda: zms_fn(dev, radius, cell_capacity=cap), repeats)
-    _, grid = timed(lambda: grid_fn(dev, use, radius), repeats)
-    res = jax.device_get(zms_fn(dev, radius, cell_capacity=cap))
-    row = {"work": f"ZMS {name}", "points": len(pts), "param": f"rho {radius * 1e3:g} mm",
-           "mean_ball": float(res.count.mean()), "jaxzms_ms": ours * 1e3, "cell_grid_ms": grid * 1e3}
+    row = {"work": f"ZMS {name}", "points": len(pts), "param": f"rho {radius * 1e3:g} mm"}
+    results = {}
+    for impl, fn in fns.items():
+        first, t = timed(lambda fn=fn: fn(dev, radius, cap), repeats)
+        results[impl] = jax.device_get(fn(dev, radius, cap))
+        row[f"{impl}_ms"] = t * 1e3
+        say(f"  {name} rho {radius * 1e3:g} mm: {impl} {t * 1e3:.4g} ms (first call {first:.3g} s)")
+    row["mean_ball"] = float(next(iter(results.values())).count.mean())
+    for col, fn in builds.items():
+        _, t = timed(lambda fn=fn: fn(dev, use, radius), repeats)
+        row[col] = t * 1e3
     if not gpu_peers.warp_available():
         return row
     peer = gpu_peers.WarpZms(pts, device)
     _, peer_s = warp_sync_timed(lambda: peer(radius), repeats)
     shift, count = peer(radius).sync().result()
-    return {**row, "peer": "Warp HashGrid", "peer_ms": peer_s * 1e3, "speed_vs_peer": peer_s / ours,
-            "count_mismatch": int((count != res.count).sum()),
-            "max_shift_diff_m": float(np.abs(shift - res.shift)[count == res.count].max())}
+    row.update(peer="Warp HashGrid", peer_ms=peer_s * 1e3)
+    say(f"  {name} rho {radius * 1e3:g} mm: Warp HashGrid {peer_s * 1e3:.4g} ms")
+    return checked(row, fns, results, shift, count)
 
 
-def batch_rows(clouds: list[np.ndarray], radius: float, repeats: int, device: str):
+def batch_rows(clouds: list[np.ndarray], radius: float, repeats: int, impls, device: str):
     """256 small clouds: ours vmapped in one call; Warp over them side by side in one grid (on a
-    lattice 0.5 m apart around the origin, so float32 keeps their coordinates to 1e-7 m)."""
+    lattice 0.5 m apart around the origin, so float32 keeps their coordinates to 1e-7 m). Counts
+    differ from ours there: translating a cloud rounds its coordinates anew (the row compares
+    time)."""
     batch = np.stack(clouds)
     cap = capacity.cell_capacity_for(batch, radius)
-    fn = jax.jit(jax.vmap(lambda p: jaxzms.zero_moment_shift(p, radius, cell_capacity=cap)))
     dev = jax.device_put(batch)
-    _, ours = timed(lambda: fn(dev), repeats)
-    res = jax.device_get(fn(dev))
+    row = {"work": f"ZMS {len(clouds)} clouds", "points": int(batch[..., 0].size),
+           "param": f"rho {radius * 1e3:g} mm"}
+    results = {}
+    for impl in impls:
+        fn = jax.jit(jax.vmap(lambda p, impl=impl: jaxzms.zero_moment_shift(p, radius, cell_capacity=cap,
+                                                                             impl=impl)))
+        first, t = timed(lambda fn=fn: fn(dev), repeats)
+        results[impl] = jax.device_get(fn(dev))
+        row[f"{impl}_ms"] = t * 1e3
+        say(f"  {len(clouds)} clouds: {impl} {t * 1e3:.4g} ms (first call {first:.3g} s)")
+    row["mean_ball"] = float(next(iter(results.values())).count.mean())
     if not gpu_peers.warp_available():
-        return {"work": f"ZMS {len(clouds)} clouds", "points": int(batch[..., 0].size),
-                "param": f"rho {radius * 1e3:g} mm", "mean_ball": float(res.count.mean()),
-                "jaxzms_ms": ours * 1e3}
+        return row
     side = int(np.ceil(len(clouds) ** (1 / 3)))
     lattice = np.stack(np.unravel_index(np.arange(len(clouds)), (side,) * 3), 1) - side // 2
     offsets = (0.5 * lattice).astype(np.float32)[:, None, :]
     peer = gpu_peers.WarpZms((batch + offsets).reshape(-1, 3), device)
     _, peer_s = warp_sync_timed(lambda: peer(radius), repeats)
     shift, count = peer(radius).sync().result()
-    count = count.reshape(batch.shape[:2])
-    same = count == res.count
-    return {"work": f"ZMS {len(clouds)} clouds", "points": int(batch[..., 0].size),
-            "param": f"rho {radius * 1e3:g} mm", "mean_ball": float(res.count.mean()),
-            "jaxzms_ms": ours * 1e3, "peer": "Warp HashGrid, all in one grid", "peer_ms": peer_s * 1e3,
-            "speed_vs_peer": peer_s / ours,
-            "count_mismatch": int((~same).sum()),
-            "max_shift_diff_m": float(np.abs(shift.reshape(batch.shape) - res.shift)[same].max())}
+    row.update(peer="Warp HashGrid, all in one grid", peer_ms=peer_s * 1e3)
+    say(f"  {len(clouds)} clouds: Warp HashGrid {peer_s * 1e3:.4g} ms")
+    return checked(row, impls, results, shift.reshape(batch.shape), count.reshape(batch.shape[:2]))
 
 
 def voxel_rows(name: str, pts: np.ndarray, leaf: float, repeats: int, vox_fn):
@@ -132,56 +185,97 @@ def voxel_rows(name: str, pts: np.ndarray, leaf: float, repeats: int, vox_fn):
     # The same voxels in another order: each of our centroids against its nearest torch one.
     diff = float(cKDTree(cent.cpu().numpy()).query(res.points[: int(res.count)])[0].max())
     return {"work": f"voxel grid {name}", "points": len(pts), "param": f"leaf {leaf * 1e3:g} mm",
-            "mean_ball": "", "jaxzms_ms": ours * 1e3, "peer": "torch.unique + index_add_",
+            "mean_ball": "", "voxel_ms": ours * 1e3, "peer": "torch.unique + index_add_",
             "peer_ms": peer_s * 1e3, "speed_vs_peer": peer_s / ours,
             "count_mismatch": abs(int(res.count) - int(m)), "max_shift_diff_m": diff}
+
+
+def default_impls() -> str:
+    """fused, warp, warp_sorted on a GPU; on a CPU the blocked walk stands in for the fused one
+    (Pallas's interpreter would take minutes) and the Warp walks run on Warp's CPU backend."""
+    first = "fused" if jax.default_backend() == "gpu" else "blocked"
+    return ",".join([first] + (["warp", "warp_sorted"] if warp_sorted_walk.available() else []))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes, for a CPU smoke run")
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--impls", default=None, help="ball walks, comma-separated (default: see default_impls)")
+    ap.add_argument("--parts", default=",".join(PARTS), help=f"which rows, comma-separated, of {PARTS}")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
+    if os.environ.pop(neighbours.WALK_ENV, None):
+        say(f"{neighbours.WALK_ENV} ignored: --impls picks the walks")
+    impls = [i for i in (args.impls or default_impls()).split(",") if i]
+    parts = [p for p in args.parts.split(",") if p]
+    for i in impls:
+        neighbours.walk_backend(0, i)  # a walk that cannot run here fails now, not after an hour
     env = environment()
     device = "cuda" if jax.default_backend() == "gpu" else "cpu"
     sizes = (40_000, 36_680, 8, 200_000) if args.quick else (1_000_000, 36_680, 256, 5_529_600)
     big, small, batch, vox_big = sizes
     repeats = 3 if args.quick else args.repeats
-    zms_fn = jax.jit(jaxzms.zero_moment_shift, static_argnames="cell_capacity")
-    grid_fn = jax.jit(cellgrid.build_cell_grid)
-    vox_fn = jax.jit(jaxzms.voxel_down_sample)
+    say(f"bench_gpu_peers on {env['device']} ({env['backend']}): walks {impls}, parts {parts}, "
+        f"{repeats} repeats")
     rows = []
 
     def add(row):
         rows.append(row)
-        print(" | ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
-              flush=True)
+        say(" | ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
 
-    clouds = (("sphere", surface_cloud(big)), ("scene", scene_cloud(big)), ("scene", scene_cloud(small)))
-    for name, pts in clouds:
+    if "zms" in parts:
+        fns, builds = zms_fns(impls)
+        for name, pts in (("sphere", surface_cloud(big)), ("scene", scene_cloud(big))):
+            for radius in (0.004, 0.008):
+                add(zms_rows(f"{name} {len(pts):,}", pts, radius, repeats, fns, builds, device))
+        pts = scene_cloud(small)
         for radius in (0.004, 0.008):
-            add(zms_rows(f"{name} {len(pts):,}", pts, radius, repeats, zms_fn, grid_fn, device))
-    add(batch_rows([scene_cloud(40_000, seed=s) for s in range(batch)], 0.004, repeats, device))
+            add(zms_rows(f"scene {len(pts):,}", pts, radius, repeats, fns, builds, device))
+    if "batch" in parts:
+        add(batch_rows([scene_cloud(40_000, seed=s) for s in range(batch)], 0.004, repeats, impls, device))
+    if "voxel" in parts:
+        voxel_part(vox_big, big, repeats, add)
+    write_table(rows, impls, repeats, env, args.out)
+
+
+def voxel_part(vox_big: int, big: int, repeats: int, add) -> None:
+    """The voxel grid rows (torch's peer; skipped where torch is not installed)."""
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        say("voxel rows skipped: torch is not installed")
+        return
+    vox_fn = jax.jit(jaxzms.voxel_down_sample)
     sphere = surface_cloud(vox_big)
     for name, pts, leaf in (("sphere", sphere, 0.0005), ("sphere", sphere, 0.001),
                             ("scene", scene_cloud(big), 0.004)):
         add(voxel_rows(f"{name} {len(pts):,}", pts, leaf, repeats, vox_fn))
-    cols = ["work", "points", "param", "mean_ball", "jaxzms_ms", "cell_grid_ms", "peer", "peer_ms",
-            "speed_vs_peer", "count_mismatch", "max_shift_diff_m"]
-    import torch
 
-    warp = __import__("warp") if gpu_peers.warp_available() else type("absent", (), {"__version__": "absent"})
-    walk = f"{neighbours.walk_backend(big)}_{voxel.voxel_backend()}"
-    md = markdown_table(f"Measured {datetime.date.today().isoformat()} on {env['device']} "
-                        f"({env['backend']}), jax {env['jax']}, walk_voxel `{walk}`, warp {warp.__version__}"
-                        f", torch "
-                        f"{torch.__version__}; medians of {repeats} warm runs. speed_vs_peer > 1: jaxzms "
-                        "faster.", cols, rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"bench_gpu_peers_{env['device'].replace(' ', '_')}_{walk}.md").write_text(md)
-    print()
-    print(md)
+
+def write_table(rows, impls, repeats: int, env: dict, out: Path) -> None:
+    """The Markdown table of every row, printed and written to `out` (named by card and walks)."""
+    for row in rows:
+        if "peer_ms" in row and "warp_sorted_ms" in row and row["work"].startswith("ZMS"):
+            row["warp_sorted_speed_vs_peer"] = row["peer_ms"] / row["warp_sorted_ms"]
+    cols = ["work", "points", "param", "mean_ball", *(f"{i}_ms" for i in impls), "voxel_ms", "cell_grid_ms",
+            "sorted_build_ms", "stable_build_ms", "peer", "peer_ms", "warp_sorted_speed_vs_peer",
+            *(f"{i}_mismatch" for i in impls), "max_shift_diff_m"]
+    cols = [c for c in cols if any(c in r for r in rows)]
+    import importlib.util
+
+    versions = []
+    for mod in ("warp", "torch"):
+        versions.append(f"{mod} {__import__(mod).__version__ if importlib.util.find_spec(mod) else 'absent'}")
+    caption = (f"Measured {datetime.date.today().isoformat()} on {env['device']} ({env['backend']}), jax "
+               f"{env['jax']}, voxel `{voxel.voxel_backend()}`, {', '.join(versions)}; medians of {repeats} "
+               "warm runs. *_mismatch: counts unlike the peer's; speed_vs_peer > 1: jaxzms faster.")
+    md = markdown_table(caption, cols, rows)
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"bench_gpu_peers_{env['device'].replace(' ', '_')}_{'_'.join(impls)}.md"
+    (out / name).write_text(md)
+    say("")
+    say(md)
 
 
 if __name__ == "__main__":

@@ -152,11 +152,16 @@ def _functions():
         if last - first == hi - lo:  # consecutive keys (always where dense): one run
             runs[0] = start[b, first]
             runs[1] = start[b, last + 1]
-        else:  # hashed slots across a 4^3 block's edge: one run per cell
-            for w in range(hi - lo + 1):
-                s = key_of(lo + w, j, k, extent, b, table)
-                runs[2 * w] = start[b, s]
-                runs[2 * w + 1] = start[b, s + 1]
+        else:  # hashed slots across a 4^3 block's edge (2 or 3 cells): one run per cell
+            # (constant indices only: a dynamic one would put `runs` in local memory on a GPU)
+            runs[0] = start[b, first]
+            runs[1] = start[b, first + 1]
+            s = key_of(lo + 1, j, k, extent, b, table)
+            runs[2] = start[b, s]
+            runs[3] = start[b, s + 1]
+            if hi - lo == 2:
+                runs[4] = start[b, last]
+                runs[5] = start[b, last + 1]
         return runs
 
     return cell_of, key_of, row_runs
