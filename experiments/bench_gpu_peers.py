@@ -236,7 +236,10 @@ def main() -> None:
         add(batch_rows([scene_cloud(40_000, seed=s) for s in range(batch)], 0.004, repeats, impls, device))
     if "voxel" in parts:
         voxel_part(vox_big, big, repeats, add)
-    write_table(rows, impls, repeats, env, args.out)
+    tag = "_".join(([*impls] if {"zms", "batch"} & set(parts) else [])
+                   + ([f"voxel-{voxel.voxel_backend()}"] if "voxel" in parts else []))
+    card = env["device"].replace(" ", "_")
+    write_table(rows, impls, repeats, env, args.out / f"bench_gpu_peers_{card}_{tag}.md")
 
 
 def voxel_part(vox_big: int, big: int, repeats: int, add) -> None:
@@ -253,8 +256,10 @@ def voxel_part(vox_big: int, big: int, repeats: int, add) -> None:
         add(voxel_rows(f"{name} {len(pts):,}", pts, leaf, repeats, vox_fn))
 
 
-def write_table(rows, impls, repeats: int, env: dict, out: Path) -> None:
-    """The Markdown table of every row, printed and written to `out` (named by card and walks)."""
+def write_table(rows, impls, repeats: int, env: dict, path: Path) -> None:
+    """The Markdown table of every row, printed and written to `path` (nothing without rows)."""
+    if not rows:
+        return
     for row in rows:
         if "peer_ms" in row and "warp_sorted_ms" in row and row["work"].startswith("ZMS"):
             row["warp_sorted_speed_vs_peer"] = row["peer_ms"] / row["warp_sorted_ms"]
@@ -271,9 +276,8 @@ def write_table(rows, impls, repeats: int, env: dict, out: Path) -> None:
                f"{env['jax']}, voxel `{voxel.voxel_backend()}`, {', '.join(versions)}; medians of {repeats} "
                "warm runs. *_mismatch: counts unlike the peer's; speed_vs_peer > 1: jaxzms faster.")
     md = markdown_table(caption, cols, rows)
-    out.mkdir(parents=True, exist_ok=True)
-    name = f"bench_gpu_peers_{env['device'].replace(' ', '_')}_{'_'.join(impls)}.md"
-    (out / name).write_text(md)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(md)
     say("")
     say(md)
 
