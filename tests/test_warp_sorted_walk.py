@@ -84,7 +84,7 @@ def test_sorted_cells_are_a_counting_sort_by_key(rng):
         assert use[cells.order[:k]].all() and not use[cells.order[k:]].any(), "invalid rows last"
         np.testing.assert_array_equal(cells.sorted_points[:k, :3], pts[cells.order[:k]])
         assert np.all(np.isinf(cells.sorted_points[k:, :3]))
-        assert cells.start[0] == 0 and cells.start[-2] == k and cells.start[-1] == ROWS
+        assert cells.start[0] == 0 and cells.start[-1] == k
         assert np.all(np.diff(cells.start) >= 0)
         # each row's key run holds it: the dense key of its cell, from the frame
         frame, ext = cells.frame, cells.extent
@@ -184,3 +184,10 @@ def test_gradients_run_the_sorted_value_walk_and_match_the_fixed_ball_oracle(rng
                                                for a, b in pairs], -1)], -1)
     assert np.abs(got[use] - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
     assert calls[-1] == "tangent"
+    # the normals' transpose term (values (G1, G2), nine columns) against the per-query XLA walk
+    g9 = jnp.asarray(rng.normal(size=(len(pts), 9)).astype(np.float32))
+    args = (jnp.asarray(np.nan_to_num(pts)), jnp.asarray(use), radius, 1024, g9, ball_grad.transpose_term, 3)
+    got = np.asarray(ball_grad.value_sums(*args, "warp_sorted"))
+    want = np.asarray(ball_grad.xla_value_sums(*args))
+    assert calls[-1] == "transpose"
+    assert np.abs(got[use] - want[use]).max() <= GRAD_ORACLE_ATOL * np.abs(want[use]).max()

@@ -4,7 +4,7 @@ walking the contiguous runs of the cells its ball can reach (Warp kernels called
 Grid. The cells are `cellgrid`'s (origin at the valid points' minimum, side radius * (1 +
 margin)). A cell's key is its index in the dense grid over the cloud's bounding box,
 i + nx (j + ny k), where that box holds at most `table_size_for(N)` (>= 2 N) cells; a cloud
-whose box holds more (far-apart parts, a radius far below the spacing) falls back to
+whose box holds more (far-apart parts, a radius far below the point spacing) falls back to
 `cellgrid.slot_of`'s hashed slots in a table of that size, where colliding cells only add
 candidates that the distance test rejects. The choice is made on the device (no host round
 trip): the same jitted call serves both.
@@ -16,7 +16,7 @@ row start[key] + rank. Key `s`'s points are rows start[s] .. start[s + 1], howev
 `cell_capacity`, every row exact (`truncated` is always False). On a GPU the atomics rank the
 points of a cell in any order, so the float32 sums can differ in their last bits from run to
 run (counts never do); `sort="stable"` ranks them by XLA's stable argsort of the keys instead
-(deterministic; one sort instead of two light kernels).
+(deterministic: an XLA sort and gather in place of the scatter kernel).
 
 Walk. One thread per row of the sorted cloud, so consecutive threads are neighbours in space and
 share the runs they read; each writes its sums straight to its input row. Of the 3 x 3 x 3 cells
@@ -70,7 +70,8 @@ class SortedCells(NamedTuple):
     Attributes:
       order: (N,) int32, order[r] is the input row of sorted row r; invalid rows come last.
       sorted_points: (N, 4) float32, (x, y, z, 0) of the points in sorted order; +inf where invalid.
-      start: (T + 2,) int32, first sorted row of each key (key T: the invalid points), then N.
+      start: (T + 1,) int32, first sorted row of each key; key T's (the invalid points', last)
+        is the number of valid points, so key s < T has rows start[s] .. start[s + 1].
       frame: (6,) float32, origin (3), cell side, squared radius, slack of the gap test.
       extent: (4,) int32, cells along x, y, z (a bound: the box's cells plus one), then 1 where
         the keys are dense cell indices, 0 where they are hashed slots.
@@ -337,7 +338,7 @@ def build_sorted_cells(points, use, radius, *, sort: str = "counting") -> Sorted
     k = _kernels()
     count, key, rank = k["count"](row, frame[None], extent[None], table, jnp.zeros((1, table + 1), jnp.int32),
                                   output_dims={"key": (1, n), "rank": (1, n)})
-    start = jnp.concatenate([jnp.zeros((1, 1), jnp.int32), jnp.cumsum(count, axis=1, dtype=jnp.int32)], 1)
+    start = jnp.cumsum(count, axis=1, dtype=jnp.int32) - count  # exclusive: key s's first row
     if sort == "counting":
         dims = {"sorted_points": (1, n), "order": (1, n)}
         sp, order = k["scatter"](row, key, rank, start, output_dims=dims)
@@ -356,7 +357,7 @@ def walk_sorted_cells(cells: SortedCells, *, second: bool = False):
     kernel = _kernels()["walk_second" if second else "walk"]
     total, cnt, outer = kernel(
         cells.sorted_points[None], cells.order[None], cells.start[None], cells.frame[None],
-        cells.extent[None], cells.start.shape[0] - 2,
+        cells.extent[None], cells.start.shape[0] - 1,
         output_dims={"total": (1, n), "cnt": (1, n), "outer": (1, n if second else 1)},
     )
     return (total[0], cnt[0], outer[0]) if second else (total[0], cnt[0])
@@ -400,7 +401,7 @@ def sorted_value_walk(points, use, radius, values, *, term: str, sort: str = "co
     v = jnp.pad(v, ((0, 0), (0, VALUE_WIDTH - v.shape[1])))[cells.order]
     (out,) = _kernels()["value"](
         cells.sorted_points[None], v[None], cells.order[None], cells.start[None], cells.frame[None],
-        cells.extent[None], cells.start.shape[0] - 2, code, output_dims={"out": (1, n)},
+        cells.extent[None], cells.start.shape[0] - 1, code, output_dims={"out": (1, n)},
     )
     return out[0][:, :n_out]
 
