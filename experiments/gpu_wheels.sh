@@ -4,8 +4,9 @@
 # examples, mujoco + mujoco-mjx, both unpacked and xz-compressed, and the small pure wheels, cut
 # into parts of PART bytes in .gpu2/cK/ (ignored by git). Then, back to back on one warm machine:
 #   call 1: bash .gpu2/c1/step.sh                     carry [".gpu2/c1"]
-#   call 2: bash .gpu2/c2/step.sh && bash experiments/gpu_session.sh peers trials worlds
+#   call 2: bash .gpu2/c2/step.sh && BUDGET=500 bash experiments/gpu_session.sh walk peers
 #                                                     carry [".gpu2/c2"]
+#   later calls on the same warm machine: bash experiments/gpu_session.sh grad trials (or worlds)
 # step.sh unpacks everything into /tmp/gpusite once the last part has arrived.
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
