@@ -1,5 +1,5 @@
 """The point-cloud subcommands: demo, zms, voxel, scan, sweep, cloud, view (parsing and printing
-only; the jobs are `jaxzms.tasks.jobs`, `jaxzms.sweeps`, `jaxzms.viewer`)."""
+only; the jobs are `jaxzms.tasks.jobs`, `jaxzms.sweeps`, `jaxzms.viewer.app`)."""
 
 from __future__ import annotations
 
