@@ -260,3 +260,69 @@ def test_warp_renderer_matches_c_mujoco(rng, can_scene):
     _assert_same_surface(ours, ref, incidence, both, cfg.intrinsics)
     with pytest.raises(ValueError, match="centred principal point"):
         render.depth_warp(can_scene.model(), q, Intrinsics(100.0, 100.0, 10.0, 20.0, 64, 48))
+
+
+def test_stereo_shadow_agrees_with_rays_cast_from_the_right_imager():
+    """The sensor's stereo shadow, computed from the left depth image alone, against C MuJoCo
+    rays cast from the right imager (x = +50 mm in the optical frame) to each pixel's surface
+    point of a clutter scene: a pixel is truly shadowed when the ray meets a geom more than 2 mm
+    before the point. The image test samples surfaces at pixel centres, so it misses up to about
+    a pixel at each shadow's edge and surfaces turning away from the right imager between
+    samples; it must not invent shadows."""
+    from jaxzms import deproject_depth, transform_points
+    from jaxzms.sim import scene_registry, sensor
+
+    sc = scene_registry.named_scene("clutter", layout="grid")
+    m, d = sc.model(), mujoco.MjData(sc.model())
+    k = Intrinsics.d435(424, 240)
+    ours_total = truth_total = 0
+    for q in trajectory.THESIS_VIEWS[[0, 5]]:
+        depth = render.depth_mujoco(m, q[None], k)[0]
+        pose = render.camera_poses(m, q[None])[0]
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pts, valid = deproject_depth(depth, k)
+        pts = np.asarray(transform_points(pts, pose)) + scene.BASE_IN_WORLD
+        right = pose[:3, 3] + scene.BASE_IN_WORLD + 0.05 * pose[:3, 0]
+        vec = pts - right
+        reach = np.linalg.norm(vec, axis=1)
+        geom, dist = np.zeros(len(vec), np.int32), np.zeros(len(vec))
+        mujoco.mj_multiRay(m, d, right, np.ascontiguousarray((vec / reach[:, None]).reshape(-1)),
+                           np.array(scene.SCENE_GROUPS, np.uint8), 1, -1, geom, dist, None, len(vec), 20.0)
+        truth = np.asarray(valid) & (geom >= 0) & (dist < reach - 0.002)
+        ours = np.asarray(sensor.stereo_shadow(depth, k.fx, 0.05)[0]).reshape(-1)
+        assert (ours & ~truth).sum() <= 0.02 * ours.sum()
+        ours_total, truth_total = ours_total + ours.sum(), truth_total + truth.sum()
+        assert (ours == truth)[np.asarray(valid)].mean() > 0.99
+    assert 0.7 * truth_total <= ours_total <= truth_total
+
+
+def test_scan_folder_with_the_d435_sensor(rng, tmp_path, can_scene):
+    """`jobs.scan_folder` through the D435 model: summary.json records the sensor and its
+    parameters, results.npz the reported and the true poses (a small rigid error apart), and the
+    depth has the sensor's invalid pixels; the ideal sensor returns the views it was given."""
+    import json
+
+    from jaxzms import jobs
+    from jaxzms.sim.sensor import SensorConfig
+
+    d435 = SensorConfig.d435()
+    seed = int(rng.integers(2**31))
+    params, cfg = pipeline.ZmsParams(0.004, 0.012), pipeline.CloudConfig()
+    views, cloud, _, _ = jobs.scan_folder([can_scene], tmp_path / "scan", params=params, config=cfg,
+                                          resolution="424x240", renderer="mujoco", seed=seed, sensor=d435)
+    summary = json.loads((tmp_path / "scan" / "summary.json").read_text())
+    recorded = summary["parameters"]["sensor"]
+    assert recorded == d435.to_json() and recorded["name"] == "d435" and recorded["dropout"] == 0.01
+    npz = np.load(tmp_path / "scan" / "results.npz")
+    error = np.linalg.inv(npz["true_camera_poses"].astype(np.float64)) @ npz["camera_poses"]
+    angle = np.arccos(np.clip((np.trace(error[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1))
+    assert (np.linalg.norm(error[:, :3, 3], axis=1) < 8 * d435.pose_sigma).all()
+    assert (angle < 8 * d435.pose_sigma_rad).all() and (angle > 0).all()
+    ideal = render.depth_mujoco(can_scene.model(), views.qpos[0], Intrinsics.d435(424, 240))
+    assert ((npz["depth"] == 0) & (ideal > 0)).sum() > 0.01 * (ideal > 0).sum()  # shadow, band, dropout
+    assert int(cloud.count[0]) > 0
+    plain = scan.ScanViews(views.depth, views.poses, views.qpos, views.object_pixels, 0.0)
+    assert scan.sense_views(plain, cfg, SensorConfig.ideal()) is plain
+    with pytest.raises(ValueError, match="add noise twice"):
+        scan.sense_views(plain, pipeline.CloudConfig(noise_px=0.08), d435)

@@ -29,6 +29,7 @@ from jaxzms.outputs import environment, write_json, write_scan_world, write_worl
 from jaxzms.pipeline import CloudConfig, ZmsParams
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene_registry
+from jaxzms.sim.sensor import SensorConfig
 
 
 def naming_leaf(err: CapacityError, voxel_size: float) -> CapacityError:
@@ -117,6 +118,8 @@ def write_scan(out: Path, scenes, views, cloud, info, params, config, parameters
                        "worlds": len(scenes), "total_so_far": time.perf_counter() - t_start}
             extras = {"depth": views.depth[w], "camera_poses": views.poses[w], "qpos": views.qpos[w],
                       "object_pixels": views.object_pixels[w]}
+            if views.true_poses is not None:  # the sensor reported other poses than the truth
+                extras["true_camera_poses"] = views.true_poses[w]
             target = folder / f"world_{w:03d}" if many else folder
             write_scan_world(target, cloud, w, info, params, config, top=top, parameters=parameters,
                              per_view=per_view, timings=timings, extras=extras)
@@ -128,10 +131,12 @@ def write_scan(out: Path, scenes, views, cloud, info, params, config, parameters
 def scan_folder(scenes, out: Path, *, params: ZmsParams, config: CloudConfig, trajectory: str = "thesis",
                 resolution: str = "640x480", renderer: str = "auto", depth_unit: float = 0.0, seed: int = 0,
                 export_views_to: Path | None = None, scene_parameters: dict | None = None,
-                t_start: float | None = None):
+                t_start: float | None = None, sensor: SensorConfig = SensorConfig.ideal()):
     """Scan `scenes` (one batch of worlds, made since `t_start`) at a D435 `resolution` and
-    write their outputs into `out`: render, quantise depth to `depth_unit` (if > 0), export the
-    views (if asked), build the clouds and ZMS. Returns (views, ScanCloud, RunInfo, config)."""
+    write their outputs into `out`: render, pass the views through `sensor` (seeded by `seed`;
+    `sim.sensor.sensor_by_name` gives the presets), quantise depth to `depth_unit`
+    (if > 0), export the views (if asked), build the clouds and ZMS. Returns (views, ScanCloud,
+    RunInfo, config)."""
     from jaxzms.kernels.camera import Intrinsics
 
     t_start = time.perf_counter() if t_start is None else t_start
@@ -139,7 +144,9 @@ def scan_folder(scenes, out: Path, *, params: ZmsParams, config: CloudConfig, tr
     check_separate(export_views_to, out)
     settle_s = time.perf_counter() - t_start
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
+    sim_scan.check_sensor(config, sensor)
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
+    views = sim_scan.sense_views(views, config, sensor, seed=seed)
     if depth_unit > 0:
         from jaxzms.io.captures import quantize_depth
 
@@ -153,7 +160,7 @@ def scan_folder(scenes, out: Path, *, params: ZmsParams, config: CloudConfig, tr
         raise naming_leaf(err, params.voxel_size) from None
     parameters = {"trajectory": trajectory, "renderer": sim_scan.choose_renderer(renderer),
                   "resolution": resolution, "depth_unit_m": depth_unit, "seed": seed,
-                  **(scene_parameters or {})}
+                  "sensor": sensor.to_json(), **(scene_parameters or {})}
     write_scan(out, scenes, views, cloud, info, params, config, parameters, t_start, settle_s,
                progress=len(scenes) > 1)
     return views, cloud, info, config

@@ -1,4 +1,4 @@
 __all__ = [  # the submodules
     "contact_buffers", "execution", "gripper_model", "layouts", "meshes", "physics_objects", "pool",
-    "render", "rollouts", "scan", "scene", "scene_registry", "trajectory", "trial_world", "worlds"
+    "render", "rollouts", "scan", "scene", "scene_registry", "sensor", "trajectory", "trial_world", "worlds"
 ]

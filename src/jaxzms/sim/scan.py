@@ -1,8 +1,10 @@
-"""Scanning scenes: render the views of many worlds, then run the batched cloud pipeline."""
+"""Scanning scenes: render the views of many worlds, pass them through the sensor model, then
+run the batched cloud pipeline."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -12,6 +14,11 @@ import numpy as np
 from jaxzms import pipeline
 from jaxzms.sim import render, trajectory
 from jaxzms.sim import scene as scn
+from jaxzms.sim.sensor import SensorConfig, SensorReading, sense
+
+SENSOR_STREAM = 0x5E2502
+"""Folded into the scan's seed for the sensor's key stream (the pipeline's `noise_px` draws from
+the seed itself), so the sensor's draws and the old noise never share numbers."""
 
 MIN_OBJECT_PIXELS = 200
 """A view that sees fewer object pixels than this does not see the object region."""
@@ -27,6 +34,9 @@ class ScanViews:
       qpos: (V, 6) or (B, V, 6) joint poses.
       object_pixels: (B, V) pixels whose ray hit an object.
       render_s: wall time of the rendering.
+      true_poses: (B, V, 4, 4) the poses the depth was rendered from, where a sensor model
+        reported others in `poses` (`sense_views`); None: `poses` are the true ones.
+      sensor: the sensor model `depth` and `poses` went through (ideal: the renderer's).
     """
 
     depth: np.ndarray
@@ -34,6 +44,8 @@ class ScanViews:
     qpos: np.ndarray
     object_pixels: np.ndarray
     render_s: float
+    true_poses: np.ndarray | None = None
+    sensor: SensorConfig = SensorConfig.ideal()
 
 
 def view_poses(model, scene: scn.Scene, kind: str) -> np.ndarray:
@@ -155,15 +167,72 @@ def camera_poses_from_joints(joints) -> np.ndarray:
     return render.camera_poses(scn.Scene("ur5", ()).model(), np.asarray(joints, float))
 
 
+def sensor_keys(seed: int, worlds: int):
+    """(worlds,) PRNG keys of the sensor, one per world: world w's draws depend on the seed and
+    w only, not on how many worlds share the batch."""
+    import jax
+    import jax.numpy as jnp
+
+    base = jax.random.fold_in(jax.random.PRNGKey(seed), SENSOR_STREAM)
+    return jax.vmap(lambda w: jax.random.fold_in(base, w))(jnp.arange(worlds))
+
+
+@functools.cache
+def _sense_worlds(intrinsics, sensor: SensorConfig):
+    import jax
+
+    return jax.jit(jax.vmap(functools.partial(sense, intrinsics=intrinsics, config=sensor)))
+
+
+def check_sensor(config: pipeline.CloudConfig, sensor: SensorConfig) -> None:
+    """ValueError if both the cloud config's old `noise_px` and the sensor add disparity noise."""
+    if config.noise_px > 0 and sensor.disparity_noise_px > 0:
+        raise ValueError(
+            f"noise_px {config.noise_px:g} and the sensor's disparity noise "
+            f"{sensor.disparity_noise_px:g} px would add noise twice: set one of them (noise_px is "
+            "the ideal sensor's noise, kept for old scans)"
+        )
+
+
+def read_sensor(views: ScanViews, config: pipeline.CloudConfig, sensor: SensorConfig, *,
+                seed: int = 0) -> SensorReading:
+    """`sensor.sense` of every world of rendered (ideal) views, one jitted call batched over
+    worlds (key `sensor_keys(seed, worlds)`), as NumPy: depth, reported poses and the masks."""
+    import jax
+
+    check_sensor(config, sensor)
+    keys = sensor_keys(seed, len(views.depth))
+    fn = _sense_worlds(config.intrinsics, sensor)
+    return SensorReading(*jax.device_get(fn(np.asarray(views.depth, np.float32),
+                                            np.asarray(views.poses, np.float32), key=keys)))
+
+
+def sense_views(views: ScanViews, config: pipeline.CloudConfig, sensor: SensorConfig, *,
+                seed: int = 0) -> ScanViews:
+    """The views as `sensor` reports them (`read_sensor`): its depth, and its poses in `poses`
+    with the rendered ones kept in `true_poses`. The ideal sensor returns `views` itself."""
+    check_sensor(config, sensor)
+    if sensor.is_ideal:
+        return views
+    reading = read_sensor(views, config, sensor, seed=seed)
+    truth = views.poses if views.true_poses is None else views.true_poses
+    return dataclasses.replace(views, depth=reading.depth, poses=reading.poses, true_poses=truth,
+                               sensor=sensor)
+
+
 def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudConfig(),
-               params: pipeline.ZmsParams = pipeline.ZmsParams()):
-    """(ScanViews, (N, 3) cloud in base_link) of one scene, scanned as `jaxzms scan` does."""
-    views = render_views([scene], config)
-    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config)
+               params: pipeline.ZmsParams = pipeline.ZmsParams(), *,
+               sensor: SensorConfig = SensorConfig.ideal(), seed: int = 0):
+    """(ScanViews, (N, 3) cloud in base_link) of one scene, scanned as `jaxzms scan` does:
+    rendered, seen through `sensor` (seeded by `seed`, as is `config.noise_px`), assembled."""
+    views = sense_views(render_views([scene], config), config, sensor, seed=seed)
+    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config,
+                                      seed=seed)
     return views, res.points[0][: int(res.count[0])]
 
 
 __all__ = [
-    "MIN_OBJECT_PIXELS", "ScanViews", "camera_poses_from_joints", "choose_renderer", "render_views",
-    "scan_cloud", "view_poses"
+    "MIN_OBJECT_PIXELS", "SENSOR_STREAM", "ScanViews", "camera_poses_from_joints", "check_sensor",
+    "choose_renderer", "read_sensor", "render_views", "scan_cloud", "sense_views", "sensor_keys",
+    "view_poses"
 ]
