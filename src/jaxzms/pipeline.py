@@ -48,6 +48,9 @@ class CloudConfig:
       z_crop: pass-through on z per view, base_link, metres (drops the bench top).
       x_crop: pass-through on x after assembly, base_link, metres (drops the robot base).
       noise_px: stereo disparity noise sigma_d in pixels (0: none); sigma_z = z^2 sigma_d / (f b).
+        Kept for earlier scans and sweeps (same draws as before); a simulated scan's full D435
+        model (shadows, quantisation, flying pixels, pose error) is `jaxzms.sim.sensor`, applied
+        to the depth before this pipeline; the scan refuses both noises at once.
       baseline: stereo baseline, metres (D435: 50 mm).
     """
 
