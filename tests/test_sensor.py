@@ -3,6 +3,7 @@ on fresh random inputs (the `rng` fixture), and the analytic stereo-shadow width
 
 import functools
 import math
+import typing
 
 import jax
 import numpy as np
@@ -96,7 +97,8 @@ def _poses(rng, shape):
 
 
 def test_presets_names_and_validation():
-    assert set(SENSORS) == {"ideal", "d435"} and SensorConfig() == SensorConfig.ideal()
+    assert set(SENSORS) == {"ideal", "d435"} == set(typing.get_args(sensor.SensorName))
+    assert SensorConfig() == SensorConfig.ideal()
     assert sensor_by_name("d435") == SensorConfig.d435() and sensor_by_name("ideal").is_ideal
     with pytest.raises(ValueError, match="unknown sensor 'kinect'"):
         sensor_by_name("kinect")
