@@ -39,7 +39,8 @@ import numpy as np
 from _common import save_results
 from scipy.spatial import cKDTree
 
-from jaxzms import Intrinsics, deproject_depth, pipeline, transform_points
+from jaxzms import Intrinsics, deproject_depth, transform_points
+from jaxzms.cloud import pipeline
 from jaxzms.sim import scan, scene_registry
 from jaxzms.sim.sensor import SensorConfig
 

@@ -305,8 +305,8 @@ def test_scan_folder_with_the_d435_sensor(rng, tmp_path, can_scene):
     depth has the sensor's invalid pixels; the ideal sensor returns the views it was given."""
     import json
 
-    from jaxzms import jobs
     from jaxzms.sim.sensor import SensorConfig
+    from jaxzms.tasks import jobs
 
     d435 = SensorConfig.d435()
     seed = int(rng.integers(2**31))
