@@ -18,6 +18,7 @@ from jaxzms.grasping.planner import PlannerConfig
 from jaxzms.sim.gripper_physics import GripperPhysics
 from jaxzms.sim.gripper_specs import GRIPPER_BY_NAME, Gripper
 from jaxzms.sim.scene_registry import SceneChoice
+from jaxzms.sim.sensor import SensorName, sensor_by_name
 
 
 def _types_table() -> None:
@@ -79,6 +80,7 @@ def trial(
     trials_per_grasp: int = 1,
     seed: int = 0,
     backend: Backend = "mujoco",
+    sensor: SensorName = "ideal",
     plan: PlannerConfig = PlannerConfig.for_command("trial"),
     out: Path = Path("out/trial"),
 ) -> None:
@@ -108,6 +110,8 @@ def trial(
       seed: seed of the pose noise and of --pose drop's orientation.
       backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
         MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
+      sensor: the depth camera of the scan (not with SCAN_DIR, which was scanned already): "ideal"
+        or "d435" (`jaxzms.sim.sensor`).
       plan: the planner: grasp types, ranker, rerankers (`jaxzms grasp --list`); by default
         `--rerank verified`: the best 10 tried first in simulation on a model of the sensed
         cloud and unknown space (never the true mesh), ranked by simulated success
@@ -123,7 +127,8 @@ def trial(
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k, voxel_size=voxel_size,
                                        radius=radius)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
-    sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed))
+    sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed),
+                                                    sensor=sensor_by_name(sensor), seed=seed)
     warn_blind(blind_views(views) if views is not None else [])
     s = jobs.trial_folder(out, sc, cloud, source, grasp_config,
                           TrialConfig(gripper=gripper, physics=physics), backend=backend,
@@ -142,7 +147,7 @@ def trial_sweep(scenes: tuple[str, ...] = ("soda_can", "cube", "mug"),
                 voxel_sizes: tuple[float, ...] = (0.002, 0.004, 0.006),
                 radii: tuple[float, ...] = (0.008, 0.016, 0.024), top_k: int = 5, trials_per_grasp: int = 2,
                 seed: int = 0, layout: Layout = "drop", out: Path = Path("out/trial_sweep"),
-                ray: str | None = None,
+                ray: str | None = None, sensor: SensorName = "ideal",
                 plan: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> None:
     """Sweep LoCoMo's voxel size x rho judged by outcome: grasp success in physics, resumably.
 
@@ -164,13 +169,15 @@ def trial_sweep(scenes: tuple[str, ...] = ("soda_can", "cube", "mug"),
       ray: run the groups as Ray tasks split by scene across workers (pip install -e ".[ray]"):
         local[:N] starts a local cluster of N workers, or a running cluster's address (host:port,
         or auto), as `jaxzms sweep --ray`.
+      sensor: the depth camera of each scene's scan: "ideal" or "d435" (`jaxzms.sim.sensor`).
       plan: the planner at every setting (`jaxzms grasp --list`).
     """
     from jaxzms.sweeps import outcome as ts
 
     t0 = time.perf_counter()
     stats = ts.sweep_trials(out, ts.trial_groups(scenes, voxel_sizes, radii, layout=layout), top_k=top_k,
-                            trials_per_grasp=trials_per_grasp, seed=seed, ray=ray, planner=plan)
+                            trials_per_grasp=trials_per_grasp, seed=seed, ray=ray, planner=plan,
+                            sensor=None if sensor == "ideal" else sensor_by_name(sensor))
     console().print(f"{stats['computed']} groups computed, {stats['skipped']} already done; {stats['rows']} "
                      f"rows in {out}/results.csv ({time.perf_counter() - t0:.1f} s)")
 
@@ -183,6 +190,7 @@ def clear(
     voxel_size: float = GraspConfig.voxel_size, radius: float = GraspConfig.radius,
     grip_force: float = GripperPhysics.grip_force, pad_friction: float = GripperPhysics.pad_friction,
     plan: PlannerConfig = PlannerConfig.for_command("clear"), max_failures: int = 3, push: bool = True,
+    sensor: SensorName = "ideal",
     out: Path = Path("out/clear"),
 ) -> None:
     """Clear a bench: scan, execute the best grasp (or push), take away what was lifted, rescan.
@@ -211,6 +219,7 @@ def clear(
         (`jaxzms grasp --list`).
       max_failures: failed grasp attempts in a row that end the run.
       push: push a part to the bench's edge where no type finds a grasp (--no-push: stop).
+      sensor: the depth camera of every scan: "ideal" or "d435" (`jaxzms.sim.sensor`).
       out: output folder.
     """
     from jaxzms.kernels.checks import capacity
@@ -226,8 +235,8 @@ def clear(
         sc = choice.scenes(1, seed)[0]
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
     grasps = dataclasses.replace(GraspConfig(), voxel_size=voxel_size, radius=radius)
-    config = clearing.ClearingConfig(max_failures=max_failures, grasps=grasps, planner=plan,
-                                     push=push).with_gripper(gripper, physics)
+    config = clearing.ClearingConfig(max_failures=max_failures, grasps=grasps, planner=plan, push=push,
+                                     sensor=sensor_by_name(sensor), seed=seed).with_gripper(gripper, physics)
     s = jobs.clear_folder(out, sc, config)
     cols = ("attempt", "objects", "target", "outcome", "type", "cleared", "lost")
     rows = [(a["attempt"] + 1, a["objects_before"], a["target"] or "-", a["failure"] if not a["success"]

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 from jaxzms.kernels.checks import at_least, capacity
-from jaxzms.sim import meshes
+from jaxzms.sim import meshes, rest
 from jaxzms.sim import scene as scn
 from jaxzms.sim import worlds as sim_worlds
 
@@ -115,7 +115,7 @@ def resting_scene(name: str | None = None, *, mesh_file=None, scale: float = 1.0
                   seed: int = 0) -> scn.Scene:
     """One object (a library name, or a user mesh) at the thesis's place, at rest as `pose` says
     (`rest.resting_object`: auto = drop for a mesh, as-is for a library object)."""
-    return sim_worlds.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
+    return rest.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
 
 
 def user_bench(meshes, layout: str, seed: int = 0, *, scale: float = 1.0, config=None) -> scn.Scene:

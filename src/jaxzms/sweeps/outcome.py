@@ -50,13 +50,14 @@ def trial_groups(scenes, voxel_sizes, radii, *, layout: str = "drop") -> list[Tr
             for s, v, r in itertools.product(scenes, voxel_sizes, radii)]
 
 
-def scan_scene(name: str):
-    """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults."""
+def scan_scene(name: str, sensor=None):
+    """(Scene, cloud (N, 3) base_link) of a named scene, scanned with the scan's defaults through
+    `sensor` (a `jaxzms.sim.sensor.SensorConfig`; None: ideal)."""
     from jaxzms.sim import scan as sim_scan
     from jaxzms.sim import scene_registry
 
     sc = scene_registry.named_scene(name)
-    return sc, sim_scan.scan_cloud(sc)[1]
+    return sc, (sim_scan.scan_cloud(sc) if sensor is None else sim_scan.scan_cloud(sc, sensor=sensor))[1]
 
 
 def run_trial_group(group: TrialGroup, sc, cloud, model, config: TrialConfig, *, top_k: int,
@@ -87,14 +88,15 @@ _SCENE: dict = {}
 
 
 def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, trials_per_grasp: int,
-                        seed: int, planner: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> dict:
+                        seed: int, planner: PlannerConfig = PlannerConfig.for_command("trial-sweep"),
+                        sensor=None) -> dict:
     """One group's row, scanning its scene (and building its trial model) only if this process
     did not for the group before: a Ray task, and the straight sweep's step."""
-    if group.scene not in _SCENE:
+    if (group.scene, sensor) not in _SCENE:
         _SCENE.clear()
-        sc, cloud = scan_scene(group.scene)
-        _SCENE[group.scene] = (sc, cloud, build(sc, config))
-    sc, cloud, model = _SCENE[group.scene]
+        sc, cloud = scan_scene(group.scene, sensor)
+        _SCENE[(group.scene, sensor)] = (sc, cloud, build(sc, config))
+    sc, cloud, model = _SCENE[(group.scene, sensor)]
     return run_trial_group(group, sc, cloud, model, config, top_k=top_k, trials_per_grasp=trials_per_grasp,
                            seed=seed, planner=planner)
 
@@ -119,7 +121,7 @@ def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tup
 
 def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_grasp: int = 2, seed: int = 0,
                  config: TrialConfig = TrialConfig(), progress: bool = True, ray: str | None = None,
-                 planner: PlannerConfig = PlannerConfig.for_command("trial-sweep")) -> dict:
+                 planner: PlannerConfig = PlannerConfig.for_command("trial-sweep"), sensor=None) -> dict:
     """Run every group not yet done (each scene scanned once), then rebuild results.csv.
 
     A group without any feasible grasp gets a row of 0 trials and success 0 (LoCoMo's failure
@@ -140,9 +142,10 @@ def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_gras
     out = Path(out)
     gdir = store.groups_folder(out)
     store.write_metadata(out, todo, {"top_k": top_k, "trials_per_grasp": trials_per_grasp, "seed": seed,
-                                     "planner": dataclasses.asdict(planner)})
+                                     "planner": dataclasses.asdict(planner),
+                                     "sensor": None if sensor is None else sensor.to_json()})
     pending = [g for g in todo if not store.is_done(gdir, g)]
-    task_args = (config, top_k, trials_per_grasp, seed, planner)
+    task_args = (config, top_k, trials_per_grasp, seed, planner, sensor)
     with progress_bar(progress) as bar:
         task = bar.add_task("trial groups", total=len(todo), completed=len(todo) - len(pending))
         if ray is not None and pending:

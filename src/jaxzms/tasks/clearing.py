@@ -41,6 +41,7 @@ from jaxzms.sim import drops, execution, pushing, worlds
 from jaxzms.sim import scan as sim_scan
 from jaxzms.sim import scene as scn
 from jaxzms.sim.meshes import mesh_vertices
+from jaxzms.sim.sensor import SensorConfig
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
                    "objects_after", "scan_s", "rank_s", "trial_s", "settle_s", "grasp_x_m", "grasp_y_m",
@@ -57,6 +58,9 @@ class ClearingConfig:
         not count) that end the run (the issue's 3).
       max_attempts: attempts at most; 0: twice the objects plus max_failures.
       cloud: the scan's cloud pipeline; zms: its voxel leaf and rho.
+      sensor: the depth camera of every scan (`jaxzms.sim.sensor`; each attempt's draws seeded by
+        `seed` and the attempt's index).
+      seed: the sensor's seed.
       grasps: the ranking's settings (the best-planned grasp is executed).
       planner: the planner (`registry.PLANNER_DEFAULTS["clear"]`: LoCoMo's antipodal pairs,
         then the `rim` type, experiment 06's bowl-rim settings, which finds the thin rims and
@@ -77,6 +81,8 @@ class ClearingConfig:
     max_attempts: int = 0
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
     zms: pipeline.ZmsParams = pipeline.ZmsParams()
+    sensor: SensorConfig = SensorConfig.ideal()
+    seed: int = 0
     grasps: GraspConfig = GraspConfig()
     planner: PlannerConfig = PlannerConfig.for_command("clear")
     trial: execution.TrialConfig = execution.TrialConfig()
@@ -243,7 +249,8 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
     (or, with none and `allow_push`, a push to the edge), and return (the attempt, the next
     scene, names cleared, names lost, the grasp centre or the push's start)."""
     t0 = time.perf_counter()
-    views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms)
+    views, cloud = sim_scan.scan_cloud(scene, config.cloud, config.zms, sensor=config.sensor,
+                                       seed=config.seed * 1000 + index)
     t1 = time.perf_counter()
     n = len(scene.objects)
     empty = len(cloud) < MIN_CLOUD_POINTS

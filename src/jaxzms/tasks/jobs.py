@@ -254,15 +254,17 @@ def grasp_folder(cloud: Path, out: Path, config: GraspConfig, *, exhaustive: boo
     return result
 
 
-def scene_and_cloud(scan_dir: Path | None, scenes: list):
+def scene_and_cloud(scan_dir: Path | None, scenes: list, *, sensor: SensorConfig = SensorConfig.ideal(),
+                    seed: int = 0):
     """(scene, cloud, its source, views or None): read from a `jaxzms scan` folder, or the first
-    of `scenes` scanned here with the scan's defaults (its views: for the unknown space)."""
+    of `scenes` scanned here with the scan's defaults through `sensor` (seeded by `seed`; its
+    views: for the unknown space)."""
     from jaxzms import io
 
     if scan_dir is not None:
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
         return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), None
-    views, cloud = sim_scan.scan_cloud(scenes[0])
+    views, cloud = sim_scan.scan_cloud(scenes[0], sensor=sensor, seed=seed)
     return scenes[0], cloud, f"scanned {scenes[0].name}", views
 
 
