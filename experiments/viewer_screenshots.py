@@ -15,7 +15,7 @@ from _common import RESULTS
 
 from jaxzms.cloud import pipeline
 from jaxzms.sim import scan, scene_registry
-from jaxzms.viewer.app import app as viewer
+from jaxzms.viewer import app as viewer
 
 if __name__ == "__main__":
     from playwright.sync_api import sync_playwright

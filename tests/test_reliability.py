@@ -28,7 +28,7 @@ from jaxzms.cloud.drivers import ZmsReport
 from jaxzms.io import captures, folders
 from jaxzms.kernels.normals import estimate_normals
 from jaxzms.kernels.overflow import INEXACT, Overflow
-from jaxzms.viewer.app import app as viewer
+from jaxzms.viewer import app as viewer
 from oracles import ambiguous_balls, ball_zms
 from tolerances import ZMS_ORACLE_ATOL
 

@@ -13,7 +13,7 @@ import pytest
 
 from jaxzms import io
 from jaxzms.cloud import shapes
-from jaxzms.viewer.app import app as viewer
+from jaxzms.viewer import app as viewer
 from oracles import ambiguous_balls, ball_zms, brute_zms, voxel_grid_dict
 from tolerances import CENTROID_ATOL, ZMS_ARRAY_TEXT_ATOL, ZMS_ORACLE_ATOL
 

@@ -20,8 +20,8 @@ from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
 from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
 from jaxzms.tasks import trials as grasp_trials
-from jaxzms.viewer.app import app as viewer
-from jaxzms.viewer.app import replay
+from jaxzms.viewer import app as viewer
+from jaxzms.viewer import replay
 
 POSE_ATOL = 2e-5
 """Drawn vs recorded world vertices, m (trajectories.npz stores float32 poses)."""

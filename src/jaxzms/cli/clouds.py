@@ -265,8 +265,8 @@ def view(cloud: Annotated[Path | None, tyro.conf.Positional] = None, scene: str 
       export_dir: where the export button writes.
     """
     from jaxzms.tasks import jobs
-    from jaxzms.viewer.app import app as viewer
-    from jaxzms.viewer.app import replay
+    from jaxzms.viewer import app as viewer
+    from jaxzms.viewer import replay
 
     if (cloud is None) == (scene is None):
         raise ValueError("give a cloud file / scan folder, or --scene NAME")

@@ -7,4 +7,6 @@
     shapes      uniformly sampled analytic surfaces for demos and analytic checks
 """
 
-__all__ = ["capacity", "drivers", "outputs", "pipeline", "shapes"]  # the submodules
+__all__ = [  # the submodules
+    "capacity", "drivers", "outputs", "pipeline", "shapes"
+]

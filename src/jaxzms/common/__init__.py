@@ -5,4 +5,6 @@
     units       unit and frame plausibility checks (`UnitsWarning`)
 """
 
-__all__ = ["compile", "rotations", "units"]  # the submodules
+__all__ = [  # the submodules
+    "compile", "rotations", "units"
+]

@@ -7,4 +7,6 @@ grasp outcomes over scenes x (voxel size, rho), on one process or a Ray cluster.
     ray_cluster groups as Ray tasks, retried on lost workers; the driver writes every file
 """
 
-__all__ = ["outcome", "ray_cluster", "store", "zms_sweep"]  # the submodules
+__all__ = [  # the submodules
+    "outcome", "ray_cluster", "store", "zms_sweep"
+]

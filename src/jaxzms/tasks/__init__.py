@@ -6,4 +6,6 @@ clearing, and the folder-writing jobs of every subcommand.
     jobs        one function per subcommand: inputs in, output folder written, rows to print
 """
 
-__all__ = ["clearing", "jobs", "trials"]  # the submodules
+__all__ = [  # the submodules
+    "clearing", "jobs", "trials"
+]

@@ -353,7 +353,7 @@ def sweep_folder(out: Path, todo, radii, *, resolution: str, trajectory: str, ra
 
 def scan_source(scene: str, radius: float, layout: str = "drop"):
     """A viewer source from a fresh scan of `scene` (1 mm leaf)."""
-    from jaxzms.viewer.app import app as viewer
+    from jaxzms.viewer import app as viewer
 
     config = CloudConfig()
     views = sim_scan.render_views([scene_registry.named_scene(scene, layout=layout)], config)

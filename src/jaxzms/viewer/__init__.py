@@ -4,4 +4,6 @@
     replay      `jaxzms view TRIAL_DIR`: the trial world's meshes moved through the samples
 """
 
-__all__ = ["app", "replay"]  # the submodules
+__all__ = [  # the submodules
+    "app", "replay"
+]

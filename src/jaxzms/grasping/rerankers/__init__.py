@@ -1,4 +1,6 @@
 """Rerankers, one module per reranker (each exposes `RERANKER`): they see the sensed scene and
 reorder a ranked `GraspSet`; the registry names them."""
 
-__all__ = ["refine", "verified"]  # the submodules
+__all__ = [  # the submodules
+    "refine", "verified"
+]
