@@ -53,8 +53,8 @@ class ZmsReport:
       radius: rho, metres.
       cell_capacity: the capacity the answer was computed with (>= the fullest grid cell; a
         ball may hold more).
-      attempts: kernel runs it took (1 unless a cell was cut: the pre-pass sizes it).
-      exact: (property) (N,) bool, all True (exact by construction).
+      attempts: kernel runs it took (1 unless a cell was cut: the pre-pass sizes it). A host
+        run grows its capacity until no cell is cut, so every row is exact.
 
     NumPy out, so not differentiable: for gradients call `jaxzms.zero_moment_shift` with a
     `cell_capacity` chosen outside (`jaxzms.cloud.capacity.cell_capacity_for`), under `jax.grad`.
@@ -72,12 +72,6 @@ class ZmsReport:
     def norm(self) -> np.ndarray:
         """(N,) |n_rho|, LoCoMo's L1 curvature cue, metres."""
         return np.linalg.norm(self.shift, axis=1)
-
-    @property
-    def exact(self) -> np.ndarray:
-        """(N,) bool, all True: a host run grows its capacity until no cell is cut, so every
-        row is exact (the kernels' result types say it per row)."""
-        return np.ones(len(self.shift), bool)
 
     @property
     def max_nn(self) -> int:

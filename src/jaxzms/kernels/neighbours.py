@@ -159,10 +159,9 @@ it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implement
 
 
 GPU_WARP_MIN_POINTS = 262144
-"""On GPU `auto` takes the Warp walk (where warp-lang imports) from this many points: on an
-H100 (2026-12-22) it ran 1 M points in 2.4 ms against the fused Pallas walk's 3.6 ms (rho 4 mm;
-3.8 against 4.5 ms at 8 mm) and 256 clouds of 40 k in 29 against 37 ms, while at 36,680 points
-the fused walk was 7-13 % faster. The crossover between them was not measured."""
+"""On GPU `auto` takes the Warp walk (where warp-lang imports) from this many points, the fused
+Pallas walk below: the Warp walk was faster at 1 M points and on batches, the fused walk at
+36,680 points (BENCHMARKS.md, H100 2026-12-22); the crossover was not measured."""
 
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:

@@ -94,11 +94,10 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
 
 VOXEL_IMPLS = ("auto", "xla", "warp")
 """The voxel grid's groupings, chosen by `voxel_down_sample(impl=)`: `xla` (`xla_voxel_groups`),
-`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (xla). On an H100
-(2026-12-22) the Warp grouping took 1.7 ms for 5.5 M points against xla's 3.5 ms and PyTorch's
-torch.unique + index_add_ 2.2 ms, but its sums are not differentiable, so `auto` keeps the XLA
-grouping, whose centroids are; ask for `impl="warp"` where speed matters and no gradient
-flows (BENCHMARKS.md)."""
+`warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (xla). The Warp
+grouping is the faster on a GPU (about 2x XLA's, ahead of torch.unique: BENCHMARKS.md), but its
+sums are not differentiable, so `auto` keeps the XLA grouping, whose centroids are; ask for
+`impl="warp"` where speed matters and no gradient flows."""
 
 VOXEL_ENV = "JAXZMS_VOXEL"
 """Environment variable choosing the voxel grouping where `impl="auto"` (one of `VOXEL_IMPLS`),
