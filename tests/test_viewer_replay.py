@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxzms import cli
+from jaxzms.cli import clouds as cli_clouds
 from jaxzms.sim import execution as tr
 from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim import meshes
@@ -164,8 +164,8 @@ def test_cli_view_routes_a_trial_folder_to_the_replay(folder, monkeypatch, capsy
     def stop(_):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "time", types.SimpleNamespace(sleep=stop))
-    cli.view(folder, port=_free_port())
+    monkeypatch.setattr(cli_clouds, "time", types.SimpleNamespace(sleep=stop))
+    cli_clouds.view(folder, port=_free_port())
     got = capsys.readouterr()
     assert "(2 trials; Ctrl-C to stop)" in got.out + got.err
 
