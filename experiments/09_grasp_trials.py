@@ -21,12 +21,14 @@ import os
 import time
 
 import jax
+import mujoco  # noqa: E402
 import numpy as np
 from _common import RESULTS, named_cloud, save_results  # noqa: E402
 
 from jaxzms import grasping as grasp  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
+from jaxzms.sim.trial_world import PART_OBJECT  # noqa: E402
 from jaxzms.tasks import trials as grasp_trials
 
 PER_SCENE = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
@@ -45,7 +47,7 @@ if __name__ == "__main__":
     lines = [f"Grasp trials, {cfg.gripper.name}, grip {cfg.physics.grip_force:g} N, pad friction "
              f"{cfg.physics.pad_friction:g}, {args.top_k} LoCoMo grasps x {args.trials} trials per scene "
              f"(trial 0 nominal, then +-{cfg.position_noise * 1e3:g} mm / {cfg.rotation_noise_deg:g} deg noise); "  # noqa: E501 (a table row)
-             f"C MuJoCo {tr.mujoco.__version__} rollout on {cores} threads; JAX {jax.__version__} "
+             f"C MuJoCo {mujoco.__version__} rollout on {cores} threads; JAX {jax.__version__} "
              f"({jax.default_backend()}).", "",
              "| scene | mass (kg) | convex parts | success@1 (rank-1 trials) | success@k | nominal successes | failures (collision / empty / slip / drop) | trials/min (all cores) | trials/min (1 thread) | trials per CPU-min | MJX agreement |",  # noqa: E501 (a table row)
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -79,7 +81,7 @@ if __name__ == "__main__":
         f = s["failures"]
         nominal = int(r.success[r.trial == 0].sum())
         lines.append(
-            f"| {name} | {tm.object_mass[0]:.3f} | {int(np.sum(tm.geom_part == tr.PART_OBJECT))} | "
+            f"| {name} | {tm.object_mass[0]:.3f} | {int(np.sum(tm.geom_part == PART_OBJECT))} | "
             f"{s['success_at_1']:.2f} ({args.trials}) | {s['success_at_k']:.2f} ({len(r.failure)}) | "
             f"{nominal} of {len(gs.score)} | {f['collision']} / {f['empty']} / {f['slip']} / {f['drop']} | "
             f"{60 * len(r.failure) / r.wall_s:,.0f} | {60 * len(r1.failure) / r1.wall_s:,.0f} | "

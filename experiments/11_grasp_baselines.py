@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 
 import jax
+import mujoco  # noqa: E402
 import numpy as np
 from _common import RESULTS, save_results  # noqa: E402
 
@@ -289,7 +290,7 @@ if __name__ == "__main__":
              f"{st['rotation_noise_deg']:g} deg. "
              f"Random seed {args.seed}; centroid chooser sigma {args.sigma * 1e3:g} mm; top-down cost "
              f"tilt(rad) + distance to the cloud's centroid / {CENTROID_SCALE * 1e3:g} mm. C MuJoCo "
-             f"{tr.mujoco.__version__} rollout, JAX {jax.__version__} ({jax.default_backend()}).",
+             f"{mujoco.__version__} rollout, JAX {jax.__version__} ({jax.default_backend()}).",
              "",
              "| object | protocol | feasible candidates | chooser | success@1 (rank-1 trials) | success@k (all trials) | failures (collision / empty / slip / drop) | grasps shared with LoCoMo's k | chosen grasps (mean) | mean LoCoMo R |",  # noqa: E501 (a table row)
              "|---|---|---|---|---|---|---|---|---|---|",
