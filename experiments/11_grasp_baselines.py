@@ -99,7 +99,7 @@ def make_scene(name: str, tmp: Path) -> scn.Scene:
 def scan_scene(sc: scn.Scene, voxel_size: float = 0.001) -> np.ndarray:
     """(N, 3) assembled cloud of a scene in base_link (`sim.scan.scan_cloud`, as `_common.named_cloud`)."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480))
-    return sim_scan.scan_cloud(sc, cfg, pipeline.ZmsParams(voxel_size, 2 * voxel_size))[1]
+    return sim_scan.scan_cloud(sc, cfg, pipeline.ZmsConfig(voxel_size, 2 * voxel_size))[1]
 
 
 def separated(order, position, rotation, k: int, min_sep: float) -> np.ndarray:

@@ -37,8 +37,11 @@ from jaxzms import grasping as gr  # noqa: E402
 from jaxzms.cloud.pipeline import CloudConfig  # noqa: E402
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
-from jaxzms.sim import execution as sim_trials  # noqa: E402
-from jaxzms.sim import meshes, scene_registry  # noqa: E402
+from jaxzms.sim import (  # noqa: E402
+    execution,  # noqa: E402
+    meshes,
+    scene_registry,
+)
 from jaxzms.sim import scan as sim_scan  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,9 +59,9 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
     pose = "drop"
     sc = scene_registry.resting_scene(name, mesh_file=mesh, pose=pose, seed=seed)
     views, cloud = sim_scan.scan_cloud(sc)
-    tc = sim_trials.TrialConfig()
+    tc = execution.TrialConfig()
     cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)
-    model = sim_trials.build(sc, tc)
+    model = execution.build(sc, tc)
     row = {"object": name, "seed": seed, "points": int(len(cloud)), "scan_s": time.perf_counter() - t0,
            "resting_quat_wxyz": sc.objects[0].orientation.tolist(), "rankers": {}}
     for label, planner in RANKERS.items():
@@ -71,7 +74,7 @@ def one_object(name: str, mesh: Path | None, seed: int) -> dict:
                "fallback": "" if info["stage"] in ("antipodal", "") else info["stage"].split(":")[-1],
                "types": sorted(set(map(str, grasps.type)))}
         if len(grasps.score):
-            res = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
+            res = execution.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
             out.update(success=res.success.astype(int).tolist(), failure=res.failure.tolist(),
                        clean=res.clean.astype(int).tolist(), position=grasps.position.round(4).tolist())
             if "verified" in planner.rerank:

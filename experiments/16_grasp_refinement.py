@@ -34,9 +34,11 @@ from jaxzms.cloud.pipeline import CloudConfig  # noqa: E402
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan  # noqa: E402
 from jaxzms.grasping.rerankers.refine import RefineConfig, refine_grasps  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
-from jaxzms.sim import execution as sim_trials  # noqa: E402
+from jaxzms.sim import (
+    execution,  # noqa: E402
+    scene_registry,  # noqa: E402
+)
 from jaxzms.sim import scan as sim_scan  # noqa: E402
-from jaxzms.sim import scene_registry  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TOP_K = 5
@@ -47,7 +49,7 @@ def one_object(name: str, mesh: Path, seed: int, trials: int, noise_mm: float, n
     t0 = time.perf_counter()
     sc = scene_registry.resting_scene(name, mesh_file=mesh, pose="drop", seed=seed)
     views, cloud = sim_scan.scan_cloud(sc)
-    tc = sim_trials.TrialConfig()
+    tc = execution.TrialConfig()
     cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)
     noisy = dataclasses.replace(tc, position_noise=noise_mm / 1e3, rotation_noise_deg=noise_deg)
     grasps, info = plan(cloud, cfg, PlannerConfig(), views=views, cloud_config=CloudConfig(),
@@ -59,9 +61,9 @@ def one_object(name: str, mesh: Path, seed: int, trials: int, noise_mm: float, n
     t1 = time.perf_counter()
     refined, how = refine_grasps(grasps, cfg, RefineConfig(), obstacles=info.get("unknown_points"))
     row["refine_s"] = time.perf_counter() - t1
-    model = sim_trials.build(sc, tc)
+    model = execution.build(sc, tc)
     for label, g in (("original", grasps), ("refined", refined)):
-        res = sim_trials.run_trials(sc, g.position, g.rotation, g.width, noisy, model=model,
+        res = execution.run_trials(sc, g.position, g.rotation, g.width, noisy, model=model,
                                     trials_per_grasp=trials, seed=seed)
         held = np.asarray(res.success, bool).reshape(len(g.score), trials)
         row[label] = {"nominal": held[:, 0].astype(int).tolist(), "noisy": held[:, 1:].mean(1).tolist(),

@@ -33,4 +33,4 @@ def named_cloud(name: str, voxel_size: float, resolution=(640, 480), seed: int =
     poses; clutter upright and apart), by the library's one scan function `sim.scan.scan_cloud`."""
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(*resolution))
     sc = scene_registry.named_scene(name, seed=seed, layout="grid")
-    return scan.scan_cloud(sc, cfg, pipeline.ZmsParams(voxel_size, 2 * voxel_size))[1]
+    return scan.scan_cloud(sc, cfg, pipeline.ZmsConfig(voxel_size, 2 * voxel_size))[1]

@@ -163,19 +163,19 @@ def test_cli_defaults_are_the_config_classes_defaults():
     import tyro
 
     from jaxzms import cli
-    from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
+    from jaxzms.cloud.pipeline import CloudConfig, ZmsConfig
     from jaxzms.grasping import GraspConfig
 
     seen = set()
     for name, fn in cli.SUBCOMMANDS.items():
         for param in inspect.signature(fn).parameters.values():
             cls = inspect.get_annotations(fn, eval_str=True).get(param.name)
-            if cls in (CloudConfig, ZmsParams, GraspConfig):
+            if cls in (CloudConfig, ZmsConfig, GraspConfig):
                 seen.add(cls)
                 assert param.default == cls(), f"{name} --{param.name}: default differs from {cls.__name__}()"
-    assert seen == {CloudConfig, ZmsParams, GraspConfig}
+    assert seen == {CloudConfig, ZmsConfig, GraspConfig}
 
-    for cls in (CloudConfig, ZmsParams, GraspConfig):
+    for cls in (CloudConfig, ZmsConfig, GraspConfig):
         parsed = tyro.cli(cls, args=[], config=(tyro.conf.OmitArgPrefixes,))
         assert _fields(parsed) == _fields(cls), cls.__name__
     parsed = tyro.cli(GraspConfig, args=["--gripper", "2f140", "--friction-cone", "0.5", "--top-k", "3"],

@@ -310,7 +310,7 @@ def test_scan_folder_with_the_d435_sensor(rng, tmp_path, can_scene):
 
     d435 = SensorConfig.d435()
     seed = int(rng.integers(2**31))
-    params, cfg = pipeline.ZmsParams(0.004, 0.012), pipeline.CloudConfig()
+    params, cfg = pipeline.ZmsConfig(0.004, 0.012), pipeline.CloudConfig()
     views, cloud, _, _ = jobs.scan_folder([can_scene], tmp_path / "scan", params=params, config=cfg,
                                           resolution="424x240", renderer="mujoco", seed=seed, sensor=d435)
     summary = json.loads((tmp_path / "scan" / "summary.json").read_text())

@@ -2,7 +2,7 @@
 
 Parsing and printing only: every job is a library function (`jaxzms.tasks.jobs`, `sweep`,
 `outcome_sweep`, `viewer`) that the experiments call too. A subcommand's options are the
-library's own config dataclasses where it has them (`CloudConfig`, `ZmsParams`, `GraspConfig`,
+library's own config dataclasses where it has them (`CloudConfig`, `ZmsConfig`, `GraspConfig`,
 `scene_registry.SceneChoice`): tyro reads their fields, defaults and attribute docstrings, so a
 flag has one default, one help text and one meaning in every command. Errors of the library
 (bad input, missing files, capacities that cannot grow) reach `main`, which turns them into one

@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 import tyro
 
 from jaxzms.cli.common import Layout, Resolution, console, mm, table, warn_blind
-from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
+from jaxzms.cloud.pipeline import CloudConfig, ZmsConfig
 from jaxzms.sim.scene_registry import SceneChoice
 from jaxzms.sim.sensor import SensorName
 
@@ -97,7 +97,7 @@ def voxel(cloud: Annotated[Path, tyro.conf.Positional], out: Path, voxel_size: f
 def scan(choice: SceneChoice = SceneChoice(), worlds: int = 1, seed: int = 0,
          trajectory: Literal["thesis", "look-at"] = "thesis", resolution: Resolution = "640x480",
          depth_unit: float = 0.0, renderer: Literal["auto", "mujoco", "warp"] = "auto",
-         export_views: Path | None = None, out: Path = Path("out/scan"), params: ZmsParams = ZmsParams(),
+         export_views: Path | None = None, out: Path = Path("out/scan"), params: ZmsConfig = ZmsConfig(),
          config: CloudConfig = CloudConfig(), sensor: SensorName = "ideal") -> None:
     """Scan a simulated workcell scene: six depth views, assembled cloud, voxel grid, ZMS.
 
@@ -198,7 +198,7 @@ def cloud(depth: tuple[Path, ...] = (), intrinsics: Path | None = None, poses: P
           joints: Path | None = None, bag: Path | None = None, depth_topic: str | None = None,
           info_topic: str | None = None, cloud_topic: str | None = None, clouds: tuple[Path, ...] = (),
           base_frame: str = "base_link", depth_scale: float | None = None, out: Path = Path("out/cloud"),
-          params: ZmsParams = ZmsParams(), config: CloudConfig = CloudConfig()) -> None:
+          params: ZmsConfig = ZmsConfig(), config: CloudConfig = CloudConfig()) -> None:
     """Assemble real captures into a cloud with its ZMS: the same stages and outputs as `scan`.
 
     Three sources (give one):
@@ -240,7 +240,7 @@ def cloud(depth: tuple[Path, ...] = (), intrinsics: Path | None = None, poses: P
 
 
 def view(cloud: Annotated[Path | None, tyro.conf.Positional] = None, scene: str | None = None,
-         layout: Layout = "drop", grasps: Path | None = None, radius: float = ZmsParams.radius,
+         layout: Layout = "drop", grasps: Path | None = None, radius: float = ZmsConfig.radius,
          voxel_size: float = 0.0, host: str = "127.0.0.1", port: int = 8080,
          export_dir: Path = Path("out/view")) -> None:
     """Open the browser viewer: cloud, ZM points, ZMS vectors coloured by |n_rho|, live.

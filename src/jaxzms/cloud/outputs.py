@@ -136,7 +136,7 @@ def scan_summary(
 
     Args:
       cloud: ScanCloud (NumPy) with a leading world axis; w: the world.
-      info: the pipeline's RunInfo; params: ZmsParams; config: CloudConfig.
+      info: the pipeline's RunInfo; params: ZmsConfig; config: CloudConfig.
       top: entries first in the file (the scene and its objects, or the capture's kind).
       parameters: the command's own parameters, beside the cloud construction's.
       per_view: one dict per view of what only the command knows (joint angles, file names).

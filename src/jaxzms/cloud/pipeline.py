@@ -72,7 +72,7 @@ class CloudConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class ZmsParams:
+class ZmsConfig:
     """The final voxel leaf and the ZMS radius of a scan (traced: a sweep vmaps over them).
 
     Attributes:
@@ -286,7 +286,7 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "ScanCloud", "ZmsParams", "assemble_views", "compile_scan_clouds",
+    "CloudConfig", "ScanCloud", "ZmsConfig", "assemble_views", "compile_scan_clouds",
     "compiled_pipeline", "default_cell_capacity", "run_point_views", "run_scan_clouds", "stereo_noise",
     "views_to_cloud"
 ]

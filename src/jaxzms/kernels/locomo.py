@@ -70,7 +70,10 @@ class Reject(enum.IntEnum):
 
 @dataclasses.dataclass(frozen=True)
 class LocomoParams:
-    """Static parameters of candidate generation and scoring (lengths in metres, angles in rad).
+    """Static parameters of candidate generation and scoring (lengths in metres, angles in rad):
+    the compiled kernel's, hashed into its cache key. Users set them through the host's
+    `jaxzms.grasping.GraspConfig` (`GraspConfig.params`), which adds rho, the voxel leaf and the
+    selection.
 
     Attributes:
       gripper: a `jaxzms.sim.gripper_specs.Gripper`.

@@ -222,7 +222,7 @@ def sense_views(views: ScanViews, config: pipeline.CloudConfig, sensor: SensorCo
 
 
 def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudConfig(),
-               params: pipeline.ZmsParams = pipeline.ZmsParams(), *,
+               params: pipeline.ZmsConfig = pipeline.ZmsConfig(), *,
                sensor: SensorConfig = SensorConfig.ideal(), seed: int = 0):
     """(ScanViews, (N, 3) cloud in base_link) of one scene, scanned as `jaxzms scan` does:
     rendered, seen through `sensor` (seeded by `seed`, as is `config.noise_px`), assembled."""

@@ -80,7 +80,7 @@ class ClearingConfig:
     max_failures: int = 3
     max_attempts: int = 0
     cloud: pipeline.CloudConfig = pipeline.CloudConfig()
-    zms: pipeline.ZmsParams = pipeline.ZmsParams()
+    zms: pipeline.ZmsConfig = pipeline.ZmsConfig()
     sensor: SensorConfig = SensorConfig.ideal()
     seed: int = 0
     grasps: GraspConfig = GraspConfig()

@@ -30,7 +30,7 @@ from jaxzms.cloud.outputs import (
     write_worlds_summary,
     write_zms_outputs,
 )
-from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
+from jaxzms.cloud.pipeline import CloudConfig, ZmsConfig
 from jaxzms.grasping import GraspConfig, write_grasp_meshes
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan
 from jaxzms.io.folders import check_complete, staged_folder
@@ -136,7 +136,7 @@ def write_scan(out: Path, scenes, views, cloud, info, params, config, parameters
                                  {"scenes": [s.name for s in scenes]})
 
 
-def scan_folder(scenes, out: Path, *, params: ZmsParams, config: CloudConfig, trajectory: str = "thesis",
+def scan_folder(scenes, out: Path, *, params: ZmsConfig, config: CloudConfig, trajectory: str = "thesis",
                 resolution: str = "640x480", renderer: str = "auto", depth_unit: float = 0.0, seed: int = 0,
                 export_views_to: Path | None = None, scene_parameters: dict | None = None,
                 t_start: float | None = None, sensor: SensorConfig = SensorConfig.ideal()):
@@ -195,7 +195,7 @@ def read_views(depth=(), intrinsics=None, poses=None, joints=None, bag=None, dep
     return captures.read_point_views(clouds)
 
 
-def cloud_of_views(views, params: ZmsParams, config: CloudConfig):
+def cloud_of_views(views, params: ZmsConfig, config: CloudConfig):
     """(ScanCloud, RunInfo, the config used, source kind, extra npz arrays) of captured views."""
     from jaxzms.io import captures
 
@@ -212,7 +212,7 @@ def cloud_of_views(views, params: ZmsParams, config: CloudConfig):
     return res, info, config, "points", {}
 
 
-def cloud_folder(out: Path, *, params: ZmsParams, config: CloudConfig, **sources) -> dict:
+def cloud_folder(out: Path, *, params: ZmsConfig, config: CloudConfig, **sources) -> dict:
     """Assemble real captures (`read_views`'s keyword sources) into `out` as `scan_folder` does;
     returns {"views", "points", "seconds"}."""
     t0 = time.perf_counter()
@@ -357,7 +357,7 @@ def scan_source(scene: str, radius: float, layout: str = "drop"):
 
     config = CloudConfig()
     views = sim_scan.render_views([scene_registry.named_scene(scene, layout=layout)], config)
-    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, ZmsParams.voxel_size, radius, config)
+    res, _ = pipeline.run_scan_clouds(views.depth, views.poses, ZmsConfig.voxel_size, radius, config)
     n = int(res.count[0])
     return viewer.Source(res.points[0][:n], name=scene, camera_poses=views.poses[0], qpos=views.qpos,
                          intrinsics=(config.intrinsics.width, config.intrinsics.height))
