@@ -38,6 +38,7 @@ import numpy as np
 
 from jaxzms.kernels import fused_walk, neighbours, warp_sorted_walk
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
+from jaxzms.kernels.warp_sorted_variants import VARIANTS
 
 
 def _cols(a):
@@ -115,8 +116,9 @@ def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int
       (N, n_out) float32 sums, input order (rows where `use` is False hold anything).
     """
     backend = neighbours.walk_backend(points.shape[0], impl)
-    if backend == "warp_sorted" and term in WARP_SORTED_TERMS:  # the forward's own grid and balls
-        return warp_sorted_walk.sorted_value_walk(points, use, radius, values, term=WARP_SORTED_TERMS[term])
+    if backend in VARIANTS and term in WARP_SORTED_TERMS:  # the forward's own grid and balls
+        return warp_sorted_walk.sorted_value_walk(points, use, radius, values, term=WARP_SORTED_TERMS[term],
+                                                  variant=VARIANTS[backend])
     if backend == "blocked":
         return fused_walk.blocked_value_walk(points, use, radius, cell_capacity, values, term=term,
                                              n_out=n_out)

@@ -74,10 +74,15 @@ def grid_frame(points: jax.Array, valid: jax.Array, radius) -> tuple[jax.Array, 
     origin = jnp.min(jnp.where(valid[:, None], points, big), axis=0)
     origin = jnp.where(jnp.any(valid), origin, 0.0)
     span = jnp.max(jnp.where(valid[:, None], points - origin, 0.0))
+    return origin, cell_side(span, radius)
+
+
+def cell_side(span, radius) -> jax.Array:
+    """() float32: `grid_frame`'s cell side for valid points spanning `span` from the origin."""
     radius = jnp.asarray(radius, jnp.float32)
     # Rounding error of floor((p - o) / cell) grows with span / cell: widen cells to match.
     margin = _BASE_MARGIN + 8.0 * _EPS32 * span / radius
-    return origin, radius * (1.0 + margin)
+    return radius * (1.0 + margin)
 
 
 def _cells(points: jax.Array, valid: jax.Array, radius, table_size: int):
@@ -138,5 +143,5 @@ def inverse_permutation(order: jax.Array) -> jax.Array:
 
 __all__ = [
     "CellGrid", "OFFSETS", "SECOND_MOMENT_PAIRS", "build_cell_grid", "cell_slots", "fullest_cell",
-    "grid_frame", "inverse_permutation", "neighbour_cells", "slot_of"
+    "cell_side", "grid_frame", "inverse_permutation", "neighbour_cells", "slot_of"
 ]

@@ -24,6 +24,7 @@ from jaxzms.kernels.cellgrid import (
     inverse_permutation,
     neighbour_cells,
 )
+from jaxzms.kernels.warp_sorted_variants import VARIANTS
 
 SCAN_BLOCK = 4
 """Points of a cell scanned per query in one step of the candidate loop."""
@@ -139,13 +140,14 @@ def ball_sums(
     return acc, cnt, truncated
 
 
-WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp", "warp_sorted")
+WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp", *VARIANTS)
 """The ball walks, chosen by the `impl=` argument of `ball_walk` and the kernels above it:
 `xla` (`ball_sums`, per query), `blocked` (the cell-blocked walk of `jaxzms.kernels.fused_walk`
 under `lax.map`), `fused` (the same as one Pallas kernel; GPU, else interpreted), `warp` (one
 Warp kernel, `jaxzms.kernels.warp_walk`; GPU or Warp's CPU backend), `warp_sorted` (Warp
 kernels over a counting-sorted grid with no cell capacity, `jaxzms.kernels.warp_sorted_walk`:
-exact at any `cell_capacity`; only when asked for) or `auto` (see `walk_backend`)."""
+exact at any `cell_capacity`; only when asked for; its exact variants `warp_sorted_*`, named in
+`warp_sorted_variants.VARIANTS`, for benchmarks) or `auto` (see `walk_backend`)."""
 
 WALK_ENV = "JAXZMS_WALK"
 """Environment variable choosing the ball walk where `impl="auto"` (one of `WALK_IMPLS`), for
@@ -177,7 +179,7 @@ def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
         choice = (os.environ.get(WALK_ENV) or "auto").lower()
     if choice not in WALK_IMPLS:
         raise ValueError(f"ball walk {choice!r} (impl= or {WALK_ENV}): expected one of {WALK_IMPLS}")
-    if choice in ("warp", "warp_sorted") and not warp_walk.available():
+    if (choice == "warp" or choice in VARIANTS) and not warp_walk.available():
         raise ValueError(f"the warp ball walk (impl= or {WALK_ENV}) needs warp-lang: "
                          "pip install 'jaxzms[warp]'")
     if choice != "auto":
@@ -223,8 +225,9 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, 
         return fused_walk.blocked_ball_walk(points, use, radius, cell_capacity, second=second)
     if backend == "warp":
         return warp_walk.warp_ball_walk(points, use, radius, cell_capacity, second=second)
-    if backend == "warp_sorted":  # no cell capacity: truncated is all False
-        return warp_sorted_walk.sorted_ball_walk(points, use, radius, second=second)
+    if backend in VARIANTS:  # no cell capacity: truncated is all False
+        variant = VARIANTS[backend]
+        return warp_sorted_walk.sorted_ball_walk(points, use, radius, second=second, variant=variant)
     if backend == "fused":
         return fused_walk.fused_ball_walk(
             points, use, radius, cell_capacity, second=second, interpret=jax.default_backend() != "gpu"

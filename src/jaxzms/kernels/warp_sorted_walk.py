@@ -43,8 +43,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxzms.kernels.cellgrid import grid_frame
-from jaxzms.kernels.hashing import table_size_for
+from jaxzms.kernels.cellgrid import cell_side, grid_frame
+from jaxzms.kernels.warp_sorted_variants import (
+    Variant,
+    lanes,
+    lean_sort_kernels,
+    split_walk_kernel,
+    table_size,
+)
 from jaxzms.kernels.warp_walk import available, hash_function
 
 SORTS = ("counting", "stable")
@@ -82,11 +88,6 @@ class SortedCells(NamedTuple):
     start: jax.Array
     frame: jax.Array
     extent: jax.Array
-
-
-def table_size(n: int) -> int:
-    """Keys of the grid of an n-point cloud (static): dense cells at most, or hashed slots."""
-    return max(64, table_size_for(n))
 
 
 @functools.cache
@@ -299,49 +300,72 @@ def _kernels():
 
     cell_of, key_of, row_runs = _functions()
     count_cells, scatter = _sort_kernels(cell_of, key_of)
+    count_lean, scatter_lean = lean_sort_kernels(cell_of, key_of)
     return {
         "count": wp.jax_kernel(count_cells, num_outputs=3, in_out_argnames=["count"]),
         "scatter": wp.jax_kernel(scatter, num_outputs=2),
+        "count_lean": wp.jax_kernel(count_lean, num_outputs=3, in_out_argnames=["count"]),
+        "scatter_lean": wp.jax_kernel(scatter_lean, num_outputs=2),
+        **{f"walk_split{k}": wp.jax_kernel(split_walk_kernel(cell_of, row_runs, k), num_outputs=2)
+           for k in (3, 9)},
         "walk": wp.jax_kernel(_walk_kernel(cell_of, row_runs, False), num_outputs=3),
         "walk_second": wp.jax_kernel(_walk_kernel(cell_of, row_runs, True), num_outputs=3),
         "value": wp.jax_kernel(_value_kernel(cell_of, row_runs), num_outputs=1),
     }
 
 
-def grid_extent(points, use, radius, table: int):
-    """(frame (6,) float32, extent (4,) int32) of `SortedCells` for a cloud's valid points."""
-    origin, size = grid_frame(points, use, radius)
+def grid_extent(points, use, radius, table: int, variant: Variant = Variant()):
+    """(frame (6,) float32, extent (4,) int32) of `SortedCells` for a cloud's valid points (the
+    lean variant takes the minimum and maximum in one pass: the same frame, bit for bit, as
+    fl(max p - o) = max fl(p - o))."""
+    if variant.lean:
+        big = jnp.float32(jnp.finfo(jnp.float32).max)
+        some = jnp.any(use)
+        origin = jnp.where(some, jnp.min(jnp.where(use[:, None], points, big), axis=0), 0.0)
+        hi = jnp.where(some, jnp.max(jnp.where(use[:, None], points, -big), axis=0) - origin, 0.0)
+        size = cell_side(jnp.max(hi), radius)
+    else:
+        origin, size = grid_frame(points, use, radius)
+        hi = jnp.max(jnp.where(use[:, None], points - origin, 0.0), axis=0)
     radius = jnp.asarray(radius, jnp.float32)
-    hi = jnp.max(jnp.where(use[:, None], points - origin, 0.0), axis=0)
     # +2: the box's cells plus one, a bound whatever the rounding of the kernels' floor.
     cells = jnp.minimum(jnp.floor(hi / size) + 2.0, MAX_EXTENT)
     dense = jnp.prod(cells) <= 0.999 * table  # float32 product of integers: a hair of margin
+    dense = dense & (variant.dense != 0)
     frame = jnp.concatenate([origin, jnp.stack([size, radius * radius, 0.5 * (size - radius)])])
     return frame, jnp.concatenate([cells.astype(jnp.int32), dense.astype(jnp.int32)[None]])
 
 
-@functools.partial(jax.jit, static_argnames=("sort",))
-def build_sorted_cells(points, use, radius, *, sort: str = "counting") -> SortedCells:
+@functools.partial(jax.jit, static_argnames=("sort", "variant"))
+def build_sorted_cells(points, use, radius, *, sort: str = "counting",
+                       variant: Variant = Variant()) -> SortedCells:
     """Sort a cloud by cell on the device (see the module docstring).
 
     Args:
       points: (N, 3) float32 with unused rows set to anything; use: (N,) bool.
       radius: metres (may be traced).
       sort: one of `SORTS` (static).
+      variant: a `Variant` (static): the table's size, the lean passes.
     """
     if sort not in SORTS:
         raise ValueError(f"sort={sort!r}: expected one of {SORTS}")
     n = points.shape[0]
-    table = table_size(n)
-    frame, extent = grid_extent(points, use, radius, table)
-    row = jnp.where(use[:, None], points, jnp.inf)[None]  # invalid rows: +inf, key T
+    table = table_size(n, variant)
+    frame, extent = grid_extent(points, use, radius, table, variant)
     k = _kernels()
-    count, key, rank = k["count"](row, frame[None], extent[None], table, jnp.zeros((1, table + 1), jnp.int32),
-                                  output_dims={"key": (1, n), "rank": (1, n)})
+    zeros = jnp.zeros((1, table + 1), jnp.int32)
+    dims = {"key": (1, n), "rank": (1, n)}
+    if variant.lean and sort == "counting":
+        row = points[None]
+        count, key, rank = k["count_lean"](row, use[None], frame[None], extent[None], table, zeros,
+                                           output_dims=dims)
+    else:
+        row = jnp.where(use[:, None], points, jnp.inf)[None]  # invalid rows: +inf, key T
+        count, key, rank = k["count"](row, frame[None], extent[None], table, zeros, output_dims=dims)
     start = jnp.cumsum(count, axis=1, dtype=jnp.int32) - count  # exclusive: key s's first row
     if sort == "counting":
         dims = {"sorted_points": (1, n), "order": (1, n)}
-        sp, order = k["scatter"](row, key, rank, start, output_dims=dims)
+        sp, order = k["scatter_lean" if variant.lean else "scatter"](row, key, rank, start, output_dims=dims)
         sp, order = sp[0], order[0]
     else:
         order = jnp.argsort(key[0], stable=True).astype(jnp.int32)
@@ -349,22 +373,27 @@ def build_sorted_cells(points, use, radius, *, sort: str = "counting") -> Sorted
     return SortedCells(order, sp, start[0], frame, extent)
 
 
-@functools.partial(jax.jit, static_argnames=("second",))
-def walk_sorted_cells(cells: SortedCells, *, second: bool = False):
+@functools.partial(jax.jit, static_argnames=("second", "split"))
+def walk_sorted_cells(cells: SortedCells, *, second: bool = False, split: int = 1):
     """The ball sums of every point of a `build_sorted_cells` cloud, input order: sum (N, 3),
-    count (N,)[, outer (N, 6) if `second`]; zeros for invalid rows."""
+    count (N,)[, outer (N, 6) if `second`]; zeros for invalid rows. `split` > 1 (3 or 9; not
+    with `second`): each query over that many lanes, their partial sums added here."""
     n = cells.order.shape[0]
+    args = (cells.sorted_points[None], cells.order[None], cells.start[None], cells.frame[None],
+            cells.extent[None], cells.start.shape[0] - 1)
+    if split > 1 and not second:
+        total, cnt = _kernels()[f"walk_split{split}"](
+            *args, launch_dims=(1, split * n), output_dims={"total": (1, split * n), "cnt": (1, split * n)})
+        return total[0].reshape(split, n, 3).sum(0), cnt[0].reshape(split, n).sum(0)
     kernel = _kernels()["walk_second" if second else "walk"]
-    total, cnt, outer = kernel(
-        cells.sorted_points[None], cells.order[None], cells.start[None], cells.frame[None],
-        cells.extent[None], cells.start.shape[0] - 1,
-        output_dims={"total": (1, n), "cnt": (1, n), "outer": (1, n if second else 1)},
-    )
+    dims = {"total": (1, n), "cnt": (1, n), "outer": (1, n if second else 1)}
+    total, cnt, outer = kernel(*args, output_dims=dims)
     return (total[0], cnt[0], outer[0]) if second else (total[0], cnt[0])
 
 
-@functools.partial(jax.jit, static_argnames=("second", "sort"))
-def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "counting"):
+@functools.partial(jax.jit, static_argnames=("second", "sort", "variant"))
+def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "counting",
+                     variant: Variant = Variant()):
     """`neighbours.ball_walk` with no cell capacity: every row exact.
 
     Args:
@@ -372,17 +401,20 @@ def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "
       radius: metres (may be traced).
       second: also the six second-moment sums (static).
       sort: `SORTS` (static).
+      variant: a `Variant` (static; `VARIANTS` by name).
 
     Returns:
       sum (N, 3), count (N,), truncated (N,) (all False)[, outer (N, 6) if `second`], input order.
     """
-    out = walk_sorted_cells(build_sorted_cells(points, use, radius, sort=sort), second=second)
+    cells = build_sorted_cells(points, use, radius, sort=sort, variant=variant)
+    out = walk_sorted_cells(cells, second=second, split=lanes(points.shape[0], variant))
     truncated = jnp.zeros(points.shape[:1], bool)
     return (out[0], out[1], truncated, out[2]) if second else (*out, truncated)
 
 
-@functools.partial(jax.jit, static_argnames=("term", "sort"))
-def sorted_value_walk(points, use, radius, values, *, term: str, sort: str = "counting"):
+@functools.partial(jax.jit, static_argnames=("term", "sort", "variant"))
+def sorted_value_walk(points, use, radius, values, *, term: str, sort: str = "counting",
+                      variant: Variant = Variant()):
     """For every point q: the sum of `term`(v_p, p - q) over the used points p of its closed
     ball (`ball_grad.value_sums`'s semantics, with no cell capacity).
 
@@ -390,13 +422,14 @@ def sorted_value_walk(points, use, radius, values, *, term: str, sort: str = "co
       points: (N, 3) float32; use: (N,) bool; radius: metres (may be traced).
       values: (N, F) float32 per-point values, F <= `VALUE_WIDTH`.
       term: a key of `VALUE_TERMS` (static).
+      variant: the forward's `Variant` (static): its grid (one lane per query here).
 
     Returns:
       (N, outputs of the term) float32, input order; zeros for unused rows.
     """
     code, n_out = VALUE_TERMS[term]
     n = points.shape[0]
-    cells = build_sorted_cells(points, use, radius, sort=sort)
+    cells = build_sorted_cells(points, use, radius, sort=sort, variant=variant)
     v = jnp.asarray(values, jnp.float32)
     v = jnp.pad(v, ((0, 0), (0, VALUE_WIDTH - v.shape[1])))[cells.order]
     (out,) = _kernels()["value"](
