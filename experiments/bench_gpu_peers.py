@@ -11,14 +11,19 @@ clouds concatenated far apart in one grid).
 Every ball walk of `--impls` runs side by side in this one process on each cloud (the whole
 jitted `zero_moment_shift`, `impl=` each; JAXZMS_WALK is ignored here, since it would override
 them), with the builds alone beside them: `cell_grid_ms` (the fixed-slot grid of the fused and
-warp walks), `sorted_build_ms` (warp_sorted's counting sort) and `stable_build_ms` (its
-argsort variant, `sort="stable"`). Times are medians of `--repeats` warm runs, each
+warp walks), `sorted_build_ms` (warp_sorted's counting sort), `stable_build_ms` (its
+argsort variant, `sort="stable"`), `dense_build_ms` / `lean_build_ms` (the builds of the
+warp_sorted_dense / _lean variants, where they are among the walks) and `sorted_walk_only_ms`
+(warp_sorted's walk kernel alone on a built grid). A first row, "fixed costs", times a jitted
+XLA op on one float and one and three chained `wp.jax_kernel` calls (the FFI's cost per Warp
+call is the difference). Times are medians of `--repeats` warm runs, each
 synchronised (block_until_ready, wp.synchronize_device) after one warm-up call; each row is
 printed as soon as it is measured, so a run cut short keeps what it had.
 
 Usage:
   python experiments/bench_gpu_peers.py                        # the issue-18/34 set (GPU)
   python experiments/bench_gpu_peers.py --impls warp_sorted --parts zms,batch   # the key rows first
+  python experiments/bench_gpu_peers.py --impls sorted_all --parts zms,batch    # every sorted variant
   python experiments/bench_gpu_peers.py --quick                # small sizes (CPU smoke run)
 """
 
@@ -42,6 +47,7 @@ import jaxzms  # noqa: E402
 from jaxzms.cloud import capacity  # noqa: E402
 from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.kernels import cellgrid, neighbours, voxel, warp_sorted_walk  # noqa: E402
+from jaxzms.kernels.warp_sorted_variants import VARIANTS  # noqa: E402
 
 PARTS = ("zms", "batch", "voxel")
 
@@ -81,10 +87,39 @@ def zms_fns(impls):
     fns = {impl: zms(impl) for impl in impls}
     builds = {"cell_grid_ms": jax.jit(cellgrid.build_cell_grid)}
     if warp_sorted_walk.available():
-        builds["sorted_build_ms"] = jax.jit(lambda p, u, r: warp_sorted_walk.build_sorted_cells(p, u, r))
-        builds["stable_build_ms"] = jax.jit(
-            lambda p, u, r: warp_sorted_walk.build_sorted_cells(p, u, r, sort="stable"))
+        ws = warp_sorted_walk
+        builds["sorted_build_ms"] = jax.jit(lambda p, u, r: ws.build_sorted_cells(p, u, r))
+        builds["stable_build_ms"] = jax.jit(lambda p, u, r: ws.build_sorted_cells(p, u, r, sort="stable"))
+        for name in ("dense", "lean"):
+            if f"warp_sorted_{name}" in impls:
+                variant = VARIANTS[f"warp_sorted_{name}"]
+                builds[f"{name}_build_ms"] = jax.jit(lambda p, u, r, v=variant: ws.build_sorted_cells(p, u, r,
+                                                                                                    variant=v))
+        builds["sorted_walk_only_ms"] = "walk"  # the default walk kernel alone, on a built grid
     return fns, builds
+
+
+def stage_rows(repeats: int) -> dict:
+    """The fixed costs of a call, on a tiny array: a jitted XLA op (dispatch and sync), and one and
+    three chained Warp kernel calls through `wp.jax_kernel` (the FFI's cost per call is the step)."""
+    import warp as wp
+
+    wp.config.quiet = True
+
+    @wp.kernel(enable_backward=False)
+    def noop(x: wp.array(dtype=float), y: wp.array(dtype=float)):
+        i = wp.tid()
+        y[i] = x[i] + 1.0
+
+    call = wp.jax_kernel(noop)
+    x = jnp.zeros(1, jnp.float32)
+    fns = {"xla_op_ms": jax.jit(lambda x: x + 1.0), "warp_call_ms": jax.jit(lambda x: call(x)[0]),
+           "warp_3calls_ms": jax.jit(lambda x: call(call(call(x)[0])[0])[0])}
+    row = {"work": "fixed costs", "points": 1, "param": "tiny array"}
+    for col, fn in fns.items():
+        _, t = timed(lambda fn=fn: fn(x), repeats)
+        row[col] = t * 1e3
+    return row
 
 
 def checked(row, impls, results, shift, count, same=None):
@@ -119,7 +154,11 @@ def zms_rows(name: str, pts: np.ndarray, radius: float, repeats: int, fns, build
         say(f"  {name} rho {radius * 1e3:g} mm: {impl} {t * 1e3:.4g} ms (first call {first:.3g} s)")
     row["mean_ball"] = float(next(iter(results.values())).count.mean())
     for col, fn in builds.items():
-        _, t = timed(lambda fn=fn: fn(dev, use, radius), repeats)
+        if fn == "walk":
+            cells = jax.block_until_ready(warp_sorted_walk.build_sorted_cells(dev, use, radius))
+            _, t = timed(lambda: warp_sorted_walk.walk_sorted_cells(cells), repeats)
+        else:
+            _, t = timed(lambda fn=fn: fn(dev, use, radius), repeats)
         row[col] = t * 1e3
     if not gpu_peers.warp_available():
         return row
@@ -197,17 +236,22 @@ def default_impls() -> str:
     return ",".join([first] + (["warp", "warp_sorted"] if warp_sorted_walk.available() else []))
 
 
+SORTED_WALKS = ",".join(VARIANTS)
+"""`--impls sorted`: warp_sorted and each of its variants (`warp_sorted_variants.VARIANTS`)."""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes, for a CPU smoke run")
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--impls", default=None, help="ball walks, comma-separated (default: see default_impls)")
+    ap.add_argument("--impls", default=None, help="ball walks, comma-separated (default: see default_impls; "
+                    "sorted_all: warp_sorted and all its variants)")
     ap.add_argument("--parts", default=",".join(PARTS), help=f"which rows, comma-separated, of {PARTS}")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
     args = ap.parse_args()
     if os.environ.pop(neighbours.WALK_ENV, None):
         say(f"{neighbours.WALK_ENV} ignored: --impls picks the walks")
-    impls = [i for i in (args.impls or default_impls()).split(",") if i]
+    impls = [i for i in (args.impls or default_impls()).replace("sorted_all", SORTED_WALKS).split(",") if i]
     parts = [p for p in args.parts.split(",") if p]
     for i in impls:
         neighbours.walk_backend(0, i)  # a walk that cannot run here fails now, not after an hour
@@ -224,6 +268,8 @@ def main() -> None:
         rows.append(row)
         say(" | ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()))
 
+    if "zms" in parts and warp_sorted_walk.available():
+        add(stage_rows(repeats))
     if "zms" in parts:
         fns, builds = zms_fns(impls)
         for name, pts in (("sphere", surface_cloud(big)), ("scene", scene_cloud(big))):
@@ -260,12 +306,16 @@ def write_table(rows, impls, repeats: int, env: dict, path: Path) -> None:
     """The Markdown table of every row, printed and written to `path` (nothing without rows)."""
     if not rows:
         return
+    sorted_impls = [i for i in impls if i in VARIANTS]
     for row in rows:
-        if "peer_ms" in row and "warp_sorted_ms" in row and row["work"].startswith("ZMS"):
-            row["warp_sorted_speed_vs_peer"] = row["peer_ms"] / row["warp_sorted_ms"]
+        for impl in sorted_impls:
+            if "peer_ms" in row and f"{impl}_ms" in row and row["work"].startswith("ZMS"):
+                row[f"{impl}_speed_vs_peer"] = row["peer_ms"] / row[f"{impl}_ms"]
     cols = ["work", "points", "param", "mean_ball", *(f"{i}_ms" for i in impls), "voxel_ms", "cell_grid_ms",
-            "sorted_build_ms", "stable_build_ms", "peer", "peer_ms", "warp_sorted_speed_vs_peer",
-            *(f"{i}_mismatch" for i in impls), "max_shift_diff_m"]
+            "sorted_build_ms", "stable_build_ms", "dense_build_ms", "lean_build_ms", "sorted_walk_only_ms",
+            "xla_op_ms", "warp_call_ms", "warp_3calls_ms", "peer", "peer_ms",
+            *(f"{i}_speed_vs_peer" for i in sorted_impls), *(f"{i}_mismatch" for i in impls),
+            "max_shift_diff_m"]
     cols = [c for c in cols if any(c in r for r in rows)]
     import importlib.util
 

@@ -6,8 +6,10 @@
 # of them within BUDGET seconds (a device call ends at 600 s: leave room for the wheels' step).
 #
 # Usage: bash experiments/gpu_session.sh [--quick] [stage ...]     (default: walk peers grad trials)
-#   walk    the key number first: warp_sorted against Warp's HashGrid on the ZMS rows (sphere and
-#           scene 1 M at rho 4 and 8 mm, scene 36,680 at 4 and 8 mm, 256 clouds x 40 k at 4 mm)
+#   walk    the key number first: warp_sorted and each of its variants (warp_sorted_hashed, _dense,
+#           _split, _lean; WALKS=comma-separated picks others) against Warp's HashGrid on the ZMS rows
+#           (sphere and scene 1 M at rho 4 and 8 mm, scene 36,680 at 4 and 8 mm, 256 clouds x 40 k at
+#           4 mm), with the builds, the walk kernel alone and the fixed cost of a Warp call
 #   peers   the same rows with every walk side by side (fused, warp, warp_sorted) and the XLA voxel
 #           grid against torch; then the Warp voxel grid's rows
 #   grad    bench_grad at 1 M points: the default walk's gradient, then warp_sorted's
@@ -32,7 +34,7 @@ start=$SECONDS
   | tee "$out/gpu.txt"
 echo "stages: ${stages[*]} (budget ${budget} s); logs in $out" | tee "$out/summary.txt"
 
-declare -A limit=([walk]=240 [peers]=300 [grad]=180 [trials]=300 [worlds]=300)
+declare -A limit=([walk]=300 [peers]=300 [grad]=180 [trials]=300 [worlds]=300)
 
 run() {  # run <stage> <seconds> <command...>: one command of a stage, appended to its log
   local stage=$1 secs=$2 t0=$SECONDS
@@ -63,7 +65,8 @@ for stage in "${stages[@]}"; do
   : > "$out/$stage.log"
   case $stage in
     walk)
-      run walk "$secs" "$py" "$peers" ${quick[@]+"${quick[@]}"} --impls warp_sorted --parts zms,batch --out "$out" ;;
+      run walk "$secs" "$py" "$peers" ${quick[@]+"${quick[@]}"} --impls "${WALKS:-sorted_all}" --parts zms,batch \
+        --out "$out" ;;
     peers)
       impls=()  # the benchmark's default: fused, warp, warp_sorted on a GPU (blocked for fused on a CPU)
       [ -n "${IMPLS:-}" ] && impls=(--impls "$IMPLS")

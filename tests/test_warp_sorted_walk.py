@@ -10,7 +10,7 @@ import pytest
 
 import jaxzms
 from jaxzms.cloud import shapes
-from jaxzms.kernels import ball_grad, neighbours, warp_sorted_walk, warp_walk
+from jaxzms.kernels import ball_grad, neighbours, warp_sorted_variants, warp_sorted_walk, warp_walk
 from jaxzms.kernels.overflow import Overflow
 from oracles import ambiguous_balls, ball_index_matrix, ball_zms, zms_vjp
 from tolerances import (
@@ -191,3 +191,82 @@ def test_gradients_run_the_sorted_value_walk_and_match_the_fixed_ball_oracle(rng
     want = np.asarray(ball_grad.xla_value_sums(*args))
     assert calls[-1] == "transpose"
     assert np.abs(got[use] - want[use]).max() <= GRAD_ORACLE_ATOL * np.abs(want[use]).max()
+
+
+VARIANT_NAMES = [name for name in warp_sorted_variants.VARIANTS if name != "warp_sorted"]
+
+
+@pytest.mark.parametrize("impl", VARIANT_NAMES)
+@pytest.mark.parametrize("kind", ["uniform", "crowded", "sphere", "apart"])
+def test_every_variant_matches_ckdtree_and_the_default_counts(rng, kind, impl):
+    """Each variant (`warp_sorted_variants.VARIANTS`) exact: cKDTree's counts away from ball
+    boundaries, the default's counts everywhere, its shifts to float32 rounding."""
+    pts, valid, radius = _cloud(rng, kind)
+    use = valid & np.all(np.isfinite(pts), 1)
+    res = jax.device_get(zms_jit(pts, radius, valid=valid, cell_capacity=8, impl=impl))
+    ref = jax.device_get(zms_jit(pts, radius, valid=valid, cell_capacity=8, impl="warp_sorted"))
+    shift, count = ball_zms(pts, radius, use)
+    ok = use & ~ambiguous_balls(pts, radius, use)
+    np.testing.assert_array_equal(res.count[ok], count[ok])
+    assert np.abs(res.shift[ok] - shift[ok]).max() <= ZMS_ORACLE_ATOL
+    np.testing.assert_array_equal(res.count, ref.count)  # the same float32 balls
+    assert np.abs(res.shift - ref.shift).max() <= ZMS_SAME_SUMS_ATOL
+    np.testing.assert_array_equal(res.flags, ref.flags)
+    assert np.all(res.shift[~use] == 0) and np.all(res.count[~use] == 0)
+
+
+def test_variant_layouts_and_the_lean_frame(rng):
+    """The hashed variant never takes the dense layout; the dense one grows the table only for
+    large clouds; the lean build's frame and extent are the default's, bit for bit; the split
+    walk's partial sums add up to the one-lane walk's."""
+    v = warp_sorted_variants
+    big = v.DENSE_GROW_MIN_POINTS
+    assert v.table_size(big, v.VARIANTS["warp_sorted_dense"]) == 8 * v.table_size(big)
+    assert v.table_size(ROWS, v.VARIANTS["warp_sorted_dense"]) == v.table_size(ROWS)
+    assert v.lanes(ROWS, v.VARIANTS["warp_sorted_split"]) == 3
+    assert v.lanes(v.SPLIT_MAX_POINTS, v.Variant(split=3)) == 1
+    with pytest.raises(ValueError, match="split"):
+        v.lanes(ROWS, v.Variant(split=2))
+    for kind in ("uniform", "sphere", "apart"):
+        pts, valid, radius = _cloud(rng, kind)
+        use = jnp.asarray(valid & np.all(np.isfinite(pts), 1))
+        p = jnp.asarray(np.nan_to_num(pts))
+        table = v.table_size(ROWS)
+        frame, extent = jax.device_get(warp_sorted_walk.grid_extent(p, use, radius, table))
+        lean = jax.device_get(warp_sorted_walk.grid_extent(p, use, radius, table, v.Variant(lean=True)))
+        np.testing.assert_array_equal(lean[0], frame)
+        np.testing.assert_array_equal(lean[1], extent)
+        hashed = jax.device_get(warp_sorted_walk.grid_extent(p, use, radius, table, v.Variant(dense=0)))
+        assert hashed[1][3] == 0 and np.array_equal(hashed[1][:3], extent[:3])
+        if kind == "uniform":  # a box of ~30^3 cells: over the default's dense limit, under 8x of it
+            small = 0.06 / 30
+            assert not warp_sorted_walk.grid_extent(p, use, small, table)[1][3]
+            assert warp_sorted_walk.grid_extent(p, use, small, 8 * table, v.Variant(dense=8))[1][3]
+        cells = warp_sorted_walk.build_sorted_cells(p, use, radius)
+        one = jax.device_get(warp_sorted_walk.walk_sorted_cells(cells))
+        for split in (3, 9):
+            many = jax.device_get(warp_sorted_walk.walk_sorted_cells(cells, split=split))
+            np.testing.assert_array_equal(many[1], one[1])
+            per = np.maximum(one[1], 1)[:, None]
+            assert np.abs((many[0] - one[0]) / per).max() <= ZMS_SAME_SUMS_ATOL
+
+
+@pytest.mark.parametrize("impl", ["warp_sorted_lean", "warp_sorted_hashed"])
+def test_variants_under_vmap_and_their_gradients(rng, impl):
+    clouds = [_cloud(rng, kind) for kind in ("uniform", "apart")]
+    pts = np.stack([c[0] for c in clouds])
+    valid = np.stack([c[1] for c in clouds])
+    radii = np.array([c[2] for c in clouds], np.float32)
+    fn = jax.jit(jax.vmap(lambda p, v, r: jaxzms.zero_moment_shift(p, r, valid=v, impl=impl)))
+    ref = jax.jit(jax.vmap(lambda p, v, r: jaxzms.zero_moment_shift(p, r, valid=v, impl="warp_sorted")))
+    res, want = jax.device_get(fn(pts, valid, radii)), jax.device_get(ref(pts, valid, radii))
+    np.testing.assert_array_equal(res.count, want.count)
+    assert np.abs(res.shift - want.shift).max() <= ZMS_SAME_SUMS_ATOL
+    p, use = jnp.asarray(np.nan_to_num(pts[0][:600])), valid[0][:600] & np.all(np.isfinite(pts[0][:600]), 1)
+    g = jnp.asarray(rng.normal(size=p.shape).astype(np.float32))
+
+    def loss(x, name):
+        return jnp.sum(jaxzms.zero_moment_shift(x, float(radii[0]), valid=use, impl=name).shift * g)
+
+    got, want = np.asarray(jax.grad(loss)(p, impl)), np.asarray(jax.grad(loss)(p, "warp_sorted"))
+    assert np.abs(got - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
