@@ -227,6 +227,8 @@ def test_variant_layouts_and_the_lean_frame(rng):
     assert v.lanes(v.SPLIT_MAX_POINTS, v.Variant(split=3)) == 1
     with pytest.raises(ValueError, match="split"):
         v.lanes(ROWS, v.Variant(split=2))
+    with pytest.raises(ValueError, match="unroll"):
+        v.lanes(ROWS, v.Variant(unroll=2))
     for kind in ("uniform", "sphere", "apart"):
         pts, valid, radius = _cloud(rng, kind)
         use = jnp.asarray(valid & np.all(np.isfinite(pts), 1))
@@ -244,14 +246,16 @@ def test_variant_layouts_and_the_lean_frame(rng):
             assert warp_sorted_walk.grid_extent(p, use, small, 8 * table, v.Variant(dense=8))[1][3]
         cells = warp_sorted_walk.build_sorted_cells(p, use, radius)
         one = jax.device_get(warp_sorted_walk.walk_sorted_cells(cells))
-        for split in (3, 9):
-            many = jax.device_get(warp_sorted_walk.walk_sorted_cells(cells, split=split))
+        for split, unroll in ((3, 1), (9, 1), (1, 4), (3, 4)):
+            many = jax.device_get(warp_sorted_walk.walk_sorted_cells(cells, split=split, unroll=unroll))
             np.testing.assert_array_equal(many[1], one[1])
             per = np.maximum(one[1], 1)[:, None]
             assert np.abs((many[0] - one[0]) / per).max() <= ZMS_SAME_SUMS_ATOL
+            if split == 1:  # the unrolled walk adds in the default's order: the same sums
+                np.testing.assert_array_equal(many[0], one[0])
 
 
-@pytest.mark.parametrize("impl", ["warp_sorted_lean", "warp_sorted_hashed"])
+@pytest.mark.parametrize("impl", ["warp_sorted2", "warp_sorted_hashed"])
 def test_variants_under_vmap_and_their_gradients(rng, impl):
     clouds = [_cloud(rng, kind) for kind in ("uniform", "apart")]
     pts = np.stack([c[0] for c in clouds])

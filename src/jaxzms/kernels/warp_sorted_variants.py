@@ -26,11 +26,14 @@ class Variant(NamedTuple):
       split: lanes per query where N < `SPLIT_MAX_POINTS` (1, 3 or 9): lane s walks rows s,
         s + split, ... of the 3 x 3 and the partial sums are added in XLA (more threads for a small
         cloud, whose N threads leave most of a GPU idle).
+      unroll: 1, or 4: each row's runs read while the previous row is walked, and four points
+        loaded at a time (more loads in flight: the walk waits on memory, not on arithmetic).
     """
 
     dense: int = 1
     lean: bool = False
     split: int = 1
+    unroll: int = 1
 
 
 VARIANTS = {
@@ -38,11 +41,14 @@ VARIANTS = {
     "warp_sorted_hashed": Variant(dense=0),
     "warp_sorted_dense": Variant(dense=8),
     "warp_sorted_split": Variant(split=3),
-    "warp_sorted_lean": Variant(dense=8, lean=True, split=3),
+    "warp_sorted_lean": Variant(lean=True),
+    "warp_sorted_ilp": Variant(unroll=4),
+    "warp_sorted2": Variant(dense=8, lean=True, split=3, unroll=4),
 }
 """The sorted walks by `impl` name (`neighbours.WALK_IMPLS`): the default; always hashed (a
 diagnostic: what the hashed layout costs on a cloud that fits the dense one); a dense table 8x
-larger for large clouds; split lanes for small clouds; all three of the lean build, dense and split."""
+larger for large clouds; split lanes for small clouds; the lean build; the unrolled walk; and
+all of them together."""
 
 DENSE_GROW_MIN_POINTS = 1 << 18
 """Rows from which `Variant.dense` grows the key table (a small cloud's box is small, and a
@@ -62,6 +68,8 @@ def lanes(n: int, variant: Variant = Variant()) -> int:
     """Lanes per query of the walk of an n-row cloud (static)."""
     if variant.split not in (1, 3, 9):
         raise ValueError(f"split={variant.split}: expected 1, 3 or 9")
+    if variant.unroll not in (1, 4):
+        raise ValueError(f"unroll={variant.unroll}: expected 1 or 4")
     return variant.split if n < SPLIT_MAX_POINTS else 1
 
 
@@ -98,10 +106,19 @@ def lean_sort_kernels(cell_of, key_of):
     return count_lean, scatter_lean
 
 
-def split_walk_kernel(cell_of, row_runs, split: int):
-    """The first-moment walk with each query over `split` lanes (`Variant.split`): thread
-    s n + r walks rows s, s + split, ... of sorted row r and writes partial sums to row s n + out."""
+def variant_walk_kernel(cell_of, row_runs, split: int, unroll: int):
+    """The first-moment walk of `Variant.split` and `Variant.unroll`. Thread s n + r walks rows
+    s, s + split, ... of sorted row r and writes its partial sums to row s n + out (split 1: the
+    default's rows). Unroll 4: the next row's runs are read before the current row is walked, and
+    a run is walked four points at a time (four independent loads in flight), each point tested
+    and added in the same order as the default walk (the same float32 sums)."""
     import warp as wp
+
+    @wp.func
+    def diff(p: wp.vec4, q: wp.vec3) -> wp.vec3:
+        return wp.vec3(p[0] - q[0], p[1] - q[1], p[2] - q[2])
+
+    rows = 9 // split
 
     def walk(sp: wp.array2d(dtype=wp.vec4), order: wp.array2d(dtype=int), start: wp.array2d(dtype=int),
              frame: wp.array2d(dtype=float), extent: wp.array2d(dtype=int), table: int,
@@ -117,25 +134,49 @@ def split_walk_kernel(cell_of, row_runs, split: int):
         m = int(0)
         if wp.isfinite(q[0]):
             c = cell_of(q, frame, b)
-            for u0 in range(wp.static(9 // split)):
-                runs = row_runs(c, q, s + u0 * wp.static(split), frame, extent, start, b, table)
+            nxt = row_runs(c, q, s, frame, extent, start, b, table)
+            for u0 in range(wp.static(rows)):
+                runs = nxt
+                if wp.static(unroll == 1):
+                    runs = row_runs(c, q, s + u0 * wp.static(split), frame, extent, start, b, table)
+                elif u0 + 1 < wp.static(rows):
+                    nxt = row_runs(c, q, s + (u0 + 1) * wp.static(split), frame, extent, start, b, table)
                 for w in range(3):
-                    for t in range(runs[2 * w], runs[2 * w + 1]):
-                        p = sp[b, t]
-                        dx = p[0] - q[0]
-                        dy = p[1] - q[1]
-                        dz = p[2] - q[2]
-                        if dx * dx + dy * dy + dz * dz <= r2:
-                            acc += wp.vec3(dx, dy, dz)
+                    t = int(runs[2 * w])
+                    e = runs[2 * w + 1]
+                    if wp.static(unroll > 1):
+                        while t + 3 < e:
+                            d0 = diff(sp[b, t], q)
+                            d1 = diff(sp[b, t + 1], q)
+                            d2 = diff(sp[b, t + 2], q)
+                            d3 = diff(sp[b, t + 3], q)
+                            if d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2] <= r2:
+                                acc += d0
+                                m += 1
+                            if d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2] <= r2:
+                                acc += d1
+                                m += 1
+                            if d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2] <= r2:
+                                acc += d2
+                                m += 1
+                            if d3[0] * d3[0] + d3[1] * d3[1] + d3[2] * d3[2] <= r2:
+                                acc += d3
+                                m += 1
+                            t += 4
+                    while t < e:
+                        d0 = diff(sp[b, t], q)
+                        if d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2] <= r2:
+                            acc += d0
                             m += 1
+                        t += 1
         out = s * n + order[b, r]
         total[b, out] = acc
         cnt[b, out] = m
 
-    return wp.kernel(walk, name=f"sorted_walk_split{split}", enable_backward=False)
+    return wp.kernel(walk, name=f"sorted_walk_s{split}_u{unroll}", enable_backward=False)
 
 
 __all__ = [
     "DENSE_GROW_MIN_POINTS", "SPLIT_MAX_POINTS", "VARIANTS", "Variant", "lanes", "lean_sort_kernels",
-    "split_walk_kernel", "table_size"
+    "table_size", "variant_walk_kernel"
 ]

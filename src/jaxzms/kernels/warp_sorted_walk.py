@@ -48,8 +48,8 @@ from jaxzms.kernels.warp_sorted_variants import (
     Variant,
     lanes,
     lean_sort_kernels,
-    split_walk_kernel,
     table_size,
+    variant_walk_kernel,
 )
 from jaxzms.kernels.warp_walk import available, hash_function
 
@@ -306,8 +306,8 @@ def _kernels():
         "scatter": wp.jax_kernel(scatter, num_outputs=2),
         "count_lean": wp.jax_kernel(count_lean, num_outputs=3, in_out_argnames=["count"]),
         "scatter_lean": wp.jax_kernel(scatter_lean, num_outputs=2),
-        **{f"walk_split{k}": wp.jax_kernel(split_walk_kernel(cell_of, row_runs, k), num_outputs=2)
-           for k in (3, 9)},
+        **{f"walk_s{k}_u{u}": wp.jax_kernel(variant_walk_kernel(cell_of, row_runs, k, u), num_outputs=2)
+           for k in (1, 3, 9) for u in (1, 4) if (k, u) != (1, 1)},
         "walk": wp.jax_kernel(_walk_kernel(cell_of, row_runs, False), num_outputs=3),
         "walk_second": wp.jax_kernel(_walk_kernel(cell_of, row_runs, True), num_outputs=3),
         "value": wp.jax_kernel(_value_kernel(cell_of, row_runs), num_outputs=1),
@@ -373,17 +373,20 @@ def build_sorted_cells(points, use, radius, *, sort: str = "counting",
     return SortedCells(order, sp, start[0], frame, extent)
 
 
-@functools.partial(jax.jit, static_argnames=("second", "split"))
-def walk_sorted_cells(cells: SortedCells, *, second: bool = False, split: int = 1):
+@functools.partial(jax.jit, static_argnames=("second", "split", "unroll"))
+def walk_sorted_cells(cells: SortedCells, *, second: bool = False, split: int = 1, unroll: int = 1):
     """The ball sums of every point of a `build_sorted_cells` cloud, input order: sum (N, 3),
-    count (N,)[, outer (N, 6) if `second`]; zeros for invalid rows. `split` > 1 (3 or 9; not
-    with `second`): each query over that many lanes, their partial sums added here."""
+    count (N,)[, outer (N, 6) if `second`]; zeros for invalid rows. `split` > 1 (3 or 9) and
+    `unroll` 4 (`Variant`; neither with `second`): each query over that many lanes, their partial
+    sums added here; four points loaded at a time."""
     n = cells.order.shape[0]
     args = (cells.sorted_points[None], cells.order[None], cells.start[None], cells.frame[None],
             cells.extent[None], cells.start.shape[0] - 1)
-    if split > 1 and not second:
-        total, cnt = _kernels()[f"walk_split{split}"](
+    if (split > 1 or unroll > 1) and not second:
+        total, cnt = _kernels()[f"walk_s{split}_u{unroll}"](
             *args, launch_dims=(1, split * n), output_dims={"total": (1, split * n), "cnt": (1, split * n)})
+        if split == 1:
+            return total[0], cnt[0]
         return total[0].reshape(split, n, 3).sum(0), cnt[0].reshape(split, n).sum(0)
     kernel = _kernels()["walk_second" if second else "walk"]
     dims = {"total": (1, n), "cnt": (1, n), "outer": (1, n if second else 1)}
@@ -407,7 +410,8 @@ def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "
       sum (N, 3), count (N,), truncated (N,) (all False)[, outer (N, 6) if `second`], input order.
     """
     cells = build_sorted_cells(points, use, radius, sort=sort, variant=variant)
-    out = walk_sorted_cells(cells, second=second, split=lanes(points.shape[0], variant))
+    split = lanes(points.shape[0], variant)
+    out = walk_sorted_cells(cells, second=second, split=split, unroll=variant.unroll)
     truncated = jnp.zeros(points.shape[:1], bool)
     return (out[0], out[1], truncated, out[2]) if second else (*out, truncated)
 
