@@ -14,11 +14,13 @@ them), with the builds alone beside them: `cell_grid_ms` (the fixed-slot grid of
 warp walks), `sorted_build_ms` (warp_sorted's counting sort), `stable_build_ms` (its
 argsort variant, `sort="stable"`), `dense_build_ms` / `lean_build_ms` (the builds of the
 warp_sorted_dense / _lean variants, where they are among the walks) and `sorted_walk_only_ms`
-(warp_sorted's walk kernel alone on a built grid). A first row, "fixed costs", times a jitted
-XLA op on one float and one and three chained `wp.jax_kernel` calls (the FFI's cost per Warp
-call is the difference). Times are medians of `--repeats` warm runs, each
-synchronised (block_until_ready, wp.synchronize_device) after one warm-up call; each row is
-printed as soon as it is measured, so a run cut short keeps what it had.
+(warp_sorted's walk kernel alone on a built grid; `ilp_walk_only_ms` / `split_walk_only_ms` the
+unrolled / split kernels on the same grid, where those variants are among the walks). A first
+row, "fixed costs", times a jitted XLA op on one float and one and three chained
+`wp.jax_kernel` calls (the FFI's cost per Warp call is the difference). Times are medians of
+`--repeats` warm runs, each synchronised (block_until_ready, wp.synchronize_device) after one
+warm-up call; each row is printed as soon as it is measured, so a run cut short keeps what it
+had.
 
 Usage:
   python experiments/bench_gpu_peers.py                        # the issue-18/34 set (GPU)
@@ -95,7 +97,12 @@ def zms_fns(impls):
                 variant = VARIANTS[f"warp_sorted_{name}"]
                 builds[f"{name}_build_ms"] = jax.jit(lambda p, u, r, v=variant: ws.build_sorted_cells(p, u, r,
                                                                                                     variant=v))
-        builds["sorted_walk_only_ms"] = "walk"  # the default walk kernel alone, on a built grid
+        # the walk kernels alone, on warp_sorted's built grid: the default's, unrolled, split
+        builds["sorted_walk_only_ms"] = {}
+        if "warp_sorted_ilp" in impls:
+            builds["ilp_walk_only_ms"] = {"unroll": 4}
+        if "warp_sorted_split" in impls:
+            builds["split_walk_only_ms"] = {"split": 3}
     return fns, builds
 
 
@@ -154,9 +161,9 @@ def zms_rows(name: str, pts: np.ndarray, radius: float, repeats: int, fns, build
         say(f"  {name} rho {radius * 1e3:g} mm: {impl} {t * 1e3:.4g} ms (first call {first:.3g} s)")
     row["mean_ball"] = float(next(iter(results.values())).count.mean())
     for col, fn in builds.items():
-        if fn == "walk":
+        if isinstance(fn, dict):  # a walk kernel alone, its static arguments
             cells = jax.block_until_ready(warp_sorted_walk.build_sorted_cells(dev, use, radius))
-            _, t = timed(lambda: warp_sorted_walk.walk_sorted_cells(cells), repeats)
+            _, t = timed(lambda fn=fn: warp_sorted_walk.walk_sorted_cells(cells, **fn), repeats)
         else:
             _, t = timed(lambda fn=fn: fn(dev, use, radius), repeats)
         row[col] = t * 1e3
@@ -313,6 +320,7 @@ def write_table(rows, impls, repeats: int, env: dict, path: Path) -> None:
                 row[f"{impl}_speed_vs_peer"] = row["peer_ms"] / row[f"{impl}_ms"]
     cols = ["work", "points", "param", "mean_ball", *(f"{i}_ms" for i in impls), "voxel_ms", "cell_grid_ms",
             "sorted_build_ms", "stable_build_ms", "dense_build_ms", "lean_build_ms", "sorted_walk_only_ms",
+            "ilp_walk_only_ms", "split_walk_only_ms",
             "xla_op_ms", "warp_call_ms", "warp_3calls_ms", "peer", "peer_ms",
             *(f"{i}_speed_vs_peer" for i in sorted_impls), *(f"{i}_mismatch" for i in impls),
             "max_shift_diff_m"]

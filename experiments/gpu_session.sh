@@ -10,6 +10,9 @@
 #           _split, _lean; WALKS=comma-separated picks others) against Warp's HashGrid on the ZMS rows
 #           (sphere and scene 1 M at rho 4 and 8 mm, scene 36,680 at 4 and 8 mm, 256 clouds x 40 k at
 #           4 mm), with the builds, the walk kernel alone and the fixed cost of a Warp call
+#   walkcb  a diagnostic: warp_sorted and warp_sorted2 on the 1 M and 36,680 rows with XLA's
+#           command buffers (CUDA graphs) off, XLA_FLAGS=--xla_gpu_enable_command_buffer= (against
+#           the walk stage's rows: what graph capture does to the Warp FFI calls)
 #   peers   the same rows with every walk side by side (fused, warp, warp_sorted) and the XLA voxel
 #           grid against torch; then the Warp voxel grid's rows
 #   grad    bench_grad at 1 M points: the default walk's gradient, then warp_sorted's
@@ -34,7 +37,7 @@ start=$SECONDS
   | tee "$out/gpu.txt"
 echo "stages: ${stages[*]} (budget ${budget} s); logs in $out" | tee "$out/summary.txt"
 
-declare -A limit=([walk]=300 [peers]=300 [grad]=180 [trials]=300 [worlds]=300)
+declare -A limit=([walk]=300 [walkcb]=150 [peers]=300 [grad]=180 [trials]=300 [worlds]=300)
 
 run() {  # run <stage> <seconds> <command...>: one command of a stage, appended to its log
   local stage=$1 secs=$2 t0=$SECONDS
@@ -67,6 +70,9 @@ for stage in "${stages[@]}"; do
     walk)
       run walk "$secs" "$py" "$peers" ${quick[@]+"${quick[@]}"} --impls "${WALKS:-sorted_all}" --parts zms,batch \
         --out "$out" ;;
+    walkcb)
+      run walkcb "$secs" env XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" "$py" "$peers" \
+        ${quick[@]+"${quick[@]}"} --impls warp_sorted,warp_sorted2 --parts zms --out "$out/walkcb" ;;
     peers)
       impls=()  # the benchmark's default: fused, warp, warp_sorted on a GPU (blocked for fused on a CPU)
       [ -n "${IMPLS:-}" ] && impls=(--impls "$IMPLS")
@@ -84,7 +90,7 @@ for stage in "${stages[@]}"; do
     worlds)
       run worlds "$secs" "$py" experiments/bench_worlds.py ${quick[@]+"${quick[@]}"} --settle mujoco --out "$out" ;;
     *)
-      echo "== unknown stage $stage (walk peers grad trials worlds)" | tee -a "$out/summary.txt" ;;
+      echo "== unknown stage $stage (walk walkcb peers grad trials worlds)" | tee -a "$out/summary.txt" ;;
   esac
 done
 echo "== done after $((SECONDS - start)) s" | tee -a "$out/summary.txt"
