@@ -115,7 +115,9 @@ def resting_scene(name: str | None = None, *, mesh_file=None, scale: float = 1.0
                   seed: int = 0) -> scn.Scene:
     """One object (a library name, or a user mesh) at the thesis's place, at rest as `pose` says
     (`rest.resting_object`: auto = drop for a mesh, as-is for a library object)."""
-    return sim_worlds.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
+    from jaxzms.sim import rest  # rest imports worlds: imported here, as layouts is below
+
+    return rest.resting_object(name, mesh_file=mesh_file, scale=scale, pose=pose, seed=seed)
 
 
 def user_bench(meshes, layout: str, seed: int = 0, *, scale: float = 1.0, config=None) -> scn.Scene:
