@@ -1,0 +1,193 @@
+"""TSDF fusion (kernels.tsdf) against a NumPy loop oracle on random views, and on a sphere ray
+cast in NumPy: the fused surface lies on the sphere within half a voxel and its gradient
+normals are the sphere's radial directions."""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxzms.kernels import tsdf
+from jaxzms.kernels.camera import Intrinsics
+from jaxzms.kernels.occupancy import Grid
+from jaxzms.kernels.overflow import Overflow
+
+K_SMALL = Intrinsics(fx=40.0, fy=40.0, cx=15.5, cy=11.5, width=32, height=24)
+K_SPHERE = Intrinsics(fx=600.0, fy=600.0, cx=79.5, cy=79.5, width=160, height=160)
+CENTRE = np.array([0.40, 0.0, 0.05])
+RADIUS = 0.03
+MISMATCH_FRACTION = 1e-3
+"""Voxels whose nearest pixel may differ between the kernel and the oracle: a projection within
+an ulp of a pixel boundary (u = k + 0.5) rounds either way in float32 (XLA may fuse the divide
+differently); such a voxel reads another pixel, which is no error of the fusion."""
+TSDF_ATOL = 2e-7
+"""Fused sdf, metres: float32 running averages of values <= trunc (a few cm), in the same order
+in both: a few roundings of ~3e-9."""
+SURFACE_TOL_VOXELS = 0.5
+"""The bound: every crossing within half a voxel of the true surface (at trunc = 2 voxels; a
+wider band biases a convex surface outward: views at grazing incidence drop the voxels just
+inside (sdf < -trunc along their ray) but keep those just outside; on this sphere at 2 mm the
+largest error is ~0.35 voxel at trunc 2, ~0.8 at trunc 4 where 99 % stay within 0.5)."""
+NORMAL_MEDIAN_DEG, NORMAL_P90_DEG = 8.0, 20.0
+"""Gradient normals of a 2 mm grid (band 4 voxels) on a 3 cm sphere, measured ~6 deg median and
+~16 deg at the 90th percentile: a projective sdf's gradient is parallel to the normal only
+where the same views fuse into every voxel of the stencil; views entering and leaving the
+average (grazing views dropped behind the surface, silhouettes) tilt it by a few degrees."""
+
+
+def look_at(eye, target) -> np.ndarray:
+    """4x4 optical (x right, y down, z forward) -> base_link of a camera at eye seeing target."""
+    z = np.asarray(target, float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = eye
+    return pose
+
+
+def oracle(depth, poses, k, grid, trunc, weighting, depth_min=0.2, depth_max=10.0):
+    """The textbook loop: every view, every voxel, float32 arithmetic in the kernel's order."""
+    f32 = np.float32
+    nx, ny, nz = grid.shape
+    t = np.zeros(grid.shape, f32)
+    w = np.zeros(grid.shape, f32)
+    for d, pose in zip(depth, poses):
+        rot, tr = pose[:3, :3].astype(f32), pose[:3, 3].astype(f32)
+        for i in range(nx):
+            for j in range(ny):
+                for m in range(nz):
+                    c = grid.origin + (np.array([i, j, m], f32) + f32(0.5)) * f32(grid.voxel)
+                    q = (c.astype(f32) - tr) @ rot
+                    if q[2] <= 0:
+                        continue
+                    u = int(np.round(f32(k.fx) * q[0] / q[2] + f32(k.cx)))
+                    v = int(np.round(f32(k.fy) * q[1] / q[2] + f32(k.cy)))
+                    if not (0 <= u < k.width and 0 <= v < k.height):
+                        continue
+                    z = d[v, u]
+                    if not (np.isfinite(z) and z > 0 and depth_min <= z <= depth_max):
+                        continue  # no depth: unknown, not free
+                    s = f32(z - q[2])
+                    if s < -trunc:
+                        continue
+                    wv = f32(1.0) if weighting == "constant" else f32(1.0) / f32(z) ** 2
+                    s = min(s, f32(trunc))
+                    t[i, j, m] = (w[i, j, m] * t[i, j, m] + wv * s) / (w[i, j, m] + wv)
+                    w[i, j, m] += wv
+    return t, w
+
+
+@pytest.mark.parametrize("weighting", ["constant", "inverse_square"])
+def test_integrate_matches_a_numpy_loop_on_random_views(rng, weighting):
+    grid = Grid(np.array([0.36, -0.04, 0.0], np.float32), 0.01, (8, 9, 6))
+    views = 4
+    poses = np.stack([look_at(np.array([0.4, 0, 0]) + rng.uniform([-0.3, -0.3, 0.35], [0.3, 0.3, 0.6]),
+                              [0.4, 0.0, 0.03] + rng.uniform(-0.02, 0.02, 3)) for _ in range(views)])
+    dist = np.linalg.norm(poses[:, :3, 3] - [0.4, 0, 0.03], axis=1)
+    depth = (dist[:, None, None] + rng.uniform(-0.05, 0.05, (views, K_SMALL.height, K_SMALL.width)))
+    depth = depth.astype(np.float32)
+    hole = rng.random(depth.shape)
+    depth[hole < 0.1] = 0.0
+    depth[(hole >= 0.1) & (hole < 0.15)] = np.nan
+    depth[-1] = 0.0  # a view with no returns says nothing: it must change no voxel
+    trunc = 0.03
+    vol = jax.jit(lambda d, p: tsdf.integrate(d, p, K_SMALL, grid, trunc=trunc, weighting=weighting))(
+        depth, poses)
+    t_ref, w_ref = oracle(depth, poses, K_SMALL, grid, trunc, weighting)
+    t, w = np.asarray(vol.tsdf), np.asarray(vol.weight)
+    same = np.isclose(w, w_ref, rtol=1e-6, atol=0) & np.isclose(t, t_ref, rtol=0, atol=TSDF_ATOL)
+    assert (~same).mean() <= MISMATCH_FRACTION, np.argwhere(~same)[:5]
+    assert (w_ref > 0).mean() > 0.2 and (w_ref == 0).any()  # the case tests both branches
+    assert np.all(np.abs(t) <= trunc + 1e-7) and np.all(t[w == 0] == 0)
+    # Folding the views in two calls (volume=) is the same running average.
+    half = tsdf.integrate(depth[:2], poses[:2], K_SMALL, grid, trunc=trunc, weighting=weighting)
+    both = tsdf.integrate(depth[2:], poses[2:], K_SMALL, grid, trunc=trunc, weighting=weighting, volume=half)
+    np.testing.assert_allclose(both.tsdf, vol.tsdf, atol=TSDF_ATOL)
+    np.testing.assert_allclose(both.weight, vol.weight, rtol=1e-6)
+
+
+def sphere_depth(pose, k=K_SPHERE, centre=CENTRE, radius=RADIUS) -> np.ndarray:
+    """(H, W) z-depth of a sphere floating over the bench plane z = 0 (0 where a ray hits
+    neither), rays through integer pixel centres."""
+    u, v = np.meshgrid(np.arange(k.width, dtype=float), np.arange(k.height, dtype=float))
+    ray = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], -1)  # z_cam = 1
+    d = ray @ pose[:3, :3].T
+    oc = pose[:3, 3] - centre
+    a = np.sum(d * d, -1)
+    b = 2 * d @ oc
+    disc = b * b - 4 * a * (oc @ oc - radius**2)
+    s = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)  # s is z-depth: the ray has z_cam = 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bench = np.where(d[..., 2] < 0, -pose[2, 3] / d[..., 2], 0.0)
+    return np.where(disc > 0, s, bench).astype(np.float32)
+
+
+def sphere_views(rng, n=8):
+    dirs = []
+    for i in range(n):  # a ring above, a ring from the side, random yaw: all of the sphere seen
+        el = np.radians(65 if i % 2 else 20) + rng.uniform(-0.1, 0.1)
+        az = 2 * np.pi * i / n + rng.uniform(-0.2, 0.2)
+        dirs.append([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    poses = np.stack([look_at(CENTRE + 0.3 * np.array(d), CENTRE) for d in dirs])
+    return np.stack([sphere_depth(p) for p in poses]), poses
+
+
+def test_fused_sphere_lies_on_the_sphere_with_radial_normals(rng):
+    depth, poses = sphere_views(rng)
+    voxel = 0.002
+    grid = tsdf.grid_over_box(CENTRE - 0.04, CENTRE + 0.04, voxel)
+    run = jax.jit(lambda d, p, trunc: tsdf.extract_surface(
+        tsdf.integrate(d, p, K_SPHERE, grid, trunc=trunc), grid, max_points=1 << 14, max_jump=trunc),
+        static_argnums=2)
+    wide = run(depth, poses, 4 * voxel)
+    r_wide = np.linalg.norm(np.asarray(wide.points)[: int(wide.count)] - CENTRE, axis=1)
+    assert np.percentile(np.abs(r_wide - RADIUS), 99) <= SURFACE_TOL_VOXELS * voxel
+    s = run(depth, poses, 2 * voxel)
+    n = int(s.count)
+    assert 0 < n <= 1 << 14 and int(s.flags) == 0 and s.valid.sum() == n
+    p = np.asarray(s.points)[:n]
+    r = np.linalg.norm(p - CENTRE, axis=1)
+    assert np.abs(r - RADIUS).max() <= SURFACE_TOL_VOXELS * voxel, np.abs(r - RADIUS).max()
+    # The crossings cover the sphere: about 3 per voxel-face-area of the surface per axis pair.
+    assert n > 0.8 * (4 * np.pi * RADIUS**2 / voxel**2)
+    # Normals need the band wider than the gradient's stencil: at 2 voxels the neighbours
+    # saturate at +-trunc; they are checked on the 4-voxel band.
+    ok = np.asarray(wide.normal_valid)[: int(wide.count)]
+    assert ok.mean() > 0.95
+    pw = np.asarray(wide.points)[: int(wide.count)]
+    radial = (pw - CENTRE) / r_wide[:, None]
+    ang = np.degrees(np.arccos(np.clip(np.sum(np.asarray(wide.normals)[: int(wide.count)][ok] * radial[ok], 1),
+                                       -1, 1)))
+    assert np.median(ang) < NORMAL_MEDIAN_DEG and np.percentile(ang, 90) < NORMAL_P90_DEG, ang
+
+
+def test_surface_overflow_is_flagged_not_hidden(rng):
+    depth, poses = sphere_views(rng, n=4)
+    grid = tsdf.grid_over_box(CENTRE - 0.04, CENTRE + 0.04, 0.004)
+    vol = tsdf.integrate(depth, poses, K_SPHERE, grid, trunc=0.012)
+    full = tsdf.extract_surface(vol, grid, max_points=1 << 13, max_jump=0.012)
+    cut = tsdf.extract_surface(vol, grid, max_points=64, max_jump=0.012)
+    assert int(full.flags) == 0 and int(cut.count) == int(full.count) > 64
+    assert int(cut.flags) & Overflow.VOXELS_FULL and cut.valid.all()
+    np.testing.assert_array_equal(cut.points, full.points[:64])
+
+
+def test_unobserved_voxels_make_no_surface():
+    """A view's silhouette: +trunc (seen free) beside voxels no view reached is no crossing, and
+    no view at all leaves the volume empty."""
+    grid = tsdf.grid_over_box(CENTRE - 0.04, CENTRE + 0.04, 0.004)
+    depth = np.zeros((2, K_SPHERE.height, K_SPHERE.width), np.float32)
+    poses = np.stack([look_at(CENTRE + [0, 0, 0.3], CENTRE + [0.01, 0, 0])] * 2)
+    vol = tsdf.integrate(depth, poses, K_SPHERE, grid, trunc=0.012)
+    assert not np.asarray(vol.weight).any()
+    assert int(tsdf.extract_surface(vol, grid, max_points=16).count) == 0
+
+
+def test_grid_over_box_tiles_the_box():
+    g = tsdf.grid_over_box([0.3, -0.1, -0.01], [0.5, 0.1, 0.14], 0.0015, multiple=8)
+    assert all(s % 8 == 0 for s in g.shape)
+    hi = g.origin + np.array(g.shape) * g.voxel
+    assert np.all(hi >= [0.5, 0.1, 0.14]) and np.all(hi - [0.5, 0.1, 0.14] < 8 * 0.0015 + 1e-9)
+    with pytest.raises(ValueError, match="lower < upper"):
+        tsdf.grid_over_box([0, 0, 0], [0, 1, 1], 0.01)
