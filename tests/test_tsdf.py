@@ -157,8 +157,8 @@ def test_fused_sphere_lies_on_the_sphere_with_radial_normals(rng):
     assert ok.mean() > 0.95
     pw = np.asarray(wide.points)[: int(wide.count)]
     radial = (pw - CENTRE) / r_wide[:, None]
-    ang = np.degrees(np.arccos(np.clip(np.sum(np.asarray(wide.normals)[: int(wide.count)][ok] * radial[ok], 1),
-                                       -1, 1)))
+    normals = np.asarray(wide.normals)[: int(wide.count)][ok]
+    ang = np.degrees(np.arccos(np.clip(np.sum(normals * radial[ok], 1), -1, 1)))
     assert np.median(ang) < NORMAL_MEDIAN_DEG and np.percentile(ang, 90) < NORMAL_P90_DEG, ang
 
 
