@@ -9,7 +9,7 @@ import pytest
 from jaxzms.kernels import tsdf
 from jaxzms.kernels.camera import Intrinsics
 from jaxzms.kernels.occupancy import Grid
-from jaxzms.kernels.overflow import Overflow
+from jaxzms.kernels.overflow import INEXACT, Overflow
 
 K_SMALL = Intrinsics(fx=40.0, fy=40.0, cx=15.5, cy=11.5, width=32, height=24)
 K_SPHERE = Intrinsics(fx=600.0, fy=600.0, cx=79.5, cy=79.5, width=160, height=160)
@@ -191,3 +191,29 @@ def test_grid_over_box_tiles_the_box():
     assert np.all(hi >= [0.5, 0.1, 0.14]) and np.all(hi - [0.5, 0.1, 0.14] < 8 * 0.0015 + 1e-9)
     with pytest.raises(ValueError, match="lower < upper"):
         tsdf.grid_over_box([0, 0, 0], [0, 1, 1], 0.01)
+
+
+def test_scan_pipeline_fuses_noisy_views_into_a_thinner_surface(rng):
+    """`CloudConfig(fusion="tsdf")` on the cloud pipeline: the bench plane goes with the z crop,
+    the sphere's cloud is on its surface, and 1 mm of depth noise fused over eight views leaves
+    less than half the RMS radial error of the views' union (fusion "none")."""
+    from jaxzms.cloud import pipeline
+
+    depth, poses = sphere_views(rng)
+    noisy = depth + np.where(depth > 0, rng.normal(0, 0.001, depth.shape), 0).astype(np.float32)
+    box = pipeline.TsdfConfig(voxel=0.002, trunc=0.006, box_lower=tuple(CENTRE - [0.045, 0.045, 0.06]),
+                              box_upper=tuple(CENTRE + 0.045), max_points=1 << 15)
+    errors = {}
+    for fusion in ("none", "tsdf"):
+        config = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion=fusion, tsdf=box)
+        res, _ = pipeline.run_scan_clouds(noisy[None], poses[None], 0.001, 0.004, config)
+        p = res.points[0][: int(res.count[0])]
+        assert not int(res.flags[0]) & INEXACT and len(p) > 1000 and p[:, 2].min() >= config.z_crop[0]
+        errors[fusion] = np.sqrt(np.mean((np.linalg.norm(p - CENTRE, axis=1) - RADIUS) ** 2))
+        if fusion == "tsdf":
+            assert res.view_counts[0].shape == (4, len(poses)) and res.view_counts[0][1:, 1:].sum() == 0
+            assert config.fusion_json()["kind"] == "tsdf" and config.fusion_json()["trunc"] == 0.006
+    assert errors["tsdf"] < 0.5 * errors["none"], errors
+    assert pipeline.CloudConfig().fusion == "none"  # the default scan is the thesis's construction
+    with pytest.raises(ValueError, match="fusion"):
+        pipeline.CloudConfig(fusion="mesh")

@@ -12,6 +12,7 @@ import tyro
 from jaxzms.cli.common import Layout, Resolution, console, mm, table, warn_blind
 from jaxzms.cloud.pipeline import CloudConfig, ZmsParams
 from jaxzms.sim.scene_registry import SceneChoice
+from jaxzms.sim.sensor import SensorName
 
 
 def _print_zms(out: Path, result: dict, timings: dict) -> None:
@@ -97,7 +98,7 @@ def scan(choice: SceneChoice = SceneChoice(), worlds: int = 1, seed: int = 0,
          trajectory: Literal["thesis", "look-at"] = "thesis", resolution: Resolution = "640x480",
          depth_unit: float = 0.0, renderer: Literal["auto", "mujoco", "warp"] = "auto",
          export_views: Path | None = None, out: Path = Path("out/scan"), params: ZmsParams = ZmsParams(),
-         config: CloudConfig = CloudConfig()) -> None:
+         config: CloudConfig = CloudConfig(), sensor: SensorName = "ideal") -> None:
     """Scan a simulated workcell scene: six depth views, assembled cloud, voxel grid, ZMS.
 
     The UR5 moves through the thesis's poses (or a look-at trajectory), the wrist D435 takes a
@@ -122,8 +123,10 @@ def scan(choice: SceneChoice = SceneChoice(), worlds: int = 1, seed: int = 0,
       out: output folder.
       params: voxel leaf and ZMS radius.
       config: the cloud construction's settings (the intrinsics come from --resolution).
+      sensor: the depth sensor model (`jaxzms.sim.sensor`, seeded by --seed).
     """
     from jaxzms.sim.scan import blind_views
+    from jaxzms.sim.sensor import sensor_by_name
     from jaxzms.tasks import jobs
 
     t0 = time.perf_counter()
@@ -132,7 +135,7 @@ def scan(choice: SceneChoice = SceneChoice(), worlds: int = 1, seed: int = 0,
     views, cloud, info, _ = jobs.scan_folder(
         scenes, out, params=params, config=config, trajectory=trajectory, resolution=resolution,
         renderer=renderer, depth_unit=depth_unit, seed=seed, export_views_to=export_views,
-        scene_parameters=choice.parameters(), t_start=t0)
+        scene_parameters=choice.parameters(), t_start=t0, sensor=sensor_by_name(sensor))
     warn_blind(blind_views(views))
     rows = [(r["world"], r["scene"], f"{r['points']:,}", mm(r["mean_norm_m"]), f"{views.render_s:.2f}",
              f"{info.compile_s:.2f}", f"{info.run_s:.2f}") for r in jobs.scan_rows(scenes, cloud)]

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -18,6 +18,7 @@ from jaxzms.grasping.planner import PlannerConfig
 from jaxzms.sim.gripper_physics import GripperPhysics
 from jaxzms.sim.gripper_specs import GRIPPER_BY_NAME, Gripper
 from jaxzms.sim.scene_registry import SceneChoice
+from jaxzms.sim.sensor import SensorName
 
 
 def _types_table() -> None:
@@ -80,6 +81,8 @@ def trial(
     seed: int = 0,
     backend: Backend = "mujoco",
     plan: PlannerConfig = PlannerConfig.for_command("trial"),
+    sensor: SensorName = "ideal",
+    fusion: Literal["none", "tsdf"] = "none",
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -113,6 +116,8 @@ def trial(
         cloud and unknown space (never the true mesh), ranked by simulated success
         (`--rerank` with nothing after it: LoCoMo's order; `--ranker random`: the baseline).
         --no-occlusion keeps candidates that sweep space no view saw free (SCAN_DIR has no views).
+      sensor: the depth sensor model of the scan made here (`jaxzms.sim.sensor`, seeded by --seed).
+      fusion: that scan's cloud from each view, or from the views' TSDF (`CloudConfig.fusion`).
       out: output folder.
     """
     from jaxzms.sim.execution import TrialConfig
@@ -123,7 +128,8 @@ def trial(
     grasp_config = dataclasses.replace(GraspConfig(), gripper=gripper, top_k=top_k, voxel_size=voxel_size,
                                        radius=radius)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
-    sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed))
+    sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed),
+                                                    sensor=sensor, fusion=fusion, seed=seed)
     warn_blind(blind_views(views) if views is not None else [])
     s = jobs.trial_folder(out, sc, cloud, source, grasp_config,
                           TrialConfig(gripper=gripper, physics=physics), backend=backend,

@@ -177,6 +177,7 @@ def scan_summary(
             "view_voxel_m": config.view_voxel,
             "z_crop_m": config.z_crop,
             "x_crop_m": config.x_crop,
+            "fusion": config.fusion_json(),
         },
         "per_view": views,
         "input": inputs or {},

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import Annotated, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +27,7 @@ from jaxzms.common.compile import compiled_once, next_pow2
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.checks import at_least, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
+from jaxzms.kernels.tsdf import Weighting, extract_surface, grid_over_box, integrate
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 
@@ -34,11 +35,55 @@ _INF = float("inf")
 
 
 @dataclasses.dataclass(frozen=True)
+class TsdfConfig:
+    """The TSDF fusion of `CloudConfig.fusion = "tsdf"` (`kernels.tsdf`): a dense grid over a
+    fixed box of the workspace (base_link), as VGN's 30 cm cube; the box, not the views, fixes
+    the shapes, so every scan of one config shares one compiled program.
+
+    Attributes:
+      voxel: voxel edge, metres.
+      trunc: truncation distance, metres: larger than the depth noise and the views' pose
+        disagreement (a D435's ~1.5 mm / 0.3 deg moves a view's surface 3-6 mm), smaller than
+        the thinnest part (a wider band also rounds convex corners outward).
+      box_lower, box_upper: the fused box's corners, base_link, metres (the bench region
+        around the thesis's object place, x ~ 0.4 m; z from just under the bench top).
+      weighting: each measurement's weight: 1, or 1 / depth^2 (`kernels.tsdf.Weighting`).
+      min_weight: a voxel needs more accumulated weight than this to carry the surface
+        (constant weights: 1.5 = two views saw it; erases one view's flying pixels).
+      max_points: capacity of the fused surface's points (overflow is reported).
+    """
+
+    voxel: Annotated[float, tyro.conf.arg(name="tsdf-voxel")] = 0.0015
+    trunc: Annotated[float, tyro.conf.arg(name="tsdf-trunc")] = 0.006
+    box_lower: Annotated[tuple[float, float, float], tyro.conf.arg(name="tsdf-box-lower")] = (
+        0.28, -0.12, -0.01)
+    box_upper: Annotated[tuple[float, float, float], tyro.conf.arg(name="tsdf-box-upper")] = (
+        0.52, 0.12, 0.14)
+    weighting: Annotated[Weighting, tyro.conf.arg(name="tsdf-weighting")] = "constant"
+    min_weight: Annotated[float, tyro.conf.arg(name="tsdf-min-weight")] = 0.0
+    max_points: Annotated[int, tyro.conf.arg(name="tsdf-max-points")] = 1 << 18
+
+    def __post_init__(self):
+        positive("tsdf voxel", self.voxel)
+        positive("tsdf trunc", self.trunc)
+        at_least("tsdf min_weight", self.min_weight)
+        positive("tsdf max_points", self.max_points)
+
+    def grid(self):
+        """The `kernels.occupancy.Grid` over the box."""
+        return grid_over_box(self.box_lower, self.box_upper, self.voxel)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
 class CloudConfig:
     """Static settings of the cloud construction (hashable: a static jit argument).
 
     On the command line the fields are flags of their own name (`--view-voxel`), except
-    `depth_min` (`--near`) and `depth_max` (`--far`); the intrinsics come from the command.
+    `depth_min` (`--near`) and `depth_max` (`--far`), and the TSDF's (`--tsdf-voxel`, ...); the
+    intrinsics come from the command.
 
     Attributes:
       intrinsics: depth camera intrinsics.
@@ -52,6 +97,11 @@ class CloudConfig:
         model (shadows, quantisation, flying pixels, pose error) is `jaxzms.sim.sensor`, applied
         to the depth before this pipeline; the scan refuses both noises at once.
       baseline: stereo baseline, metres (D435: 50 mm).
+      fusion: what a noisy sensor's views go through before the crops and voxel grids:
+        "none" (each view deprojected, the thesis's construction) or "tsdf" (the views fused
+        into a truncated signed distance volume, `tsdf`, and its zero crossing taken as the
+        one cloud; the per-view counts then hold the fused surface in view 1's column).
+      tsdf: the TSDF fusion's settings (used with fusion "tsdf").
     """
 
     intrinsics: Annotated[Intrinsics, tyro.conf.Suppress] = Intrinsics.d435(640, 480)
@@ -62,6 +112,8 @@ class CloudConfig:
     x_crop: tuple[float, float] = (0.09, 1.5)
     noise_px: float = 0.0
     baseline: float = 0.05
+    fusion: Literal["none", "tsdf"] = "none"
+    tsdf: TsdfConfig = TsdfConfig()
 
     def __post_init__(self):
         at_least("depth_min (near cut-off)", self.depth_min)
@@ -69,6 +121,12 @@ class CloudConfig:
         positive("view_voxel", self.view_voxel)
         at_least("noise_px", self.noise_px)
         positive("baseline", self.baseline)
+        if self.fusion not in ("none", "tsdf"):
+            raise ValueError(f"fusion must be 'none' or 'tsdf', got {self.fusion!r}")
+
+    def fusion_json(self) -> dict:
+        """summary.json's record of the fusion: its kind and, for "tsdf", its settings."""
+        return {"kind": self.fusion, **(self.tsdf.to_json() if self.fusion == "tsdf" else {})}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,12 +196,37 @@ def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudC
         if key is None:
             raise ValueError("config.noise_px > 0 needs a PRNG key")
         depth = stereo_noise(key, depth, config)
+    if config.fusion == "tsdf":
+        return fused_cloud(depth, poses, voxel_size, radius, config=config, max_points=max_points,
+                           cell_capacity=cell_capacity)
     pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,
                                  depth_max=config.depth_max)
     pts = transform_points(pts, poses)
     return assemble_views(
         pts, valid, voxel_size, radius, config=config, max_points=max_points, cell_capacity=cell_capacity
     )
+
+
+def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_points: int,
+                cell_capacity: int) -> ScanCloud:
+    """`views_to_cloud` with fusion "tsdf": the views fused (`kernels.tsdf.integrate` over
+    `config.tsdf`'s box), the zero crossing taken as one view's points, then the crops, voxel
+    grids and ZMS of `assemble_views`. Row 0 of `view_counts` holds each view's depth returns,
+    rows 1-3 the fused surface's counts in view 1's column (zeros in the others); the surface's
+    overflow sets VOXELS_FULL."""
+    t = config.tsdf
+    grid = t.grid()
+    volume = integrate(depth, poses, config.intrinsics, grid, trunc=t.trunc, depth_min=config.depth_min,
+                       depth_max=config.depth_max, weighting=t.weighting)
+    surface = extract_surface(volume, grid, max_points=t.max_points, min_weight=t.min_weight,
+                              max_jump=t.trunc)
+    out = assemble_views(surface.points[None], surface.valid[None], voxel_size, radius, config=config,
+                         max_points=max_points, cell_capacity=cell_capacity)
+    _, returns = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,
+                                 depth_max=config.depth_max)
+    counts = jnp.zeros((4, depth.shape[0]), jnp.int32).at[0].set(returns.sum(-1).astype(jnp.int32))
+    counts = counts.at[1:, 0].set(out.view_counts[1:, 0])
+    return out._replace(view_counts=counts, flags=out.flags | surface.flags)
 
 
 def assemble_views(
@@ -286,7 +369,7 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "ScanCloud", "ZmsParams", "assemble_views", "compile_scan_clouds",
-    "compiled_pipeline", "default_cell_capacity", "run_point_views", "run_scan_clouds", "stereo_noise",
-    "views_to_cloud"
+    "CloudConfig", "ScanCloud", "TsdfConfig", "ZmsParams", "assemble_views", "compile_scan_clouds",
+    "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views", "run_scan_clouds",
+    "stereo_noise", "views_to_cloud"
 ]

@@ -205,6 +205,9 @@ def cloud_of_views(views, params: ZmsParams, config: CloudConfig):
             res, info = pipeline.run_scan_clouds(views.depth[None], views.poses[None], params.voxel_size,
                                                  params.radius, config)
             return res, info, config, "depth", {"depth": views.depth, "camera_poses": views.poses}
+        if config.fusion != "none":
+            raise ValueError(f"--fusion {config.fusion} fuses depth images (--depth, or a bag's depth "
+                             "topic); point clouds have no rays to fuse along")
         pts, valid = captures.pad_views(views)
         res, info = pipeline.run_point_views(pts[None], valid[None], params.voxel_size, params.radius, config)
     except CapacityError as err:
@@ -254,16 +257,26 @@ def grasp_folder(cloud: Path, out: Path, config: GraspConfig, *, exhaustive: boo
     return result
 
 
-def scene_and_cloud(scan_dir: Path | None, scenes: list):
+def scene_and_cloud(scan_dir: Path | None, scenes: list, *, sensor: SensorConfig | str = "ideal",
+                    fusion: str = "none", config: CloudConfig = CloudConfig(), seed: int = 0):
     """(scene, cloud, its source, views or None): read from a `jaxzms scan` folder, or the first
-    of `scenes` scanned here with the scan's defaults (its views: for the unknown space)."""
+    of `scenes` scanned here with the scan's defaults, through `sensor` (a `SensorConfig` or a
+    preset's name; seeded by `seed`) and `config` with `fusion` (its views: for the unknown
+    space, as the sensor reported them)."""
     from jaxzms import io
+    from jaxzms.sim.sensor import sensor_by_name
 
+    sensor = sensor_by_name(sensor) if isinstance(sensor, str) else sensor
+    config = dataclasses.replace(config, fusion=fusion)
     if scan_dir is not None:
+        if not sensor.is_ideal or config.fusion != "none":
+            raise ValueError("--sensor and --fusion apply to a scan made here, not to SCAN_DIR's "
+                             "(scan it with `jaxzms scan --sensor ... --fusion ...`)")
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
         return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), None
-    views, cloud = sim_scan.scan_cloud(scenes[0])
-    return scenes[0], cloud, f"scanned {scenes[0].name}", views
+    views, cloud = sim_scan.scan_cloud(scenes[0], config, sensor=sensor, seed=seed)
+    how = "" if sensor.is_ideal and config.fusion == "none" else f" ({sensor.name}, fusion {config.fusion})"
+    return scenes[0], cloud, f"scanned {scenes[0].name}{how}", views
 
 
 def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, trial_config, *,
