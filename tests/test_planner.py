@@ -136,7 +136,7 @@ def test_a_reranker_registered_at_run_time_reaches_the_planner_and_every_command
             raise Stop
         return job
 
-    monkeypatch.setattr(jobs, "scene_and_cloud", lambda *a: (None, box, "box", None))
+    monkeypatch.setattr(jobs, "scene_and_cloud", lambda *a, **k: (None, box, "box", None))
     monkeypatch.setattr(jobs, "trial_folder", catch("trial"))
     monkeypatch.setattr(jobs, "clear_folder", lambda out, sc, config: catch("clear")(config=config))
     monkeypatch.setattr(outcome, "sweep_trials", catch("trial-sweep"))
