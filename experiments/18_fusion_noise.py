@@ -146,6 +146,11 @@ def main(argv=None) -> None:
                 json.dump(row, f, indent=1)
         rows.append(row)
         print(f"[{k + 1}/{len(files)}] {mesh.stem}", flush=True)
+        if todo:  # one process compiling for many parts ran out of mapped memory for executables
+            # ("LLVM ERROR: Unable to allocate section memory", as experiment 14 saw): release them
+            import jax
+
+            jax.clear_caches()
     title = (f"{args.split}: {len(rows)} parts ({files[0].stem}..{files[-1].stem}), drop seed {args.seed}, "
              f"tsdf {tsdf.to_json()}")
     text = table(rows, args.conditions, title)
