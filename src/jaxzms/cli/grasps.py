@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -80,8 +80,9 @@ def trial(
     trials_per_grasp: int = 1,
     seed: int = 0,
     backend: Backend = "mujoco",
-    sensor: SensorName = "ideal",
     plan: PlannerConfig = PlannerConfig.for_command("trial"),
+    sensor: SensorName = "ideal",
+    fusion: Literal["none", "tsdf"] = "none",
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -110,13 +111,13 @@ def trial(
       seed: seed of the pose noise and of --pose drop's orientation.
       backend: C MuJoCo (rollout on every core), MJX (one jitted, vmapped call; for GPUs) or
         MJX through MuJoCo Warp (mjx-warp: GPUs; needs warp-lang).
-      sensor: the depth camera of the scan (not with SCAN_DIR, which was scanned already): "ideal"
-        or "d435" (`jaxzms.sim.sensor`).
       plan: the planner: grasp types, ranker, rerankers (`jaxzms grasp --list`); by default
         `--rerank verified`: the best 10 tried first in simulation on a model of the sensed
         cloud and unknown space (never the true mesh), ranked by simulated success
         (`--rerank` with nothing after it: LoCoMo's order; `--ranker random`: the baseline).
         --no-occlusion keeps candidates that sweep space no view saw free (SCAN_DIR has no views).
+      sensor: the depth sensor model of the scan made here (`jaxzms.sim.sensor`, seeded by --seed).
+      fusion: that scan's cloud from each view, or from the views' TSDF (`CloudConfig.fusion`).
       out: output folder.
     """
     from jaxzms.sim.execution import TrialConfig
@@ -128,7 +129,7 @@ def trial(
                                        radius=radius)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
     sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed),
-                                                    sensor=sensor_by_name(sensor), seed=seed)
+                                                    sensor=sensor, fusion=fusion, seed=seed)
     warn_blind(blind_views(views) if views is not None else [])
     s = jobs.trial_folder(out, sc, cloud, source, grasp_config,
                           TrialConfig(gripper=gripper, physics=physics), backend=backend,
