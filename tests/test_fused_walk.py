@@ -134,6 +134,7 @@ def test_walk_backend_choice(rng, monkeypatch, backend):
         neighbours.walk_backend()
     monkeypatch.setenv(neighbours.WALK_ENV, "auto")
     big = neighbours.CPU_BLOCKED_MAX_POINTS + 1
-    gpu = "fused" if neighbours.pallas_triton_available() else "xla"  # warp only when asked for
+    gpu = neighbours.GPU_WALK if warp_walk.available() else (
+        "fused" if neighbours.pallas_triton_available() else "xla")
     expect = {"cpu": ("blocked", "xla"), "gpu": (gpu, gpu)}.get(jax.default_backend(), ("xla", "xla"))
     assert (neighbours.walk_backend(100), neighbours.walk_backend(big)) == expect

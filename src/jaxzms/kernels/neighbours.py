@@ -160,19 +160,20 @@ and slot table, ~1 MB) then stays in the core's cache, and it beats the per-quer
 it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implementations")."""
 
 
-GPU_WARP_MIN_POINTS = 262144
-"""On GPU `auto` takes the Warp walk (where warp-lang imports) from this many points, the fused
-Pallas walk below: the Warp walk was faster at 1 M points and on batches, the fused walk at
-36,680 points (BENCHMARKS.md, H100 2026-12-22); the crossover was not measured."""
+GPU_WALK = "warp_sorted_split"
+"""The walk `auto` takes on a GPU where warp-lang imports: the counting-sorted Warp walk, each
+query split over 3 lanes below 131,072 rows. On an H200 (2026-12-23, BENCHMARKS.md) it was the
+fastest or within 3 % of the fastest walk on every measured row but the sparse sphere at rho 4 mm,
+1.4-3.8x the fused Pallas and old Warp walks `auto` took before (which stay selectable), and
+exact at any `cell_capacity`."""
 
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     """`xla`, `blocked`, `fused`, `warp` or `warp_sorted`: the ball walk that
     `ball_walk(impl=impl)` runs here for a cloud of `num_points` rows (an explicit `impl` wins;
-    under `auto`, `WALK_ENV` if set). `auto` means on GPU warp from `GPU_WARP_MIN_POINTS` rows
-    where warp-lang imports, else fused where Pallas's Triton backend imports, else xla; on CPU
-    blocked up to `CPU_BLOCKED_MAX_POINTS` points, xla above. Defaults follow measurements
-    (BENCHMARKS.md)."""
+    under `auto`, `WALK_ENV` if set). `auto` means on GPU `GPU_WALK` where warp-lang imports,
+    else fused where Pallas's Triton backend imports, else xla; on CPU blocked up to
+    `CPU_BLOCKED_MAX_POINTS` points, xla above. Defaults follow measurements (BENCHMARKS.md)."""
     choice = impl.lower()
     if choice == "auto":
         choice = (os.environ.get(WALK_ENV) or "auto").lower()
@@ -184,8 +185,8 @@ def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
     if choice != "auto":
         return choice
     if jax.default_backend() == "gpu":
-        if num_points >= GPU_WARP_MIN_POINTS and warp_walk.available():
-            return "warp"
+        if warp_walk.available():
+            return GPU_WALK
         return "fused" if pallas_triton_available() else "xla"
     if jax.default_backend() != "cpu":
         return "xla"
