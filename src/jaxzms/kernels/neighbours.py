@@ -247,6 +247,5 @@ def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int,
 
 __all__ = [
     "CPU_BLOCKED_MAX_POINTS", "SCAN_BLOCK", "WALK_ENV", "ball_sums", "ball_walk", "default_chunk",
-    "GPU_WARP_MIN_POINTS", "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan",
-    "xla_ball_walk"
+    "GPU_WALK", "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
 ]
