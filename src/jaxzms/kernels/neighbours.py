@@ -162,10 +162,9 @@ it its serial tile loads miss cache and it loses (BENCHMARKS.md, "walk implement
 
 GPU_WALK = "warp_sorted_split"
 """The walk `auto` takes on a GPU where warp-lang imports: the counting-sorted Warp walk, each
-query split over 3 lanes below 131,072 rows. On an H200 (2026-12-23, BENCHMARKS.md) it was the
-fastest or within 3 % of the fastest walk on every measured row but the sparse sphere at rho 4 mm,
-1.4-3.8x the fused Pallas and old Warp walks `auto` took before (which stay selectable), and
-exact at any `cell_capacity`."""
+query split over 3 lanes below 131,072 rows, exact at any `cell_capacity`. It was the fastest
+measured walk on a GPU but for a sparse cloud with small balls (BENCHMARKS.md, H200 2026-12-23);
+the fused Pallas and old Warp walks `auto` took before stay selectable."""
 
 
 def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
