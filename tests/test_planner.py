@@ -16,9 +16,10 @@ from jaxzms.grasping.planner import PlanContext, PlannerConfig, chain, plan
 from jaxzms.grasping.protocol import Reranker, take
 
 GOLDEN = Path(__file__).parent / "data" / "golden_ae4509b.json"
-"""Outputs of the code before the planner (commit ae4509b, /tmp/golden_old.py of that session):
-`rank_grasps` of every type and ranker, `grasp_trials.plan_grasps` (locomo, random, verified), a
-trial and a trial-sweep row on the soda can, pinch and edge on the gear."""
+"""Outputs of the code before the planner (commit ae4509b; `tests/data/make_golden_ae4509b.py`
+made them there): `rank_grasps` of every type and ranker, `grasp_trials.plan_grasps` (locomo,
+random, verified), a trial and a trial-sweep row on the soda can, pinch and edge on the gear, and
+a box too thin for antipodal pairs (rank_grasps: none; plan_grasps: FINE, then pinch)."""
 
 CFG = GraspConfig(voxel_size=0.003, radius=0.012, top_k=3)
 """test_grasp.py's settings: the kernels compiled once serve both files."""
@@ -33,8 +34,11 @@ def _gset(g) -> dict:
 def test_the_chain_is_the_listed_types_then_their_declared_retries_and_fallbacks():
     assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch"]
     clear = PlannerConfig.for_command("clear")
-    assert [s.label for s in chain(clear)] == ["antipodal", "rim", "pinch", "edge", "antipodal:fine"]
-    assert [s.label for s in chain(dataclasses.replace(clear, fallbacks=False))] == list(clear.types)
+    assert [s.label for s in chain(clear)] == list(clear.types)  # as before the planner
+    assert [s.label for s in chain(dataclasses.replace(clear, fallbacks=True))] == [
+        "antipodal", "rim", "pinch", "edge", "antipodal:fine"]
+    for command in ("grasp", "trial-sweep"):  # one type, as rank_grasps ranked it
+        assert [s.label for s in chain(PlannerConfig.for_command(command))] == ["antipodal"]
     assert chain(PlannerConfig())[1].overrides["voxel_size"] == 0.002
     for bad in ({"types": ()}, {"types": ("nope",)}, {"ranker": "nope"}, {"rerank": ("nope",)}):
         with pytest.raises(ValueError):
@@ -74,12 +78,24 @@ def test_outputs_are_those_of_the_code_before_the_planner():
     got["trial_sweep"] = {k: (round(v, 6) if isinstance(v, float) else v) for k, v in row.items()
                           if not k.endswith("_s")}
     g, info = plan(cloud, cfg, PlannerConfig(rerank=("verified",)), views=views, cloud_config=CloudConfig(),
-                   context=PlanContext(seed=1, verify=VerifyConfig(candidates=4, trials=1, seed=1)))
+                   context=PlanContext(seed=1, settings={"verified": VerifyConfig(candidates=4, trials=1,
+                                                                                  seed=1)}))
     got["plan/verified"] = {**_gset(g), "ranker": "verified", "predicted": info["predicted_success"]}
     assert g.ranker == "locomo" and info["rerank"] == ["verified"]
     gear = np.asarray(sim_scan.scan_cloud(scene_registry.named_scene("gear"))[1])
     got["rank/gear/pinch"] = _gset(rank_grasps(gear, cfg, grasp_type="pinch"))
     got["rank/gear/edge"] = _gset(rank_grasps(gear, cfg, grasp_type="edge"))
+    # A box too thin for antipodal pairs at a coarse leaf: grasp and trial-sweep's planner finds
+    # none, as rank_grasps did; trial's falls back to the finer leaf, then to pinches, as
+    # plan_grasps did.
+    box = shapes.box(8000, (0.05, 0.03, 0.012), center=(0.4, 0.0, 0.006), seed=3)
+    coarse = GraspConfig(voxel_size=0.006, radius=0.024, top_k=3)
+    got["fallback/rank"] = _gset(plan(box, coarse, PlannerConfig.for_command("grasp"))[0])
+    swept, _ = plan(box, coarse, PlannerConfig.for_command("trial-sweep"))
+    assert _gset(swept) == got["fallback/rank"]
+    g, info = plan(box, coarse, PlannerConfig(ranker="locomo"))
+    got["fallback/plan"] = {**_gset(g), "fine": "antipodal:fine" in info["tried"],
+                            "pinch": info["stage"] == "pinch"}
     assert set(got) == set(want)
     for key in want:
         assert got[key] == want[key], key

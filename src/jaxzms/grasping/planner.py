@@ -112,18 +112,23 @@ class PlanScene:
 
 @dataclasses.dataclass(frozen=True)
 class PlanContext:
-    """Settings the rerankers take (each reads its own; None: its defaults).
+    """What the rankers and rerankers take beside the cloud.
 
     Attributes:
-      trial: the `jaxzms.sim.execution.TrialConfig` a physics reranker simulates with.
-      verify: the `verified` reranker's `VerifyConfig`; refine: `refine`'s `RefineConfig`.
+      trial: the `jaxzms.sim.execution.TrialConfig` a physics reranker simulates with (None:
+        the trials' defaults with the grasp config's gripper).
       seed: seeds what is seeded (a seeded ranker's order, the verification's pose noise).
+      settings: reranker name -> its own settings object (`{"verified": VerifyConfig(...)}`);
+        a reranker reads `context.setting(name, default)`, so a new one needs no field here.
     """
 
     trial: object = None
-    verify: object = None
-    refine: object = None
     seed: int = 0
+    settings: dict = dataclasses.field(default_factory=dict)
+
+    def setting(self, name: str, default):
+        """The settings given for reranker `name`, else `default`."""
+        return self.settings.get(name, default)
 
 
 def not_avoided(grasps: GraspSet, avoid) -> np.ndarray:

@@ -41,13 +41,16 @@ DEFAULT_TYPES = ("antipodal",)
 DEFAULT_RANKER = "locomo"
 
 PLANNER_DEFAULTS: dict[str, dict] = {
-    "grasp": {},
+    "grasp": {"fallbacks": False},
     "trial": {"rerank": ("verified",)},
-    "trial-sweep": {},
-    "clear": {"types": ("antipodal", "rim", "pinch", "edge")},
+    "trial-sweep": {"fallbacks": False},
+    "clear": {"types": ("antipodal", "rim", "pinch", "edge"), "fallbacks": False},
 }
-"""Each command's planner (`planner.PlannerConfig` fields beyond its defaults): `trial`
-verifies the best candidates in physics on the sensed model first; `clear` tries every type."""
+"""Each command's planner (`planner.PlannerConfig` fields beyond its defaults): `trial` tries
+the types' declared retries and fallbacks and verifies the best candidates in physics on the
+sensed model first; `grasp` and `trial-sweep` rank the type they are given (a sweep row measures
+its own voxel size and rho), `clear` every type in turn (where none finds a grasp it pushes).
+`--fallbacks` / `--no-fallbacks` and the other flags override them."""
 
 _KINDS = {GraspType: (GRASP_TYPES, "GRASP_TYPE", "grasp type"), Ranker: (RANKERS, "RANKER", "ranker"),
           Reranker: (RERANKERS, "RERANKER", "reranker")}

@@ -229,7 +229,7 @@ def _refinable(grasps: GraspSet) -> np.ndarray:
 def rerank(grasps: GraspSet, scene, config: GraspConfig) -> tuple[GraspSet, dict]:
     """The reranker: every grasp refined (`refine_grasps`, clear of the unknown space), then
     ordered by its refined score (ties keep the order before); info: grasps moved, mean gain."""
-    refine = scene.context.refine or RefineConfig()
+    refine = scene.context.setting("refine", RefineConfig())
     kind = registry.grasp_type(str(grasps.type[0])) if len(grasps.score) else None
     cfg = kind.configure(config) if kind is not None else config
     moved, rep = refine_grasps(grasps, cfg, refine, obstacles=scene.unknown if len(scene.unknown) else None)

@@ -155,7 +155,7 @@ def rerank(grasps: GraspSet, scene, config) -> tuple[GraspSet, dict]:
     """The reranker: the verified candidates first, by simulated success, then the rest in
     LoCoMo's order; info: predicted success rates, seconds, the VerifyConfig."""
     ctx = scene.context
-    verify = ctx.verify or VerifyConfig(seed=ctx.seed)
+    verify = ctx.setting("verified", VerifyConfig(seed=ctx.seed))
     trial = ctx.trial or execution.TrialConfig(gripper=config.gripper)
     v = verify_grasps(grasps, scene.cloud, scene.unknown, trial, verify)
     rest = np.setdiff1d(np.arange(len(grasps.score)), v.order)
@@ -165,7 +165,7 @@ def rerank(grasps: GraspSet, scene, config) -> tuple[GraspSet, dict]:
 
 
 def _candidates(context) -> int:
-    return (context.verify or VerifyConfig()).candidates
+    return context.setting("verified", VerifyConfig()).candidates
 
 
 RERANKER = Reranker(name="verified", rerank=rerank, candidates=_candidates,
