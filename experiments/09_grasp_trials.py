@@ -11,7 +11,7 @@ Agreement: `--mjx-trials` of the same trials rerun with MJX (impl="jax"), outcom
 Usage:
   python experiments/09_grasp_trials.py [--scenes soda_can cube mug bowl] [--top-k 5] [--trials 10]
       [--mjx-trials 0]
-Writes experiments/results/grasp_trials.md and results/trials_<scene>/ (trials.csv,
+Writes experiments/results/trials.md and results/trials_<scene>/ (trials.csv,
 summary.json, trials.png, trajectories.npz).
 """
 
@@ -29,7 +29,7 @@ from jaxzms import grasping as grasp  # noqa: E402
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scene_registry  # noqa: E402
 from jaxzms.sim.trial_world import PART_OBJECT  # noqa: E402
-from jaxzms.tasks import trials as grasp_trials
+from jaxzms.tasks import trials
 
 PER_SCENE = {"bowl": dict(voxel_size=0.002, radius=0.008, num_anchors=1024)}
 """The big bowl fits no 85 mm stroke except at its 5 mm rim (as experiments/06)."""
@@ -59,14 +59,14 @@ if __name__ == "__main__":
         t0 = time.perf_counter()
         tm = tr.build(sc, cfg)
         build_s = time.perf_counter() - t0
-        r = grasp_trials.run_grasp_trials(sc, gs, cfg, trials_per_grasp=args.trials)
+        r = trials.run_grasp_trials(sc, gs, cfg, trials_per_grasp=args.trials)
         c0 = time.process_time()
         r1 = tr.run_trials(sc, gs.position, gs.rotation, gs.width, cfg, trials_per_grasp=args.trials,
                            model=tm, nthread=1)
         cpu_min = (time.process_time() - c0) / 60
         if not (r1.failure == r.failure).all():  # each trial is independent: threads must not matter
             print(f"{name}: outcomes differ between {cores} threads and 1 thread")
-        out = grasp_trials.write_trials(RESULTS / f"trials_{name}", r, gs, {"scene": name, "grasp_config": {
+        out = trials.write_trials(RESULTS / f"trials_{name}", r, gs, {"scene": name, "grasp_config": {
             k: v for k, v in dataclasses.asdict(gcfg).items() if k != "gripper"}}, config=cfg, scene=sc)
         s = out["summary"]
         agree = "-"

@@ -22,7 +22,7 @@ from jaxzms import grasping as grasp
 from jaxzms.cloud import pipeline
 from jaxzms.sim import execution as tr  # noqa: E402
 from jaxzms.sim import scan, scene_registry  # noqa: E402
-from jaxzms.tasks import trials as grasp_trials
+from jaxzms.tasks import trials
 
 
 def cloud_of(name: str, near: float, noise_px: float, seed: int = 0):
@@ -59,7 +59,7 @@ if __name__ == "__main__":
                 continue
             r = tr.run_trials(sc, gs.position, gs.rotation, gs.width, cfg, model=tm,
                               trials_per_grasp=args.trials)
-            s = grasp_trials.summarize_trials(r)
+            s = trials.summarize_trials(r)
             f = s["failures"]
             lines.append(f"| {name} | {near:g} | {noise:g} | {len(cloud):,} | {s['success_at_1']:.2f} | "
                          f"{s['success_at_k']:.2f} ({int(r.success.sum())}/{len(r.success)}) | "

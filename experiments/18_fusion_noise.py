@@ -36,9 +36,11 @@ from jaxzms import grasping as gr  # noqa: E402
 from jaxzms.cloud import pipeline  # noqa: E402
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, plan  # noqa: E402
 from jaxzms.io.atomic import atomic_open  # noqa: E402
-from jaxzms.sim import execution as sim_trials  # noqa: E402
+from jaxzms.sim import (
+    execution,  # noqa: E402
+    scene_registry,  # noqa: E402
+)
 from jaxzms.sim import scan as sim_scan  # noqa: E402
-from jaxzms.sim import scene_registry  # noqa: E402
 from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,8 +62,8 @@ def one_part(name: str, mesh: Path, labels, tsdf: pipeline.TsdfConfig, seed: int
     t0 = time.perf_counter()
     sc = scene_registry.resting_scene(name, mesh_file=mesh, pose="drop", seed=seed)
     rendered = sim_scan.render_views([sc], pipeline.CloudConfig())
-    tc = sim_trials.TrialConfig()
-    model = sim_trials.build(sc, tc)
+    tc = execution.TrialConfig()
+    model = execution.build(sc, tc)
     cfg = dataclasses.replace(gr.GraspConfig(), top_k=TOP_K)
     row = {"object": name, "seed": seed, "render_s": time.perf_counter() - t0, "conditions": {}}
     for label in labels:
@@ -78,7 +80,7 @@ def one_part(name: str, mesh: Path, labels, tsdf: pipeline.TsdfConfig, seed: int
                "feasible": int(len(grasps.score)), "stage": pinfo["stage"], "rejected": grasps.rejected,
                "unknown_voxels": pinfo["unknown_voxels"]}
         if len(grasps.score):
-            r = sim_trials.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
+            r = execution.run_trials(sc, grasps.position, grasps.rotation, grasps.width, tc, model=model)
             out.update(success=r.success.astype(int).tolist(), failure=r.failure.tolist())
         out["seconds"] = time.perf_counter() - t1
         row["conditions"][label] = out

@@ -4,8 +4,7 @@ contact buffers checked after every call: an overflow grows the buffer and rerun
 import numpy as np
 import pytest
 
-from jaxzms.cloud import drivers as host
-from jaxzms.cloud import shapes
+from jaxzms.cloud import drivers, shapes
 from jaxzms.cloud.capacity import CapacityError
 from jaxzms.kernels import neighbours, voxel
 from jaxzms.sim import contact_buffers as cb
@@ -29,7 +28,7 @@ def test_the_ball_walk_and_voxel_grid_take_impl_and_the_environment_overrides(mo
     monkeypatch.delenv(voxel.VOXEL_ENV)
     monkeypatch.delenv(neighbours.WALK_ENV)
     pts = shapes.sphere(3000, 0.05, seed=1)
-    a, b = host.zms(pts, 0.01, impl="xla"), host.zms(pts, 0.01, impl="blocked")
+    a, b = drivers.zms(pts, 0.01, impl="xla"), drivers.zms(pts, 0.01, impl="blocked")
     np.testing.assert_array_equal(a.count, b.count)
     np.testing.assert_allclose(a.shift, b.shift, atol=1e-7)
 

@@ -215,13 +215,13 @@ def test_left_handed_rotation_is_refused(box_scene):
 
 
 def test_write_trials(box_results, box_scene, tmp_path):
-    from jaxzms.tasks import trials as grasp_trials
+    from jaxzms.tasks import trials
 
-    paths = grasp_trials.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
+    paths = trials.write_trials(tmp_path / "out", box_results, None, {"scene": "box"}, config=FAST,
                                scene=box_scene)
     rows = list(csv.DictReader(open(paths["trials_csv"])))
     assert [r["failure"] for r in rows] == list(box_results.failure)
-    assert set(grasp_trials.CSV_COLUMNS) <= set(rows[0])
+    assert set(trials.CSV_COLUMNS) <= set(rows[0])
     s = json.loads(paths["summary_json"].read_text())
     assert s["success_at_1"] == 1.0 and s["failures"]["empty"] == 1 and s["scene"] == "box"
     assert s["success_at_k"] == 0.25 and s["parameters"]["physics"]["grip_force"] == FAST.physics.grip_force

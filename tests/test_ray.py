@@ -13,7 +13,7 @@ import pytest
 
 pytest.importorskip("ray")
 
-from jaxzms.sweeps import ray_cluster as distributed  # noqa: E402
+from jaxzms.sweeps import ray_cluster  # noqa: E402
 
 ARGS = ["--scenes", "cube", "soda_can", "two_cubes", "--voxel-sizes", "0.003", "0.005", "--radii", "0.006",
         "0.012", "--resolution", "424x240"]
@@ -74,12 +74,12 @@ def _files(groups: Path) -> dict[str, tuple[int, int]]:
 
 
 def test_parse_address():
-    assert distributed.parse_address("local:3") == (None, 3)
-    assert distributed.parse_address("local") == (None, os.cpu_count() or 1)
-    assert distributed.parse_address("10.0.0.1:6379") == ("10.0.0.1:6379", 0)
+    assert ray_cluster.parse_address("local:3") == (None, 3)
+    assert ray_cluster.parse_address("local") == (None, os.cpu_count() or 1)
+    assert ray_cluster.parse_address("10.0.0.1:6379") == ("10.0.0.1:6379", 0)
     for bad in ("local:0", "local:x", ""):
         with pytest.raises(ValueError):
-            distributed.parse_address(bad)
+            ray_cluster.parse_address(bad)
 
 
 def test_run_chains_keeps_each_chain_in_order_and_raises_a_task_error():
@@ -90,9 +90,9 @@ def test_run_chains_keeps_each_chain_in_order_and_raises_a_task_error():
             raise ValueError("boom in a task")
         return carried + item
 
-    with distributed.connected("local:2") as ray:
-        options = distributed.task_options(ray)
-        assert options == {"num_cpus": 1} and distributed.task_slots(ray, options) == 2
+    with ray_cluster.connected("local:2") as ray:
+        options = ray_cluster.task_options(ray)
+        assert options == {"num_cpus": 1} and ray_cluster.task_slots(ray, options) == 2
         total, order = {}, []
 
         def done(key, item, result):
@@ -101,13 +101,13 @@ def test_run_chains_keeps_each_chain_in_order_and_raises_a_task_error():
 
         remote = ray.remote(work)
         chains = {"a": [1, 2, 3], "b": [10, 20]}
-        distributed.run_chains(ray, remote, chains, lambda key, item: (item, total.get(key, 0)), done,
+        ray_cluster.run_chains(ray, remote, chains, lambda key, item: (item, total.get(key, 0)), done,
                                options=options, warm_up=True)
         assert total == {"a": 6, "b": 30}
         assert [i for k, i in order if k == "a"] == [1, 2, 3]
         assert [i for k, i in order if k == "b"] == [10, 20]
         with pytest.raises(ValueError, match="boom in a task"):
-            distributed.run_chains(ray, remote, {"c": [1, "boom", 2]}, lambda key, item: (item, 0), done,
+            ray_cluster.run_chains(ray, remote, {"c": [1, "boom", 2]}, lambda key, item: (item, 0), done,
                                    options=options)
         assert ("c", 2) not in order
 

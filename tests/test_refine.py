@@ -102,13 +102,13 @@ def box_grasps():
     """A 40 x 60 x 50 mm box's sensed cloud (no bottom face: the bench hides it), voxelised as
     ranking does, and four grasps across its 40 mm: from straight above at three places along
     y, and one turned 20 degrees about the closing axis, centred 25 mm up its sides."""
-    from jaxzms.cloud import drivers as host
+    from jaxzms.cloud import drivers
     from jaxzms.grasping.protocol import GraspSet
 
     size = (0.04, 0.06, 0.05)
     pts = shapes.box(30000, size, center=(0.4, 0.0, size[2] / 2), seed=3)
     cfg = grasp.GraspConfig()
-    cloud = host.voxel(pts[pts[:, 2] > 1e-4], cfg.voxel_size, check_units=False)
+    cloud = drivers.voxel(pts[pts[:, 2] > 1e-4], cfg.voxel_size, check_units=False)
     down = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # columns: closing x, y, approach -z
     a = np.radians(20)
     turn = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxzms.cloud import shapes
-from jaxzms.sweeps import zms_sweep as sweep
+from jaxzms.sweeps import zms_sweep
 from oracles import ambiguous_balls, ball_zms
 from tolerances import SWEEP_PERCENTILE_ATOL, SWEEP_ROW_RTOL, ZMS_ORACLE_ATOL
 
@@ -34,7 +34,7 @@ def _rows(path):
 
 def test_zms_rows_match_the_oracle(rng):
     pts = shapes.sphere(4000, 0.05, seed=rng)
-    rows, *_ = sweep.zms_rows(pts, [0.01, 0.02])
+    rows, *_ = zms_sweep.zms_rows(pts, [0.01, 0.02])
     for row, r in zip(rows, [0.01, 0.02]):
         shift, count = ball_zms(pts, r)
         clear = ~ambiguous_balls(pts, r)
@@ -50,13 +50,14 @@ def test_zms_rows_match_the_oracle(rng):
 
 def test_bad_scenes_and_values_are_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ValueError, match="unknown scene"):
-        sweep.run_sweep(tmp_path / "s", sweep.groups(("cube", "nope"), (0.004,)), (0.008,), progress=False,
-                        shared_capacity=True)
+        zms_sweep.run_sweep(tmp_path / "s", zms_sweep.groups(("cube", "nope"), (0.004,)), (0.008,),
+                            progress=False,
+                            shared_capacity=True)
     assert not (tmp_path / "s").exists()
     for radii, leaves, match in (((0.0,), (0.004,), "radii"), ((float("nan"),), (0.004,), "radii"),
                                  ((0.008,), (-0.001,), "voxel sizes"), ((), (0.004,), "radii")):
         with pytest.raises(ValueError, match=match):
-            sweep.run_sweep(tmp_path / "s", sweep.groups(("cube",), leaves), radii, progress=False)
+            zms_sweep.run_sweep(tmp_path / "s", zms_sweep.groups(("cube",), leaves), radii, progress=False)
     assert not (tmp_path / "s").exists()
 
 
@@ -65,10 +66,10 @@ def test_shared_capacity_equals_per_scene_capacities(tmp_path):
     """One capacity for the whole sweep (the views' pixel count, compiled ahead while the
     scenes render) gives the same rows as capacities grown per scene, and the groups use the
     kernels compiled ahead (none compiles its own)."""
-    todo = sweep.groups(("cube",), (0.004, 0.006))
+    todo = zms_sweep.groups(("cube",), (0.004, 0.006))
     out, stats = {}, {}
     for shared in (False, True):
-        stats[shared] = sweep.run_sweep(tmp_path / str(shared), todo, (0.008,), resolution=(424, 240),
+        stats[shared] = zms_sweep.run_sweep(tmp_path / str(shared), todo, (0.008,), resolution=(424, 240),
                                         progress=False, shared_capacity=shared)
         out[shared] = _rows(tmp_path / str(shared) / "results.csv")
     assert len(out[True]) == len(out[False]) == 2
@@ -115,9 +116,9 @@ def test_sharded_radii_equal_single_device(tmp_path):
     code = textwrap.dedent("""
         import numpy as np, jax
         from jaxzms.cloud import shapes
-        from jaxzms.sweeps import zms_sweep as sweep
+        from jaxzms.sweeps import zms_sweep
         pts = shapes.sphere(3000, 0.05, seed=5)
-        rows, *_ = sweep.zms_rows(pts, [0.004, 0.008, 0.012, 0.016])
+        rows, *_ = zms_sweep.zms_rows(pts, [0.004, 0.008, 0.012, 0.016])
         print(jax.device_count(), repr([r["zms_norm_mean_m"] for r in rows]),
               repr([r["ball_mean"] for r in rows]))
     """)

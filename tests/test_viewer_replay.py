@@ -19,7 +19,7 @@ from jaxzms.sim import gripper_physics as gm
 from jaxzms.sim import meshes
 from jaxzms.sim import scene as scn
 from jaxzms.sim.gripper_specs import ROBOTIQ_2F85
-from jaxzms.tasks import trials as grasp_trials
+from jaxzms.tasks import trials
 from jaxzms.viewer import app as viewer
 from jaxzms.viewer import replay
 
@@ -72,7 +72,7 @@ def folder(tmp_path_factory):
     beside = [0.4, BOX[1] / 2 + ROBOTIQ_2F85.pad_width / 2 + 0.03, centre[2]]
     res = tr.run_trials(scene, [centre, beside], [DOWN_X, DOWN_X], None, FAST, backend="mujoco")
     assert list(res.failure) == ["none", "empty"]
-    grasp_trials.write_trials(tmp / "out", res, config=FAST, scene=scene)
+    trials.write_trials(tmp / "out", res, config=FAST, scene=scene)
     return tmp / "out"
 
 

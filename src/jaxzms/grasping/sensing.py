@@ -8,7 +8,7 @@ import functools
 import jax
 import numpy as np
 
-from jaxzms.cloud import drivers as host
+from jaxzms.cloud import drivers
 from jaxzms.cloud.capacity import Capacities, RunOutcome, cell_capacity_for, run_growing
 from jaxzms.common.compile import next_pow2
 from jaxzms.common.units import warn_implausible
@@ -46,7 +46,7 @@ def prepare_cloud(points, config: GraspConfig) -> np.ndarray:
         raise ValueError("the cloud has no finite points to grasp")
     warn_implausible(pts, radius=config.radius, voxel_size=config.leaf, bench_z=config.bench_z, stacklevel=4)
     if config.leaf is not None:
-        pts = host.voxel(pts, config.leaf, check_units=False)
+        pts = drivers.voxel(pts, config.leaf, check_units=False)
     return pts
 
 

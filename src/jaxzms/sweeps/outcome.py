@@ -104,10 +104,10 @@ def compute_trial_group(group: TrialGroup, config: TrialConfig, top_k: int, tria
 def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tuple, bar, task) -> None:
     """The pending groups as Ray tasks, chained by scene (a worker scans a scene once for its
     groups; scenes run side by side); the driver writes each group's file as it returns."""
-    from jaxzms.sweeps import ray_cluster as distributed
+    from jaxzms.sweeps import ray_cluster
 
-    distributed.driver_on_cpu()
-    with distributed.connected(spec) as rt:
+    ray_cluster.driver_on_cpu()
+    with ray_cluster.connected(spec) as rt:
         names = dict.fromkeys(g.scene for g in pending)
         chains = {name: [g for g in pending if g.scene == name] for name in names}
 
@@ -115,8 +115,8 @@ def _run_on_ray(spec: str, gdir: Path, pending: list[TrialGroup], task_args: tup
             store.write_group(gdir, group, [row], COLUMNS)
             bar.advance(task)
 
-        distributed.run_chains(rt, rt.remote(compute_trial_group), chains, lambda _, g: (g, *task_args), done,
-                               options=distributed.task_options(rt), label=lambda g: g.key)
+        ray_cluster.run_chains(rt, rt.remote(compute_trial_group), chains, lambda _, g: (g, *task_args), done,
+                               options=ray_cluster.task_options(rt), label=lambda g: g.key)
 
 
 def sweep_trials(out, todo: list[TrialGroup], *, top_k: int = 5, trials_per_grasp: int = 2, seed: int = 0,

@@ -37,8 +37,7 @@ import warnings
 from collections.abc import Callable, Hashable
 from pathlib import Path
 
-from jaxzms.sweeps import store
-from jaxzms.sweeps import zms_sweep as sweep
+from jaxzms.sweeps import store, zms_sweep
 
 MAX_RETRIES = 3
 """Times Ray reruns a task whose worker died, before the sweep gives up (groups done are kept)."""
@@ -199,7 +198,7 @@ def run_chains(ray, remote, chains: dict[Hashable, list], args: Callable[[Hashab
 _VIEWS: dict = {}
 
 
-def compute_group(group: sweep.Group, radii, resolution, trajectory: str, max_points: int,
+def compute_group(group: zms_sweep.Group, radii, resolution, trajectory: str, max_points: int,
                   cache: tuple[str, float] | None = None) -> list[dict]:
     """A task: one group's rows (`jaxzms.sweeps.zms_sweep.run_group`), on a worker. The scene is rendered
     unless this process rendered it for an earlier group (the rows' `render_s` is then that
@@ -219,8 +218,8 @@ def compute_group(group: sweep.Group, radii, resolution, trajectory: str, max_po
     if key not in _VIEWS:
         while len(_VIEWS) >= VIEWS_KEPT:
             _VIEWS.pop(next(iter(_VIEWS)))
-        _VIEWS[key] = sweep.render_scenes([scene], resolution, trajectory)[scene]
-    return sweep.run_group(group, radii, resolution, trajectory, _VIEWS[key], max_points)
+        _VIEWS[key] = zms_sweep.render_scenes([scene], resolution, trajectory)[scene]
+    return zms_sweep.run_group(group, radii, resolution, trajectory, _VIEWS[key], max_points)
 
 
 def _compile_cache() -> tuple[str, float] | None:
@@ -235,7 +234,7 @@ HEAVY_SCENES = ("clutter", "clutter_drop", "clutter_grid")
 its chain, started late, would be the sweep's tail."""
 
 
-def chain_order(pending: list[sweep.Group], warm_up: bool = False) -> dict:
+def chain_order(pending: list[zms_sweep.Group], warm_up: bool = False) -> dict:
     """The pending groups as chains, {(scene, seed): its groups in order}, in the order they
     start: the heavy scenes' first; with `warm_up`, a light scene's chain before them (its
     first group runs alone, and compiles the kernels the other light scenes use)."""
@@ -248,12 +247,12 @@ def chain_order(pending: list[sweep.Group], warm_up: bool = False) -> dict:
     return {k: chains[k] for k in order}
 
 
-def _scene_chains(ray, gdir: Path, pending: list[sweep.Group], radii, resolution, trajectory: str,
+def _scene_chains(ray, gdir: Path, pending: list[zms_sweep.Group], radii, resolution, trajectory: str,
                   shared: bool | None, bar, task, retries: int) -> dict:
     """Run the pending groups as chains per scene, writing each as it returns; the seconds."""
     options = task_options(ray)
     shared = "num_gpus" in options if shared is None else shared
-    first = sweep.shared_cloud_capacity(resolution, trajectory) if shared else sweep.FIRST_CAPACITY
+    first = zms_sweep.shared_cloud_capacity(resolution, trajectory) if shared else zms_sweep.FIRST_CAPACITY
     cache, timing = _compile_cache(), {"write_s": 0.0}
     chains = chain_order(pending, warm_up=cache is not None)
     capacity: dict = {}  # scene -> the largest cloud capacity its groups took so far
@@ -265,9 +264,9 @@ def _scene_chains(ray, gdir: Path, pending: list[sweep.Group], radii, resolution
     def done(scene, g, rows):
         t0 = time.perf_counter()
         capacity[scene] = max(capacity.get(scene, 0), int(rows[0]["max_points"]))
-        sweep.write_group(gdir, g, rows)
+        zms_sweep.write_group(gdir, g, rows)
         timing["write_s"] += time.perf_counter() - t0
-        bar.update(task, description=sweep.group_label(g), advance=1)
+        bar.update(task, description=zms_sweep.group_label(g), advance=1)
 
     t0 = time.perf_counter()
     run_chains(ray, ray.remote(compute_group), chains, args, done, options=options, retries=retries,
@@ -275,7 +274,7 @@ def _scene_chains(ray, gdir: Path, pending: list[sweep.Group], radii, resolution
     return {"groups_s": time.perf_counter() - t0 - timing["write_s"], **timing}
 
 
-def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", resolution=(640, 480),
+def run_sweep(out: Path, todo: list[zms_sweep.Group], radii, *, ray: str = "local", resolution=(640, 480),
               trajectory: str = "thesis", progress: bool = True, metadata: dict | None = None,
               shared_capacity: bool | None = None, max_retries: int = MAX_RETRIES) -> dict:
     """`jaxzms.sweeps.zms_sweep.run_sweep` with the groups as Ray tasks (one GPU each where the cluster has
@@ -294,8 +293,8 @@ def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", 
     """
     out = Path(out)
     meta = {**(metadata or {}), "ray": {"cluster": ray, "max_retries": max_retries}}
-    gdir = sweep.prepare_sweep(out, todo, radii, resolution, trajectory, meta)
-    pending = sweep.pending_groups(gdir, todo)
+    gdir = zms_sweep.prepare_sweep(out, todo, radii, resolution, trajectory, meta)
+    pending = zms_sweep.pending_groups(gdir, todo)
     parse_address(ray)  # a bad --ray fails before a cluster starts
     timing: dict = {}
     with store.progress_bar(progress) as bar:
@@ -306,10 +305,10 @@ def run_sweep(out: Path, todo: list[sweep.Group], radii, *, ray: str = "local", 
                 timing["cluster_s"] = time.perf_counter() - t0
                 meta["ray"]["resources"] = {k: float(v) for k, v in rt.cluster_resources().items()
                                             if k in ("CPU", "GPU")}
-                sweep.prepare_sweep(out, todo, radii, resolution, trajectory, meta)
+                zms_sweep.prepare_sweep(out, todo, radii, resolution, trajectory, meta)
                 timing |= _scene_chains(rt, gdir, pending, radii, resolution, trajectory, shared_capacity,
                                         bar, task, max_retries)
-    rows = sweep.write_results(out, todo)
+    rows = zms_sweep.write_results(out, todo)
     return {"computed": len(pending), "skipped": len(todo) - len(pending), "rows": rows, **timing}
 
 

@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxzms.cloud import drivers as host
-from jaxzms.cloud import pipeline
+from jaxzms.cloud import drivers, pipeline
 from jaxzms.cloud.capacity import CapacityError
 from jaxzms.cloud.outputs import (
     environment,
@@ -60,12 +59,12 @@ def zms_folder(cloud: np.ndarray, voxel_size: float, radius: float, out: Path, p
     t0 = time.perf_counter()
     if voxel_size > 0:
         try:
-            cloud = host.voxel(cloud, voxel_size)
+            cloud = drivers.voxel(cloud, voxel_size)
         except CapacityError as err:
             raise CapacityError(f"--voxel-size {voxel_size:g}: {err}") from None
     stages["voxel"] = int(len(cloud))
     t1 = time.perf_counter()
-    report = host.zms(cloud, radius)
+    report = drivers.zms(cloud, radius)
     timings.update(voxel_s=t1 - t0, zms_s=time.perf_counter() - t1)
     if demo_index is not None and not 0 <= demo_index < len(cloud):
         raise ValueError(f"--demo-index must be in [0, {len(cloud)}), got {demo_index}")
@@ -286,7 +285,7 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
     """Plan grasps on `cloud` (`planner.plan`: the unknown space of `views` with the planner's
     occlusion, its types, ranker and rerankers), execute them in `sc` and write the trial files
     and grasps.json into `out` (one staged folder); returns the summary."""
-    from jaxzms.tasks import trials as grasp_trials
+    from jaxzms.tasks import trials
 
     t_start = time.perf_counter() if t_start is None else t_start
     capacity("--trials-per-grasp", trials_per_grasp)
@@ -295,10 +294,10 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
     if not len(grasps.score):
         raise ValueError(f"no feasible grasp on {source} (tried {', '.join(info['tried'])}; rejected by "
                          f"the first: {grasps.rejected})")
-    results = grasp_trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
+    results = trials.run_grasp_trials(sc, grasps, trial_config, backend=backend,
                                             trials_per_grasp=trials_per_grasp, seed=seed)
     unknown = info.pop("unknown_points", None)
-    results = results._replace(first_contact_in=grasp_trials.attribute_first_contacts(
+    results = results._replace(first_contact_in=trials.attribute_first_contacts(
         results, grasps.cloud, unknown, voxel=grasp_config.voxel_size or 0.004))
     doc = grasps.to_json(grasp_config)
     extra = {"scene": sc.name, "source": source, "grasp_config": doc["config"],
@@ -307,7 +306,7 @@ def trial_folder(out: Path, sc, cloud, source: str, grasp_config: GraspConfig, t
              "settle": sc.settle.to_json() if sc.settle else None, "seconds": time.perf_counter() - t_start}
     with staged_folder(out) as staging:
         write_json(staging / "grasps.json", doc)
-        paths = grasp_trials.write_trials(staging, results, grasps, extra, config=trial_config, scene=sc)
+        paths = trials.write_trials(staging, results, grasps, extra, config=trial_config, scene=sc)
     return paths["summary"]
 
 
@@ -331,7 +330,7 @@ def voxel_file(cloud: Path, out: Path, voxel_size: float) -> dict:
         why = f"all {len(points):,} rows have NaN or inf coordinates" if len(points) else "it is empty"
         raise ValueError(f"{cloud}: no points to voxelise: {why}")
     try:
-        down, fields = host.voxel_fields(points, voxel_size, fields)
+        down, fields = drivers.voxel_fields(points, voxel_size, fields)
     except CapacityError as err:
         raise CapacityError(f"--voxel-size {voxel_size:g}: {err}") from None
     io.write_cloud(out, down, fields=fields)
@@ -350,16 +349,16 @@ def scan_rows(scenes, cloud, most: int = 8) -> list[dict]:
 
 
 def sweep_folder(out: Path, todo, radii, *, resolution: str, trajectory: str, ray: str | None) -> dict:
-    """`sweep.run_sweep` of the groups, or `distributed.run_sweep` on Ray when `ray` is given."""
+    """`sweep.run_sweep` of the groups, or `ray_cluster.run_sweep` on Ray when `ray` is given."""
     from jaxzms.sweeps import zms_sweep as sw
 
     size = tuple(map(int, resolution.split("x")))
     if ray is None:
         return sw.run_sweep(out, todo, radii, resolution=size, trajectory=trajectory)
-    from jaxzms.sweeps import ray_cluster as distributed
+    from jaxzms.sweeps import ray_cluster
 
-    distributed.driver_on_cpu()
-    return distributed.run_sweep(out, todo, radii, ray=ray, resolution=size, trajectory=trajectory)
+    ray_cluster.driver_on_cpu()
+    return ray_cluster.run_sweep(out, todo, radii, ray=ray, resolution=size, trajectory=trajectory)
 
 
 def scan_source(scene: str, radius: float, layout: str = "drop"):
