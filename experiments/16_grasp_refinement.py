@@ -1,5 +1,5 @@
 """Do grasps refined by gradient hold more often? (issue 28): LoCoMo's top grasps on unseen parts,
-before and after `grasping.refine.refine_grasps` (gradient ascent of the soft-window LoCoMo
+before and after `grasping.rerankers.refine.refine_grasps` (gradient ascent of the soft-window LoCoMo
 score on the sensed cloud), each executed in C MuJoCo on the true mesh.
 
 Each part is dropped from a seeded orientation and settled, scanned with the thesis's six views

@@ -66,3 +66,12 @@ def test_warp_counts_of_impl_jax_data_are_zero():
     m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1 1 0.1' type='box'/>"
                                        "</worldbody></mujoco>")
     np.testing.assert_array_equal(cb.warp_counts(mjx.make_data(m)), [0, 0])
+
+
+def test_the_impl_literals_name_the_implementations():
+    """`WalkImpl` / `VoxelImpl` (the annotations of every `impl=`) list exactly the walks and
+    groupings `walk_backend` / `voxel_backend` take."""
+    import typing
+
+    assert set(typing.get_args(neighbours.WalkImpl)) == set(neighbours.WALK_IMPLS)
+    assert set(typing.get_args(voxel.VoxelImpl)) == set(voxel.VOXEL_IMPLS)

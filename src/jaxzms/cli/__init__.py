@@ -1,7 +1,8 @@
 """The `jaxzms` command line: one subcommand per job (`jaxzms --help` lists them).
 
-Parsing and printing only: every job is a library function (`jaxzms.tasks.jobs`, `sweep`,
-`outcome_sweep`, `viewer`) that the experiments call too. A subcommand's options are the
+Parsing and printing only: every job is a library function (`jaxzms.tasks.jobs`,
+`jaxzms.sweeps.zms_sweep`, `jaxzms.sweeps.outcome`, `jaxzms.viewer`) that the experiments call
+too. A subcommand's options are the
 library's own config dataclasses where it has them (`CloudConfig`, `ZmsConfig`, `GraspConfig`,
 `scene_registry.SceneChoice`): tyro reads their fields, defaults and attribute docstrings, so a
 flag has one default, one help text and one meaning in every command. Errors of the library

@@ -38,6 +38,7 @@ import numpy as np
 
 from jaxzms.kernels import fused_walk, neighbours, warp_sorted_walk
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
+from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.warp_sorted_variants import VARIANTS
 
 
@@ -95,7 +96,7 @@ def xla_value_sums(points, use, radius, cell_capacity: int, values, term, n_out:
     return acc.reshape(n + pad, -1)[:n][inverse_permutation(order)]
 
 
-def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, impl: str = "auto"):
+def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, impl: WalkImpl = "auto"):
     """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
 
     The same grid, cells, cuts and float32 membership test as the forward walks, by the walk
@@ -204,7 +205,7 @@ def _transpose(cell_capacity: int, second: bool, impl: str, res, cts):
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4, 5))
-def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, impl: str = "auto"):
+def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, impl: WalkImpl = "auto"):
     """`neighbours.ball_walk`, differentiable (forward and reverse mode) in `points`.
 
     Args:

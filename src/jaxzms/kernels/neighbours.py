@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import os
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
@@ -140,6 +141,11 @@ def ball_sums(
     return acc, cnt, truncated
 
 
+WalkImpl = Literal["auto", "xla", "blocked", "fused", "warp", "warp_sorted", "warp_sorted_hashed",
+                   "warp_sorted_dense", "warp_sorted_split", "warp_sorted_lean", "warp_sorted_ilp",
+                   "warp_sorted2"]
+"""The `impl=` of the ball walk and of every kernel above it (`WALK_IMPLS`' names)."""
+
 WALK_IMPLS = ("auto", "xla", "blocked", "fused", "warp", *VARIANTS)
 """The ball walks, chosen by the `impl=` argument of `ball_walk` and the kernels above it:
 `xla` (`ball_sums`, per query), `blocked` (the cell-blocked walk of `jaxzms.kernels.fused_walk`
@@ -167,7 +173,7 @@ measured walk on a GPU but for a sparse cloud with small balls (BENCHMARKS.md, H
 the fused Pallas and old Warp walks `auto` took before stay selectable."""
 
 
-def walk_backend(num_points: int = 0, impl: str = "auto") -> str:
+def walk_backend(num_points: int = 0, impl: WalkImpl = "auto") -> str:
     """`xla`, `blocked`, `fused`, `warp` or `warp_sorted`: the ball walk that
     `ball_walk(impl=impl)` runs here for a cloud of `num_points` rows (an explicit `impl` wins;
     under `auto`, `WALK_ENV` if set). `auto` means on GPU `GPU_WALK` where warp-lang imports,
@@ -203,7 +209,7 @@ def pallas_triton_available() -> bool:
 
 
 def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False,
-              impl: str = "auto"):
+              impl: WalkImpl = "auto"):
     """`ball_sums` of every point over its own closed ball, back in input order.
 
     On GPU this runs as one Warp kernel (`jaxzms.kernels.warp_walk`, where warp-lang is
@@ -246,5 +252,6 @@ def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int,
 
 __all__ = [
     "CPU_BLOCKED_MAX_POINTS", "SCAN_BLOCK", "WALK_ENV", "ball_sums", "ball_walk", "default_chunk",
-    "GPU_WALK", "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan", "xla_ball_walk"
+    "GPU_WALK", "WalkImpl", "pallas_triton_available", "walk_backend", "walk_chunk", "walk_plan",
+    "xla_ball_walk"
 ]

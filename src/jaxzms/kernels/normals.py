@@ -16,6 +16,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import is_exact
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
 
@@ -155,7 +156,7 @@ def _sym3_eig_smallest_jvp(primals, tangents):
 
 
 def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
-                     max_nn: int | None = None, impl: str = "auto") -> Normals:
+                     max_nn: int | None = None, impl: WalkImpl = "auto") -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
 
     Args:
@@ -178,7 +179,7 @@ def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, vie
 
 
 def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
-                  impl: str = "auto"):
+                  impl: WalkImpl = "auto"):
     """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.
 
     Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals

@@ -121,7 +121,7 @@ def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_
     the gradient with respect to the pose is zero almost everywhere. With `softness` > 0 the
     windows are soft (`soft_window`): each point weighs how far inside the pad's window it
     lies, so the score moves smoothly with the pose, and its gradient with respect to
-    `centre` and `rotation` says where the contacts get better (`grasping.refine`).
+    `centre` and `rotation` says where the contacts get better (`grasping.rerankers.refine`).
 
     Args:
       points: (N, 3) cloud, metres; shift: (N, 3) its ZMS; valid: (N,) bool.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -92,6 +92,9 @@ def voxel_indices(points: jax.Array, voxel_size) -> tuple[jax.Array, jax.Array]:
     return scaled.astype(jnp.int32), fits
 
 
+VoxelImpl = Literal["auto", "xla", "warp"]
+"""The `impl=` of the voxel grid (`VOXEL_IMPLS`)."""
+
 VOXEL_IMPLS = ("auto", "xla", "warp")
 """The voxel grid's groupings, chosen by `voxel_down_sample(impl=)`: `xla` (`xla_voxel_groups`),
 `warp` (`jaxzms.kernels.warp_voxel`: GPU, or Warp's CPU backend) or `auto` (xla). The Warp
@@ -104,7 +107,7 @@ VOXEL_ENV = "JAXZMS_VOXEL"
 for benchmarks; an explicit `impl=` wins over it. Read when the kernel is traced."""
 
 
-def voxel_backend(impl: str = "auto") -> str:
+def voxel_backend(impl: VoxelImpl = "auto") -> str:
     """`xla` or `warp`: the grouping that `voxel_down_sample(impl=impl)` runs here (an explicit
     `impl` wins; under `auto`, `VOXEL_ENV` if set)."""
     choice = impl.lower()
@@ -157,7 +160,7 @@ def voxel_features(features, index, counts, m: int) -> jax.Array:
 
 
 def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
-                      features=None, impl: str = "auto") -> VoxelGrid:
+                      features=None, impl: VoxelImpl = "auto") -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
     PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is
@@ -225,6 +228,6 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
 
 
 __all__ = [
-    "VOXEL_ENV", "VoxelGrid", "crop_box", "voxel_backend", "voxel_down_sample", "voxel_features",
+    "VOXEL_ENV", "VoxelGrid", "VoxelImpl", "crop_box", "voxel_backend", "voxel_down_sample", "voxel_features",
     "voxel_indices", "xla_voxel_groups"
 ]

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
 
@@ -65,7 +66,7 @@ def nan_where(invalid, *arrays):
 
 
 def zero_moment_shift(
-    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None, impl: str = "auto"
+    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None, impl: WalkImpl = "auto"
 ) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 

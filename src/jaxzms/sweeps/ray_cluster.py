@@ -37,6 +37,7 @@ import warnings
 from collections.abc import Callable, Hashable
 from pathlib import Path
 
+from jaxzms.common.compile import enable_compile_cache
 from jaxzms.sweeps import store, zms_sweep
 
 MAX_RETRIES = 3
@@ -208,11 +209,8 @@ def compute_group(group: zms_sweep.Group, radii, resolution, trajectory: str, ma
       cache: the driver's persistent compilation cache (folder, min compile seconds), used too
         unless this process has its own: a restarted worker loads what others compiled.
     """
-    import jax
-
-    if cache is not None and not jax.config.jax_compilation_cache_dir:
-        jax.config.update("jax_compilation_cache_dir", cache[0])
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", cache[1])
+    if cache is not None:  # the one path that turns the cache on; a folder this process set wins
+        enable_compile_cache(cache[0], min_compile_time_s=cache[1])
     scene = (group.scene, group.seed)
     key = (scene, tuple(resolution), trajectory)
     if key not in _VIEWS:

@@ -349,7 +349,7 @@ def scan_rows(scenes, cloud, most: int = 8) -> list[dict]:
 
 
 def sweep_folder(out: Path, todo, radii, *, resolution: str, trajectory: str, ray: str | None) -> dict:
-    """`sweep.run_sweep` of the groups, or `ray_cluster.run_sweep` on Ray when `ray` is given."""
+    """`zms_sweep.run_sweep` of the groups, or `ray_cluster.run_sweep` on Ray when `ray` is given."""
     from jaxzms.sweeps import zms_sweep as sw
 
     size = tuple(map(int, resolution.split("x")))

@@ -175,7 +175,7 @@ class ViewerApp:
         cvalid = np.arange(m) < len(cloud)
         cap = cell_capacity_for(cpad, radius, valid=cvalid)  # >= fullest cell: exact
         z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, cell_capacity=cap))
-        while int(reduce_flags(z.flags)) & Overflow.CELL_CUT:  # as host.zms: never a cut ball
+        while int(reduce_flags(z.flags)) & Overflow.CELL_CUT:  # as drivers.zms: never a cut ball
             cap *= 2
             z = jax.device_get(zms_fn(cpad, np.float32(radius), valid=cvalid, cell_capacity=cap))
         return cloud, z.shift[: len(cloud)], z.count[: len(cloud)], time.perf_counter() - t0
