@@ -5,7 +5,7 @@ fresh entropy on each run (so every run tries new clouds), or from the integer i
 environment variable JAXZMS_TEST_SEED when that is set. A failing test's report carries a
 section "rng seed: N (rerun with JAXZMS_TEST_SEED=N)", which reproduces its data exactly:
 
-    JAXZMS_TEST_SEED=N .venv/bin/python -m pytest 'tests/test_zms.py::the_test[param]'
+    JAXZMS_TEST_SEED=N .venv/bin/python -m pytest 'tests/kernels/test_zms.py::the_test[param]'
 
 Tests that need seed integers (for a library function's `seed=`) draw them from `rng`
 (`int(rng.integers(2**31))`), so they replay from the same seed. Hypothesis tests keep

@@ -1,4 +1,4 @@
-"""The golden outputs of tests/test_planner.py, made by the code before the planner (commit ae4509b).
+"""The golden outputs of tests/grasping/test_planner.py, made by the code before the planner (commit ae4509b).
 
 Usage (from a checkout of ae4509b, with jaxzms importable from it):
   git worktree add /tmp/base ae4509b && cd /tmp/base

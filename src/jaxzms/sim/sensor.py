@@ -205,7 +205,7 @@ def stereo_shadow(depth, fx: float, offset: float) -> tuple[jax.Array, jax.Array
     Surfaces are sampled at pixel centres only (and taken as solid behind what the image sees):
     the shadow's edge may fall up to a pixel short, and surfaces turning away from the second
     imager between two samples are missed. Against C MuJoCo rays cast from the right imager
-    (tests/test_sim.py, a clutter scene at 424 x 240) it found 86-89 % of the truly hidden pixels
+    (tests/sim/test_sim.py, a clutter scene at 424 x 240) it found 86-89 % of the truly hidden pixels
     of the views with most shadow and almost no false ones.
 
     Args:

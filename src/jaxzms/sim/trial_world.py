@@ -34,7 +34,7 @@ class TrialConfig:
         float32 pyramidal cone went NaN while squeezing with pad friction <= 0.01, and both
         cones hold the seed objects in C MuJoCo. (A colleague saw a 0.05 kg finger sink through
         a cylinder with elliptic cones at impratio 10; 0.15 kg fingers, pad solref 0.004 and
-        impratio 1 hold: tests/test_execution.py checks the pad force and the opening.)
+        impratio 1 hold: tests/sim/test_execution.py checks the pad force and the opening.)
       impratio: ratio of frictional to normal constraint impedance (1: MuJoCo's default; higher
         values made light fingers sink into objects).
       solver_iterations, ls_iterations: constraint solver (Newton) iteration caps.

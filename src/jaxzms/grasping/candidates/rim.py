@@ -4,7 +4,7 @@ leaf misses. Clearing tries it where the default type finds no feasible grasp.
 
 On a wall (a bowl's, a cup's) the pair is the wall's inner and outer faces, whose normals point
 away from each other along the closing line: the grasp closes across the wall with one finger
-inside the bowl and one outside (tests/test_rim.py: on the library bowl upright, the best rim
+inside the bowl and one outside (tests/grasping/test_rim.py: on the library bowl upright, the best rim
 grasp sits on the rim, 5 mm wide, fingers 36 mm and 118 mm from the axis, and holds in C MuJoCo;
 the default leaf's antipodal type finds no feasible pair there). It needs both faces sensed;
 a bowl upside down offers neither finger a way in, and gets none."""

@@ -15,7 +15,7 @@ from jaxzms.grasping import GraspConfig, rank_grasps, registry
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, chain, plan
 from jaxzms.grasping.protocol import Reranker, take
 
-GOLDEN = Path(__file__).parent / "data" / "golden_ae4509b.json"
+GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_ae4509b.json"
 """Outputs of the code before the planner (commit ae4509b; `tests/data/make_golden_ae4509b.py`
 made them there): `rank_grasps` of every type and ranker, `grasp_trials.plan_grasps` (locomo,
 random, verified), a trial and a trial-sweep row on the soda can, pinch and edge on the gear, and

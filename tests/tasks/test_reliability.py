@@ -35,7 +35,7 @@ from tolerances import ZMS_ORACLE_ATOL
 KILL_WAIT_S = 120
 """Longest wait for a killed writer to reach its pause (imports on a busy 2-core machine)."""
 
-ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(Path(__file__).parent)}
+ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
 
 
 def _report(points: np.ndarray, radius: float = 0.01) -> ZmsReport:

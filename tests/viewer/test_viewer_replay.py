@@ -30,7 +30,7 @@ DOWN_X = np.column_stack([[1, 0, 0], [0, -1, 0], [0, 0, -1]]).astype(float)
 FAST = tr.TrialConfig(
     settle_time=0.1, approach_speed=0.4, squeeze_time=0.15, lift_speed=0.4, lift_hold=0.1,
     shake_amplitude=0.03, final_hold=0.1, physics=dataclasses.replace(gm.GripperPhysics(), close_speed=0.3))
-"""tests/test_execution.py's fast protocol (2.4 s)."""
+"""tests/sim/test_execution.py's fast protocol (2.4 s)."""
 
 
 def _free_port() -> int:
