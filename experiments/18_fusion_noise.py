@@ -42,14 +42,18 @@ from jaxzms.sim import scene_registry  # noqa: E402
 from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CONDITIONS = ("ideal", "ideal+tsdf", "noise0.08", "noise0.08+tsdf", "d435", "d435+tsdf")
+CONDITIONS = tuple(f"{sensor}{fusion}" for sensor in ("ideal", "noise0.08", "d435")
+                   for fusion in ("", "+tsdf", "+tsdf+bench"))
 TOP_K = 5
 
 
 def condition(label: str, tsdf: pipeline.TsdfConfig) -> tuple[SensorConfig, pipeline.CloudConfig]:
-    """(sensor, cloud config) of a condition label."""
+    """(sensor, cloud config) of a condition label: SENSOR, SENSOR+tsdf (the views' reported
+    poses as they are: `bench_align` off, the first run's fusion) or SENSOR+tsdf+bench (each
+    view registered to the bench first)."""
     sensor_name, _, fusion = label.partition("+")
-    config = pipeline.CloudConfig(fusion="tsdf" if fusion == "tsdf" else "none", tsdf=tsdf)
+    tsdf = dataclasses.replace(tsdf, bench_align=fusion == "tsdf+bench")
+    config = pipeline.CloudConfig(fusion="none" if not fusion else "tsdf", tsdf=tsdf)
     if sensor_name == "noise0.08":
         return SensorConfig.ideal(), dataclasses.replace(config, noise_px=0.08)
     return (SensorConfig.d435() if sensor_name == "d435" else SensorConfig.ideal()), config

@@ -24,6 +24,7 @@ import tyro
 
 from jaxzms.cloud.capacity import Capacities, RunOutcome, run_growing
 from jaxzms.common.compile import compiled_once, next_pow2
+from jaxzms.kernels.bench import DEFAULT_BANDS, align_to_bench
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.checks import at_least, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
@@ -51,6 +52,10 @@ class TsdfConfig:
       min_weight: a voxel needs more accumulated weight than this to carry the surface
         (constant weights: 1.5 = two views saw it; erases one view's flying pixels).
       max_points: capacity of the fused surface's points (overflow is reported).
+      bench_align: before fusing, correct each view's pose by the bench it saw (the bench top
+        is z = 0 in base_link: `kernels.bench.align_to_bench`): its tilt and height, not its
+        x, y or yaw (a plane cannot show those). Off: the reported poses as they are.
+      bench_bands: the bench fit's narrowing bands, metres (`kernels.bench.DEFAULT_BANDS`).
     """
 
     voxel: Annotated[float, tyro.conf.arg(name="tsdf-voxel")] = 0.0015
@@ -62,12 +67,16 @@ class TsdfConfig:
     weighting: Annotated[Weighting, tyro.conf.arg(name="tsdf-weighting")] = "constant"
     min_weight: Annotated[float, tyro.conf.arg(name="tsdf-min-weight")] = 0.0
     max_points: Annotated[int, tyro.conf.arg(name="tsdf-max-points")] = 1 << 18
+    bench_align: Annotated[bool, tyro.conf.arg(name="tsdf-bench-align")] = True
+    bench_bands: Annotated[tuple[float, ...], tyro.conf.arg(name="tsdf-bench-bands")] = DEFAULT_BANDS
 
     def __post_init__(self):
         positive("tsdf voxel", self.voxel)
         positive("tsdf trunc", self.trunc)
         at_least("tsdf min_weight", self.min_weight)
         positive("tsdf max_points", self.max_points)
+        if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
+            raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
 
     def grid(self):
         """The `kernels.occupancy.Grid` over the box."""
@@ -210,12 +219,16 @@ def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudC
 def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_points: int,
                 cell_capacity: int) -> ScanCloud:
     """`views_to_cloud` with fusion "tsdf": the views fused (`kernels.tsdf.integrate` over
-    `config.tsdf`'s box), the zero crossing taken as one view's points, then the crops, voxel
+    `config.tsdf`'s box; with `bench_align` each view's pose first registered to the bench,
+    `kernels.bench`), the zero crossing taken as one view's points, then the crops, voxel
     grids and ZMS of `assemble_views`. Row 0 of `view_counts` holds each view's depth returns,
     rows 1-3 the fused surface's counts in view 1's column (zeros in the others); the surface's
     overflow sets VOXELS_FULL."""
     t = config.tsdf
     grid = t.grid()
+    if t.bench_align:
+        poses, _ = align_to_bench(depth, poses, config.intrinsics, depth_min=config.depth_min,
+                                  depth_max=config.depth_max, bands=t.bench_bands)
     volume = integrate(depth, poses, config.intrinsics, grid, trunc=t.trunc, depth_min=config.depth_min,
                        depth_max=config.depth_max, weighting=t.weighting)
     surface = extract_surface(volume, grid, max_points=t.max_points, min_weight=t.min_weight,
