@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxzms.kernels import bench
-from test_tsdf import K_SPHERE, sphere_views
+from test_tsdf import CENTRE, K_SPHERE, RADIUS, sphere_views
 
 FIT_SLOPE_TOL = 2e-4
 """Slope of a 0.3 x 0.3 m plane fitted to ~2e4 points with 0.5 mm noise: standard error
@@ -104,17 +104,22 @@ def test_ideal_views_keep_their_poses(rng):
     np.testing.assert_allclose(np.asarray(fixed), poses.astype(np.float32), atol=IDEAL_POSE_ATOL)
 
 
-def test_tilted_lifted_views_are_registered_back(rng):
-    depth, poses = sphere_views(rng)  # rendered from the true poses
+def tilt_and_lift(rng, poses, lift=(-0.003, 0.003)):
+    """Each pose tilted about its centre by 0.1-0.6 deg (a horizontal axis) and lifted."""
     reported = []
-    for pose in poses:  # each view tilted about its centre by up to 0.6 deg, lifted up to 3 mm
+    for pose in poses:
         axis = np.append(rng.normal(size=2), 0.0)
         rot = axis_angle(axis, np.radians(rng.uniform(0.1, 0.6)))
         err = np.eye(4)
         err[:3, :3] = rot
-        err[:3, 3] = pose[:3, 3] - rot @ pose[:3, 3] + [0, 0, rng.uniform(-0.003, 0.003)]
+        err[:3, 3] = pose[:3, 3] - rot @ pose[:3, 3] + [0, 0, rng.uniform(*lift)]
         reported.append(err @ pose)
-    reported = np.stack(reported)
+    return np.stack(reported)
+
+
+def test_tilted_lifted_views_are_registered_back(rng):
+    depth, poses = sphere_views(rng)  # rendered from the true poses
+    reported = tilt_and_lift(rng, poses)
     align = jax.jit(lambda d, p: bench.align_to_bench(d, p, K_SPHERE, min_points=200))
     fixed, planes = align(depth, reported)
     fixed = np.asarray(fixed, np.float64)
@@ -134,3 +139,29 @@ def test_a_view_without_bench_keeps_its_pose(rng):
     fixed, planes = bench.align_to_bench(depth, poses, K_SPHERE, min_points=200)
     assert bool(planes.ok[0]) and not bool(planes.ok[1])
     np.testing.assert_array_equal(np.asarray(fixed[1]), poses[1].astype(np.float32))
+
+
+def test_fused_cloud_loses_the_lifted_bench_with_bench_align(rng):
+    """`TsdfConfig.bench_align` on the scan pipeline: views lifted 2-4 mm leave the fused bench
+    above the 2 mm z crop (hundreds of points under the sphere's bottom at z = 2 cm); registered
+    to the bench first, none are left and the sphere is back on its radius."""
+    from jaxzms.cloud import pipeline
+
+    depth, poses = sphere_views(rng)
+    reported = tilt_and_lift(rng, poses, lift=(0.002, 0.004))
+    box = dict(voxel=0.002, trunc=0.006, box_lower=tuple(CENTRE - [0.045, 0.045, 0.06]),
+               box_upper=tuple(CENTRE + 0.045), max_points=1 << 15)
+    low, rms = {}, {}
+    for align in (False, True):
+        config = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf",
+                                      tsdf=pipeline.TsdfConfig(**box, bench_align=align))
+        res, _ = pipeline.run_scan_clouds(depth[None], reported[None], 0.001, 0.004, config)
+        p = res.points[0][: int(res.count[0])]
+        low[align] = int((p[:, 2] < 0.01).sum())
+        sphere = p[p[:, 2] >= 0.01]
+        rms[align] = np.sqrt(np.mean((np.linalg.norm(sphere - CENTRE, axis=1) - RADIUS) ** 2))
+    assert low[False] > 100 and low[True] == 0, low
+    assert rms[True] < 0.5 * 0.002 and rms[True] < rms[False], rms  # within a quarter voxel
+    assert pipeline.TsdfConfig().bench_align and pipeline.CloudConfig().fusion == "none"
+    with pytest.raises(ValueError, match="bench_bands"):
+        pipeline.TsdfConfig(bench_bands=(0.01, 0.0))
