@@ -8,7 +8,9 @@ sensor, built into a cloud (fusion "none": each view deprojected; "tsdf": the vi
 ("trial")`: antipodal, its fine retry, pinch; occlusion from the views as the sensor reported
 them; verified rerank) and its top-k executed on the true mesh in C MuJoCo (one nominal trial
 each). Conditions: ideal, noise_px = 0.08 (the old Gaussian disparity noise) and d435
-(`SensorConfig.d435()`), each with fusion none and tsdf.
+(`SensorConfig.d435()`), each with fusion none, tsdf under the reported poses (+tsdf:
+`TsdfConfig.bench_align` off) and tsdf with each view registered to the bench first
+(+tsdf+bench, `kernels.bench`).
 
 Per part results go to OUT/NAME.json (rerunning skips them); the table to
 experiments/results/fusion_noise.md (--table). Tune on `scenes/unseen/tune`, report on `test`.
