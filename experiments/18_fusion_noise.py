@@ -8,7 +8,9 @@ sensor, built into a cloud (fusion "none": each view deprojected; "tsdf": the vi
 ("trial")`: antipodal, its fine retry, pinch; occlusion from the views as the sensor reported
 them; verified rerank) and its top-k executed on the true mesh in C MuJoCo (one nominal trial
 each). Conditions: ideal, noise_px = 0.08 (the old Gaussian disparity noise) and d435
-(`SensorConfig.d435()`), each with fusion none and tsdf.
+(`SensorConfig.d435()`), each with fusion none, tsdf under the reported poses (+tsdf:
+`TsdfConfig.bench_align` off) and tsdf with each view registered to the bench first
+(+tsdf+bench, `kernels.bench`).
 
 Per part results go to OUT/NAME.json (rerunning skips them); the table to
 experiments/results/fusion_noise.md (--table). Tune on `scenes/unseen/tune`, report on `test`.
@@ -44,14 +46,18 @@ from jaxzms.sim import scan as sim_scan  # noqa: E402
 from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CONDITIONS = ("ideal", "ideal+tsdf", "noise0.08", "noise0.08+tsdf", "d435", "d435+tsdf")
+CONDITIONS = tuple(f"{sensor}{fusion}" for sensor in ("ideal", "noise0.08", "d435")
+                   for fusion in ("", "+tsdf", "+tsdf+bench"))
 TOP_K = 5
 
 
 def condition(label: str, tsdf: pipeline.TsdfConfig) -> tuple[SensorConfig, pipeline.CloudConfig]:
-    """(sensor, cloud config) of a condition label."""
+    """(sensor, cloud config) of a condition label: SENSOR, SENSOR+tsdf (the views' reported
+    poses as they are: `bench_align` off, the first run's fusion) or SENSOR+tsdf+bench (each
+    view registered to the bench first)."""
     sensor_name, _, fusion = label.partition("+")
-    config = pipeline.CloudConfig(fusion="tsdf" if fusion == "tsdf" else "none", tsdf=tsdf)
+    tsdf = dataclasses.replace(tsdf, bench_align=fusion == "tsdf+bench")
+    config = pipeline.CloudConfig(fusion="none" if not fusion else "tsdf", tsdf=tsdf)
     if sensor_name == "noise0.08":
         return SensorConfig.ideal(), dataclasses.replace(config, noise_px=0.08)
     return (SensorConfig.d435() if sensor_name == "d435" else SensorConfig.ideal()), config
