@@ -7,9 +7,9 @@ whose poses were tilted and lifted get them back."""
 import jax
 import numpy as np
 import pytest
+from test_tsdf import CENTRE, K_SPHERE, RADIUS, sphere_views
 
 from jaxzms.kernels import bench
-from test_tsdf import CENTRE, K_SPHERE, RADIUS, sphere_views
 
 FIT_SLOPE_TOL = 2e-4
 """Slope of a 0.3 x 0.3 m plane fitted to ~2e4 points with 0.5 mm noise: standard error
