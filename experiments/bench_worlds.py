@@ -34,8 +34,7 @@ from jaxzms import Intrinsics  # noqa: E402
 from jaxzms.cloud import pipeline
 from jaxzms.cloud.outputs import environment  # noqa: E402
 from jaxzms.sim import pool as sim_pool  # noqa: E402
-from jaxzms.sim import render, settle_mjx, worlds
-from jaxzms.sim import scan_poses as trajectory
+from jaxzms.sim import render, scan_poses, settle_mjx, worlds
 
 
 def table(caption: str, cols: list[str], rows: list[dict]) -> str:
@@ -91,7 +90,7 @@ def run(args) -> tuple[list[dict], dict]:
     cfg = pipeline.CloudConfig(intrinsics=k)
     config = worlds.SettleConfig()
     scenes, settle_s, settle_backend = settle(args, config)
-    arm = trajectory.THESIS_VIEWS
+    arm = scan_poses.THESIS_VIEWS
     t0 = time.perf_counter()
     pool = sim_pool.pool_model(scenes)
     rows = sim_pool.pool_rows(pool, scenes, arm)

@@ -162,6 +162,6 @@ def test_fused_cloud_loses_the_lifted_bench_with_bench_align(rng):
         rms[align] = np.sqrt(np.mean((np.linalg.norm(sphere - CENTRE, axis=1) - RADIUS) ** 2))
     assert low[False] > 100 and low[True] == 0, low
     assert rms[True] < 0.5 * 0.002 and rms[True] < rms[False], rms  # within a quarter voxel
-    assert pipeline.TsdfConfig().bench_align and pipeline.CloudConfig().fusion == "none"
+    assert pipeline.TsdfConfig().bench_align and not pipeline.CloudConfig().fuses  # exact depth: no fusion
     with pytest.raises(ValueError, match="bench_bands"):
         pipeline.TsdfConfig(bench_bands=(0.01, 0.0))

@@ -214,6 +214,9 @@ def test_scan_pipeline_fuses_noisy_views_into_a_thinner_surface(rng):
             assert res.view_counts[0].shape == (4, len(poses)) and res.view_counts[0][1:, 1:].sum() == 0
             assert config.fusion_json()["kind"] == "tsdf" and config.fusion_json()["trunc"] == 0.006
     assert errors["tsdf"] < 0.5 * errors["none"], errors
-    assert pipeline.CloudConfig().fusion == "none"  # the default scan is the thesis's construction
+    # The default ("auto") is the thesis's construction on exact depth and fuses noisy depth.
+    assert not pipeline.CloudConfig().fuses and pipeline.CloudConfig(noise_px=0.08).fuses
+    assert pipeline.CloudConfig().with_noisy_depth(True).fuses
+    assert not pipeline.CloudConfig(fusion="none").with_noisy_depth(True).fuses
     with pytest.raises(ValueError, match="fusion"):
         pipeline.CloudConfig(fusion="mesh")

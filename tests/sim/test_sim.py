@@ -10,8 +10,7 @@ from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
 from jaxzms.cloud import pipeline
-from jaxzms.sim import meshes, render, scan, scene
-from jaxzms.sim import scan_poses as trajectory
+from jaxzms.sim import meshes, render, scan, scan_poses, scene
 from oracles import ur5_dh_fk
 from tolerances import (
     BENCH_SIDE_BAND_M,
@@ -51,10 +50,10 @@ def test_kinematics_match_ur5_dh(rng, can_scene):
 
 
 def test_camera_mount_and_optical_axes(can_scene):
-    poses = render.camera_poses(can_scene.model(), trajectory.HOME[None])
+    poses = render.camera_poses(can_scene.model(), scan_poses.HOME[None])
     m = can_scene.model()
     d = mujoco.MjData(m)
-    d.qpos[:] = trajectory.HOME
+    d.qpos[:] = scan_poses.HOME
     mujoco.mj_kinematics(m, d)
     tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool0")
     r_tool = d.site_xmat[tool].reshape(3, 3)
@@ -83,7 +82,7 @@ def _assert_same_surface(ours, ref, incidence, both, k):
 def test_mjx_ray_depth_matches_c_mujoco(rng, can_scene):
     m = can_scene.model()
     k = Intrinsics(50.0, 50.0, 31.5, 23.5, 64, 48)
-    views = trajectory.THESIS_VIEWS[[0, 3]] + rng.normal(0, 0.02, (2, 6))
+    views = scan_poses.THESIS_VIEWS[[0, 3]] + rng.normal(0, 0.02, (2, 6))
     ours = np.asarray(jax.jit(jax.vmap(render.mjx_depth_fn(m, k)))(views))
     ref, incidence = render.depth_mujoco(m, views, k, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998  # silhouette pixels may round either way
@@ -94,8 +93,8 @@ def test_mjx_ray_depth_matches_c_mujoco(rng, can_scene):
 def test_depth_is_z_depth_on_the_bench(can_scene):
     m = can_scene.model()
     k = Intrinsics.d435(424, 240)
-    depth, geom = render.depth_mujoco(m, trajectory.THESIS_VIEWS, k, with_geom=True)
-    poses = render.camera_poses(m, trajectory.THESIS_VIEWS)
+    depth, geom = render.depth_mujoco(m, scan_poses.THESIS_VIEWS, k, with_geom=True)
+    poses = render.camera_poses(m, scan_poses.THESIS_VIEWS)
     bench = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "bench")
     import jaxzms
     pts, valid = jaxzms.deproject_depth(depth, k)
@@ -216,7 +215,7 @@ def test_batched_worlds_equal_single_runs_and_noise_is_seeded():
 def test_look_at_views_aim_at_the_target(can_scene):
     m = can_scene.model()
     target = np.array([0.4, 0.0, 0.05])
-    q = trajectory.look_at_views(m, target)
+    q = scan_poses.look_at_views(m, target)
     poses = render.camera_poses(m, q)
     to_target = target - poses[:, :3, 3]
     dist = np.linalg.norm(to_target, axis=1)
@@ -251,7 +250,7 @@ def test_scan_cli_multi_world_outputs(tmp_path):
                     reason="warp-lang not installed (pip install 'jaxzms[warp]')")
 def test_warp_renderer_matches_c_mujoco(rng, can_scene):
     cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(424, 240))
-    q = trajectory.THESIS_VIEWS + rng.normal(0, 0.02, (6, 6))
+    q = scan_poses.THESIS_VIEWS + rng.normal(0, 0.02, (6, 6))
     ours = render.depth_warp(can_scene.model(), q, cfg.intrinsics)
     ref, incidence = render.depth_mujoco(can_scene.model(), q, cfg.intrinsics, with_incidence=True)
     assert ((ours > 0) == (ref > 0)).mean() > 0.998
@@ -278,7 +277,7 @@ def test_stereo_shadow_agrees_with_rays_cast_from_the_right_imager():
     m, d = sc.model(), mujoco.MjData(sc.model())
     k = Intrinsics.d435(424, 240)
     ours_total = truth_total = 0
-    for q in trajectory.THESIS_VIEWS[[0, 5]]:
+    for q in scan_poses.THESIS_VIEWS[[0, 5]]:
         depth = render.depth_mujoco(m, q[None], k)[0]
         pose = render.camera_poses(m, q[None])[0]
         d.qpos[:] = q

@@ -13,9 +13,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from jaxzms import Intrinsics, cli, io
-from jaxzms.sim import drops, layouts, meshes, render, scene, settle_mjx, trial_world, worlds
+from jaxzms.sim import drops, layouts, meshes, render, scan_poses, scene, settle_mjx, trial_world, worlds
 from jaxzms.sim import pool as sim_pool
-from jaxzms.sim import scan_poses as trajectory
 from jaxzms.sim.scene_registry import scene_of_scan
 from tolerances import (
     FLOAT64_ATOL,
@@ -160,7 +159,7 @@ def test_depth_of_world_k_in_the_pool_equals_its_own_model(rng):
               scene.single("mug"), scene.Scene("empty", ())]
     pool = sim_pool.pool_model(scenes)
     assert len(pool.slots) > max(len(s.objects) for s in scenes)  # every world parks some copies
-    arm = trajectory.THESIS_VIEWS[[0, 2, 4]] + rng.normal(0, 0.02, (3, 6))
+    arm = scan_poses.THESIS_VIEWS[[0, 2, 4]] + rng.normal(0, 0.02, (3, 6))
     depth = sim_pool.render_pool(pool, scenes, arm, SMALL)
     for w, sc in enumerate(scenes):
         ref, geom = render.depth_mujoco(sc.model(), arm, SMALL, with_geom=True)
@@ -178,7 +177,7 @@ def test_one_warp_call_renders_every_world_of_the_pool(rng):
     scenes = [worlds.drop_clutter(3, _seed(rng)), scene.clutter(4, _seed(rng))]
     pool = sim_pool.pool_model(scenes)
     k = Intrinsics.d435(424, 240)
-    arm = trajectory.THESIS_VIEWS[:2]
+    arm = scan_poses.THESIS_VIEWS[:2]
     ours = sim_pool.render_pool(pool, scenes, arm, k, renderer="warp")
     for w, sc in enumerate(scenes):
         ref = render.depth_mujoco(sc.model(), arm, k)

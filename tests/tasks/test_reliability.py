@@ -536,8 +536,7 @@ def test_binary_compressed_pcd_reads_by_liblzf_and_as_the_fallback_does(rng, tmp
 
 def test_an_object_path_with_quotes_builds_a_scene(tmp_path):
     """`--object` path containing `"` (and < & >): the MJCF escapes it; the object is seen."""
-    from jaxzms.sim import meshes, render
-    from jaxzms.sim import scan_poses as trajectory
+    from jaxzms.sim import meshes, render, scan_poses
     from jaxzms.sim import scene as scn
 
     folder = tmp_path / 'odd "dir" <&>'
@@ -545,7 +544,7 @@ def test_an_object_path_with_quotes_builds_a_scene(tmp_path):
     path = meshes.write_obj(folder / 'my "can" <1>.obj', meshes.OBJECTS["soda_can"]())
     scene = scn.single(path.stem, mesh_file=scn.user_object(path))
     model = scene.model()
-    _, geom = render.depth_mujoco(model, trajectory.THESIS_VIEWS[:1], jaxzms.Intrinsics.d435(424, 240),
+    _, geom = render.depth_mujoco(model, scan_poses.THESIS_VIEWS[:1], jaxzms.Intrinsics.d435(424, 240),
                                   with_geom=True)
     assert (np.isin(geom, np.flatnonzero(model.geom_group == 2))).sum() > 500
     scene.save(folder / "saved.xml")

@@ -82,7 +82,7 @@ def trial(
     backend: Backend = "mujoco",
     plan: PlannerConfig = PlannerConfig.for_command("trial"),
     sensor: SensorName = "ideal",
-    fusion: Literal["none", "tsdf"] = "none",
+    fusion: Literal["auto", "none", "tsdf"] = "auto",
     out: Path = Path("out/trial"),
 ) -> None:
     """Execute the best LoCoMo grasps in MuJoCo on the scanned objects: each holds or fails.
@@ -117,7 +117,8 @@ def trial(
         (`--rerank` with nothing after it: LoCoMo's order; `--ranker random`: the baseline).
         --no-occlusion keeps candidates that sweep space no view saw free (SCAN_DIR has no views).
       sensor: the depth sensor model of the scan made here (`jaxzms.sim.sensor`, seeded by --seed).
-      fusion: that scan's cloud from each view, or from the views' TSDF (`CloudConfig.fusion`).
+      fusion: that scan's cloud from each view, or from the views' TSDF (`CloudConfig.fusion`;
+        auto: the TSDF for a noisy sensor, each view for the ideal one).
       out: output folder.
     """
     from jaxzms.sim.execution import TrialConfig

@@ -107,9 +107,12 @@ class CloudConfig:
         to the depth before this pipeline; the scan refuses both noises at once.
       baseline: stereo baseline, metres (D435: 50 mm).
       fusion: what a noisy sensor's views go through before the crops and voxel grids:
-        "none" (each view deprojected, the thesis's construction) or "tsdf" (the views fused
+        "none" (each view deprojected, the thesis's construction), "tsdf" (the views fused
         into a truncated signed distance volume, `tsdf`, and its zero crossing taken as the
-        one cloud; the per-view counts then hold the fused surface in view 1's column).
+        one cloud; the per-view counts then hold the fused surface in view 1's column), or
+        "auto" (the default: "tsdf" where the depth is known to be noisy, `noise_px` > 0 or a
+        simulated sensor other than the ideal one (`sim.scan` resolves that), else "none": an
+        ideal scan and a real capture keep the thesis's construction unless asked).
       tsdf: the TSDF fusion's settings (used with fusion "tsdf").
     """
 
@@ -121,7 +124,7 @@ class CloudConfig:
     x_crop: tuple[float, float] = (0.09, 1.5)
     noise_px: float = 0.0
     baseline: float = 0.05
-    fusion: Literal["none", "tsdf"] = "none"
+    fusion: Literal["auto", "none", "tsdf"] = "auto"
     tsdf: TsdfConfig = TsdfConfig()
 
     def __post_init__(self):
@@ -130,12 +133,22 @@ class CloudConfig:
         positive("view_voxel", self.view_voxel)
         at_least("noise_px", self.noise_px)
         positive("baseline", self.baseline)
-        if self.fusion not in ("none", "tsdf"):
-            raise ValueError(f"fusion must be 'none' or 'tsdf', got {self.fusion!r}")
+        if self.fusion not in ("auto", "none", "tsdf"):
+            raise ValueError(f"fusion must be 'auto', 'none' or 'tsdf', got {self.fusion!r}")
+
+    @property
+    def fuses(self) -> bool:
+        """Whether the views are fused: "tsdf", or "auto" with `noise_px` > 0."""
+        return self.fusion == "tsdf" or (self.fusion == "auto" and self.noise_px > 0)
+
+    def with_noisy_depth(self, noisy: bool) -> CloudConfig:
+        """This config with "auto" decided: "tsdf" where `noisy` (a non-ideal sensor's depth)."""
+        return dataclasses.replace(self, fusion="tsdf") if noisy and self.fusion == "auto" else self
 
     def fusion_json(self) -> dict:
-        """summary.json's record of the fusion: its kind and, for "tsdf", its settings."""
-        return {"kind": self.fusion, **(self.tsdf.to_json() if self.fusion == "tsdf" else {})}
+        """summary.json's record of the fusion: what was asked, what ran and, fused, its settings."""
+        kind = "tsdf" if self.fuses else "none"
+        return {"kind": kind, "asked": self.fusion, **(self.tsdf.to_json() if self.fuses else {})}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -205,7 +218,7 @@ def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudC
         if key is None:
             raise ValueError("config.noise_px > 0 needs a PRNG key")
         depth = stereo_noise(key, depth, config)
-    if config.fusion == "tsdf":
+    if config.fuses:
         return fused_cloud(depth, poses, voxel_size, radius, config=config, max_points=max_points,
                            cell_capacity=cell_capacity)
     pts, valid = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,

@@ -7,13 +7,13 @@ import dataclasses
 import functools
 import os
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from jaxzms.cloud import pipeline
-from jaxzms.sim import render
-from jaxzms.sim import scan_poses as trajectory
+from jaxzms.sim import render, scan_poses
 from jaxzms.sim import scene as scn
 from jaxzms.sim.sensor import SensorConfig, SensorReading, sense
 
@@ -52,14 +52,14 @@ class ScanViews:
 def view_poses(model, scene: scn.Scene, kind: str) -> np.ndarray:
     """(V, 6) capture poses: 'thesis' (Appendix C) or 'look-at' (IK, six views 60 degrees apart)."""
     if kind == "thesis":
-        return trajectory.THESIS_VIEWS.copy()
+        return scan_poses.THESIS_VIEWS.copy()
     if kind == "look-at":
         centre = (
             np.mean([[o.xy[0], o.xy[1], 0.05] for o in scene.objects], axis=0)
             if scene.objects
             else [0.4, 0, 0.05]
         )
-        return trajectory.look_at_views(model, centre)
+        return scan_poses.look_at_views(model, centre)
     raise ValueError(f"trajectory must be 'thesis' or 'look-at', got {kind!r}")
 
 
@@ -221,11 +221,41 @@ def sense_views(views: ScanViews, config: pipeline.CloudConfig, sensor: SensorCo
                                sensor=sensor)
 
 
+def inside_fusion_box(scenes, tsdf) -> bool:
+    """Whether every object of `scenes` (its bounding circle in the bench plane) lies inside the
+    TSDF's box (base_link x, y), so that fusing loses no object."""
+    lo, hi = np.asarray(tsdf.box_lower[:2]), np.asarray(tsdf.box_upper[:2])
+    for scene in scenes:
+        for obj in scene.objects:
+            xy = np.asarray(obj.xy, float) - scn.BASE_IN_WORLD[:2]
+            if np.any(xy - obj.footprint < lo) or np.any(xy + obj.footprint > hi):
+                return False
+    return True
+
+
+def fusion_for(scenes, config: pipeline.CloudConfig, sensor: SensorConfig) -> pipeline.CloudConfig:
+    """`config` with its "auto" fusion decided for a scan of `scenes` through `sensor`: the TSDF
+    where the sensor is not the ideal one (or `noise_px` > 0) and its box holds every object, else
+    each view (a scene wider than the box, a clutter pile, keeps the views' union, with a warning
+    where its depth is noisy)."""
+    if config.fusion != "auto":
+        return config
+    noisy = not sensor.is_ideal or config.noise_px > 0
+    if noisy and not inside_fusion_box(scenes, config.tsdf):
+        warnings.warn("the scene reaches past the TSDF's box (CloudConfig.tsdf.box_lower / box_upper): "
+                      "its noisy views are not fused (--fusion tsdf with a wider box fuses them)",
+                      stacklevel=3)
+        return dataclasses.replace(config, fusion="none")
+    return config.with_noisy_depth(noisy)
+
+
 def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudConfig(),
                params: pipeline.ZmsConfig = pipeline.ZmsConfig(), *,
                sensor: SensorConfig = SensorConfig.ideal(), seed: int = 0):
     """(ScanViews, (N, 3) cloud in base_link) of one scene, scanned as `jaxzms scan` does:
-    rendered, seen through `sensor` (seeded by `seed`, as is `config.noise_px`), assembled."""
+    rendered, seen through `sensor` (seeded by `seed`, as is `config.noise_px`), assembled
+    (fused where `config.fusion` is "auto" and the sensor is not the ideal one)."""
+    config = fusion_for([scene], config, sensor)
     views = sense_views(render_views([scene], config), config, sensor, seed=seed)
     res, _ = pipeline.run_scan_clouds(views.depth, views.poses, params.voxel_size, params.radius, config,
                                       seed=seed)
@@ -234,6 +264,6 @@ def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudCo
 
 __all__ = [
     "MIN_OBJECT_PIXELS", "SENSOR_STREAM", "ScanViews", "camera_poses_from_joints", "check_sensor",
-    "choose_renderer", "read_sensor", "render_views", "scan_cloud", "sense_views", "sensor_keys",
-    "view_poses"
+    "choose_renderer", "fusion_for", "inside_fusion_box", "read_sensor", "render_views", "scan_cloud",
+    "sense_views", "sensor_keys", "view_poses"
 ]

@@ -210,7 +210,8 @@ def _config(group: Group, resolution) -> pipeline.CloudConfig:
     from jaxzms.kernels.camera import Intrinsics
 
     return pipeline.CloudConfig(
-        intrinsics=Intrinsics.d435(*resolution), depth_min=group.near, noise_px=group.noise_px
+        intrinsics=Intrinsics.d435(*resolution), depth_min=group.near, noise_px=group.noise_px,
+        fusion="none",  # a sweep measures the thesis's construction under each noise level
     )
 
 

@@ -151,6 +151,7 @@ def scan_folder(scenes, out: Path, *, params: ZmsConfig, config: CloudConfig, tr
     check_separate(export_views_to, out)
     settle_s = time.perf_counter() - t_start
     config = dataclasses.replace(config, intrinsics=Intrinsics.d435(*map(int, resolution.split("x"))))
+    config = sim_scan.fusion_for(scenes, config, sensor)
     sim_scan.check_sensor(config, sensor)
     views = sim_scan.render_views(scenes, config, trajectory, renderer=renderer, progress=len(scenes) > 1)
     views = sim_scan.sense_views(views, config, sensor, seed=seed)
@@ -204,7 +205,7 @@ def cloud_of_views(views, params: ZmsConfig, config: CloudConfig):
             res, info = pipeline.run_scan_clouds(views.depth[None], views.poses[None], params.voxel_size,
                                                  params.radius, config)
             return res, info, config, "depth", {"depth": views.depth, "camera_poses": views.poses}
-        if config.fusion != "none":
+        if config.fusion == "tsdf":
             raise ValueError(f"--fusion {config.fusion} fuses depth images (--depth, or a bag's depth "
                              "topic); point clouds have no rays to fuse along")
         pts, valid = captures.pad_views(views)
@@ -257,7 +258,7 @@ def grasp_folder(cloud: Path, out: Path, config: GraspConfig, *, exhaustive: boo
 
 
 def scene_and_cloud(scan_dir: Path | None, scenes: list, *, sensor: SensorConfig | str = "ideal",
-                    fusion: str = "none", config: CloudConfig = CloudConfig(), seed: int = 0):
+                    fusion: str = "auto", config: CloudConfig = CloudConfig(), seed: int = 0):
     """(scene, cloud, its source, views or None): read from a `jaxzms scan` folder, or the first
     of `scenes` scanned here with the scan's defaults, through `sensor` (a `SensorConfig` or a
     preset's name; seeded by `seed`) and `config` with `fusion` (its views: for the unknown
@@ -268,13 +269,15 @@ def scene_and_cloud(scan_dir: Path | None, scenes: list, *, sensor: SensorConfig
     sensor = sensor_by_name(sensor) if isinstance(sensor, str) else sensor
     config = dataclasses.replace(config, fusion=fusion)
     if scan_dir is not None:
-        if not sensor.is_ideal or config.fusion != "none":
+        if not sensor.is_ideal or config.fusion == "tsdf":
             raise ValueError("--sensor and --fusion apply to a scan made here, not to SCAN_DIR's "
                              "(scan it with `jaxzms scan --sensor ... --fusion ...`)")
         summary = json.loads((check_complete(scan_dir) / "summary.json").read_text())
         return scene_registry.scene_of_scan(summary), io.read_cloud(scan_dir), str(scan_dir), None
+    config = sim_scan.fusion_for(scenes[:1], config, sensor)
     views, cloud = sim_scan.scan_cloud(scenes[0], config, sensor=sensor, seed=seed)
-    how = "" if sensor.is_ideal and config.fusion == "none" else f" ({sensor.name}, fusion {config.fusion})"
+    kind = config.fusion_json()["kind"]
+    how = "" if sensor.is_ideal and not config.fuses else f" ({sensor.name}, fusion {kind})"
     return scenes[0], cloud, f"scanned {scenes[0].name}{how}", views
 
 
