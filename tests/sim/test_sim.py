@@ -327,3 +327,24 @@ def test_scan_folder_with_the_d435_sensor(rng, tmp_path, can_scene):
     assert scan.sense_views(plain, cfg, SensorConfig.ideal()) is plain
     with pytest.raises(ValueError, match="add noise twice"):
         scan.sense_views(plain, pipeline.CloudConfig(noise_px=0.08), d435)
+
+
+def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
+    """`scan.fusion_for`: "auto" becomes the TSDF for a noisy sensor (or noise_px) when every
+    object's bounding circle lies in the TSDF's box; exact depth keeps the views' union, and so
+    does a scene reaching past the box (with a warning); an explicit choice is kept."""
+    from jaxzms.sim.sensor import SensorConfig
+
+    d = scene.object_dir()
+    part = scene.Scene("one", (scene.PlacedObject("cube", d / "cube.obj", (0.4, 0.0), footprint=0.04),))
+    wide = scene.Scene("two", (*part.objects, scene.PlacedObject("cube", d / "cube.obj", (0.7, 0.3),
+                                                                  footprint=0.04)))
+    auto = pipeline.CloudConfig()
+    assert scan.inside_fusion_box([part], auto.tsdf) and not scan.inside_fusion_box([wide], auto.tsdf)
+    assert scan.fusion_for([part], auto, SensorConfig.d435()).fusion == "tsdf"
+    assert not scan.fusion_for([part], auto, SensorConfig.ideal()).fuses
+    assert scan.fusion_for([part], pipeline.CloudConfig(noise_px=0.08), SensorConfig.ideal()).fuses
+    with pytest.warns(UserWarning, match="not fused"):
+        assert scan.fusion_for([wide], auto, SensorConfig.d435()).fusion == "none"
+    asked = pipeline.CloudConfig(fusion="none")
+    assert scan.fusion_for([part], asked, SensorConfig.d435()) is asked
