@@ -103,12 +103,14 @@ def test_drops_start_clear_of_each_other_over_the_region(rng):
 
 
 def test_an_object_wider_than_the_region_in_some_turns_is_turned_again(rng, tmp_path):
-    # A 12 x 13 x 14 cm box in a 20 cm square: its bounding circle fits some random turns and
-    # not others. Every drop must place it inside the region (it used to raise whenever the
-    # first turn did not fit), and one that fits in no turn still raises.
+    # An 11 x 12 x 13 cm box in a 20 cm square: its bounding circle fits about 21 % of random
+    # turns and not the others. Every drop must place it inside the region (it used to raise
+    # whenever the first turn did not fit), and one that fits in no turn still raises. (The
+    # 12 x 13 x 14 cm box this test used fits 3.6 % of turns: `ORIENTATION_TRIES` = 100 missed
+    # them all in 2.6 % of drops, so the test failed in about one run of eight.)
     from jaxzms.sim.layouts import PILE_BOX
 
-    box = meshes.write_obj(tmp_path / "big.obj", meshes.box((0.12, 0.13, 0.14)))
+    box = meshes.write_obj(tmp_path / "big.obj", meshes.box((0.11, 0.12, 0.13)))
     (x0, x1), (y0, y1) = PILE_BOX
     for _ in range(5):
         drop = drops.drop_poses(["big"], {"big": box}, np.random.default_rng(_seed(rng)), region=PILE_BOX)
