@@ -45,7 +45,8 @@ if __name__ == "__main__":
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for near in NEAR:
         for noise in NOISE:
-            cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480), depth_min=near, noise_px=noise)
+            cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480), depth_min=near, noise_px=noise,
+                                        fusion="none")  # the thesis's construction, as published
             views = scan.render_views([s], cfg)
             out, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.008, cfg, seed=1)
             n = int(out.count[0])

@@ -27,7 +27,8 @@ from jaxzms.tasks import trials
 
 def cloud_of(name: str, near: float, noise_px: float, seed: int = 0):
     """The scan's cloud (1 mm leaf) of a named scene at a near cut-off and noise level."""
-    cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480), depth_min=near, noise_px=noise_px)
+    cfg = pipeline.CloudConfig(intrinsics=Intrinsics.d435(640, 480), depth_min=near, noise_px=noise_px,
+                                 fusion="none")  # as published (experiment 18 adds the fusion)
     views = scan.render_views([scene_registry.named_scene(name, layout="grid")], cfg)
     out, _ = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.002, cfg, seed=seed)
     return out.points[0][: int(out.count[0])]
