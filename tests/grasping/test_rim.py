@@ -24,8 +24,13 @@ def test_the_best_rim_grasp_holds_a_bowl_with_one_finger_inside(rng):
     # What views from above see of it: every surface point but the underside of the foot.
     surface = scene.object_surface(30000, seed=int(rng.integers(2**31)))
     cloud = surface[surface[:, 2] > 0.002]
-    cfg = dataclasses.replace(grasp.GraspConfig(), seed=int(rng.integers(2**31)))
-    g = grasp.rank_grasps(cloud, cfg, grasp_type="rim", top_k=1)
+    # Feasible rim grasps are rare (2-4 of ~20,000 candidates at 1024 anchors), so about one
+    # anchor seed in five finds none (seen in CI-like runs, at ae4509b too): try up to five.
+    for _ in range(5):
+        cfg = dataclasses.replace(grasp.GraspConfig(), seed=int(rng.integers(2**31)))
+        g = grasp.rank_grasps(cloud, cfg, grasp_type="rim", top_k=1)
+        if len(g.score):
+            break
     assert len(g.score) == 1
     centre = np.asarray(bowl.position[:2]) - scn.BASE_IN_WORLD[:2]
     closing = g.rotation[0][:, 0]
