@@ -434,3 +434,15 @@ def lowest_finger_point(position, rotation, width, config) -> np.ndarray:
                             for sy in (-1, 1) for z in (-g.finger_length, g.pad_height / 2)])
         out.append((corners @ r.T + p)[:, 2].min())
     return np.array(out)
+
+
+def look_at(eye, target) -> np.ndarray:
+    """4x4 optical (x right, y down, z forward) -> base_link of a camera at eye seeing target."""
+    z = np.asarray(target, float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = eye
+    return pose

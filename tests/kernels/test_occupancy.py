@@ -8,22 +8,11 @@ import pytest
 from jaxzms import grasping as grasp
 from jaxzms.kernels import gripper_sweep, occupancy
 from jaxzms.kernels.camera import Intrinsics
+from oracles import look_at
 
 K = Intrinsics(fx=100.0, fy=100.0, cx=80.0, cy=60.0, width=160, height=120)
 BOX = np.array([[0.375, -0.025, 0.0], [0.425, 0.025, 0.05]])
 """A 5 cm cube on the bench (base_link, m)."""
-
-
-def look_at(eye, target) -> np.ndarray:
-    """4x4 optical (x right, y down, z forward) -> base_link of a camera at eye seeing target."""
-    z = np.asarray(target, float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    pose = np.eye(4)
-    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    pose[:3, 3] = eye
-    return pose
 
 
 def render(pose) -> np.ndarray:

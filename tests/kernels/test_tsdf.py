@@ -10,6 +10,7 @@ from jaxzms.kernels import tsdf
 from jaxzms.kernels.camera import Intrinsics
 from jaxzms.kernels.occupancy import Grid
 from jaxzms.kernels.overflow import INEXACT, Overflow
+from oracles import look_at
 
 K_SMALL = Intrinsics(fx=40.0, fy=40.0, cx=15.5, cy=11.5, width=32, height=24)
 K_SPHERE = Intrinsics(fx=600.0, fy=600.0, cx=79.5, cy=79.5, width=160, height=160)
@@ -32,18 +33,6 @@ NORMAL_MEDIAN_DEG, NORMAL_P90_DEG = 8.0, 20.0
 ~16 deg at the 90th percentile: a projective sdf's gradient is parallel to the normal only
 where the same views fuse into every voxel of the stencil; views entering and leaving the
 average (grazing views dropped behind the surface, silhouettes) tilt it by a few degrees."""
-
-
-def look_at(eye, target) -> np.ndarray:
-    """4x4 optical (x right, y down, z forward) -> base_link of a camera at eye seeing target."""
-    z = np.asarray(target, float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    pose = np.eye(4)
-    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    pose[:3, 3] = eye
-    return pose
 
 
 def oracle(depth, poses, k, grid, trunc, weighting, depth_min=0.2, depth_max=10.0):

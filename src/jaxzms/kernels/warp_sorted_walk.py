@@ -51,7 +51,7 @@ from jaxzms.kernels.warp_sorted_variants import (
     table_size,
     variant_walk_kernel,
 )
-from jaxzms.kernels.warp_walk import available, hash_function
+from jaxzms.kernels.warp_walk import available, grid_functions
 
 SORTS = ("counting", "stable")
 """How `build_sorted_cells` ranks points within a cell: `counting` by Warp atomics (two light
@@ -95,7 +95,7 @@ def _functions():
     """The Warp functions shared by the kernels: a point's cell, a cell's key, a row's runs."""
     import warp as wp
 
-    mix3 = hash_function()  # also initialises Warp
+    slot, gap = grid_functions()  # also initialises Warp
     vec6i = wp.types.vector(length=6, dtype=wp.int32)
 
     @wp.func
@@ -110,20 +110,7 @@ def _functions():
     def key_of(i: int, j: int, k: int, extent: wp.array2d(dtype=int), b: int, table: int) -> int:
         if extent[b, 3] != 0:
             return i + extent[b, 0] * (j + extent[b, 1] * k)
-        # cellgrid.slot_of: the low six bits from the cell within its 4^3 block, the rest hashed.
-        low = (i & 3) | ((j & 3) << 2) | ((k & 3) << 4)
-        return low | (int(mix3(i >> 2, j >> 2, k >> 2) & wp.uint32(table / 64 - 1)) << 6)
-
-    @wp.func
-    def gap(q: float, low: float, size: float, d: int, slack: float) -> float:
-        # Distance from q to the neighbour cell along one axis (0 within its own column), less
-        # a slack that covers the rounding of the grid's floor((p - origin) / size).
-        g = float(0.0)
-        if d < 0:
-            g = q - low
-        elif d > 0:
-            g = low + size - q
-        return wp.max(g - slack, 0.0)
+        return slot(i, j, k, table)  # cellgrid.slot_of, as the slot walk hashes
 
     @wp.func
     def row_runs(c: wp.vec3i, q: wp.vec3, u: int, frame: wp.array2d(dtype=float),

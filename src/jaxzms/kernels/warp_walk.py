@@ -67,8 +67,9 @@ def hash_function():
 
 
 @functools.cache
-def _functions():
-    """The Warp functions of the kernel: a cell's slot and a cell's distance along one axis."""
+def grid_functions():
+    """The Warp functions of the cell-grid walks (this one and `warp_sorted_walk`): a cell's slot
+    and a cell's distance along one axis."""
     import warp as wp
 
     mix3 = hash_function()
@@ -99,7 +100,7 @@ def _kernel():
     """The Warp kernel, wrapped for JAX (compiled once per device on first use)."""
     import warp as wp
 
-    slot, gap = _functions()
+    slot, gap = grid_functions()
 
     @wp.kernel(enable_backward=False)
     def walk(px: wp.array2d(dtype=float), py: wp.array2d(dtype=float), pz: wp.array2d(dtype=float),
@@ -193,5 +194,5 @@ def warp_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = Fa
 
 
 __all__ = [
-    "available", "hash_function", "warp_ball_walk"
+    "available", "grid_functions", "hash_function", "warp_ball_walk"
 ]
