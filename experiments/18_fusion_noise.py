@@ -10,7 +10,8 @@ them; verified rerank) and its top-k executed on the true mesh in C MuJoCo (one 
 each). Conditions: ideal, noise_px = 0.08 (the old Gaussian disparity noise) and d435
 (`SensorConfig.d435()`), each with fusion none, tsdf under the reported poses (+tsdf:
 `TsdfConfig.bench_align` off) and tsdf with each view registered to the bench first
-(+tsdf+bench, `kernels.bench`).
+(+tsdf+bench, `kernels.bench`), then to each other in x, y and yaw (+tsdf+bench+align,
+`kernels.view_align`).
 
 Per part results go to OUT/NAME.json (rerunning skips them); the table to
 experiments/results/fusion_noise.md (--table). Tune on `scenes/unseen/tune`, report on `test`.
@@ -47,16 +48,19 @@ from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONDITIONS = tuple(f"{sensor}{fusion}" for sensor in ("ideal", "noise0.08", "d435")
-                   for fusion in ("", "+tsdf", "+tsdf+bench"))
+                   for fusion in ("", "+tsdf", "+tsdf+bench", "+tsdf+bench+align"))
 TOP_K = 5
 
 
 def condition(label: str, tsdf: pipeline.TsdfConfig) -> tuple[SensorConfig, pipeline.CloudConfig]:
     """(sensor, cloud config) of a condition label: SENSOR, SENSOR+tsdf (the views' reported
-    poses as they are: `bench_align` off, the first run's fusion) or SENSOR+tsdf+bench (each
-    view registered to the bench first)."""
+    poses as they are: `bench_align` off, the first run's fusion), SENSOR+tsdf+bench (each
+    view registered to the bench first) or SENSOR+tsdf+bench+align (then to each other in x, y
+    and yaw, `TsdfConfig.align_rounds`, 2 rounds unless --tsdf align_rounds=N)."""
     sensor_name, _, fusion = label.partition("+")
-    tsdf = dataclasses.replace(tsdf, bench_align=fusion == "tsdf+bench")
+    steps = set(fusion.split("+"))
+    tsdf = dataclasses.replace(tsdf, bench_align="bench" in steps,
+                               align_rounds=(tsdf.align_rounds or 2) if "align" in steps else 0)
     config = pipeline.CloudConfig(fusion="none" if not fusion else "tsdf", tsdf=tsdf)
     if sensor_name == "noise0.08":
         return SensorConfig.ideal(), dataclasses.replace(config, noise_px=0.08)
@@ -118,7 +122,8 @@ def parse_tsdf(items) -> pipeline.TsdfConfig:
     kw = {}
     for item in items or ():
         key, _, value = item.partition("=")
-        kw[key] = value if key == "weighting" else float(value) if key != "max_points" else int(value)
+        kw[key] = (value if key == "weighting" else int(value) if key in ("max_points", "align_rounds")
+                   else float(value))
     return pipeline.TsdfConfig(**kw)
 
 
@@ -127,6 +132,7 @@ def main(argv=None) -> None:
     ap.add_argument("--split", choices=["tune", "test"], default="test")
     ap.add_argument("--count", type=int, default=13)
     ap.add_argument("--first", type=int, default=0, help="skip this many parts of the split")
+    ap.add_argument("--parts", nargs="+", help="these parts of the split (names), not --first/--count")
     ap.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
     ap.add_argument("--tsdf", nargs="*", help="TsdfConfig fields as key=value")
     ap.add_argument("--seed", type=int, default=0)
@@ -135,7 +141,8 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     tsdf = parse_tsdf(args.tsdf)
     files = sorted((ROOT / "scenes" / "unseen" / args.split).glob("*.obj"))
-    files = files[args.first: args.first + args.count]
+    files = ([f for f in files if f.stem in set(args.parts)] if args.parts
+             else files[args.first: args.first + args.count])
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for k, mesh in enumerate(files):

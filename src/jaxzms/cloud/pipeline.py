@@ -29,6 +29,7 @@ from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
 from jaxzms.kernels.checks import at_least, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
 from jaxzms.kernels.tsdf import Weighting, extract_surface, grid_over_box, integrate
+from jaxzms.kernels.view_align import register_views
 from jaxzms.kernels.voxel import crop_box, voxel_down_sample
 from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 
@@ -56,6 +57,9 @@ class TsdfConfig:
         is z = 0 in base_link: `kernels.bench.align_to_bench`): its tilt and height, not its
         x, y or yaw (a plane cannot show those). Off: the reported poses as they are.
       bench_bands: the bench fit's narrowing bands, metres (`kernels.bench.DEFAULT_BANDS`).
+      align_rounds: after the bench, register the views to each other in x, y and yaw
+        (`kernels.view_align.register_views`: each view's points above the bench aligned to the
+        fused volume, the corrections zero-mean) this many fuse-and-align rounds (0: off).
     """
 
     voxel: Annotated[float, tyro.conf.arg(name="tsdf-voxel")] = 0.0015
@@ -69,12 +73,14 @@ class TsdfConfig:
     max_points: Annotated[int, tyro.conf.arg(name="tsdf-max-points")] = 1 << 18
     bench_align: Annotated[bool, tyro.conf.arg(name="tsdf-bench-align")] = True
     bench_bands: Annotated[tuple[float, ...], tyro.conf.arg(name="tsdf-bench-bands")] = DEFAULT_BANDS
+    align_rounds: Annotated[int, tyro.conf.arg(name="tsdf-align-rounds")] = 0
 
     def __post_init__(self):
         positive("tsdf voxel", self.voxel)
         positive("tsdf trunc", self.trunc)
         at_least("tsdf min_weight", self.min_weight)
         positive("tsdf max_points", self.max_points)
+        at_least("tsdf align_rounds", self.align_rounds)
         if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
             raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
 
@@ -233,7 +239,8 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                 cell_capacity: int) -> ScanCloud:
     """`views_to_cloud` with fusion "tsdf": the views fused (`kernels.tsdf.integrate` over
     `config.tsdf`'s box; with `bench_align` each view's pose first registered to the bench,
-    `kernels.bench`), the zero crossing taken as one view's points, then the crops, voxel
+    `kernels.bench`, then with `align_rounds` to the other views in x, y and yaw,
+    `kernels.view_align`), the zero crossing taken as one view's points, then the crops, voxel
     grids and ZMS of `assemble_views`. Row 0 of `view_counts` holds each view's depth returns,
     rows 1-3 the fused surface's counts in view 1's column (zeros in the others); the surface's
     overflow sets VOXELS_FULL."""
@@ -242,6 +249,9 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
     if t.bench_align:
         poses, _ = align_to_bench(depth, poses, config.intrinsics, depth_min=config.depth_min,
                                   depth_max=config.depth_max, bands=t.bench_bands)
+    if t.align_rounds:
+        poses, _ = register_views(depth, poses, config.intrinsics, grid, trunc=t.trunc, rounds=t.align_rounds,
+                                  depth_min=config.depth_min, depth_max=config.depth_max)
     volume = integrate(depth, poses, config.intrinsics, grid, trunc=t.trunc, depth_min=config.depth_min,
                        depth_max=config.depth_max, weighting=t.weighting)
     surface = extract_surface(volume, grid, max_points=t.max_points, min_weight=t.min_weight,
