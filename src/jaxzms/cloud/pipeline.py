@@ -58,8 +58,10 @@ class TsdfConfig:
         x, y or yaw (a plane cannot show those). Off: the reported poses as they are.
       bench_bands: the bench fit's narrowing bands, metres (`kernels.bench.DEFAULT_BANDS`).
       align_rounds: after the bench, register the views to each other in x, y and yaw
-        (`kernels.view_align.register_views`: each view's points above the bench aligned to the
-        fused volume, the corrections zero-mean) this many fuse-and-align rounds (0: off).
+        (`kernels.view_align.register_views`: each view's points above the bench aligned to
+        every other view's surface, the pairs solved together as a pose graph, the views' mean
+        frame kept) in this many rounds (0: off, the default: on 12 small tuning parts it
+        left rank-1 success unchanged, experiment 18).
     """
 
     voxel: Annotated[float, tyro.conf.arg(name="tsdf-voxel")] = 0.0015
