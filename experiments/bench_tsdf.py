@@ -17,7 +17,9 @@ Usage: python experiments/bench_tsdf.py [--quick] [--batch 64] [--repeats 20]
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -26,19 +28,11 @@ import numpy as np
 from jaxzms.cloud.pipeline import CloudConfig, TsdfConfig
 from jaxzms.kernels import tsdf
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from oracles import look_at  # noqa: E402  (the tests' camera pose: one copy)
+
 CENTRE = np.array([0.40, 0.0, 0.03])
 RADIUS = 0.03
-
-
-def look_at(eye, target):
-    z = np.asarray(target, float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    pose = np.eye(4)
-    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    pose[:3, 3] = eye
-    return pose
 
 
 def sphere_depth(pose, k):
