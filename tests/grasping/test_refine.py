@@ -69,7 +69,9 @@ def test_soft_window_scores_match_a_numpy_loop(rng):
     # As the softness goes to 0 the soft score tends to the hard one (eq. 2.8).
     hard = np.asarray(_score(pts, shift, np.float32(centre), np.float32(rot), np.float32(width), 0.0)[0])
     near = np.asarray(_score(pts, shift, np.float32(centre), np.float32(rot), np.float32(width), 1e-7)[0])
-    np.testing.assert_allclose(near, hard, rtol=1e-3)
+    # (a point within ~softness of a window's edge counts about half in the soft score: a knife
+    # edge, one point's share, 0.14 % at JAXZMS_TEST_SEED=7157663459974199940)
+    np.testing.assert_allclose(near, hard, rtol=3e-3)
 
 
 def test_soft_score_pose_gradient_matches_central_differences(rng):
