@@ -141,9 +141,11 @@ def test_sample_view_is_exact_on_a_plane_between_pixels(rng):
     pose = look_at(np.array([0.55, 0.1, 0.35]), np.array([0.4, 0.0, 0.02]))
     u, v = np.meshgrid(np.arange(K.width, dtype=float), np.arange(K.height, dtype=float))
     depth = plane_hit_depth(pose, u, v).astype(np.float32)
-    on = rng.uniform([0.37, -0.03], [0.43, 0.03], (300, 2))
-    z_on = (PLANE_C - PLANE_N[0] * on[:, 0] - PLANE_N[1] * on[:, 1]) / PLANE_N[2]
-    pts = np.column_stack([on, z_on]) + PLANE_N * rng.uniform(-0.004, 0.004, (300, 1))
+    uu = rng.uniform(5, K.width - 6, 300)
+    vv = rng.uniform(5, K.height - 6, 300)
+    ray = np.stack([(uu - K.cx) / K.fx, (vv - K.cy) / K.fy, np.ones_like(uu)], -1) @ pose[:3, :3].T
+    on = pose[:3, 3] + ray * plane_hit_depth(pose, uu, vv)[:, None]  # on the plane, inside the image
+    pts = on + PLANE_N * rng.uniform(-0.002, 0.002, (300, 1))  # inside the band
 
     def analytic(p):
         q = (p - pose[:3, 3]) @ pose[:3, :3]
