@@ -70,11 +70,12 @@ def box_volume():
     return tsdf.TsdfVolume(d, np.full(GRID.shape, 4.0, np.float32))
 
 
-def box_surface_points(rng, n=1500):
-    """Points on the box's side walls and top (no bottom: it stands on the bench)."""
+def box_surface_points(rng, n=1500, margin=0.0):
+    """Points on the box's side walls and top (no bottom: it stands on the bench), at least
+    `margin` from the face's edges (where the trilinear field rounds the box's corners)."""
     c, s = np.cos(BOX_YAW), np.sin(BOX_YAW)
     rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    local = rng.uniform(-1, 1, (n, 3)) * BOX_HALF
+    local = rng.uniform(-1, 1, (n, 3)) * (BOX_HALF - margin)
     face = rng.integers(0, 5, n)
     axis, sign = face // 2, np.where(face % 2, 1.0, -1.0)
     axis = np.where(face == 4, 2, axis)
@@ -85,7 +86,7 @@ def box_surface_points(rng, n=1500):
 
 @pytest.mark.parametrize("offset", [(0.0015, -0.001, np.radians(0.4)), (-0.002, 0.0025, np.radians(-0.6))])
 def test_align_to_volume_recovers_a_known_planar_offset(rng, offset):
-    pts = box_surface_points(rng)
+    pts = box_surface_points(rng, margin=2 * GRID.voxel)  # the known answer holds where the field is the box
     pivot = BOX_CENTRE + np.array([0.005, -0.004, 0.0])
     wrong = np.asarray(view_align.planar_transform(np.array(offset, np.float32), pivot), np.float64)
     moved = (pts @ wrong[:3, :3].T + wrong[:3, 3]).astype(np.float32)
