@@ -5,12 +5,14 @@ pose error that the bench cannot show (`kernels.bench` corrects tilt and height)
       -> each view's pixels above the bench, deprojected, a spread subset, into base_link
       -> every ordered pair (u, v): Gauss-Newton on (dx, dy, dyaw) about a common pivot
          minimising sum_i w_i sdf_u(T p_i)^2 over view v's points, where sdf_u is view u's own
-         truncated projective signed distance (`kernels.tsdf.view_sdf` at the voxel corners,
-         trilinear): point-to-surface ICP against one view's distance field (Bylow et al.
-         2013), Huber weights w_i, the field's gradient as the normal        `align_to_field`
+         projective signed distance, sub-pixel (`sample_view`: `kernels.tsdf.view_sdf`'s
+         measure with the depth interpolated in inverse depth): point-to-surface ICP against
+         one view's distance field (Bylow et al. 2013), Huber weights w_i, the field's
+         gradient as the normal                                              `align_to_field`
       -> a pose graph: unknown errors x_v, each pair's correction c_uv a measurement of
          x_u - x_v with its information H_uv (the solve's normal matrix); the linear least
-         squares sum (x_u - x_v - c_uv)^T H_uv (x_u - x_v - c_uv), with sum x_v = 0 (x, y
+         squares sum (x_u - x_v - c_uv)^T H_uv (x_u - x_v - c_uv) plus a zero-mean prior,
+         with sum x_v = 0 over the measured views (x, y
          and yaw have no absolute reference here: the best estimate of the true frame is the
          mean of the views)                                                  `solve_pose_graph`
       -> each view corrected by -x_v; the whole repeated `rounds` times for the linearisation
@@ -47,7 +49,7 @@ from jaxzms.kernels.occupancy import Grid
 from jaxzms.kernels.tsdf import TsdfVolume
 
 __all__ = ["ViewAlignment", "align_to_field", "planar_transform", "register_views", "sample_view",
-           "sample_volume", "solve_pose_graph", "strided", "subsample"]
+           "sample_volume", "solve_pose_graph", "subsample"]
 
 
 class ViewAlignment(NamedTuple):
@@ -62,7 +64,8 @@ class ViewAlignment(NamedTuple):
         round's pair solves (0 on the diagonal and for pairs that did not count).
       rms_before: (V,) float32 RMS sdf of each view's points against the other views' fields
         under the input poses, metres (pairs pooled).
-      rms_after: (V,) float32 the same under the corrected poses (the last round's solves).
+      rms_after: (V,) float32 the same at the last round's pair solutions (each pair's own
+        correction, before the pose graph combines them).
     """
 
     correction: jax.Array
@@ -71,43 +74,6 @@ class ViewAlignment(NamedTuple):
     pairs: jax.Array
     rms_before: jax.Array
     rms_after: jax.Array
-
-
-def strided(intrinsics: Intrinsics, stride: int) -> Intrinsics:
-    """The intrinsics of `depth[..., ::stride, ::stride]` (pixel centres at integers: pixel u' of
-    the strided image is pixel stride u' of the full one)."""
-    if stride < 1:
-        raise ValueError(f"stride must be >= 1, got {stride!r}")
-    k = intrinsics
-    return Intrinsics(k.fx / stride, k.fy / stride, k.cx / stride, k.cy / stride,
-                      -(-k.width // stride), -(-k.height // stride))
-
-
-def _trilinear(values_at, grid: Grid, points, min_weight: float):
-    """Trilinear value and gradient of a field known at voxel centres: values_at((N, 3) int
-    voxel indices) -> (value (N,), weight (N,)); ok where inside the centres' hull and every
-    corner has weight > min_weight."""
-    p = jnp.asarray(points, jnp.float32)
-    shape = jnp.array(grid.shape)
-    f = (p - jnp.asarray(grid.origin, jnp.float32)) / grid.voxel - 0.5  # in voxel-centre units
-    i0 = jnp.floor(f).astype(jnp.int32)
-    inside = jnp.all((i0 >= 0) & (i0 + 1 < shape), axis=-1)
-    i0 = jnp.clip(i0, 0, shape - 2)
-    u = jnp.clip(f - i0, 0.0, 1.0)
-    sdf = jnp.zeros(p.shape[0], jnp.float32)
-    grad = jnp.zeros_like(p)
-    ok = inside
-    for corner in range(8):
-        c = jnp.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
-        value, weight = values_at(i0 + c)
-        ok = ok & (weight > min_weight)
-        lerp = jnp.where(c == 1, u, 1.0 - u)  # (N, 3) factor per axis
-        sdf = sdf + value * jnp.prod(lerp, -1)
-        sign = jnp.where(c == 1, 1.0, -1.0)
-        for a in range(3):
-            others = jnp.prod(jnp.where(jnp.arange(3) == a, 1.0, lerp), -1)
-            grad = grad.at[:, a].add(value * sign[a] * others / grid.voxel)
-    return jnp.where(ok, sdf, 0.0), jnp.where(ok[:, None], grad, 0.0), ok
 
 
 def sample_volume(volume: TsdfVolume, grid: Grid, points, *, min_weight: float = 1.5):
@@ -122,9 +88,29 @@ def sample_volume(volume: TsdfVolume, grid: Grid, points, *, min_weight: float =
       (sdf (N,) metres, gradient (N, 3) of the trilinear interpolant, ok (N,) bool: inside the
        grid's centres and every corner observed); sdf and gradient are 0 where not ok.
     """
-    t, w = jnp.asarray(volume.tsdf, jnp.float32), jnp.asarray(volume.weight, jnp.float32)
-    return _trilinear(lambda i: (t[i[:, 0], i[:, 1], i[:, 2]], w[i[:, 0], i[:, 1], i[:, 2]]), grid, points,
-                      min_weight)
+    t, wt = jnp.asarray(volume.tsdf, jnp.float32), jnp.asarray(volume.weight, jnp.float32)
+    p = jnp.asarray(points, jnp.float32)
+    shape = jnp.array(grid.shape)
+    f = (p - jnp.asarray(grid.origin, jnp.float32)) / grid.voxel - 0.5  # in voxel-centre units
+    i0 = jnp.floor(f).astype(jnp.int32)
+    inside = jnp.all((i0 >= 0) & (i0 + 1 < shape), axis=-1)
+    i0 = jnp.clip(i0, 0, shape - 2)
+    u = jnp.clip(f - i0, 0.0, 1.0)
+    sdf = jnp.zeros(p.shape[0], jnp.float32)
+    grad = jnp.zeros_like(p)
+    ok = inside
+    for corner in range(8):
+        c = jnp.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
+        i = i0 + c
+        value = t[i[:, 0], i[:, 1], i[:, 2]]
+        ok = ok & (wt[i[:, 0], i[:, 1], i[:, 2]] > min_weight)
+        lerp = jnp.where(c == 1, u, 1.0 - u)  # (N, 3) factor per axis
+        sdf = sdf + value * jnp.prod(lerp, -1)
+        sign = jnp.where(c == 1, 1.0, -1.0)
+        for a in range(3):
+            others = jnp.prod(jnp.where(jnp.arange(3) == a, 1.0, lerp), -1)
+            grad = grad.at[:, a].add(value * sign[a] * others / grid.voxel)
+    return jnp.where(ok, sdf, 0.0), jnp.where(ok[:, None], grad, 0.0), ok
 
 
 def sample_view(depth, pose, intrinsics: Intrinsics, points, *, trunc: float, depth_min: float = 0.2,
@@ -175,9 +161,7 @@ def sample_view(depth, pose, intrinsics: Intrinsics, points, *, trunc: float, de
         ok = inside & jnp.all(good) & (corners.max() - corners.min() <= jump)
         return d - z, ok
 
-    p = jnp.asarray(points, jnp.float32)
-    sdf, ok = jax.vmap(one)(p)
-    grad = jax.vmap(jax.grad(lambda x: one(x)[0]))(p)
+    (sdf, ok), grad = jax.vmap(jax.value_and_grad(one, has_aux=True))(jnp.asarray(points, jnp.float32))
     ok = ok & (sdf >= -trunc)
     return jnp.where(ok, jnp.minimum(sdf, trunc), 0.0), jnp.where(ok[:, None], grad, 0.0), ok
 
@@ -296,9 +280,6 @@ def solve_pose_graph(corrections, information, *, damping: float = 1e-6, prior=N
     return x.reshape(v, 3)
 
 
-
-
-
 def register_views(depth, poses, intrinsics: Intrinsics, grid: Grid, *, trunc: float, rounds: int = 2,
                    max_points: int = 4096, above: float = 0.004, iterations: int = 8, huber: float = 0.001,
                    depth_min: float = 0.2, depth_max: float = 10.0,
@@ -310,8 +291,7 @@ def register_views(depth, poses, intrinsics: Intrinsics, grid: Grid, *, trunc: f
       depth: (V, H, W) z-depth, metres.
       poses: (V, 4, 4) optical -> base_link poses, tilt and height already right (bench-aligned).
       intrinsics: of (H, W).
-      grid: the fusion's grid (static): its box bounds the points, its voxel the fields'
-        interpolation.
+      grid: the fusion's grid (static): only points inside its box take part.
       trunc: the fusion's truncation distance, metres; points count while |sdf| < trunc.
       rounds: pair-solve-and-correct rounds (static).
       max_points: each view aligns at most this many of its points above the bench (static; a
@@ -319,7 +299,7 @@ def register_views(depth, poses, intrinsics: Intrinsics, grid: Grid, *, trunc: f
       above: only points higher than this over the bench (z = 0) take part, metres (the bench
         fixes no x, y or yaw and would only outvote the part).
       iterations, huber: as `align_to_field`.
-      depth_min, depth_max: as `kernels.tsdf.view_sdf`.
+      depth_min, depth_max: as `sample_view`.
       min_points: a pair with fewer common surface points is no measurement.
       prior_sigma: (3,) the spread of the views' planar errors expected before registration
         (x, y metres, yaw radians; default ~ a D435 on a UR5: 1.5 mm and 0.3 deg per axis move
