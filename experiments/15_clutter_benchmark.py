@@ -4,15 +4,17 @@ fail; success rate (held / grasps attempted) and percent cleared, per layout.
 
 Objects are drawn per round (seeded) from a named set: `unseen-test` / `unseen-tune`
 (scenes/unseen's splits), `library` (jaxzms's objects but two_cubes), or a folder of meshes.
-Each round is one `jaxzms clear --objects ... --layout L --max-failures 2 --seed S` run, kept in
-OUT/L_seedS/ (rerunning skips finished rounds); the table, with its seeds, goes to
-OUT/clutter_benchmark_SET.md.
+Each round is one `jaxzms clear --objects ... --layout L --max-failures 2 --seed S [--sensor d435]`
+run, kept in OUT/SET[_d435]/L_seedS/ (rerunning skips finished rounds); the table, with its seeds,
+goes to OUT/clutter_benchmark_SET[_d435].md. `--sensor d435` scans every attempt through the D435
+model (`jaxzms.sim.sensor`), its views fused over the clutter workspace's TSDF.
 
 Published (simulated, single view unless said): GIGA packed 87.9 % success / 86.0 % cleared,
 pile 69.8 / 51.1; VGN 74.5 / 79.2 and 60.7 / 44.0; multi-view GIGA 88.8 / 69.6 success.
 
 Usage:
   python experiments/15_clutter_benchmark.py --set unseen-test --rounds 40
+  python experiments/15_clutter_benchmark.py --set unseen-test --rounds 40 --sensor d435
   for k in 0 1 2 3; do python experiments/15_clutter_benchmark.py --shard $k/4 & done; wait   # 4 processes
   python experiments/15_clutter_benchmark.py --report      # then the table of every round on disk
   python experiments/15_clutter_benchmark.py --set library --rounds 2 --out /tmp/bench   # smoke
@@ -52,7 +54,7 @@ def object_set(name: str) -> list[Path]:
     return files
 
 
-def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
+def one_round(files: list[Path], layout: str, seed: int, out: Path, sensor: str = "ideal") -> dict:
     folder = out / f"{layout}_seed{seed}"
     try:
         check_complete(folder)
@@ -61,7 +63,7 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
         pick = [str(files[i]) for i in rng.choice(len(files), OBJECTS_PER_SCENE, replace=False)]
         try:
             cli.main(["clear", "--objects", *pick, "--layout", layout, "--max-failures", "2",
-                      "--seed", str(seed), "--out", str(folder)])
+                      "--seed", str(seed), "--sensor", sensor, "--out", str(folder)])
         except SystemExit as err:  # a layout that does not settle: recorded, not hidden
             row = {"layout": layout, "seed": seed, "error": str(err)}
             with atomic_open(out / f"{layout}_seed{seed}.error.json", "w") as f:
@@ -70,8 +72,9 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path) -> dict:
     return json.loads((folder / "summary.json").read_text())
 
 
-def table(rows: list[dict], set_name: str) -> str:
-    lines = [f"### Clutter benchmark on `{set_name}` ({OBJECTS_PER_SCENE} objects, --max-failures 2)", "",
+def table(rows: list[dict], set_name: str, sensor: str = "ideal") -> str:
+    lines = [f"### Clutter benchmark on `{set_name}` ({OBJECTS_PER_SCENE} objects, --max-failures 2, "
+             f"sensor {sensor})", "",
              "| layout | rounds | success rate | percent cleared | attempts | pushes | "
              "attempts per cleared | lost | failed rounds | published |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -120,9 +123,12 @@ def main(argv=None) -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="run seeds from this one (the table reads all)")
     ap.add_argument("--shard", default="0/1", help="K/N: run only the rounds whose index %% N == K "
                     "(N processes side by side, one folder)")
+    ap.add_argument("--sensor", choices=["ideal", "d435"], default="ideal",
+                    help="the depth camera of every scan (d435: the sensor model, fused views)")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
     args = ap.parse_args(argv)
     files = object_set(args.set)
+    name = args.set if args.sensor == "ideal" else f"{args.set}_{args.sensor}"
     rows, fresh = [], 0  # fresh: rounds run by this process
     try:
         shard, shards = (int(v) for v in args.shard.split("/"))
@@ -131,13 +137,13 @@ def main(argv=None) -> None:
         raise SystemExit(f"--shard must be K/N with 0 <= K < N, got {args.shard!r}") from None
     todo = [(s, lay) for s in range(args.rounds) for lay in args.layouts]
     for i, (seed, layout) in enumerate(todo):
-        done = (args.out / args.set / f"{layout}_seed{seed}" / "summary.json").is_file()
-        refused = args.out / args.set / f"{layout}_seed{seed}.error.json"
+        done = (args.out / name / f"{layout}_seed{seed}" / "summary.json").is_file()
+        refused = args.out / name / f"{layout}_seed{seed}.error.json"
         if (args.report or seed < args.first_seed or i % shards != shard) and not done:
             if refused.is_file():  # a round the layout refused: counted, not run again here
                 rows.append(json.loads(refused.read_text()))
             continue
-        row = one_round(files, layout, seed, args.out / args.set)
+        row = one_round(files, layout, seed, args.out / name, args.sensor)
         row.setdefault("layout", layout)
         row.setdefault("seed", seed)
         rows.append(row)
@@ -147,8 +153,8 @@ def main(argv=None) -> None:
         fresh += not done
         if not done and fresh % 3 == 0:  # compiled programs pile up until LLVM runs out of room
             jax.clear_caches()
-    text = table(rows, args.set)
-    with atomic_open(args.out / f"clutter_benchmark_{args.set}.md", "w") as f:
+    text = table(rows, args.set, args.sensor)
+    with atomic_open(args.out / f"clutter_benchmark_{name}.md", "w") as f:
         f.write(text)
     print(text)
 

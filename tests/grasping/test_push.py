@@ -19,6 +19,7 @@ from jaxzms.tasks import clearing
 
 CFG = GraspConfig()
 G = CFG.gripper
+EPS = 1e-6  # m: float32 spacing at the bench (~6e-8 m at 0.5 m) with room for the kernel's sums
 
 
 def _disk_top(rng, centre_xy, radius, height, n=3000):
@@ -107,12 +108,19 @@ def test_edge_candidates_close_across_an_overhang(rng):
     edge_y = 0.5 * side
     for i in ok:
         p, r = cand.centre[i], cand.rotation[i]
-        # Brute force: the points under the upper pad and their top.
+        # Brute force in float64: the points under the upper pad and their top. The kernel
+        # decides in float32, so a point within EPS of the window's edge may fall either way:
+        # the count lies between the window shrunk and grown by EPS.
         rel = side * (cloud[:, 1] - edge_y)
-        win = (np.abs(cloud[:, 0] - p[0]) <= G.pad_width / 2) & (rel >= edge.EDGE_GAP) & (
-            rel <= edge.EDGE_GAP + G.pad_height)
-        assert math.isclose(cand.width[i], cloud[win, 2].max(), abs_tol=1e-6)
-        assert cand.contacts[i, 0] == win.sum()
+
+        def window(eps):
+            return (np.abs(cloud[:, 0] - p[0]) <= G.pad_width / 2 + eps) & (rel >= edge.EDGE_GAP - eps) & (
+                rel <= edge.EDGE_GAP + G.pad_height + eps)
+
+        inner, outer = window(-EPS), window(EPS)
+        assert cloud[inner, 2].max() - 1e-6 <= cand.width[i] <= cloud[outer, 2].max() + 1e-6
+        assert inner.sum() <= cand.contacts[i, 0] <= outer.sum()
+        assert outer.sum() - inner.sum() <= 2  # the tolerance admits a point or two, not a row
         assert math.isclose(p[1], edge_y + side * (edge.EDGE_GAP + G.pad_height / 2), abs_tol=1e-9)
         assert math.isclose(p[2], cand.width[i] / 2, abs_tol=1e-6)
         np.testing.assert_allclose(r[:, 0], [0, 0, 1])  # closing straight up: finger 1 below

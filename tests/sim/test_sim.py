@@ -348,3 +348,14 @@ def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
         assert scan.fusion_for([wide], auto, SensorConfig.d435()).fusion == "none"
     asked = pipeline.CloudConfig(fusion="none")
     assert scan.fusion_for([part], asked, SensorConfig.d435()) is asked
+    # a pile in the clutter workspace: fused over the workspace's box, unless the user set a box
+    pile = scene.Scene("pile", tuple(scene.PlacedObject("cube", d / "cube.obj", xy, footprint=0.04)
+                                     for xy in [(0.5, -0.08), (0.62, 0.1), (0.55, 0.0)]))
+    fused = scan.fusion_for([pile], auto, SensorConfig.d435())
+    assert fused.fusion == "tsdf" and fused.tsdf.box_lower == pipeline.WORKSPACE_BOX[0]
+    assert scan.inside_fusion_box([pile], fused.tsdf)
+    assert fused.tsdf.grid().shape[0] > auto.tsdf.grid().shape[0]
+    mine = pipeline.CloudConfig(tsdf=pipeline.TsdfConfig(box_lower=(0.3, -0.1, -0.01), box_upper=(0.5, 0.1, 0.1)))
+    with pytest.warns(UserWarning, match="not fused"):
+        assert scan.fusion_for([pile], mine, SensorConfig.d435()).fusion == "none"
+    assert not scan.fusion_for([pile], auto, SensorConfig.ideal()).fuses

@@ -36,6 +36,14 @@ from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 _INF = float("inf")
 
 
+WORKSPACE_BOX = ((0.33, -0.22, -0.01), (0.77, 0.22, 0.16))
+"""The fused box of a clutter scene (base_link lower, upper corners, metres): 44 cm square about
+the piles' and packed scenes' centre (x 0.55 m, `sim.layouts`), VGN's 30 cm workspace cube with
+room for the parts a scene spreads (settled benchmark scenes of 5 tune parts, seeds 0-3, reach
+x 0.34-0.73, y -0.21-0.19, 13 cm high); 17 cm high. At the default 1.5 mm voxel, 296 x 296 x 120
+voxels (each axis rounded up to 8), 4x the object place's grid."""
+
+
 @dataclasses.dataclass(frozen=True)
 class TsdfConfig:
     """The TSDF fusion of `CloudConfig.fusion = "tsdf"` (`kernels.tsdf`): a dense grid over a
@@ -85,6 +93,14 @@ class TsdfConfig:
         at_least("tsdf align_rounds", self.align_rounds)
         if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
             raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
+
+    def over_workspace(self) -> "TsdfConfig":
+        """This config with its box over the clutter workspace (`WORKSPACE_BOX`) where it has
+        the default object-place box; a box the user set is kept."""
+        default = TsdfConfig()
+        if (self.box_lower, self.box_upper) != (default.box_lower, default.box_upper):
+            return self
+        return dataclasses.replace(self, box_lower=WORKSPACE_BOX[0], box_upper=WORKSPACE_BOX[1])
 
     def grid(self):
         """The `kernels.occupancy.Grid` over the box."""
@@ -407,7 +423,7 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "ScanCloud", "TsdfConfig", "ZmsConfig", "assemble_views", "compile_scan_clouds",
+    "CloudConfig", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views", "compile_scan_clouds",
     "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views", "run_scan_clouds",
     "stereo_noise", "views_to_cloud"
 ]

@@ -221,30 +221,48 @@ def sense_views(views: ScanViews, config: pipeline.CloudConfig, sensor: SensorCo
                                sensor=sensor)
 
 
-def inside_fusion_box(scenes, tsdf) -> bool:
-    """Whether every object of `scenes` (its bounding circle in the bench plane) lies inside the
-    TSDF's box (base_link x, y), so that fusing loses no object."""
+def outside_fusion_box(scenes, tsdf) -> list[str]:
+    """The objects of `scenes` whose mesh, as placed, reaches past the TSDF's box in the bench
+    plane (base_link x, y), each as "name over x a..b, y c..d" in metres: empty when fusing
+    loses none."""
+    from jaxzms.sim.meshes import mesh_vertices
+
     lo, hi = np.asarray(tsdf.box_lower[:2]), np.asarray(tsdf.box_upper[:2])
+    out = []
     for scene in scenes:
         for obj in scene.objects:
-            xy = np.asarray(obj.xy, float) - scn.BASE_IN_WORLD[:2]
-            if np.any(xy - obj.footprint < lo) or np.any(xy + obj.footprint > hi):
-                return False
-    return True
+            v = obj.world_vertices(mesh_vertices(obj.mesh_file))[:, :2] - scn.BASE_IN_WORLD[:2]
+            a, b = v.min(0), v.max(0)
+            if np.any(a < lo) or np.any(b > hi):
+                out.append(f"{obj.name} over x {a[0]:.3f}..{b[0]:.3f}, y {a[1]:.3f}..{b[1]:.3f}")
+    return out
+
+
+def inside_fusion_box(scenes, tsdf) -> bool:
+    """Whether every object of `scenes` (its placed mesh in the bench plane) lies inside the
+    TSDF's box (base_link x, y), so that fusing loses no object."""
+    return not outside_fusion_box(scenes, tsdf)
 
 
 def fusion_for(scenes, config: pipeline.CloudConfig, sensor: SensorConfig) -> pipeline.CloudConfig:
     """`config` with its "auto" fusion decided for a scan of `scenes` through `sensor`: the TSDF
-    where the sensor is not the ideal one (or `noise_px` > 0) and its box holds every object, else
-    each view (a scene wider than the box, a clutter pile, keeps the views' union, with a warning
-    where its depth is noisy)."""
+    where the sensor is not the ideal one (or `noise_px` > 0) and its box holds every object;
+    where the default object-place box does not, but the clutter workspace's does
+    (`pipeline.WORKSPACE_BOX`: piles and packed scenes), the TSDF over that; else each view (a
+    scene wider than both keeps the views' union, with a warning where its depth is noisy)."""
     if config.fusion != "auto":
         return config
     noisy = not sensor.is_ideal or config.noise_px > 0
     if noisy and not inside_fusion_box(scenes, config.tsdf):
-        warnings.warn("the scene reaches past the TSDF's box (CloudConfig.tsdf.box_lower / box_upper): "
-                      "its noisy views are not fused (--fusion tsdf with a wider box fuses them)",
-                      stacklevel=3)
+        wide = config.tsdf.over_workspace()
+        if wide != config.tsdf and inside_fusion_box(scenes, wide):
+            config = dataclasses.replace(config, tsdf=wide)
+    past = outside_fusion_box(scenes, config.tsdf) if noisy else []
+    if past:
+        warnings.warn(f"the scene reaches past the TSDF's box {config.tsdf.box_lower[:2]} - "
+                      f"{config.tsdf.box_upper[:2]} (CloudConfig.tsdf.box_lower / box_upper): "
+                      f"{', '.join(past[:3])}; its noisy views are not fused (--fusion tsdf with "
+                      "a wider box fuses them)", stacklevel=3)
         return dataclasses.replace(config, fusion="none")
     return config.with_noisy_depth(noisy)
 
@@ -264,6 +282,6 @@ def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudCo
 
 __all__ = [
     "MIN_OBJECT_PIXELS", "SENSOR_STREAM", "ScanViews", "camera_poses_from_joints", "check_sensor",
-    "choose_renderer", "fusion_for", "inside_fusion_box", "read_sensor", "render_views", "scan_cloud",
+    "choose_renderer", "fusion_for", "inside_fusion_box", "outside_fusion_box", "read_sensor", "render_views", "scan_cloud",
     "sense_views", "sensor_keys", "view_poses"
 ]
