@@ -209,3 +209,33 @@ def test_scan_pipeline_fuses_noisy_views_into_a_thinner_surface(rng):
     assert not pipeline.CloudConfig(fusion="none").with_noisy_depth(True).fuses
     with pytest.raises(ValueError, match="fusion"):
         pipeline.CloudConfig(fusion="mesh")
+
+
+
+def test_points_past_the_box_are_the_views_own_with_outside_views(rng):
+    """`TsdfConfig.outside`: a grid holding about half the sphere (x below x_c + 1.6 cm) fuses that
+    part in both modes; "drop" loses the rest, "views" keeps it as the views saw it (exact depth:
+    on the sphere), and the fused part is the same cloud either way."""
+    from jaxzms.cloud import pipeline
+
+    depth, poses = sphere_views(rng)
+    clouds = {}
+    for outside in ("drop", "views"):
+        box = pipeline.TsdfConfig(voxel=0.002, trunc=0.006, box_lower=tuple(CENTRE - [0.045, 0.045, 0.06]),
+                                  box_upper=(CENTRE[0] + rng.uniform(-0.01, 0.0), *(CENTRE[1:] + 0.045)),
+                                  max_points=1 << 15, outside=outside)
+        grid = box.grid()  # its box rounded up to blocks of 8 voxels: the extent that counts
+        cut = float(grid.origin[0]) + grid.shape[0] * grid.voxel
+        assert cut < CENTRE[0] + 0.016
+        config = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf", tsdf=box)
+        res, _ = pipeline.run_scan_clouds(depth[None], poses[None], 0.001, 0.004, config)
+        assert not int(res.flags[0]) & INEXACT
+        clouds[outside] = res.points[0][: int(res.count[0])]
+    drop, views = clouds["drop"], clouds["views"]
+    assert drop[:, 0].max() <= cut + 0.001  # within the box (and the final voxel's rounding)
+    past = views[views[:, 0] > cut + 0.001]
+    assert len(past) > 0.3 * len(drop)  # the far half of the sphere, seen by the views
+    np.testing.assert_allclose(np.linalg.norm(past - CENTRE, axis=1), RADIUS, atol=0.0006)
+    near = lambda c: c[c[:, 0] < cut - 0.002]  # noqa: E731  (clear of the box's face)
+    key = lambda c: c[np.lexsort(c.T)]  # noqa: E731
+    np.testing.assert_array_equal(key(near(drop)), key(near(views)))

@@ -330,9 +330,10 @@ def test_scan_folder_with_the_d435_sensor(rng, tmp_path, can_scene):
 
 
 def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
-    """`scan.fusion_for`: "auto" becomes the TSDF for a noisy sensor (or noise_px) when every
-    object's bounding circle lies in the TSDF's box; exact depth keeps the views' union, and so
-    does a scene reaching past the box (with a warning); an explicit choice is kept."""
+    """`scan.fusion_for`: "auto" becomes the TSDF for a noisy sensor (or noise_px): over the
+    object place's box where every object lies in it, over the clutter workspace's where that
+    holds them, and past every box with the views' own points kept outside it (a warning);
+    exact depth keeps the views' union; an explicit choice is kept."""
     from jaxzms.sim.sensor import SensorConfig
 
     d = scene.object_dir()
@@ -344,8 +345,10 @@ def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
     assert scan.fusion_for([part], auto, SensorConfig.d435()).fusion == "tsdf"
     assert not scan.fusion_for([part], auto, SensorConfig.ideal()).fuses
     assert scan.fusion_for([part], pipeline.CloudConfig(noise_px=0.08), SensorConfig.ideal()).fuses
-    with pytest.warns(UserWarning, match="not fused"):
-        assert scan.fusion_for([wide], auto, SensorConfig.d435()).fusion == "none"
+    with pytest.warns(UserWarning, match="unfused"):  # past every box: the views' own points there
+        past = scan.fusion_for([wide], auto, SensorConfig.d435())
+    assert past.fusion == "tsdf" and past.tsdf.outside == "views"
+    assert past.tsdf.box_lower == pipeline.WORKSPACE_BOX[0]
     asked = pipeline.CloudConfig(fusion="none")
     assert scan.fusion_for([part], asked, SensorConfig.d435()) is asked
     # a pile in the clutter workspace: fused over the workspace's box, unless the user set a box
@@ -356,6 +359,8 @@ def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
     assert scan.inside_fusion_box([pile], fused.tsdf)
     assert fused.tsdf.grid().shape[0] > auto.tsdf.grid().shape[0]
     mine = pipeline.CloudConfig(tsdf=pipeline.TsdfConfig(box_lower=(0.3, -0.1, -0.01), box_upper=(0.5, 0.1, 0.1)))
-    with pytest.warns(UserWarning, match="not fused"):
-        assert scan.fusion_for([pile], mine, SensorConfig.d435()).fusion == "none"
+    with pytest.warns(UserWarning, match="unfused"):
+        kept = scan.fusion_for([pile], mine, SensorConfig.d435())
+    assert kept.tsdf.box_lower == mine.tsdf.box_lower and kept.tsdf.outside == "views"
+    assert fused.tsdf.outside == "drop"
     assert not scan.fusion_for([pile], auto, SensorConfig.ideal()).fuses

@@ -36,12 +36,13 @@ from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 _INF = float("inf")
 
 
-WORKSPACE_BOX = ((0.33, -0.22, -0.01), (0.77, 0.22, 0.16))
-"""The fused box of a clutter scene (base_link lower, upper corners, metres): 44 cm square about
+WORKSPACE_BOX = ((0.30, -0.25, -0.01), (0.80, 0.25, 0.16))
+"""The fused box of a clutter scene (base_link lower, upper corners, metres): 50 cm square about
 the piles' and packed scenes' centre (x 0.55 m, `sim.layouts`), VGN's 30 cm workspace cube with
 room for the parts a scene spreads (settled benchmark scenes of 5 tune parts, seeds 0-3, reach
-x 0.34-0.73, y -0.21-0.19, 13 cm high); 17 cm high. At the default 1.5 mm voxel, 296 x 296 x 120
-voxels (each axis rounded up to 8), 4x the object place's grid."""
+x 0.34-0.73, y -0.21-0.19, 13 cm high; packed scenes of the larger parts reach further, and
+past the box the views' own points are kept, `TsdfConfig.outside`); 17 cm high. At the default
+1.5 mm voxel, 336 x 336 x 120 voxels (each axis rounded up to 8), 5x the object place's grid."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +66,10 @@ class TsdfConfig:
         is z = 0 in base_link: `kernels.bench.align_to_bench`): its tilt and height, not its
         x, y or yaw (a plane cannot show those). Off: the reported poses as they are.
       bench_bands: the bench fit's narrowing bands, metres (`kernels.bench.DEFAULT_BANDS`).
+      outside: what becomes of the views' points outside the grid's x, y (the box rounded up to
+        whole blocks of voxels, `grid()`): "drop" (the default:
+        the box holds the scene) or "views" (kept as each view saw them, unfused, beside the
+        fused surface: a scene reaching past the box loses nothing, `sim.scan.fusion_for`).
       align_rounds: after the bench, register the views to each other in x, y and yaw
         (`kernels.view_align.register_views`: each view's points above the bench aligned to
         every other view's surface, the pairs solved together as a pose graph, the views' mean
@@ -84,6 +89,7 @@ class TsdfConfig:
     bench_align: Annotated[bool, tyro.conf.arg(name="tsdf-bench-align")] = True
     bench_bands: Annotated[tuple[float, ...], tyro.conf.arg(name="tsdf-bench-bands")] = DEFAULT_BANDS
     align_rounds: Annotated[int, tyro.conf.arg(name="tsdf-align-rounds")] = 0
+    outside: Annotated[Literal["drop", "views"], tyro.conf.arg(name="tsdf-outside")] = "drop"
 
     def __post_init__(self):
         positive("tsdf voxel", self.voxel)
@@ -91,6 +97,8 @@ class TsdfConfig:
         at_least("tsdf min_weight", self.min_weight)
         positive("tsdf max_points", self.max_points)
         at_least("tsdf align_rounds", self.align_rounds)
+        if self.outside not in ("drop", "views"):
+            raise ValueError(f"tsdf outside must be 'drop' or 'views', got {self.outside!r}")
         if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
             raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
 
@@ -260,8 +268,9 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
     `kernels.bench`, then with `align_rounds` to the other views in x, y and yaw,
     `kernels.view_align`), the zero crossing taken as one view's points, then the crops, voxel
     grids and ZMS of `assemble_views`. Row 0 of `view_counts` holds each view's depth returns,
-    rows 1-3 the fused surface's counts in view 1's column (zeros in the others); the surface's
-    overflow sets VOXELS_FULL."""
+    rows 1-3 the fused surface's counts in view 1's column (zeros in the others; with `outside`
+    "views", the views' points past the box counted in with it); the surface's overflow sets
+    VOXELS_FULL."""
     t = config.tsdf
     grid = t.grid()
     if t.bench_align:
@@ -274,12 +283,24 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                        depth_max=config.depth_max, weighting=t.weighting)
     surface = extract_surface(volume, grid, max_points=t.max_points, min_weight=t.min_weight,
                               max_jump=t.trunc)
-    out = assemble_views(surface.points[None], surface.valid[None], voxel_size, radius, config=config,
-                         max_points=max_points, cell_capacity=cell_capacity)
-    _, returns = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,
-                                 depth_max=config.depth_max)
+    seen, returns = deproject_depth(depth, config.intrinsics, depth_min=config.depth_min,
+                                    depth_max=config.depth_max)
+    points, valid = surface.points[None], surface.valid[None]
+    if t.outside == "views":  # the views' own points past the box's x, y, beside the surface
+        seen = transform_points(seen, poses)
+        xy = seen[..., :2]
+        lo = np.asarray(grid.origin[:2], np.float32)  # the grid's extent (its box rounded up)
+        hi = lo + np.asarray(grid.shape[:2], np.float32) * np.float32(grid.voxel)
+        inside = jnp.all((xy >= lo) & (xy <= hi), -1)
+        width = max(points.shape[1], seen.shape[1])
+        pad = lambda a, fill: jnp.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2),  # noqa: E731
+                                      constant_values=fill)
+        points = jnp.concatenate([pad(points, 0.0), pad(seen, 0.0)])
+        valid = jnp.concatenate([pad(valid, False), pad(returns & ~inside, False)])
+    out = assemble_views(points, valid, voxel_size, radius, config=config, max_points=max_points,
+                         cell_capacity=cell_capacity)
     counts = jnp.zeros((4, depth.shape[0]), jnp.int32).at[0].set(returns.sum(-1).astype(jnp.int32))
-    counts = counts.at[1:, 0].set(out.view_counts[1:, 0])
+    counts = counts.at[1:, 0].set(out.view_counts[1:].sum(-1))
     return out._replace(view_counts=counts, flags=out.flags | surface.flags)
 
 

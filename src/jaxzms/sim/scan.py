@@ -246,24 +246,27 @@ def inside_fusion_box(scenes, tsdf) -> bool:
 
 def fusion_for(scenes, config: pipeline.CloudConfig, sensor: SensorConfig) -> pipeline.CloudConfig:
     """`config` with its "auto" fusion decided for a scan of `scenes` through `sensor`: the TSDF
-    where the sensor is not the ideal one (or `noise_px` > 0) and its box holds every object;
-    where the default object-place box does not, but the clutter workspace's does
-    (`pipeline.WORKSPACE_BOX`: piles and packed scenes), the TSDF over that; else each view (a
-    scene wider than both keeps the views' union, with a warning where its depth is noisy)."""
+    where the sensor is not the ideal one (or `noise_px` > 0), each view's points for exact
+    depth. The TSDF's box: the config's where it holds every object; where the default
+    object-place box does not, the clutter workspace's (`pipeline.WORKSPACE_BOX`: piles and
+    packed scenes); where that does not either, the workspace's with the views' own points
+    outside it kept unfused beside the fused surface (`TsdfConfig.outside = "views"`, with a
+    warning naming the objects that reach past)."""
     if config.fusion != "auto":
         return config
     noisy = not sensor.is_ideal or config.noise_px > 0
-    if noisy and not inside_fusion_box(scenes, config.tsdf):
+    if not noisy:
+        return config
+    if not inside_fusion_box(scenes, config.tsdf):
         wide = config.tsdf.over_workspace()
-        if wide != config.tsdf and inside_fusion_box(scenes, wide):
-            config = dataclasses.replace(config, tsdf=wide)
-    past = outside_fusion_box(scenes, config.tsdf) if noisy else []
-    if past:
-        warnings.warn(f"the scene reaches past the TSDF's box {config.tsdf.box_lower[:2]} - "
-                      f"{config.tsdf.box_upper[:2]} (CloudConfig.tsdf.box_lower / box_upper): "
-                      f"{', '.join(past[:3])}; its noisy views are not fused (--fusion tsdf with "
-                      "a wider box fuses them)", stacklevel=3)
-        return dataclasses.replace(config, fusion="none")
+        past = outside_fusion_box(scenes, wide)
+        if past:
+            warnings.warn(f"the scene reaches past the TSDF's box {wide.box_lower[:2]} - {wide.box_upper[:2]} "
+                          f"(CloudConfig.tsdf.box_lower / box_upper): {', '.join(past[:3])}; there the "
+                          "views' own points are kept, unfused (--tsdf-box-lower / --tsdf-box-upper "
+                          "with a wider box fuses them)", stacklevel=3)
+            wide = dataclasses.replace(wide, outside="views")
+        config = dataclasses.replace(config, tsdf=wide)
     return config.with_noisy_depth(noisy)
 
 
