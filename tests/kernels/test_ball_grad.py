@@ -231,3 +231,44 @@ def test_second_derivatives_of_zms_are_exact_and_of_normals_refused(rng):
     assert np.abs(hv - want).max() <= GRAD_ORACLE_ATOL * np.abs(want).max()
     with pytest.raises(NotImplementedError, match="second derivatives of PCA normals"):
         jax.jit(lambda p, t: jax.jvp(jax.grad(lambda q: normals_loss(q, g, g[:, 0])), (p,), (t,)))(pts, v)
+
+
+def test_every_second_derivative_of_zms_equals_the_fixed_ball_hessian(rng):
+    """With the balls fixed, n_rho = (A / c - I) x per coordinate (A the float64 k-d tree's ball
+    matrix), so a loss L(n_rho) has the Hessian J^T diag(L'') J: jax.hessian, jacfwd of jacfwd,
+    jacrev of jacrev, jvp of grad and vmap of that all equal it, for a nonlinear loss and for
+    one linear in the shift (Hessian zero: the case that raised inside custom_linear_solve)."""
+    n, k = 40, 300.0
+    pts = rng.uniform(0, 3 * RADIUS, (n, 3)).astype(np.float32)
+    pts = pts[away_from_spheres(pts, RADIUS, MARGIN)]
+    n = len(pts)
+    idx, mask = ball_index_matrix(pts, RADIUS)
+    a = np.zeros((n, n))
+    for i in range(n):
+        a[i, idx[i, mask[i]]] = 1
+    jac = np.kron(a / a.sum(1, keepdims=True) - np.eye(n), np.eye(3))
+    s = jac @ pts.astype(np.float64).reshape(-1)
+    want = jac.T @ np.diag(-(k**2) * np.sin(k * s)) @ jac
+
+    def shift(p):
+        return jaxzms.zero_moment_shift(p, RADIUS).shift
+
+    def loss(p):
+        return jnp.sum(jnp.sin(k * shift(p)))
+
+    def linear(p):
+        return shift(p)[0, 0] - 2 * shift(p)[-1, 2]
+
+    tol = GRAD_ORACLE_ATOL * np.abs(want).max()
+    v = rng.normal(size=pts.shape).astype(np.float32)
+    hvp = jax.jit(lambda p, t: jax.jvp(jax.grad(loss), (p,), (t,))[1])
+    for name, h in [("hessian", jax.hessian(loss)), ("jacfwd2", jax.jacfwd(jax.jacfwd(loss))),
+                    ("jacrev2", jax.jacrev(jax.jacrev(loss)))]:
+        got = np.asarray(jax.jit(h)(pts)).reshape(3 * n, 3 * n)
+        assert np.abs(got - want).max() <= tol, name
+    assert np.abs(np.asarray(hvp(pts, v)).reshape(-1) - want @ v.reshape(-1)).max() <= tol
+    batched = jax.vmap(hvp, in_axes=(None, 0))(pts, np.stack([v, -3 * v]))
+    np.testing.assert_allclose(np.asarray(batched[1]), -3 * np.asarray(batched[0]), rtol=1e-5, atol=tol)
+    for h in (jax.hessian(linear), jax.jacfwd(jax.jacfwd(linear)), jax.jacrev(jax.jacrev(linear))):
+        assert np.abs(np.asarray(jax.jit(h)(pts))).max() == 0.0
+    assert np.abs(np.asarray(jax.jvp(jax.grad(linear), (pts,), (v,))[1])).max() == 0.0

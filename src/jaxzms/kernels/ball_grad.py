@@ -23,9 +23,14 @@ second-moment components, as the symmetric M_i of the bilinear form),
 Exact where no cell around the point was cut (`Overflow.CELL_CUT`): a cut walk scans a
 prefix of each cell, which is not a symmetric relation. The walks run on the forward's backend
 (`value_sums`: blocked on CPU for small clouds, the fused Pallas kernel on GPU, per query
-otherwise). First order: second derivatives are exact for the first moments (ZMS: the tangent
-map reads the points only through the balls) and refused for the second moments
-(`first_order_only`).
+otherwise).
+
+Order: the first moments' tangent map is ds1 = W dx - c dx, with W the ball-sum operator of the
+fixed balls (`ball_sum_p`, a primitive that is linear, its own transpose and batches itself), so
+every composition of jvp, vjp and vmap of ZMS works to any order (jax.hessian, jvp of grad,
+jacfwd of jacfwd), exact: the points enter W only through the balls. The second moments' map
+reads the points as numbers too (d_ij above); it is carried by `lax.custom_linear_solve` and is
+first order: their second derivatives (PCA normals) raise (`first_order_only`).
 """
 
 from __future__ import annotations
@@ -35,6 +40,11 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from jax._src import dispatch  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
+from jax.core import ShapedArray
+from jax.extend.core import Primitive
+from jax.interpreters import ad, batching, mlir
 
 from jaxzms.kernels import fused_walk, neighbours, warp_sorted_walk
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
@@ -204,6 +214,69 @@ def _transpose(cell_capacity: int, second: bool, impl: str, res, cts):
     return jnp.where(use[:, None], gx, 0.0)
 
 
+def _ball_sum_impl(points, use, radius, values, *, cell_capacity: int, impl: str):
+    """W v over every leading batch axis: for each used x_j, the sum of v_i over the used x_i
+    of its closed ball (the forward's grid and cuts, `value_sums` with `first_term`); zeros at
+    unused rows."""
+    def one(p, u, r, v):
+        return value_sums(p, u, r, cell_capacity, v, first_term, v.shape[-1], impl)
+
+    fn = one
+    for _ in range(points.ndim - 2):
+        fn = jax.vmap(fn)
+    return jnp.where(use[..., None], fn(points, use, radius, values), 0.0).astype(values.dtype)
+
+
+ball_sum_p = Primitive("jaxzms_ball_sum")
+"""W v, the ball-sum operator of fixed balls applied to per-point values (`_ball_sum_impl`), as a
+primitive: linear in `values`, with the balls (the `points` operand) held fixed (its tangent is
+dropped); its transpose is itself (the closed balls of one radius are a symmetric relation,
+exact where no cell was cut) and it batches by binding itself on stacked operands, so every
+composition of jvp, vjp and vmap of ZMS is again W and nothing JAX cannot differentiate. Operands
+(..., N, 3) points, (..., N) use, (...) radius, (..., N, F) values; params cell_capacity, impl."""
+ball_sum_p.def_impl(functools.partial(dispatch.apply_primitive, ball_sum_p))
+ball_sum_p.def_abstract_eval(lambda points, use, radius, values, **_: ShapedArray(values.shape, values.dtype))
+mlir.register_lowering(ball_sum_p, mlir.lower_fun(_ball_sum_impl, multiple_results=False))
+
+
+def _ball_sum_jvp(primals, tangents, **params):
+    points, use, radius, values = primals
+    out = ball_sum_p.bind(points, use, radius, values, **params)
+    dv = tangents[3]
+    if type(dv) is ad.Zero:
+        return out, ad.Zero(ShapedArray(out.shape, out.dtype))
+    return out, ball_sum_p.bind(points, use, radius, dv, **params)
+
+
+def _ball_sum_transpose(ct, points, use, radius, values, **params):
+    if ad.is_undefined_primal(points) or ad.is_undefined_primal(radius):
+        raise NotImplementedError("ball_sum_p is linear in its values only (the balls are held fixed)")
+    if type(ct) is ad.Zero:
+        return None, None, None, ad.Zero(values.aval)
+    return None, None, None, ball_sum_p.bind(points, use, radius, ct, **params)
+
+
+def _ball_sum_batch(args, dims, **params):
+    size = next(a.shape[d] for a, d in zip(args, dims) if d is not None)
+    args = [batching.bdim_at_front(a, d, size) for a, d in zip(args, dims)]
+    return ball_sum_p.bind(*args, **params), 0
+
+
+ad.primitive_jvps[ball_sum_p] = _ball_sum_jvp
+ad.primitive_transposes[ball_sum_p] = _ball_sum_transpose
+batching.primitive_batchers[ball_sum_p] = _ball_sum_batch
+
+
+def ball_sum(points, use, radius, values, cell_capacity: int, impl: WalkImpl = "auto"):
+    """(N, F) W v: for each used point x_j, the sum of `values` v_i over the used points x_i of
+    its closed ball; the balls held fixed (no derivative in `points`), linear in `values`, its
+    own transpose (`ball_sum_p`). Zeros at unused rows."""
+    values = jnp.asarray(values)
+    return ball_sum_p.bind(jax.lax.stop_gradient(jnp.asarray(points, jnp.float32)), jnp.asarray(use, bool),
+                           jnp.asarray(radius, jnp.float32), values, cell_capacity=int(cell_capacity),
+                           impl=str(impl))
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4, 5))
 def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, impl: WalkImpl = "auto"):
     """`neighbours.ball_walk`, differentiable (forward and reverse mode) in `points`.
@@ -264,6 +337,11 @@ def _first_order_only_jvp(primals, tangents):
 def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
     points, use, radius = primals
     out = ball_moments(points, use, radius, cell_capacity, second, impl)
+    if not second:  # ds1 = W dx - c dx: W a primitive closed under jvp, vjp and vmap
+        dx = jnp.where(use[:, None], jnp.asarray(tangents[0], jnp.float32), 0.0)
+        walk = ball_sum(points, use, radius, dx, cell_capacity, impl)
+        ds1 = jnp.where(use[:, None], walk - out[1][:, None].astype(jnp.float32) * dx, 0.0)
+        return out, (ds1, np.zeros(out[1].shape, jax.dtypes.float0), np.zeros(out[2].shape, jax.dtypes.float0))
     res = (points, use, radius, out[1], out[0])
     if second:  # the tangent map reads the points and s1 as numbers, not only as balls
         res = (first_order_only(points), use, radius, out[1], first_order_only(out[0]))
@@ -276,6 +354,6 @@ def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
 
 
 __all__ = [
-    "WARP_SORTED_TERMS", "ball_moments", "first_order_only", "first_term", "form_times", "pair_products",
+    "WARP_SORTED_TERMS", "ball_moments", "ball_sum", "ball_sum_p", "first_order_only", "first_term", "form_times", "pair_products",
     "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
 ]

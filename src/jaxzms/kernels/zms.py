@@ -28,9 +28,11 @@ class ZeroMomentShift(NamedTuple):
         finite and > 0; shift and moment are NaN).
       exact: (property) (N,) bool, the row is the exact ZMS: no CELL_CUT, no INVALID_PARAMETER.
 
-    Derivatives (jax.grad, jax.jvp, vmap of both): shift and moment are differentiable in the
-    points with the balls held fixed (`jaxzms.kernels.ball_grad`; exact where `exact`); count
-    and flags are integers; the radius gets no derivative.
+    Derivatives (jax.grad, jax.jvp, vmap of both, and their compositions to any order:
+    jax.hessian, jvp of grad, jacfwd of jacfwd): shift and moment are differentiable in the
+    points with the balls held fixed (`jaxzms.kernels.ball_grad`; exact where `exact`; with the
+    balls fixed the shift is linear in the points, so its own second derivatives are zero);
+    count and flags are integers; the radius gets no derivative.
     """
 
     shift: jax.Array
