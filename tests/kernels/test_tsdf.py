@@ -2,6 +2,8 @@
 cast in NumPy: the fused surface lies on the sphere within half a voxel and its gradient
 normals are the sphere's radial directions."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -203,6 +205,12 @@ def test_scan_pipeline_fuses_noisy_views_into_a_thinner_surface(rng):
             assert res.view_counts[0].shape == (4, len(poses)) and res.view_counts[0][1:, 1:].sum() == 0
             assert config.fusion_json()["kind"] == "tsdf" and config.fusion_json()["trunc"] == 0.006
     assert errors["tsdf"] < 0.5 * errors["none"], errors
+    # a surface past its capacity is its own error (the cloud's capacities cannot fix it)
+    from jaxzms.cloud.capacity import CapacityError
+
+    small = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf", tsdf=dataclasses.replace(box, max_points=64))
+    with pytest.raises(CapacityError, match="SURFACE_FULL.*--tsdf-max-points"):
+        pipeline.run_scan_clouds(noisy[None], poses[None], 0.001, 0.004, small)
     # The default ("auto") is the thesis's construction on exact depth and fuses noisy depth.
     assert not pipeline.CloudConfig().fuses and pipeline.CloudConfig(noise_px=0.08).fuses
     assert pipeline.CloudConfig().with_noisy_depth(True).fuses

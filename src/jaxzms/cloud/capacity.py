@@ -50,7 +50,7 @@ GROWS = {
 }
 """The capacity each growable bit names."""
 
-FATAL = Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | Overflow.INVALID_PARAMETER
+FATAL = Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL
 """Bits no capacity can fix."""
 
 
@@ -154,6 +154,9 @@ def run_growing(attempt: Callable[[Capacities], RunOutcome], capacities: Capacit
 
 def _explain(flags: int) -> str:
     text = []
+    if flags & Overflow.SURFACE_FULL:
+        text.append("the TSDF's fused surface had more zero crossings than its capacity: raise "
+                    "--tsdf-max-points (TsdfConfig.max_points)")
     if flags & Overflow.INDEX_RANGE:
         text.append("a point's voxel index floor(p / leaf) does not fit int32: the voxel size is "
                     "too small for the cloud's extent")

@@ -103,12 +103,17 @@ class TsdfConfig:
             raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
 
     def over_workspace(self) -> "TsdfConfig":
-        """This config with its box over the clutter workspace (`WORKSPACE_BOX`) where it has
-        the default object-place box; a box the user set is kept."""
+        """This config with its box over the clutter workspace (`WORKSPACE_BOX`) and its surface
+        capacity grown with the box's area, where it has the default object-place box; a box the
+        user set is kept."""
         default = TsdfConfig()
         if (self.box_lower, self.box_upper) != (default.box_lower, default.box_upper):
             return self
-        return dataclasses.replace(self, box_lower=WORKSPACE_BOX[0], box_upper=WORKSPACE_BOX[1])
+        wide = dataclasses.replace(self, box_lower=WORKSPACE_BOX[0], box_upper=WORKSPACE_BOX[1])
+        # the surface's capacity grows with the box's area: 8 crossings per column of voxels
+        # (the bench's one in each, the parts' walls and tops), a power of two
+        need = max(self.max_points, 8 * int(np.prod(wide.grid().shape[:2])))
+        return dataclasses.replace(wide, max_points=1 << int(np.ceil(np.log2(need))))
 
     def grid(self):
         """The `kernels.occupancy.Grid` over the box."""
@@ -301,7 +306,8 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                          cell_capacity=cell_capacity)
     counts = jnp.zeros((4, depth.shape[0]), jnp.int32).at[0].set(returns.sum(-1).astype(jnp.int32))
     counts = counts.at[1:, 0].set(out.view_counts[1:].sum(-1))
-    return out._replace(view_counts=counts, flags=out.flags | surface.flags)
+    full = jnp.where(surface.flags & int(Overflow.VOXELS_FULL), jnp.int32(int(Overflow.SURFACE_FULL)), 0)
+    return out._replace(view_counts=counts, flags=out.flags | full)
 
 
 def assemble_views(

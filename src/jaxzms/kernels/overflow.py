@@ -37,10 +37,14 @@ class Overflow(enum.IntFlag):
     INVALID_PARAMETER = 1 << 6
     """A traced leaf / radius was not finite and > 0 (a concrete one raises ValueError up front,
     a traced one cannot): the outputs are NaN. No capacity helps."""
+    SURFACE_FULL = 1 << 7
+    """A TSDF's zero crossings did not fit its surface capacity (`TsdfConfig.max_points`, the
+    cloud pipeline's fusion): part of the fused surface was dropped. Grow that capacity (the
+    cloud's own capacities do not help)."""
 
 
 INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | \
-    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER
+    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL
 """Bits that mean a result is incomplete (every bit but the informational BALL_OVER)."""
 
 
