@@ -113,8 +113,8 @@ def test_edge_candidates_close_across_an_overhang(rng):
         # the count lies between the window shrunk and grown by EPS.
         rel = side * (cloud[:, 1] - edge_y)
 
-        def window(eps):
-            return (np.abs(cloud[:, 0] - p[0]) <= G.pad_width / 2 + eps) & (rel >= edge.EDGE_GAP - eps) & (
+        def window(eps, x=p[0], rel=rel):
+            return (np.abs(cloud[:, 0] - x) <= G.pad_width / 2 + eps) & (rel >= edge.EDGE_GAP - eps) & (
                 rel <= edge.EDGE_GAP + G.pad_height + eps)
 
         inner, outer = window(-EPS), window(EPS)

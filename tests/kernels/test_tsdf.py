@@ -208,7 +208,8 @@ def test_scan_pipeline_fuses_noisy_views_into_a_thinner_surface(rng):
     # a surface past its capacity is its own error (the cloud's capacities cannot fix it)
     from jaxzms.cloud.capacity import CapacityError
 
-    small = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf", tsdf=dataclasses.replace(box, max_points=64))
+    small = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf",
+                                 tsdf=dataclasses.replace(box, max_points=64))
     with pytest.raises(CapacityError, match="SURFACE_FULL.*--tsdf-max-points"):
         pipeline.run_scan_clouds(noisy[None], poses[None], 0.001, 0.004, small)
     # The default ("auto") is the thesis's construction on exact depth and fuses noisy depth.

@@ -358,7 +358,8 @@ def test_auto_fusion_fuses_a_noisy_part_inside_the_box_and_nothing_else():
     assert fused.fusion == "tsdf" and fused.tsdf.box_lower == pipeline.WORKSPACE_BOX[0]
     assert scan.inside_fusion_box([pile], fused.tsdf)
     assert fused.tsdf.grid().shape[0] > auto.tsdf.grid().shape[0]
-    mine = pipeline.CloudConfig(tsdf=pipeline.TsdfConfig(box_lower=(0.3, -0.1, -0.01), box_upper=(0.5, 0.1, 0.1)))
+    mine = pipeline.CloudConfig(tsdf=pipeline.TsdfConfig(box_lower=(0.3, -0.1, -0.01),
+                                                         box_upper=(0.5, 0.1, 0.1)))
     with pytest.warns(UserWarning, match="unfused"):
         kept = scan.fusion_for([pile], mine, SensorConfig.d435())
     assert kept.tsdf.box_lower == mine.tsdf.box_lower and kept.tsdf.outside == "views"

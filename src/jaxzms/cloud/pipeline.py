@@ -102,7 +102,7 @@ class TsdfConfig:
         if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
             raise ValueError(f"tsdf bench_bands must be positive half-widths, got {self.bench_bands!r}")
 
-    def over_workspace(self) -> "TsdfConfig":
+    def over_workspace(self) -> TsdfConfig:
         """This config with its box over the clutter workspace (`WORKSPACE_BOX`) and its surface
         capacity grown with the box's area, where it has the default object-place box; a box the
         user set is kept."""
@@ -450,7 +450,7 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views", "compile_scan_clouds",
-    "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views", "run_scan_clouds",
-    "stereo_noise", "views_to_cloud"
+    "CloudConfig", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views",
+    "compile_scan_clouds", "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views",
+    "run_scan_clouds", "stereo_noise", "views_to_cloud"
 ]

@@ -40,7 +40,6 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-
 from jax._src import dispatch  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
 from jax.core import ShapedArray
 from jax.extend.core import Primitive
@@ -48,6 +47,7 @@ from jax.interpreters import ad, batching, mlir
 
 from jaxzms.kernels import fused_walk, neighbours, warp_sorted_walk
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.warp_sorted_variants import VARIANTS
 
@@ -106,6 +106,7 @@ def xla_value_sums(points, use, radius, cell_capacity: int, values, term, n_out:
     return acc.reshape(n + pad, -1)[:n][inverse_permutation(order)]
 
 
+@float32_kernel
 def value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, impl: WalkImpl = "auto"):
     """For every point x_j: sum over the used points x_i of its closed ball of term(v_i, x_i - x_j).
 
@@ -341,7 +342,8 @@ def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
         dx = jnp.where(use[:, None], jnp.asarray(tangents[0], jnp.float32), 0.0)
         walk = ball_sum(points, use, radius, dx, cell_capacity, impl)
         ds1 = jnp.where(use[:, None], walk - out[1][:, None].astype(jnp.float32) * dx, 0.0)
-        return out, (ds1, np.zeros(out[1].shape, jax.dtypes.float0), np.zeros(out[2].shape, jax.dtypes.float0))
+        none = jax.dtypes.float0
+        return out, (ds1, np.zeros(out[1].shape, none), np.zeros(out[2].shape, none))
     res = (points, use, radius, out[1], out[0])
     if second:  # the tangent map reads the points and s1 as numbers, not only as balls
         res = (first_order_only(points), use, radius, out[1], first_order_only(out[0]))
@@ -354,6 +356,6 @@ def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
 
 
 __all__ = [
-    "WARP_SORTED_TERMS", "ball_moments", "ball_sum", "ball_sum_p", "first_order_only", "first_term", "form_times", "pair_products",
-    "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
+    "WARP_SORTED_TERMS", "ball_moments", "ball_sum", "ball_sum_p", "first_order_only", "first_term",
+    "form_times", "pair_products", "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
 ]

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.checks import float32_kernel
 
 __all__ = ["BenchPlane", "DEFAULT_BANDS", "align_to_bench", "bench_correction", "fit_bench_plane"]
 
@@ -51,6 +52,7 @@ class BenchPlane(NamedTuple):
     ok: jax.Array
 
 
+@float32_kernel
 def fit_bench_plane(points, valid, *, bands=DEFAULT_BANDS, min_points: int = 500) -> BenchPlane:
     """Least-squares plane of the points near z = 0, refitted over narrowing bands.
 
@@ -109,6 +111,7 @@ def bench_correction(coeffs, pivot) -> jax.Array:
     return jnp.eye(4, dtype=jnp.float32).at[:3, :3].set(rot).at[:3, 3].set(shift)
 
 
+@float32_kernel
 def align_to_bench(depth, poses, intrinsics: Intrinsics, *, depth_min: float = 0.2, depth_max: float = 10.0,
                    bands=DEFAULT_BANDS, min_points: int = 500) -> tuple[jax.Array, BenchPlane]:
     """Each view's pose corrected so that the bench it saw lies at z = 0.

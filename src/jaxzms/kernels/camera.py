@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxzms.kernels.checks import points_array, positive
+from jaxzms.kernels.checks import float32_kernel, points_array, positive
 
 # RealSense D435 depth: about 87 x 58 degrees field of view at every listed resolution.
 D435_VFOV_DEG = 58.0
@@ -75,6 +75,7 @@ def pixel_rays(intrinsics: Intrinsics) -> jax.Array:
     return jnp.stack([x, y, jnp.ones_like(x)], axis=-1).reshape(-1, 3)
 
 
+@float32_kernel
 def deproject_depth(
     depth,
     intrinsics: Intrinsics,
@@ -114,6 +115,7 @@ def deproject_depth(
     return points, valid
 
 
+@float32_kernel
 def transform_points(points, pose) -> jax.Array:
     """Apply a 4x4 rigid transform: p' = R p + t (thesis eq 2.1, 2.2).
 

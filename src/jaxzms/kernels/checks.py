@@ -7,6 +7,7 @@ They run on shapes, dtypes and Python scalars only, so they work on tracers unde
 
 from __future__ import annotations
 
+import functools
 import numbers
 
 import jax
@@ -86,6 +87,30 @@ def traced_parameter(value, safe: float = 1.0):
     return jnp.where(invalid, jnp.float32(safe), v), invalid
 
 
+def float32_tracing():
+    """A context in which JAX traces with `jax_enable_x64` off: Python ints and floats are int32
+    and float32 there, as the walks' integer arithmetic (`lax.div`, loop carries) and their
+    float32 kernels need, whatever the caller's mode."""
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(False)
+    from jax.experimental import disable_x64  # older JAX
+
+    return disable_x64()
+
+
+def float32_kernel(fn):
+    """`fn` traced in `float32_tracing()` when the caller has `jax_enable_x64` on (a kernel that
+    computes in float32 by design: its results are float32 in either mode)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if not jax.config.jax_enable_x64:
+            return fn(*args, **kwargs)
+        with float32_tracing():
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 def capacity(name: str, value) -> int:
     """A static positive integer capacity."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
@@ -123,6 +148,6 @@ def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
 
 
 __all__ = [
-    "at_least", "capacity", "cloud_arguments", "finite_rows", "points_array", "positive",
-    "renamed_capacity", "traced_parameter", "valid_mask"
+    "at_least", "capacity", "cloud_arguments", "finite_rows", "float32_kernel", "float32_tracing",
+    "points_array", "positive", "renamed_capacity", "traced_parameter", "valid_mask"
 ]

@@ -88,15 +88,17 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, bloc
         state, trunc = carry
         # lax.rem / lax.div, not % and //: operands are >= 0, and jnp's floor semantics add
         # bool selects that the Triton lowering rejects (i32 vs i1 operands).
-        di = jax.lax.rem(o, 3) - 1
-        dj = jax.lax.rem(jax.lax.div(o, 3), 3) - 1
-        dk = jax.lax.div(o, 9) - 1
+        # int32 constants: lax ops take no weak Python ints (int64 under jax_enable_x64).
+        three, nine = jnp.int32(3), jnp.int32(9)
+        di = jax.lax.rem(o, three) - 1
+        dj = jax.lax.rem(jax.lax.div(o, three), three) - 1
+        dk = jax.lax.div(o, nine) - 1
         slot = slot_of(cell[0] + di, cell[1] + dj, cell[2] + dk, table_size)
         first = start[slot]
         full = count[slot]
         size = jnp.minimum(full, cell_capacity)
-        steps = jax.lax.div(size + block_c - 1, block_c)
-        state = jax.lax.fori_loop(0, steps, lambda j, s: tile(j, s, member, first, size), state)
+        steps = jax.lax.div(size + block_c - 1, jnp.int32(block_c))
+        state = jax.lax.fori_loop(jnp.int32(0), steps, lambda j, s: tile(j, s, member, first, size), state)
         return state, jnp.maximum(trunc, (full > cell_capacity).astype(jnp.int32))
 
     def group(carry):
@@ -108,7 +110,7 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, bloc
         # Loop carries are int32, not bool (an i1 scalar carry is the least-trodden path of the
         # Triton lowering).
         state, trunc = jax.lax.fori_loop(
-            0, 27, lambda o, c: one_slot(o, c, cell, member), (state, jnp.int32(0))
+            jnp.int32(0), jnp.int32(27), lambda o, c: one_slot(o, c, cell, member), (state, jnp.int32(0))
         )
         trunc_q = jnp.where(member & (trunc > 0), 1, trunc_q)
         remaining = jnp.where(member, 0, remaining)

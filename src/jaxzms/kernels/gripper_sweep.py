@@ -9,9 +9,11 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.cellgrid import inverse_permutation
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.pad_scores import PairFrames, local_offsets
 
 
+@float32_kernel
 def pad_reach(params) -> float:
     """Farthest a point under a pad can lie from the pad centre."""
     g = params.gripper
@@ -51,6 +53,7 @@ def _outer(w, params):
     return jnp.minimum(w / 2 + params.open_margin, g.stroke / 2) + g.finger_thickness
 
 
+@float32_kernel
 def candidate_collisions(collision, collision_valid, centre, rotation, width, params):
     """(K,) bool: the fingers' swept boxes or the palm of each candidate meet a collision point.
 
@@ -101,6 +104,7 @@ def map_valid_first(fn, skip, args, ok, chunk: int):
     return tuple(o[inverse] for o in outs)
 
 
+@float32_kernel
 def swept_collisions(col, f: PairFrames, cos, sin, params, shift=0.0):
     """(C, R) bool: a finger's swept box or the palm meets a point of `col` (Nc, 3; +inf rows are
     no points), each candidate drawn back by `shift` (C, R) along its approach."""
@@ -111,6 +115,7 @@ def swept_collisions(col, f: PairFrames, cos, sin, params, shift=0.0):
     return jnp.any(hits, axis=-1)
 
 
+@float32_kernel
 def lowest_point(f: PairFrames, yax, zax, params):
     """(C, R) lowest height of the open fingers' boxes and the palm of each candidate."""
     g = params.gripper
@@ -124,6 +129,7 @@ def lowest_point(f: PairFrames, yax, zax, params):
     return jnp.minimum(fmin, pmin)
 
 
+@float32_kernel
 def tip_shift(lowest, zax, params):
     """((C, R) the draw-back along the approach that lifts a candidate's lowest point to
     `tip_clearance` above the bench (0 where it clears the bench already, or `fingertip` is
@@ -139,6 +145,7 @@ def tip_shift(lowest, zax, params):
     return jnp.where(ok, need, 0.0), ok
 
 
+@float32_kernel
 def bench_and_tilt(f: PairFrames, yax, zax, params):
     """((C, R) the fingers or the palm reach below the bench top plus clearance, (C, R) the
     approach is more than max_tilt from straight down)."""

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.gripper_sweep import (
     bench_and_tilt,
     candidate_collisions,
@@ -225,6 +226,7 @@ def _top_rows(values, k: int):
     return jnp.stack(idx, 1), jnp.stack(val, 1)
 
 
+@float32_kernel
 def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs:
     """Anchors drawn by `seed` among valid points with a normal; for each, the `partners` most
     antipodal points whose distance fits [min_width, stroke]."""
@@ -299,6 +301,7 @@ def first_failure(ok0, tilt, bench, collide, few):
         collide, r.COLLISION, jnp.where(few, r.FEW_CONTACTS, r.OK))))).astype(jnp.int32)
 
 
+@float32_kernel
 def contact_neighbourhoods(points, valid, pairs: Pairs, params: LocomoParams, cap: int, chunk: int):
     """For each pair, the cloud points within `pad_reach` of each pad centre (the pair's two
     points), compacted to `cap` indices (n: none): (idx1 (M, cap), size1 (M,), idx2, size2).
@@ -340,6 +343,7 @@ class SceneInputs(NamedTuple):
     sigma_inv: jax.Array
 
 
+@float32_kernel
 def score_chunk(scene: SceneInputs, params: LocomoParams, cap: int, c, ax, w, u0, u1, ok0, idx1, size1,
                 idx2, size2):
     """Every test and the score of a chunk of C pairs x R rotations (`score_grasps`'s stages);
@@ -380,6 +384,7 @@ def skipped_chunk(rotations: int, c: int):
             jnp.zeros((c,), bool), jnp.zeros((c,), jnp.int32), jnp.zeros((c, rotations, 3), jnp.float32), zf)
 
 
+@float32_kernel
 def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pairs: Pairs,
                  params: LocomoParams, sigma_inv) -> Grasps:
     """Score every (pair, rotation) candidate of one scene.
@@ -422,6 +427,7 @@ def score_grasps(points, shift, valid, collision, collision_valid, pad_shift, pa
         flags=flag(over, Overflow.CONTACTS_FULL), tip_shift=back)
 
 
+@float32_kernel
 def rank_scene(
     points,
     shift,

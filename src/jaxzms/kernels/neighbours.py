@@ -25,6 +25,7 @@ from jaxzms.kernels.cellgrid import (
     inverse_permutation,
     neighbour_cells,
 )
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.warp_sorted_variants import VARIANTS
 
 SCAN_BLOCK = 4
@@ -208,6 +209,7 @@ def pallas_triton_available() -> bool:
     return hasattr(triton, "CompilerParams")  # what fused_walk uses of it
 
 
+@float32_kernel
 def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False,
               impl: WalkImpl = "auto"):
     """`ball_sums` of every point over its own closed ball, back in input order.

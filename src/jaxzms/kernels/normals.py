@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
-from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.checks import cloud_arguments, float32_kernel, renamed_capacity, traced_parameter
 from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import is_exact
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
@@ -155,6 +155,7 @@ def _sym3_eig_smallest_jvp(primals, tangents):
     return (evals, v0), (jnp.stack([dl0, dl1, dl2], -1), dv0)
 
 
+@float32_kernel
 def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
                      max_nn: int | None = None, impl: WalkImpl = "auto") -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
@@ -178,6 +179,7 @@ def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, vie
                          impl=impl)[1]
 
 
+@float32_kernel
 def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
                   impl: WalkImpl = "auto"):
     """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.

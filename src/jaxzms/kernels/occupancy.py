@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.kernels.camera import Intrinsics
+from jaxzms.kernels.checks import float32_kernel
 
 __all__ = ["Grid", "SpaceMap", "grid_around", "voxel_centres", "seen_free", "near_cloud", "space_map"]
 
@@ -79,6 +80,7 @@ def voxel_centres(grid: Grid) -> jax.Array:
     return jnp.stack(jnp.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
 
 
+@float32_kernel
 def seen_free(centres, depth, poses, intrinsics: Intrinsics, *, depth_min: float = 0.2,
               depth_max: float = 10.0, band: float = 0.004) -> jax.Array:
     """(M,) bool: some view's ray through the point hit a surface more than `band` beyond it.
@@ -112,6 +114,7 @@ def seen_free(centres, depth, poses, intrinsics: Intrinsics, *, depth_min: float
     return jnp.any(jax.vmap(one)(depth, poses), axis=0)
 
 
+@float32_kernel
 def near_cloud(points, valid, grid: Grid) -> jax.Array:
     """(M,) bool: voxels within one voxel (26-neighbourhood) of a valid cloud point."""
     idx = jnp.floor((jnp.asarray(points, jnp.float32) - grid.origin) / grid.voxel).astype(jnp.int32)
@@ -124,6 +127,7 @@ def near_cloud(points, valid, grid: Grid) -> jax.Array:
     return grown.reshape(-1) > 0
 
 
+@float32_kernel
 def space_map(points, valid, depth, poses, intrinsics: Intrinsics, grid: Grid, *, depth_min: float = 0.2,
               depth_max: float = 10.0, band: float = 0.004, bench_z: float = 0.0,
               clearance: float = 0.002) -> SpaceMap:

@@ -12,6 +12,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxzms.kernels.checks import float32_kernel
+
 LocomoParams = Any
 """`kernels.locomo.LocomoParams` (which imports this module: named here for the annotations)."""
 
@@ -43,6 +45,7 @@ def local_offsets(f: PairFrames, cos, sin, d):
     )
 
 
+@float32_kernel
 def pad_contact_scores(
     q, s_obj, f: PairFrames, yax, zax, cos, sin, pad_shift, finger: int, sigma_inv, params: LocomoParams,
     shift=0.0, softness: float = 0.0,
@@ -105,6 +108,7 @@ def soft_window(inside, softness: float):
     return w
 
 
+@float32_kernel
 def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, params: LocomoParams,
                 softness: float = 0.0):
     """LoCoMo's contact score R (eq. 2.9) of K given grasp poses, differentiable.

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxzms.kernels.camera import Intrinsics
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.occupancy import Grid, voxel_centres
 from jaxzms.kernels.overflow import Overflow, flag
 
@@ -90,6 +91,7 @@ def grid_over_box(lower, upper, voxel: float, *, multiple: int = 8) -> Grid:
     return Grid(lo.astype(np.float32), float(voxel), shape)
 
 
+@float32_kernel
 def view_sdf(centres, depth, pose, intrinsics: Intrinsics, *, trunc: float, depth_min: float = 0.2,
              depth_max: float = 10.0, weighting: Weighting = "constant") -> tuple[jax.Array, jax.Array]:
     """One view's truncated projective sdf and weight at every point.
@@ -130,6 +132,7 @@ def view_sdf(centres, depth, pose, intrinsics: Intrinsics, *, trunc: float, dept
     return jnp.where(seen, jnp.minimum(sdf, trunc), 0.0), jnp.where(seen, wt, 0.0)
 
 
+@float32_kernel
 def integrate(depth, poses, intrinsics: Intrinsics, grid: Grid, *, trunc: float, depth_min: float = 0.2,
               depth_max: float = 10.0, weighting: Weighting = "constant",
               volume: TsdfVolume | None = None) -> TsdfVolume:
@@ -187,6 +190,7 @@ def _gradient(tsdf, observed, voxel):
     return jnp.stack(grads), ok
 
 
+@float32_kernel
 def extract_surface(volume: TsdfVolume, grid: Grid, *, max_points: int, min_weight: float = 0.0,
                     max_jump: float | None = None) -> TsdfSurface:
     """The zero crossings of a fused volume, one point per crossed grid edge.

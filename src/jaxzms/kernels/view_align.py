@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.occupancy import Grid
 from jaxzms.kernels.tsdf import TsdfVolume
 
@@ -189,6 +190,7 @@ def planar_transform(params, pivot) -> jax.Array:
     return jnp.eye(4, dtype=jnp.float32).at[:3, :3].set(rot).at[:3, 3].set(shift)
 
 
+@float32_kernel
 def align_to_field(points, valid, field, pivot, *, band: float, iterations: int = 8, huber: float = 0.001,
                    damping: float = 1e-3, min_points: int = 200):
     """The (dx, dy, dyaw) about `pivot` that best puts one view's points on a field's surface.
@@ -280,6 +282,7 @@ def solve_pose_graph(corrections, information, *, damping: float = 1e-6, prior=N
     return x.reshape(v, 3)
 
 
+@float32_kernel
 def register_views(depth, poses, intrinsics: Intrinsics, grid: Grid, *, trunc: float, rounds: int = 2,
                    max_points: int = 4096, above: float = 0.004, iterations: int = 8, huber: float = 0.001,
                    depth_min: float = 0.2, depth_max: float = 10.0,

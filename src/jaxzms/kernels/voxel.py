@@ -9,7 +9,15 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import hashing, warp_voxel, warp_walk
-from jaxzms.kernels.checks import capacity, finite_rows, points_array, positive, traced_parameter, valid_mask
+from jaxzms.kernels.checks import (
+    capacity,
+    finite_rows,
+    float32_kernel,
+    points_array,
+    positive,
+    traced_parameter,
+    valid_mask,
+)
 from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
 # floor(x / leaf) must fit in int32; beyond this the voxel index is not representable.
@@ -52,6 +60,7 @@ class VoxelGrid(NamedTuple):
         return is_exact(self.flags)
 
 
+@float32_kernel
 def crop_box(points, valid, lower, upper) -> jax.Array:
     """The pass-through filter: keep points with lower <= p <= upper on every axis.
 
@@ -150,6 +159,7 @@ def xla_voxel_groups(points, keys, use, max_voxels: int):
     return jnp.maximum(first_of, 0), sums, counts, count, jnp.where(use, voxel, -1)
 
 
+@float32_kernel
 def voxel_features(features, index, counts, m: int) -> jax.Array:
     """(M, F) float32 per-voxel means of per-point `features` (N, F) over the inverse map
     `index` (N,) (-1: not counted), given the points per voxel `counts` (M,)."""
@@ -159,6 +169,7 @@ def voxel_features(features, index, counts, m: int) -> jax.Array:
     return sums / jnp.maximum(counts, 1.0)[:, None]
 
 
+@float32_kernel
 def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
                       features=None, impl: VoxelImpl = "auto") -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.

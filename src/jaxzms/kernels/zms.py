@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
-from jaxzms.kernels.checks import cloud_arguments, renamed_capacity, traced_parameter
+from jaxzms.kernels.checks import cloud_arguments, float32_kernel, renamed_capacity, traced_parameter
 from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
@@ -67,6 +67,7 @@ def nan_where(invalid, *arrays):
     return tuple(jnp.where(invalid, jnp.nan, a) for a in arrays)
 
 
+@float32_kernel
 def zero_moment_shift(
     points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None, impl: WalkImpl = "auto"
 ) -> ZeroMomentShift:

@@ -261,10 +261,10 @@ def fusion_for(scenes, config: pipeline.CloudConfig, sensor: SensorConfig) -> pi
         wide = config.tsdf.over_workspace()
         past = outside_fusion_box(scenes, wide)
         if past:
-            warnings.warn(f"the scene reaches past the TSDF's box {wide.box_lower[:2]} - {wide.box_upper[:2]} "
-                          f"(CloudConfig.tsdf.box_lower / box_upper): {', '.join(past[:3])}; there the "
-                          "views' own points are kept, unfused (--tsdf-box-lower / --tsdf-box-upper "
-                          "with a wider box fuses them)", stacklevel=3)
+            warnings.warn(f"the scene reaches past the TSDF's box {wide.box_lower[:2]} - "
+                          f"{wide.box_upper[:2]} (CloudConfig.tsdf.box_lower / box_upper): "
+                          f"{', '.join(past[:3])}; there the views' own points are kept, unfused "
+                          "(--tsdf-box-lower / --tsdf-box-upper with a wider box fuses them)", stacklevel=3)
             wide = dataclasses.replace(wide, outside="views")
         config = dataclasses.replace(config, tsdf=wide)
     return config.with_noisy_depth(noisy)
@@ -285,6 +285,6 @@ def scan_cloud(scene: scn.Scene, config: pipeline.CloudConfig = pipeline.CloudCo
 
 __all__ = [
     "MIN_OBJECT_PIXELS", "SENSOR_STREAM", "ScanViews", "camera_poses_from_joints", "check_sensor",
-    "choose_renderer", "fusion_for", "inside_fusion_box", "outside_fusion_box", "read_sensor", "render_views", "scan_cloud",
-    "sense_views", "sensor_keys", "view_poses"
+    "choose_renderer", "fusion_for", "inside_fusion_box", "outside_fusion_box", "read_sensor", "render_views",
+    "scan_cloud", "sense_views", "sensor_keys", "view_poses"
 ]
