@@ -195,3 +195,61 @@ def test_fields_beyond_xyz_survive_the_voxel_grid_and_a_round_trip(tmp_path, rng
         votes = np.zeros((m, 3), int)
         np.add.at(votes, (which, label), 1)
         np.testing.assert_array_equal(fields["label"], np.argmax(votes, 1))
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_integer_labels_and_packed_colours_keep_their_types(rng, tmp_path, binary):
+    """A uint32 label past float32's 2^24 stays exact and uint32 (PCD TYPE U SIZE 4, PLY uint),
+    other integer widths and float64 keep theirs, and a PCD's packed rgb written to a PLY becomes
+    red / green / blue uchar (the `jaxzms voxel in.pcd --out out.ply` path)."""
+    n = 300
+    pts = rng.uniform(0, 0.1, (n, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    fields = {"label": rng.integers(2**24, 2**32, n, dtype=np.uint64).astype(np.uint32),
+              "ring": rng.integers(0, 2**16, n).astype(np.uint16), "t": rng.uniform(1e9, 2e9, n),
+              "id": rng.integers(-(2**31), 2**31, n).astype(np.int64), "rgb": io.pack_rgb(rgb)}
+    pcd = io.write_pcd(tmp_path / "c.pcd", pts, extra=fields, binary=binary)
+    head = pcd.read_bytes().split(b"DATA")[0].decode()
+    packed = "F" if binary else "U"  # PCL's own writers: float bits in binary, uint32 in ascii
+    assert "FIELDS x y z label ring t id rgb" in head and f"TYPE F F F U U F I {packed}" in head
+    assert "SIZE 4 4 4 4 2 8 4 4" in head
+    got = io.read_pcd_fields(pcd)
+    for name in ("label", "ring", "t"):
+        assert got[name].dtype == fields[name].dtype, name
+        np.testing.assert_array_equal(got[name], fields[name], err_msg=name)
+    assert got["id"].dtype == np.int32 and np.array_equal(got["id"], fields["id"])
+    np.testing.assert_array_equal(io.unpack_rgb(got["rgb"]), rgb)
+    _, back = io.read_cloud_fields(pcd)
+    ply = io.write_ply(tmp_path / "c.ply", pts, extra=back, binary=binary)
+    head = ply.read_bytes().split(b"end_header")[0].decode()
+    assert "property uint label" in head and "property uint16 ring" in head and "property double t" in head
+    assert "property uchar red" in head and " rgb" not in head
+    got = io.read_ply_vertices(ply)
+    assert got["label"].dtype == np.uint32 and np.array_equal(got["label"], fields["label"])
+    np.testing.assert_array_equal(np.stack([got["red"], got["green"], got["blue"]], 1), rgb)
+    with pytest.raises(ValueError, match="past uint32"):
+        io.write_pcd(tmp_path / "big.pcd", pts, extra={"label": np.full(n, 2**40, np.uint64)})
+
+
+def test_labels_and_colours_round_trip_through_open3d(rng, tmp_path):
+    """Open3D reads our PCD's uint32 label as UInt32 and our PLY's colours; we read Open3D's
+    PCD label back as uint32. (Open3D 0.20's PLY reader skips `uint` properties: the label's
+    PLY round trip is plyfile's, above.)"""
+    o3d = pytest.importorskip("open3d", exc_type=ImportError)
+    n = 200
+    pts = rng.uniform(0, 0.1, (n, 3)).astype(np.float32)
+    rgb = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    label = rng.integers(2**24, 2**32, n, dtype=np.uint64).astype(np.uint32)
+    io.write_pcd(tmp_path / "c.pcd", pts, rgb=rgb, extra={"label": label})
+    t = o3d.t.io.read_point_cloud(str(tmp_path / "c.pcd"))
+    assert t.point["label"].dtype == o3d.core.uint32
+    np.testing.assert_array_equal(t.point["label"].numpy().ravel(), label)
+    np.testing.assert_array_equal(t.point["colors"].numpy(), rgb)
+    o3d.t.io.write_point_cloud(str(tmp_path / "o3d.pcd"), t)
+    back = io.read_pcd_fields(tmp_path / "o3d.pcd")
+    assert back["label"].dtype == np.uint32 and np.array_equal(back["label"], label)
+    _, fields = io.read_cloud_fields(tmp_path / "c.pcd")
+    io.write_ply(tmp_path / "c.ply", pts, extra=fields)
+    pc = o3d.io.read_point_cloud(str(tmp_path / "c.ply"))
+    assert pc.has_colors()
+    np.testing.assert_allclose(np.asarray(pc.colors), rgb / 255.0, atol=COLOUR_ATOL)

@@ -83,8 +83,9 @@ def read_cloud_fields(path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 
 def write_cloud(path, points, *, rgb=None, fields: dict | None = None) -> Path:
     """Write a cloud by suffix: .pcd (binary) or .ply (binary), with optional (N,) `fields`
-    (`read_cloud_fields`'s; written as float32, PLY colours red / green / blue as uchar, a
-    PCD's packed rgb as it was)."""
+    (`read_cloud_fields`'s), each in its own type: integers as integers (a uint32 `label` as
+    PCD TYPE U / PLY uint), float64 as double, other numbers float32; a packed `rgb` as PCL's
+    float bits in a PCD and as red / green / blue uchar in a PLY (the colours Open3D reads)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".pcd":
         return write_pcd(path, points, rgb=rgb, extra=fields)

@@ -254,6 +254,39 @@ def unpack_rgb(packed) -> np.ndarray:
     return np.stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255], axis=1).astype(np.uint8)
 
 
+PACKED_COLOURS = ("rgb", "rgba")
+"""Fields holding PCL's packed colour: float32 bits 0x00RRGGBB (0xAARRGGBB)."""
+
+
+def narrow_int64(name: str, values: np.ndarray) -> np.ndarray:
+    """A 64-bit integer field as its 32-bit type where every value fits (PCD and PLY files here
+    hold integers of at most 4 bytes, as PCL and Open3D read them); ValueError where one does not.
+    Other arrays are returned as they are."""
+    if values.dtype.kind not in "ui" or values.dtype.itemsize != 8:
+        return values
+    small = np.iinfo(np.uint32 if values.dtype.kind == "u" else np.int32)
+    if values.size and (values.min() < small.min or values.max() > small.max):
+        raise ValueError(f"field {name!r}: {values.dtype} values past {small.dtype}'s range (integer "
+                         "fields are written with at most 4 bytes)")
+    return values.astype(small.dtype)
+
+
+def _pcd_column(name: str, values: np.ndarray) -> np.ndarray:
+    """An extra field as the PCD stores it: a packed colour as its float32 bits (PCL's TYPE F
+    rgb), integers in their own type (TYPE U / I, SIZE 1, 2 or 4; 64-bit ones narrowed to 32
+    where every value fits), bools as uint8, float64 as F 8, every other number float32."""
+    if name in PACKED_COLOURS and values.dtype in (np.uint32, np.float32):
+        return values.astype(np.float32) if values.dtype == np.float32 else values.view(np.float32)
+    if values.dtype == bool:
+        return values.astype(np.uint8)
+    if values.dtype.kind in "ui":
+        values = narrow_int64(name, values)
+        return values.astype(values.dtype.newbyteorder("<"))
+    if values.dtype == np.float64:
+        return values.astype("<f8")
+    return values.astype("<f4")
+
+
 def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool = True) -> Path:
     """Write an unorganised cloud (HEIGHT 1) atomically.
 
@@ -261,7 +294,9 @@ def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool
       path: output file.
       points: (N, 3) float, metres.
       rgb: optional (N, 3) uint8 colours, written as PCL's packed `rgb` field.
-      extra: optional {name: (N,) float32 array} further scalar fields (e.g. "zms_norm").
+      extra: optional {name: (N,) array} further scalar fields (e.g. "zms_norm", "label"), each
+        in its own type (`_pcd_column`: integers TYPE U / I, float64 F 8, packed `rgb` / `rgba`
+        as PCL's float bits).
       binary: DATA binary (default, compact and exact) or ascii.
     """
     pts = np.asarray(points, np.float32)
@@ -276,23 +311,20 @@ def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool
         cols.append(("rgb", pack_rgb(rgb)))
     for name, values in (extra or {}).items():
         values = np.asarray(values)
-        # float32 keeps a packed rgb's bits; other fields become float32 (exact below 2^24)
-        values = values.view(np.float32) if values.dtype == np.uint32 and name in ("rgb", "rgba") else \
-            values.astype(np.float32)
         if values.shape != (n,):
             raise ValueError(f"extra field {name!r} must have shape ({n},), got {values.shape}")
-        cols.append((name, values))
-    if not binary and rgb is not None:
-        # As PCL's own ascii writer does: rgb as its uint32 bits (TYPE U), which Open3D and
-        # PCL parse back exactly; a float32 with those bits would print as a denormal.
-        cols[3] = ("rgb", cols[3][1].view(np.uint32))
-    types = ["U" if v.dtype == np.uint32 else "F" for _, v in cols]
+        cols.append((name, _pcd_column(name, values)))
+    if not binary:
+        # As PCL's own ascii writer does: packed colours as their uint32 bits (TYPE U), which
+        # Open3D and PCL parse back exactly; a float32 with those bits would print as a denormal.
+        cols = [(c, v.view(np.uint32) if c in PACKED_COLOURS else v) for c, v in cols]
+    types = [{"u": "U", "i": "I"}.get(v.dtype.kind, "F") for _, v in cols]
     k = len(cols)
     header = (
         "# .PCD v0.7 - Point Cloud Data file format\n"
         "VERSION 0.7\n"
         f"FIELDS {' '.join(c for c, _ in cols)}\n"
-        f"SIZE {' '.join(['4'] * k)}\n"
+        f"SIZE {' '.join(str(v.dtype.itemsize) for _, v in cols)}\n"
         f"TYPE {' '.join(types)}\n"
         f"COUNT {' '.join(['1'] * k)}\n"
         f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\n"
@@ -306,15 +338,16 @@ def write_pcd(path, points, *, rgb=None, extra: dict | None = None, binary: bool
                 table[c] = v
             f.write(table.tobytes())
         elif n:
-            fmt = ["%u" if t == "U" else "%.9g" for t in types]
+            fmt = [{"U": "%u", "I": "%d"}.get(t, "%.17g" if v.dtype == np.float64 else "%.9g")
+                   for t, (_, v) in zip(types, cols)]
             table = np.empty((n, k), dtype=object)
             for j, (_, v) in enumerate(cols):
-                table[:, j] = v.astype(np.int64) if types[j] == "U" else v.astype(np.float64)
+                table[:, j] = v.astype(np.int64) if types[j] in "UI" else v.astype(np.float64)
             np.savetxt(f, table, fmt=fmt)
     return Path(path)
 
 
 __all__ = [
-    "PcdError", "lzf_decompress", "lzf_decompress_python", "pack_rgb", "read_pcd", "read_pcd_fields",
-    "unpack_rgb", "write_pcd"
+    "PACKED_COLOURS", "PcdError", "lzf_decompress", "lzf_decompress_python", "narrow_int64", "pack_rgb",
+    "read_pcd", "read_pcd_fields", "unpack_rgb", "write_pcd"
 ]

@@ -83,6 +83,7 @@ def _value_chunk(sorted_points, sorted_values, r2, x, first, size, nxt, term, n_
     return jax.lax.while_loop(lambda st: jnp.any(st[0] < 27), body, init)[2]
 
 
+@float32_kernel
 def xla_value_sums(points, use, radius, cell_capacity: int, values, term, n_out: int, *,
                    chunk: int | None = None):
     """`value_sums` by the per-query XLA walk (`neighbours.ball_sums`'s), on any backend."""

@@ -19,6 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.hashing import hash_components, table_size_for
 
 _EPS32 = float(jnp.finfo(jnp.float32).eps)
@@ -104,6 +105,7 @@ def fullest_cell(points: jax.Array, valid: jax.Array, radius) -> jax.Array:
     return jnp.max(count, initial=0)
 
 
+@float32_kernel
 def build_cell_grid(points: jax.Array, valid: jax.Array, radius) -> CellGrid:
     """Sort points into cells of side slightly above `radius`.
 

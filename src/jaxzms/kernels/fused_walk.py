@@ -28,6 +28,7 @@ import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
 from jaxzms.kernels.cellgrid import SECOND_MOMENT_PAIRS, build_cell_grid, inverse_permutation, slot_of
+from jaxzms.kernels.checks import float32_kernel
 
 BLOCK_Q = 64
 """Queries per block of the `lax.map` walk (consecutive rows of the slot-sorted cloud)."""
@@ -191,6 +192,7 @@ def _pallas_walk(grid, sp, sc, r2, values, *, cell_capacity, second, block_q, bl
       *(sc[:, i] for i in range(3)), grid.start, grid.count, *values)
 
 
+@float32_kernel
 @functools.partial(
     jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c", "num_warps", "interpret")
 )
@@ -229,6 +231,7 @@ def _unsort_values(grid, outs, n, n_out):
     return jnp.stack(outs[:n_out], axis=-1)[:n][inverse_permutation(grid.order)]
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("cell_capacity", "term", "n_out", "block_q", "block_c",
                                              "num_warps", "interpret"))
 def fused_value_walk(points, use, radius, cell_capacity: int, values, *, term, n_out: int,
@@ -245,6 +248,7 @@ def fused_value_walk(points, use, radius, cell_capacity: int, values, *, term, n
     return _unsort_values(grid, outs, n, n_out)
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("cell_capacity", "term", "n_out", "block_q", "block_c"))
 def blocked_value_walk(points, use, radius, cell_capacity: int, values, *, term, n_out: int,
                        block_q: int = BLOCK_Q, block_c: int = BLOCK_C):
@@ -279,6 +283,7 @@ def _map_blocks(grid, sp, sc, r2, *, cell_capacity, block_q, block_c, second, va
     return [o.reshape(-1) for o in outs]
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("cell_capacity", "second", "block_q", "block_c"))
 def blocked_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False,
                       block_q: int = BLOCK_Q, block_c: int = BLOCK_C):

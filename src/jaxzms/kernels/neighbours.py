@@ -88,6 +88,7 @@ def walk_chunk(sorted_points, r2, x, first, size, nxt, *, second: bool):
     return acc, cnt, acc2
 
 
+@float32_kernel
 def ball_sums(
     grid: CellGrid,
     queries: jax.Array,
@@ -242,6 +243,7 @@ def ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, 
     return xla_ball_walk(points, use, radius, cell_capacity, second=second)
 
 
+@float32_kernel
 def xla_ball_walk(points: jax.Array, use: jax.Array, radius, cell_capacity: int, *, second: bool = False):
     """`ball_walk` through XLA ops (`ball_sums` over the sorted cloud), on any backend."""
     grid = build_cell_grid(points, use, radius)

@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.cellgrid import cell_side, grid_frame
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.warp_sorted_variants import (
     Variant,
     lanes,
@@ -381,6 +382,7 @@ def walk_sorted_cells(cells: SortedCells, *, second: bool = False, split: int = 
     return (total[0], cnt[0], outer[0]) if second else (total[0], cnt[0])
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("second", "sort", "variant"))
 def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "counting",
                      variant: Variant = Variant()):
@@ -403,6 +405,7 @@ def sorted_ball_walk(points, use, radius, *, second: bool = False, sort: str = "
     return (out[0], out[1], truncated, out[2]) if second else (*out, truncated)
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("term", "sort", "variant"))
 def sorted_value_walk(points, use, radius, values, *, term: str, sort: str = "counting",
                       variant: Variant = Variant()):

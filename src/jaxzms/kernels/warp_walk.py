@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels.cellgrid import build_cell_grid
+from jaxzms.kernels.checks import float32_kernel
 from jaxzms.kernels.hashing import MIX, PRIMES
 
 
@@ -159,6 +160,7 @@ def _kernel():
     return wp.jax_kernel(walk, num_outputs=6, vmap_method="broadcast_all")
 
 
+@float32_kernel
 @functools.partial(jax.jit, static_argnames=("cell_capacity", "second"))
 def warp_ball_walk(points, use, radius, cell_capacity: int, *, second: bool = False):
     """`neighbours.ball_walk` as one Warp kernel: same arguments, same results.
