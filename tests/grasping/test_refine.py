@@ -164,3 +164,20 @@ def test_refine_config_checks():
         RefineConfig(softness=0)
     with pytest.raises(ValueError, match="steps"):
         RefineConfig(steps=-1)
+
+
+def test_pose_scores_refuses_bad_arguments_with_clear_errors(rng):
+    """A negative or traced softness and a single pose passed without its batch axis raise a
+    ValueError naming the argument (not a wrong score, IndexError or TracerBoolConversionError)."""
+    pts, shift = _patches(rng, 60)
+    centre, rot, width = (np.float32(a) for a in _poses(rng, 2))
+    with pytest.raises(ValueError, match="softness must be finite and >= 0"):
+        _score(pts, shift, centre, rot, width, -1e-3)
+    with pytest.raises(ValueError, match="softness must be a static"):
+        jax.jit(lambda s: _score(pts, shift, centre, rot, width, s)[0])(SOFT)
+    with pytest.raises(ValueError, match=r"rotation must have shape \(2, 3, 3\)"):
+        _score(pts, shift, centre, rot[0], width, 0.0)
+    with pytest.raises(ValueError, match=r"width must have shape \(2,\)"):
+        _score(pts, shift, centre, rot, np.float32(0.04), 0.0)
+    with pytest.raises(ValueError, match=r"centre must have shape \(K, 3\)"):
+        _score(pts, shift, centre[0], rot, width, 0.0)

@@ -276,3 +276,28 @@ def test_exact_is_true_on_ball_over_rows_and_false_on_cut_cells(rng):
     cut = jax.device_get(zms_jit(pts, 0.01, cell_capacity=fits - 1))
     np.testing.assert_array_equal(cut.exact, slot_max <= fits - 1)
     np.testing.assert_allclose(cut.shift[cut.exact], res.shift[cut.exact], atol=ZMS_SAME_SUMS_ATOL)
+
+
+def test_balls_without_a_plane_are_degenerate_not_exact(rng):
+    """All points equal, or all on one line: the PCA normal is undefined, so the rows are
+    DEGENERATE (zero normal, not exact) while their ZMS stays exact; a thin strip (0.5 mm by
+    2 cm) still spans its plane, and the gradient stays finite."""
+    from jaxzms.kernels.overflow import Overflow
+
+    same = np.tile(rng.uniform(0, 1, 3).astype(np.float32), (300, 1))
+    t = rng.uniform(0, 0.02, 200)
+    line = (rng.uniform(0, 1, 3) + t[:, None] * rng.normal(size=3)).astype(np.float32)
+    strip = (rng.uniform(0, 1, (300, 3)) * [0.02, 5e-4, 0]).astype(np.float32)
+    for pts, flat in ((same, True), (line, True), (strip, False)):
+        res = jaxzms.estimate_normals(pts, 0.004, cell_capacity=1024)
+        zms = jaxzms.zero_moment_shift(pts, 0.004, cell_capacity=1024)
+        many = np.asarray(res.count) >= (3 if flat else 20)  # a few strip points can be collinear
+        assert many.sum() > 100 and np.all(np.asarray(zms.exact))
+        assert np.all(np.asarray(res.flags)[many] & Overflow.DEGENERATE) == flat
+        assert np.all(np.asarray(res.exact)[many]) != flat
+        if flat:
+            assert not np.asarray(res.normal).any()
+        else:
+            np.testing.assert_allclose(np.abs(np.asarray(res.normal)[many, 2]), 1.0, atol=1e-4)
+        g = jax.grad(lambda p: jnp.sum(jaxzms.estimate_normals(p, 0.004, cell_capacity=1024).normal ** 2))(pts)
+        assert np.all(np.isfinite(np.asarray(g)))

@@ -26,7 +26,7 @@ from jaxzms.cloud.capacity import Capacities, RunOutcome, run_growing
 from jaxzms.common.compile import compiled_once, next_pow2
 from jaxzms.kernels.bench import DEFAULT_BANDS, align_to_bench
 from jaxzms.kernels.camera import Intrinsics, deproject_depth, transform_points
-from jaxzms.kernels.checks import at_least, positive
+from jaxzms.kernels.checks import at_least, float32_kernel, positive
 from jaxzms.kernels.overflow import Overflow, flag, reduce_flags
 from jaxzms.kernels.tsdf import Weighting, extract_surface, grid_over_box, integrate
 from jaxzms.kernels.view_align import register_views
@@ -236,6 +236,7 @@ def stereo_noise(key, depth: jax.Array, config: CloudConfig) -> jax.Array:
     return depth + sigma * jax.random.normal(key, depth.shape, depth.dtype)
 
 
+@float32_kernel
 def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int,
                cell_capacity: int) -> ScanCloud:
     """Views of one world -> assembled, voxelised cloud in base_link, and its ZMS.
@@ -266,6 +267,7 @@ def views_to_cloud(depth, poses, voxel_size, radius, key=None, *, config: CloudC
     )
 
 
+@float32_kernel
 def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_points: int,
                 cell_capacity: int) -> ScanCloud:
     """`views_to_cloud` with fusion "tsdf": the views fused (`kernels.tsdf.integrate` over
@@ -310,6 +312,7 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
     return out._replace(view_counts=counts, flags=out.flags | full)
 
 
+@float32_kernel
 def assemble_views(
     points, valid, voxel_size, radius, key=None, *, config: CloudConfig, max_points: int, cell_capacity: int
 ) -> ScanCloud:

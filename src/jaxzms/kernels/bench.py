@@ -90,6 +90,7 @@ def fit_bench_plane(points, valid, *, bands=DEFAULT_BANDS, min_points: int = 500
     return BenchPlane(coeffs, count, ok)
 
 
+@float32_kernel
 def bench_correction(coeffs, pivot) -> jax.Array:
     """(4, 4) rigid transform of base_link taking the plane z = a x + b y + c to z = 0: the
     smallest rotation taking the plane's upward normal to +z, about `pivot`, then a vertical

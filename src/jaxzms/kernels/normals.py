@@ -17,10 +17,26 @@ import jax.numpy as jnp
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import cloud_arguments, float32_kernel, renamed_capacity, traced_parameter
 from jaxzms.kernels.neighbours import WalkImpl
-from jaxzms.kernels.overflow import is_exact
+from jaxzms.kernels.overflow import Overflow, is_exact
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
 
 MIN_POINTS = 3
+PLANE_RATIO = 1e-5
+"""A ball spans a plane where the sum of its covariance's 2 x 2 principal minors (l0 l1 + l0 l2 +
+l1 l2, ~ l1 l2) exceeds this fraction of its trace squared (~ l1 / l2 for a thin ball): float32
+noise on a true line is ~1e-7, a strip 0.1 mm wide and 8 mm long gives 1.6e-4; below it the row
+is DEGENERATE. (Not the closed-form eigenvalues: their arccos loses ~1e-4 of l2 there.)"""
+
+
+def spans_plane(cov) -> jax.Array:
+    """(...,) bool: the (..., 3, 3) covariances whose points span a plane (`PLANE_RATIO`): not
+    all equal, not on one line."""
+    a = cov
+    minors = (a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] ** 2
+              + a[..., 0, 0] * a[..., 2, 2] - a[..., 0, 2] ** 2
+              + a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] ** 2)
+    trace = a[..., 0, 0] + a[..., 1, 1] + a[..., 2, 2]
+    return minors > PLANE_RATIO * trace**2
 """A ball needs at least this many points (the point included) to define a plane."""
 
 _STAND_IN = jnp.diag(jnp.array([1.0, 2.0, 3.0], jnp.float32))
@@ -30,7 +46,8 @@ class Normals(NamedTuple):
     """Result of `estimate_normals`, one row per input point.
 
     Attributes:
-      normal: (N, 3) float32 unit normals; zeros where invalid or the ball holds < 3 points.
+      normal: (N, 3) float32 unit normals; zeros where invalid, where the ball holds < 3 points
+        and where its points span no plane (all equal or collinear: DEGENERATE, not exact).
       curvature: (N,) float32 surface variation lambda_0 / (lambda_0 + lambda_1 + lambda_2)
         (PCL's `curvature`); 0 where the normal is zero.
       count: (N,) int32 points in the ball, the point included.
@@ -38,7 +55,7 @@ class Normals(NamedTuple):
         points (the ball alone, BALL_OVER, leaves the row exact: ask `exact`).
       flags: (N,) int32 `Overflow` code per row, as `ZeroMomentShift.flags`.
       exact: (property) (N,) bool, the row is the exact PCA normal: no CELL_CUT, no
-        INVALID_PARAMETER.
+        INVALID_PARAMETER, no DEGENERATE.
 
     Derivatives (jax.grad, jax.jvp): normal and curvature are differentiable in the points with
     the balls held fixed, through the ball sums (`jaxzms.kernels.ball_grad`) and
@@ -198,9 +215,12 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
     scale = 1.0 / jnp.asarray(radius, jnp.float32)
     ok = use & (count >= MIN_POINTS)
+    cov = _covariance(s1 * scale, s2 * scale**2, count)
+    flat = ok & ~spans_plane(jax.lax.stop_gradient(cov))  # all equal or collinear: no plane
+    ok = ok & ~flat
     # Rows without a plane get a stand-in with distinct eigenvalues: their (discarded) eigensolve
     # then has finite derivatives, which keeps NaN out of the gradient of the whole cloud.
-    cov = jnp.where(ok[:, None, None], _covariance(s1 * scale, s2 * scale**2, count), _STAND_IN)
+    cov = jnp.where(ok[:, None, None], cov, _STAND_IN)
     evals, normal = sym3_eig_smallest(cov)  # ascending
     if viewpoint is not None:
         vp = jnp.asarray(viewpoint, jnp.float32).reshape(3)
@@ -214,12 +234,15 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     flags = ball_flags(use, truncated, count, cell_capacity, invalid)
     moment = jnp.where(use[:, None], points + shift, 0.0)
     shift, moment, normal, curvature = nan_where(invalid, shift, moment, normal, curvature)
+    bad = (flags & int(Overflow.INVALID_PARAMETER)) != 0  # that flag stands alone
+    nflags = flags | jnp.where(flat & ~bad, jnp.int32(int(Overflow.DEGENERATE)), 0)
     return (
         ZeroMomentShift(shift, moment, count, flags != 0, flags),
-        Normals(normal, curvature, count, flags != 0, flags),
+        Normals(normal, curvature, count, nflags != 0, nflags),
     )
 
 
 __all__ = [
-    "MIN_POINTS", "Normals", "ball_features", "estimate_normals", "sym3_eig_smallest"
+    "MIN_POINTS", "Normals", "PLANE_RATIO", "ball_features", "estimate_normals", "spans_plane",
+    "sym3_eig_smallest"
 ]

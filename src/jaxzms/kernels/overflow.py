@@ -41,10 +41,13 @@ class Overflow(enum.IntFlag):
     """A TSDF's zero crossings did not fit its surface capacity (`TsdfConfig.max_points`, the
     cloud pipeline's fusion): part of the fused surface was dropped. Grow that capacity (the
     cloud's own capacities do not help)."""
+    DEGENERATE = 1 << 8
+    """A normal's ball holds 3 or more points that span no plane (all equal, or on one line): its
+    PCA normal is undefined, so the row's normal is zero and not exact. No capacity helps."""
 
 
 INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | \
-    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL
+    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL | Overflow.DEGENERATE
 """Bits that mean a result is incomplete (every bit but the informational BALL_OVER)."""
 
 

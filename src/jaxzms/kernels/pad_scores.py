@@ -11,8 +11,9 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from jaxzms.kernels.checks import float32_kernel
+from jaxzms.kernels.checks import at_least, float32_kernel
 
 LocomoParams = Any
 """`kernels.locomo.LocomoParams` (which imports this module: named here for the annotations)."""
@@ -108,6 +109,33 @@ def soft_window(inside, softness: float):
     return w
 
 
+def _check_pose_arguments(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, softness):
+    """`pose_scores`' arguments checked on their shapes and its static softness."""
+    if isinstance(softness, jax.core.Tracer):
+        raise ValueError("softness must be a static Python float (it picks hard or soft windows); "
+                         "got a traced value: pass it outside jit / vmap (functools.partial)")
+    at_least("softness", softness)
+    n = np.shape(points)[0] if np.ndim(points) == 2 else None
+    if np.ndim(points) != 2 or np.shape(points)[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {np.shape(points)}")
+    if np.shape(shift) != (n, 3):
+        raise ValueError(f"shift must have shape ({n}, 3) like points, got {np.shape(shift)}")
+    if np.shape(valid) != (n,):
+        raise ValueError(f"valid must have shape ({n},), got {np.shape(valid)}")
+    k = np.shape(centre)[0] if np.ndim(centre) == 2 else None
+    if np.ndim(centre) != 2 or np.shape(centre)[1] != 3:
+        raise ValueError(f"centre must have shape (K, 3), got {np.shape(centre)} (one pose: centre[None])")
+    if np.shape(rotation) != (k, 3, 3):
+        raise ValueError(f"rotation must have shape ({k}, 3, 3), got {np.shape(rotation)} "
+                         "(one pose: rotation[None])")
+    if np.shape(width) != (k,):
+        raise ValueError(f"width must have shape ({k},), got {np.shape(width)} (one pose: width[None])")
+    if np.ndim(pad_shift) != 4 or np.shape(pad_shift)[0] != 2 or np.shape(pad_shift)[-1] != 3:
+        raise ValueError(f"pad_shift must have shape (2, ny, nz, 3), got {np.shape(pad_shift)}")
+    if np.shape(sigma_inv) != (3, 3):
+        raise ValueError(f"sigma_inv must have shape (3, 3), got {np.shape(sigma_inv)}")
+
+
 @float32_kernel
 def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, params: LocomoParams,
                 softness: float = 0.0):
@@ -139,7 +167,11 @@ def pose_scores(points, shift, valid, centre, rotation, width, pad_shift, sigma_
     Returns:
       (score (K,) float32, 0 where a pad has fewer than `min_contacts` points under it;
       contact (K, 2) C_1, C_2; contacts (K, 2) int32 points under each pad). Memory K x N.
+
+    Raises:
+      ValueError: softness traced, negative or not finite; shapes that do not match the above.
     """
+    _check_pose_arguments(points, shift, valid, centre, rotation, width, pad_shift, sigma_inv, softness)
     f = PairFrames(centre, rotation[..., 0], width, rotation[..., 2], -rotation[..., 1])
     cos, sin = jnp.ones((1,), jnp.float32), jnp.zeros((1,), jnp.float32)
     yax, zax = rotation[:, None, :, 1], rotation[:, None, :, 2]
