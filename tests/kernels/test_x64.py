@@ -49,7 +49,8 @@ def test_kernels_under_x64_give_the_default_modes_float32_bits(rng):
     runs, pts = _runs(rng)
     want = {name: jax.tree_util.tree_leaves(jax.device_get(fn(pts))) for name, fn in runs}
     with jax.enable_x64(True):
-        got = {name: jax.tree_util.tree_leaves(jax.device_get(fn(pts.astype(np.float64)))) for name, fn in runs}
+        wide = pts.astype(np.float64)
+        got = {name: jax.tree_util.tree_leaves(jax.device_get(fn(wide))) for name, fn in runs}
         shift32 = jaxzms.zero_moment_shift(pts, 0.006).shift  # float32 in: float32 out
     assert shift32.dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(shift32), np.asarray(want["zms"][0]))

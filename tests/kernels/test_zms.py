@@ -299,5 +299,6 @@ def test_balls_without_a_plane_are_degenerate_not_exact(rng):
             assert not np.asarray(res.normal).any()
         else:
             np.testing.assert_allclose(np.abs(np.asarray(res.normal)[many, 2]), 1.0, atol=1e-4)
-        g = jax.grad(lambda p: jnp.sum(jaxzms.estimate_normals(p, 0.004, cell_capacity=1024).normal ** 2))(pts)
+        g = jax.grad(lambda p: jnp.sum(jaxzms.estimate_normals(p, 0.004, cell_capacity=1024).normal ** 2))(
+            pts)
         assert np.all(np.isfinite(np.asarray(g)))
