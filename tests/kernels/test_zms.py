@@ -302,3 +302,37 @@ def test_balls_without_a_plane_are_degenerate_not_exact(rng):
         g = jax.grad(lambda p: jnp.sum(jaxzms.estimate_normals(p, 0.004, cell_capacity=1024).normal ** 2))(
             pts)
         assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_radius_gets_a_zero_derivative_with_a_warning_and_one_compile_per_type(rng, caplog):
+    """grad with respect to rho is the documented 0 (the balls are held fixed) and says so; the
+    host helpers compile once whatever the radius's type (float, np.float32, np.float64, a JAX
+    scalar); vmap of normals over clouds equals the loop (it runs cloud by cloud on CPU)."""
+    import logging
+
+    from jaxzms.kernels.ball_grad import RADIUS_HAS_NO_DERIVATIVE
+
+    pts = jnp.asarray(rng.uniform(0, 0.02, (300, 3)), jnp.float32)
+    with pytest.warns(UserWarning, match="no derivative with respect to the radius"):
+        g = jax.grad(lambda r: jnp.sum(jaxzms.zero_moment_shift(pts, r).shift ** 2))(0.004)
+    assert float(g) == 0.0 and "returned as 0" in RADIUS_HAS_NO_DERIVATIVE
+    with pytest.warns(UserWarning, match="no derivative with respect to the radius"):
+        jax.grad(lambda r: jnp.sum(jaxzms.estimate_normals(pts, r).curvature))(0.006)
+    host = np.asarray(pts)
+    jaxzms.zms(host, 0.006)
+    jaxzms.normals(host, 0.006)
+    with jax.log_compiles(True), caplog.at_level(logging.WARNING):
+        for r in (np.float32(0.006), np.float64(0.007), 0.005, jnp.float32(0.006)):
+            jaxzms.zms(host, r)
+            jaxzms.normals(host, r)
+    kernels = [m for m in caplog.messages if "XLA compilation" in m and "convert_element_type" not in m]
+    assert not kernels, kernels
+    clouds = np.stack([shapes.sphere(400, 0.02, seed=int(rng.integers(1 << 30))) for _ in range(3)])
+    batched = jax.jit(jax.vmap(lambda p: jaxzms.estimate_normals(p, 0.006)))(clouds)
+    for i, c in enumerate(clouds):
+        one = jaxzms.estimate_normals(c, 0.006)
+        np.testing.assert_array_equal(np.asarray(batched.count[i]), np.asarray(one.count))
+        np.testing.assert_array_equal(np.asarray(batched.flags[i]), np.asarray(one.flags))
+        # the closed-form eigensolve's float32 rounding, fused differently under jit, moves a
+        # normal by up to ~1e-4 where its ball's two tangent eigenvalues nearly meet
+        np.testing.assert_allclose(np.asarray(batched.normal[i]), np.asarray(one.normal), atol=5e-4)

@@ -36,12 +36,16 @@ first order: their second derivatives (PCA normals) raise (`first_order_only`).
 from __future__ import annotations
 
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax._src import dispatch  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
+from jax._src import dispatch
 from jax.core import ShapedArray
+from jax.custom_derivatives import (
+    SymbolicZero,  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
+)
 from jax.extend.core import Primitive
 from jax.interpreters import ad, batching, mlir
 
@@ -188,12 +192,22 @@ WARP_SORTED_TERMS = {first_term: "first", tangent_term: "tangent", transpose_ter
 cell capacity (exact); any other term takes the walks of the other backends."""
 
 
+def _value_walk(points, use, radius, cell_capacity: int, values, term, n_out: int, impl: str):
+    """`value_sums`, cloud by cloud under vmap where the forward is (`mapped_over_clouds`)."""
+    def walk(p, u, r, v):
+        return value_sums(p, u, r, cell_capacity, v, term, n_out, impl)
+
+    if not mapped_over_clouds(points.shape[0], impl):
+        return walk(points, use, radius, values)
+    return _cloud_by_cloud(walk)(points, use, jnp.asarray(radius, jnp.float32), values)
+
+
 def _tangent(cell_capacity: int, second: bool, impl: str, res, dx):
     """The tangents (ds1[, ds2]) of the ball sums for point tangents dx (N, 3)."""
     points, use, radius, count, s1 = res
     dx = jnp.where(use[:, None], dx, 0.0)
-    walk = value_sums(points, use, radius, cell_capacity, dx, tangent_term if second else first_term,
-                      9 if second else 3, impl)
+    walk = _value_walk(points, use, radius, cell_capacity, dx, tangent_term if second else first_term,
+                       9 if second else 3, impl)
     ds1 = walk[:, :3] - count[:, None].astype(jnp.float32) * dx
     if not second:
         return (jnp.where(use[:, None], ds1, 0.0),)
@@ -208,10 +222,10 @@ def _transpose(cell_capacity: int, second: bool, impl: str, res, cts):
     if second:
         g2 = jnp.where(use[:, None], jnp.asarray(cts[1], jnp.float32), 0.0)
         g = jnp.concatenate([g1, g2], -1)
-        walk = value_sums(points, use, radius, cell_capacity, g, transpose_term, 3, impl)
+        walk = _value_walk(points, use, radius, cell_capacity, g, transpose_term, 3, impl)
         gx = walk - count[:, None].astype(jnp.float32) * g1 - form_times(g2, s1)
     else:
-        walk = value_sums(points, use, radius, cell_capacity, g1, first_term, 3, impl)
+        walk = _value_walk(points, use, radius, cell_capacity, g1, first_term, 3, impl)
         gx = walk - count[:, None].astype(jnp.float32) * g1
     return jnp.where(use[:, None], gx, 0.0)
 
@@ -224,9 +238,19 @@ def _ball_sum_impl(points, use, radius, values, *, cell_capacity: int, impl: str
         return value_sums(p, u, r, cell_capacity, v, first_term, v.shape[-1], impl)
 
     fn = one
-    for _ in range(points.ndim - 2):
-        fn = jax.vmap(fn)
+    lead = points.ndim - 2
+    if lead:  # batched operands: cloud by cloud where vmap would be slow (`mapped_over_clouds`)
+        batch = jax.lax.map if mapped_over_clouds(points.shape[-2], impl) else jax.vmap
+        for _ in range(lead):
+            fn = _over_first_axis(fn, batch)
     return jnp.where(use[..., None], fn(points, use, radius, values), 0.0).astype(values.dtype)
+
+
+def _over_first_axis(fn, batch):
+    """`fn` of four operands mapped over their first axis by `batch` (jax.vmap or jax.lax.map)."""
+    if batch is jax.vmap:
+        return jax.vmap(fn)
+    return lambda *args: jax.lax.map(lambda xs: fn(*xs), args)
 
 
 ball_sum_p = Primitive("jaxzms_ball_sum")
@@ -293,7 +317,31 @@ def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, 
     Returns:
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_walk`.
     """
-    return neighbours.ball_walk(points, use, radius, cell_capacity, second=second, impl=impl)
+    walk = functools.partial(neighbours.ball_walk, cell_capacity=cell_capacity, second=second, impl=impl)
+    if not mapped_over_clouds(points.shape[0], impl):
+        return walk(points, use, radius)
+    return _cloud_by_cloud(walk)(points, use, jnp.asarray(radius, jnp.float32))
+
+
+def mapped_over_clouds(num_points: int, impl: WalkImpl) -> bool:
+    """Whether vmap over clouds runs the walk cloud by cloud (`lax.map`) rather than batched: the
+    blocked CPU walk's while loops, batched, run every cloud's blocks until the slowest cloud's
+    finish and were 3-4x slower than a Python loop (BENCHMARKS.md); the GPU walks batch well."""
+    return neighbours.walk_backend(num_points, impl) == "blocked"
+
+
+def _cloud_by_cloud(fn):
+    """`fn` (arrays in, arrays out) whose vmap is `lax.map` over the batch: one cloud at a time,
+    each at the unbatched program's speed (unbatched operands broadcast)."""
+    wrapped = jax.custom_batching.custom_vmap(fn)
+
+    @wrapped.def_vmap
+    def _rule(axis_size, in_batched, *args):
+        args = [a if b else jnp.broadcast_to(a, (axis_size, *jnp.shape(a))) for a, b in zip(args, in_batched)]
+        out = jax.lax.map(lambda xs: wrapped(*xs), tuple(args))
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return wrapped
 
 
 def _linear_map(cell_capacity: int, second: bool, impl: str, res, dpoints):
@@ -335,9 +383,19 @@ def _first_order_only_jvp(primals, tangents):
         "ball_grad is first order there); ZMS's second derivatives are")
 
 
-@ball_moments.defjvp
+RADIUS_HAS_NO_DERIVATIVE = (
+    "jaxzms: the ZMS / normals get no derivative with respect to the radius (the balls are held "
+    "fixed: the sums are piecewise constant in rho, a point crossing a sphere is a jump); that "
+    "derivative is returned as 0")
+
+
+@functools.partial(ball_moments.defjvp, symbolic_zeros=True)
 def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
     points, use, radius = primals
+    if not isinstance(tangents[2], SymbolicZero):  # someone differentiates the radius
+        warnings.warn(RADIUS_HAS_NO_DERIVATIVE, stacklevel=2)
+    if isinstance(tangents[0], SymbolicZero):
+        tangents = (jnp.zeros(points.shape, jnp.float32), *tangents[1:])
     out = ball_moments(points, use, radius, cell_capacity, second, impl)
     if not second:  # ds1 = W dx - c dx: W a primitive closed under jvp, vjp and vmap
         dx = jnp.where(use[:, None], jnp.asarray(tangents[0], jnp.float32), 0.0)
@@ -357,6 +415,7 @@ def _ball_moments_jvp(cell_capacity, second, impl, primals, tangents):
 
 
 __all__ = [
-    "WARP_SORTED_TERMS", "ball_moments", "ball_sum", "ball_sum_p", "first_order_only", "first_term",
-    "form_times", "pair_products", "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
+    "RADIUS_HAS_NO_DERIVATIVE", "WARP_SORTED_TERMS", "ball_moments", "ball_sum", "ball_sum_p",
+    "first_order_only", "first_term", "form_times", "mapped_over_clouds", "pair_products",
+    "tangent_term", "transpose_term", "value_sums", "xla_value_sums"
 ]
