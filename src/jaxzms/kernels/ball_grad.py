@@ -325,9 +325,11 @@ def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, 
 
 def mapped_over_clouds(num_points: int, impl: WalkImpl) -> bool:
     """Whether vmap over clouds runs the walk cloud by cloud (`lax.map`) rather than batched: the
-    blocked CPU walk's while loops, batched, run every cloud's blocks until the slowest cloud's
-    finish and were 3-4x slower than a Python loop (BENCHMARKS.md); the GPU walks batch well."""
-    return neighbours.walk_backend(num_points, impl) == "blocked"
+    while-loop walks (the blocked walk anywhere, the per-query XLA walk on CPU), batched, run
+    every cloud until the slowest cloud's end and were 1.3-3x slower than a Python loop on a
+    2-core CPU (experiments/bench_vmap.py); the GPU's fused and Warp walks batch well."""
+    backend = neighbours.walk_backend(num_points, impl)
+    return backend == "blocked" or (backend == "xla" and jax.default_backend() == "cpu")
 
 
 def _cloud_by_cloud(fn):
