@@ -336,3 +336,34 @@ def test_radius_gets_a_zero_derivative_with_a_warning_and_one_compile_per_type(r
         # the closed-form eigensolve's float32 rounding, fused differently under jit, moves a
         # normal by up to ~1e-4 where its ball's two tangent eigenvalues nearly meet
         np.testing.assert_allclose(np.asarray(batched.normal[i]), np.asarray(one.normal), atol=5e-4)
+
+
+@pytest.mark.parametrize("offset", [1e2, 1e4, 1e6])
+def test_clouds_far_from_the_origin_run_centred_and_the_kernels_flag_them(rng, offset):
+    """A sphere moved `offset` metres away (a map frame) in float64: the host helpers re-centre it
+    in float64 and return the centred cloud's ZMS, counts, normals and voxels (in the caller's
+    frame); the float32 kernels given it directly flag every row PRECISION (not exact); a cloud
+    spanning that far even centred warns. Near the origin nothing is flagged."""
+    centre = tuple(rng.uniform(-0.5, 0.5, 3))
+    cloud = shapes.sphere(2000, 0.03, center=centre, seed=int(rng.integers(1 << 30))).astype(np.float64)
+    far = cloud + offset * rng.uniform(0.5, 1.0, 3)
+    ref, got = jaxzms.zms(cloud, 0.006), jaxzms.zms(far, 0.006)
+    np.testing.assert_array_equal(got.count, ref.count)
+    np.testing.assert_allclose(got.shift, ref.shift, atol=1e-7)
+    assert got.moment.dtype == np.float64
+    np.testing.assert_allclose(got.moment - (far - cloud), ref.moment, atol=1e-6)
+    n_ref, n_got = jaxzms.normals(cloud, 0.006), jaxzms.normals(far, 0.006)
+    np.testing.assert_allclose(np.abs(np.sum(n_ref.normal * n_got.normal, 1)), 1.0, atol=1e-4)
+    v_got = jaxzms.voxel(far, 0.004)  # against float64 NumPy: floor(p / leaf) cells, their means
+    _, inverse = np.unique(np.floor(far / 0.004).astype(np.int64), axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    want = np.stack([np.bincount(inverse, far[:, k]) for k in range(3)], 1) / np.bincount(inverse)[:, None]
+    assert v_got.dtype == np.float64 and v_got.shape == want.shape
+    key = lambda v: v[np.lexsort(np.round(v, 4).T)]  # noqa: E731
+    np.testing.assert_allclose(key(v_got), key(want), atol=1e-6, rtol=0)
+    res = jaxzms.zero_moment_shift(far.astype(np.float32), 0.006)
+    assert not np.any(np.asarray(res.exact)) and np.all(np.asarray(res.flags) & Overflow.PRECISION)
+    assert np.all(np.asarray(jaxzms.zero_moment_shift(cloud.astype(np.float32), 0.006).exact))
+    assert int(jaxzms.voxel_down_sample(far.astype(np.float32), 0.004).flags) & Overflow.PRECISION
+    with pytest.warns(UserWarning, match="PRECISION"):
+        jaxzms.zms(np.concatenate([cloud, cloud + offset * 100]), 0.006, check_units=False)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 
 import jax
 import numpy as np
@@ -18,10 +19,10 @@ from jaxzms.cloud.capacity import (
 )
 from jaxzms.common.units import warn_implausible
 from jaxzms.io.pcd import pack_rgb, unpack_rgb
-from jaxzms.kernels.checks import positive
+from jaxzms.kernels.checks import PRECISION_FRACTION, positive
 from jaxzms.kernels.neighbours import walk_backend
 from jaxzms.kernels.normals import estimate_normals
-from jaxzms.kernels.overflow import reduce_flags
+from jaxzms.kernels.overflow import Overflow, reduce_flags
 from jaxzms.kernels.voxel import voxel_backend, voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
 
@@ -109,11 +110,15 @@ def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str
     positive("radius", radius)
     if check_units:
         warn_implausible(pts, valid=valid, radius=radius)
-    padded, use = pad_to_bucket(pts, valid=valid)
+    near, offset = recentred(pts, valid, radius)
+    padded, use = pad_to_bucket(near, valid=valid)
     res, info = _exact_ball_run(_jitted_zms(), padded, radius, use, cell_capacity, "zms",
                                 impl=walk_backend(len(padded), impl))
+    _warn_imprecise(res.flags, "zms")
     n = len(pts)
-    return ZmsReport(res.shift[:n], res.moment[:n], res.count[:n], use[:n], float(radius),
+    moment = res.moment[:n] if offset is None else np.where(  # the caller's frame, float64
+        use[:n, None], np.asarray(pts, np.float64) + res.shift[:n], 0.0)
+    return ZmsReport(res.shift[:n], moment, res.count[:n], use[:n], float(radius),
                      info.capacities.cell_capacity, info.attempts)
 
 
@@ -126,6 +131,33 @@ def _exact_ball_run(jitted, pts, radius, valid, smallest: int, what: str, **kwar
 
     first = max(int(smallest), cell_capacity_for(pts, radius, valid=valid))
     return run_growing(attempt, Capacities(cell_capacity=first), what=what)
+
+
+def recentred(pts: np.ndarray, valid, scale: float, *, lattice: float | None = None):
+    """(points for a float32 kernel, float64 offset or None): a cloud far from the origin (its
+    float32 spacing over `checks.PRECISION_FRACTION` x `scale`, rho or the leaf) moved in float64
+    by the centre of its bounding box (rounded to a multiple of `lattice`, the leaf, so that voxel
+    cells keep their place), results to be moved back by the offset; a cloud near the origin
+    comes back as it is (None), bit for bit as before."""
+    use = np.all(np.isfinite(pts), axis=1)
+    if valid is not None:
+        use &= np.asarray(valid, bool)
+    if not use.any() or np.abs(pts[use]).max() * 2.0**-23 <= PRECISION_FRACTION * float(scale):
+        return pts, None
+    wide = np.asarray(pts, np.float64)
+    centre = (wide[use].min(0) + wide[use].max(0)) / 2
+    if lattice is not None:
+        centre = np.round(centre / lattice) * lattice
+    return (wide - centre).astype(np.float32), centre
+
+
+def _warn_imprecise(flags, what: str) -> None:
+    """A warning where a kernel run still set PRECISION (a cloud wider than float32 can hold at
+    this rho / leaf, even centred)."""
+    if np.any(np.asarray(flags) & int(Overflow.PRECISION)):
+        warnings.warn(f"{what}: the cloud spans so far that float32 coordinates, even centred, are "
+                      f"spaced more than {PRECISION_FRACTION:g} of the radius / leaf apart: rows are "
+                      "flagged PRECISION (not exact); split the cloud", stacklevel=3)
 
 
 def _check_cloud(pts: np.ndarray, valid) -> None:
@@ -154,10 +186,14 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
     positive("radius", radius)
     if check_units:
         warn_implausible(pts, valid=valid, radius=radius)
-    vp = None if viewpoint is None else np.asarray(viewpoint, np.float32)
-    padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
+    near, offset = recentred(pts, valid, radius)
+    vp = None
+    if viewpoint is not None:  # in the frame the kernel sees
+        vp = (np.asarray(viewpoint, np.float64) - (0.0 if offset is None else offset)).astype(np.float32)
+    padded, use = pad_to_bucket(near, valid=valid)  # nearby sizes share one compile
     res = _exact_ball_run(_jitted_normals(), padded, radius, use, cell_capacity, "normals", viewpoint=vp,
                           impl=walk_backend(len(padded), impl))[0]
+    _warn_imprecise(res.flags, "normals")
     return type(res)(*(a[: len(pts)] for a in res))
 
 
@@ -177,7 +213,8 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
       check_units: warn where the cloud or voxel size looks like millimetres, as `zms`.
 
     Returns:
-      (M, 3) float32 centroids; with `features` or `return_index`, a tuple (centroids,
+      (M, 3) float32 centroids (float64 for a cloud far from the origin, which runs re-centred:
+      `recentred`); with `features` or `return_index`, a tuple (centroids,
       [(M, F) float32 mean features], [(N,) int32 output row of each point's voxel, -1 for
       unused points]) holding what was asked for, in that order.
     """
@@ -186,7 +223,8 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
     positive("voxel_size", voxel_size)  # inside the jitted kernel it is traced: unchecked
     if check_units:
         warn_implausible(pts, valid=valid, voxel_size=voxel_size)
-    padded, use = pad_to_bucket(pts, valid=valid)  # nearby sizes share one compile
+    near, offset = recentred(pts, valid, voxel_size, lattice=voxel_size)
+    padded, use = pad_to_bucket(near, valid=valid)  # nearby sizes share one compile
     n = len(pts)
     if features is not None:
         features = np.asarray(features, np.float32)
@@ -202,8 +240,10 @@ def voxel(points, voxel_size: float, *, valid=None, features=None, return_index:
         return RunOutcome(out, int(out.flags), {})
 
     res, _ = run_growing(attempt, Capacities(), max_attempts=1, what=f"voxel grid at {voxel_size:g} m")
+    _warn_imprecise(res.flags, "voxel")
     m = int(res.count)
-    out = (res.points[:m],) + (() if features is None else (res.features[:m],))
+    centroids = res.points[:m] if offset is None else res.points[:m] + offset  # float64, caller's frame
+    out = (centroids,) + (() if features is None else (res.features[:m],))
     out += (res.index[:n],) if return_index else ()
     return out[0] if len(out) == 1 else out
 
@@ -269,5 +309,6 @@ def _majority(labels: np.ndarray, index: np.ndarray, m: int) -> np.ndarray:
 
 
 __all__ = [
-    "LABEL_FIELDS", "PACKED_COLOUR_FIELDS", "ZmsReport", "voxel_fields", "normals", "voxel", "zms"
+    "LABEL_FIELDS", "PACKED_COLOUR_FIELDS", "ZmsReport", "normals", "recentred", "voxel", "voxel_fields",
+    "zms"
 ]

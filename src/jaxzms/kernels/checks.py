@@ -111,6 +111,19 @@ def float32_kernel(fn):
     return wrapper
 
 
+PRECISION_FRACTION = 1e-3
+"""The most float32 coordinate spacing (|x|_max 2^-23, within 2x of the true ulp) a kernel calls
+exact, as a fraction of its rho or leaf: at rho 4 mm, clouds within ~33 m of the origin; past it
+membership decisions shift by more than 0.1 % of rho (`Overflow.PRECISION`)."""
+
+
+def imprecise_rows(points, use, scale) -> jax.Array:
+    """(N,) bool: used rows whose float32 coordinate spacing exceeds `PRECISION_FRACTION` x
+    `scale` (rho or leaf, metres; may be traced)."""
+    spacing = jnp.max(jnp.abs(points), axis=-1) * jnp.float32(2.0**-23)
+    return use & (spacing > PRECISION_FRACTION * jnp.asarray(scale, jnp.float32))
+
+
 def capacity(name: str, value) -> int:
     """A static positive integer capacity."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
@@ -148,6 +161,7 @@ def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
 
 
 __all__ = [
-    "at_least", "capacity", "cloud_arguments", "finite_rows", "float32_kernel", "float32_tracing",
-    "points_array", "positive", "renamed_capacity", "traced_parameter", "valid_mask"
+    "PRECISION_FRACTION", "at_least", "capacity", "cloud_arguments", "finite_rows", "float32_kernel",
+    "float32_tracing", "imprecise_rows", "points_array", "positive", "renamed_capacity", "traced_parameter",
+    "valid_mask"
 ]

@@ -15,7 +15,13 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
-from jaxzms.kernels.checks import cloud_arguments, float32_kernel, renamed_capacity, traced_parameter
+from jaxzms.kernels.checks import (
+    cloud_arguments,
+    float32_kernel,
+    imprecise_rows,
+    renamed_capacity,
+    traced_parameter,
+)
 from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import Overflow, is_exact
 from jaxzms.kernels.zms import ZeroMomentShift, ball_flags, nan_where
@@ -231,7 +237,7 @@ def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpo
     lowest = jnp.maximum(evals[:, 0], 0.0)
     curvature = jnp.where(ok & (total > 0), lowest / jnp.where(total > 0, total, 1.0), 0.0)
     count = jnp.where(use, count, 0)
-    flags = ball_flags(use, truncated, count, cell_capacity, invalid)
+    flags = ball_flags(use, truncated, count, cell_capacity, invalid, imprecise_rows(points, use, radius))
     moment = jnp.where(use[:, None], points + shift, 0.0)
     shift, moment, normal, curvature = nan_where(invalid, shift, moment, normal, curvature)
     bad = (flags & int(Overflow.INVALID_PARAMETER)) != 0  # that flag stands alone

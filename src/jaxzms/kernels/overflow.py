@@ -41,13 +41,19 @@ class Overflow(enum.IntFlag):
     """A TSDF's zero crossings did not fit its surface capacity (`TsdfConfig.max_points`, the
     cloud pipeline's fusion): part of the fused surface was dropped. Grow that capacity (the
     cloud's own capacities do not help)."""
+    PRECISION = 1 << 9
+    """A point lies so far from the origin that float32 spaces its coordinates more than
+    `checks.PRECISION_FRACTION` of rho (or of the leaf) apart: its ball membership or voxel index
+    may differ from float64's. Re-centre the cloud (the host helpers `jaxzms.zms`, `normals`,
+    `voxel` do, in float64). No capacity helps."""
     DEGENERATE = 1 << 8
     """A normal's ball holds 3 or more points that span no plane (all equal, or on one line): its
     PCA normal is undefined, so the row's normal is zero and not exact. No capacity helps."""
 
 
 INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | \
-    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL | Overflow.DEGENERATE
+    Overflow.CONTACTS_FULL | Overflow.INVALID_PARAMETER | Overflow.SURFACE_FULL | Overflow.DEGENERATE | \
+    Overflow.PRECISION
 """Bits that mean a result is incomplete (every bit but the informational BALL_OVER)."""
 
 

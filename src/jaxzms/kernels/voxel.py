@@ -13,6 +13,7 @@ from jaxzms.kernels.checks import (
     capacity,
     finite_rows,
     float32_kernel,
+    imprecise_rows,
     points_array,
     positive,
     traced_parameter,
@@ -231,7 +232,8 @@ def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None 
     centroid = jnp.where(out_valid[:, None], centroid, 0.0)
     if invalid is not None:  # a traced leaf that is not finite and > 0: no plausible centroids
         centroid = jnp.where(invalid, jnp.nan, centroid)
-    flags = flag(count > m, Overflow.VOXELS_FULL) | flag(far, Overflow.INDEX_RANGE)
+    flags = flag(count > m, Overflow.VOXELS_FULL) | flag(far, Overflow.INDEX_RANGE) | flag(
+        jnp.any(imprecise_rows(points, use, voxel_size)), Overflow.PRECISION)
     if invalid is not None:  # only that: the stand-in leaf's overflow says nothing of the real one
         flags = jnp.where(invalid, bad, flags)
     feats = None if features is None else voxel_features(features, index, counts, m)

@@ -8,7 +8,13 @@ import jax
 import jax.numpy as jnp
 
 from jaxzms.kernels import ball_grad
-from jaxzms.kernels.checks import cloud_arguments, float32_kernel, renamed_capacity, traced_parameter
+from jaxzms.kernels.checks import (
+    cloud_arguments,
+    float32_kernel,
+    imprecise_rows,
+    renamed_capacity,
+    traced_parameter,
+)
 from jaxzms.kernels.neighbours import WalkImpl
 from jaxzms.kernels.overflow import Overflow, flag, is_exact
 
@@ -26,7 +32,9 @@ class ZeroMomentShift(NamedTuple):
         `cell_capacity` points: the sums were cut), BALL_OVER (the ball did: informational, the
         row is exact without CELL_CUT), INVALID_PARAMETER (every row: a traced radius was not
         finite and > 0; shift and moment are NaN).
-      exact: (property) (N,) bool, the row is the exact ZMS: no CELL_CUT, no INVALID_PARAMETER.
+      exact: (property) (N,) bool, the row is the exact ZMS: no CELL_CUT, no INVALID_PARAMETER,
+        no PRECISION (the point is far enough from the origin that float32 spaces coordinates
+        more than `checks.PRECISION_FRACTION` of rho apart: re-centre, as the host helpers do).
 
     Derivatives (jax.grad, jax.jvp, vmap of both, and their compositions to any order:
     jax.hessian, jvp of grad, jacfwd of jacfwd): shift and moment are differentiable in the
@@ -49,14 +57,17 @@ class ZeroMomentShift(NamedTuple):
         return is_exact(self.flags)
 
 
-def ball_flags(use, truncated, count, cell_capacity: int, invalid=None) -> jax.Array:
+def ball_flags(use, truncated, count, cell_capacity: int, invalid=None, imprecise=None) -> jax.Array:
     """(N,) int32 `Overflow` codes of ball-walk rows: CELL_CUT where a cell was cut, BALL_OVER
-    where the ball holds more than `cell_capacity` points; 0 for unused rows; INVALID_PARAMETER
-    alone on every row where `invalid` (a () bool from `checks.traced_parameter`, or None) holds
-    (cuts at the stand-in radius say nothing of the real one)."""
+    where the ball holds more than `cell_capacity` points, PRECISION where `imprecise` (N,) holds
+    (`checks.imprecise_rows`); 0 for unused rows; INVALID_PARAMETER alone on every row where
+    `invalid` (a () bool from `checks.traced_parameter`, or None) holds (cuts at the stand-in
+    radius say nothing of the real one)."""
     flags = jnp.where(
         use, flag(truncated, Overflow.CELL_CUT) | flag(count > cell_capacity, Overflow.BALL_OVER), 0
     )
+    if imprecise is not None:
+        flags = flags | flag(imprecise, Overflow.PRECISION)
     return flags if invalid is None else jnp.where(invalid, jnp.int32(int(Overflow.INVALID_PARAMETER)), flags)
 
 
@@ -109,7 +120,7 @@ def zero_moment_shift(
     moment = jnp.where(use[:, None], points + shift, 0.0)
     shift, moment = nan_where(invalid, shift, moment)
     count = jnp.where(use, count, 0)
-    flags = ball_flags(use, truncated, count, cell_capacity, invalid)
+    flags = ball_flags(use, truncated, count, cell_capacity, invalid, imprecise_rows(points, use, radius))
     return ZeroMomentShift(shift, moment, count, flags != 0, flags)
 
 
