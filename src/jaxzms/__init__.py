@@ -51,3 +51,14 @@ __all__ = [
     "zero_moment_shift",
     "zms",
 ]
+
+SUBPACKAGES = ("cli", "cloud", "common", "grasping", "io", "kernels", "sim", "sweeps", "tasks", "viewer")
+"""The layers (see above): `jaxzms.<layer>` resolves after `import jaxzms`, imported on first use."""
+
+
+def __getattr__(name: str):
+    if name in SUBPACKAGES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,6 +8,7 @@ import warnings
 
 import jax
 import numpy as np
+from jax.typing import ArrayLike
 
 from jaxzms.cloud.capacity import (
     Capacities,
@@ -21,7 +22,7 @@ from jaxzms.common.units import warn_implausible
 from jaxzms.io.pcd import pack_rgb, unpack_rgb
 from jaxzms.kernels.checks import PRECISION_FRACTION, positive
 from jaxzms.kernels.neighbours import walk_backend
-from jaxzms.kernels.normals import estimate_normals
+from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.overflow import Overflow, reduce_flags
 from jaxzms.kernels.voxel import voxel_backend, voxel_down_sample
 from jaxzms.kernels.zms import zero_moment_shift
@@ -80,8 +81,8 @@ class ZmsReport:
         return self.cell_capacity
 
 
-def zms(points, radius: float, *, valid=None, cell_capacity: int = 64, impl: str = "auto",
-        check_units: bool = True) -> ZmsReport:
+def zms(points: ArrayLike, radius: float, *, valid: ArrayLike | None = None, cell_capacity: int = 64,
+        impl: str = "auto", check_units: bool = True) -> ZmsReport:
     """Exact Zero Moment Shift of a cloud, in one kernel run.
 
     The kernel is exact wherever no grid cell holds more than `cell_capacity` points (cells are
@@ -167,8 +168,9 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
 
 
-def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity: int = 64,
-            impl: str = "auto", check_units: bool = True):
+def normals(points: ArrayLike, radius: float, *, valid: ArrayLike | None = None,
+            viewpoint: ArrayLike | None = None, cell_capacity: int = 64, impl: str = "auto",
+            check_units: bool = True) -> Normals:
     """Exact PCA normals over the closed radius ball, in one run (capacity as `zms`): NumPy
     `Normals`.
 
@@ -197,8 +199,9 @@ def normals(points, radius: float, *, valid=None, viewpoint=None, cell_capacity:
     return type(res)(*(a[: len(pts)] for a in res))
 
 
-def voxel(points, voxel_size: float, *, valid=None, features=None, return_index: bool = False,
-          impl: str = "auto", check_units: bool = True):
+def voxel(points: ArrayLike, voxel_size: float, *, valid: ArrayLike | None = None,
+          features: ArrayLike | None = None, return_index: bool = False, impl: str = "auto",
+          check_units: bool = True) -> np.ndarray | tuple[np.ndarray, ...]:
     """Voxel-grid downsample on the host (NumPy), PCL VoxelGrid semantics.
 
     Args:

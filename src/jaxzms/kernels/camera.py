@@ -8,6 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from jaxzms.kernels.checks import float32_kernel, points_array, positive
 
@@ -77,7 +78,7 @@ def pixel_rays(intrinsics: Intrinsics) -> jax.Array:
 
 @float32_kernel
 def deproject_depth(
-    depth,
+    depth: ArrayLike,
     intrinsics: Intrinsics,
     *,
     depth_min: float = 0.2,
@@ -116,7 +117,7 @@ def deproject_depth(
 
 
 @float32_kernel
-def transform_points(points, pose) -> jax.Array:
+def transform_points(points: ArrayLike, pose: ArrayLike) -> jax.Array:
     """Apply a 4x4 rigid transform: p' = R p + t (thesis eq 2.1, 2.2).
 
     Args:

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import (
@@ -179,7 +180,8 @@ def _sym3_eig_smallest_jvp(primals, tangents):
 
 
 @float32_kernel
-def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
+def estimate_normals(points: ArrayLike, radius: float | ArrayLike, *, valid: ArrayLike | None = None,
+                     cell_capacity: int = 64, viewpoint: ArrayLike | None = None,
                      max_nn: int | None = None, impl: WalkImpl = "auto") -> Normals:
     """PCA normal of every point over its closed radius ball (membership as `zero_moment_shift`).
 
@@ -203,8 +205,9 @@ def estimate_normals(points, radius, *, valid=None, cell_capacity: int = 64, vie
 
 
 @float32_kernel
-def ball_features(points, radius, *, valid=None, cell_capacity: int = 64, viewpoint=None,
-                  impl: WalkImpl = "auto"):
+def ball_features(points: ArrayLike, radius: float | ArrayLike, *, valid: ArrayLike | None = None,
+                  cell_capacity: int = 64, viewpoint: ArrayLike | None = None,
+                  impl: WalkImpl = "auto") -> tuple[ZeroMomentShift, Normals]:
     """ZMS and PCA normals over the same closed ball, from one walk of the cell grid.
 
     Same arguments as `estimate_normals`. Returns (ZeroMomentShift, Normals); the ZMS equals

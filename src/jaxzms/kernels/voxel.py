@@ -7,6 +7,7 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from jaxzms.kernels import hashing, warp_voxel, warp_walk
 from jaxzms.kernels.checks import (
@@ -62,7 +63,7 @@ class VoxelGrid(NamedTuple):
 
 
 @float32_kernel
-def crop_box(points, valid, lower, upper) -> jax.Array:
+def crop_box(points: ArrayLike, valid: ArrayLike | None, lower: ArrayLike, upper: ArrayLike) -> jax.Array:
     """The pass-through filter: keep points with lower <= p <= upper on every axis.
 
     Use +-inf in `lower` / `upper` to leave an axis open (PCL's PassThrough on one field).
@@ -171,8 +172,9 @@ def voxel_features(features, index, counts, m: int) -> jax.Array:
 
 
 @float32_kernel
-def voxel_down_sample(points, voxel_size, *, valid=None, max_voxels: int | None = None,
-                      features=None, impl: VoxelImpl = "auto") -> VoxelGrid:
+def voxel_down_sample(points: ArrayLike, voxel_size: float | ArrayLike, *, valid: ArrayLike | None = None,
+                      max_voxels: int | None = None, features: ArrayLike | None = None,
+                      impl: VoxelImpl = "auto") -> VoxelGrid:
     """Voxel grid filter: one point per occupied voxel, the centroid of its points.
 
     PCL VoxelGrid semantics: the grid is anchored at the origin, the voxel of p is

@@ -6,6 +6,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from jaxzms.kernels import ball_grad
 from jaxzms.kernels.checks import (
@@ -80,7 +81,8 @@ def nan_where(invalid, *arrays):
 
 @float32_kernel
 def zero_moment_shift(
-    points, radius, *, valid=None, cell_capacity: int = 64, max_nn: int | None = None, impl: WalkImpl = "auto"
+    points: ArrayLike, radius: float | ArrayLike, *, valid: ArrayLike | None = None, cell_capacity: int = 64,
+    max_nn: int | None = None, impl: WalkImpl = "auto"
 ) -> ZeroMomentShift:
     """ZMS of every point: the shift from the point to the mean of its closed radius ball.
 
