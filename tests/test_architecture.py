@@ -288,3 +288,16 @@ def test_the_scene_registry_is_the_only_path_to_a_scene():
                         and f.value.id in aliases):
                     wrong.append(f"{where}:{node.lineno} calls {f.value.id}.{f.attr}")
     assert not wrong, "\n".join(wrong)
+
+
+def test_every_module_the_readme_names_is_reachable_after_import_jaxzms():
+    """A fresh interpreter: `import jaxzms` alone, then dotted access to each layer and kernel
+    module (imported lazily), and the package ships py.typed."""
+    import subprocess
+    import sys
+
+    code = ("import jaxzms, importlib.resources as r; jaxzms.kernels.locomo.rank_scene; jaxzms.kernels.tsdf; "
+            "jaxzms.kernels.view_align; jaxzms.cloud.pipeline; jaxzms.grasping.planner; jaxzms.io.pcd; "
+            "assert r.files('jaxzms').joinpath('py.typed').is_file(); print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "ok", out.stderr[-2000:]

@@ -89,11 +89,9 @@ def _block_walk(q, qc, r2, px, py, pz, start, count, *, cell_capacity: int, bloc
         state, trunc = carry
         # lax.rem / lax.div, not % and //: operands are >= 0, and jnp's floor semantics add
         # bool selects that the Triton lowering rejects (i32 vs i1 operands).
-        # int32 constants: lax ops take no weak Python ints (int64 under jax_enable_x64).
-        three, nine = jnp.int32(3), jnp.int32(9)
-        di = jax.lax.rem(o, three) - 1
-        dj = jax.lax.rem(jax.lax.div(o, three), three) - 1
-        dk = jax.lax.div(o, nine) - 1
+        di = jax.lax.rem(o, jnp.int32(3)) - 1  # int32 constants, not Python ints (int64 under x64)
+        dj = jax.lax.rem(jax.lax.div(o, jnp.int32(3)), jnp.int32(3)) - 1
+        dk = jax.lax.div(o, jnp.int32(9)) - 1
         slot = slot_of(cell[0] + di, cell[1] + dj, cell[2] + dk, table_size)
         first = start[slot]
         full = count[slot]
