@@ -21,6 +21,9 @@ Usage:
   python experiments/18_fusion_noise.py --split test --count 13 --table
   python experiments/18_fusion_noise.py --split tune --count 2 --conditions d435+tsdf \\
       --tsdf trunc=0.008 voxel=0.002 --out /tmp/f   # try TSDF settings
+  python experiments/18_fusion_noise.py --split test --first 43 --count 10 --conditions \
+      d435noise+tsdf+bench d435quant+tsdf+bench d435shadow+tsdf+bench d435+tsdf+bench \
+      --out experiments/results/fusion_ablation   # what each D435 effect costs (ABLATION)
 """
 
 from __future__ import annotations
@@ -49,6 +52,15 @@ from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 CONDITIONS = tuple(f"{sensor}{fusion}" for sensor in ("ideal", "noise0.08", "d435")
                    for fusion in ("", "+tsdf", "+tsdf+bench", "+tsdf+bench+align"))
+ABLATION = {  # the D435 model's effects added one at a time (`SensorConfig` fields)
+    "d435noise": dict(disparity_noise_px=0.08),
+    "d435quant": dict(disparity_noise_px=0.08, depth_unit=0.001),
+    "d435shadow": dict(disparity_noise_px=0.08, depth_unit=0.001, stereo_shadow=True, invalid_band=True,
+                       flying_prob=0.5, dropout=0.01),
+}
+"""Sensors of the ablation (issue 33): noise only, + 1 mm depth quantisation, + stereo shadows, the
+left invalid band, flying pixels and dropout; `d435` adds the pose error. Use them as the sensor
+of a condition: `--conditions d435noise+tsdf+bench d435quant+tsdf+bench ...`."""
 TOP_K = 5
 
 
@@ -64,6 +76,8 @@ def condition(label: str, tsdf: pipeline.TsdfConfig) -> tuple[SensorConfig, pipe
     config = pipeline.CloudConfig(fusion="none" if not fusion else "tsdf", tsdf=tsdf)
     if sensor_name == "noise0.08":
         return SensorConfig.ideal(), dataclasses.replace(config, noise_px=0.08)
+    if sensor_name in ABLATION:
+        return SensorConfig(**ABLATION[sensor_name]), config
     return (SensorConfig.d435() if sensor_name == "d435" else SensorConfig.ideal()), config
 
 
