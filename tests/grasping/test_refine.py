@@ -181,3 +181,7 @@ def test_pose_scores_refuses_bad_arguments_with_clear_errors(rng):
         _score(pts, shift, centre, rot, np.float32(0.04), 0.0)
     with pytest.raises(ValueError, match=r"centre must have shape \(K, 3\)"):
         _score(pts, shift, centre[0], rot, width, 0.0)
+    with pytest.raises(ValueError, match="width must be finite and > 0"):
+        _score(pts, shift, centre, rot, -width, 0.0)
+    with pytest.raises(ValueError, match="centre must be finite"):
+        _score(pts, shift, np.full_like(centre, np.nan), rot, width, 0.0)

@@ -248,3 +248,41 @@ def test_points_past_the_box_are_the_views_own_with_outside_views(rng):
     near = lambda c: c[c[:, 0] < cut - 0.002]  # noqa: E731  (clear of the box's face)
     key = lambda c: c[np.lexsort(c.T)]  # noqa: E731
     np.testing.assert_array_equal(key(near(drop)), key(near(views)))
+
+
+def test_fused_sphere_matches_open3ds_tsdf_integration(rng):
+    """The same views fused by Open3D's `t.geometry.VoxelBlockGrid` (its TSDF integration, same
+    voxel and truncation, a voxel seen by one view kept): ours lies within a voxel of Open3D's
+    surface, most of Open3D's within a voxel of ours, and both on the sphere within a voxel."""
+    o3d = pytest.importorskip("open3d", exc_type=ImportError)
+    from scipy.spatial import cKDTree
+
+    o3c = o3d.core
+    depth, poses = sphere_views(rng)
+    voxel, trunc = 0.002, 0.006
+    grid = tsdf.grid_over_box(CENTRE - 0.045, CENTRE + 0.045, voxel)
+    s = tsdf.extract_surface(tsdf.integrate(depth, poses, K_SPHERE, grid, trunc=trunc), grid,
+                             max_points=1 << 15, max_jump=trunc)
+    ours = np.asarray(s.points)[: int(s.count)]
+    k = K_SPHERE
+    intr = o3c.Tensor([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]], o3c.float64)
+    vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight"), attr_dtypes=(o3c.float32, o3c.float32),
+                                        attr_channels=((1), (1)), voxel_size=voxel, block_resolution=8,
+                                        block_count=20000, device=o3c.Device("CPU:0"))
+    for d, pose in zip(depth, poses):
+        img = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(d, np.float32)))
+        extr = o3c.Tensor(np.linalg.inv(pose), o3c.float64)
+        blocks = vbg.compute_unique_block_coordinates(img, intr, extr, 1.0, 1.0, trunc / voxel)
+        vbg.integrate(blocks, img, intr, extr, 1.0, 1.0, trunc / voxel)
+    theirs = vbg.extract_point_cloud(weight_threshold=0.5).point.positions.numpy()  # > 0.5: one view
+    theirs = theirs[np.all(np.abs(theirs - CENTRE) <= 0.045, 1)]  # our grid's box
+    assert len(ours) > 1000 and len(theirs) > 1000
+    to_theirs = cKDTree(theirs).query(ours)[0]
+    to_ours = cKDTree(ours).query(theirs)[0]
+    assert np.percentile(to_theirs, 99) <= voxel  # ours lies on Open3D's surface
+    # Open3D's lies on ours where ours has one: ~83 % of its points (it also keeps crossings of
+    # the grazing views' bands at the sphere's lower rim, where ours drops jumps over `trunc`:
+    # those are on the sphere too, checked below)
+    assert np.mean(to_ours <= voxel) >= 0.75 and np.median(to_ours) <= voxel / 2
+    for cloud in (ours, theirs):
+        assert np.percentile(np.abs(np.linalg.norm(cloud - CENTRE, axis=1) - RADIUS), 99) <= voxel

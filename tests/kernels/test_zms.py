@@ -367,3 +367,29 @@ def test_clouds_far_from_the_origin_run_centred_and_the_kernels_flag_them(rng, o
     assert int(jaxzms.voxel_down_sample(far.astype(np.float32), 0.004).flags) & Overflow.PRECISION
     with pytest.warns(UserWarning, match="PRECISION"):
         jaxzms.zms(np.concatenate([cloud, cloud + offset * 100]), 0.006, check_units=False)
+
+
+def test_odd_inputs_a_research_user_passes_get_clear_errors_or_flags(rng):
+    """float16 / bfloat16 clouds are refused by the kernels and host helpers alike (their ~1 mm
+    spacing at 1 m made wrong shifts that read exact); ints are refused by both; a radius must be
+    a number and a scalar; a ball of 1-2 points has a DEGENERATE (not exact) zero normal; the
+    normals' radius derivative is exactly 0."""
+    pts = shapes.fibonacci_sphere(500, radius=0.04, center=(1.0, 0.0, 0.0))
+    for dtype in (jnp.float16, jnp.bfloat16):
+        with pytest.raises(ValueError, match="too coarse"):
+            jaxzms.zero_moment_shift(jnp.asarray(pts, dtype), 0.006)
+        with pytest.raises(ValueError, match="too coarse"):
+            jaxzms.zms(np.asarray(jnp.asarray(pts, dtype)), 0.006)
+    with pytest.raises(ValueError, match="floating-point"):
+        jaxzms.zms(np.round(pts * 1000).astype(np.int64), 6.0, check_units=False)
+    with pytest.raises(ValueError, match="must be a number"):
+        jaxzms.zero_moment_shift(pts, "0.006")
+    with pytest.raises(ValueError, match="must be a scalar"):
+        jaxzms.zero_moment_shift(pts, np.array([0.006, 0.008]))
+    pair = np.array([[0.0, 0.0, 0.0], [0.001, 0.0, 0.0], [0.5, 0.5, 0.5]], np.float32)
+    res = jaxzms.estimate_normals(pair, 0.004)
+    assert not np.any(np.asarray(res.exact)) and np.all(np.asarray(res.flags) & Overflow.DEGENERATE)
+    assert not np.asarray(res.normal).any()
+    with pytest.warns(UserWarning, match="no derivative with respect to the radius"):
+        g = jax.grad(lambda r: jnp.sum(jaxzms.estimate_normals(pts, r, cell_capacity=128).curvature))(0.008)
+    assert float(g) == 0.0

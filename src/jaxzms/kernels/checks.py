@@ -40,7 +40,17 @@ def points_array(name: str, points, *, batch_ok: bool = True) -> jax.Array:
     dtype = jnp.result_type(points)
     if not jnp.issubdtype(dtype, jnp.floating):
         raise ValueError(f"{name} must be a floating-point array, got dtype {dtype}")
+    narrow_float(name, dtype)
     return jnp.asarray(points, jnp.float32)
+
+
+def narrow_float(name: str, dtype) -> None:
+    """ValueError for a float type narrower than float32 (float16, bfloat16): its coordinates are
+    spaced ~1 mm apart at 1 m, so the balls and voxels it gives are not the cloud's."""
+    if jnp.finfo(dtype).nmant < jnp.finfo(jnp.float32).nmant:
+        raise ValueError(f"points of dtype {np.dtype(dtype).name} are too coarse (spaced "
+                         f"{float(jnp.finfo(dtype).eps):.0e} x |x| apart, ~1 mm at 1 m): pass float32 "
+                         "or float64 (points.astype(np.float32))")
 
 
 def valid_mask(name: str, valid, shape: tuple[int, ...]) -> jax.Array | None:
@@ -65,6 +75,8 @@ def at_least(name: str, value, low: float = 0.0, *, strict: bool = False) -> Non
     >= low (> low if `strict`); tracers pass."""
     if isinstance(value, jax.core.Tracer):
         return
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number, got the string {value!r}")
     arr = np.asarray(value, dtype=float)
     ok = arr > low if strict else arr >= low
     if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(ok):
@@ -141,6 +153,9 @@ def cloud_arguments(points, radius, valid, cell_capacity):
     use (N,) bool: finite and in `valid`, cell_capacity int)."""
     points = points_array("points", points, batch_ok=False)
     positive("radius", radius)
+    if np.ndim(radius) != 0:
+        raise ValueError(f"radius must be a scalar, got shape {np.shape(radius)} (a sweep over radii: "
+                         "jax.vmap over them)")
     cell_capacity = capacity("cell_capacity", cell_capacity)
     n = points.shape[0]
     valid = valid_mask("valid", valid, (n,))
@@ -162,6 +177,6 @@ def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
 
 __all__ = [
     "PRECISION_FRACTION", "at_least", "capacity", "cloud_arguments", "finite_rows", "float32_kernel",
-    "float32_tracing", "imprecise_rows", "points_array", "positive", "renamed_capacity", "traced_parameter",
-    "valid_mask"
+    "float32_tracing", "imprecise_rows", "narrow_float", "points_array", "positive", "renamed_capacity",
+    "traced_parameter", "valid_mask"
 ]

@@ -53,8 +53,9 @@ class Normals(NamedTuple):
     """Result of `estimate_normals`, one row per input point.
 
     Attributes:
-      normal: (N, 3) float32 unit normals; zeros where invalid, where the ball holds < 3 points
-        and where its points span no plane (all equal or collinear: DEGENERATE, not exact).
+      normal: (N, 3) float32 unit normals; zeros where invalid, and where the ball holds < 3
+        points or its points span no plane (all equal, collinear): DEGENERATE there, not exact
+        (PCL gives NaN).
       curvature: (N,) float32 surface variation lambda_0 / (lambda_0 + lambda_1 + lambda_2)
         (PCL's `curvature`); 0 where the normal is zero.
       count: (N,) int32 points in the ball, the point included.
@@ -222,10 +223,11 @@ def ball_features(points: ArrayLike, radius: float | ArrayLike, *, valid: ArrayL
     s1, count, truncated, s2 = ball_grad.ball_moments(points, use, radius, cell_capacity, True, impl)
     shift = jnp.where(use[:, None], s1 / jnp.maximum(count, 1)[:, None], 0.0)
     # Scale to the radius before the eigensolve, so float32 sees O(1) numbers.
-    scale = 1.0 / jnp.asarray(radius, jnp.float32)
+    scale = jax.lax.stop_gradient(1.0 / jnp.asarray(radius, jnp.float32))  # no derivative in rho
     ok = use & (count >= MIN_POINTS)
     cov = _covariance(s1 * scale, s2 * scale**2, count)
-    flat = ok & ~spans_plane(jax.lax.stop_gradient(cov))  # all equal or collinear: no plane
+    # no plane: all equal, collinear, or fewer than 3 points in the ball (PCL's NaN normal)
+    flat = (ok & ~spans_plane(jax.lax.stop_gradient(cov))) | (use & (count >= 1) & (count < MIN_POINTS))
     ok = ok & ~flat
     # Rows without a plane get a stand-in with distinct eigenvalues: their (discarded) eigensolve
     # then has finite derivatives, which keeps NaN out of the gradient of the whole cloud.

@@ -47,8 +47,9 @@ class Overflow(enum.IntFlag):
     may differ from float64's. Re-centre the cloud (the host helpers `jaxzms.zms`, `normals`,
     `voxel` do, in float64). No capacity helps."""
     DEGENERATE = 1 << 8
-    """A normal's ball holds 3 or more points that span no plane (all equal, or on one line): its
-    PCA normal is undefined, so the row's normal is zero and not exact. No capacity helps."""
+    """A normal's ball holds fewer than 3 points, or points that span no plane (all equal, or on
+    one line): its PCA normal is undefined, so the row's normal is zero and not exact (PCL gives
+    NaN). No capacity helps."""
 
 
 INEXACT = Overflow.CELL_CUT | Overflow.VOXELS_FULL | Overflow.INDEX_RANGE | Overflow.VIEW_VOXELS_FULL | \

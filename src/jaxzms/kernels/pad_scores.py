@@ -129,7 +129,12 @@ def _check_pose_arguments(points, shift, valid, centre, rotation, width, pad_shi
         raise ValueError(f"rotation must have shape ({k}, 3, 3), got {np.shape(rotation)} "
                          "(one pose: rotation[None])")
     if np.shape(width) != (k,):
-        raise ValueError(f"width must have shape ({k},), got {np.shape(width)} (one pose: width[None])")
+        hint = " (one pose: width[None])" if np.ndim(width) == 0 else ""
+        raise ValueError(f"width must have shape ({k},), got {np.shape(width)}{hint}")
+    if not isinstance(width, jax.core.Tracer):
+        at_least("width", width, 0.0, strict=True)  # pad-to-pad distances
+    if not isinstance(centre, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(centre))):
+        raise ValueError("centre must be finite (a NaN pose has no score)")
     if np.ndim(pad_shift) != 4 or np.shape(pad_shift)[0] != 2 or np.shape(pad_shift)[-1] != 3:
         raise ValueError(f"pad_shift must have shape (2, ny, nz, 3), got {np.shape(pad_shift)}")
     if np.shape(sigma_inv) != (3, 3):
