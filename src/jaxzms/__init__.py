@@ -56,9 +56,6 @@ SUBPACKAGES = ("cli", "cloud", "common", "grasping", "io", "kernels", "sim", "sw
 """The layers (see above): `jaxzms.<layer>` resolves after `import jaxzms`, imported on first use."""
 
 
-def __getattr__(name: str):
-    if name in SUBPACKAGES:
-        import importlib
+from jaxzms.common.lazy import submodule_getattr  # noqa: E402
 
-        return importlib.import_module(f"{__name__}.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = submodule_getattr(__name__, SUBPACKAGES)

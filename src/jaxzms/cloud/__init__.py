@@ -12,11 +12,6 @@ __all__ = [  # the submodules
 ]
 
 
-def __getattr__(name: str):
-    """`jaxzms.<package>.<submodule>` after `import jaxzms`: a submodule named in `__all__` is
-    imported on first access (PEP 562), so `jaxzms.kernels.locomo` works without its own import."""
-    if name in __all__:
-        import importlib
+from jaxzms.common.lazy import submodule_getattr  # noqa: E402
 
-        return importlib.import_module(f"{__name__}.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = submodule_getattr(__name__, __all__)

@@ -10,9 +10,10 @@ __all__ = [  # the submodules
 ]
 
 
+
 def __getattr__(name: str):
-    """`jaxzms.<package>.<submodule>` after `import jaxzms`: a submodule named in `__all__` is
-    imported on first access (PEP 562), so `jaxzms.kernels.locomo` works without its own import."""
+    """A submodule of `__all__` imported on first access (PEP 562; the kernels import nothing
+    of jaxzms's, so not `jaxzms.common.lazy`)."""
     if name in __all__:
         import importlib
 
