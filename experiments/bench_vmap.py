@@ -76,12 +76,13 @@ def main(argv=None) -> None:
                 loop = median_time(lambda c: [one(x) for x in c], clouds, args.repeats)
                 batched = median_time(many, clouds, args.repeats)
                 rows.append((name, impl, b, loop, batched))
-                print(f"{name:9s} impl={impl:5s} B={b}: loop {1e3 * loop:8.1f} ms  vmap {1e3 * batched:8.1f} ms  "
-                      f"vmap/loop {batched / loop:.2f}", flush=True)
+                print(f"{name:9s} impl={impl:5s} B={b}: loop {1e3 * loop:8.1f} ms  "
+                      f"vmap {1e3 * batched:8.1f} ms  vmap/loop {batched / loop:.2f}", flush=True)
     lines = [f"vmap over clouds vs a loop, {args.points} points per cloud, rho {RADIUS * 1e3:g} mm, device "
              f"{jax.devices()[0].device_kind} ({jax.default_backend()}), median of {args.repeats}", "",
              "| kernel | impl | clouds | loop ms | vmap ms | vmap / loop |", "|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {i} | {b} | {1e3 * lp:.1f} | {1e3 * v:.1f} | {v / lp:.2f} |" for n, i, b, lp, v in rows]
+    lines += [f"| {n} | {i} | {b} | {1e3 * lp:.1f} | {1e3 * v:.1f} | {v / lp:.2f} |"
+              for n, i, b, lp, v in rows]
     text = "\n".join(lines) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
