@@ -7,7 +7,6 @@ import functools
 import warnings
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
@@ -21,7 +20,7 @@ from jaxzms.cloud.capacity import (
 )
 from jaxzms.common.units import warn_implausible
 from jaxzms.io.pcd import pack_rgb, unpack_rgb
-from jaxzms.kernels.checks import PRECISION_FRACTION, narrow_float, positive
+from jaxzms.kernels.checks import PRECISION_FRACTION, float_dtype, positive
 from jaxzms.kernels.neighbours import walk_backend
 from jaxzms.kernels.normals import Normals, estimate_normals
 from jaxzms.kernels.overflow import Overflow, reduce_flags
@@ -166,10 +165,7 @@ def _check_cloud(pts: np.ndarray, valid) -> None:
     """The kernels' own checks (`checks.points_array`): (N, 3), floating, float32 or wider."""
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
-    if not jnp.issubdtype(pts.dtype, jnp.floating):  # (bfloat16 is kind "V" to NumPy)
-        raise ValueError(f"points must be a floating-point array, got dtype {pts.dtype} (the kernels "
-                         "refuse it too: pass float32 or float64)")
-    narrow_float("points", pts.dtype)
+    float_dtype("points", pts.dtype)
     if valid is not None and np.shape(valid) != (len(pts),):
         raise ValueError(f"valid must have shape ({len(pts)},), got {np.shape(valid)}")
 

@@ -277,7 +277,7 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
     grids and ZMS of `assemble_views`. Row 0 of `view_counts` holds each view's depth returns,
     rows 1-3 the fused surface's counts in view 1's column (zeros in the others; with `outside`
     "views", the views' points past the box counted in with it); the surface's overflow sets
-    VOXELS_FULL."""
+    SURFACE_FULL (its capacity is `TsdfConfig.max_points`)."""
     t = config.tsdf
     grid = t.grid()
     if t.bench_align:

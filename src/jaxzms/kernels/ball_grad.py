@@ -41,11 +41,9 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax._src import dispatch
+from jax._src import dispatch  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
 from jax.core import ShapedArray
-from jax.custom_derivatives import (
-    SymbolicZero,  # apply_primitive: the eager call of a primitive (as jax.extend's examples)
-)
+from jax.custom_derivatives import SymbolicZero
 from jax.extend.core import Primitive
 from jax.interpreters import ad, batching, mlir
 
@@ -197,9 +195,7 @@ def _value_walk(points, use, radius, cell_capacity: int, values, term, n_out: in
     def walk(p, u, r, v):
         return value_sums(p, u, r, cell_capacity, v, term, n_out, impl)
 
-    if not mapped_over_clouds(points.shape[0], impl):
-        return walk(points, use, radius, values)
-    return _cloud_by_cloud(walk)(points, use, jnp.asarray(radius, jnp.float32), values)
+    return _per_cloud(walk, points.shape[0], impl)(points, use, radius, values)
 
 
 def _tangent(cell_capacity: int, second: bool, impl: str, res, dx):
@@ -318,9 +314,7 @@ def ball_moments(points, use, radius, cell_capacity: int, second: bool = False, 
       sum (N, 3), count (N,), truncated (N,)[, outer (N, 6) if `second`], as `ball_walk`.
     """
     walk = functools.partial(neighbours.ball_walk, cell_capacity=cell_capacity, second=second, impl=impl)
-    if not mapped_over_clouds(points.shape[0], impl):
-        return walk(points, use, radius)
-    return _cloud_by_cloud(walk)(points, use, jnp.asarray(radius, jnp.float32))
+    return _per_cloud(walk, points.shape[0], impl)(points, use, radius)
 
 
 def mapped_over_clouds(num_points: int, impl: WalkImpl) -> bool:
@@ -330,6 +324,15 @@ def mapped_over_clouds(num_points: int, impl: WalkImpl) -> bool:
     2-core CPU (experiments/bench_vmap.py); the GPU's fused and Warp walks batch well."""
     backend = neighbours.walk_backend(num_points, impl)
     return backend == "blocked" or (backend == "xla" and jax.default_backend() == "cpu")
+
+
+def _per_cloud(walk, num_points: int, impl: WalkImpl):
+    """`walk(points, use, radius, ...)` as it is, or cloud by cloud under vmap where
+    `mapped_over_clouds` (the radius made an array: custom_vmap takes arrays only)."""
+    if not mapped_over_clouds(num_points, impl):
+        return walk
+    mapped = _cloud_by_cloud(walk)
+    return lambda points, use, radius, *rest: mapped(points, use, jnp.asarray(radius, jnp.float32), *rest)
 
 
 def _cloud_by_cloud(fn):

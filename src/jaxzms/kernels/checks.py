@@ -37,16 +37,16 @@ def points_array(name: str, points, *, batch_ok: bool = True) -> jax.Array:
     if len(shape) < 2 or shape[-1] != 3 or (not batch_ok and len(shape) != 2):
         want = "(..., N, 3)" if batch_ok else "(N, 3)"
         raise ValueError(f"{name} must have shape {want}, got {shape}")
-    dtype = jnp.result_type(points)
-    if not jnp.issubdtype(dtype, jnp.floating):
-        raise ValueError(f"{name} must be a floating-point array, got dtype {dtype}")
-    narrow_float(name, dtype)
+    float_dtype(name, jnp.result_type(points))
     return jnp.asarray(points, jnp.float32)
 
 
-def narrow_float(name: str, dtype) -> None:
-    """ValueError for a float type narrower than float32 (float16, bfloat16): its coordinates are
-    spaced ~1 mm apart at 1 m, so the balls and voxels it gives are not the cloud's."""
+def float_dtype(name: str, dtype) -> None:
+    """ValueError unless `dtype` is a float type at least as wide as float32: integers are
+    refused, and so are float16 and bfloat16, whose coordinates are spaced ~1 mm apart at 1 m
+    (the balls and voxels they give are not the cloud's)."""
+    if not jnp.issubdtype(dtype, jnp.floating):  # (bfloat16 is kind "V" to NumPy, floating here)
+        raise ValueError(f"{name} must be a floating-point array, got dtype {dtype}")
     if jnp.finfo(dtype).nmant < jnp.finfo(jnp.float32).nmant:
         raise ValueError(f"points of dtype {np.dtype(dtype).name} are too coarse (spaced "
                          f"{float(jnp.finfo(dtype).eps):.0e} x |x| apart, ~1 mm at 1 m): pass float32 "
@@ -177,6 +177,6 @@ def renamed_capacity(cell_capacity: int, max_nn: int | None) -> int:
 
 __all__ = [
     "PRECISION_FRACTION", "at_least", "capacity", "cloud_arguments", "finite_rows", "float32_kernel",
-    "float32_tracing", "imprecise_rows", "narrow_float", "points_array", "positive", "renamed_capacity",
+    "float32_tracing", "float_dtype", "imprecise_rows", "points_array", "positive", "renamed_capacity",
     "traced_parameter", "valid_mask"
 ]
