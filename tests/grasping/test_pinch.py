@@ -115,6 +115,31 @@ def test_anchor_run_matches_a_loop_over_sorted_points(rng):
         assert (a, b) == (pts[i], pts[j])
 
 
+def test_parts_2d_matches_a_flood_fill_over_all_pairs(rng):
+    """`pinch.parts_2d` against a breadth-first flood fill over the full distance matrix: the
+    same partition of the points (labels may be numbered differently)."""
+    from jaxzms.grasping.candidates.pinch import parts_2d
+
+    xy = np.concatenate([rng.uniform(0, 0.08, (120, 2)), rng.normal(0.15, 0.004, (30, 2))])
+    gap = 0.006
+    labels = parts_2d(xy, gap)
+    near = np.linalg.norm(xy[:, None] - xy[None], axis=2) <= gap
+    oracle = np.full(len(xy), -1)
+    for seed in range(len(xy)):
+        if oracle[seed] >= 0:
+            continue
+        oracle[seed], todo = seed, [seed]
+        while todo:
+            i = todo.pop()
+            for j in np.flatnonzero(near[i] & (oracle < 0)):
+                oracle[j] = seed
+                todo.append(j)
+    assert len(set(oracle)) > 2  # the draw has several parts, not one
+    same, same_oracle = labels[:, None] == labels[None], oracle[:, None] == oracle[None]
+    assert np.array_equal(same, same_oracle)
+    assert parts_2d(np.zeros((0, 2)), gap).shape == (0,)
+
+
 def test_two_bars_side_by_side_are_pinched_one_at_a_time(rng):
     """Two 12 mm bars 20 mm apart: without the gap cut a 44 mm pinch across both fits the
     stroke; every pinch takes one bar."""

@@ -24,8 +24,10 @@ cross x, z = straight down):
     part's narrow side before along its length.
   Points beyond the footprint window (the object going on under a finger) are left to the
   shared collision test, which rejects such a candidate.
-  The footprint is the run of points along the closing axis that holds the anchor, cut at
-  gaps (`anchor_run`), so two neighbouring parts are not pinched as one. Known limit
+  The footprint is the anchor's part (`parts_2d`: the points above the tips linked in xy at
+  gaps up to the cut) and, within it, the run of points along the closing axis that holds the
+  anchor, cut at gaps (`anchor_run`), so two neighbouring parts are not pinched as one, even
+  where a slanted closing axis sees their projections interleave. Known limit
   (clutter): d is measured from the whole cloud's centroid.
   C_1, C_2 are 0 (no contact scores) and the centre of an anchor with no footprint is its own
   xy (such candidates are invalid, `no_pair`).
@@ -93,6 +95,21 @@ def anchor_run(xs: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
     return srt[rows, starts[rows, a]], srt[rows, ends[rows, a]]
 
 
+def parts_2d(xy: np.ndarray, gap: float) -> np.ndarray:
+    """(N,) int labels of `xy` (N, 2): two points share one when a chain of points, each within
+    `gap` of the next, joins them (single-linkage components in the plane)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    pairs = cKDTree(xy).query_pairs(gap, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), bool), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
 def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) -> Candidates:
     """Pinch candidates (anchors x `config.rotations` directions) of one sensed scene; tilt and
     bench are left to the shared tests (`feasibility.pose_tests`), collisions too."""
@@ -121,12 +138,17 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
     counts = np.zeros((m, r, 2), np.int64)
     tops = np.full((m, r), low)
     if m and len(above):
+        from scipy.spatial import cKDTree
+
+        labels = parts_2d(above[:, :2], gap)
+        own = labels[cKDTree(above[:, :2]).query(anchors[:, :2])[1]]  # the part under each anchor
+        same = labels[None, :] == own[:, None]  # (M, N)
         with np.errstate(invalid="ignore"):  # empty footprints: inf - inf
             rel = above[None, :, :2] - anchors[:, None, :2]  # (M, N, 2)
             for k, rot in enumerate(rots):
                 x = rel @ rot[:2, 0]
                 y = rel @ rot[:2, 1]
-                foot = (np.abs(y) <= g.pad_width / 2) & (np.abs(x) <= g.stroke / 2)
+                foot = same & (np.abs(y) <= g.pad_width / 2) & (np.abs(x) <= g.stroke / 2)
                 lo, hi = anchor_run(np.where(foot, x, np.inf), gap)
                 foot = foot & (x >= lo[:, None]) & (x <= hi[:, None])  # the anchor's part only
                 top = np.where(foot, above[None, :, 2], -np.inf).max(1)
@@ -173,5 +195,5 @@ GRASP_TYPE = GraspType(
 
 __all__ = [
     "BAND_SCALE", "CENTRE_SCALE", "GAP_LEAVES", "GRASP_TYPE", "MAX_ANCHORS", "MIN_BAND", "MIN_GAP",
-    "anchor_run", "directions", "frames", "generate"
+    "anchor_run", "directions", "frames", "generate", "parts_2d"
 ]
