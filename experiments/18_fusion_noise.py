@@ -81,8 +81,11 @@ def condition(label: str, tsdf: pipeline.TsdfConfig) -> tuple[SensorConfig, pipe
     return (SensorConfig.d435() if sensor_name == "d435" else SensorConfig.ideal()), config
 
 
-def one_part(name: str, mesh: Path, labels, tsdf: pipeline.TsdfConfig, seed: int) -> dict:
-    """Every condition's plan and trial outcomes on one part."""
+def one_part(name: str, mesh: Path, labels, tsdf: pipeline.TsdfConfig, seed: int,
+             planner: PlannerConfig | None = None) -> dict:
+    """Every condition's plan and trial outcomes on one part (`planner`: the trial command's
+    unless given)."""
+    planner = planner or PlannerConfig.for_command("trial")
     t0 = time.perf_counter()
     sc = scene_registry.resting_scene(name, mesh_file=mesh, pose="drop", seed=seed)
     rendered = sim_scan.render_views([sc], pipeline.CloudConfig())
@@ -97,7 +100,7 @@ def one_part(name: str, mesh: Path, labels, tsdf: pipeline.TsdfConfig, seed: int
         res, info = pipeline.run_scan_clouds(views.depth, views.poses, 0.001, 0.008, config, seed=seed)
         cloud = res.points[0][: int(res.count[0])]
         t2 = time.perf_counter()
-        grasps, pinfo = plan(cloud, cfg, PlannerConfig.for_command("trial"), views=views, cloud_config=config,
+        grasps, pinfo = plan(cloud, cfg, planner, views=views, cloud_config=config,
                              context=PlanContext(trial=tc, seed=seed))
         out = {"points": int(len(cloud)), "above_5mm": int((cloud[:, 2] > 0.005).sum()),
                "cloud_s": t2 - t1, "compile_s": info.compile_s, "plan_s": time.perf_counter() - t2,
@@ -150,6 +153,7 @@ def main(argv=None) -> None:
     ap.add_argument("--conditions", nargs="+", default=list(CONDITIONS))
     ap.add_argument("--tsdf", nargs="*", help="TsdfConfig fields as key=value")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pool", type=int, help="the planner's pool (default: the trial command's)")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "fusion_noise")
     ap.add_argument("--table", action="store_true", help="write experiments/results/fusion_noise.md")
     args = ap.parse_args(argv)
@@ -165,7 +169,10 @@ def main(argv=None) -> None:
         todo = [c for c in args.conditions if c not in row.get("conditions", {})]
         if todo:
             try:
-                new = one_part(mesh.stem, mesh, todo, tsdf, args.seed)
+                planner = PlannerConfig.for_command("trial")
+                if args.pool is not None:
+                    planner = dataclasses.replace(planner, pool=args.pool)
+                new = one_part(mesh.stem, mesh, todo, tsdf, args.seed, planner)
                 row["conditions"].update(new["conditions"])
                 row.update({k2: v for k2, v in new.items() if k2 != "conditions"})
             except ValueError as err:  # no rest pose, etc.: recorded, not hidden

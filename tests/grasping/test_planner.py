@@ -161,3 +161,32 @@ def test_a_reranker_registered_at_run_time_reaches_the_planner_and_every_command
             cli.main([command, "--rerank", toy, "--type", "rim", "--ranker", "random", "--no-fallbacks"])
         p = seen[command]
         assert (p.types, p.ranker, p.rerank, p.fallbacks) == (("rim",), "random", (toy,), False), command
+
+
+def test_a_pool_goes_on_down_the_chain_and_keeps_each_entrys_grasps_in_order():
+    """`PlannerConfig.pool`: with a pool no entry fills alone, every entry is tried and the set
+    is each entry's own ranking (`rank_grasps` at that entry's settings) one after the other,
+    counts added up; a pool the first entry fills stops there, as pool 1 does."""
+    from jaxzms.grasping.protocol import concat
+
+    box = shapes.box(8000, (0.05, 0.025, 0.02), center=(0.4, 0.0, 0.01), seed=3)
+    cfg = GraspConfig(voxel_size=0.003, radius=0.012, top_k=50)
+    steps = chain(PlannerConfig())
+    own = [rank_grasps(box, dataclasses.replace(cfg, **s.overrides), grasp_type=s.type) for s in steps]
+    gave = [s.label for s, g in zip(steps, own) if len(g.score)]
+    assert len(gave) >= 2  # the case needs two entries with grasps
+    big = sum(len(g.score) for g in own) + 1
+    g, info = plan(box, cfg, PlannerConfig(pool=big))
+    assert info["tried"] == [s.label for s in steps] and info["stage"] == "+".join(gave)
+    want = concat(*[o for o in own if len(o.score)])
+    assert list(g.type) == list(want.type)
+    assert np.allclose(g.position, want.position) and np.allclose(g.width, want.width)
+    assert g.feasible == sum(o.feasible for o in own if len(o.score))
+    assert g.rejected == {k: sum(o.rejected[k] for o in own if len(o.score)) for k in want.rejected}
+    first, _ = plan(box, cfg, PlannerConfig())
+    filled, info1 = plan(box, cfg, PlannerConfig(pool=len(own[steps.index(
+        next(s for s, o in zip(steps, own) if len(o.score)))].score)))
+    assert info1["stage"] == gave[0] and np.allclose(filled.position, first.position)
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="pool"):
+            PlannerConfig(pool=bad)

@@ -3,8 +3,10 @@
     sensed cloud (+ the views' depth: the space no view saw free)
       -> the grasp types in the configured order, then the retries they declare (`GraspType.
          retries`: other settings of the same type, e.g. antipodal's finer leaf) and the types they
-         declare as fallbacks (`GraspType.fallbacks`: antipodal -> pinch); the first entry that
-         leaves a grasp (feasible, not within `AVOID_RADIUS` of a grasp that failed) gives the set
+         declare as fallbacks (`GraspType.fallbacks`: antipodal -> pinch), until the entries
+         tried leave `pool` grasps (feasible, not within `AVOID_RADIUS` of a grasp that failed):
+         their grasps, entry by entry in the chain's order, are the set (pool 1: the first entry
+         that leaves one)
       -> the ranker orders its feasible candidates (`rank_grasps`)
       -> the rerankers, in order, reorder the set seeing the sensed scene (`rerankers/`: verified
          physics on a model of the sensed data, gradient refinement)
@@ -26,7 +28,7 @@ import tyro
 
 import jaxzms.grasping.registry as registry
 from jaxzms.grasping.config import GraspConfig
-from jaxzms.grasping.protocol import GraspSet, take
+from jaxzms.grasping.protocol import GraspSet, concat, take
 from jaxzms.grasping.ranking import rank_grasps
 from jaxzms.grasping.sensing import unknown_space
 
@@ -45,6 +47,9 @@ class PlannerConfig:
       rerank: rerankers applied in order to the ranked set (`verified`, `refine`).
       fallbacks: after the listed types, try the retries and fallback types they declare.
       occlusion: reject candidates that sweep space no view saw free (needs the views).
+      pool: go on down the chain until this many grasps are found (1: stop at the first entry
+        that gives any); a reranker then chooses among the pooled types (`trial`: the verified
+        physics sees a lone antipodal grasp beside the pinches).
     """
 
     types: Annotated[tuple[str, ...], tyro.conf.arg(aliases=("--type",))] = registry.DEFAULT_TYPES
@@ -52,12 +57,15 @@ class PlannerConfig:
     rerank: tuple[str, ...] = ()
     fallbacks: bool = True
     occlusion: bool = True
+    pool: int = 1
 
     def __post_init__(self):
         object.__setattr__(self, "types", tuple(self.types))
         object.__setattr__(self, "rerank", tuple(self.rerank))
         if not self.types:
             raise ValueError("the planner needs at least one grasp type")
+        if not isinstance(self.pool, int) or self.pool < 1:
+            raise ValueError(f"the planner's pool must be an integer >= 1, got {self.pool!r}")
         for name in self.types:
             registry.grasp_type(name)
         registry.ranker(self.ranker)
@@ -167,8 +175,8 @@ def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = Pl
       exhaustive: test every candidate for collision (`rank_grasps`).
 
     Returns:
-      (GraspSet best first, at most top_k; info: "stage" (the chain entry that gave the set, ""
-      if none did), "tried" (the entries tried), "ranker", "rerank", "unknown_voxels", each
+      (GraspSet best first, at most top_k; info: "stage" (the chain entries that gave the set,
+      joined by "+"; "" if none did), "tried" (the entries tried), "ranker", "rerank", "unknown_voxels", each
       reranker's own keys, and "unknown_points": the (K, 3) unknown space, not JSON: pop it
       before writing).
     """
@@ -181,16 +189,20 @@ def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = Pl
     base = dataclasses.replace(config, top_k=wide, **({"seed": context.seed} if order.seeded else {}))
     info = {"ranker": order.name, "rerank": list(planner.rerank), "unknown_voxels": int(len(unknown)),
             "stage": "", "tried": []}
-    grasps = None
+    first, found, stages = None, [], []
     for step in chain(planner):
         info["tried"].append(step.label)
         got = rank_grasps(scene.cloud, dataclasses.replace(base, **step.overrides), grasp_type=step.type,
                           ranker=order.name, obstacles=unknown, exhaustive=exhaustive)
         got = take(got, np.flatnonzero(not_avoided(got, avoid)))
-        grasps = got if grasps is None else grasps
+        first = got if first is None else first
         if len(got.score):
-            grasps, info["stage"] = got, step.label
-            break
+            found.append(got)
+            stages.append(step.label)
+            if sum(len(g.score) for g in found) >= planner.pool:
+                break
+    grasps = concat(*found) if found else first
+    info["stage"] = "+".join(stages)
     for r in rerankers if len(grasps.score) else ():
         grasps, extra = r.rerank(grasps, scene, config)
         info.update(extra)

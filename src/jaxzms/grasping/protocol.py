@@ -223,6 +223,30 @@ def take(grasps: GraspSet, order) -> GraspSet:
         type=np.asarray(grasps.type)[order])
 
 
+def concat(first: GraspSet, *more: GraspSet) -> GraspSet:
+    """One set holding `first`'s grasps, then each of `more`'s, in order (the planner's pool of
+    several chain entries): candidates, feasible and rejected counts add up, timings add by key;
+    the cloud and the ranker are `first`'s."""
+    sets = (first, *more)
+    if len(sets) == 1:
+        return first
+    cat = lambda name: np.concatenate([np.asarray(getattr(g, name)) for g in sets])  # noqa: E731
+    shifts = [np.zeros(len(g.score)) if g.tip_shift is None else np.asarray(g.tip_shift) for g in sets]
+    rejected, timings = {}, {}
+    for g in sets:
+        for k, v in g.rejected.items():
+            rejected[k] = rejected.get(k, 0) + v
+        for k, v in g.timings.items():
+            timings[k] = timings.get(k, 0.0) + v
+    return dataclasses.replace(
+        first, position=cat("position").reshape(-1, 3), rotation=cat("rotation").reshape(-1, 3, 3),
+        width=cat("width"), score=cat("score"), contact=cat("contact").reshape(-1, 2),
+        contacts=cat("contacts").reshape(-1, 2), candidates=sum(g.candidates for g in sets),
+        feasible=sum(g.feasible for g in sets), rejected=rejected, timings=timings,
+        type=np.concatenate([np.asarray(g.type, dtype=object) for g in sets]),
+        tip_shift=None if all(g.tip_shift is None for g in sets) else np.concatenate(shifts))
+
+
 __all__ = [
-    "Candidates", "GraspSet", "GraspType", "Ranker", "Reranker", "SensedScene", "take"
+    "Candidates", "GraspSet", "GraspType", "Ranker", "Reranker", "SensedScene", "concat", "take"
 ]

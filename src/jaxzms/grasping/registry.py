@@ -42,14 +42,15 @@ DEFAULT_RANKER = "locomo"
 
 PLANNER_DEFAULTS: dict[str, dict] = {
     "grasp": {"fallbacks": False},
-    "trial": {"rerank": ("verified",)},
+    "trial": {"rerank": ("verified",), "pool": 5},
     "trial-sweep": {"fallbacks": False},
     "clear": {"types": ("antipodal", "rim", "pinch", "edge"), "fallbacks": False},
 }
 """Each command's planner (`planner.PlannerConfig` fields beyond its defaults): `trial` tries
-the types' declared retries and fallbacks and verifies the best candidates in physics on the
-sensed model first; `grasp` and `trial-sweep` rank the type they are given (a sweep row measures
-its own voxel size and rho), `clear` every type in turn (where none finds a grasp it pushes).
+the types' declared retries and fallbacks until 5 grasps are pooled and verifies the best
+candidates in physics on the sensed model first; `grasp` and `trial-sweep` rank the type they
+are given (a sweep row measures its own voxel size and rho), `clear` every type in turn (where
+none finds a grasp it pushes).
 `--fallbacks` / `--no-fallbacks` and the other flags override them."""
 
 _KINDS = {GraspType: (GRASP_TYPES, "GRASP_TYPE", "grasp type"), Ranker: (RANKERS, "RANKER", "ranker"),
