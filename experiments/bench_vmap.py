@@ -68,6 +68,7 @@ def main(argv=None) -> None:
     device = jax.devices()[0].device_kind.replace(" ", "_")
     radius = 0.025 * (args.points / 6144) ** 0.5
     rows = []
+    args.out.mkdir(parents=True, exist_ok=True)
     for b in args.batches:
         clouds = jnp.asarray(np.stack([shapes.sphere(args.points, radius, seed=s) for s in range(b)]))
         for impl in args.impls:
@@ -78,17 +79,21 @@ def main(argv=None) -> None:
                 rows.append((name, impl, b, loop, batched))
                 print(f"{name:9s} impl={impl:5s} B={b}: loop {1e3 * loop:8.1f} ms  "
                       f"vmap {1e3 * batched:8.1f} ms  vmap/loop {batched / loop:.2f}", flush=True)
+                write_table(args, rows, device)  # after every row: a run cut short keeps its rows
+    print(write_table(args, rows, device))
+
+
+def write_table(args, rows, device) -> str:
+    """The markdown table of `rows`, written (atomically) to OUT/bench_vmap_<device>.md."""
     lines = [f"vmap over clouds vs a loop, {args.points} points per cloud, rho {RADIUS * 1e3:g} mm, device "
              f"{jax.devices()[0].device_kind} ({jax.default_backend()}), median of {args.repeats}", "",
              "| kernel | impl | clouds | loop ms | vmap ms | vmap / loop |", "|---|---|---|---|---|---|"]
     lines += [f"| {n} | {i} | {b} | {1e3 * lp:.1f} | {1e3 * v:.1f} | {v / lp:.2f} |"
               for n, i, b, lp, v in rows]
     text = "\n".join(lines) + "\n"
-    print(text)
-    args.out.mkdir(parents=True, exist_ok=True)
     with atomic_open(args.out / f"bench_vmap_{device}.md", "w") as f:
         f.write(text)
-
+    return text
 
 if __name__ == "__main__":
     main()
