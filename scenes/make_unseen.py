@@ -16,6 +16,8 @@ extent below 75 mm).
 Usage:
   pip install -e ".[scenes]" && python scenes/make_unseen.py   # 200 objects, scenes/unseen/{tune,test}/
   python scenes/make_unseen.py --count 20 --out /tmp/unseen
+  python scenes/make_unseen.py --first 1000 --count 400 --split tune --out /tmp/unseen_more
+      # more parts to tune on (seeds 1000.., written to tune/ whatever their index)
 """
 
 from __future__ import annotations
@@ -104,12 +106,15 @@ def make_object(seed: int):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--count", type=int, default=200)
+    ap.add_argument("--first", type=int, default=0, help="the first object's seed")
+    ap.add_argument("--split", choices=["tune", "test"], help="put every object in this split "
+                    "(default: seeds below TUNE tune, the rest test)")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "unseen")
     args = ap.parse_args(argv)
     index = []
-    for seed in range(args.count):
+    for seed in range(args.first, args.first + args.count):
         mesh, info = make_object(seed)
-        split = "tune" if seed < TUNE else "test"
+        split = args.split or ("tune" if seed < TUNE else "test")
         path = args.out / split / f"part_{seed:03d}.obj"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.obj")

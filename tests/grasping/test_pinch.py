@@ -150,3 +150,32 @@ def test_two_bars_side_by_side_are_pinched_one_at_a_time(rng):
     cos = np.abs(g.rotation[:, 0, 0])
     slanted = BAR[0] / cos + cfg.gripper.pad_width * np.sqrt(1 - cos**2) / cos
     assert np.all(g.width < slanted + 0.001)
+
+
+STICK = (0.008, 0.09, 0.008)
+"""An 8 x 8 x 90 mm stick lying on the bench (a pencil): its top under the default pinch's least
+footprint top (tips 3.5 mm up, contact from 4 mm above them, a 2 mm band: 9.5 mm)."""
+
+
+def test_a_stick_lower_than_the_pinch_is_pinched_by_the_low_retry_and_held(tmp_path, rng):
+    """The default pinch has no candidate on an 8 mm stick (the band is under MIN_BAND); the
+    planner's `pinch:low` retry (`pinch.LOW`) closes across it with the tips 2 mm above the
+    bench, as wide as the stick, and the best holds in physics without touching the bench."""
+    from jaxzms.grasping.candidates.pinch import LOW
+    from jaxzms.grasping.planner import PlannerConfig, plan
+
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=3, voxel_size=0.002, seed=int(rng.integers(2**31)))
+    cloud = _seen(STICK, rng)
+    base = grasp.rank_grasps(cloud, cfg, grasp_type="pinch", exhaustive=True)
+    assert len(base.score) == 0 and base.rejected["no_pair"] == base.candidates
+    g, info = plan(cloud, cfg, PlannerConfig(types=("pinch",)))
+    assert info["stage"] == "pinch:low" and len(g.score) >= 1 and set(g.type) == {"pinch"}
+    assert abs(g.width[0] - STICK[0]) < 0.002
+    low = lowest_finger_point(g.position, g.rotation, g.width, dataclasses.replace(cfg, **LOW))
+    assert np.all(np.abs(low - (cfg.bench_z + LOW["tip_clearance"] + 0.0005)) < 1e-3)
+    path = meshes.write_obj(tmp_path / "stick.obj", meshes.box(STICK))
+    scene = scn.Scene("stick", (scn.PlacedObject("stick", path, CENTRE),))
+    fast = dataclasses.replace(tr.TrialConfig(), settle_time=0.1, lift_hold=0.1, final_hold=0.1)
+    r = tr.run_trials(scene, g.position[:1], g.rotation[:1], g.width[:1], fast)
+    assert r.failure.tolist() == ["none"] and r.success[0]
+    assert "bench" not in r.first_contact[0]

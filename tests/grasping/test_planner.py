@@ -32,11 +32,11 @@ def _gset(g) -> dict:
 
 
 def test_the_chain_is_the_listed_types_then_their_declared_retries_and_fallbacks():
-    assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch"]
+    assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch", "pinch:low"]
     clear = PlannerConfig.for_command("clear")
     assert [s.label for s in chain(clear)] == list(clear.types)  # as before the planner
     assert [s.label for s in chain(dataclasses.replace(clear, fallbacks=True))] == [
-        "antipodal", "rim", "pinch", "edge", "antipodal:fine"]
+        "antipodal", "rim", "pinch", "edge", "antipodal:fine", "pinch:low"]
     for command in ("grasp", "trial-sweep"):  # one type, as rank_grasps ranked it
         assert [s.label for s in chain(PlannerConfig.for_command(command))] == ["antipodal"]
     assert chain(PlannerConfig())[1].overrides["voxel_size"] == 0.002
@@ -179,7 +179,9 @@ def test_a_pool_goes_on_down_the_chain_and_keeps_each_entrys_grasps_in_order():
     g, info = plan(box, cfg, PlannerConfig(pool=big))
     assert info["tried"] == [s.label for s in steps] and info["stage"] == "+".join(gave)
     want = concat(*[o for o in own if len(o.score)])
-    assert list(g.type) == list(want.type)
+    n = min(cfg.top_k, len(want.score))  # the plan returns the first top_k of the pool
+    want = take(want, np.arange(n))
+    assert len(g.score) == n and list(g.type) == list(want.type)
     assert np.allclose(g.position, want.position) and np.allclose(g.width, want.width)
     assert g.feasible == sum(o.feasible for o in own if len(o.score))
     assert g.rejected == {k: sum(o.rejected[k] for o in own if len(o.score)) for k in want.rejected}

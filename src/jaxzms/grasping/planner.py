@@ -88,7 +88,8 @@ class Entry(NamedTuple):
 
 def chain(config: PlannerConfig) -> list[Entry]:
     """The planner's steps: the listed types, then (with `fallbacks`) each one's declared
-    retries, then its declared fallback types not listed (each once, in order)."""
+    retries, then its declared fallback types not listed (each once, in order), each followed
+    by its own retries."""
     steps = [Entry(t, t, {}) for t in config.types]
     if config.fallbacks:
         kinds = [registry.grasp_type(t) for t in config.types]
@@ -99,6 +100,8 @@ def chain(config: PlannerConfig) -> list[Entry]:
                 if f not in seen:
                     seen.add(f)
                     steps.append(Entry(f, f, {}))
+                    retries = registry.grasp_type(f).retries
+                    steps += [Entry(f, f"{f}:{label}", dict(over)) for label, over in retries]
     return steps
 
 

@@ -187,13 +187,20 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         tip_shift=shift.reshape(-1))
 
 
+LOW = {"tip_clearance": 0.0015, "tip_contact": 0.002}
+"""The settings the planner retries where the given ones find no pinch: the tips 2 mm above the
+bench (not 3.5) and the contact from 2 mm above them (not 4), so a part under ~9.5 mm (the
+defaults' least footprint top: 3.5 + 4 + MIN_BAND) can be pinched. The bench's height is known
+to the cloud's frame (bench registration: <= 0.02 mm per view, experiment 18) and the UR5's
+repeatability is 0.1 mm; physics judges the grasp."""
+
 GRASP_TYPE = GraspType(
-    name="pinch", generate=generate,
+    name="pinch", generate=generate, retries=(("low", LOW),),
     description="top-down fingertip pinches across the footprint, tips tip_clearance + 0.5 mm above the "
-                "bench (no normals)")
+                "bench (no normals); retried lower for parts under ~9.5 mm")
 
 
 __all__ = [
-    "BAND_SCALE", "CENTRE_SCALE", "GAP_LEAVES", "GRASP_TYPE", "MAX_ANCHORS", "MIN_BAND", "MIN_GAP",
+    "BAND_SCALE", "CENTRE_SCALE", "GAP_LEAVES", "GRASP_TYPE", "LOW", "MAX_ANCHORS", "MIN_BAND", "MIN_GAP",
     "anchor_run", "directions", "frames", "generate", "parts_2d"
 ]
