@@ -166,7 +166,8 @@ def test_a_reranker_registered_at_run_time_reaches_the_planner_and_every_command
 def test_a_pool_goes_on_down_the_chain_and_keeps_each_entrys_grasps_in_order():
     """`PlannerConfig.pool`: with a pool no entry fills alone, every entry is tried and the set
     is each entry's own ranking (`rank_grasps` at that entry's settings) one after the other,
-    counts added up; a pool the first entry fills stops there, as pool 1 does."""
+    counts added up; a pool the first entry fills stops there, as pool 1 does (the arm test
+    off: `rank_grasps` here has none)."""
     from jaxzms.grasping.protocol import concat
 
     box = shapes.box(8000, (0.05, 0.025, 0.02), center=(0.4, 0.0, 0.01), seed=3)
@@ -176,7 +177,7 @@ def test_a_pool_goes_on_down_the_chain_and_keeps_each_entrys_grasps_in_order():
     gave = [s.label for s, g in zip(steps, own) if len(g.score)]
     assert len(gave) >= 2  # the case needs two entries with grasps
     big = sum(len(g.score) for g in own) + 1
-    g, info = plan(box, cfg, PlannerConfig(pool=big))
+    g, info = plan(box, cfg, PlannerConfig(pool=big, arm=False))
     assert info["tried"] == [s.label for s in steps] and info["stage"] == "+".join(gave)
     want = concat(*[o for o in own if len(o.score)])
     n = min(cfg.top_k, len(want.score))  # the plan returns the first top_k of the pool
@@ -185,10 +186,40 @@ def test_a_pool_goes_on_down_the_chain_and_keeps_each_entrys_grasps_in_order():
     assert np.allclose(g.position, want.position) and np.allclose(g.width, want.width)
     assert g.feasible == sum(o.feasible for o in own if len(o.score))
     assert g.rejected == {k: sum(o.rejected[k] for o in own if len(o.score)) for k in want.rejected}
-    first, _ = plan(box, cfg, PlannerConfig())
-    filled, info1 = plan(box, cfg, PlannerConfig(pool=len(own[steps.index(
+    first, _ = plan(box, cfg, PlannerConfig(arm=False))
+    filled, info1 = plan(box, cfg, PlannerConfig(arm=False, pool=len(own[steps.index(
         next(s for s, o in zip(steps, own) if len(o.score)))].score)))
     assert info1["stage"] == gave[0] and np.allclose(filled.position, first.position)
     for bad in (0, -1, 1.5):
         with pytest.raises(ValueError, match="pool"):
             PlannerConfig(pool=bad)
+
+
+def test_the_arm_test_keeps_grasps_the_ur5_executes_and_rejects_those_beyond_its_reach():
+    """A box in front of the base: every planned grasp carries joints whose forward kinematics
+    put the grasp centre on it at the grasp and lift_height above it at the lift (an independent
+    check: `kinematics.forward`); the same box 1.1 m out has grasps only without the arm test,
+    and with it each is rejected as `reach`."""
+    from jaxzms.sim import kinematics
+    from jaxzms.sim.execution import TrialConfig
+
+    trial = TrialConfig()
+    for x, reachable in ((0.45, True), (1.1, False)):
+        box = shapes.box(8000, (0.05, 0.025, 0.04), center=(x, 0.0, 0.02), seed=3)
+        free, _ = plan(box, CFG, PlannerConfig(arm=False))
+        armed, _ = plan(box, CFG, PlannerConfig())
+        assert len(free.score) and free.joints is None
+        if not reachable:
+            assert len(armed.score) == 0 and armed.rejected["reach"] >= len(free.score)
+            continue
+        assert len(armed.score) and armed.joints.shape == (len(armed.score), 3, 6)
+        tool = kinematics.forward(armed.joints)  # (K, 3, 4, 4)
+        centre = tool[..., :3, 3] + kinematics.FLANGE_TO_GRASP * tool[..., :3, 2]
+        assert np.allclose(centre[:, 1], armed.position, atol=1e-6)
+        assert np.allclose(centre[:, 2], armed.position + [0, 0, trial.lift_height], atol=1e-6)
+        assert np.allclose(centre[:, 0], armed.position - trial.pregrasp_distance * armed.rotation[:, :, 2],
+                           atol=1e-6)
+        assert np.allclose(tool[:, 1, :3, 2], armed.rotation[:, :, 2], atol=1e-6)
+        row = armed.pose_columns(0)
+        assert np.allclose([float(v) for v in row["joints_grasp_rad"].split()], armed.joints[0, 1], atol=1e-6)
+        assert np.allclose([float(v) for v in row["quat_xyzw"].split()], armed.quaternion_xyzw[0], atol=1e-6)

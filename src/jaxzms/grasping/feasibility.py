@@ -4,7 +4,10 @@ Tilt (the approach within `max_tilt_deg` of straight down), bench (fingers and p
 bench top plus clearance) and swept-volume collisions (the fingers' boxes from the pre-grasp
 opening to the contact, and the palm, clear of the sensed cloud) are LoCoMo's own kernels
 (`jaxzms.kernels.locomo`) applied to any candidate pose. Swept volumes are tested against the
-occupied space (the cloud); unknown space joins once the sensed scene carries it.
+occupied space (the cloud); unknown space joins once the sensed scene carries it. The arm test
+(`arm_tester`, `sim.kinematics.grasp_motion`) asks the workcell's UR5 to execute the trial's
+motion (pre-grasp, grasp, lift, shake) in one branch, its links clear of the bench, the cloud and
+the unknown space: `reach`, `arm_bench`, `arm_collision`.
 """
 
 from __future__ import annotations
@@ -96,6 +99,30 @@ def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles
     return collide
 
 
+ARM_REASONS = {"reach": Reject.REACH, "arm_bench": Reject.ARM_BENCH, "arm_collision": Reject.ARM_COLLISION}
+
+
+def arm_tester(c: Candidates, cloud, trial, obstacles=None):
+    """`test(indices) -> ((n,) Reject codes, (n, 3, 6) joints at pre-grasp, grasp and lift)` of
+    candidates `c` executed by the UR5 with `trial`'s motion (`sim.kinematics.grasp_motion`),
+    the links kept clear of `cloud` (N, 3) and `obstacles` (K, 3)."""
+    from jaxzms.sim import kinematics
+
+    centre = np.asarray(c.centre, float).reshape(-1, 3)
+    rot = np.asarray(c.rotation, float).reshape(-1, 3, 3)
+    pts = np.asarray(cloud, float).reshape(-1, 3)
+    if obstacles is not None and len(obstacles):
+        pts = np.concatenate([pts, np.asarray(obstacles, float).reshape(-1, 3)])
+    keys = [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]
+
+    def test(indices):
+        indices = np.asarray(indices, int)
+        check = kinematics.grasp_motion(centre[indices], rot[indices], trial, obstacles=pts)
+        code = np.array([0 if ok else int(ARM_REASONS[r]) for ok, r in zip(check.ok, check.reason)], np.int32)
+        return code, check.joints[:, keys]
+    return test
+
+
 def is_duplicate(picked, i, centre, rot, min_separation) -> bool:
     if min_separation <= 0 or not picked:
         return False
@@ -108,10 +135,12 @@ def is_duplicate(picked, i, centre, rot, min_separation) -> bool:
 
 
 def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separation: float, timings: dict,
-           collide=None, *, type_name: str = "antipodal", ranker: str = "locomo") -> GraspSet:
+           collide=None, *, type_name: str = "antipodal", ranker: str = "locomo", arm=None) -> GraspSet:
     """Top-k by `priority` (a ranker's). `collide(indices) -> reason codes` (`collider`) tests
     candidates that `g` did not test for collision, best first, in batches, until top_k are
-    found (lazy: the same top-k as testing all, for a fraction of the work)."""
+    found (lazy: the same top-k as testing all, for a fraction of the work); `arm(indices)`
+    (`arm_tester`) then tests the batch's survivors the same way and gives the picked grasps'
+    joints."""
     score = np.asarray(g.score).reshape(-1)
     valid = np.asarray(g.valid).reshape(-1).copy()
     reason = np.asarray(g.reason).reshape(-1).copy()
@@ -119,16 +148,24 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
     order = order[valid[order]]
     centre = np.asarray(g.centre).reshape(-1, 3)
     rot = np.asarray(g.rotation).reshape(-1, 3, 3)
-    picked, checked = [], 0
-    step = COLLISION_BATCH if collide is not None else max(len(order), 1)
+    picked, checked, joints = [], 0, {}
+    lazy = collide is not None or arm is not None
+    step = COLLISION_BATCH if lazy else max(len(order), 1)
     for start in range(0, len(order), step):
         batch = order[start: start + step]
         if collide is not None:
             code = np.asarray(collide(batch))
             hit = code > 0
-            checked += len(batch)
             valid[batch[hit]] = False
             reason[batch[hit]] = code[hit]
+        if arm is not None and valid[batch].any():
+            alive = batch[valid[batch]]
+            code, q = arm(alive)
+            hit = code > 0
+            valid[alive[hit]] = False
+            reason[alive[hit]] = code[hit]
+            joints.update(zip(alive[~hit].tolist(), q[~hit]))
+        checked += len(batch)
         for i in batch:
             if len(picked) >= top_k:
                 break
@@ -138,7 +175,7 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
             break
     picked = np.asarray(picked, int)
     rejected = {r.label: int(np.sum(reason == r)) for r in Reject if r != Reject.OK}
-    if collide is not None:  # only the tested candidates are known to be feasible
+    if lazy:  # only the tested candidates are known to be feasible
         untested = order[checked:]
         feasible = int(valid.sum() - len(untested))
         rejected["collision_untested"] = int(len(untested))
@@ -151,9 +188,11 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
         contacts=np.asarray(g.contacts).reshape(-1, 2)[picked],
         candidates=int(score.size), feasible=feasible, rejected=rejected, cloud=cloud,
         timings=timings, type=np.full(len(picked), type_name, dtype=object), ranker=ranker,
-        tip_shift=None if g.tip_shift is None else np.asarray(g.tip_shift).reshape(-1)[picked])
+        tip_shift=None if g.tip_shift is None else np.asarray(g.tip_shift).reshape(-1)[picked],
+        joints=None if arm is None else np.array([joints[i] for i in picked]).reshape(-1, 3, 6))
 
 
 __all__ = [
-    "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "collider", "is_duplicate", "pose_tests", "select"
+    "ARM_REASONS", "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "arm_tester", "collider", "is_duplicate",
+    "pose_tests", "select"
 ]

@@ -47,6 +47,9 @@ class PlannerConfig:
       rerank: rerankers applied in order to the ranked set (`verified`, `refine`).
       fallbacks: after the listed types, try the retries and fallback types they declare.
       occlusion: reject candidates that sweep space no view saw free (needs the views).
+      arm: keep only grasps the workcell's UR5 can execute (pre-grasp, grasp, lift and shake in
+        one IK branch within the joint limits, links clear of the bench, the cloud and the unknown
+        space: `sim.kinematics`); the grasps carry the chosen joints.
       pool: go on down the chain until this many grasps are found (1: stop at the first entry
         that gives any); a reranker then chooses among the pooled types (`trial`: the verified
         physics sees a lone antipodal grasp beside the pinches).
@@ -57,6 +60,7 @@ class PlannerConfig:
     rerank: tuple[str, ...] = ()
     fallbacks: bool = True
     occlusion: bool = True
+    arm: bool = True
     pool: int = 1
 
     def __post_init__(self):
@@ -193,10 +197,15 @@ def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = Pl
     info = {"ranker": order.name, "rerank": list(planner.rerank), "unknown_voxels": int(len(unknown)),
             "stage": "", "tried": []}
     first, found, stages = None, [], []
+    arm = None
+    if planner.arm:
+        from jaxzms.sim.execution import TrialConfig
+
+        arm = context.trial or TrialConfig(gripper=config.gripper)
     for step in chain(planner):
         info["tried"].append(step.label)
         got = rank_grasps(scene.cloud, dataclasses.replace(base, **step.overrides), grasp_type=step.type,
-                          ranker=order.name, obstacles=unknown, exhaustive=exhaustive)
+                          ranker=order.name, obstacles=unknown, exhaustive=exhaustive, arm=arm)
         got = take(got, np.flatnonzero(not_avoided(got, avoid)))
         first = got if first is None else first
         if len(got.score):

@@ -145,6 +145,10 @@ class Reranker:
     candidates: Callable = lambda context: 0
 
 
+ARM_WAYPOINTS = ("pregrasp", "grasp", "lift")
+"""The waypoints whose joint angles a GraspSet carries (`GraspSet.joints`)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class GraspSet:
     """Ranked grasps of one cloud, best first, in the cloud's frame (NumPy).
@@ -163,6 +167,8 @@ class GraspSet:
       ranker: the ranker that ordered them.
       tip_shift: (K,) how far each grasp is drawn back from its contacts along the approach,
         m: > 0 for a fingertip grasp (`LocomoParams.fingertip`); None: all 0.
+      joints: (K, 3, 6) the UR5's joint angles (rad) at each grasp's pre-grasp, grasp and top of
+        the lift, as the arm test chose them (`sim.kinematics`); None: not arm-tested.
     """
 
     position: np.ndarray
@@ -179,6 +185,7 @@ class GraspSet:
     type: np.ndarray | None = None
     ranker: str = "locomo"
     tip_shift: np.ndarray | None = None
+    joints: np.ndarray | None = None
 
     def __post_init__(self):
         if self.type is None:
@@ -188,6 +195,15 @@ class GraspSet:
     def quaternion_xyzw(self) -> np.ndarray:
         """(K, 4) rotations as unit quaternions (x, y, z, w), the ROS order."""
         return np.array([matrix_to_quat_xyzw(r) for r in self.rotation]).reshape(-1, 4)
+
+    def pose_columns(self, i: int) -> dict:
+        """CSV columns of grasp i that let any reader verify it: quat_xyzw (x y z w, base_link)
+        and the arm's joints at pre-grasp, grasp and lift (6 angles each, rad; "" untested),
+        space-separated."""
+        text = lambda v: " ".join(f"{float(x):.6f}" for x in v)  # noqa: E731
+        q = self.joints[i] if self.joints is not None else None
+        return {"quat_xyzw": text(self.quaternion_xyzw[i]),
+                **{f"joints_{w}_rad": "" if q is None else text(q[k]) for k, w in enumerate(ARM_WAYPOINTS)}}
 
     def to_json(self, config) -> dict:
         """grasps.json's document (`config`: the GraspConfig it was ranked with)."""
@@ -204,6 +220,8 @@ class GraspSet:
                 "width": float(self.width[i]), "contact_scores": self.contact[i].tolist(),
                 "contact_points": self.contacts[i].tolist(),
                 "tip_shift": float(self.tip_shift[i]) if self.tip_shift is not None else 0.0,
+                **({"joints_rad": dict(zip(ARM_WAYPOINTS, self.joints[i].tolist()))}
+                   if self.joints is not None else {}),
             })
         g = dataclasses.asdict(config.gripper)
         cfg = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_CHOSEN}
@@ -220,6 +238,7 @@ def take(grasps: GraspSet, order) -> GraspSet:
         grasps, position=grasps.position[order], rotation=grasps.rotation[order], width=grasps.width[order],
         score=grasps.score[order], contact=grasps.contact[order], contacts=grasps.contacts[order],
         tip_shift=None if grasps.tip_shift is None else grasps.tip_shift[order],
+        joints=None if grasps.joints is None else grasps.joints[order],
         type=np.asarray(grasps.type)[order])
 
 
@@ -244,9 +263,11 @@ def concat(first: GraspSet, *more: GraspSet) -> GraspSet:
         contacts=cat("contacts").reshape(-1, 2), candidates=sum(g.candidates for g in sets),
         feasible=sum(g.feasible for g in sets), rejected=rejected, timings=timings,
         type=np.concatenate([np.asarray(g.type, dtype=object) for g in sets]),
-        tip_shift=None if all(g.tip_shift is None for g in sets) else np.concatenate(shifts))
+        tip_shift=None if all(g.tip_shift is None for g in sets) else np.concatenate(shifts),
+        joints=None if any(g.joints is None for g in sets) else np.concatenate([g.joints for g in sets]))
 
 
 __all__ = [
-    "Candidates", "GraspSet", "GraspType", "Ranker", "Reranker", "SensedScene", "concat", "take"
+    "ARM_WAYPOINTS", "Candidates", "GraspSet", "GraspType", "Ranker", "Reranker", "SensedScene", "concat",
+    "take"
 ]

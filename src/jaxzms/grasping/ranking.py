@@ -28,7 +28,7 @@ from jaxzms.grasping.sensing import features, prepare_cloud, sense
 def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | None = None,
                 min_separation: float | None = None, exhaustive: bool = False,
                 grasp_type: str = registry.DEFAULT_TYPES[0], ranker: str = registry.DEFAULT_RANKER,
-                obstacles=None) -> GraspSet:
+                obstacles=None, arm=None) -> GraspSet:
     """Rank grasps of one type on one cloud.
 
     Args:
@@ -48,6 +48,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
         candidate that meets only these is rejected as `unknown_space`. They are tested on the
         best-ranked candidates lazily, whatever `exhaustive` says (unless the type tested
         them itself: `Candidates.obstacles_tested`, as `edge` does).
+      arm: a `TrialConfig` (its pregrasp_distance, lift_height, shake_amplitude): also test that
+        the workcell's UR5 executes each grasp's motion, its links clear of the bench, the cloud
+        and the obstacles (`feasibility.arm_tester`), lazily on the best-ranked; the GraspSet
+        then carries the chosen joints. None: no arm test.
 
     Returns:
       GraspSet, best first.
@@ -75,8 +79,10 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
     else:
         collide = (None if cands.collision_tested
                    else feasibility.collider(cands, scene.cloud, scene.valid, params))
+    seen = np.asarray(scene.cloud)[np.asarray(scene.valid, bool)]
+    arm_test = None if arm is None else feasibility.arm_tester(cands, seen, arm, obstacles)
     result = feasibility.select(cands, order.priority(cands, config), scene.cloud, top_k, min_separation,
-                                timings, collide, type_name=kind.name, ranker=order.name)
+                                timings, collide, type_name=kind.name, ranker=order.name, arm=arm_test)
     timings["select_s"] = time.perf_counter() - t2
     timings["total_s"] = time.perf_counter() - t0
     return result

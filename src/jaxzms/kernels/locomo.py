@@ -62,6 +62,14 @@ class Reject(enum.IntEnum):
     UNKNOWN_SPACE = 6
     """Set by the host's lazy test (`grasping.feasibility.collider` with obstacles): the fingers
     or the palm would sweep space no view saw free."""
+    REACH = 7
+    """Set by the host's arm test (`grasping.feasibility.arm_tester`, `sim.kinematics`): no UR5
+    branch reaches the pre-grasp, grasp, lift and shake within the joint limits."""
+    ARM_BENCH = 8
+    """... every reaching branch brings a link or the camera within 1 cm of the bench top."""
+    ARM_COLLISION = 9
+    """... every reaching branch brings a link or the camera within 1 cm of a sensed point or
+    of unknown space."""
 
     @property
     def label(self) -> str:

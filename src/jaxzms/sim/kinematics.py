@@ -258,8 +258,10 @@ def branch_paths(way, rot, flip: bool, ref) -> tuple[np.ndarray, np.ndarray]:
 def grasp_motion(position, rotation, trial, obstacles=None, home=None) -> ArmCheck:
     """`ArmCheck` of grasps (position (K, 3), rotation (K, 3, 3) in base_link) executed with the
     trial's motion (`trial`: pregrasp_distance, lift_height, shake_amplitude), the links tested
-    against the bench and `obstacles` (M, 3) (the sensed cloud, unknown space). Of the clear
-    branches, the one whose pre-grasp is nearest `home` (6,) (default: the scan's home pose)."""
+    against the bench and `obstacles` (M, 3) (the sensed cloud, unknown space). The reaching
+    branches (and wrist angles) are tried from the one whose pre-grasp is nearest `home` (6,)
+    (default: the scan's home pose); the first whose links stay clear is chosen. A grasp's
+    reason is its farthest failure: arm_collision over arm_bench over reach."""
     from scipy.spatial import cKDTree
 
     from jaxzms.sim.scan_poses import HOME
@@ -278,25 +280,32 @@ def grasp_motion(position, rotation, trial, obstacles=None, home=None) -> ArmChe
     obstacles = None if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     tree = cKDTree(obstacles) if obstacles is not None and len(obstacles) else None
     reason = np.full(k, "reach", dtype=object)
-    best = np.full(k, np.inf)
     out = ArmCheck(ok=np.zeros(k, bool), reason=reason, branch=np.full(k, -1), flip=np.zeros(k, bool),
                    joints=np.full((k, w, 6), np.nan))
+    options = []  # (grasp, branch, flip, cost, path) of every reaching branch and wrist
     for flip in (False, True):
         path, reach = branch_paths(way, rot, flip, ref)
-        j, b = np.nonzero(reach)
-        if not len(j):
-            continue
-        bench, gap = link_clearance(path[j, b], tree)  # (P, W)
+        jj, bb = np.nonzero(reach)
+        options.append((jj, bb, np.full(len(jj), flip), np.abs(path[jj, bb, 0] - ref).sum(-1), path[jj, bb]))
+    jj, bb, ff, cost, paths = (np.concatenate(x) for x in zip(*options))
+    order = np.lexsort((cost, jj))  # by grasp, cheapest first
+    jj, bb, ff, paths = jj[order], bb[order], ff[order], paths[order]
+    first = np.r_[0, np.flatnonzero(np.diff(jj)) + 1] if len(jj) else np.zeros(0, int)
+    rank = np.arange(len(jj)) - np.repeat(first, np.diff(np.r_[first, len(jj)]))  # order within a grasp
+    for r in range(int(rank.max()) + 1 if len(rank) else 0):  # the cheapest untried branch of each open grasp
+        pick = np.flatnonzero((rank == r) & ~out.ok[jj])
+        if not len(pick):
+            break
+        bench, gap = link_clearance(paths[pick], tree)  # (P, W)
         low = np.any(bench < LINK_CLEARANCE, axis=1)
         hit = ~low & np.any(gap < LINK_CLEARANCE, axis=1)
-        reason[j[low & (reason[j] == "reach")]] = "arm_bench"
-        reason[j[hit & np.isin(reason[j], ["reach", "arm_bench"])]] = "arm_collision"
-        cost = np.abs(path[j, b, 0] - ref).sum(-1)
-        for p in np.flatnonzero(~low & ~hit):
-            if cost[p] < best[j[p]]:
-                best[j[p]] = cost[p]
-                out.ok[j[p]], reason[j[p]], out.branch[j[p]], out.flip[j[p]] = True, "", b[p], flip
-                out.joints[j[p]] = path[j[p], b[p]]
+        g = jj[pick]
+        reason[g[low & (reason[g] == "reach")]] = "arm_bench"
+        reason[g[hit & np.isin(reason[g], ["reach", "arm_bench"])]] = "arm_collision"
+        good = pick[~low & ~hit]
+        g = jj[good]
+        out.ok[g], reason[g], out.branch[g], out.flip[g] = True, "", bb[good], ff[good]
+        out.joints[g] = paths[good]
     return out
 
 

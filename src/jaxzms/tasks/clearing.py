@@ -45,7 +45,8 @@ from jaxzms.sim.sensor import SensorConfig
 
 ATTEMPT_COLUMNS = ("attempt", "objects_before", "success", "failure", "target", "score", "cleared", "lost",
                    "objects_after", "scan_s", "rank_s", "trial_s", "settle_s", "grasp_x_m", "grasp_y_m",
-                   "grasp_z_m", "type")
+                   "grasp_z_m", "type", "quat_xyzw", "joints_pregrasp_rad", "joints_grasp_rad",
+                   "joints_lift_rad")
 """Columns of attempts.csv, one row per attempt."""
 
 
@@ -134,6 +135,10 @@ class PickAttempt(NamedTuple):
     grasp_y_m: float = math.nan
     grasp_z_m: float = math.nan
     type: str = ""
+    quat_xyzw: str = ""
+    joints_pregrasp_rad: str = ""
+    joints_grasp_rad: str = ""
+    joints_lift_rad: str = ""
 
 
 class Clearing(NamedTuple):
@@ -281,7 +286,7 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
                   float(grasps.score[pick]), " ".join(names[k] for k in lifted),
                   " ".join(names[k] for k in lost),
                   len(survivors), t1 - t0, t2 - t1, t3 - t2, t4 - t3, *map(float, grasps.position[pick]),
-                  str(grasps.type[pick]))
+                  str(grasps.type[pick]), **grasps.pose_columns(pick))
     nxt = scn.Scene(scene.name, survivors)
     return row, nxt, [names[k] for k in lifted], [names[k] for k in lost], grasps.position[pick]
 

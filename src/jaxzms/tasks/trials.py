@@ -168,12 +168,15 @@ def summarize_trials(results: TrialResults, *, k: int | None = None,
 
 CSV_COLUMNS = ("rank", "trial", "score", "width_m", "success", "failure", "lift_height_m", "push_m",
                "opening_m", "target", "x", "y", "z", "approach_contact", "clean_success", "first_contact",
-               "first_contact_s", "first_contact_in", "type")
+               "first_contact_s", "first_contact_in", "type", "quat_xyzw", "joints_pregrasp_rad",
+               "joints_grasp_rad", "joints_lift_rad")
 
 
 def trials_table(results: TrialResults, grasps=None) -> list[dict]:
-    """One row per trial (CSV_COLUMNS): rank from 1; score, width and grasp type from `grasps` if
-    given."""
+    """One row per trial (CSV_COLUMNS): rank from 1; score, width, grasp type, the grasp's
+    quaternion (x y z w, base_link) and the arm's joints at pre-grasp, grasp and lift (rad, ""
+    where not arm-tested) from `grasps` if given. x, y, z: the executed grasp centre (base_link,
+    with the trial's pose noise)."""
     rows = []
     for i in range(len(results.success)):
         g = int(results.grasp[i])
@@ -191,6 +194,7 @@ def trials_table(results: TrialResults, grasps=None) -> list[dict]:
             "first_contact_s": float(results.first_contact_s[i]),
             "first_contact_in": "" if results.first_contact_in is None else str(results.first_contact_in[i]),
             "type": str(grasps.type[g]) if grasps is not None else "",
+            **(grasps.pose_columns(g) if grasps is not None else {}),
         })
     return rows
 
