@@ -48,7 +48,7 @@ def test_a_disk_is_pushed_straight_to_the_nearer_edge(rng):
     side = int(rng.choice([-1, 1]))
     c = np.array([rng.uniform(0.45, 0.6), side * rng.uniform(0.02, 0.15)])
     cloud = _disk_top(rng, c, radius, height)
-    plan = push.plan_push(cloud, CFG)
+    plan = push.plan_push(cloud, CFG, arm=False)
     assert plan is not None and plan.edge == side and not plan.closed
     np.testing.assert_allclose(plan.direction, [0, side, 0], atol=1e-12)
     # Brute force: the outermost point must travel to the edge plus the overhang, after the
@@ -75,10 +75,10 @@ def test_a_disk_is_pushed_straight_to_the_nearer_edge(rng):
 def test_a_part_in_the_way_turns_the_push(rng):
     c = np.array([0.55, 0.1])
     disk = _disk_top(rng, c, 0.1, 0.01)
-    free = push.plan_push(disk, CFG)
+    free = push.plan_push(disk, CFG, arm=False)
     assert free.edge == 1 and free.direction[1] == 1.0
     block = _box(rng, (0.55, 0.33, 0.03), (0.04, 0.04, 0.06))  # in the straight corridor to +y
-    plan = push.plan_push(np.vstack([disk, block]), CFG)
+    plan = push.plan_push(np.vstack([disk, block]), CFG, arm=False)
     assert plan is not None and not np.allclose(plan.direction, free.direction)
     assert plan.cluster[: len(disk)].all() and not plan.cluster[len(disk):].any()
 
@@ -86,9 +86,9 @@ def test_a_part_in_the_way_turns_the_push(rng):
 def test_parts_too_tall_or_too_low_are_not_pushed(rng):
     tall = _box(rng, (0.5, 0.1, 0.05), (0.25, 0.25, 0.1))  # taller than the stroke can span
     low = _disk_top(rng, (0.5, 0.1), 0.1, 0.004)  # lower than the fingers can push
-    assert push.plan_push(tall, CFG) is None
-    assert push.plan_push(low, CFG) is None
-    assert push.plan_push(np.zeros((0, 3)), CFG) is None
+    assert push.plan_push(tall, CFG, arm=False) is None
+    assert push.plan_push(low, CFG, arm=False) is None
+    assert push.plan_push(np.zeros((0, 3)), CFG, arm=False) is None
 
 
 def _scene(cloud):
@@ -180,7 +180,7 @@ def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
     disk = scn.PlacedObject("disk", path, xy, yaw=rng.uniform(0, 2 * math.pi), footprint=0.1)
     cc = clearing.ClearingConfig()
     _, cloud = sim_scan.scan_cloud(scn.Scene("disk", (disk,)), cc.cloud, cc.zms)
-    plan = push.plan_push(np.asarray(cloud), cc.grasps)
+    plan = push.plan_push(np.asarray(cloud), cc.grasps, arm=False)
     assert plan is not None
     res = pushing.run_push(scn.Scene("disk", (disk,)), plan, cc.trial, cc.pushing)
     moved = drops.settled_object(disk, res.object_pose[0])
@@ -201,12 +201,12 @@ def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
 
 def test_a_neighbour_in_the_pushed_parts_path_refuses_that_push(rng):
     disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
-    assert np.allclose(push.plan_push(disk, CFG).direction, [0, 1, 0])
+    assert np.allclose(push.plan_push(disk, CFG, arm=False).direction, [0, 1, 0])
     # Beside the gripper's corridor (8 cm off the push line, the fingers and palm reach 6.5 and
     # 7.5 cm) but in the disk's own path: a straight push would shove it to the edge.
     block = _box(rng, (0.63, 0.33, 0.015), (0.03, 0.03, 0.03))
     cloud = np.vstack([disk, block])
-    plan = push.plan_push(cloud, CFG)
+    plan = push.plan_push(cloud, CFG, arm=False)
     assert plan is not None
     # Brute force: the disk's points swept along the plan stay clear of the block.
     path = np.linspace(0, plan.distance, 60)
@@ -218,10 +218,10 @@ def test_a_neighbour_in_the_pushed_parts_path_refuses_that_push(rng):
 def test_plan_push_drops_non_finite_rows_and_refuses_bad_shapes(rng):
     disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
     with_nan = np.vstack([disk, [[np.nan, 0.0, 0.0]]])
-    a, b = push.plan_push(disk, CFG), push.plan_push(with_nan, CFG)
+    a, b = push.plan_push(disk, CFG, arm=False), push.plan_push(with_nan, CFG, arm=False)
     assert b is not None and np.allclose(a.start, b.start) and a.distance == b.distance
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
-        push.plan_push(disk[:, :2], CFG)
+        push.plan_push(disk[:, :2], CFG, arm=False)
 
 
 def test_unknown_space_under_another_sensed_part_refuses_an_edge_grasp(rng):
@@ -271,3 +271,24 @@ def test_pushes_are_not_failures_and_stop_after_max_pushes(monkeypatch):
     no_edge = clearing.ClearingConfig(max_failures=2, planner=PlannerConfig(types=("antipodal", "pinch")))
     monkeypatch.setattr(clearing, "attempt_once", fake([clearing.PUSH]))
     assert clearing.clear_bench(scene, no_edge).stop == "no_grasp" and calls == [False]
+
+
+def test_with_the_arm_test_no_push_is_planned_because_no_edge_grasp_is_executable(rng):
+    """The finding the arm test makes (issue 37): the disk's push itself is executable by the
+    UR5, but the edge grasp after it is not (its pre-grasp 10 cm out from the side edge and the
+    shake's outward leg need different IK branches), so `plan_push` with the arm plans none."""
+    from jaxzms.grasping.candidates.edge import edge_frame
+    from jaxzms.sim import kinematics
+    from jaxzms.sim.trial_world import TrialConfig
+
+    disk = _disk_top(rng, (0.45, 0.1), 0.1, 0.01)
+    free = push.plan_push(disk, CFG, arm=False)
+    assert free is not None
+    end = free.start + free.distance * free.direction
+    way = np.stack([free.start + [0, 0, push.PUSH_LIFT], free.start, end, end + [0, 0, push.PUSH_LIFT]])
+    assert kinematics.motion(way[None], free.rotation[None]).ok[0]
+    xs = np.linspace(-0.3, 0.8, 12)
+    centres = np.stack([xs, np.full_like(xs, 0.524), np.full_like(xs, 0.005)], 1)
+    edge = kinematics.grasp_motion(centres, np.broadcast_to(edge_frame(1), (12, 3, 3)), TrialConfig())
+    assert not edge.ok.any()
+    assert push.plan_push(disk, CFG) is None

@@ -20,7 +20,13 @@ perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
   - a direction is refused when another cluster's points lie where the fingers come down, in
     the corridor the fingers and the palm sweep, or in the pushed part's own footprint swept
     as far (a neighbour would be shoved ahead, maybe off the bench), or the push or the edge
-    grasp after it would leave the gripper's reach (`REACH`).
+    grasp after it would leave the gripper's reach (`REACH`), or (with `arm`) the workcell's
+    UR5 cannot execute the push (down at the start, along the push, up at the end, in one
+    branch, links clear of the bench and the cloud: `sim.kinematics.motion`) or the edge grasp
+    after it (`sim.kinematics.grasp_motion` with the trials' motion). Measured: no edge grasp
+    passes the latter (the grasp pose itself is reachable for |x| <= 0.3 m, but no one branch
+    takes both its pre-grasp 10 cm out from the side edge and the shake's outward leg), so with
+    the arm test no push is planned.
 
 Among the feasible plans the shortest push wins. The physics of the push is
 `jaxzms.sim.pushing.run_push`.
@@ -177,9 +183,30 @@ def within_reach(*xy) -> bool:
     return all(np.hypot(*np.asarray(p, float)[:2]) <= REACH for p in xy)
 
 
-def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
+PUSH_LIFT = 0.10
+"""The gripper comes down to a push's start from, and leaves its end to, this height above, m."""
+
+
+def arm_executes(start, end, rotation, grasp_at, side: int, config: GraspConfig, cloud) -> bool:
+    """The UR5 executes the push from `start` to `end` (gripper `rotation`) and the `edge`
+    grasp at `grasp_at` (3,) on the `side` edge after it, links clear of the bench and `cloud`."""
+    from jaxzms.grasping.candidates.edge import edge_frame
+    from jaxzms.sim import kinematics
+    from jaxzms.sim.trial_world import TrialConfig
+
+    up = np.array([0.0, 0.0, PUSH_LIFT])
+    along = [start + s * (end - start) for s in np.linspace(0, 1, 6)]
+    way = np.stack([start + up, *along, end + up])[None]
+    if not kinematics.motion(way, rotation[None], cloud).ok[0]:
+        return False
+    trial = TrialConfig(gripper=config.gripper)
+    return bool(kinematics.grasp_motion(np.asarray(grasp_at, float)[None], edge_frame(side)[None], trial,
+                                        cloud).ok[0])
+
+
+def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -> PushPlan | None:
     """The shortest feasible push of a cluster of `cloud` ((N, 3), base_link) to a side edge,
-    or None (see the module docstring)."""
+    or None (see the module docstring; `arm`: also the UR5's kinematics test)."""
     pts = np.asarray(cloud, np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"plan_push needs an (N, 3) cloud, got shape {pts.shape}")
@@ -220,6 +247,12 @@ def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
                     continue
                 if not _corridor_clear(others, obj, start, d, distance, config):
                     continue
+                if best is not None and distance >= best.distance:
+                    continue
+                grasp_z = config.bench_z + height / 2
+                if arm and not arm_executes(start, end, push_frame(d), [*grasp_at, grasp_z], side, config,
+                                            others):
+                    continue
                 if best is None or distance < best.distance:
                     best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine,
                                     closed)
@@ -228,6 +261,6 @@ def plan_push(cloud, config: GraspConfig = GraspConfig()) -> PushPlan | None:
 
 __all__ = [
     "CORRIDOR_MARGIN", "DIRECTIONS", "KEEP_ON", "LINK", "MIN_HEIGHT", "MIN_OVERHANG", "MIN_POINTS",
-    "OVERHANG", "EDGE_GAP", "edge_grasp_centre", "within_reach",
+    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_grasp_centre", "within_reach",
     "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
 ]

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from jaxzms.sim.scene import LINK_RADIUS, UR5_A, UR5_ALPHA, UR5_D
+from jaxzms.sim.scene import BASE_IN_WORLD, BENCH_XY, LINK_RADIUS, UR5_A, UR5_ALPHA, UR5_D
 
 FLANGE_TO_GRASP = 0.156
 """Distance from tool0 (the flange) to the grasp centre along the approach, m: the 2F-85's
@@ -38,9 +38,10 @@ centre, is 0.145 m of it)."""
 JOINT_LIMIT = 2 * math.pi
 """Every UR5 joint turns +-2 pi (the workcell model's range)."""
 
-MAX_STEP = 0.5
+MAX_STEP = 1.0
 """Largest change of any joint between neighbouring waypoints of one motion, rad: more means the
-path leaves the branch (a wrist flip) or passes a singularity."""
+path leaves the branch (a wrist flip turns joints 4 and 6 by ~pi) or passes a singularity (the
+lift's 4 cm steps move the elbow by up to ~0.5 rad near the edge of reach)."""
 
 LINK_CLEARANCE = 0.01
 """Least gap between an arm link's capsule and the bench top or a sensed point, m."""
@@ -172,7 +173,7 @@ class ArmCheck:
 
 APPROACH_STEPS = 4
 """Waypoints from the pre-grasp to the grasp (inclusive of both)."""
-LIFT_STEPS = 3
+LIFT_STEPS = 5
 """Waypoints from the grasp up to the top of the lift (exclusive of the grasp)."""
 GRASP_WAYPOINT = APPROACH_STEPS - 1
 LIFT_WAYPOINT = APPROACH_STEPS + LIFT_STEPS - 1
@@ -218,11 +219,15 @@ def _capsule_points(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def link_clearance(q, obstacles=None) -> tuple[np.ndarray, np.ndarray]:
-    """((...,) least height of the links' surfaces above the bench top, (...,) least distance
+    """((...,) least height of the links' surfaces above the bench top where they are over it
+    (+inf where none is: the bench box's xy, `scene.BENCH_XY`), (...,) least distance
     from the links' surfaces to the `obstacles` points (M, 3) or a cKDTree of them; +inf
     without them), m."""
     pts, radii = _capsule_points(link_frames(q))
-    bench = np.min(pts[..., 2] - radii, axis=-1)
+    (x0, x1), (y0, y1) = ((lo - o, hi - o) for (lo, hi), o in zip(BENCH_XY, BASE_IN_WORLD[:2]))
+    over = ((pts[..., 0] >= x0 - radii) & (pts[..., 0] <= x1 + radii) & (pts[..., 1] >= y0 - radii)
+            & (pts[..., 1] <= y1 + radii))  # beside the bench a link may hang below its top
+    bench = np.min(np.where(over, pts[..., 2] - radii, np.inf), axis=-1)
     if obstacles is None or (not hasattr(obstacles, "query") and not len(obstacles)):
         return bench, np.full(bench.shape, np.inf)
     from scipy.spatial import cKDTree
@@ -262,11 +267,6 @@ def grasp_motion(position, rotation, trial, obstacles=None, home=None) -> ArmChe
     branches (and wrist angles) are tried from the one whose pre-grasp is nearest `home` (6,)
     (default: the scan's home pose); the first whose links stay clear is chosen. A grasp's
     reason is its farthest failure: arm_collision over arm_bench over reach."""
-    from scipy.spatial import cKDTree
-
-    from jaxzms.sim.scan_poses import HOME
-
-    ref = np.asarray(HOME if home is None else home, float)
     pos = np.asarray(position, float).reshape(-1, 3)
     rot = np.asarray(rotation, float).reshape(-1, 3, 3)
     if len(rot) != len(pos):
@@ -274,8 +274,20 @@ def grasp_motion(position, rotation, trial, obstacles=None, home=None) -> ArmChe
     if len(rot) and (np.abs(rot.transpose(0, 2, 1) @ rot - np.eye(3)).max() > 1e-6
                      or np.abs(np.linalg.det(rot) - 1).max() > 1e-6):
         raise ValueError("grasp_motion: rotations must be proper rotations (orthonormal, det +1)")
-    k = len(pos)
-    way = waypoints(pos, rot, trial)
+    return motion(waypoints(pos, rot, trial), rot, obstacles, home)
+
+
+def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
+    """`ArmCheck` of gripper paths: grasp-centre waypoints `way` (K, W, 3) at fixed rotations
+    (K, 3, 3), base_link, in one branch (see `grasp_motion`; a push's path is one)."""
+    from scipy.spatial import cKDTree
+
+    from jaxzms.sim.scan_poses import HOME
+
+    ref = np.asarray(HOME if home is None else home, float)
+    way = np.asarray(way, float)
+    rot = np.asarray(rotation, float).reshape(-1, 3, 3)
+    k = len(way)
     w = way.shape[1]
     obstacles = None if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
     tree = cKDTree(obstacles) if obstacles is not None and len(obstacles) else None
@@ -313,5 +325,5 @@ __all__ = [
     "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "CAMERA_BOX", "FLANGE_TO_GRASP", "GRASP_WAYPOINT",
     "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT", "LINK_CLEARANCE", "MAX_STEP", "SAMPLE_SPACING",
     "branch_paths", "dh_transform", "forward", "grasp_motion", "inverse", "link_clearance", "link_frames",
-    "tool0_of_grasp", "waypoints",
+    "motion", "tool0_of_grasp", "waypoints",
 ]

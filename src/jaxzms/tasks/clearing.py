@@ -229,7 +229,7 @@ def split_after(scene: scn.Scene, final_pose: np.ndarray, skip=()) -> tuple[list
 def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_scan: float, t_rank: float):
     """Plan a push on the scan's `cloud` and execute it; (the attempt, the next scene, names
     lost, the push's start) or None when no push is feasible."""
-    plan = push_plan.plan_push(cloud, config.grasps)
+    plan = push_plan.plan_push(cloud, config.grasps, arm=config.planner.arm)
     if plan is None:
         return None
     t2 = time.perf_counter()
