@@ -139,7 +139,7 @@ def test_no_edge_grasp_on_a_short_or_uneven_overhang(rng):
 
 
 def test_the_bench_test_refuses_tips_inside_the_edge():
-    r = edge.edge_frame(1)
+    r = push.edge_frame(1)
     outside = np.array([0.5, 0.5 + edge.EDGE_GAP + G.pad_height / 2, 0.005])
     assert edge.clears_bench(outside, r, CFG, 1)
     assert not edge.clears_bench(outside - [0, 0.01, 0], r, CFG, 1)  # lower finger into the bench
@@ -277,7 +277,6 @@ def test_with_the_arm_test_no_push_is_planned_because_no_edge_grasp_is_executabl
     """The finding the arm test makes (issue 37): the disk's push itself is executable by the
     UR5, but the edge grasp after it is not (its pre-grasp 10 cm out from the side edge and the
     shake's outward leg need different IK branches), so `plan_push` with the arm plans none."""
-    from jaxzms.grasping.candidates.edge import edge_frame
     from jaxzms.sim import kinematics
     from jaxzms.sim.trial_world import TrialConfig
 
@@ -289,6 +288,6 @@ def test_with_the_arm_test_no_push_is_planned_because_no_edge_grasp_is_executabl
     assert kinematics.motion(way[None], free.rotation[None]).ok[0]
     xs = np.linspace(-0.3, 0.8, 12)
     centres = np.stack([xs, np.full_like(xs, 0.524), np.full_like(xs, 0.005)], 1)
-    edge = kinematics.grasp_motion(centres, np.broadcast_to(edge_frame(1), (12, 3, 3)), TrialConfig())
+    edge = kinematics.grasp_motion(centres, np.broadcast_to(push.edge_frame(1), (12, 3, 3)), TrialConfig())
     assert not edge.ok.any()
     assert push.plan_push(disk, CFG) is None

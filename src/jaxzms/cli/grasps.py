@@ -81,7 +81,7 @@ def trial(
     seed: int = 0,
     backend: Backend = "mujoco",
     plan: PlannerConfig = PlannerConfig.for_command("trial"),
-    sensor: SensorName = "ideal",
+    sensor: SensorName | None = None,
     fusion: Literal["auto", "none", "tsdf"] = "auto",
     out: Path = Path("out/trial"),
 ) -> None:
@@ -116,7 +116,7 @@ def trial(
         cloud and unknown space (never the true mesh), ranked by simulated success
         (`--rerank` with nothing after it: LoCoMo's order; `--ranker random`: the baseline).
         --no-occlusion keeps candidates that sweep space no view saw free (SCAN_DIR has no views).
-      sensor: the depth sensor model of the scan made here (`jaxzms.sim.sensor`, seeded by --seed).
+      sensor: the depth sensor of a scan made here (`jaxzms.sim.sensor`, seeded; default d435).
       fusion: that scan's cloud from each view, or from the views' TSDF (`CloudConfig.fusion`;
         auto: the TSDF for a noisy sensor, each view for the ideal one).
       out: output folder.
@@ -130,12 +130,12 @@ def trial(
                                        radius=radius)
     physics = dataclasses.replace(GripperPhysics(), grip_force=grip_force, pad_friction=pad_friction)
     sc, cloud, source, views = jobs.scene_and_cloud(scan_dir, [] if scan_dir else choice.scenes(1, seed),
-                                                    sensor=sensor, fusion=fusion, seed=seed)
+                                                    sensor=sensor or ("ideal" if scan_dir else "d435"),
+                                                    fusion=fusion, seed=seed)
     warn_blind(blind_views(views) if views is not None else [])
-    s = jobs.trial_folder(out, sc, cloud, source, grasp_config,
-                          TrialConfig(gripper=gripper, physics=physics), backend=backend,
-                          trials_per_grasp=trials_per_grasp, seed=seed, planner=plan, views=views,
-                          t_start=t0)
+    s = jobs.trial_folder(out, sc, cloud, source, grasp_config, TrialConfig(gripper=gripper, physics=physics),
+                          backend=backend, trials_per_grasp=trials_per_grasp, seed=seed, planner=plan,
+                          views=views, t_start=t0)
     table(f"grasp trials: {s['trials']} trials of {s['grasps']} {'/'.join(s['grasp_types'])} grasps "
            f"({s['backend']}, {s['trials_per_min']:,.0f} trials/min)", ("rank", "success rate", "trials"),
            [(r + 1, f"{rate:.2f}", s["trials_per_grasp"]) for r, rate in enumerate(s["per_rank_success"])])

@@ -99,20 +99,28 @@ def collider(c: Candidates, cloud, valid, params: locomo.LocomoParams, obstacles
     return collide
 
 
+UNKNOWN_ABOVE = 0.01
+"""The arm test counts unknown space only up to this far above the highest sensed point, m."""
+
 ARM_REASONS = {"reach": Reject.REACH, "arm_bench": Reject.ARM_BENCH, "arm_collision": Reject.ARM_COLLISION}
 
 
 def arm_tester(c: Candidates, cloud, trial, obstacles=None):
     """`test(indices) -> ((n,) Reject codes, (n, 3, 6) joints at pre-grasp, grasp and lift)` of
     candidates `c` executed by the UR5 with `trial`'s motion (`sim.kinematics.grasp_motion`),
-    the links kept clear of `cloud` (N, 3) and `obstacles` (K, 3)."""
+    the links kept clear of `cloud` (N, 3) and of the `obstacles` (K, 3: unknown space) up to
+    `UNKNOWN_ABOVE` over the cloud's top."""
     from jaxzms.sim import kinematics
 
     centre = np.asarray(c.centre, float).reshape(-1, 3)
     rot = np.asarray(c.rotation, float).reshape(-1, 3, 3)
     pts = np.asarray(cloud, float).reshape(-1, 3)
-    if obstacles is not None and len(obstacles):
-        pts = np.concatenate([pts, np.asarray(obstacles, float).reshape(-1, 3)])
+    if obstacles is not None and len(obstacles) and len(pts):
+        # Unknown space above the highest sensed point is out of the views' frusta or inside
+        # their near limit, not occluded (every view looks down: a ray to a voxel above every
+        # surface meets none of them), and the arm carried the camera through it: not an obstacle.
+        unknown = np.asarray(obstacles, float).reshape(-1, 3)
+        pts = np.concatenate([pts, unknown[unknown[:, 2] <= pts[:, 2].max() + UNKNOWN_ABOVE]])
     keys = [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]
 
     def test(indices):
@@ -193,6 +201,6 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
 
 
 __all__ = [
-    "ARM_REASONS", "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "arm_tester", "collider", "is_duplicate",
-    "pose_tests", "select"
+    "ARM_REASONS", "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "UNKNOWN_ABOVE", "arm_tester", "collider",
+    "is_duplicate", "pose_tests", "select"
 ]

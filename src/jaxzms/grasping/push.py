@@ -178,6 +178,14 @@ def edge_grasp_centre(x: float, side: int, config: GraspConfig) -> np.ndarray:
     return np.array([x, edge_y + side * (EDGE_GAP + config.gripper.pad_height / 2)])
 
 
+def edge_frame(side: int) -> np.ndarray:
+    """(3, 3) columns: closing axis up, y = approach x closing axis, approach toward the bench
+    (-side along y)."""
+    x = np.array([0.0, 0.0, 1.0])
+    z = np.array([0.0, -float(side), 0.0])
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
 def within_reach(*xy) -> bool:
     """Every (2,) point within `REACH` of the base's axis."""
     return all(np.hypot(*np.asarray(p, float)[:2]) <= REACH for p in xy)
@@ -190,7 +198,6 @@ PUSH_LIFT = 0.10
 def arm_executes(start, end, rotation, grasp_at, side: int, config: GraspConfig, cloud) -> bool:
     """The UR5 executes the push from `start` to `end` (gripper `rotation`) and the `edge`
     grasp at `grasp_at` (3,) on the `side` edge after it, links clear of the bench and `cloud`."""
-    from jaxzms.grasping.candidates.edge import edge_frame
     from jaxzms.sim import kinematics
     from jaxzms.sim.trial_world import TrialConfig
 
@@ -261,6 +268,6 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
 
 __all__ = [
     "CORRIDOR_MARGIN", "DIRECTIONS", "KEEP_ON", "LINK", "MIN_HEIGHT", "MIN_OVERHANG", "MIN_POINTS",
-    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_grasp_centre", "within_reach",
+    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_frame", "edge_grasp_centre", "within_reach",
     "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
 ]

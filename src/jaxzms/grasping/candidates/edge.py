@@ -59,14 +59,6 @@ BITE_SCALE = 0.01
 """Score length scales (see the module docstring), m."""
 
 
-def edge_frame(side: int) -> np.ndarray:
-    """(3, 3) columns: closing axis up, y = approach x closing axis, approach toward the bench
-    (-side along y)."""
-    x = np.array([0.0, 0.0, 1.0])
-    z = np.array([0.0, -float(side), 0.0])
-    return np.stack([x, np.cross(z, x), z], axis=1)
-
-
 def clears_bench(centre, rotation, config: GraspConfig, side: int) -> bool:
     """Every gripper box (fingers open to the stroke, palm) that reaches below the bench top
     plus clearance lies at least `clearance` outside the side edge."""
@@ -105,7 +97,7 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         over = (s > 0) & (label >= 0)
         if over.sum() < params.min_contacts:
             continue
-        rot = edge_frame(side)
+        rot = push.edge_frame(side)
         xs = pts[over, 0]
         for xa in np.arange(xs.min(), xs.max() + 1e-9, g.pad_width / 2):
             win = over & (np.abs(pts[:, 0] - xa) <= g.pad_width / 2) & (s >= EDGE_GAP) & (
@@ -172,5 +164,5 @@ GRASP_TYPE = GraspType(
 
 __all__ = [
     "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "clears_bench",
-    "edge_frame", "generate", "own_shadow"
+    "generate", "own_shadow"
 ]
