@@ -26,6 +26,8 @@ Usage:
 `--sensor d435` scans through `SensorConfig.d435()` (fused, as `jaxzms scan --sensor d435`);
 its objects and table get the sensor's name (objects_test_d435/, unseen_objects_test_d435.md).
 `--rankers` runs only those labels; an object's JSON missing a label is rerun for it.
+`--family organic` takes the second generated family (`scenes/make_organic.py`: blobs,
+superquadrics, sticks, stones) instead of `scenes/unseen` (objects_organic_test/, ...).
 """
 
 from __future__ import annotations
@@ -100,11 +102,14 @@ def one_object(name: str, mesh: Path | None, seed: int, labels=tuple(RANKERS), s
 
 
 def spannable() -> set:
-    """Names of the generated parts a 2F-85 can span (scenes/unseen/index.json); library
-    objects count as spannable unless wider than the stroke every way (gear, disk, bowl)."""
-    index = ROOT / "scenes" / "unseen" / "index.json"
-    names = {Path(o["file"]).stem for o in json.loads(index.read_text()) if o["spannable_2f85"]} \
-        if index.is_file() else set()
+    """Names of the generated parts a 2F-85 can span (scenes/unseen/ and scenes/organic/
+    index.json); library objects count as spannable unless wider than the stroke every way
+    (gear, disk, bowl)."""
+    names = set()
+    for family in ("unseen", "organic"):
+        index = ROOT / "scenes" / family / "index.json"
+        if index.is_file():
+            names |= {Path(o["file"]).stem for o in json.loads(index.read_text()) if o["spannable_2f85"]}
     return names | {"soda_can", "cube", "mug", "door_handle", "drill"}
 
 
@@ -152,6 +157,8 @@ def main(argv=None) -> None:
     ap.add_argument("--split", choices=["tune", "test"], default="test")
     ap.add_argument("--count", type=int, default=100)
     ap.add_argument("--library", action="store_true", help="the library objects instead of the unseen set")
+    ap.add_argument("--family", choices=["unseen", "organic"], default="unseen",
+                    help="the generated family (scenes/unseen or scenes/organic)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--report", action="store_true", help="only tabulate the objects already done")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "unseen")
@@ -163,9 +170,9 @@ def main(argv=None) -> None:
         items = [(k, None) for k in sorted(meshes.OBJECTS) if k != "two_cubes"]
         tag = "library"
     else:
-        files = sorted((ROOT / "scenes" / "unseen" / args.split).glob("*.obj"))[: args.count]
+        files = sorted((ROOT / "scenes" / args.family / args.split).glob("*.obj"))[: args.count]
         items = [(f.stem, f) for f in files]
-        tag = args.split
+        tag = args.split if args.family == "unseen" else f"{args.family}_{args.split}"
     if args.sensor != "ideal":
         tag = f"{tag}_{args.sensor}"
     folder = args.out / f"objects_{tag}"
