@@ -146,3 +146,15 @@ def test_a_horizontal_grasp_at_the_bench_brings_the_wrist_under_it():
     assert higher.ok[0]
     with pytest.raises(ValueError, match="proper rotations"):
         kin.grasp_motion(np.array([[0.5, 0.0, 0.12]]), (side * [1, -1, 1])[None], TrialConfig())
+
+
+def test_points_at_the_robots_own_base_are_not_obstacles():
+    """Unknown space around the base (what the views cannot see behind the robot) would meet
+    the shoulder at every pose; within BASE_RADIUS of the base's axis it is the robot itself."""
+    grasp = np.array([[0.45, 0.0, 0.03]])
+    ring = np.stack([0.04 * np.cos(np.linspace(0, 6, 30)), 0.04 * np.sin(np.linspace(0, 6, 30)),
+                     np.full(30, 0.09)], 1)
+    assert np.linalg.norm(ring[:, :2], axis=1).max() < kin.BASE_RADIUS
+    _, gap = kin.link_clearance(kin.grasp_motion(grasp, DOWN[None], TrialConfig()).joints[0], ring)
+    assert np.all(gap < 0)  # the shoulder is there, whatever the pose
+    assert kin.grasp_motion(grasp, DOWN[None], TrialConfig(), obstacles=ring).ok[0]

@@ -46,6 +46,10 @@ lift's 4 cm steps move the elbow by up to ~0.5 rad near the edge of reach)."""
 LINK_CLEARANCE = 0.01
 """Least gap between an arm link's capsule and the bench top or a sensed point, m."""
 
+BASE_RADIUS = 0.12
+"""Points within this horizontal distance of the base's axis are the robot's own base and
+shoulder (unknown space there is what the views cannot see behind the robot): not obstacles, m."""
+
 CAMERA_BOX = ((0.0, -0.07, 0.01), (0.025, 0.09, 0.025))
 """The D435 housing on tool0: centre (tool0 frame) and extents, m (`scene` mounts it at xyz
 (0, -0.07, 0.01)); modelled as a sphere of the box's half diagonal for the collision test."""
@@ -290,6 +294,8 @@ def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
     k = len(way)
     w = way.shape[1]
     obstacles = None if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
+    if obstacles is not None:
+        obstacles = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) > BASE_RADIUS]
     tree = cKDTree(obstacles) if obstacles is not None and len(obstacles) else None
     reason = np.full(k, "reach", dtype=object)
     out = ArmCheck(ok=np.zeros(k, bool), reason=reason, branch=np.full(k, -1), flip=np.zeros(k, bool),
@@ -322,8 +328,8 @@ def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
 
 
 __all__ = [
-    "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "CAMERA_BOX", "FLANGE_TO_GRASP", "GRASP_WAYPOINT",
-    "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT", "LINK_CLEARANCE", "MAX_STEP", "SAMPLE_SPACING",
-    "branch_paths", "dh_transform", "forward", "grasp_motion", "inverse", "link_clearance", "link_frames",
-    "motion", "tool0_of_grasp", "waypoints",
+    "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "BASE_RADIUS", "CAMERA_BOX", "FLANGE_TO_GRASP",
+    "GRASP_WAYPOINT", "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT", "LINK_CLEARANCE", "MAX_STEP",
+    "SAMPLE_SPACING", "branch_paths", "dh_transform", "forward", "grasp_motion", "inverse", "link_clearance",
+    "link_frames", "motion", "tool0_of_grasp", "waypoints",
 ]
