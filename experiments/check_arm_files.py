@@ -23,19 +23,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from jaxzms.common.rotations import quat_xyzw_to_matrix  # noqa: E402
 from jaxzms.sim import scene as scn  # noqa: E402
 
 FLANGE_TO_GRASP = 0.156
 CLEARANCE = 0.01
 POSITION_TOL = 1e-4  # the bar: 0.1 mm
 ANGLE_TOL_DEG = 0.05
-
-
-def quat_xyzw_to_matrix(q) -> np.ndarray:
-    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 class Workcell:

@@ -333,9 +333,18 @@ def test_radius_gets_a_zero_derivative_with_a_warning_and_one_compile_per_type(r
         one = jaxzms.estimate_normals(c, 0.006)
         np.testing.assert_array_equal(np.asarray(batched.count[i]), np.asarray(one.count))
         np.testing.assert_array_equal(np.asarray(batched.flags[i]), np.asarray(one.flags))
-        # the closed-form eigensolve's float32 rounding, fused differently under jit, moves a
-        # normal by up to ~1e-4 where its ball's two tangent eigenvalues nearly meet
-        np.testing.assert_allclose(np.asarray(batched.normal[i]), np.asarray(one.normal), atol=5e-4)
+        # The closed-form eigensolve's float32 rounding, fused differently under jit, moves a
+        # normal by ~eps x lambda_max / (lambda_1 - lambda_0): the bound per point from its
+        # ball's float64 eigenvalues (a brute-force ball), loose only where the two smallest meet.
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(c)
+        cond = np.empty(len(c))
+        for j, ball in enumerate(tree.query_ball_point(c, 0.006)):
+            w = np.linalg.eigvalsh(np.cov(c[ball].T.astype(np.float64), bias=True))
+            cond[j] = w[2] / max(w[1] - w[0], 1e-300)
+        sine = np.linalg.norm(np.cross(np.asarray(batched.normal[i]), np.asarray(one.normal)), axis=1)
+        assert np.all(sine <= 2e-4 + 1e-5 * cond), (sine.max(), cond[np.argmax(sine)])
 
 
 @pytest.mark.parametrize("offset", [1e2, 1e4, 1e6])
