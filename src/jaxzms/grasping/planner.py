@@ -183,9 +183,9 @@ def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = Pl
 
     Returns:
       (GraspSet best first, at most top_k; info: "stage" (the chain entries that gave the set,
-      joined by "+"; "" if none did), "tried" (the entries tried), "ranker", "rerank", "unknown_voxels", each
-      reranker's own keys, and "unknown_points": the (K, 3) unknown space, not JSON: pop it
-      before writing).
+      joined by "+"; "" if none did), "pool" and "arm" (the planner's), "tried" (the entries
+      tried), "ranker", "rerank", "unknown_voxels", each reranker's own keys, and
+      "unknown_points": the (K, 3) unknown space, not JSON: pop it before writing).
     """
     t0 = time.perf_counter()
     unknown = sensed_unknown(cloud, config, planner, views, cloud_config)
@@ -195,7 +195,7 @@ def plan(cloud, config: GraspConfig = GraspConfig(), planner: PlannerConfig = Pl
     wide = max([config.top_k, *(r.candidates(context) for r in rerankers)])
     base = dataclasses.replace(config, top_k=wide, **({"seed": context.seed} if order.seeded else {}))
     info = {"ranker": order.name, "rerank": list(planner.rerank), "unknown_voxels": int(len(unknown)),
-            "stage": "", "tried": []}
+            "stage": "", "tried": [], "pool": planner.pool, "arm": planner.arm}
     first, found, stages = None, [], []
     arm = None
     if planner.arm:
