@@ -185,3 +185,23 @@ def test_pose_scores_refuses_bad_arguments_with_clear_errors(rng):
         _score(pts, shift, centre, rot, -width, 0.0)
     with pytest.raises(ValueError, match="centre must be finite"):
         _score(pts, shift, np.full_like(centre, np.nan), rot, width, 0.0)
+
+
+def test_refined_arm_tested_grasps_carry_joints_of_their_new_pose():
+    """A grasp set from the planner (arm-tested: joints) refined: every grasp's joints put the
+    grasp centre, by forward kinematics, on its returned (moved or kept) position."""
+    from jaxzms.grasping.planner import PlannerConfig, plan
+    from jaxzms.sim import kinematics
+    from jaxzms.sim.execution import TrialConfig
+
+    box = shapes.box(8000, (0.05, 0.025, 0.04), center=(0.45, 0.0, 0.02), seed=3)
+    cfg = grasp.GraspConfig(voxel_size=0.003, radius=0.012, top_k=3)
+    g, _ = plan(box, cfg, PlannerConfig(rerank=("refine",)))
+    assert len(g.score) and g.joints is not None
+    tool = kinematics.forward(g.joints[:, 1])
+    centre = tool[:, :3, 3] + kinematics.FLANGE_TO_GRASP * tool[:, :3, 2]
+    assert np.allclose(centre, g.position, atol=1e-5)
+    assert np.allclose(tool[:, :3, 2], g.rotation[:, :, 2], atol=1e-5)
+    lift = kinematics.forward(g.joints[:, 2])
+    assert np.allclose(lift[:, :3, 3] + kinematics.FLANGE_TO_GRASP * lift[:, :3, 2],
+                       g.position + [0, 0, TrialConfig().lift_height], atol=1e-5)

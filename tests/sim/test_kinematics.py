@@ -85,9 +85,9 @@ def test_link_clearance_never_exceeds_the_true_gap_and_is_within_the_spacing(rng
         for i in range(1, 6):
             axis = _segment_distance(obstacles, frames[i, :3, 3], frames[i + 1, :3, 3])
             true.append(axis - scn.LINK_RADIUS[i])
-        centre, size = kin.CAMERA_BOX
+        centre, radius = kin.camera_sphere()
         cam = (frames[6] @ np.array([*centre, 1.0]))[:3]
-        true.append(np.linalg.norm(obstacles - cam, axis=1) - 0.5 * np.linalg.norm(size))
+        true.append(np.linalg.norm(obstacles - cam, axis=1) - radius)
         exact = np.min(true)
         assert gap <= exact + 1e-12
         assert gap >= exact - 0.5 * kin.SAMPLE_SPACING - 1e-12
@@ -148,13 +148,36 @@ def test_a_horizontal_grasp_at_the_bench_brings_the_wrist_under_it():
         kin.grasp_motion(np.array([[0.5, 0.0, 0.12]]), (side * [1, -1, 1])[None], TrialConfig())
 
 
-def test_points_at_the_robots_own_base_are_not_obstacles():
+def test_the_camera_sphere_holds_mujocos_housing_box(rng):
+    """Every corner of the D435 housing geom (C MuJoCo's pose of it) lies in the camera's sphere."""
+    model = mujoco.MjModel.from_xml_string(scn.mjcf([]))
+    data = mujoco.MjData(model)
+    adr = [model.joint(n).qposadr[0] for n in scn.UR5_JOINTS]
+    g = model.geom("d435_housing")
+    centre, radius = kin.camera_sphere()
+    for q in rng.uniform(-math.pi, math.pi, (5, 6)):
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+        corners = data.geom_xpos[g.id] + (signs * g.size) @ data.geom_xmat[g.id].reshape(3, 3).T
+        cam = (kin.forward(q) @ np.array([*centre, 1.0]))[:3] + scn.BASE_IN_WORLD
+        assert np.linalg.norm(corners - cam, axis=1).max() <= radius + 1e-9
+
+
+def test_unknown_space_at_the_robots_own_base_is_not_an_obstacle_but_a_sensed_point_is():
     """Unknown space around the base (what the views cannot see behind the robot) would meet
-    the shoulder at every pose; within BASE_RADIUS of the base's axis it is the robot itself."""
+    the shoulder at every pose: within BASE_RADIUS of the base's axis and under BASE_TOP it is
+    the robot itself (`feasibility.arm_obstacles`); a sensed point there stays an obstacle."""
+    from jaxzms.grasping.feasibility import arm_obstacles
+
     grasp = np.array([[0.45, 0.0, 0.03]])
     ring = np.stack([0.04 * np.cos(np.linspace(0, 6, 30)), 0.04 * np.sin(np.linspace(0, 6, 30)),
                      np.full(30, 0.09)], 1)
     assert np.linalg.norm(ring[:, :2], axis=1).max() < kin.BASE_RADIUS
     _, gap = kin.link_clearance(kin.grasp_motion(grasp, DOWN[None], TrialConfig()).joints[0], ring)
     assert np.all(gap < 0)  # the shoulder is there, whatever the pose
-    assert kin.grasp_motion(grasp, DOWN[None], TrialConfig(), obstacles=ring).ok[0]
+    cloud = np.array([[0.45, 0.0, 0.2]])  # a sensed top above the ring
+    kept = arm_obstacles(cloud, ring)
+    assert len(kept) == 1
+    assert kin.grasp_motion(grasp, DOWN[None], TrialConfig(), obstacles=kept[:0]).ok[0]
+    assert not kin.grasp_motion(grasp, DOWN[None], TrialConfig(), obstacles=ring).ok[0]

@@ -105,6 +105,25 @@ UNKNOWN_ABOVE = 0.01
 ARM_REASONS = {"reach": Reject.REACH, "arm_bench": Reject.ARM_BENCH, "arm_collision": Reject.ARM_COLLISION}
 
 
+def arm_obstacles(cloud, unknown=None) -> np.ndarray:
+    """(M, 3) what the arm's links must keep clear of: the sensed `cloud` (N, 3) and the
+    `unknown` space (K, 3) but for two parts of it that are not obstacles: above the highest
+    sensed point + `UNKNOWN_ABOVE` (out of the views' frusta or inside their near limit, not
+    occluded: every view looks down, so a ray to a voxel above every surface meets none of them,
+    and the arm carried the camera through there), and within `kinematics.BASE_RADIUS` of the
+    base's axis under `kinematics.BASE_TOP` (what the views cannot see behind the robot's own
+    base). Known limit: a part whose top lay inside every view's near limit has no points there,
+    and unknown space over its sensed top is dropped with the rest."""
+    from jaxzms.sim import kinematics
+
+    pts = np.asarray(cloud, float).reshape(-1, 3)
+    if unknown is None or not len(unknown) or not len(pts):
+        return pts
+    u = np.asarray(unknown, float).reshape(-1, 3)
+    robot = (np.hypot(u[:, 0], u[:, 1]) <= kinematics.BASE_RADIUS) & (u[:, 2] <= kinematics.BASE_TOP)
+    return np.concatenate([pts, u[(u[:, 2] <= pts[:, 2].max() + UNKNOWN_ABOVE) & ~robot]])
+
+
 def arm_tester(c: Candidates, cloud, trial, obstacles=None):
     """`test(indices) -> ((n,) Reject codes, (n, 3, 6) joints at pre-grasp, grasp and lift)` of
     candidates `c` executed by the UR5 with `trial`'s motion (`sim.kinematics.grasp_motion`),
@@ -114,13 +133,7 @@ def arm_tester(c: Candidates, cloud, trial, obstacles=None):
 
     centre = np.asarray(c.centre, float).reshape(-1, 3)
     rot = np.asarray(c.rotation, float).reshape(-1, 3, 3)
-    pts = np.asarray(cloud, float).reshape(-1, 3)
-    if obstacles is not None and len(obstacles) and len(pts):
-        # Unknown space above the highest sensed point is out of the views' frusta or inside
-        # their near limit, not occluded (every view looks down: a ray to a voxel above every
-        # surface meets none of them), and the arm carried the camera through it: not an obstacle.
-        unknown = np.asarray(obstacles, float).reshape(-1, 3)
-        pts = np.concatenate([pts, unknown[unknown[:, 2] <= pts[:, 2].max() + UNKNOWN_ABOVE]])
+    pts = arm_obstacles(cloud, obstacles)
     keys = [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]
 
     def test(indices):
@@ -201,6 +214,6 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
 
 
 __all__ = [
-    "ARM_REASONS", "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "UNKNOWN_ABOVE", "arm_tester", "collider",
-    "is_duplicate", "pose_tests", "select"
+    "ARM_REASONS", "COLLISION_BATCH", "REASONS", "SAME_ANGLE_DEG", "UNKNOWN_ABOVE", "arm_obstacles",
+    "arm_tester", "collider", "is_duplicate", "pose_tests", "select"
 ]

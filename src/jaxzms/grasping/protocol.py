@@ -264,7 +264,9 @@ def concat(first: GraspSet, *more: GraspSet) -> GraspSet:
         feasible=sum(g.feasible for g in sets), rejected=rejected, timings=timings,
         type=np.concatenate([np.asarray(g.type, dtype=object) for g in sets]),
         tip_shift=None if all(g.tip_shift is None for g in sets) else np.concatenate(shifts),
-        joints=None if any(g.joints is None for g in sets) else np.concatenate([g.joints for g in sets]))
+        joints=None if all(g.joints is None for g in sets) else np.concatenate(
+            [np.full((len(g.score), 3, 6), np.nan) if g.joints is None else np.asarray(g.joints)
+             for g in sets]))
 
 
 __all__ = [

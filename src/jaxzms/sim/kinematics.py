@@ -17,8 +17,10 @@ every waypoint of the trial's motion (pre-grasp `pregrasp_distance` back along t
 approach, the grasp, the lift `lift_height` straight up, the shake's +-`shake_amplitude` corners
 in x and y) within the joint limits, with no joint jumping more than `MAX_STEP` between
 neighbouring waypoints (one branch, no flip), and with the arm's links (capsules of
-`scene.LINK_RADIUS` along the DH links, and the D435 on tool0) at least `LINK_CLEARANCE` above the
-bench and clear of the given points (the sensed cloud and unknown space) at each waypoint.
+`scene.LINK_RADIUS` along the DH links, as the workcell model has them: a real UR5's upper arm
+sits ~0.14 m off that line, which this test does not model; and the D435 on tool0) at least
+`LINK_CLEARANCE` above the bench and clear of the given points (the sensed cloud and unknown
+space) at each waypoint.
 """
 
 from __future__ import annotations
@@ -28,7 +30,16 @@ import math
 
 import numpy as np
 
-from jaxzms.sim.scene import BASE_IN_WORLD, BENCH_XY, LINK_RADIUS, UR5_A, UR5_ALPHA, UR5_D
+from jaxzms.sim.scene import (
+    BASE_IN_WORLD,
+    BENCH_XY,
+    CAMERA_MOUNT_RPY,
+    CAMERA_MOUNT_XYZ,
+    LINK_RADIUS,
+    UR5_A,
+    UR5_ALPHA,
+    UR5_D,
+)
 
 FLANGE_TO_GRASP = 0.156
 """Distance from tool0 (the flange) to the grasp centre along the approach, m: the 2F-85's
@@ -47,12 +58,25 @@ LINK_CLEARANCE = 0.01
 """Least gap between an arm link's capsule and the bench top or a sensed point, m."""
 
 BASE_RADIUS = 0.12
-"""Points within this horizontal distance of the base's axis are the robot's own base and
-shoulder (unknown space there is what the views cannot see behind the robot): not obstacles, m."""
+"""Unknown space within this horizontal distance of the base's axis, up to `BASE_TOP`, is what
+the views cannot see behind the robot's own base and shoulder: not an obstacle
+(`grasping.feasibility.arm_obstacles`), m."""
+BASE_TOP = 0.16
+"""The base and shoulder's top above the bench, m (the shoulder at d1 = 0.089 plus its radius)."""
 
-CAMERA_BOX = ((0.0, -0.07, 0.01), (0.025, 0.09, 0.025))
-"""The D435 housing on tool0: centre (tool0 frame) and extents, m (`scene` mounts it at xyz
-(0, -0.07, 0.01)); modelled as a sphere of the box's half diagonal for the collision test."""
+def camera_sphere() -> tuple[np.ndarray, float]:
+    """(centre (3,) in tool0, radius): the sphere about the D435 housing box of `scene` (its
+    `pos` turned by the camera mount), of the box's half diagonal."""
+    from jaxzms.common.rotations import quat_to_matrix, rpy_to_quat
+
+    mount = quat_to_matrix(rpy_to_quat(*CAMERA_MOUNT_RPY))
+    centre = np.asarray(CAMERA_MOUNT_XYZ, float) + mount @ np.array(HOUSING_POS)
+    return centre, float(np.linalg.norm(HOUSING_HALF))
+
+
+HOUSING_POS = (-0.013, 0.0, 0.0)
+HOUSING_HALF = (0.0125, 0.045, 0.0125)
+"""The D435 housing box in camera_link (`scene._arm_xml`): centre and half extents, m."""
 
 BASE_FROM_DH = np.diag([-1.0, -1.0, 1.0, 1.0])
 """base_link from the DH base frame: pi about z."""
@@ -92,7 +116,7 @@ def _wrap(x):
 
 
 def inverse(tool0) -> np.ndarray:
-    """(..., 8, 6) joint angles in (-pi, pi] reaching tool0 poses (..., 4, 4) in base_link, one
+    """(..., 8, 6) joint angles in [-pi, pi) reaching tool0 poses (..., 4, 4) in base_link, one
     row per branch (shoulder, wrist, elbow signs); NaN rows where the pose is out of that branch.
     Near the wrist singularity (sin q5 ~ 0) q6 is set to 0 (any q6 with q4 absorbing it)."""
     t = np.linalg.inv(BASE_FROM_DH) @ np.asarray(tool0, float)  # in the DH base frame
@@ -215,10 +239,10 @@ def _capsule_points(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         for s in np.linspace(0, 1, n):
             pts.append(a + s * (b - a))
             radii.append(LINK_RADIUS[i] + 0.5 * length / (n - 1))
-    centre, size = CAMERA_BOX
+    centre, radius = camera_sphere()
     tool = frames[..., 6, :, :]
     pts.append((tool @ np.array([*centre, 1.0]))[..., :3])
-    radii.append(0.5 * float(np.linalg.norm(size)))
+    radii.append(radius)
     return np.stack(pts, -2), np.asarray(radii)
 
 
@@ -229,8 +253,9 @@ def link_clearance(q, obstacles=None) -> tuple[np.ndarray, np.ndarray]:
     without them), m."""
     pts, radii = _capsule_points(link_frames(q))
     (x0, x1), (y0, y1) = ((lo - o, hi - o) for (lo, hi), o in zip(BENCH_XY, BASE_IN_WORLD[:2]))
-    over = ((pts[..., 0] >= x0 - radii) & (pts[..., 0] <= x1 + radii) & (pts[..., 1] >= y0 - radii)
-            & (pts[..., 1] <= y1 + radii))  # beside the bench a link may hang below its top
+    m = radii + LINK_CLEARANCE  # beside the bench, clear of its sides, a link may hang below its top
+    over = ((pts[..., 0] >= x0 - m) & (pts[..., 0] <= x1 + m)
+            & (pts[..., 1] >= y0 - m) & (pts[..., 1] <= y1 + m))
     bench = np.min(np.where(over, pts[..., 2] - radii, np.inf), axis=-1)
     if obstacles is None or (not hasattr(obstacles, "query") and not len(obstacles)):
         return bench, np.full(bench.shape, np.inf)
@@ -294,8 +319,6 @@ def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
     k = len(way)
     w = way.shape[1]
     obstacles = None if obstacles is None else np.asarray(obstacles, float).reshape(-1, 3)
-    if obstacles is not None:
-        obstacles = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) > BASE_RADIUS]
     tree = cKDTree(obstacles) if obstacles is not None and len(obstacles) else None
     reason = np.full(k, "reach", dtype=object)
     out = ArmCheck(ok=np.zeros(k, bool), reason=reason, branch=np.full(k, -1), flip=np.zeros(k, bool),
@@ -328,8 +351,9 @@ def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
 
 
 __all__ = [
-    "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "BASE_RADIUS", "CAMERA_BOX", "FLANGE_TO_GRASP",
-    "GRASP_WAYPOINT", "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT", "LINK_CLEARANCE", "MAX_STEP",
-    "SAMPLE_SPACING", "branch_paths", "dh_transform", "forward", "grasp_motion", "inverse", "link_clearance",
-    "link_frames", "motion", "tool0_of_grasp", "waypoints",
+    "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "BASE_RADIUS", "BASE_TOP", "FLANGE_TO_GRASP",
+    "GRASP_WAYPOINT", "HOUSING_HALF", "HOUSING_POS", "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT",
+    "LINK_CLEARANCE", "MAX_STEP", "SAMPLE_SPACING", "branch_paths", "camera_sphere", "dh_transform",
+    "forward", "grasp_motion", "inverse", "link_clearance", "link_frames", "motion", "tool0_of_grasp",
+    "waypoints",
 ]

@@ -67,7 +67,9 @@ class Refinement(NamedTuple):
       refined: True where the returned pose is a refined one (False: the original was kept).
       rejected: why the original was kept: '' (refined), 'no_gain' (no pose on the path beat
         the start by `MIN_GAIN`), 'not_refinable' (a pinch or a fingertip grasp), or the failed
-        feasibility test (`Reject` label) of the best-scoring path pose that did beat it.
+        feasibility test (`Reject` label) of the best-scoring path pose that did beat it;
+        for arm-tested grasps (`GraspSet.joints`) the moved pose is tested by the arm again,
+        and kept back with "reach" / "arm_bench" / "arm_collision" where it fails.
     """
 
     score_before: np.ndarray
@@ -196,6 +198,9 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
     pos, rot = c0.copy(), r0.copy()
     if use.any():
         pos[use], rot[use] = path_c[pick, cols][use], path_r[pick, cols][use]
+    joints, arm_why = _arm_retest(grasps, pos, rot, use, config, obstacles)
+    pos[arm_why != ""], rot[arm_why != ""] = c0[arm_why != ""], r0[arm_why != ""]
+    use &= arm_why == ""
     after = np.where(use, path_score[pick, cols], before) if s_steps else before
     why = np.full(k, "no_gain", object)
     why[~movable] = "not_refinable"
@@ -205,14 +210,35 @@ def refine_grasps(grasps: GraspSet, config: GraspConfig = GraspConfig(),
         best_failed = np.argmax(failed, axis=0)
         for j in np.flatnonzero(~use & np.isfinite(failed[best_failed, cols])):
             why[j] = Reject(int(reason[best_failed[j], j])).label
+    why[arm_why != ""] = arm_why[arm_why != ""]  # the best gain failed the arm test: kept as it was
     turned = np.arccos(np.clip((np.einsum("kij,kij->k", rot, r0) - 1) / 2, -1, 1))
     score = np.where(use, after, np.asarray(grasps.score))
     contact, contacts = np.asarray(grasps.contact).copy(), np.asarray(grasps.contacts).copy()
     if use.any():
         contact[use], contacts[use] = path_contact[pick, cols][use], path_contacts[pick, cols][use]
     out = dataclasses.replace(grasps, position=pos, rotation=rot, score=score, contact=contact,
-                              contacts=contacts)
+                              contacts=contacts, joints=joints)
     return out, Refinement(before, after, np.linalg.norm(pos - c0, axis=1), turned, use, why)
+
+
+def _arm_retest(grasps: GraspSet, pos, rot, use, config: GraspConfig, obstacles):
+    """((K, 3, 6) joints or None, (K,) str): where the grasps were arm-tested (`joints` set), the
+    moved ones (`use`) tested again at their new pose with the trials' default motion; a reason
+    ("reach", "arm_bench", "arm_collision") where a moved pose fails (it is moved back), "" else."""
+    why = np.full(len(use), "", object)
+    if grasps.joints is None or not use.any():
+        return grasps.joints, why
+    from jaxzms.sim import kinematics
+    from jaxzms.sim.trial_world import TrialConfig
+
+    moved = np.flatnonzero(use)
+    check = kinematics.grasp_motion(pos[moved], rot[moved], TrialConfig(gripper=config.gripper),
+                                    obstacles=feasibility.arm_obstacles(grasps.cloud, obstacles))
+    joints = np.asarray(grasps.joints).copy()
+    ok = moved[check.ok]
+    joints[ok] = check.joints[check.ok][:, [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]]
+    why[moved[~check.ok]] = check.reason[~check.ok]
+    return joints, why
 
 
 def _refinable(grasps: GraspSet) -> np.ndarray:
