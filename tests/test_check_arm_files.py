@@ -35,7 +35,7 @@ def test_a_planned_grasp_passes_and_a_tampered_one_fails(checker):
     trial = TrialConfig()
     grasp = np.array([0.45, 0.05, 0.03])
     check = kin.grasp_motion(grasp[None], DOWN[None], trial)
-    joints = check.joints[0, [0, kin.GRASP_WAYPOINT, kin.LIFT_WAYPOINT]]
+    joints = check.joints[0, list(kin.RECORDED_WAYPOINTS)]
     row = _row(joints, DOWN)
     assert module.check_row(cell, row, grasp, trial.lift_height, trial.pregrasp_distance) == []
     moved = joints.copy()

@@ -134,13 +134,12 @@ def arm_tester(c: Candidates, cloud, trial, obstacles=None):
     centre = np.asarray(c.centre, float).reshape(-1, 3)
     rot = np.asarray(c.rotation, float).reshape(-1, 3, 3)
     pts = arm_obstacles(cloud, obstacles)
-    keys = [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]
 
     def test(indices):
         indices = np.asarray(indices, int)
         check = kinematics.grasp_motion(centre[indices], rot[indices], trial, obstacles=pts)
         code = np.array([0 if ok else int(ARM_REASONS[r]) for ok, r in zip(check.ok, check.reason)], np.int32)
-        return code, check.joints[:, keys]
+        return code, check.joints[:, list(kinematics.RECORDED_WAYPOINTS)]
     return test
 
 

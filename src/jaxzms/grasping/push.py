@@ -260,9 +260,7 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
                 if arm and not arm_executes(start, end, push_frame(d), [*grasp_at, grasp_z], side, config,
                                             others):
                     continue
-                if best is None or distance < best.distance:
-                    best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine,
-                                    closed)
+                best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine, closed)
     return best
 
 

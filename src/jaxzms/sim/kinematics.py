@@ -26,6 +26,7 @@ space) at each waypoint.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -64,14 +65,15 @@ the views cannot see behind the robot's own base and shoulder: not an obstacle
 BASE_TOP = 0.16
 """The base and shoulder's top above the bench, m (the shoulder at d1 = 0.089 plus its radius)."""
 
-def camera_sphere() -> tuple[np.ndarray, float]:
-    """(centre (3,) in tool0, radius): the sphere about the D435 housing box of `scene` (its
-    `pos` turned by the camera mount), of the box's half diagonal."""
+@functools.cache
+def camera_sphere() -> tuple[tuple[float, float, float], float]:
+    """(centre (x, y, z) in tool0, radius), computed once: the sphere about the D435 housing box
+    of `scene` (its `pos` turned by the camera mount), of the box's half diagonal."""
     from jaxzms.common.rotations import quat_to_matrix, rpy_to_quat
 
     mount = quat_to_matrix(rpy_to_quat(*CAMERA_MOUNT_RPY))
     centre = np.asarray(CAMERA_MOUNT_XYZ, float) + mount @ np.array(HOUSING_POS)
-    return centre, float(np.linalg.norm(HOUSING_HALF))
+    return tuple(float(v) for v in centre), float(np.linalg.norm(HOUSING_HALF))
 
 
 HOUSING_POS = (-0.013, 0.0, 0.0)
@@ -205,6 +207,8 @@ LIFT_STEPS = 5
 """Waypoints from the grasp up to the top of the lift (exclusive of the grasp)."""
 GRASP_WAYPOINT = APPROACH_STEPS - 1
 LIFT_WAYPOINT = APPROACH_STEPS + LIFT_STEPS - 1
+RECORDED_WAYPOINTS = (0, GRASP_WAYPOINT, LIFT_WAYPOINT)
+"""The waypoints whose joints a grasp carries (`GraspSet.joints`): pre-grasp, grasp, top of the lift."""
 
 
 def waypoints(position, rotation, trial) -> np.ndarray:
@@ -353,7 +357,7 @@ def motion(way, rotation, obstacles=None, home=None) -> ArmCheck:
 __all__ = [
     "APPROACH_STEPS", "ArmCheck", "BASE_FROM_DH", "BASE_RADIUS", "BASE_TOP", "FLANGE_TO_GRASP",
     "GRASP_WAYPOINT", "HOUSING_HALF", "HOUSING_POS", "JOINT_LIMIT", "LIFT_STEPS", "LIFT_WAYPOINT",
-    "LINK_CLEARANCE", "MAX_STEP", "SAMPLE_SPACING", "branch_paths", "camera_sphere", "dh_transform",
-    "forward", "grasp_motion", "inverse", "link_clearance", "link_frames", "motion", "tool0_of_grasp",
-    "waypoints",
+    "LINK_CLEARANCE", "MAX_STEP", "RECORDED_WAYPOINTS", "SAMPLE_SPACING", "branch_paths", "camera_sphere",
+    "dh_transform", "forward", "grasp_motion", "inverse", "link_clearance", "link_frames", "motion",
+    "tool0_of_grasp", "waypoints",
 ]

@@ -95,9 +95,10 @@ def anchor_run(xs: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
     return srt[rows, starts[rows, a]], srt[rows, ends[rows, a]]
 
 
-def parts_2d(xy: np.ndarray, gap: float) -> np.ndarray:
+def parts_2d(xy: np.ndarray, gap: float, tree=None) -> np.ndarray:
     """(N,) int labels of `xy` (N, 2): two points share one when a chain of points, each within
-    `gap` of the next, joins them (single-linkage components in the plane)."""
+    `gap` of the next, joins them (single-linkage components in the plane); `tree`: a cKDTree
+    of `xy` already built."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -105,7 +106,7 @@ def parts_2d(xy: np.ndarray, gap: float) -> np.ndarray:
     n = len(xy)
     if n == 0:
         return np.zeros(0, np.int64)
-    pairs = cKDTree(xy).query_pairs(gap, output_type="ndarray")
+    pairs = (tree if tree is not None else cKDTree(xy)).query_pairs(gap, output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs), bool), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
@@ -140,8 +141,9 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
     if m and len(above):
         from scipy.spatial import cKDTree
 
-        labels = parts_2d(above[:, :2], gap)
-        own = labels[cKDTree(above[:, :2]).query(anchors[:, :2])[1]]  # the part under each anchor
+        tree = cKDTree(above[:, :2])
+        labels = parts_2d(above[:, :2], gap, tree)
+        own = labels[tree.query(anchors[:, :2])[1]]  # the part under each anchor
         same = labels[None, :] == own[:, None]  # (M, N)
         with np.errstate(invalid="ignore"):  # empty footprints: inf - inf
             rel = above[None, :, :2] - anchors[:, None, :2]  # (M, N, 2)

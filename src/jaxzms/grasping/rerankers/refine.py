@@ -236,7 +236,7 @@ def _arm_retest(grasps: GraspSet, pos, rot, use, config: GraspConfig, obstacles)
                                     obstacles=feasibility.arm_obstacles(grasps.cloud, obstacles))
     joints = np.asarray(grasps.joints).copy()
     ok = moved[check.ok]
-    joints[ok] = check.joints[check.ok][:, [0, kinematics.GRASP_WAYPOINT, kinematics.LIFT_WAYPOINT]]
+    joints[ok] = check.joints[check.ok][:, list(kinematics.RECORDED_WAYPOINTS)]
     why[moved[~check.ok]] = check.reason[~check.ok]
     return joints, why
 
