@@ -3,7 +3,8 @@ pile and packed scenes of 5 objects, grasped until the bench is empty or 2 attem
 fail; success rate (held / grasps attempted) and percent cleared, per layout.
 
 Objects are drawn per round (seeded) from a named set: `unseen-test` / `unseen-tune`
-(scenes/unseen's splits), `library` (jaxzms's objects but two_cubes), or a folder of meshes.
+(scenes/unseen's splits), `organic-test` / `organic-tune` (scenes/organic's), `library` (jaxzms's
+objects but two_cubes), or a folder of meshes.
 Each round is one `jaxzms clear --objects ... --layout L --max-failures 2 --seed S [--sensor d435]`
 run, kept in OUT/SET[_d435]/L_seedS/ (rerunning skips finished rounds); the table, with its seeds,
 goes to OUT/clutter_benchmark_SET[_d435].md. `--sensor d435` scans every attempt through the D435
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -43,8 +45,9 @@ PUBLISHED = {"pile": "GIGA 69.8 / 51.1, VGN 60.7 / 44.0", "packed": "GIGA 87.9 /
 
 
 def object_set(name: str) -> list[Path]:
-    if name.startswith("unseen-"):
-        return sorted((ROOT / "scenes" / "unseen" / name.split("-", 1)[1]).glob("*.obj"))
+    family, _, split = name.partition("-")
+    if family in ("unseen", "organic") and split in ("tune", "test"):
+        return sorted((ROOT / "scenes" / family / split).glob("*.obj"))
     if name == "library":
         return [scn.object_dir() / f"{k}.obj" for k in sorted(meshes.OBJECTS) if k != "two_cubes"]
     folder = Path(name)
@@ -54,7 +57,8 @@ def object_set(name: str) -> list[Path]:
     return files
 
 
-def one_round(files: list[Path], layout: str, seed: int, out: Path, sensor: str = "ideal") -> dict:
+def one_round(files: list[Path], layout: str, seed: int, out: Path, sensor: str = "ideal",
+              extra: tuple[str, ...] = ()) -> dict:
     folder = out / f"{layout}_seed{seed}"
     try:
         check_complete(folder)
@@ -63,7 +67,7 @@ def one_round(files: list[Path], layout: str, seed: int, out: Path, sensor: str 
         pick = [str(files[i]) for i in rng.choice(len(files), OBJECTS_PER_SCENE, replace=False)]
         try:
             cli.main(["clear", "--objects", *pick, "--layout", layout, "--max-failures", "2",
-                      "--seed", str(seed), "--sensor", sensor, "--out", str(folder)])
+                      "--seed", str(seed), "--sensor", sensor, *extra, "--out", str(folder)])
         except SystemExit as err:  # a layout that does not settle: recorded, not hidden
             row = {"layout": layout, "seed": seed, "error": str(err)}
             with atomic_open(out / f"{layout}_seed{seed}.error.json", "w") as f:
@@ -125,10 +129,15 @@ def main(argv=None) -> None:
                     "(N processes side by side, one folder)")
     ap.add_argument("--sensor", choices=["ideal", "d435"], default="ideal",
                     help="the depth camera of every scan (d435: the sensor model, fused views)")
+    ap.add_argument("--clear-args", default="", help="more `jaxzms clear` options for every round, one "
+                    "string (e.g. \"--rerank verified --pool 5\"); name the variant with --tag")
+    ap.add_argument("--tag", default="", help="suffix of the variant's folder and table name")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments" / "results" / "clutter_benchmark")
     args = ap.parse_args(argv)
     files = object_set(args.set)
     name = args.set if args.sensor == "ideal" else f"{args.set}_{args.sensor}"
+    name += f"_{args.tag}" if args.tag else ""
+    extra = tuple(shlex.split(args.clear_args))
     rows, fresh = [], 0  # fresh: rounds run by this process
     try:
         shard, shards = (int(v) for v in args.shard.split("/"))
@@ -143,7 +152,7 @@ def main(argv=None) -> None:
             if refused.is_file():  # a round the layout refused: counted, not run again here
                 rows.append(json.loads(refused.read_text()))
             continue
-        row = one_round(files, layout, seed, args.out / name, args.sensor)
+        row = one_round(files, layout, seed, args.out / name, args.sensor, extra)
         row.setdefault("layout", layout)
         row.setdefault("seed", seed)
         rows.append(row)
