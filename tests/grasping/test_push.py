@@ -44,7 +44,7 @@ def test_clusters_split_separated_parts(rng):
 
 
 def test_a_disk_is_pushed_straight_to_the_nearer_edge(rng):
-    radius, height = rng.uniform(0.07, 0.11), rng.uniform(0.008, 0.02)
+    radius, height = rng.uniform(0.07, 0.11), rng.uniform(0.008, 0.017)  # the edge grasp spans 17.7 mm
     side = int(rng.choice([-1, 1]))
     c = np.array([rng.uniform(0.45, 0.6), side * rng.uniform(0.02, 0.15)])
     cloud = _disk_top(rng, c, radius, height)
@@ -97,7 +97,7 @@ def _scene(cloud):
 
 
 def test_edge_candidates_close_across_an_overhang(rng):
-    overhang, thick = rng.uniform(0.03, 0.06), rng.uniform(0.008, 0.02)
+    overhang, thick = rng.uniform(0.025, 0.04), rng.uniform(0.008, 0.017)
     side = int(rng.choice([-1, 1]))
     radius = 0.1
     c = (rng.uniform(0.45, 0.6), side * (0.5 + overhang - radius))
@@ -106,28 +106,65 @@ def test_edge_candidates_close_across_an_overhang(rng):
     ok = np.flatnonzero(cand.valid)
     assert len(ok)
     edge_y = 0.5 * side
+    tilt = push.EDGE_TILT
     for i in ok:
         p, r = cand.centre[i], cand.rotation[i]
-        # Brute force in float64: the points under the upper pad and their top. The kernel
+        offset = side * (p[1] - edge_y)
+        # Brute force in float64: the points in the window, from the tips' gap outside the edge
+        # to a pad height past the centre, and their top (the part's thickness). The kernel
         # decides in float32, so a point within EPS of the window's edge may fall either way:
         # the count lies between the window shrunk and grown by EPS.
         rel = side * (cloud[:, 1] - edge_y)
 
-        def window(eps, x=p[0], rel=rel):
+        def window(eps, x=p[0], rel=rel, offset=offset):
             return (np.abs(cloud[:, 0] - x) <= G.pad_width / 2 + eps) & (rel >= edge.EDGE_GAP - eps) & (
-                rel <= edge.EDGE_GAP + G.pad_height + eps)
+                rel <= offset + G.pad_height / 2 + eps)
 
         inner, outer = window(-EPS), window(EPS)
-        assert cloud[inner, 2].max() - 1e-6 <= cand.width[i] <= cloud[outer, 2].max() + 1e-6
+        top = cloud[outer, 2].max()
+        assert cloud[inner, 2].max() - 1e-6 <= 2 * p[2] <= top + 1e-6
         assert inner.sum() <= cand.contacts[i, 0] <= outer.sum()
         assert outer.sum() - inner.sum() <= 2  # the tolerance admits a point or two, not a row
-        assert math.isclose(p[1], edge_y + side * (edge.EDGE_GAP + G.pad_height / 2), abs_tol=1e-9)
-        assert math.isclose(p[2], cand.width[i] / 2, abs_tol=1e-6)
-        np.testing.assert_allclose(r[:, 0], [0, 0, 1])  # closing straight up: finger 1 below
-        np.testing.assert_allclose(r[:, 2], [0, -side, 0])  # approaching the bench
-        assert np.linalg.det(r) > 0 and edge.clears_bench(p, r, CFG, side)
+        # The opening where the tilted pads meet the part: the upper pad's inner face reaches the
+        # top at its tip, the lower one's the underside at its outer end (the boxes' corners).
+        up, low = (r @ np.array([k * cand.width[i] / 2, 0.0, k * G.pad_height / 2]) + p for k in (1, -1))
+        assert math.isclose(up[2], top, abs_tol=1e-5) and math.isclose(low[2], 0.0, abs_tol=1e-5)
+        np.testing.assert_allclose(r[:, 0], [0, -side * math.sin(tilt), math.cos(tilt)], atol=1e-12)
+        np.testing.assert_allclose(r[:, 2], [0, -side * math.cos(tilt), -math.sin(tilt)], atol=1e-12)
+        assert np.linalg.det(r) > 0 and edge.clears_bench(p, r, CFG, side, cand.width[i])
+        # The centre is the least offset: a millimetre further in than the tips' gap allows
+        # over the bench test's clearance, and a finger is in the bench.
+        inward = p - [0, side * (edge.EDGE_GAP - CFG.clearance + 0.001), 0]
+        assert offset == pytest.approx(edge.EDGE_GAP) or not edge.clears_bench(inward, r, CFG, side,
+                                                                                cand.width[i])
     best = ok[np.argmax(cand.score[ok])]
     assert abs(cand.centre[best, 0] - cloud[:, 0].mean()) < G.pad_width  # across from the centroid
+
+
+def test_the_edge_grasps_centre_keeps_the_lower_finger_outside_the_edge():
+    """`edge_offset` against the boxes' corners, brute force: at the offset every box corner
+    below the bench top (plus clearance) lies at least EDGE_GAP outside the edge, open and
+    closed, and 1 mm further in one does (where the offset is not the floor EDGE_GAP)."""
+    from jaxzms.grasping.files import gripper_boxes
+
+    signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
+    for thick in (0.004, 0.01, 0.017):
+        for side in (1, -1):
+            r = push.edge_frame(side)
+            off = push.edge_offset(side, thick, CFG)
+            gaps = []
+            for shift in (0.0, 0.001):
+                centre = np.array([0.0, side * (0.5 + off - shift), thick / 2])
+                worst = np.inf
+                for opening in (G.stroke, push.edge_opening(thick, CFG)):
+                    for c, size in gripper_boxes(G, opening):
+                        corners = (c + signs * size) @ r.T + centre
+                        low = corners[:, 2] < CFG.clearance
+                        if low.any():
+                            worst = min(worst, (side * (corners[low, 1] - side * 0.5)).min())
+                gaps.append(worst)
+            assert gaps[0] >= edge.EDGE_GAP - 1e-12
+            assert off == edge.EDGE_GAP or gaps[1] < edge.EDGE_GAP
 
 
 def test_no_edge_grasp_on_a_short_or_uneven_overhang(rng):
@@ -140,10 +177,11 @@ def test_no_edge_grasp_on_a_short_or_uneven_overhang(rng):
 
 def test_the_bench_test_refuses_tips_inside_the_edge():
     r = push.edge_frame(1)
-    outside = np.array([0.5, 0.5 + edge.EDGE_GAP + G.pad_height / 2, 0.005])
-    assert edge.clears_bench(outside, r, CFG, 1)
-    assert not edge.clears_bench(outside - [0, 0.01, 0], r, CFG, 1)  # lower finger into the bench
-    assert edge.clears_bench(outside + [0, 0, 0.2], r, CFG, 1)  # all above the bench top
+    width = push.edge_opening(0.01, CFG)
+    outside = push.edge_grasp_centre(0.5, 1, 0.01, CFG)
+    assert edge.clears_bench(outside, r, CFG, 1, width)
+    assert not edge.clears_bench(outside - [0, 0.01, 0], r, CFG, 1, width)  # lower finger into the bench
+    assert edge.clears_bench(outside + [0, 0, 0.2], r, CFG, 1, width)  # all above the bench top
 
 
 def test_own_shadow_is_under_the_part_only():
@@ -194,7 +232,7 @@ def test_a_pushed_disk_overhangs_the_edge_and_is_then_held(rng):
     unknown = unknown_space(cloud, views.depth[0], views.poses[0], c.intrinsics, cc.grasps,
                             depth_min=c.depth_min, depth_max=c.depth_max)
     g = rank_grasps(np.asarray(cloud), cc.grasps, grasp_type="edge", obstacles=unknown, top_k=1)
-    assert len(g.score) == 1 and math.isclose(g.width[0], 0.01, abs_tol=0.002)
+    assert len(g.score) == 1 and math.isclose(g.width[0], push.edge_opening(0.01, CFG), abs_tol=0.003)
     trial = tr.run_trials(scene, g.position, g.rotation, g.width, cc.trial)
     assert trial.failure.tolist() == ["none"], trial.first_contact
 
@@ -226,13 +264,14 @@ def test_plan_push_drops_non_finite_rows_and_refuses_bad_shapes(rng):
 
 def test_unknown_space_under_another_sensed_part_refuses_an_edge_grasp(rng):
     cloud = _disk_top(rng, (0.5, 0.5 + 0.05 - 0.1), 0.1, 0.01, n=6000)
-    # Another part hanging over the palm's place (beyond the pads' window, above the palm):
-    # the space under it is unseen, and the workcell's free space beside the bench ends there.
-    shelf = _box(rng, (0.5, 0.61, 0.1), (0.2, 0.04, 0.004), n=3000)
+    # Another part hanging over the palm's place (beyond the pads' window, above the palm, whose
+    # top is 0.148 m up): the space under it is unseen, and the workcell's free space beside the
+    # bench ends there.
+    shelf = _box(rng, (0.5, 0.61, 0.19), (0.2, 0.1, 0.004), n=3000)
     both = np.vstack([cloud, shelf])
     free = edge.generate(_scene(both), CFG)
     assert free.valid.any()  # the cloud test passes: the shelf is above the palm
-    g = np.mgrid[0.40:0.60:0.004, 0.502:0.64:0.004, 0.002:0.096:0.004].reshape(3, -1).T
+    g = np.mgrid[0.40:0.60:0.004, 0.502:0.66:0.004, 0.002:0.186:0.004].reshape(3, -1).T
     under_disk = g[(g[:, 2] < 0.01) & (np.hypot(g[:, 0] - 0.5, g[:, 1] - 0.45) < 0.1)]
     assert edge.generate(_scene(both)._replace(unknown=under_disk), CFG).valid.sum() == free.valid.sum()
     blocked = edge.generate(_scene(both)._replace(unknown=g), CFG)  # unseen space under the shelf
@@ -273,21 +312,29 @@ def test_pushes_are_not_failures_and_stop_after_max_pushes(monkeypatch):
     assert clearing.clear_bench(scene, no_edge).stop == "no_grasp" and calls == [False]
 
 
-def test_with_the_arm_test_no_push_is_planned_because_no_edge_grasp_is_executable(rng):
-    """The finding the arm test makes (issue 37): the disk's push itself is executable by the
-    UR5, but the edge grasp after it is not (its pre-grasp 10 cm out from the side edge and the
-    shake's outward leg need different IK branches), so `plan_push` with the arm plans none."""
+def test_the_arm_takes_the_pitched_edge_grasp_not_a_horizontal_one(rng):
+    """The arm test's finding (issue 37) and its fix: along the bench's side edge a horizontal
+    edge grasp is never executable by the cell's UR5 (its pre-grasp 10 cm out is past reach),
+    the approach pitched EDGE_TILT down is for |x| <= 0.3 m (and not at 0.45 m), and with it
+    `plan_push` plans the disk's push with the arm test on, ending where the arm takes it."""
     from jaxzms.sim import kinematics
     from jaxzms.sim.trial_world import TrialConfig
 
-    disk = _disk_top(rng, (0.45, 0.1), 0.1, 0.01)
-    free = push.plan_push(disk, CFG, arm=False)
-    assert free is not None
-    end = free.start + free.distance * free.direction
-    way = np.stack([free.start + [0, 0, push.PUSH_LIFT], free.start, end, end + [0, 0, push.PUSH_LIFT]])
-    assert kinematics.motion(way[None], free.rotation[None]).ok[0]
-    xs = np.linspace(-0.3, 0.8, 12)
-    centres = np.stack([xs, np.full_like(xs, 0.524), np.full_like(xs, 0.005)], 1)
-    edge = kinematics.grasp_motion(centres, np.broadcast_to(push.edge_frame(1), (12, 3, 3)), TrialConfig())
-    assert not edge.ok.any()
-    assert push.plan_push(disk, CFG) is None
+    xs = np.linspace(-0.3, 0.3, 7)
+    for side in (1, -1):
+        centres = np.stack([push.edge_grasp_centre(x, side, 0.01, CFG) for x in [*xs, 0.45]])
+        flat = kinematics.grasp_motion(centres, np.broadcast_to(push.edge_frame(side, 0.0), (8, 3, 3)),
+                                       TrialConfig())
+        assert not flat.ok.any() and set(flat.reason) == {"reach"}
+        pitched = kinematics.grasp_motion(centres, np.broadcast_to(push.edge_frame(side), (8, 3, 3)),
+                                          TrialConfig())
+        assert pitched.ok[:7].all() and not pitched.ok[7]
+    disk = _disk_top(rng, (rng.uniform(0.15, 0.3), 0.1), 0.1, 0.01)
+    plan = push.plan_push(disk, CFG)
+    assert plan is not None
+    end = plan.start + plan.distance * plan.direction
+    way = np.stack([plan.start + [0, 0, push.PUSH_LIFT], plan.start, end, end + [0, 0, push.PUSH_LIFT]])
+    assert kinematics.motion(way[None], plan.rotation[None]).ok[0]
+    x_end = (disk.mean(0) + (plan.distance - push.START_GAP) * plan.direction)[0]
+    grasp = push.edge_grasp_centre(x_end, plan.edge, 0.01, CFG)
+    assert kinematics.grasp_motion(grasp[None], push.edge_frame(plan.edge)[None], TrialConfig()).ok[0]

@@ -3,11 +3,11 @@
 part of it overhangs the bench's side edge, where the `edge` grasp type closes across its
 thickness (`candidates/edge.py`). Nothing here reads the true meshes.
 
-The cloud is cut into objects (`clusters`: points linked within `LINK`). A cluster can be
-pushed when its height above the bench lies between `MIN_HEIGHT` (the fingers must find a face
-to push, tips `TIP_HEIGHT` above the bench) and the stroke less two open margins (the `edge`
-grasp must span it). For each such cluster and each direction (`DIRECTIONS`, turns off the
-perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
+The cloud is cut into objects (`clusters`: points linked within `LINK`). A cluster can be pushed
+when its height above the bench is at least `MIN_HEIGHT` (the fingers must find a face to push,
+tips `TIP_HEIGHT` above the bench) and the `edge` grasp's opening on it (`edge_opening`) at most
+the stroke less two open margins. For each such cluster and each direction (`DIRECTIONS`, turns off
+the perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
 
   - the gripper comes straight down, open, its closing axis across the push, behind the
     cluster (the fingers `START_GAP` behind the rearmost point they will meet), so the two open
@@ -16,17 +16,19 @@ perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
     pushed by the closed fingers (`fork_contact`);
   - it moves along the direction until the cluster's outermost point is `overhang` past the
     edge: `OVERHANG`, or less where the cluster's centre would come within `KEEP_ON` of the
-    edge (so it does not tip off), and no plan where that is under `MIN_OVERHANG`;
+    edge (so it does not tip off), and no plan where that is under the edge grasp's centre's
+    distance from the edge (`edge_offset`) plus `MIN_BITE`;
   - a direction is refused when another cluster's points lie where the fingers come down, in
     the corridor the fingers and the palm sweep, or in the pushed part's own footprint swept
     as far (a neighbour would be shoved ahead, maybe off the bench), or the push or the edge
     grasp after it would leave the gripper's reach (`REACH`), or (with `arm`) the workcell's
     UR5 cannot execute the push (down at the start, along the push, up at the end, in one
     branch, links clear of the bench and the cloud: `sim.kinematics.motion`) or the edge grasp
-    after it (`sim.kinematics.grasp_motion` with the trials' motion). Measured: no edge grasp
-    passes the latter (the grasp pose itself is reachable for |x| <= 0.3 m, but no one branch
-    takes both its pre-grasp 10 cm out from the side edge and the shake's outward leg), so with
-    the arm test no push is planned.
+    after it (`sim.kinematics.grasp_motion` with the trials' motion). The edge grasp's approach
+    is pitched `EDGE_TILT` below the horizontal for that arm: a horizontal one is never
+    executable (its pre-grasp 10 cm out from the side edge is past reach, and at any shorter one
+    the forearm dips to the bench's edge); pitched 40 deg it is for |x| <= 0.3 m along either side
+    edge, so a push whose part would end beyond that is not planned.
 
 Among the feasible plans the shortest push wins. The physics of the push is
 `jaxzms.sim.pushing.run_push`.
@@ -56,11 +58,15 @@ TIP_HEIGHT = 0.003
 START_GAP = 0.02
 """The fingers come down this far behind the cluster's rearmost point, m."""
 
-OVERHANG = 0.05
-"""How far the cluster's outermost point is pushed past the edge, m."""
+OVERHANG = 0.04
+"""How far the cluster's outermost point is pushed past the edge, m: past the `edge` grasp's
+bite, short of where its pitched lower finger, reaching up from under the part, crosses the
+part's top (~4.5 cm out for a 10 mm plate: the collision test refuses a plate further out)."""
 
-MIN_OVERHANG = 0.02
-"""A push that cannot leave this much overhanging (the `edge` grasp's bite) is not planned, m."""
+MIN_BITE = 0.015
+"""The `edge` grasp needs the part to reach this far past its grasp centre (away from the
+bench), m. Measured in physics (a 200 x 10 mm disk, the centre 5 mm out, 3 trials each, nominal
+and noisy): 2.0 cm over the edge 5 of 6 held, 2.5-5 cm 24 of 24."""
 
 KEEP_ON = 0.03
 """The cluster's centroid stays at least this far inside the edge, m."""
@@ -70,14 +76,13 @@ CORRIDOR_MARGIN = 0.01
 
 REACH = 0.85
 """Largest horizontal distance of a push's path and of the edge grasp's centre from the base's
-axis (the UR5's reach), m. Only these two test it, at the gripper's centre (a horizontal edge
-grasp puts the wrist some 0.15 m further out); the trials' gripper floats, and no grasp type
-checks the arm's kinematics (the clutter region's far corners are beyond a UR5's reach too)."""
+axis, m: a quick bound at the gripper's centre, without the arm test (`plan_push(arm=False)`);
+with it, `sim.kinematics` decides (and refuses far more: the edge grasp reaches |x| <= 0.3 m)."""
 
 EDGE_GAP = 0.005
 """The `edge` grasp's finger tips stop this far outside the bench's edge, m."""
 
-DIRECTIONS = (0.0, math.radians(30.0), -math.radians(30.0))
+DIRECTIONS = tuple(math.radians(t) for t in (0.0, 30.0, -30.0, 50.0, -50.0))
 """Push directions: these turns off each side edge's outward normal, rad."""
 
 
@@ -171,19 +176,57 @@ def _corridor_clear(others: np.ndarray, obj: np.ndarray, start: np.ndarray, d: n
     return not np.any(fingers | palm | part)
 
 
-def edge_grasp_centre(x: float, side: int, config: GraspConfig) -> np.ndarray:
-    """(2,) xy of the `edge` type's grasp centre at x along the side edge `side` (+1: bench_y[1]):
-    the pads from `EDGE_GAP` outside the edge outward."""
-    edge_y = config.bench_y[1] if side > 0 else config.bench_y[0]
-    return np.array([x, edge_y + side * (EDGE_GAP + config.gripper.pad_height / 2)])
+EDGE_TILT = math.radians(40.0)
+"""The `edge` grasp's approach, pitched this far below the horizontal (toward the bench, from
+above its side), rad. Its closing axis is then tilted as far from the part's normal: the pads
+(friction 1) hold it where tan(EDGE_TILT) < 1, the part turning in the pads as they lift it (in
+physics: a 200 x 10 mm disk 3.3-5 cm over either edge, |x| <= 0.3 m, nominal and noisy poses all
+held at 40 and 45 deg). The tilt is what makes it executable by the cell's UR5 (see the module
+docstring): 30 deg reaches |x| <= 0.2 m, 40 deg 0.3 m, 45 deg 0.35 m."""
 
 
-def edge_frame(side: int) -> np.ndarray:
-    """(3, 3) columns: closing axis up, y = approach x closing axis, approach toward the bench
-    (-side along y)."""
-    x = np.array([0.0, 0.0, 1.0])
-    z = np.array([0.0, -float(side), 0.0])
+def edge_frame(side: int, tilt: float = EDGE_TILT) -> np.ndarray:
+    """(3, 3) the `edge` grasp's frame at the `side` edge (+1: bench_y[1]): columns: closing axis
+    (up, tilted `tilt` away from the bench), y = approach x closing axis, approach toward the
+    bench (-side along y) pitched `tilt` down. Finger 1 (at -closing) is the lower one."""
+    c, s = math.cos(tilt), math.sin(tilt)
+    x = np.array([0.0, -side * s, c])
+    z = np.array([0.0, -side * c, -s])
     return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def edge_opening(thickness: float, config: GraspConfig, tilt: float = EDGE_TILT) -> float:
+    """The pads' opening (along the closing axis) where the `edge` grasp's tilted pads meet a flat
+    part `thickness` thick: the upper pad's tip on its top, the lower pad's outer end under it,
+    (thickness + pad_height sin tilt) / cos tilt (the part may turn in the pads after), m."""
+    return (thickness + config.gripper.pad_height * math.sin(tilt)) / math.cos(tilt)
+
+
+def edge_offset(side: int, thickness: float, config: GraspConfig, tilt: float = EDGE_TILT) -> float:
+    """The least distance from the side edge, outward, of an `edge` grasp's centre (half a part
+    `thickness` thick up) such that every gripper box (`files.gripper_boxes`) that reaches below
+    the bench top plus `clearance` lies `EDGE_GAP` outside the edge, open to the stroke and at
+    the contact's opening (`edge_opening`) alike (the lower finger moves toward the bench as it
+    closes), m."""
+    from jaxzms.grasping.files import gripper_boxes
+
+    rot = edge_frame(side, tilt)
+    signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
+    need = -math.inf
+    for opening in (config.gripper.stroke, edge_opening(thickness, config, tilt)):
+        for c, size in gripper_boxes(config.gripper, opening):
+            corners = (c + signs * size) @ rot.T
+            low = corners[:, 2] + thickness / 2 < config.clearance
+            if low.any():
+                need = max(need, float((-side * corners[low, 1]).max()) + EDGE_GAP)
+    return max(need, EDGE_GAP)
+
+
+def edge_grasp_centre(x: float, side: int, thickness: float, config: GraspConfig) -> np.ndarray:
+    """(3,) the `edge` type's grasp centre at x along the side edge `side` (+1: bench_y[1]) for a
+    part `thickness` thick lying on the bench: `edge_offset` outside the edge, halfway up."""
+    edge_y = config.bench_y[1] if side > 0 else config.bench_y[0]
+    return np.array([x, edge_y + side * edge_offset(side, thickness, config), config.bench_z + thickness / 2])
 
 
 def within_reach(*xy) -> bool:
@@ -222,15 +265,16 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
         return None
     g = config.gripper
     label = clusters(pts)
-    top_limit = config.bench_z + g.stroke - 2 * config.open_margin
+    span = g.stroke - 2 * config.open_margin
     best = None
     for k in np.unique(label[label >= 0]):
         mine = label == k
         obj, others = pts[mine], pts[~mine]
         height = obj[:, 2].max() - config.bench_z
-        if not MIN_HEIGHT <= height <= top_limit - config.bench_z:
+        if height < MIN_HEIGHT or edge_opening(height, config) > span:  # the edge grasp must span it
             continue
         centroid = obj.mean(0)
+        min_overhang = {k: edge_offset(k, height, config) + MIN_BITE for k in (1, -1)}
         for side, edge_y in ((+1, config.bench_y[1]), (-1, config.bench_y[0])):
             n = np.array([0.0, side, 0.0])
             for turn in DIRECTIONS:
@@ -239,7 +283,7 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
                 room = side * (edge_y - centroid[1]) - KEEP_ON  # the centroid's travel along n
                 overhang = min(OVERHANG, front.max() - KEEP_ON)
                 need = side * (edge_y - centroid[1]) - front.max() + overhang  # outermost point's
-                if overhang < MIN_OVERHANG or need <= 0 or need > room + 1e-9:
+                if overhang < min_overhang[side] or need <= 0 or need > room + 1e-9:
                     continue
                 contact = fork_contact(obj - centroid, d, g)
                 if contact is None:
@@ -249,23 +293,22 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
                 start = centroid + (rear - START_GAP - g.pad_width / 2) * d
                 start[2] = config.bench_z + TIP_HEIGHT + g.pad_height / 2
                 end = start + distance * d
-                grasp_at = edge_grasp_centre((centroid + (distance - START_GAP) * d)[0], side, config)
+                grasp_at = edge_grasp_centre((centroid + (distance - START_GAP) * d)[0], side, height, config)
                 if not within_reach(start, end, grasp_at):
                     continue
                 if not _corridor_clear(others, obj, start, d, distance, config):
                     continue
                 if best is not None and distance >= best.distance:
                     continue
-                grasp_z = config.bench_z + height / 2
-                if arm and not arm_executes(start, end, push_frame(d), [*grasp_at, grasp_z], side, config,
-                                            others):
+                if arm and not arm_executes(start, end, push_frame(d), grasp_at, side, config, others):
                     continue
                 best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine, closed)
     return best
 
 
 __all__ = [
-    "CORRIDOR_MARGIN", "DIRECTIONS", "KEEP_ON", "LINK", "MIN_HEIGHT", "MIN_OVERHANG", "MIN_POINTS",
-    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_frame", "edge_grasp_centre", "within_reach",
+    "CORRIDOR_MARGIN", "DIRECTIONS", "EDGE_TILT", "KEEP_ON", "LINK", "MIN_BITE", "MIN_HEIGHT", "MIN_POINTS",
+    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_frame", "edge_grasp_centre", "edge_offset",
+    "edge_opening", "within_reach",
     "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
 ]

@@ -1,28 +1,32 @@
-"""Edge grasps: close across the thickness of a flat part where it overhangs the bench's side
-edge (`GraspConfig.bench_y`), one finger above it, one below, approaching horizontally from
-outside the bench. Push to the edge (`jaxzms.grasping.push`) makes such overhangs of parts no
-other type can take where they lie (a disk or a plate wider than the stroke).
+"""Edge grasps: close across the thickness of a flat part where it overhangs the bench's side edge
+(`GraspConfig.bench_y`), one finger above it, one below, approaching from outside the bench pitched
+`push.EDGE_TILT` down (the cell's UR5 cannot execute a horizontal approach there). Push to the edge
+(`jaxzms.grasping.push`) makes such overhangs of parts no other type can take where they lie (a
+disk or a plate wider than the stroke).
 
 A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
-  - window: the cloud points beyond the edge within pad_width / 2 of x_a along it and within
-    the pads' reach beyond the tips, which stop `EDGE_GAP` outside the edge (the lower finger
-    must clear the bench's side face);
+  - window: the cloud points beyond the edge within pad_width / 2 of x_a along it, from
+    `EDGE_GAP` outside the edge to a pad height past the grasp centre, which lies
+    `push.edge_offset` outside the edge (the lower finger, open or closed, clears the bench's
+    side face by `EDGE_GAP`);
   - the part's underside there is taken to be the bench plane: a part pushed flat along the
     bench slid on it (the views see only its top). Width = the window's top - bench_z; the
     window must be flat (top - lowest point <= `FLAT_TOLERANCE`, else what hangs below is not
     known) and one cluster (`push.clusters`);
-  - rejected `no_pair` with fewer than `min_contacts` points under the upper pad, a bite
-    (overhang under the pads) under `MIN_BITE`, a width outside [min_width, stroke - 2
-    open_margin], or a centre beyond `push.REACH`;
-  - pose: closing axis straight up (finger 1 below), approach -n (horizontal), centre halfway
-    up the part, pads from `EDGE_GAP` outside the edge outward;
+  - rejected `no_pair` with fewer than `min_contacts` points in the window, a bite (how far
+    the part reaches past the grasp centre) under `MIN_BITE`, a thickness under min_width, an
+    opening at contact (`push.edge_opening`: the tilted pads meet the part's top and underside
+    at their ends; the candidate's width) over stroke - 2 open_margin, or a centre beyond
+    `push.REACH`;
+  - pose: `push.edge_frame` (closing axis up, tilted away from the bench; finger 1 below;
+    approach toward the bench, pitched down), centre halfway up the part;
   - score in (0, 1): exp(-|x_a - x_c| / CENTRE_SCALE) x bite / (bite + BITE_SCALE), x_c the
     part's centroid along the edge (least torque about the grasp) and a deeper bite held
     better.
-Tilt does not apply (the approach is horizontal by design); the bench test is this type's own
-(every gripper box that reaches below the bench top, fingers open to the stroke, lies at least
-`clearance` outside the edge). Collisions are the shared swept-volume test against the cloud
-and the unknown space, less two kinds of unknown voxel:
+The config's tilt limit does not apply (the approach is set by design); the bench test is this
+type's own (every gripper box that reaches below the bench top, fingers open to the stroke and
+closed to the width, lies at least `clearance` outside the edge). Collisions are the shared swept-
+volume test against the cloud and the unknown space, less two kinds of unknown voxel:
   - beyond the bench's side edges and under no sensed point: the workcell is known to be free
     beside the bench (as its bench is known), so an unseen part there could only overhang from
     the bench, under a sensed top. (The floor lets the views see that space free where it
@@ -34,6 +38,7 @@ pad, 0: the lower pad's are not seen).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -48,8 +53,8 @@ from jaxzms.kernels.locomo import Reject
 EDGE_GAP = push.EDGE_GAP
 """The finger tips stop this far outside the bench's edge, m (`push.EDGE_GAP`)."""
 
-MIN_BITE = 0.008
-"""Least overhang under the pads, m."""
+MIN_BITE = push.MIN_BITE
+"""Least reach of the part past the grasp centre, m (`push.MIN_BITE`)."""
 
 FLAT_TOLERANCE = 0.004
 """Largest spread of heights in a window for the part there to count as flat, m."""
@@ -59,12 +64,13 @@ BITE_SCALE = 0.01
 """Score length scales (see the module docstring), m."""
 
 
-def clears_bench(centre, rotation, config: GraspConfig, side: int) -> bool:
-    """Every gripper box (fingers open to the stroke, palm) that reaches below the bench top
-    plus clearance lies at least `clearance` outside the side edge."""
+def clears_bench(centre, rotation, config: GraspConfig, side: int, width: float | None = None) -> bool:
+    """Every gripper box (fingers open to the stroke and, given, closed to `width`; palm) that
+    reaches below the bench top plus clearance lies at least `clearance` outside the side edge."""
     edge = config.bench_y[1] if side > 0 else config.bench_y[0]
     signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
-    for c, size in gripper_boxes(config.gripper, config.gripper.stroke):
+    openings = (config.gripper.stroke,) if width is None else (config.gripper.stroke, width)
+    for c, size in (box for w in openings for box in gripper_boxes(config.gripper, w)):
         corners = (c + signs * size) @ np.asarray(rotation).T + centre
         if corners[:, 2].min() < config.bench_z + config.clearance and (
                 (side * (corners[:, 1] - edge)).min() < config.clearance):
@@ -100,20 +106,25 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         rot = push.edge_frame(side)
         xs = pts[over, 0]
         for xa in np.arange(xs.min(), xs.max() + 1e-9, g.pad_width / 2):
-            win = over & (np.abs(pts[:, 0] - xa) <= g.pad_width / 2) & (s >= EDGE_GAP) & (
-                s <= EDGE_GAP + g.pad_height)
+            near = over & (np.abs(pts[:, 0] - xa) <= g.pad_width / 2) & (s >= EDGE_GAP)
+            first = near & (s <= EDGE_GAP + g.pad_height)  # the width first, then the centre from it
+            top = pts[first, 2].max() if first.any() else config.bench_z
+            centre = push.edge_grasp_centre(xa, side, max(top - config.bench_z, 0.0), config)
+            offset = side * (centre[1] - edge)
+            win = near & (s <= offset + g.pad_height / 2)
             count = int(win.sum())
             reason = int(Reject.NO_PAIR)
             top = pts[win, 2].max() if count else config.bench_z
-            width = top - config.bench_z
-            bite = (min(s[win].max(), EDGE_GAP + g.pad_height) - EDGE_GAP) if count else 0.0
-            centre = np.array([*push.edge_grasp_centre(xa, side, config), config.bench_z + width / 2])
+            thick = max(top - config.bench_z, 0.0)
+            width = push.edge_opening(thick, config)  # the pads' opening at contact
+            bite = (min(s[win].max(), offset + g.pad_height / 2) - offset) if count else 0.0
+            centre = push.edge_grasp_centre(xa, side, thick, config)  # at the final thickness
             cluster = int(np.bincount(label[win]).argmax()) if count else -1
             if (count >= params.min_contacts and len(np.unique(label[win])) == 1
                     and top - pts[win, 2].min() <= FLAT_TOLERANCE and bite >= MIN_BITE
-                    and g.min_width <= width <= g.stroke - 2 * config.open_margin
+                    and g.min_width <= thick and width <= g.stroke - 2 * config.open_margin
                     and push.within_reach(centre)):
-                reason = 0 if clears_bench(centre, rot, config, side) else int(Reject.BENCH)
+                reason = 0 if clears_bench(centre, rot, config, side, width) else int(Reject.BENCH)
             xc = pts[label == cluster, 0].mean() if cluster >= 0 else xa
             score = np.exp(-abs(xa - xc) / CENTRE_SCALE) * bite / (bite + BITE_SCALE)
             rows.append((centre, rot, max(width, 0.0), score if reason == 0 else 0.0, reason, count, cluster))
@@ -135,10 +146,13 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         spacing = _spacing(unknown)
         beyond = (unknown[:, 1] > config.bench_y[1]) | (unknown[:, 1] < config.bench_y[0])
         unknown = unknown[~beyond | own_shadow(unknown, pts, spacing)]  # the workcell's free space
+    # Swept open to the stroke, as the trial opens it: with the approach pitched down, fingers
+    # opened only to the width plus `open_margin` would sweep the upper tip through the part's top.
+    open_params = dataclasses.replace(params, open_margin=g.stroke / 2)
     for k in {rows[i][6] for i in ok}:  # each part's candidates, less that part's own shadow
         mine = ok[[rows[i][6] == k for i in ok]]
         obs = None if unknown is None else unknown[~own_shadow(unknown, pts[label == k], spacing)]
-        code = collider(cands, cloud, np.asarray(scene.valid, bool), params,
+        code = collider(cands, cloud, np.asarray(scene.valid, bool), open_params,
                         None if obs is None or not len(obs) else obs.astype(np.float32))(mine)
         reason[mine] = np.where(code > 0, code, 0)
     score = np.where(reason == 0, score, 0.0)
