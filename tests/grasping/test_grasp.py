@@ -157,6 +157,16 @@ def test_antipodal_pairs_are_the_most_antipodal_within_the_cone(rng):
         best = np.sort(np.minimum(c1, c2)[good])[::-1][:3]
         np.testing.assert_allclose(q[ok], best[: ok.sum()], atol=ANTIPODAL_ATOL)
         assert ok.sum() == min(3, good.sum())
+    # Anchors are drawn only where a pair can pass the tilt test: brute force, every point left
+    # out has no partner within the cone whose chord an approach within max_tilt is perpendicular to.
+    limit = params.max_tilt + params.cone
+    assert (np.abs(nrm[anchors, 2]) <= math.sin(limit) + 1e-6).all()
+    for a in np.flatnonzero(np.abs(nrm[:, 2]) > math.sin(limit) + 1e-6):
+        d = pts.astype(np.float64) - pts[a]
+        dist = np.linalg.norm(d, axis=1)
+        u = d / np.maximum(dist, 1e-12)[:, None]
+        cone = (dist > 0) & (np.abs(u @ nrm[a]) >= math.cos(params.cone))
+        assert (np.abs(u[cone, 2]) > math.sin(params.max_tilt)).all()
 
 
 # ----------------------------------------------------------------------------- analytic shapes

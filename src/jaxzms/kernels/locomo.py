@@ -234,15 +234,27 @@ def _top_rows(values, k: int):
     return jnp.stack(idx, 1), jnp.stack(val, 1)
 
 
+def pairable(normals, params: LocomoParams) -> jax.Array:
+    """(N,) bool: normals whose elevation above the horizontal is at most max_tilt + cone. No
+    other point can make a feasible pair with one: a pair's chord lies within the cone of its
+    normal, and an approach perpendicular to a chord at elevation e tilts at least e from
+    straight down, which the tilt test refuses past max_tilt. In a scene seen from above
+    (parts' tops, a pile) most points are such: drawing anchors among them wasted the draws."""
+    limit = params.max_tilt + params.cone
+    if limit >= math.pi / 2:
+        return jnp.ones(normals.shape[0], bool)
+    return jnp.abs(normals[:, 2]) <= jnp.float32(math.sin(limit))
+
+
 @float32_kernel
 def antipodal_pairs(points, normals, valid, seed, params: LocomoParams) -> Pairs:
-    """Anchors drawn by `seed` among valid points with a normal; for each, the `partners` most
-    antipodal points whose distance fits [min_width, stroke]."""
+    """Anchors drawn by `seed` among valid points with a normal that can pair (`pairable`); for
+    each, the `partners` most antipodal points whose distance fits [min_width, stroke]."""
     points, normals, valid = jnp.asarray(points), jnp.asarray(normals), jnp.asarray(valid)
     n = points.shape[0]
     g = params.gripper
     has_normal = valid & (jnp.sum(normals * normals, axis=1) > 0.5)
-    prio = jnp.where(has_normal, anchor_priority(n, seed), -1.0)
+    prio = jnp.where(has_normal & pairable(normals, params), anchor_priority(n, seed), -1.0)
     a = min(params.num_anchors, n)
     prio_a, anchor = jax.lax.top_k(prio, a)
     cos_cone = jnp.cos(jnp.float32(params.cone))
@@ -458,7 +470,7 @@ def rank_scene(
 
 __all__ = [
     "ANCHOR_CHUNK", "Grasps", "LocomoParams", "PairFrames", "Pairs", "SceneInputs", "anchor_priority",
-    "antipodal_pairs", "bench_and_tilt", "candidate_collisions", "contact_neighbourhoods",
+    "antipodal_pairs", "pairable", "bench_and_tilt", "candidate_collisions", "contact_neighbourhoods",
     "first_failure", "lowest_point", "pad_contact_scores", "pad_reach", "pose_scores", "rank_scene",
     "soft_window",
     "score_chunk", "score_grasps", "skipped_chunk", "swept_collisions", "tip_shift"
