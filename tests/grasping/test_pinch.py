@@ -179,3 +179,35 @@ def test_a_stick_lower_than_the_pinch_is_pinched_by_the_low_retry_and_held(tmp_p
     r = tr.run_trials(scene, g.position[:1], g.rotation[:1], g.width[:1], fast)
     assert r.failure.tolist() == ["none"] and r.success[0]
     assert "bench" not in r.first_contact[0]
+
+
+def test_each_pinch_is_scored_from_its_own_parts_centroid(rng):
+    """In clutter the centre term measures from the anchor's part, not the whole cloud: two bars
+    0.3 m apart each get their best pinch across their own middle, and every candidate's score
+    equals the formula with its part's centroid (NumPy over the points above the contact limit)."""
+    from jaxzms.grasping.candidates import pinch
+    from jaxzms.grasping.sensing import sense
+
+    cfg = dataclasses.replace(grasp.GraspConfig(), voxel_size=0.002, seed=int(rng.integers(2**31)))
+    far = np.array([0.0, 0.3, 0.0])
+    cloud = np.vstack([_seen(BAR, rng), _seen(BAR, rng) + far])
+    scene = sense(cloud, cfg)
+    cand = pinch.generate(scene, cfg)
+    pts = np.asarray(scene.cloud, np.float64)
+    p = cfg.params(cfg.contact_capacity)
+    above = pts[pts[:, 2] >= cfg.bench_z + p.tip_clearance + 0.0005 + p.tip_contact]
+    ok = np.flatnonzero(cand.valid)
+    assert len(ok) > 4
+    bars = [np.asarray(CENTRE), np.asarray(CENTRE) + far[:2]]
+    for i in ok:
+        mine = bars[int(np.argmin([np.linalg.norm(cand.centre[i, :2] - b) for b in bars]))]
+        part = above[np.linalg.norm(above[:, :2] - mine, axis=1) < 0.1]
+        d = np.linalg.norm(cand.centre[i, :2] - part[:, :2].mean(0))
+        b = part[:, 2].max() - (cfg.bench_z + p.tip_clearance + 0.0005 + p.tip_contact)  # the band: flat tops
+        want = (np.exp(-d / pinch.CENTRE_SCALE) * b / (b + pinch.BAND_SCALE)
+                * (1 - cand.width[i] / cfg.gripper.stroke))
+        assert cand.score[i] == pytest.approx(want, rel=1e-6, abs=1e-9)
+    for bar in bars:  # the best of each bar is across its middle
+        near = ok[np.linalg.norm(cand.centre[ok, :2] - bar, axis=1) < 0.1]
+        best = near[np.argmax(cand.score[near])]
+        assert np.linalg.norm(cand.centre[best, :2] - bar) < 0.02

@@ -19,16 +19,16 @@ cross x, z = straight down):
     plus `tip_contact`) is under `MIN_BAND`; `few_contacts` when fewer than `min_contacts`
     points lie within `contact_depth` of either pad plane.
   - score in (0, 1): exp(-d / CENTRE_SCALE) x band / (band + BAND_SCALE) x (1 - width /
-    stroke), with d the footprint centre's distance from the cloud's centroid in xy (a pinch
-    near the centre of mass lifts with least torque), a taller band held better, and across a
-    part's narrow side before along its length.
+    stroke), with d the footprint centre's distance in xy from the centroid of the anchor's
+    part (`parts_2d`; in clutter, that part, not the whole cloud: a pinch near the centre of mass
+    lifts with least torque, and one off a round part's centre line squeezes it out), a taller
+    band held better, and across a part's narrow side before along its length.
   Points beyond the footprint window (the object going on under a finger) are left to the
   shared collision test, which rejects such a candidate.
   The footprint is the anchor's part (`parts_2d`: the points above the tips linked in xy at
   gaps up to the cut) and, within it, the run of points along the closing axis that holds the
   anchor, cut at gaps (`anchor_run`), so two neighbouring parts are not pinched as one, even
-  where a slanted closing axis sees their projections interleave. Known limit
-  (clutter): d is measured from the whole cloud's centroid.
+  where a slanted closing axis sees their projections interleave.
   C_1, C_2 are 0 (no contact scores) and the centre of an anchor with no footprint is its own
   xy (such candidates are invalid, `no_pair`).
 """
@@ -51,7 +51,7 @@ MIN_BAND = 0.002
 """Least height of the footprint above the tips' contact limit, m."""
 
 CENTRE_SCALE = 0.03
-"""Distance from the cloud's centroid (xy) at which the score falls by 1/e, m."""
+"""Distance from the part's centroid (xy) at which the score falls by 1/e, m."""
 
 BAND_SCALE = 0.005
 """Contact band height at which the band factor is 1/2, m."""
@@ -129,7 +129,6 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         anchors = pts[rng.choice(len(pts), m, replace=False)]
     tip_z = config.bench_z + params.tip_clearance + 0.0005  # the tips' height, a hair above the limit
     low = tip_z + params.tip_contact  # footprint points must lie above this
-    centroid = pts[:, :2].mean(0) if len(pts) else np.zeros(2)
     gap = max(GAP_LEAVES * (config.voxel_size or 0.004), MIN_GAP)
     above = pts[pts[:, 2] >= low]
     centre = np.zeros((m, r, 3))
@@ -144,6 +143,9 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         tree = cKDTree(above[:, :2])
         labels = parts_2d(above[:, :2], gap, tree)
         own = labels[tree.query(anchors[:, :2])[1]]  # the part under each anchor
+        size = np.bincount(labels)
+        part_xy = np.stack([np.bincount(labels, above[:, i]) / size for i in (0, 1)], 1)
+        centroid = part_xy[own]  # (M, 2): each anchor's part's centroid
         same = labels[None, :] == own[:, None]  # (M, N)
         with np.errstate(invalid="ignore"):  # empty footprints: inf - inf
             rel = above[None, :, :2] - anchors[:, None, :2]  # (M, N, 2)
