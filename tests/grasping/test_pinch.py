@@ -181,6 +181,31 @@ def test_a_stick_lower_than_the_pinch_is_pinched_by_the_low_retry_and_held(tmp_p
     assert "bench" not in r.first_contact[0]
 
 
+THIN_STICK = (0.0055, 0.09, 0.0055)
+
+
+def test_a_thinner_stick_is_pinched_by_the_thin_retry_and_held(tmp_path, rng):
+    """A 5.5 mm stick is under even `pinch:low`'s least top (6 mm): the planner's next retry,
+    `pinch:thin` (tips 1.5 mm above the bench), closes across it, and it holds in physics."""
+    from jaxzms.grasping.candidates.pinch import LOW, THIN
+    from jaxzms.grasping.planner import PlannerConfig, plan
+
+    cfg = dataclasses.replace(grasp.GraspConfig(), top_k=3, voxel_size=0.002, seed=int(rng.integers(2**31)))
+    cloud = _seen(THIN_STICK, rng)
+    low = grasp.rank_grasps(cloud, dataclasses.replace(cfg, **LOW), grasp_type="pinch", exhaustive=True)
+    assert len(low.score) == 0
+    g, info = plan(cloud, cfg, PlannerConfig(types=("pinch",)))
+    assert info["stage"] == "pinch:thin" and len(g.score) >= 1
+    assert abs(g.width[0] - THIN_STICK[0]) < 0.002
+    tips = lowest_finger_point(g.position, g.rotation, g.width, dataclasses.replace(cfg, **THIN))
+    assert np.all(np.abs(tips - (cfg.bench_z + THIN["tip_clearance"] + 0.0005)) < 1e-3)
+    path = meshes.write_obj(tmp_path / "thin.obj", meshes.box(THIN_STICK))
+    scene = scn.Scene("thin", (scn.PlacedObject("thin", path, CENTRE),))
+    fast = dataclasses.replace(tr.TrialConfig(), settle_time=0.1, lift_hold=0.1, final_hold=0.1)
+    r = tr.run_trials(scene, g.position[:1], g.rotation[:1], g.width[:1], fast)
+    assert r.failure.tolist() == ["none"] and r.success[0]
+
+
 def test_each_pinch_is_scored_from_its_own_parts_centroid(rng):
     """In clutter the centre term measures from the anchor's part, not the whole cloud: two bars
     0.3 m apart each get their best pinch across their own middle, and every candidate's score

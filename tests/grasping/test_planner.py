@@ -4,6 +4,7 @@ fixed seeds), and a reranker registered at run time followed through every grasp
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +16,14 @@ from jaxzms.grasping import GraspConfig, rank_grasps, registry
 from jaxzms.grasping.planner import PlanContext, PlannerConfig, chain, plan
 from jaxzms.grasping.protocol import Reranker, take
 
-GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_ae4509b.json"
-"""Outputs of the code before the planner (commit ae4509b; `tests/data/make_golden_ae4509b.py`
-made them there): `rank_grasps` of every type and ranker, `grasp_trials.plan_grasps` (locomo,
-random, verified), a trial and a trial-sweep row on the soda can, pinch and edge on the gear, and
-a box too thin for antipodal pairs (rank_grasps: none; plan_grasps: FINE, then pinch)."""
+GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_planner.json"
+"""Pinned outputs: `rank_grasps` of every type and ranker, `plan` (locomo, random, verified), a
+trial and a trial-sweep row on the soda can, pinch and edge on the gear, and a box too thin for
+antipodal pairs (rank_grasps: none; plan: FINE, then pinch). First made by the code before the
+planner (commit ae4509b, its `tests/data/make_golden_ae4509b.py`), and the planner equalled them;
+remade from the code itself where a change of the method was meant (`JAXZMS_REGEN_GOLDEN=1`
+writes them: say in the commit what moved): 2026-12-24, LoCoMo's anchors drawn only where a
+normal can pair (`locomo.pairable`; the can's antipodal feasible counts moved by a few)."""
 
 CFG = GraspConfig(voxel_size=0.003, radius=0.012, top_k=3)
 """test_grasp.py's settings: the kernels compiled once serve both files."""
@@ -32,11 +36,12 @@ def _gset(g) -> dict:
 
 
 def test_the_chain_is_the_listed_types_then_their_declared_retries_and_fallbacks():
-    assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch", "pinch:low"]
+    assert [s.label for s in chain(PlannerConfig())] == ["antipodal", "antipodal:fine", "pinch", "pinch:low",
+                                                         "pinch:thin"]
     clear = PlannerConfig.for_command("clear")
     assert [s.label for s in chain(clear)] == list(clear.types)  # as before the planner
     assert [s.label for s in chain(dataclasses.replace(clear, fallbacks=True))] == [
-        "antipodal", "rim", "pinch", "edge", "antipodal:fine", "pinch:low"]
+        "antipodal", "rim", "pinch", "edge", "antipodal:fine", "pinch:low", "pinch:thin"]
     for command in ("grasp", "trial-sweep"):  # one type, as rank_grasps ranked it
         assert [s.label for s in chain(PlannerConfig.for_command(command))] == ["antipodal"]
     assert chain(PlannerConfig())[1].overrides["voxel_size"] == 0.002
@@ -45,10 +50,10 @@ def test_the_chain_is_the_listed_types_then_their_declared_retries_and_fallbacks
             PlannerConfig(**bad)
 
 
-def test_outputs_are_those_of_the_code_before_the_planner():
-    """Grasps, trials and a trial-sweep row equal ae4509b's on the same seeds (the verified
-    set's `ranker` was 'verified'; verification is a reranker now: ranker locomo, rerank
-    verified)."""
+def test_outputs_equal_the_pinned_ones():
+    """Grasps, trials and a trial-sweep row equal the pinned ones (`GOLDEN`) on the same seeds (the
+    verified set's `ranker` was 'verified' at ae4509b; verification is a reranker now: ranker
+    locomo, rerank verified)."""
     from jaxzms.cloud.pipeline import CloudConfig
     from jaxzms.grasping.rerankers.verified import VerifyConfig
     from jaxzms.sim import scan as sim_scan
@@ -57,7 +62,7 @@ def test_outputs_are_those_of_the_code_before_the_planner():
     from jaxzms.sweeps import outcome
     from jaxzms.tasks.trials import run_grasp_trials
 
-    want = json.loads(GOLDEN.read_text())
+    want = json.loads(GOLDEN.read_text()) if GOLDEN.is_file() else {}
     got = {}
     sc = scene_registry.named_scene("soda_can")
     views, cloud = sim_scan.scan_cloud(sc)
@@ -96,6 +101,9 @@ def test_outputs_are_those_of_the_code_before_the_planner():
     g, info = plan(box, coarse, PlannerConfig(ranker="locomo"))
     got["fallback/plan"] = {**_gset(g), "fine": "antipodal:fine" in info["tried"],
                             "pinch": info["stage"] == "pinch"}
+    if os.environ.get("JAXZMS_REGEN_GOLDEN") == "1":
+        GOLDEN.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+        want = got
     assert set(got) == set(want)
     for key in want:
         assert got[key] == want[key], key

@@ -198,13 +198,21 @@ defaults' least footprint top: 3.5 + 4 + MIN_BAND) can be pinched. The bench's h
 to the cloud's frame (bench registration: <= 0.02 mm per view, experiment 18) and the UR5's
 repeatability is 0.1 mm; physics judges the grasp."""
 
+THIN = {"tip_clearance": 0.0015, "tip_contact": 0.0005}
+"""The planner's second retry, after `LOW`: the tips as low (2 mm above the bench: the bench test's
+clearance) and the contact from 0.5 mm above them, for sticks 4.5-6 mm thick lying on the bench
+(the pads meet a round stick at its equator, 2.3-3 mm up). Measured in physics, pinched at the
+centre in 12 directions with the tips 1.5 and 2.5 mm up: a 6 mm organic stick held in 9 and 7 of
+them (the 3 along it collided), a bent 5.3 mm one in 3 and 3. Tried only where `LOW` found
+nothing."""
+
 GRASP_TYPE = GraspType(
-    name="pinch", generate=generate, retries=(("low", LOW),),
+    name="pinch", generate=generate, retries=(("low", LOW), ("thin", THIN)),
     description="top-down fingertip pinches across the footprint, tips tip_clearance + 0.5 mm above the "
                 "bench (no normals); retried lower for parts under ~9.5 mm")
 
 
 __all__ = [
     "BAND_SCALE", "CENTRE_SCALE", "GAP_LEAVES", "GRASP_TYPE", "LOW", "MAX_ANCHORS", "MIN_BAND", "MIN_GAP",
-    "anchor_run", "directions", "frames", "generate", "parts_2d"
+    "THIN", "anchor_run", "directions", "frames", "generate", "parts_2d"
 ]
