@@ -338,3 +338,17 @@ def test_the_arm_takes_the_pitched_edge_grasp_not_a_horizontal_one(rng):
     x_end = (disk.mean(0) + (plan.distance - push.START_GAP) * plan.direction)[0]
     grasp = push.edge_grasp_centre(x_end, plan.edge, 0.01, CFG)
     assert kinematics.grasp_motion(grasp[None], push.edge_frame(plan.edge)[None], TrialConfig()).ok[0]
+
+
+def test_edge_candidates_spared_only_the_arm_test_are_counted_as_such(rng):
+    """The edge type tests collisions itself; ranked with the arm test, the candidates the lazy
+    arm test did not reach are untested by the arm only, and counted under that name (here all
+    fit one batch: none), and every candidate is counted once."""
+    from jaxzms.grasping.ranking import rank_grasps
+    from jaxzms.sim.trial_world import TrialConfig
+
+    cloud = _disk_top(rng, (0.15, 0.5 + 0.035 - 0.1), 0.1, 0.01, n=6000)
+    g = rank_grasps(cloud, CFG, grasp_type="edge", top_k=1, arm=TrialConfig())
+    assert len(g.score) == 1 and g.joints is not None and np.isfinite(g.joints).all()
+    assert "collision_untested" not in g.rejected and g.rejected["arm_untested"] == 0
+    assert g.feasible + sum(g.rejected.values()) == g.candidates

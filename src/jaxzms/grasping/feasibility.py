@@ -198,7 +198,9 @@ def select(g: Candidates, priority, cloud: np.ndarray, top_k: int, min_separatio
     if lazy:  # only the tested candidates are known to be feasible
         untested = order[checked:]
         feasible = int(valid.sum() - len(untested))
-        rejected["collision_untested"] = int(len(untested))
+        # named by the test they were spared: the collision test (and the arm's after it), or
+        # only the arm's (the type tested collisions itself)
+        rejected["collision_untested" if collide is not None else "arm_untested"] = int(len(untested))
     else:
         feasible = int(valid.sum())
     return GraspSet(

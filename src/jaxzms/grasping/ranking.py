@@ -41,7 +41,8 @@ def rank_grasps(points, config: GraspConfig = GraspConfig(), *, top_k: int | Non
       exhaustive: test every candidate for collision (exact `feasible` and rejection counts).
         By default only the best-ranked are tested, in batches of `COLLISION_BATCH`, until
         top_k pass: the same grasps, with `feasible` counting only tested candidates and
-        `rejected["collision_untested"]` the rest.
+        `rejected["collision_untested"]` the rest (`"arm_untested"` where the type tested
+        collisions itself and only the arm test, `arm`, was lazy).
       grasp_type, ranker: registry names (`jaxzms.grasping.registry`).
       obstacles: (K, 3) more points the fingers and the palm must not sweep through, beside
         the cloud: the unknown space of `sensing.unknown_space` (no view saw it free). A
