@@ -8,7 +8,8 @@ thesis's six views, and ranked four ways on the sensed cloud only:
   verified        locomo+occl's best 10 re-ranked by simulated trials on the sensed model;
   random          a seeded random order of locomo+occl's feasible candidates;
   trial           the `jaxzms trial` command's own planner (`PlannerConfig.for_command("trial")`:
-                  verified, its pool of 5 across the chain's entries).
+                  verified, its pool of 5 across the chain's entries);
+  trial+rolling   the same with the `rolling` reranker before verified (narrow side first).
 The top 5 of each are executed on the true mesh (C MuJoCo, the `jaxzms trial` protocol, one
 nominal trial each): success = held after the lift and the shake. Verified ranking's precision:
 of its candidates predicted to hold (simulated success >= 0.5), the fraction that held on the
@@ -57,7 +58,9 @@ from jaxzms.sim.sensor import SensorConfig  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 RANKERS = {"locomo": PlannerConfig(occlusion=False), "locomo+occl": PlannerConfig(),
            "verified": PlannerConfig(rerank=("verified",)), "random": PlannerConfig(ranker="random"),
-           "trial": PlannerConfig.for_command("trial")}
+           "trial": PlannerConfig.for_command("trial"),
+           "trial+rolling": dataclasses.replace(PlannerConfig.for_command("trial"),
+                                                rerank=("rolling", "verified"))}
 """Each label's planner (the planner's own chain: antipodal, its finer retry, then pinch)."""
 TOP_K = 5
 CLEAR_EVERY = 20
@@ -132,7 +135,7 @@ def summarize(rows: list[dict], labels=tuple(RANKERS)) -> list[dict]:
                  "no_feasible_spannable": np.mean(none_span) if none_span else float("nan"),
                  "plan_s": np.mean([r["plan_s"] for r in rs]),
                  "pinch": int(sum(r.get("fallback") == "pinch" for r in rs))}
-        if label in ("verified", "trial"):
+        if "verified" in RANKERS[label].rerank:
             pred = [(p >= 0.5, s) for r in rs for p, s in zip(r.get("predicted", []), r.get("success", []))]
             held = [s for p, s in pred if p]
             entry["precision"] = float(np.mean(held)) if held else float("nan")

@@ -34,6 +34,7 @@ RANKERS: dict[str, str | Ranker] = {
 RERANKERS: dict[str, str | Reranker] = {
     "verified": "jaxzms.grasping.rerankers.verified",
     "refine": "jaxzms.grasping.rerankers.refine",
+    "rolling": "jaxzms.grasping.rerankers.rolling",
 }
 """Reranker name -> module exposing RERANKER (or the Reranker itself)."""
 
