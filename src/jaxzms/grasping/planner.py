@@ -9,7 +9,7 @@
          that leaves one)
       -> the ranker orders its feasible candidates (`rank_grasps`)
       -> the rerankers, in order, reorder the set seeing the sensed scene (`rerankers/`: verified
-         physics on a model of the sensed data, gradient refinement)
+         physics on a model of the sensed data, gradient refinement, the narrow side first)
       -> the best `config.top_k`
 
 `jaxzms grasp`, `trial`, `trial-sweep` and `clear` all plan through `plan` with a `PlannerConfig`
@@ -44,7 +44,7 @@ class PlannerConfig:
     Attributes:
       types: grasp types tried in this order (`jaxzms grasp --list` names them; --type is the same).
       ranker: the ranker ordering each type's feasible candidates.
-      rerank: rerankers applied in order to the ranked set (`verified`, `refine`).
+      rerank: rerankers applied in order to the ranked set (`verified`, `refine`, `rolling`).
       fallbacks: after the listed types, try the retries and fallback types they declare.
       occlusion: reject candidates that sweep space no view saw free (needs the views).
       arm: keep only grasps the workcell's UR5 can execute (pre-grasp, grasp, lift and shake in
