@@ -158,10 +158,16 @@ def test_antipodal_pairs_are_the_most_antipodal_within_the_cone(rng):
         np.testing.assert_allclose(q[ok], best[: ok.sum()], atol=ANTIPODAL_ATOL)
         assert ok.sum() == min(3, good.sum())
     # Anchors are drawn only where a pair can pass the tilt test: brute force, every point left
-    # out has no partner within the cone whose chord an approach within max_tilt is perpendicular to.
-    limit = params.max_tilt + params.cone
+    # out has no partner within the cone whose chord an approach within max_tilt is perpendicular
+    # to (a steeper tilt limit than the default's, so that many points are left out).
+    params = locomo.LocomoParams(gripper=ROBOTIQ_2F85, num_anchors=40, partners=3, friction=math.tan(0.5),
+                                 max_tilt_deg=30.0)
+    anchors = jax.device_get(locomo.antipodal_pairs(pts, nrm, valid, 3, params)).first[:, 0]
+    limit = params.max_tilt + params.cone + locomo.PAIRABLE_SLACK
     assert (np.abs(nrm[anchors, 2]) <= math.sin(limit) + 1e-6).all()
-    for a in np.flatnonzero(np.abs(nrm[:, 2]) > math.sin(limit) + 1e-6):
+    left_out = np.flatnonzero(np.abs(nrm[:, 2]) > math.sin(limit) + 1e-6)
+    assert len(left_out) > 50
+    for a in left_out:
         d = pts.astype(np.float64) - pts[a]
         dist = np.linalg.norm(d, axis=1)
         u = d / np.maximum(dist, 1e-12)[:, None]

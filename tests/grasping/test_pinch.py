@@ -186,7 +186,8 @@ THIN_STICK = (0.0055, 0.09, 0.0055)
 
 def test_a_thinner_stick_is_pinched_by_the_thin_retry_and_held(tmp_path, rng):
     """A 5.5 mm stick is under even `pinch:low`'s least top (6 mm): the planner's next retry,
-    `pinch:thin` (tips 1.5 mm above the bench), closes across it, and it holds in physics."""
+    `pinch:thin` (tips 2 mm above the bench, the contact from 0.5 mm above them), closes across
+    it, and it holds in physics."""
     from jaxzms.grasping.candidates.pinch import LOW, THIN
     from jaxzms.grasping.planner import PlannerConfig, plan
 

@@ -23,7 +23,9 @@ antipodal pairs (rank_grasps: none; plan: FINE, then pinch). First made by the c
 planner (commit ae4509b, its `tests/data/make_golden_ae4509b.py`), and the planner equalled them;
 remade from the code itself where a change of the method was meant (`JAXZMS_REGEN_GOLDEN=1`
 writes them: say in the commit what moved): 2026-12-24, LoCoMo's anchors drawn only where a
-normal can pair (`locomo.pairable`; the can's antipodal feasible counts moved by a few)."""
+normal can pair (`locomo.pairable`) and the pinch scored from its part's centroid (the can's
+antipodal feasible counts, the random baseline's and the rim's picks, the gear's and the thin
+box's pinch scores moved; LoCoMo's top 5 on the can did not)."""
 
 CFG = GraspConfig(voxel_size=0.003, radius=0.012, top_k=3)
 """test_grasp.py's settings: the kernels compiled once serve both files."""

@@ -27,8 +27,8 @@ the perpendicular of each side edge in `GraspConfig.bench_y`), the plan is:
     after it (`sim.kinematics.grasp_motion` with the trials' motion). The edge grasp's approach
     is pitched `EDGE_TILT` below the horizontal for that arm: a horizontal one is never
     executable (its pre-grasp 10 cm out from the side edge is past reach, and at any shorter one
-    the forearm dips to the bench's edge); pitched 40 deg it is for |x| <= 0.3 m along either side
-    edge, so a push whose part would end beyond that is not planned.
+    the forearm dips to the bench's edge); pitched 40 deg it is for |x| <= ~0.35 m along either
+    side edge, so a push whose part would end beyond that is not planned.
 
 Among the feasible plans the shortest push wins. The physics of the push is
 `jaxzms.sim.pushing.run_push`.
@@ -61,12 +61,13 @@ START_GAP = 0.02
 OVERHANG = 0.04
 """How far the cluster's outermost point is pushed past the edge, m: past the `edge` grasp's
 bite, short of where its pitched lower finger, reaching up from under the part, crosses the
-part's top (~4.5 cm out for a 10 mm plate: the collision test refuses a plate further out)."""
+part's top (~5 cm out for a 10 mm plate, 4.5 cm for a 6 mm one: the collision test refuses a
+plate further out)."""
 
 MIN_BITE = 0.015
 """The `edge` grasp needs the part to reach this far past its grasp centre (away from the
 bench), m. Measured in physics (a 200 x 10 mm disk, the centre 5 mm out, 3 trials each, nominal
-and noisy): 2.0 cm over the edge 5 of 6 held, 2.5-5 cm 24 of 24."""
+and noisy): a bite of 1.5 cm (2 cm over the edge) 5 of 6 held, 2-4.5 cm 24 of 24."""
 
 KEEP_ON = 0.03
 """The cluster's centroid stays at least this far inside the edge, m."""
@@ -182,13 +183,14 @@ above its side), rad. Its closing axis is then tilted as far from the part's nor
 (friction 1) hold it where tan(EDGE_TILT) < 1, the part turning in the pads as they lift it (in
 physics: a 200 x 10 mm disk 3.3-5 cm over either edge, |x| <= 0.3 m, nominal and noisy poses all
 held at 40 and 45 deg). The tilt is what makes it executable by the cell's UR5 (see the module
-docstring): 30 deg reaches |x| <= 0.2 m, 40 deg 0.3 m, 45 deg 0.35 m."""
+docstring): along either side edge, for 6-17 mm plates, 30 deg reaches |x| <= ~0.28 m, 40 deg
+~0.35 m, 45 deg ~0.38 m."""
 
 
 def edge_frame(side: int, tilt: float = EDGE_TILT) -> np.ndarray:
     """(3, 3) the `edge` grasp's frame at the `side` edge (+1: bench_y[1]): columns: closing axis
-    (up, tilted `tilt` away from the bench), y = approach x closing axis, approach toward the
-    bench (-side along y) pitched `tilt` down. Finger 1 (at -closing) is the lower one."""
+    (up, its top leaning `tilt` toward the bench), y = approach x closing axis, approach toward
+    the bench (-side along y) pitched `tilt` down. Finger 1 (at -closing) is the lower, outer one."""
     c, s = math.cos(tilt), math.sin(tilt)
     x = np.array([0.0, -side * s, c])
     z = np.array([0.0, -side * c, -s])
@@ -274,7 +276,7 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
         if height < MIN_HEIGHT or edge_opening(height, config) > span:  # the edge grasp must span it
             continue
         centroid = obj.mean(0)
-        min_overhang = {k: edge_offset(k, height, config) + MIN_BITE for k in (1, -1)}
+        min_overhang = {e: edge_offset(e, height, config) + MIN_BITE for e in (1, -1)}
         for side, edge_y in ((+1, config.bench_y[1]), (-1, config.bench_y[0])):
             n = np.array([0.0, side, 0.0])
             for turn in DIRECTIONS:

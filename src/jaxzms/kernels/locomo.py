@@ -234,13 +234,19 @@ def _top_rows(values, k: int):
     return jnp.stack(idx, 1), jnp.stack(val, 1)
 
 
+PAIRABLE_SLACK = 1e-3
+"""rad added to `pairable`'s limit: the float32 cone test errs by ~1e-4 and the tilt test allows
+1e-6, so a pair at the boundary is not lost to rounding."""
+
+
 def pairable(normals, params: LocomoParams) -> jax.Array:
-    """(N,) bool: normals whose elevation above the horizontal is at most max_tilt + cone. No
+    """(N,) bool: normals whose elevation above the horizontal is at most max_tilt + cone (plus
+    `PAIRABLE_SLACK`). No
     other point can make a feasible pair with one: a pair's chord lies within the cone of its
     normal, and an approach perpendicular to a chord at elevation e tilts at least e from
     straight down, which the tilt test refuses past max_tilt. In a scene seen from above
     (parts' tops, a pile) most points are such: drawing anchors among them wasted the draws."""
-    limit = params.max_tilt + params.cone
+    limit = params.max_tilt + params.cone + PAIRABLE_SLACK
     if limit >= math.pi / 2:
         return jnp.ones(normals.shape[0], bool)
     return jnp.abs(normals[:, 2]) <= jnp.float32(math.sin(limit))
@@ -470,7 +476,8 @@ def rank_scene(
 
 __all__ = [
     "ANCHOR_CHUNK", "Grasps", "LocomoParams", "PairFrames", "Pairs", "SceneInputs", "anchor_priority",
-    "antipodal_pairs", "pairable", "bench_and_tilt", "candidate_collisions", "contact_neighbourhoods",
+    "PAIRABLE_SLACK", "antipodal_pairs", "pairable", "bench_and_tilt", "candidate_collisions",
+    "contact_neighbourhoods",
     "first_failure", "lowest_point", "pad_contact_scores", "pad_reach", "pose_scores", "rank_scene",
     "soft_window",
     "score_chunk", "score_grasps", "skipped_chunk", "swept_collisions", "tip_shift"

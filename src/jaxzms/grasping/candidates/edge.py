@@ -6,7 +6,7 @@ disk or a plate wider than the stroke).
 
 A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
   - window: the cloud points beyond the edge within pad_width / 2 of x_a along it, from
-    `EDGE_GAP` outside the edge to a pad height past the grasp centre, which lies
+    `EDGE_GAP` outside the edge to half a pad height past the grasp centre, which lies
     `push.edge_offset` outside the edge (the lower finger, open or closed, clears the bench's
     side face by `EDGE_GAP`);
   - the part's underside there is taken to be the bench plane: a part pushed flat along the
@@ -18,8 +18,11 @@ A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
     opening at contact (`push.edge_opening`: the tilted pads meet the part's top and underside
     at their ends; the candidate's width) over stroke - 2 open_margin, or a centre beyond
     `push.REACH`;
-  - pose: `push.edge_frame` (closing axis up, tilted away from the bench; finger 1 below;
-    approach toward the bench, pitched down), centre halfway up the part;
+  - pose: `push.edge_frame` (closing axis up, its top leaning toward the bench; finger 1
+    below and outside; approach toward the bench, pitched down), centre halfway up the part.
+    The tilted pads reach ~2.5 cm either side of the centre: the upper one's tip meets the top
+    inboard, over the bench, where the window does not look (a part thicker there is met by
+    the collision test); the window measures the thickness and flatness just past the edge;
   - score in (0, 1): exp(-|x_a - x_c| / CENTRE_SCALE) x bite / (bite + BITE_SCALE), x_c the
     part's centroid along the edge (least torque about the grasp) and a deeper bite held
     better.
@@ -116,12 +119,15 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
             reason = int(Reject.NO_PAIR)
             top = pts[win, 2].max() if count else config.bench_z
             thick = max(top - config.bench_z, 0.0)
+            centre = push.edge_grasp_centre(xa, side, thick, config)  # at this thickness
+            offset = side * (centre[1] - edge)  # and the window, count and bite from it once more
+            win = near & (s <= offset + g.pad_height / 2)
+            count = int(win.sum())
             width = push.edge_opening(thick, config)  # the pads' opening at contact
             bite = (min(s[win].max(), offset + g.pad_height / 2) - offset) if count else 0.0
-            centre = push.edge_grasp_centre(xa, side, thick, config)  # at the final thickness
             cluster = int(np.bincount(label[win]).argmax()) if count else -1
             if (count >= params.min_contacts and len(np.unique(label[win])) == 1
-                    and top - pts[win, 2].min() <= FLAT_TOLERANCE and bite >= MIN_BITE
+                    and np.ptp(pts[win, 2]) <= FLAT_TOLERANCE and bite >= MIN_BITE
                     and g.min_width <= thick and width <= g.stroke - 2 * config.open_margin
                     and push.within_reach(centre)):
                 reason = 0 if clears_bench(centre, rot, config, side, width) else int(Reject.BENCH)

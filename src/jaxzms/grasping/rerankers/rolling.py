@@ -31,7 +31,7 @@ VERTICAL_DEG = 30.0
 approach and steeply tilted ones are not)."""
 
 CANDIDATES = 20
-"""Ranked grasps it asks to see: room for a grasp not at risk behind ten that are."""
+"""Ranked grasps it asks to see: room for grasps not at risk behind those that are."""
 
 
 def footprint_height(grasps: GraspSet, cloud, config) -> np.ndarray:
