@@ -171,14 +171,21 @@ def test_a_stick_lower_than_the_pinch_is_pinched_by_the_low_retry_and_held(tmp_p
     g, info = plan(cloud, cfg, PlannerConfig(types=("pinch",)))
     assert info["stage"] == "pinch:low" and len(g.score) >= 1 and set(g.type) == {"pinch"}
     assert abs(g.width[0] - STICK[0]) < 0.002
-    low = lowest_finger_point(g.position, g.rotation, g.width, dataclasses.replace(cfg, **LOW))
-    assert np.all(np.abs(low - (cfg.bench_z + LOW["tip_clearance"] + 0.0005)) < 1e-3)
-    path = meshes.write_obj(tmp_path / "stick.obj", meshes.box(STICK))
+    r = _tips_and_held(g, cfg, LOW, STICK, tmp_path)
+    assert "bench" not in r.first_contact[0]
+
+
+def _tips_and_held(g, cfg, retry: dict, size, tmp_path):
+    """Check the best pinch's finger tips sit at the retry's height above the bench, then run it
+    on the box `size` in physics (short holds) and check it held; the trial results."""
+    tips = lowest_finger_point(g.position, g.rotation, g.width, dataclasses.replace(cfg, **retry))
+    assert np.all(np.abs(tips - (cfg.bench_z + retry["tip_clearance"] + 0.0005)) < 1e-3)
+    path = meshes.write_obj(tmp_path / "stick.obj", meshes.box(size))
     scene = scn.Scene("stick", (scn.PlacedObject("stick", path, CENTRE),))
     fast = dataclasses.replace(tr.TrialConfig(), settle_time=0.1, lift_hold=0.1, final_hold=0.1)
     r = tr.run_trials(scene, g.position[:1], g.rotation[:1], g.width[:1], fast)
     assert r.failure.tolist() == ["none"] and r.success[0]
-    assert "bench" not in r.first_contact[0]
+    return r
 
 
 THIN_STICK = (0.0055, 0.09, 0.0055)
@@ -198,13 +205,7 @@ def test_a_thinner_stick_is_pinched_by_the_thin_retry_and_held(tmp_path, rng):
     g, info = plan(cloud, cfg, PlannerConfig(types=("pinch",)))
     assert info["stage"] == "pinch:thin" and len(g.score) >= 1
     assert abs(g.width[0] - THIN_STICK[0]) < 0.002
-    tips = lowest_finger_point(g.position, g.rotation, g.width, dataclasses.replace(cfg, **THIN))
-    assert np.all(np.abs(tips - (cfg.bench_z + THIN["tip_clearance"] + 0.0005)) < 1e-3)
-    path = meshes.write_obj(tmp_path / "thin.obj", meshes.box(THIN_STICK))
-    scene = scn.Scene("thin", (scn.PlacedObject("thin", path, CENTRE),))
-    fast = dataclasses.replace(tr.TrialConfig(), settle_time=0.1, lift_hold=0.1, final_hold=0.1)
-    r = tr.run_trials(scene, g.position[:1], g.rotation[:1], g.width[:1], fast)
-    assert r.failure.tolist() == ["none"] and r.success[0]
+    _tips_and_held(g, cfg, THIN, THIN_STICK, tmp_path)
 
 
 def test_each_pinch_is_scored_from_its_own_parts_centroid(rng):
