@@ -22,6 +22,15 @@ def gripper_boxes(gripper: Gripper, width: float) -> list[tuple[np.ndarray, np.n
             (np.array([0.0, 0.0, z0 - palm[2] / 2]), palm)]
 
 
+_BOX_SIGNS = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
+
+
+def gripper_box_corners(gripper: Gripper, openings) -> list[np.ndarray]:
+    """The 8 corners (8, 3) of every gripper box (`gripper_boxes`) at each of the `openings`, in
+    the gripper frame."""
+    return [c + _BOX_SIGNS * size for w in openings for c, size in gripper_boxes(gripper, w)]
+
+
 def write_grasp_meshes(path, grasps: GraspSet, gripper: Gripper):
     """Write the top grasps' gripper boxes as one PLY triangle mesh (atomically), coloured from
     red (best) to blue."""
@@ -83,5 +92,5 @@ def load_grasps(path) -> tuple[GraspSet, Gripper]:
 
 
 __all__ = [
-    "gripper_boxes", "load_grasps", "write_grasp_meshes"
+    "gripper_box_corners", "gripper_boxes", "load_grasps", "write_grasp_meshes"
 ]

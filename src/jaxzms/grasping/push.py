@@ -78,7 +78,7 @@ CORRIDOR_MARGIN = 0.01
 REACH = 0.85
 """Largest horizontal distance of a push's path and of the edge grasp's centre from the base's
 axis, m: a quick bound at the gripper's centre, without the arm test (`plan_push(arm=False)`);
-with it, `sim.kinematics` decides (and refuses far more: the edge grasp reaches |x| <= 0.3 m)."""
+with it, `sim.kinematics` decides (and refuses far more: the edge grasp reaches |x| <= ~0.35 m)."""
 
 EDGE_GAP = 0.005
 """The `edge` grasp's finger tips stop this far outside the bench's edge, m."""
@@ -210,17 +210,16 @@ def edge_offset(side: int, thickness: float, config: GraspConfig, tilt: float = 
     the bench top plus `clearance` lies `EDGE_GAP` outside the edge, open to the stroke and at
     the contact's opening (`edge_opening`) alike (the lower finger moves toward the bench as it
     closes), m."""
-    from jaxzms.grasping.files import gripper_boxes
+    from jaxzms.grasping.files import gripper_box_corners
 
     rot = edge_frame(side, tilt)
-    signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
     need = -math.inf
-    for opening in (config.gripper.stroke, edge_opening(thickness, config, tilt)):
-        for c, size in gripper_boxes(config.gripper, opening):
-            corners = (c + signs * size) @ rot.T
-            low = corners[:, 2] + thickness / 2 < config.clearance
-            if low.any():
-                need = max(need, float((-side * corners[low, 1]).max()) + EDGE_GAP)
+    openings = (config.gripper.stroke, edge_opening(thickness, config, tilt))
+    for local in gripper_box_corners(config.gripper, openings):
+        corners = local @ rot.T
+        low = corners[:, 2] + thickness / 2 < config.clearance
+        if low.any():
+            need = max(need, float((-side * corners[low, 1]).max()) + EDGE_GAP)
     return max(need, EDGE_GAP)
 
 

@@ -241,10 +241,9 @@ PAIRABLE_SLACK = 1e-3
 
 def pairable(normals, params: LocomoParams) -> jax.Array:
     """(N,) bool: normals whose elevation above the horizontal is at most max_tilt + cone (plus
-    `PAIRABLE_SLACK`). No
-    other point can make a feasible pair with one: a pair's chord lies within the cone of its
-    normal, and an approach perpendicular to a chord at elevation e tilts at least e from
-    straight down, which the tilt test refuses past max_tilt. In a scene seen from above
+    `PAIRABLE_SLACK`). No other point can make a feasible pair with a steeper one: a pair's chord
+    lies within the cone of its normal, and an approach perpendicular to a chord at elevation e
+    tilts at least e from straight down, which the tilt test refuses past max_tilt. In a scene seen from above
     (parts' tops, a pile) most points are such: drawing anchors among them wasted the draws."""
     limit = params.max_tilt + params.cone + PAIRABLE_SLACK
     if limit >= math.pi / 2:

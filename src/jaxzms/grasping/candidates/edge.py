@@ -49,7 +49,7 @@ import numpy as np
 from jaxzms.grasping import push
 from jaxzms.grasping.config import GraspConfig
 from jaxzms.grasping.feasibility import collider
-from jaxzms.grasping.files import gripper_boxes
+from jaxzms.grasping.files import gripper_box_corners
 from jaxzms.grasping.protocol import Candidates, GraspType, SensedScene
 from jaxzms.kernels.locomo import Reject
 
@@ -71,10 +71,9 @@ def clears_bench(centre, rotation, config: GraspConfig, side: int, width: float 
     """Every gripper box (fingers open to the stroke and, given, closed to `width`; palm) that
     reaches below the bench top plus clearance lies at least `clearance` outside the side edge."""
     edge = config.bench_y[1] if side > 0 else config.bench_y[0]
-    signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3, indexing="ij")).reshape(3, -1).T
     openings = (config.gripper.stroke,) if width is None else (config.gripper.stroke, width)
-    for c, size in (box for w in openings for box in gripper_boxes(config.gripper, w)):
-        corners = (c + signs * size) @ np.asarray(rotation).T + centre
+    for local in gripper_box_corners(config.gripper, openings):
+        corners = local @ np.asarray(rotation).T + centre
         if corners[:, 2].min() < config.bench_z + config.clearance and (
                 (side * (corners[:, 1] - edge)).min() < config.clearance):
             return False
