@@ -140,8 +140,10 @@ def test_fused_sphere_lies_on_the_sphere_with_radial_normals(rng):
     p = np.asarray(s.points)[:n]
     r = np.linalg.norm(p - CENTRE, axis=1)
     assert np.abs(r - RADIUS).max() <= SURFACE_TOL_VOXELS * voxel, np.abs(r - RADIUS).max()
-    # The crossings cover the sphere: about 3 per voxel-face-area of the surface per axis pair.
-    assert n > 0.8 * (4 * np.pi * RADIUS**2 / voxel**2)
+    # The crossings cover the sphere: 0.80-0.85 per voxel face of its area over 16 seeds; the
+    # views (20 and 65 deg elevation, random yaw) never see a cap below 50-64 deg south, up to 12 %
+    # of the area, so the bound is 0.75 (half the sphere missed would give ~0.42).
+    assert n > 0.75 * (4 * np.pi * RADIUS**2 / voxel**2)
     # Normals need the band wider than the gradient's stencil: at 2 voxels the neighbours
     # saturate at +-trunc; they are checked on the 4-voxel band.
     ok = np.asarray(wide.normal_valid)[: int(wide.count)]

@@ -169,10 +169,11 @@ def test_unseen_mesh_by_object_flag(rng, tmp_path):
     rest = scene.PlacedObject.from_json(pose, placed)
     truth = rest.world_vertices(meshes.sample_surface(meshes.load_mesh(placed), 200_000))
     truth = truth - scene.BASE_IN_WORLD
-    # At rest on the bench top: within 3 mm (seen up to 2.2 mm above it for a box + sphere
-    # part, not understood yet: the convex parts' reach, or a rest on an edge; the cloud below
-    # is what matters, and it lies on the recorded pose).
-    assert abs(truth[:, 2].min()) < 0.003
+    # At rest on the bench top, to within the physics shape's inset: each convex part collides
+    # as a hull of `ObjectPhysics.max_hull_vertices` (32) vertices, and the true surface of a
+    # 35 mm sphere lies up to 4.5 mm outside its 32-vertex hull (2.6 mm at 20 mm; MuJoCo's
+    # hull graph, measured), so the mesh may dip that far into the bench (3.6 mm seen).
+    assert abs(truth[:, 2].min()) < 0.005
     dist, _ = cKDTree(truth).query(pts)
     assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
     visible = truth[truth[:, 2] > truth[:, 2].max() - 0.01]  # the top is seen by every view
