@@ -252,6 +252,42 @@ def test_points_past_the_box_are_the_views_own_with_outside_views(rng):
     np.testing.assert_array_equal(key(near(drop)), key(near(views)))
 
 
+def test_noisy_bench_past_the_box_is_dropped_and_the_part_kept(rng):
+    """`TsdfConfig.outside = "views"` on noisy depth (sigma_z = z^2 sigma_d / (f b) per pixel; sigma_d
+    1 px, so that this small scene's bench, 0.3-0.7 m away, reads as noisy as a D435's 1.2 m away):
+    the bench the views see past the box is cut within `OUTSIDE_SIGMAS` sigma_z of its top and
+    past `outside_margin`; the same depth with the cut off (sigma_d 0, a margin of 10 m) keeps
+    hundreds of bench points there. The sphere's half past the box is kept either way."""
+    from jaxzms.cloud import pipeline
+
+    depth, poses = sphere_views(rng)
+    sigma = depth**2 * 1.0 / (K_SPHERE.fx * 0.05)
+    noisy = (depth + np.where(depth > 0, rng.normal(size=depth.shape) * sigma, 0)).astype(np.float32)
+    lower = tuple(CENTRE - [0.045, 0.045, 0.06])
+    upper = (CENTRE[0] + rng.uniform(-0.01, 0.0), *(CENTRE[1:] + 0.045))
+    margin = rng.uniform(0.03, 0.06)
+    got = {}
+    for cut, (noise_px, keep) in {"on": (1.0, margin), "off": (0.0, 10.0)}.items():
+        box = pipeline.TsdfConfig(voxel=0.002, trunc=0.006, box_lower=lower, box_upper=upper,
+                                  max_points=1 << 15, outside="views", outside_noise_px=noise_px,
+                                  outside_margin=keep)
+        grid = box.grid()
+        lo = np.asarray(grid.origin[:2]) - 0.001
+        hi = lo + np.asarray(grid.shape[:2]) * grid.voxel + 0.002
+        config = pipeline.CloudConfig(intrinsics=K_SPHERE, fusion="tsdf", tsdf=box, baseline=0.05)
+        res, _ = pipeline.run_scan_clouds(noisy[None], poses[None], 0.001, 0.004, config)
+        pts = res.points[0][: int(res.count[0])]
+        past = pts[~np.all((pts[:, :2] >= lo) & (pts[:, :2] <= hi), axis=1)]
+        got[cut] = (past, lo, hi)
+    past, lo, hi = got["on"]
+    bench = past[:, 2] < 0.01
+    assert bench.sum() <= 3, past[bench]
+    assert np.all((past[:, :2] >= lo - margin - 0.001) & (past[:, :2] <= hi + margin + 0.001))
+    assert (got["off"][0][:, 2] < 0.01).sum() > 100  # the cut is what removed them
+    on_sphere = np.abs(np.linalg.norm(past - CENTRE, axis=1) - RADIUS) < 0.003
+    assert on_sphere.sum() > 0.8 * len(past) and on_sphere.sum() > 200
+
+
 def test_fused_sphere_matches_open3ds_tsdf_integration(rng):
     """The same views fused by Open3D's `t.geometry.VoxelBlockGrid` (its TSDF integration, same
     voxel and truncation, a voxel seen by one view kept): ours lies within a voxel of Open3D's

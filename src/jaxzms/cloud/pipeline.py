@@ -36,6 +36,10 @@ from jaxzms.kernels.zms import ZeroMomentShift, zero_moment_shift
 _INF = float("inf")
 
 
+OUTSIDE_SIGMAS = 4.0
+"""The views' points past the TSDF's box within this many sigma_z of the bench top are taken for
+the bench (`TsdfConfig.outside`): 4 sigma leaves ~3e-5 of a Gaussian bench, ~1 point in 30,000."""
+
 WORKSPACE_BOX = ((0.30, -0.25, -0.01), (0.80, 0.25, 0.16))
 """The fused box of a clutter scene (base_link lower, upper corners, metres): 50 cm square about
 the piles' and packed scenes' centre (x 0.55 m, `sim.layouts`), VGN's 30 cm workspace cube with
@@ -70,6 +74,14 @@ class TsdfConfig:
         whole blocks of voxels, `grid()`): "drop" (the default:
         the box holds the scene) or "views" (kept as each view saw them, unfused, beside the
         fused surface: a scene reaching past the box loses nothing, `sim.scan.fusion_for`).
+        Those raw points are the noisy depth itself: one within `OUTSIDE_SIGMAS` sigma_z of the
+        bench top (sigma_z = z^2 sigma_d / (f b) at its depth z, sigma_d = `outside_noise_px`,
+        b = `CloudConfig.baseline`), or farther than `outside_margin` past the box in x or y, is
+        dropped: a D435's bench 1.2 m away reads 5 mm rms above itself, and those sparse points
+        would read as parts and stretch the scene over the whole bench.
+      outside_noise_px: the views' disparity noise sigma_d for that cut, pixels (D435: 0.08).
+      outside_margin: how far past the box the views' points are kept, metres (0.4: past the
+        clutter box's y = +-0.25 m, the bench's side edges at +-0.5 m and a 15 cm overhang).
       align_rounds: after the bench, register the views to each other in x, y and yaw
         (`kernels.view_align.register_views`: each view's points above the bench aligned to
         every other view's surface, the pairs solved together as a pose graph, the views' mean
@@ -90,6 +102,8 @@ class TsdfConfig:
     bench_bands: Annotated[tuple[float, ...], tyro.conf.arg(name="tsdf-bench-bands")] = DEFAULT_BANDS
     align_rounds: Annotated[int, tyro.conf.arg(name="tsdf-align-rounds")] = 0
     outside: Annotated[Literal["drop", "views"], tyro.conf.arg(name="tsdf-outside")] = "drop"
+    outside_noise_px: Annotated[float, tyro.conf.arg(name="tsdf-outside-noise-px")] = 0.08
+    outside_margin: Annotated[float, tyro.conf.arg(name="tsdf-outside-margin")] = 0.40
 
     def __post_init__(self):
         positive("tsdf voxel", self.voxel)
@@ -97,6 +111,8 @@ class TsdfConfig:
         at_least("tsdf min_weight", self.min_weight)
         positive("tsdf max_points", self.max_points)
         at_least("tsdf align_rounds", self.align_rounds)
+        at_least("tsdf outside_noise_px", self.outside_noise_px)
+        at_least("tsdf outside_margin", self.outside_margin)
         if self.outside not in ("drop", "views"):
             raise ValueError(f"tsdf outside must be 'drop' or 'views', got {self.outside!r}")
         if not self.bench_bands or any(not b > 0 for b in self.bench_bands):
@@ -294,16 +310,19 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                                     depth_max=config.depth_max)
     points, valid = surface.points[None], surface.valid[None]
     if t.outside == "views":  # the views' own points past the box's x, y, beside the surface
+        sigma_z = seen[..., 2] ** 2 * np.float32(t.outside_noise_px / (config.intrinsics.fx * config.baseline))
         seen = transform_points(seen, poses)
         xy = seen[..., :2]
         lo = np.asarray(grid.origin[:2], np.float32)  # the grid's extent (its box rounded up)
         hi = lo + np.asarray(grid.shape[:2], np.float32) * np.float32(grid.voxel)
         inside = jnp.all((xy >= lo) & (xy <= hi), -1)
+        near = jnp.all((xy >= lo - t.outside_margin) & (xy <= hi + t.outside_margin), -1)
+        above = seen[..., 2] > config.z_crop[0] + OUTSIDE_SIGMAS * sigma_z  # not the noisy bench
         width = max(points.shape[1], seen.shape[1])
         pad = lambda a, fill: jnp.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2),  # noqa: E731
                                       constant_values=fill)
         points = jnp.concatenate([pad(points, 0.0), pad(seen, 0.0)])
-        valid = jnp.concatenate([pad(valid, False), pad(returns & ~inside, False)])
+        valid = jnp.concatenate([pad(valid, False), pad(returns & ~inside & near & above, False)])
     out = assemble_views(points, valid, voxel_size, radius, config=config, max_points=max_points,
                          cell_capacity=cell_capacity)
     counts = jnp.zeros((4, depth.shape[0]), jnp.int32).at[0].set(returns.sum(-1).astype(jnp.int32))
@@ -453,7 +472,7 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views",
+    "CloudConfig", "OUTSIDE_SIGMAS", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views",
     "compile_scan_clouds", "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views",
     "run_scan_clouds", "stereo_noise", "views_to_cloud"
 ]

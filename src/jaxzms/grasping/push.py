@@ -270,7 +270,7 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
     best = None
     for k in np.unique(label[label >= 0]):
         mine = label == k
-        obj, others = pts[mine], pts[~mine]
+        obj, others = pts[mine], pts[~mine & (label >= 0)]  # a speck of noise (-1) shoves nothing
         height = obj[:, 2].max() - config.bench_z
         if height < MIN_HEIGHT or edge_opening(height, config) > span:  # the edge grasp must span it
             continue

@@ -178,7 +178,7 @@ def _spacing(centres: np.ndarray) -> float:
 GRASP_TYPE = GraspType(
     name="edge", generate=generate, takes_pushed=True,
     description="across a flat part's thickness where it overhangs the bench's side edge, approaching "
-                "horizontally (after a push to the edge)")
+                "from outside the bench pitched 40 deg down (after a push to the edge)")
 
 
 __all__ = [
