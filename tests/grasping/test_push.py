@@ -253,6 +253,23 @@ def test_a_neighbour_in_the_pushed_parts_path_refuses_that_push(rng):
     assert cKDTree(swept).query(block[:, :2])[0].min() > 0.005
 
 
+def test_a_speck_of_noise_in_the_path_does_not_refuse_a_push_and_a_part_there_does(rng):
+    """A D435 scan leaves isolated points on the bench (clusters of fewer than `MIN_POINTS`):
+    one in the straight push's path leaves the plan unchanged; as many points as a small part
+    (`MIN_POINTS`, within `LINK`) there turn it."""
+    disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
+    alone = push.plan_push(disk, CFG, arm=False)
+    at = np.array([0.55 + rng.uniform(-0.01, 0.01), rng.uniform(0.3, 0.36), rng.uniform(0.004, 0.02)])
+    specks = at + rng.uniform(-0.05, 0.05, (3, 3)) * [1, 1, 0]  # 3 points, each its own cluster
+    assert (push.clusters(np.vstack([disk, specks]))[len(disk):] == -1).all()
+    noisy = push.plan_push(np.vstack([disk, specks]), CFG, arm=False)
+    np.testing.assert_allclose(noisy.direction, alone.direction)
+    assert noisy.distance == pytest.approx(alone.distance)
+    part = _box(rng, at, (0.004, 0.004, 0.004), n=push.MIN_POINTS)
+    turned = push.plan_push(np.vstack([disk, part]), CFG, arm=False)
+    assert turned is None or not np.allclose(turned.direction, alone.direction)
+
+
 def test_plan_push_drops_non_finite_rows_and_refuses_bad_shapes(rng):
     disk = _disk_top(rng, (0.55, 0.1), 0.1, 0.01)
     with_nan = np.vstack([disk, [[np.nan, 0.0, 0.0]]])

@@ -310,7 +310,8 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                                     depth_max=config.depth_max)
     points, valid = surface.points[None], surface.valid[None]
     if t.outside == "views":  # the views' own points past the box's x, y, beside the surface
-        sigma_z = seen[..., 2] ** 2 * np.float32(t.outside_noise_px / (config.intrinsics.fx * config.baseline))
+        per_z2 = np.float32(t.outside_noise_px / (config.intrinsics.fx * config.baseline))
+        sigma_z = seen[..., 2] ** 2 * per_z2
         seen = transform_points(seen, poses)
         xy = seen[..., :2]
         lo = np.asarray(grid.origin[:2], np.float32)  # the grid's extent (its box rounded up)
@@ -472,7 +473,8 @@ def _run(stage, args, voxel_size, radius, config, max_points, cell_capacity, max
 
 
 __all__ = [
-    "CloudConfig", "OUTSIDE_SIGMAS", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig", "assemble_views",
+    "CloudConfig", "OUTSIDE_SIGMAS", "ScanCloud", "TsdfConfig", "WORKSPACE_BOX", "ZmsConfig",
+    "assemble_views",
     "compile_scan_clouds", "compiled_pipeline", "default_cell_capacity", "fused_cloud", "run_point_views",
     "run_scan_clouds", "stereo_noise", "views_to_cloud"
 ]

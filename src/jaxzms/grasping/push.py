@@ -83,8 +83,11 @@ with it, `sim.kinematics` decides (and refuses far more: the edge grasp reaches 
 EDGE_GAP = 0.005
 """The `edge` grasp's finger tips stop this far outside the bench's edge, m."""
 
-DIRECTIONS = tuple(math.radians(t) for t in (0.0, 30.0, -30.0, 50.0, -50.0))
-"""Push directions: these turns off each side edge's outward normal, rad."""
+DIRECTIONS = tuple(math.radians(t) for t in (0.0, 15.0, -15.0, 30.0, -30.0, 50.0, -50.0))
+"""Push directions: these turns off each side edge's outward normal, rad. The shortest feasible
+one is taken; 15 deg ends a part from the object place (x ~0.4 m) at x ~0.28 m, inside the
+pitched edge grasp's reach and in the scan's views, where a 30 deg push left the library's disk
+at x 0.15 m beside the robot's base, at the D435 views' left invalid band (2026-12-24)."""
 
 
 class PushPlan(NamedTuple):
