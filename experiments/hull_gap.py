@@ -5,8 +5,11 @@ most `ObjectPhysics.max_hull_vertices` of its vertices (MuJoCo's `maxhullvert`, 
 here, chosen for MJX's collision cost). The cameras render the full mesh, so the planner sees a
 surface the physics does not have. This measures the gap: the true surface sampled by area, each
 sample's signed distance past the nearest collision hull's facet planes (> 0: outside every
-hull, i.e. the sensed surface stands that far off the physics shape), per object and set, for
-several vertex limits, read from the compiled model's own hull graphs.
+hull, i.e. the sensed surface stands at least that far off the physics shape: past a hull's
+edges and corners the largest facet-plane distance is a lower bound), per object and set, for
+several vertex limits, read from the compiled model's own hull graphs. The gap includes the
+convex decomposition's own error (the library's CoACD parts: 2.5 mm at any limit), not only
+the vertex limit's.
 
     python experiments/hull_gap.py [--sets library organic-tune unseen-tune] [--limits 32 64 128 256]
 
@@ -43,6 +46,8 @@ def outside(path, limit: int, samples: int = 20_000) -> np.ndarray:
     best = np.full(len(pts), np.inf)
     for g in range(model.ngeom):
         m = model.geom_dataid[g]
+        if model.mesh_graphadr[m] < 0:
+            raise ValueError(f"{path}: part {g} has no convex hull graph")
         adr, nv = model.mesh_graphadr[m], model.mesh_graph[model.mesh_graphadr[m]]
         ids = model.mesh_graph[adr + 2 + nv: adr + 2 + 2 * nv]  # the hull's vertex ids
         first = model.mesh_vertadr[m]

@@ -216,10 +216,8 @@ def test_the_arm_test_keeps_grasps_the_ur5_executes_and_rejects_those_beyond_its
     trial = TrialConfig()
     for x, reachable in ((0.45, True), (1.1, False)):
         box = shapes.box(8000, (0.05, 0.025, 0.04), center=(x, 0.0, 0.02), seed=3)
-        # Out of reach, the default chain would try every retry and pinch to the same end.
-        chain_ = {} if reachable else {"fallbacks": False}
-        free, _ = plan(box, CFG, PlannerConfig(arm=False, **chain_))
-        armed, _ = plan(box, CFG, PlannerConfig(**chain_))
+        free, _ = plan(box, CFG, PlannerConfig(arm=False))
+        armed, _ = plan(box, CFG, PlannerConfig())  # out of reach, every entry of the chain tried
         assert len(free.score) and free.joints is None
         if not reachable:
             assert len(armed.score) == 0 and armed.rejected["reach"] >= len(free.score)

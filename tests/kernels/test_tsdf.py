@@ -265,7 +265,7 @@ def test_noisy_bench_past_the_box_is_dropped_and_the_part_kept(rng):
     noisy = (depth + np.where(depth > 0, rng.normal(size=depth.shape) * sigma, 0)).astype(np.float32)
     lower = tuple(CENTRE - [0.045, 0.045, 0.06])
     upper = (CENTRE[0] + rng.uniform(-0.01, 0.0), *(CENTRE[1:] + 0.045))
-    margin = rng.uniform(0.03, 0.06)
+    margin = rng.uniform(0.005, 0.012)  # the sphere reaches ~0.027 m past the grid: cut there
     got = {}
     for cut, (noise_px, keep) in {"on": (1.0, margin), "off": (0.0, 10.0)}.items():
         box = pipeline.TsdfConfig(voxel=0.002, trunc=0.006, box_lower=lower, box_upper=upper,
@@ -282,10 +282,14 @@ def test_noisy_bench_past_the_box_is_dropped_and_the_part_kept(rng):
     past, lo, hi = got["on"]
     bench = past[:, 2] < 0.01
     assert bench.sum() <= 3, past[bench]
-    assert np.all((past[:, :2] >= lo - margin - 0.001) & (past[:, :2] <= hi + margin + 0.001))
-    assert (got["off"][0][:, 2] < 0.01).sum() > 100  # the cut is what removed them
-    on_sphere = np.abs(np.linalg.norm(past - CENTRE, axis=1) - RADIUS) < 0.003
-    assert on_sphere.sum() > 0.8 * len(past) and on_sphere.sum() > 200
+    within = lambda c: np.all((c[:, :2] >= lo - margin - 0.001) & (c[:, :2] <= hi + margin + 0.001), 1)  # noqa: E731
+    assert within(past).all()
+    off = got["off"][0]
+    assert (off[:, 2] < 0.01).sum() > 100  # the cut is what removed them
+    assert (~within(off) & (off[:, 2] > 0.015)).sum() > 50  # and the margin the sphere's far side
+    # sigma_d 1 px: the sphere's raw points scatter ~3 mm about it
+    on_sphere = np.abs(np.linalg.norm(past - CENTRE, axis=1) - RADIUS) < 0.01
+    assert on_sphere.sum() > 0.95 * len(past) and on_sphere.sum() > 100
 
 
 def test_fused_sphere_matches_open3ds_tsdf_integration(rng):

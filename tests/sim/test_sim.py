@@ -172,8 +172,9 @@ def test_unseen_mesh_by_object_flag(rng, tmp_path):
     # At rest on the bench top, to within the physics shape's inset: each convex part collides
     # as a hull of `ObjectPhysics.max_hull_vertices` (32) vertices, and the true surface of a
     # 35 mm sphere lies up to 4.5 mm outside its 32-vertex hull (2.6 mm at 20 mm; MuJoCo's
-    # hull graph, measured), so the mesh may dip that far into the bench (3.6 mm seen).
-    assert abs(truth[:, 2].min()) < 0.005
+    # hull graph, `experiments/hull_gap.py`'s measure on icospheres), so the mesh may dip that far
+    # into the bench (3.6 mm seen), plus the contact's ~0.1 mm.
+    assert abs(truth[:, 2].min()) < 0.006
     dist, _ = cKDTree(truth).query(pts)
     assert len(pts) > 200 and dist.max() <= 0.002 / 2 + 0.001
     visible = truth[truth[:, 2] > truth[:, 2].max() - 0.01]  # the top is seen by every view

@@ -37,8 +37,9 @@ _INF = float("inf")
 
 
 OUTSIDE_SIGMAS = 4.0
-"""The views' points past the TSDF's box within this many sigma_z of the bench top are taken for
-the bench (`TsdfConfig.outside`): 4 sigma leaves ~3e-5 of a Gaussian bench, ~1 point in 30,000."""
+"""The views' points past the TSDF's box within this many standard deviations of their height's
+noise above the z crop's floor are taken for the bench (`TsdfConfig.outside`): 4 sigma leaves ~3e-5
+of a Gaussian bench, ~1 point in 30,000."""
 
 WORKSPACE_BOX = ((0.30, -0.25, -0.01), (0.80, 0.25, 0.16))
 """The fused box of a clutter scene (base_link lower, upper corners, metres): 50 cm square about
@@ -74,13 +75,16 @@ class TsdfConfig:
         whole blocks of voxels, `grid()`): "drop" (the default:
         the box holds the scene) or "views" (kept as each view saw them, unfused, beside the
         fused surface: a scene reaching past the box loses nothing, `sim.scan.fusion_for`).
-        Those raw points are the noisy depth itself: one within `OUTSIDE_SIGMAS` sigma_z of the
-        bench top (sigma_z = z^2 sigma_d / (f b) at its depth z, sigma_d = `outside_noise_px`,
-        b = `CloudConfig.baseline`), or farther than `outside_margin` past the box in x or y, is
-        dropped: a D435's bench 1.2 m away reads 5 mm rms above itself, and those sparse points
-        would read as parts and stretch the scene over the whole bench.
-      outside_noise_px: the views' disparity noise sigma_d for that cut, pixels (D435: 0.08).
-      outside_margin: how far past the box the views' points are kept, metres (0.4: past the
+        Those raw points are the noisy depth itself: one lower than `CloudConfig.z_crop`'s
+        floor plus `OUTSIDE_SIGMAS` times its height's noise (sigma_z = z^2 sigma_d / (f b) at
+        its depth z, sigma_d = `outside_noise_px`, b = `CloudConfig.baseline`, times the vertical
+        part of its ray: a grazing view's depth error moves a point mostly sideways), or
+        farther than `outside_margin` past the grid in x or y, is dropped: a D435's bench 1.2 m
+        away reads 5 mm rms in depth, and those sparse points would read as parts and stretch
+        the scene over the whole bench.
+      outside_noise_px: the views' disparity noise sigma_d for that cut, pixels (D435: 0.08;
+        `sim.scan.fusion_for` sets the scan's sensor's).
+      outside_margin: how far past the grid the views' points are kept, metres (0.4: past the
         clutter box's y = +-0.25 m, the bench's side edges at +-0.5 m and a 15 cm overhang).
       align_rounds: after the bench, register the views to each other in x, y and yaw
         (`kernels.view_align.register_views`: each view's points above the bench aligned to
@@ -310,15 +314,19 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
                                     depth_max=config.depth_max)
     points, valid = surface.points[None], surface.valid[None]
     if t.outside == "views":  # the views' own points past the box's x, y, beside the surface
+        # a z-depth error e moves a point by e (x/z, y/z, 1) (optical frame): its height in
+        # base_link by e times that ray's vertical part; the far bench, seen at a grazing angle,
+        # moves a fraction of sigma_z up or down
         per_z2 = np.float32(t.outside_noise_px / (config.intrinsics.fx * config.baseline))
-        sigma_z = seen[..., 2] ** 2 * per_z2
+        rise = jnp.abs(jnp.einsum("vpj,vj->vp", seen, jnp.asarray(poses, jnp.float32)[:, 2, :3]))
+        sigma_up = per_z2 * seen[..., 2] * rise  # = sigma_z |vertical part of (x/z, y/z, 1)|
         seen = transform_points(seen, poses)
         xy = seen[..., :2]
         lo = np.asarray(grid.origin[:2], np.float32)  # the grid's extent (its box rounded up)
         hi = lo + np.asarray(grid.shape[:2], np.float32) * np.float32(grid.voxel)
         inside = jnp.all((xy >= lo) & (xy <= hi), -1)
         near = jnp.all((xy >= lo - t.outside_margin) & (xy <= hi + t.outside_margin), -1)
-        above = seen[..., 2] > config.z_crop[0] + OUTSIDE_SIGMAS * sigma_z  # not the noisy bench
+        above = seen[..., 2] > config.z_crop[0] + OUTSIDE_SIGMAS * sigma_up  # not the noisy bench
         width = max(points.shape[1], seen.shape[1])
         pad = lambda a, fill: jnp.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2),  # noqa: E731
                                       constant_values=fill)

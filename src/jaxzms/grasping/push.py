@@ -273,7 +273,8 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
     best = None
     for k in np.unique(label[label >= 0]):
         mine = label == k
-        obj, others = pts[mine], pts[~mine & (label >= 0)]  # a speck of noise (-1) shoves nothing
+        obj, rest = pts[mine], pts[~mine]  # the arm's test sees every other point,
+        others = pts[~mine & (label >= 0)]  # the corridor's no speck of noise (-1): it shoves nothing
         height = obj[:, 2].max() - config.bench_z
         if height < MIN_HEIGHT or edge_opening(height, config) > span:  # the edge grasp must span it
             continue
@@ -304,7 +305,7 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
                     continue
                 if best is not None and distance >= best.distance:
                     continue
-                if arm and not arm_executes(start, end, push_frame(d), grasp_at, side, config, others):
+                if arm and not arm_executes(start, end, push_frame(d), grasp_at, side, config, rest):
                     continue
                 best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine, closed)
     return best

@@ -265,7 +265,8 @@ def fusion_for(scenes, config: pipeline.CloudConfig, sensor: SensorConfig) -> pi
                           f"{wide.box_upper[:2]} (CloudConfig.tsdf.box_lower / box_upper): "
                           f"{', '.join(past[:3])}; there the views' own points are kept, unfused "
                           "(--tsdf-box-lower / --tsdf-box-upper with a wider box fuses them)", stacklevel=3)
-            wide = dataclasses.replace(wide, outside="views")
+            wide = dataclasses.replace(wide, outside="views",
+                                       outside_noise_px=max(sensor.disparity_noise_px, config.noise_px))
         config = dataclasses.replace(config, tsdf=wide)
     return config.with_noisy_depth(noisy)
 
