@@ -175,6 +175,26 @@ def test_no_edge_grasp_on_a_short_or_uneven_overhang(rng):
     assert not edge.generate(_scene(ramp), CFG).valid.any()
 
 
+def test_a_noisy_flat_overhang_is_grasped_and_a_stepped_one_is_not(rng):
+    """Raw D435 points at the side edge scatter ~1.2 mm about a plate's top: the window's full
+    range (over 4 mm) would call it uneven, its 90th-10th percentile spread does not, and the
+    thickness read from the 90th percentile stays within 2 sigma of the plate's. A plate with a
+    5 mm step along the edge, a third of the window on each level, is refused."""
+    thick, sigma = rng.uniform(0.009, 0.012), 0.0012
+    c = (rng.uniform(0.2, 0.3), 0.5 + 0.04 - 0.1)
+    noisy = _disk_top(rng, c, 0.1, thick, n=8000)
+    noisy[:, 2] += rng.normal(0, sigma, len(noisy))
+    over = noisy[noisy[:, 1] > 0.5 + edge.EDGE_GAP]
+    assert np.ptp(over[:, 2]) > edge.FLAT_TOLERANCE  # the old test's measure
+    cand = edge.generate(_scene(noisy), CFG)
+    ok = np.flatnonzero(cand.valid)
+    assert len(ok)
+    assert np.all(np.abs(2 * cand.centre[ok, 2] - thick) < 2 * sigma)  # centre halfway up
+    stepped = _disk_top(rng, c, 0.1, thick, n=8000)
+    stepped[:, 2] += np.where(np.sin(stepped[:, 0] * 2 * np.pi / 0.02) > 0.3, 0.005, 0.0)  # ridges
+    assert not edge.generate(_scene(stepped), CFG).valid.any()
+
+
 def test_the_bench_test_refuses_tips_inside_the_edge():
     r = push.edge_frame(1)
     width = push.edge_opening(0.01, CFG)

@@ -10,9 +10,10 @@ A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
     `push.edge_offset` outside the edge (the lower finger, open or closed, clears the bench's
     side face by `EDGE_GAP`);
   - the part's underside there is taken to be the bench plane: a part pushed flat along the
-    bench slid on it (the views see only its top). Width = the window's top - bench_z; the
-    window must be flat (top - lowest point <= `FLAT_TOLERANCE`, else what hangs below is not
-    known) and one cluster (`push.clusters`);
+    bench slid on it (the views see only its top). Width = the window's top (its 90th height
+    percentile, `TOP_PERCENTILE`: noisy depth's outliers left out) - bench_z; the window must be
+    flat (`spread`, its 90th less its 10th height percentile, <= `FLAT_TOLERANCE`, else what
+    hangs below is not known) and one cluster (`push.clusters`);
   - rejected `no_pair` with fewer than `min_contacts` points in the window, a bite (how far
     the part reaches past the grasp centre) under `MIN_BITE`, a thickness under min_width, an
     opening at contact (`push.edge_opening`: the tilted pads meet the part's top and underside
@@ -60,7 +61,20 @@ MIN_BITE = push.MIN_BITE
 """Least reach of the part past the grasp centre, m (`push.MIN_BITE`)."""
 
 FLAT_TOLERANCE = 0.004
-"""Largest spread of heights in a window for the part there to count as flat, m."""
+"""Largest spread of heights in a window (`spread`) for the part there to count as flat, m."""
+
+TOP_PERCENTILE = 90.0
+"""A window's top height is this percentile of its points' (the part's top, seen from above; its
+highest point would add a noisy depth's outliers to the thickness)."""
+
+
+def spread(z: np.ndarray) -> float:
+    """A window's height spread: its 90th percentile less its 10th. A D435's raw points at the
+    side edge, 0.7-0.8 m from the views, scatter ~1.2 mm about a plate's top: their full range
+    (5-7 mm) would read a flat plate as uneven; a part with a step holds more than 10 % of its
+    window on either level."""
+    lo, hi = np.percentile(z, [10.0, 90.0])
+    return float(hi - lo)
 
 CENTRE_SCALE = 0.03
 BITE_SCALE = 0.01
@@ -110,13 +124,13 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
         for xa in np.arange(xs.min(), xs.max() + 1e-9, g.pad_width / 2):
             near = over & (np.abs(pts[:, 0] - xa) <= g.pad_width / 2) & (s >= EDGE_GAP)
             first = near & (s <= EDGE_GAP + g.pad_height)  # the width first, then the centre from it
-            top = pts[first, 2].max() if first.any() else config.bench_z
+            top = np.percentile(pts[first, 2], TOP_PERCENTILE) if first.any() else config.bench_z
             centre = push.edge_grasp_centre(xa, side, max(top - config.bench_z, 0.0), config)
             offset = side * (centre[1] - edge)
             win = near & (s <= offset + g.pad_height / 2)
             count = int(win.sum())
             reason = int(Reject.NO_PAIR)
-            top = pts[win, 2].max() if count else config.bench_z
+            top = np.percentile(pts[win, 2], TOP_PERCENTILE) if count else config.bench_z
             thick = max(top - config.bench_z, 0.0)
             centre = push.edge_grasp_centre(xa, side, thick, config)  # at this thickness
             offset = side * (centre[1] - edge)  # and the window, count and bite from it once more
@@ -126,7 +140,7 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
             bite = (min(s[win].max(), offset + g.pad_height / 2) - offset) if count else 0.0
             cluster = int(np.bincount(label[win]).argmax()) if count else -1
             if (count >= params.min_contacts and len(np.unique(label[win])) == 1
-                    and np.ptp(pts[win, 2]) <= FLAT_TOLERANCE and bite >= MIN_BITE
+                    and spread(pts[win, 2]) <= FLAT_TOLERANCE and bite >= MIN_BITE
                     and g.min_width <= thick and width <= g.stroke - 2 * config.open_margin
                     and push.within_reach(centre)):
                 reason = 0 if clears_bench(centre, rot, config, side, width) else int(Reject.BENCH)
@@ -182,6 +196,6 @@ GRASP_TYPE = GraspType(
 
 
 __all__ = [
-    "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "clears_bench",
-    "generate", "own_shadow"
+    "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "TOP_PERCENTILE",
+    "clears_bench", "generate", "own_shadow", "spread"
 ]
