@@ -195,6 +195,56 @@ def test_a_noisy_flat_overhang_is_grasped_and_a_stepped_one_is_not(rng):
     assert not edge.generate(_scene(stepped), CFG).valid.any()
 
 
+def test_views_see_where_a_pixel_returned_depth_and_nowhere_else(rng):
+    """`sensing.views_see` against a pinhole by hand: one camera 0.6 m over the bench looking
+    down (tilted a little), its depth 0 in a left band of random width. Points projecting into
+    the band, outside the image, behind the camera or past the far limit are seen by no view;
+    the rest by one; a second, identical view counts them twice."""
+    from jaxzms.grasping.sensing import views_see
+    from jaxzms.kernels.camera import Intrinsics
+    from oracles import look_at
+
+    k = Intrinsics(fx=300.0, fy=300.0, cx=79.5, cy=59.5, width=160, height=120)
+    pose = look_at(np.array([0.4 + rng.uniform(-0.05, 0.05), 0.0, 0.6]), np.array([0.4, 0.02, 0.0]))
+    band = int(rng.integers(5, 40))
+    depth = np.full((k.height, k.width), 0.6, np.float32)
+    depth[:, :band] = 0.0
+    pts = rng.uniform([0.1, -0.3, -0.1], [0.7, 0.3, 0.7], (4000, 3))
+    cam = (pts - pose[:3, 3]) @ pose[:3, :3]
+    u = np.round(k.fx * cam[:, 0] / cam[:, 2] + k.cx)
+    v = np.round(k.fy * cam[:, 1] / cam[:, 2] + k.cy)
+    want = (cam[:, 2] >= 0.2) & (cam[:, 2] <= 0.65) & (u >= band) & (u < k.width) & (v >= 0) & (v < k.height)
+    got = views_see(pts, depth[None], pose[None], k, depth_min=0.2, depth_max=0.65)
+    assert 100 < want.sum() < len(pts) - 100  # both kinds drawn
+    np.testing.assert_array_equal(got, want.astype(int))
+    np.testing.assert_array_equal(views_see(pts, np.stack([depth, depth]), np.stack([pose, pose]), k,
+                                            depth_min=0.2, depth_max=0.65), 2 * want)
+
+
+def test_a_push_goes_where_the_views_would_see_its_overhang(rng):
+    """`plan_push(seen=)`: with views blind past the +y edge the disk goes to the -y edge, with
+    both blind there is no push, and a `seen` that sees everything changes nothing."""
+    disk = _disk_top(rng, (0.5, rng.uniform(0.02, 0.08)), 0.1, 0.01)  # nearer +y: pushed there
+    free = push.plan_push(disk, CFG, arm=False)
+    assert free.edge == 1
+    every = push.plan_push(disk, CFG, arm=False, seen=lambda p: np.ones(len(p), bool))
+    np.testing.assert_allclose(every.direction, free.direction)
+    left = push.plan_push(disk, CFG, arm=False, seen=lambda p: p[:, 1] < 0.5)
+    assert left is not None and left.edge == -1
+    assert push.plan_push(disk, CFG, arm=False, seen=lambda p: np.abs(p[:, 1]) < 0.5) is None
+
+
+def test_height_noise_reads_a_planes_noise_and_not_its_ridges(rng):
+    """`edge.height_noise`: a flat window's Gaussian height noise within 15 %, a noise-free
+    ridged window's (5 mm steps every centimetre, ~1 mm point spacing) under a fifth of a mm."""
+    sigma = rng.uniform(0.0005, 0.003)
+    xy = rng.uniform(0, 0.03, (900, 2))
+    flat = np.column_stack([xy, 0.01 + rng.normal(0, sigma, len(xy))])
+    assert edge.height_noise(flat) == pytest.approx(sigma, rel=0.15)
+    ridged = np.column_stack([xy, 0.01 + 0.005 * (np.floor(xy[:, 0] / 0.01) % 2)])
+    assert edge.height_noise(ridged) < 0.0002 and edge.spread(ridged[:, 2]) > edge.FLAT_TOLERANCE
+
+
 def test_the_bench_test_refuses_tips_inside_the_edge():
     r = push.edge_frame(1)
     width = push.edge_opening(0.01, CFG)

@@ -258,9 +258,18 @@ def arm_executes(start, end, rotation, grasp_at, side: int, config: GraspConfig,
                                         cloud).ok[0])
 
 
-def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -> PushPlan | None:
+SEEN_FRACTION = 0.5
+"""With `plan_push(seen=)`, at least this fraction of the pushed part's predicted overhang must
+lie where a view sees (the edge grasp after the push is planned on the next scan's cloud)."""
+
+
+def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True, seen=None) -> PushPlan | None:
     """The shortest feasible push of a cluster of `cloud` ((N, 3), base_link) to a side edge,
-    or None (see the module docstring; `arm`: also the UR5's kinematics test)."""
+    or None (see the module docstring; `arm`: also the UR5's kinematics test; `seen`: a
+    callable (M, 3) points -> (M,) bool, where the scan's views see, e.g. from
+    `sensing.views_see`: a push is refused where less than `SEEN_FRACTION` of the part's
+    overhang, the cluster moved along it, would be seen. On a D435 the views' left invalid
+    band falls on the bench's -y side edge: the disk's overhang there was never in the cloud)."""
     pts = np.asarray(cloud, np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"plan_push needs an (N, 3) cloud, got shape {pts.shape}")
@@ -305,6 +314,11 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
                     continue
                 if best is not None and distance >= best.distance:
                     continue
+                if seen is not None:
+                    moved = obj + (distance - START_GAP) * d
+                    tip = moved[side * (moved[:, 1] - edge_y) > 0]
+                    if not len(tip) or np.mean(seen(tip)) < SEEN_FRACTION:
+                        continue
                 if arm and not arm_executes(start, end, push_frame(d), grasp_at, side, config, rest):
                     continue
                 best = PushPlan(start, d, float(distance), push_frame(d), side, float(overhang), mine, closed)
@@ -313,7 +327,8 @@ def plan_push(cloud, config: GraspConfig = GraspConfig(), *, arm: bool = True) -
 
 __all__ = [
     "CORRIDOR_MARGIN", "DIRECTIONS", "EDGE_TILT", "KEEP_ON", "LINK", "MIN_BITE", "MIN_HEIGHT", "MIN_POINTS",
-    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "arm_executes", "edge_frame", "edge_grasp_centre", "edge_offset",
+    "OVERHANG", "EDGE_GAP", "PUSH_LIFT", "SEEN_FRACTION", "arm_executes", "edge_frame", "edge_grasp_centre",
+    "edge_offset",
     "edge_opening", "within_reach",
     "PushPlan", "REACH", "START_GAP", "TIP_HEIGHT", "clusters", "fork_contact", "plan_push", "push_frame"
 ]

@@ -127,6 +127,35 @@ def unknown_space(cloud, depth, poses, intrinsics, config: GraspConfig = GraspCo
     return np.asarray(sm.centre)[np.asarray(sm.unknown)]
 
 
+def views_see(points, depth, poses, intrinsics, *, depth_min: float = 0.2,
+              depth_max: float = 10.0) -> np.ndarray:
+    """(M,) int: how many views see each base_link point's place: it lies in front of the view,
+    between the near and far limits, and projects onto a pixel that returned depth (a view's
+    invalid pixels, its D435 left band, shadows and dropouts, see nothing there). Occlusion by
+    other surfaces is not tested (the place may be empty now: a push's predicted overhang).
+
+    Args:
+      points: (M, 3) base_link; depth: (V, H, W) z-depth, metres (0 invalid); poses: (V, 4, 4)
+        optical -> base_link; intrinsics: the views' `Intrinsics`.
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    depth = np.asarray(depth)
+    count = np.zeros(len(pts), int)
+    k = intrinsics
+    for d, pose in zip(depth, np.asarray(poses, np.float64)):
+        cam = (pts - pose[:3, 3]) @ pose[:3, :3]  # base_link -> optical
+        z = cam[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.floor(k.fx * cam[:, 0] / z + k.cx + 0.5)
+            v = np.floor(k.fy * cam[:, 1] / z + k.cy + 0.5)
+        inside = ((z >= depth_min) & (z <= depth_max) & (u >= 0) & (u < d.shape[1])
+                  & (v >= 0) & (v < d.shape[0]))
+        hit = np.zeros(len(pts), bool)
+        hit[inside] = d[v[inside].astype(int), u[inside].astype(int)] > 0
+        count += hit
+    return count
+
+
 __all__ = [
-    "SPACE_VOXELS", "UNKNOWN_VOXEL", "features", "prepare_cloud", "sense", "unknown_space"
+    "SPACE_VOXELS", "UNKNOWN_VOXEL", "features", "prepare_cloud", "sense", "unknown_space", "views_see"
 ]

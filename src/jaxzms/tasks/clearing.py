@@ -226,10 +226,19 @@ def split_after(scene: scn.Scene, final_pose: np.ndarray, skip=()) -> tuple[list
     return lost, kept
 
 
-def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_scan: float, t_rank: float):
+def push_once(scene: scn.Scene, index: int, cloud, config: ClearingConfig, t_scan: float, t_rank: float,
+              views=None):
     """Plan a push on the scan's `cloud` and execute it; (the attempt, the next scene, names
-    lost, the push's start) or None when no push is feasible."""
-    plan = push_plan.plan_push(cloud, config.grasps, arm=config.planner.arm)
+    lost, the push's start) or None when no push is feasible. With the scan's `views`, only
+    pushes whose overhang the same views would see (`push.plan_push(seen=)`)."""
+    seen = None
+    if views is not None:
+        from jaxzms.grasping.sensing import views_see
+
+        cc = config.cloud
+        seen = lambda p: views_see(p, views.depth[0], views.poses[0], cc.intrinsics,  # noqa: E731
+                                   depth_min=cc.depth_min, depth_max=cc.depth_max) > 0
+    plan = push_plan.plan_push(cloud, config.grasps, arm=config.planner.arm, seen=seen)
     if plan is None:
         return None
     t2 = time.perf_counter()
@@ -267,7 +276,7 @@ def attempt_once(scene: scn.Scene, index: int, config: ClearingConfig, avoid=(),
         grasps, pick = ranked(cloud, config, avoid, views)
     t2 = time.perf_counter()
     if pick is None and allow_push and not empty:
-        pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1)
+        pushed = push_once(scene, index, cloud, config, t1 - t0, t2 - t1, views)
         if pushed is not None:
             row, nxt, gone, start = pushed
             return row, nxt, [], gone, start

@@ -12,8 +12,9 @@ A candidate (anchor x_a along the edge at y = e, outward normal n = +-y):
   - the part's underside there is taken to be the bench plane: a part pushed flat along the
     bench slid on it (the views see only its top). Width = the window's top (its 90th height
     percentile, `TOP_PERCENTILE`: noisy depth's outliers left out) - bench_z; the window must be
-    flat (`spread`, its 90th less its 10th height percentile, <= `FLAT_TOLERANCE`, else what
-    hangs below is not known) and one cluster (`push.clusters`);
+    flat (`spread`, its 90th less its 10th height percentile, <= `FLAT_TOLERANCE` plus what
+    noise of the window's own `height_noise` spreads, else what hangs below is not known) and
+    one cluster (`push.clusters`);
   - rejected `no_pair` with fewer than `min_contacts` points in the window, a bite (how far
     the part reaches past the grasp centre) under `MIN_BITE`, a thickness under min_width, an
     opening at contact (`push.edge_opening`: the tilted pads meet the part's top and underside
@@ -70,11 +71,28 @@ highest point would add a noisy depth's outliers to the thickness)."""
 
 def spread(z: np.ndarray) -> float:
     """A window's height spread: its 90th percentile less its 10th. A D435's raw points at the
-    side edge, 0.7-0.8 m from the views, scatter ~1.2 mm about a plate's top: their full range
+    side edge, 0.7-0.8 m from the views, scatter 1-2 mm about a plate's top: their full range
     (5-7 mm) would read a flat plate as uneven; a part with a step holds more than 10 % of its
     window on either level."""
     lo, hi = np.percentile(z, [10.0, 90.0])
     return float(hi - lo)
+
+
+def height_noise(points: np.ndarray) -> float:
+    """The rms noise of a window's heights, from each point's height less its nearest neighbour's
+    in x, y (their median absolute difference / (0.6745 sqrt 2), a Gaussian's): a surface's own
+    shape moves neighbours a millimetre apart little, noise moves each one. 0 for fewer than 3."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < 3:
+        return 0.0
+    _, nn = cKDTree(points[:, :2]).query(points[:, :2], k=2)
+    return float(np.median(np.abs(points[:, 2] - points[nn[:, 1], 2])) / (0.6745 * np.sqrt(2.0)))
+
+
+NOISE_SPREAD = 2.563
+"""A Gaussian's 90th-10th percentile spread in standard deviations: a window may spread this
+times its `height_noise` more than `FLAT_TOLERANCE`."""
 
 CENTRE_SCALE = 0.03
 BITE_SCALE = 0.01
@@ -140,7 +158,8 @@ def generate(scene: SensedScene, config: GraspConfig, exhaustive: bool = False) 
             bite = (min(s[win].max(), offset + g.pad_height / 2) - offset) if count else 0.0
             cluster = int(np.bincount(label[win]).argmax()) if count else -1
             if (count >= params.min_contacts and len(np.unique(label[win])) == 1
-                    and spread(pts[win, 2]) <= FLAT_TOLERANCE and bite >= MIN_BITE
+                    and spread(pts[win, 2]) <= FLAT_TOLERANCE + NOISE_SPREAD * height_noise(pts[win])
+                    and bite >= MIN_BITE
                     and g.min_width <= thick and width <= g.stroke - 2 * config.open_margin
                     and push.within_reach(centre)):
                 reason = 0 if clears_bench(centre, rot, config, side, width) else int(Reject.BENCH)
@@ -196,6 +215,6 @@ GRASP_TYPE = GraspType(
 
 
 __all__ = [
-    "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "TOP_PERCENTILE",
-    "clears_bench", "generate", "own_shadow", "spread"
+    "BITE_SCALE", "CENTRE_SCALE", "EDGE_GAP", "FLAT_TOLERANCE", "GRASP_TYPE", "MIN_BITE", "NOISE_SPREAD",
+    "TOP_PERCENTILE", "clears_bench", "generate", "height_noise", "own_shadow", "spread"
 ]
