@@ -318,9 +318,10 @@ def fused_cloud(depth, poses, voxel_size, radius, *, config: CloudConfig, max_po
         # base_link by e times that ray's vertical part; the far bench, seen at a grazing angle,
         # moves a fraction of sigma_z up or down
         per_z2 = np.float32(t.outside_noise_px / (config.intrinsics.fx * config.baseline))
-        rise = jnp.abs(jnp.einsum("vpj,vj->vp", seen, jnp.asarray(poses, jnp.float32)[:, 2, :3]))
-        sigma_up = per_z2 * seen[..., 2] * rise  # = sigma_z |vertical part of (x/z, y/z, 1)|
+        depth_z = seen[..., 2]
         seen = transform_points(seen, poses)
+        rise = jnp.abs(seen[..., 2] - jnp.asarray(poses, jnp.float32)[:, None, 2, 3])  # (R p)_z
+        sigma_up = per_z2 * depth_z * rise  # = sigma_z |vertical part of (x/z, y/z, 1)|
         xy = seen[..., :2]
         lo = np.asarray(grid.origin[:2], np.float32)  # the grid's extent (its box rounded up)
         hi = lo + np.asarray(grid.shape[:2], np.float32) * np.float32(grid.voxel)
